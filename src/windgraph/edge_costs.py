@@ -1,0 +1,172 @@
+"""Eq. 10: the minimal cost of flying the straight segment between two points.
+
+For a displacement ``d = v_j - v_i`` and the wind ``w = f((v_i + v_j) / 2)`` at its
+midpoint, eq. 10 of the paper asks for
+
+    min  L(m, u) * dt   s.t.   d = (w + u) * dt,   u in Omega_u,   dt >= 0.
+
+With the rate ``tau = 1 / dt`` the control is ``u = d * tau - w`` and the constraint
+``u in Omega_u`` is an interval ``[tau_lo, tau_hi]`` of rates (see
+:mod:`windgraph.controls`). On it:
+
+* time (``L = 1``): the cost is ``dt``, least at the largest rate: ``dt* = 1 / tau_hi``;
+* fuel (``L = ||u||``): the cost is ``||u|| dt = ||d - w t||`` with ``t = dt`` in
+  ``[1 / tau_hi, 1 / tau_lo]``, a convex function of ``t`` minimised at
+  ``t = clip(d.w / |w|^2, ...)``;
+* a custom ``L``: a bounded scalar search over the rate interval, per edge (scipy).
+
+Where the interval is empty (the wind is too strong for that direction) no admissible
+``dt`` exists and the cost is ``inf``: the directed edge does not exist. The same solver
+serves the off-line edge weights and the on-line guidance law (eq. 11).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize_scalar
+
+from .controls import ControlSet
+from .costs import CustomCost, FuelCost, RunningCost, TimeCost
+
+
+@dataclass(frozen=True)
+class SegmentSolution:
+    """Minimiser of eq. 10 for E segments.
+
+    Attributes
+    ----------
+    cost : ndarray, shape (E,)
+        Minimal cost ``L * dt``; ``inf`` where no admissible control exists.
+    duration : ndarray, shape (E,)
+        Optimal ``dt`` (time units); ``inf`` where infeasible.
+    control : ndarray, shape (E, 2)
+        Optimal air-relative velocity ``u = d / dt - w``; ``nan`` where infeasible.
+    """
+
+    cost: NDArray[np.float64]
+    duration: NDArray[np.float64]
+    control: NDArray[np.float64]
+
+    @property
+    def feasible(self) -> NDArray[np.bool_]:
+        return np.isfinite(self.cost)
+
+
+def optimal_duration(
+    d: NDArray[np.float64],
+    w: NDArray[np.float64],
+    control: ControlSet,
+    cost: RunningCost,
+    midpoints: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """Optimal ``dt`` of eq. 10 for each segment, ``inf`` where infeasible.
+
+    Parameters
+    ----------
+    d : ndarray, shape (E, 2)
+        Displacements ``v_j - v_i`` (length units), non-zero.
+    w : ndarray, shape (E, 2)
+        Wind at the segment midpoints (length per time unit).
+    control : ControlSet
+    cost : TimeCost, FuelCost or CustomCost
+    midpoints : ndarray, shape (E, 2), optional
+        Segment midpoints; needed only by a :class:`CustomCost`.
+
+    Returns
+    -------
+    ndarray, shape (E,)
+    """
+    tau_lo, tau_hi = control.rate_interval(d, w)
+    feasible = tau_hi >= tau_lo
+    dt = np.full(tau_hi.shape, np.inf)
+    with np.errstate(divide="ignore"):
+        t_min = 1.0 / tau_hi  # shortest admissible duration
+        t_max = 1.0 / tau_lo  # longest (inf when hovering is admissible)
+    if isinstance(cost, TimeCost):
+        dt[feasible] = t_min[feasible]
+    elif isinstance(cost, FuelCost):
+        ww = np.einsum("...k,...k->...", w, w)
+        dw = np.einsum("...k,...k->...", d, w)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_free = np.where(ww > 0.0, dw / ww, 0.0)
+        dt[feasible] = np.clip(t_free, t_min, t_max)[feasible]
+    elif isinstance(cost, CustomCost):
+        if midpoints is None:
+            raise TypeError("a CustomCost needs the segment midpoints")
+        dt[feasible] = _numeric_duration(
+            d[feasible], w[feasible], midpoints[feasible], tau_lo[feasible],
+            tau_hi[feasible], cost,
+        )
+    else:  # pragma: no cover - guarded by the scenario layer
+        raise TypeError(f"unknown running cost {cost!r}")
+    return dt
+
+
+def _numeric_duration(d, w, m, tau_lo, tau_hi, cost: CustomCost):
+    """Bounded Brent search of ``L(m, d tau - w) / tau`` over each rate interval."""
+
+    def edge_cost(tau, k):
+        u = d[k] * tau - w[k]
+        return float(cost(m[k][None, :], u[None, :])[0]) / tau
+
+    out = np.empty(len(d))
+    for k in range(len(d)):
+        hi = tau_hi[k]
+        lo = max(tau_lo[k], hi * 1e-9)
+        candidates = [(edge_cost(hi, k), hi), (edge_cost(lo, k), lo)]
+        if hi > lo:
+            res = minimize_scalar(
+                edge_cost, bounds=(lo, hi), args=(k,), method="bounded",
+                options={"xatol": 1e-12 * hi},
+            )
+            candidates.append((float(res.fun), float(res.x)))
+        out[k] = 1.0 / min(candidates)[1]
+    return out
+
+
+def solve_segments(
+    d: NDArray[np.float64],
+    w: NDArray[np.float64],
+    control: ControlSet,
+    cost: RunningCost,
+    midpoints: NDArray[np.float64] | None = None,
+) -> SegmentSolution:
+    """Solve eq. 10 for E segments: cost, optimal duration and optimal control.
+
+    Arguments as for :func:`optimal_duration`.
+    """
+    d = np.asarray(d, dtype=float)
+    w = np.asarray(w, dtype=float)
+    dt = optimal_duration(d, w, control, cost, midpoints)
+    feasible = np.isfinite(dt)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(feasible[..., None], d / dt[..., None] - w, np.nan)
+    return SegmentSolution(cost=_cost_of(d, w, dt, u, cost, midpoints), duration=dt, control=u)
+
+
+def edge_costs(
+    d: NDArray[np.float64],
+    w: NDArray[np.float64],
+    control: ControlSet,
+    cost: RunningCost,
+    midpoints: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """Eq. 10 edge weights, shape (E,): ``min L * dt``, ``inf`` where no edge exists."""
+    return solve_segments(d, w, control, cost, midpoints).cost
+
+
+def _cost_of(d, w, dt, u, cost, midpoints):
+    feasible = np.isfinite(dt)
+    out = np.full(dt.shape, np.inf)
+    if isinstance(cost, TimeCost):
+        out[feasible] = dt[feasible]
+    elif isinstance(cost, FuelCost):
+        # ||u|| dt = ||d - w dt||, exact also for a zero-fuel drift (dt finite).
+        r = d - w * np.where(feasible, dt, 0.0)[..., None]
+        out[feasible] = np.hypot(r[..., 0], r[..., 1])[feasible]
+    else:
+        out[feasible] = cost(midpoints[feasible], u[feasible]) * dt[feasible]
+    return out
