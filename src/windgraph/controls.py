@@ -56,11 +56,10 @@ class ControlSet(Protocol):
 
 
 def _finish(lo: NDArray[np.float64], hi: NDArray[np.float64]):
+    """Clip to ``tau >= 0`` and write empty intervals as ``(inf, -inf)``."""
     lo = np.maximum(lo, 0.0)
-    empty = ~(hi >= lo) | ~(hi > 0.0)
-    lo[empty] = np.inf
-    hi[empty] = -np.inf
-    return lo, hi
+    empty = (hi < lo) | (hi <= 0.0)
+    return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
 
 
 @dataclass(frozen=True)
@@ -75,23 +74,20 @@ class BoxControl:
             raise WindgraphError(f"umax must be two finite numbers > 0, got {self.umax!r}")
 
     def rate_interval(self, d, w):
+        # Per axis |d_k tau - w_k| <= umax_k  <=>  tau between (w_k -+ umax_k) / d_k.
+        # For d_k = 0 the divisions give -inf/+inf (admissible for every tau), both +inf
+        # or both -inf (never admissible); 0/0 (|w_k| = umax_k exactly) is admissible.
         d = np.asarray(d, dtype=float)
         w = np.asarray(w, dtype=float)
         umax = np.asarray(self.umax, dtype=float)
-        lo = np.zeros(d.shape[:-1])
-        hi = np.full(d.shape[:-1], np.inf)
-        for k in range(2):
-            dk, wk = d[..., k], w[..., k]
-            moving = dk != 0.0
-            with np.errstate(divide="ignore", invalid="ignore"):
-                a = (wk - umax[k]) / dk
-                b = (wk + umax[k]) / dk
-            lo_k = np.where(moving, np.minimum(a, b), np.where(np.abs(wk) <= umax[k], -np.inf,
-                                                               np.inf))
-            hi_k = np.where(moving, np.maximum(a, b), np.where(np.abs(wk) <= umax[k], np.inf,
-                                                               -np.inf))
-            np.maximum(lo, lo_k, out=lo)
-            np.minimum(hi, hi_k, out=hi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = (w - umax) / d
+            b = (w + umax) / d
+        if not np.all(d):
+            a[np.isnan(a)] = -np.inf
+            b[np.isnan(b)] = np.inf
+        lo = np.minimum(a, b).max(axis=-1)
+        hi = np.maximum(a, b).min(axis=-1)
         return _finish(lo, hi)
 
     def contains(self, u):

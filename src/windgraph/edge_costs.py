@@ -81,28 +81,28 @@ def optimal_duration(
     """
     tau_lo, tau_hi = control.rate_interval(d, w)
     feasible = tau_hi >= tau_lo
-    dt = np.full(tau_hi.shape, np.inf)
     with np.errstate(divide="ignore"):
-        t_min = 1.0 / tau_hi  # shortest admissible duration
-        t_max = 1.0 / tau_lo  # longest (inf when hovering is admissible)
+        t_min = 1.0 / tau_hi  # shortest admissible duration (-0 where infeasible)
     if isinstance(cost, TimeCost):
-        dt[feasible] = t_min[feasible]
-    elif isinstance(cost, FuelCost):
-        ww = np.einsum("...k,...k->...", w, w)
-        dw = np.einsum("...k,...k->...", d, w)
+        return np.where(feasible, t_min, np.inf)
+    if isinstance(cost, FuelCost):
         with np.errstate(divide="ignore", invalid="ignore"):
-            t_free = np.where(ww > 0.0, dw / ww, 0.0)
-        dt[feasible] = np.clip(t_free, t_min, t_max)[feasible]
-    elif isinstance(cost, CustomCost):
+            t_max = 1.0 / tau_lo  # longest (inf when hovering is admissible)
+            w1, w2 = w[..., 0], w[..., 1]
+            ww = w1 * w1 + w2 * w2
+            t_free = (d[..., 0] * w1 + d[..., 1] * w2) / ww  # argmin_t ||d - w t||
+        t_free = np.where(ww > 0.0, t_free, 0.0)
+        return np.where(feasible, np.minimum(np.maximum(t_free, t_min), t_max), np.inf)
+    if isinstance(cost, CustomCost):
         if midpoints is None:
             raise TypeError("a CustomCost needs the segment midpoints")
+        dt = np.full(tau_hi.shape, np.inf)
         dt[feasible] = _numeric_duration(
             d[feasible], w[feasible], midpoints[feasible], tau_lo[feasible],
             tau_hi[feasible], cost,
         )
-    else:  # pragma: no cover - guarded by the scenario layer
-        raise TypeError(f"unknown running cost {cost!r}")
-    return dt
+        return dt
+    raise TypeError(f"unknown running cost {cost!r}")  # pragma: no cover
 
 
 def _numeric_duration(d, w, m, tau_lo, tau_hi, cost: CustomCost):
@@ -141,9 +141,9 @@ def solve_segments(
     d = np.asarray(d, dtype=float)
     w = np.asarray(w, dtype=float)
     dt = optimal_duration(d, w, control, cost, midpoints)
-    feasible = np.isfinite(dt)
     with np.errstate(divide="ignore", invalid="ignore"):
-        u = np.where(feasible[..., None], d / dt[..., None] - w, np.nan)
+        u = d / dt[..., None] - w  # -w where infeasible (dt = inf): masked below
+    u[~np.isfinite(dt)] = np.nan
     return SegmentSolution(cost=_cost_of(d, w, dt, u, cost, midpoints), duration=dt, control=u)
 
 
@@ -154,19 +154,29 @@ def edge_costs(
     cost: RunningCost,
     midpoints: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
-    """Eq. 10 edge weights, shape (E,): ``min L * dt``, ``inf`` where no edge exists."""
-    return solve_segments(d, w, control, cost, midpoints).cost
+    """Eq. 10 edge weights, shape (E,): ``min L * dt``, ``inf`` where no edge exists.
+
+    Same arguments as :func:`optimal_duration`; skips the controls (graph building).
+    """
+    d = np.asarray(d, dtype=float)
+    w = np.asarray(w, dtype=float)
+    dt = optimal_duration(d, w, control, cost, midpoints)
+    if isinstance(cost, CustomCost):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = d / dt[..., None] - w
+        return _cost_of(d, w, dt, u, cost, midpoints)
+    return _cost_of(d, w, dt, None, cost, midpoints)
 
 
 def _cost_of(d, w, dt, u, cost, midpoints):
     feasible = np.isfinite(dt)
-    out = np.full(dt.shape, np.inf)
     if isinstance(cost, TimeCost):
-        out[feasible] = dt[feasible]
-    elif isinstance(cost, FuelCost):
+        return dt
+    if isinstance(cost, FuelCost):
         # ||u|| dt = ||d - w dt||, exact also for a zero-fuel drift (dt finite).
-        r = d - w * np.where(feasible, dt, 0.0)[..., None]
-        out[feasible] = np.hypot(r[..., 0], r[..., 1])[feasible]
-    else:
-        out[feasible] = cost(midpoints[feasible], u[feasible]) * dt[feasible]
+        t = np.where(feasible, dt, 0.0)
+        fuel = np.hypot(d[..., 0] - w[..., 0] * t, d[..., 1] - w[..., 1] * t)
+        return np.where(feasible, fuel, np.inf)
+    out = np.full(dt.shape, np.inf)
+    out[feasible] = cost(midpoints[feasible], u[feasible]) * dt[feasible]
     return out

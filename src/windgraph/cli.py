@@ -1,0 +1,207 @@
+"""The ``windgraph`` command line.
+
+::
+
+    windgraph costs     SCENARIO.toml [--method dijkstra|floyd-warshall] [--json]
+    windgraph plan      SCENARIO.toml [--assignment permutations|hungarian|bottleneck] [--json]
+    windgraph simulate  SCENARIO.toml [--dt 0.001] [--mode waypoint|nearest] [--json]
+                                      [--trajectories FILE.csv|FILE.npz]
+    windgraph reproduce [--out DIR]
+
+``costs``, ``plan`` and ``simulate`` take ``--roadmap FILE`` to reuse (or create) a saved
+roadmap, so the off-line part is paid once. Errors in the input are reported on one line
+with exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .assignment import ASSIGNMENT_METHODS
+from .errors import WindgraphError
+from .guidance import GUIDANCE_MODES
+from .planner import FleetPlan, fly, plan_fleet, scenario_roadmap
+from .scenario import Scenario, load_scenario
+from .shortest_paths import DEFAULT_MEMORY_LIMIT, METHODS
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2, as for every other input error
+        self.exit(EXIT_USAGE, f"windgraph: error: {message}\n")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="windgraph", description=__doc__.split("\n\n")[0],
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"windgraph {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def scenario_command(name: str, help_: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_, description=help_)
+        p.add_argument("scenario", help="scenario file (TOML)")
+        p.add_argument("--method", choices=METHODS, default="dijkstra",
+                       help="shortest-path method (default: dijkstra to the targets)")
+        p.add_argument("--memory-limit", type=_positive_float, metavar="GIB",
+                       default=DEFAULT_MEMORY_LIMIT / 2**30,
+                       help="refuse shortest-path work needing more memory (default: %(default)g)")
+        p.add_argument("--roadmap", metavar="FILE",
+                       help="reuse this saved roadmap when it matches; else build and save it")
+        p.add_argument("--json", action="store_true", help="print one JSON object")
+        return p
+
+    scenario_command("costs", "estimated cost from every start to every target")
+    p = scenario_command("plan", "assign targets to UAVs")
+    p.add_argument("--assignment", choices=ASSIGNMENT_METHODS,
+                   help="assignment rule (default: the scenario's fleet.assignment)")
+    p = scenario_command("simulate", "plan, then fly the fleet under the guidance law")
+    p.add_argument("--assignment", choices=ASSIGNMENT_METHODS)
+    p.add_argument("--dt", type=_positive_float, help="time step (default: scenario or 0.001)")
+    p.add_argument("--mode", choices=GUIDANCE_MODES, default="waypoint",
+                   help="guidance law (default: waypoint; 'nearest' is eq. 11 literally)")
+    p.add_argument("--trajectories", metavar="FILE",
+                   help="write every trajectory to FILE (.csv: uav,t,x1,x2,u1,u2; or .npz)")
+
+    p = sub.add_parser("reproduce", help="reproduce the paper's Section 4 (tables, figures)",
+                       description="Reproduce Section 4: Tables 1-2, Figures 2-3, convergence.")
+    p.add_argument("--out", default="paper-results", metavar="DIR",
+                   help="output folder (default: %(default)s)")
+    p.add_argument("--dt", type=_positive_float, default=1e-3,
+                   help="simulation time step (default: %(default)g, as in the paper)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    return parser
+
+
+def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) -> FleetPlan:
+    def notify(msg: str) -> None:
+        print(f"windgraph: {msg}", file=sys.stderr)
+
+    roadmap = scenario_roadmap(scenario, method=args.method,
+                               memory_limit=int(args.memory_limit * 2**30),
+                               path=args.roadmap, notify=notify)
+    return plan_fleet(scenario, roadmap=roadmap, assign_targets=assign_targets,
+                      assignment=getattr(args, "assignment", None))
+
+
+def _fmt(x: float, width: int = 10) -> str:
+    return f"{x:{width}.4f}" if np.isfinite(x) else f"{'unreach.':>{width}}"
+
+
+def _point(p) -> str:
+    return f"({p[0]:g}, {p[1]:g})"
+
+
+def cmd_costs(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    plan = _plan(args, scenario, assign_targets=False)
+    if args.json:
+        print(json.dumps(plan.costs_dict()))
+        return 0
+    fleet = scenario.require_fleet()
+    info = plan.roadmap.info
+    print(f"{info.get('nodes')} nodes, {info.get('edges')} edges; estimated cost "
+          f"({scenario.problem.cost.kind}) from each start (row) to each target (column)")
+    header = "".join(f"{_point(t):>16}" for t in fleet.targets)
+    print(f"{'start':>18}{header}")
+    for i, row in enumerate(plan.cost_matrix):
+        print(f"{_point(fleet.starts[i]):>18}" + "".join(f"{_fmt(c, 16)}" for c in row))
+    return 0
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    plan = _plan(args, scenario, assign_targets=True)
+    record = plan.plan_dict()
+    if args.json:
+        print(json.dumps(record))
+        return 0
+    print(f"assignment: {record['method']} (objective: {record['objective']})")
+    print(f"{'uav':>4} {'start':>18} {'target':>18} {'estimated cost':>15}")
+    for row in record["assignment"]:
+        print(f"{row['uav']:>4} {_point(row['start']):>18} {_point(row['target']):>18} "
+              f"{row['estimated_cost']:>15.4f}")
+    print(f"total {record['total_cost']:.4f}, largest {record['makespan']:.4f}")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    plan = _plan(args, scenario, assign_targets=True)
+    options: dict[str, Any] = {"mode": args.mode}
+    if args.dt is not None:
+        options["dt"] = args.dt
+    result = fly(plan, **options)
+    if args.trajectories:
+        from .export import write_trajectories
+
+        write_trajectories(result, args.trajectories)
+    record = result.to_dict()
+    record["mode"] = args.mode
+    if args.json:
+        print(json.dumps(record))
+    else:
+        print(f"dt = {result.dt:g}, guidance: {args.mode}, objective: {result.objective}")
+        print(f"{'uav':>4} {'target':>16} {'arrived':>8} {'time':>9} {'fuel':>9} "
+              f"{'length':>9} {'realised':>9} {'estimated':>9}")
+        for f in result.flights:
+            print(f"{f.uav:>4} {_point(f.target):>16} {'yes' if f.arrived else 'NO':>8} "
+                  f"{f.time:9.3f} {f.fuel:9.3f} {f.path_length:9.3f} {f.realised_cost:9.4f} "
+                  f"{f.estimated_cost:9.4f}" + ("" if f.arrived else f"  ({f.reason})"))
+    return 0 if result.all_arrived else 1
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import reproduce
+
+    def progress(message: str) -> None:
+        if not args.quiet:
+            print(message, file=sys.stderr, flush=True)
+
+    summary = reproduce(args.out, dt=args.dt, progress=progress)
+    print(summary)
+    return 0
+
+
+COMMANDS = {"costs": cmd_costs, "plan": cmd_plan, "simulate": cmd_simulate,
+            "reproduce": cmd_reproduce}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except WindgraphError as exc:
+        print(f"windgraph: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        print(f"windgraph: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ImportError as exc:  # an optional extra is missing
+        print(f"windgraph: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("windgraph: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,182 @@
+"""The whole pipeline for a scenario: roadmap -> cost matrix -> assignment -> flight.
+
+This is what the command line runs, and the shortest way to use windgraph from Python::
+
+    scenario = windgraph.load_scenario("examples/time_s1.toml")
+    plan = windgraph.plan_fleet(scenario)            # off-line part + assignment
+    result = windgraph.fly(plan)                     # closed-loop simulation
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .assignment import Assignment, assign
+from .errors import RoadmapMismatchError, WindgraphError
+from .problem import AssignmentMethod
+from .roadmap import Roadmap
+from .scenario import Scenario
+from .shortest_paths import DEFAULT_MEMORY_LIMIT, Method
+from .simulation import SimulationResult, simulate
+
+
+@dataclass(frozen=True, eq=False)
+class FleetPlan:
+    """The off-line product and the assignment for one scenario.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    roadmap : Roadmap
+    start_nodes : ndarray of intp, shape (M,)
+    target_nodes : ndarray of intp, shape (T,)
+    cost_matrix : ndarray, shape (M, T)
+        ``D[start_node_i, target_node_k]``; ``inf`` where unreachable.
+    assignment : Assignment or None
+        ``None`` when the plan was made for costs only.
+    """
+
+    scenario: Scenario
+    roadmap: Roadmap
+    start_nodes: NDArray[np.intp]
+    target_nodes: NDArray[np.intp]
+    cost_matrix: NDArray[np.float64]
+    assignment: Assignment | None
+
+    def costs_dict(self) -> dict[str, Any]:
+        """The ``windgraph costs --json`` record."""
+        return {
+            "nodes": int(self.roadmap.info.get("nodes", self.roadmap.n_nodes)),
+            "edges": int(self.roadmap.info.get("edges", -1)),
+            "start_nodes": self.start_nodes.tolist(),
+            "target_nodes": self.target_nodes.tolist(),
+            "costs": [[_finite_or_none(c) for c in row] for row in self.cost_matrix],
+        }
+
+    def plan_dict(self) -> dict[str, Any]:
+        """The ``windgraph plan --json`` record."""
+        a = self._require_assignment()
+        fleet = self.scenario.require_fleet()
+        return {
+            "objective": a.objective,
+            "method": a.method,
+            "total_cost": a.total_cost,
+            "makespan": a.makespan,
+            "assignment": [
+                {
+                    "uav": i,
+                    "start": fleet.starts[i].tolist(),
+                    "target_index": int(k),
+                    "target": fleet.targets[k].tolist(),
+                    "estimated_cost": float(a.costs[i]),
+                }
+                for i, k in enumerate(a.targets)
+            ],
+        }
+
+    def _require_assignment(self) -> Assignment:
+        if self.assignment is None:
+            raise WindgraphError("this plan has no assignment (made with assign=False)")
+        return self.assignment
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def scenario_roadmap(
+    scenario: Scenario,
+    *,
+    method: Method = "dijkstra",
+    memory_limit: int = DEFAULT_MEMORY_LIMIT,
+    path: str | os.PathLike | None = None,
+    notify: Callable[[str], None] | None = None,
+) -> Roadmap:
+    """The roadmap of a scenario's targets, reusing the file at ``path`` when it matches.
+
+    With ``path``: a roadmap saved there for the same problem whose roots include every
+    target node is loaded; otherwise a new one is built and saved there (atomically),
+    and ``notify`` (if given) is told why.
+    """
+    problem = scenario.problem
+    fleet = scenario.require_fleet()
+    target_nodes = problem.grid.nearest_node(fleet.targets)
+    roots = None if method == "floyd-warshall" else target_nodes
+    if path is not None and Path(path).exists():
+        try:
+            roadmap = Roadmap.load(path)
+            roadmap.check_matches(problem, target_nodes)
+            return roadmap
+        except (RoadmapMismatchError, WindgraphError) as exc:
+            if notify:
+                notify(f"not reusing roadmap {os.fspath(path)!r} ({exc}); rebuilding it")
+    roadmap = Roadmap.build(problem, roots, method=method, memory_limit=memory_limit)
+    if path is not None:
+        roadmap.save(path)
+    return roadmap
+
+
+def plan_fleet(
+    scenario: Scenario,
+    *,
+    method: Method = "dijkstra",
+    assignment: AssignmentMethod | None = None,
+    roadmap: Roadmap | None = None,
+    memory_limit: int = DEFAULT_MEMORY_LIMIT,
+    assign_targets: bool = True,
+) -> FleetPlan:
+    """Run the off-line part for a scenario and assign its targets.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Must have a ``[fleet]``.
+    method : {"dijkstra", "floyd-warshall"}
+        Shortest-path method, when ``roadmap`` is not given.
+    assignment : {"permutations", "hungarian", "bottleneck"}, optional
+        Default: the scenario's ``fleet.assignment``.
+    roadmap : Roadmap, optional
+        A roadmap already built for this scenario (see :func:`scenario_roadmap`).
+    assign_targets : bool
+        ``False`` stops after the cost matrix (``windgraph costs``).
+    """
+    fleet = scenario.require_fleet()
+    grid = scenario.problem.grid
+    if roadmap is None:
+        roadmap = scenario_roadmap(scenario, method=method, memory_limit=memory_limit)
+    start_nodes = grid.nearest_node(fleet.starts)
+    target_nodes = grid.nearest_node(fleet.targets)
+    cost_matrix = roadmap.cost(start_nodes[:, None], target_nodes[None, :])
+    chosen = None
+    if assign_targets:
+        chosen = assign(cost_matrix, assignment or fleet.assignment)
+    return FleetPlan(scenario, roadmap, start_nodes, target_nodes, cost_matrix, chosen)
+
+
+def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
+    """Simulate the planned fleet (keyword options as :func:`~windgraph.simulation.simulate`).
+
+    The scenario's ``[simulation]`` settings are the defaults.
+    """
+    a = plan._require_assignment()
+    fleet = plan.scenario.require_fleet()
+    settings = plan.scenario.simulation
+    options.setdefault("dt", settings.dt)
+    options.setdefault("arrival_tolerance", settings.arrival_tolerance)
+    options.setdefault("max_time", settings.max_time)
+    return simulate(
+        plan.scenario.problem,
+        plan.roadmap,
+        fleet.starts,
+        fleet.targets[a.targets],
+        estimated_costs=a.costs,
+        target_indices=a.targets,
+        **options,
+    )

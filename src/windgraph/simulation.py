@@ -1,0 +1,326 @@
+"""Closed-loop flight of the whole fleet: ``p' = w(p) + u*(p)`` (paper Section 4).
+
+Integration scheme
+------------------
+The guidance law is a digital controller: every ``dt`` it measures the positions and
+commands ``u*`` (eq. 11), held constant over the step (zero-order hold). The paper's
+``dt = 0.001`` is the default. Between updates the position follows the wind with the
+held control, integrated by the explicit midpoint rule (RK2)::
+
+    p_half = p + dt/2 * (w(p) + u)
+    p_next = p + dt * (w(p_half) + u)
+
+The control is piecewise constant by construction and switches whenever the nearest node
+changes, so a higher-order scheme over the switch gains nothing; within a step the only
+smooth part is the wind, for which RK2's local error ``O(dt^3 |grad w|^2 |w|)`` is
+negligible (``~1e-12`` per step for the paper's wind). Fuel is integrated exactly for the
+held control (``||u|| dt`` per step).
+
+Arrival is detected on each step's chord: a UAV has arrived when the chord passes within
+``arrival_tolerance`` of its target, and the arrival time, fuel and length are
+interpolated to the closest point, so they are not rounded up to a whole step.
+
+A UAV stops, reported with its reason, when it arrives, when the roadmap has no path,
+when no admissible control exists, when it enters a barrier or leaves the domain by more
+than ``boundary_tolerance``, or at the time limit. The deepest intrusion into a barrier
+or past the domain's edge is reported for every flight.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+
+from .costs import FuelCost, TimeCost
+from .errors import WindgraphError
+from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
+from .problem import Problem
+from .roadmap import Roadmap
+
+#: Reasons a flight ended.
+ARRIVED = "arrived"
+REASONS = {
+    GuidanceStatus.UNREACHABLE: "target unreachable from the nearest node (no path in the roadmap)",
+    GuidanceStatus.NO_CONTROL: "no admissible control toward the next node (wind too strong)",
+    GuidanceStatus.OUTSIDE: "left the domain",
+}
+ENTERED_BARRIER = "entered a barrier"
+_UNREACHABLE = int(GuidanceStatus.UNREACHABLE)
+TIME_LIMIT = "time limit reached before arrival"
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A thinned flight record: ``times`` (K,), ``positions`` (K, 2), ``controls`` (K, 2)."""
+
+    times: NDArray[np.float64]
+    positions: NDArray[np.float64]
+    controls: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Flight:
+    """The outcome of one UAV's flight.
+
+    ``time`` in time units; ``fuel`` (the integral of ``||u|| dt``) and ``path_length``
+    in length units; ``max_intrusion`` the deepest the UAV went into a barrier or past
+    the domain's edge (length units, 0 if never); ``realised_cost`` is the scenario's
+    objective along the flight (time or fuel); ``estimated_cost`` the roadmap's ``D``
+    entry it was assigned on.
+    """
+
+    uav: int
+    target_index: int
+    target: NDArray[np.float64]
+    arrived: bool
+    reason: str
+    time: float
+    fuel: float
+    path_length: float
+    realised_cost: float
+    estimated_cost: float
+    final_position: NDArray[np.float64]
+    max_intrusion: float
+    trajectory: Trajectory = field(repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "uav": self.uav,
+            "target_index": self.target_index,
+            "arrived": self.arrived,
+            "reason": self.reason,
+            "time": self.time,
+            "fuel": self.fuel,
+            "path_length": self.path_length,
+            "realised_cost": self.realised_cost,
+            "estimated_cost": self.estimated_cost,
+            "final_position": self.final_position.tolist(),
+            "max_intrusion": self.max_intrusion,
+        }
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """All flights of one simulation; ``.plot(ax)`` draws them."""
+
+    dt: float
+    objective: str
+    flights: tuple[Flight, ...]
+    steps: int
+
+    @property
+    def all_arrived(self) -> bool:
+        return all(f.arrived for f in self.flights)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"dt": self.dt, "objective": self.objective,
+                "uavs": [f.to_dict() for f in self.flights]}
+
+    def plot(self, ax=None, **kwargs):
+        """Draw every trajectory on ``ax`` (new axes if None); returns the line handles."""
+        from .figures import plot_flights
+
+        return plot_flights(self, ax=ax, **kwargs)
+
+
+def simulate(
+    problem: Problem,
+    roadmap: Roadmap,
+    starts: ArrayLike,
+    targets: ArrayLike,
+    *,
+    dt: float = 1e-3,
+    mode: GuidanceMode = "waypoint",
+    arrival_tolerance: float | None = None,
+    boundary_tolerance: float | None = None,
+    max_time: float | None = None,
+    estimated_costs: ArrayLike | None = None,
+    target_indices: ArrayLike | None = None,
+    record_interval: float | None = None,
+) -> SimulationResult:
+    """Fly every UAV from ``starts`` to ``targets`` under the eq. 11 guidance law.
+
+    Parameters
+    ----------
+    problem : Problem
+    roadmap : Roadmap
+        Roots must include every target's nearest node.
+    starts, targets : array_like, shape (M, 2)
+        Start and (assigned) target position of each UAV.
+    dt : float
+        Control and integration step (time units).
+    mode : {"waypoint", "nearest"}
+        Guidance law (see :mod:`windgraph.guidance`).
+    arrival_tolerance : float, optional
+        Arrival distance (length units); default ``1e-3 * s``.
+    boundary_tolerance : float, optional
+        Depth (length units) by which a UAV may graze a barrier or the domain's edge
+        before its flight ends there; default ``0.05 * s``. Planned paths may touch a
+        barrier's boundary (barriers are open sets), and a feedback law flying such a path
+        through the wind strays by a small fraction of the mesh size. The deepest
+        intrusion of every flight is reported (:attr:`Flight.max_intrusion`), whatever it is.
+    max_time : float, optional
+        Flight-time limit; default ``20 * max(estimated_costs)`` for a time objective,
+        else ``20 *`` the domain's diagonal over the largest airspeed, and never less
+        than 100 time units.
+    estimated_costs : array_like, shape (M,), optional
+        Reported beside the realised costs; default the roadmap's estimates.
+    target_indices : array_like of int, shape (M,), optional
+        Index of each target in the fleet's list (reported); default ``0..M-1``.
+    record_interval : float, optional
+        Time between recorded trajectory samples; default ``max(dt, 0.01)``.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    p = np.array(starts, dtype=float).reshape(-1, 2)
+    tgt = np.asarray(targets, dtype=float).reshape(-1, 2)
+    m = len(p)
+    if tgt.shape != p.shape:
+        raise WindgraphError(f"targets must have the shape of starts {p.shape}, got {tgt.shape}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise WindgraphError(f"dt must be a finite number > 0, got {dt!r}")
+    grid = roadmap.grid
+    guide = FleetGuidance(problem, roadmap, tgt, mode=mode)
+    if estimated_costs is None:
+        estimated_costs = roadmap.cost(grid.nearest_node(p), guide.target_nodes)
+    est = np.asarray(estimated_costs, dtype=float).reshape(m)
+    idx = np.arange(m) if target_indices is None else np.asarray(target_indices, dtype=int)
+    tol = 1e-3 * grid.mesh_size if arrival_tolerance is None else float(arrival_tolerance)
+    if not (np.isfinite(tol) and tol > 0):
+        raise WindgraphError(f"arrival_tolerance must be > 0, got {arrival_tolerance!r}")
+    depth_tol = 0.05 * grid.mesh_size if boundary_tolerance is None else float(boundary_tolerance)
+    if not (np.isfinite(depth_tol) and depth_tol >= 0):
+        raise WindgraphError(f"boundary_tolerance must be >= 0, got {boundary_tolerance!r}")
+    if max_time is None:
+        finite = est[np.isfinite(est)]
+        if isinstance(problem.cost, TimeCost) and len(finite):
+            max_time = max(100.0, 20.0 * float(finite.max()))
+        else:
+            span = float(np.hypot(*(grid.bounds[:, 1] - grid.bounds[:, 0])))
+            max_time = max(100.0, 20.0 * span / problem.control.max_speed)
+    max_steps = int(np.ceil(max_time / dt))
+    every = max(1, round((record_interval or max(dt, 0.01)) / dt))
+    lo_box, hi_box = grid.bounds[:, 0], grid.bounds[:, 1]
+    shapes = [b.as_polygon(grid.bounds) for b in problem.barriers]
+    boxes = np.asarray([sh.bounds for sh in shapes], dtype=float).reshape(-1, 4)
+    intrusion = np.zeros(m)
+
+    wind = problem.wind
+    custom = not isinstance(problem.cost, TimeCost | FuelCost)
+    active = np.ones(m, dtype=bool)
+    arrived = np.zeros(m, dtype=bool)
+    reason = [""] * m
+    t_end = np.zeros(m)
+    fuel = np.zeros(m)
+    length = np.zeros(m)
+    realised_custom = np.zeros(m)
+    rec_t = [[0.0] for _ in range(m)]
+    rec_p = [[p[i].copy()] for i in range(m)]
+    rec_u: list[list[NDArray[np.float64]]] = [[] for _ in range(m)]
+
+    at_target = np.hypot(*(tgt - p).T) <= tol  # a UAV that starts on its target
+    arrived |= at_target
+    active &= ~at_target
+    for i in np.flatnonzero(at_target):
+        reason[i] = ARRIVED
+
+    waypoints = None
+    step = 0
+    while step < max_steps and active.any():
+        cmd = guide(p, waypoints)
+        waypoints = cmd.waypoint
+        bad = active & (cmd.status >= _UNREACHABLE)
+        if bad.any():
+            for i in np.flatnonzero(bad):
+                reason[i] = REASONS[GuidanceStatus(cmd.status[i])]
+                t_end[i] = step * dt
+            active &= ~bad
+            if not active.any():
+                break
+        u = cmd.velocity
+        u[~active] = 0.0
+        half = p + (0.5 * dt) * (wind(p) + u)
+        chord = dt * (wind(half) + u)
+        chord[~active] = 0.0
+        # closest approach of the step's chord to the target: arrival inside the step
+        rel = tgt - p
+        c2 = (chord * chord).sum(axis=1)
+        lam = np.clip((rel * chord).sum(axis=1) / np.where(c2 > 0, c2, 1.0), 0.0, 1.0)
+        miss = rel - lam[:, None] * chord
+        hit = active & ((miss * miss).sum(axis=1) <= tol * tol)
+        frac = np.where(hit, lam, 1.0) * active
+        fuel += np.hypot(u[:, 0], u[:, 1]) * (frac * dt)
+        length += np.hypot(chord[:, 0], chord[:, 1]) * frac
+        if custom:
+            realised_custom += problem.cost(p, u) * (frac * dt)
+        p = p + frac[:, None] * chord
+        step += 1
+        moved = active & ~hit
+        excursion = np.maximum(lo_box - p, p - hi_box).max(axis=1)
+        depth = _barrier_depth(shapes, boxes, p) if len(boxes) else excursion * 0.0
+        np.maximum(intrusion, np.maximum(excursion, depth), out=intrusion)
+        left = moved & (excursion > depth_tol)
+        crashed = moved & (depth > depth_tol)
+        ended = hit | left | crashed
+        if ended.any():
+            for i in np.flatnonzero(ended):
+                arrived[i] = hit[i]
+                reason[i] = ARRIVED if hit[i] else (
+                    ENTERED_BARRIER if crashed[i] else REASONS[GuidanceStatus.OUTSIDE])
+                t_end[i] = (step - 1 + lam[i]) * dt if hit[i] else step * dt
+        if step % every == 0 or ended.any():
+            for i in np.flatnonzero(active):
+                rec_t[i].append(t_end[i] if ended[i] else step * dt)
+                rec_p[i].append(p[i].copy())
+                rec_u[i].append(u[i].copy())
+        active &= ~ended
+    for i in np.flatnonzero(active):
+        reason[i] = TIME_LIMIT
+        t_end[i] = step * dt
+
+    flights = []
+    for i in range(m):
+        controls = np.array([*rec_u[i], rec_u[i][-1] if rec_u[i] else np.zeros(2)])
+        traj = Trajectory(np.asarray(rec_t[i]), np.asarray(rec_p[i]), controls)
+        if isinstance(problem.cost, TimeCost):
+            realised = t_end[i]
+        elif isinstance(problem.cost, FuelCost):
+            realised = fuel[i]
+        else:
+            realised = realised_custom[i]
+        flights.append(Flight(
+            uav=i, target_index=int(idx[i]), target=tgt[i], arrived=bool(arrived[i]),
+            reason=reason[i], time=float(t_end[i]), fuel=float(fuel[i]),
+            path_length=float(length[i]), realised_cost=float(realised),
+            estimated_cost=float(est[i]), final_position=p[i].copy(),
+            max_intrusion=float(intrusion[i]), trajectory=traj,
+        ))
+    return SimulationResult(dt=dt, objective=problem.cost.kind, flights=tuple(flights),
+                            steps=step)
+
+
+def _barrier_depth(shapes, boxes, p: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Depth (M,) of each position inside the barriers (distance to their boundary), 0 outside.
+
+    Only positions inside a barrier's bounding box are tested exactly (shapely).
+    """
+    depth = np.zeros(len(p))
+    near = ((p[:, None, 0] > boxes[:, 0]) & (p[:, None, 0] < boxes[:, 2])
+            & (p[:, None, 1] > boxes[:, 1]) & (p[:, None, 1] < boxes[:, 3]))
+    if not near.any():
+        return depth
+    for b, shape in enumerate(shapes):
+        i = np.flatnonzero(near[:, b])
+        if len(i):
+            inside = shapely.contains_xy(shape, p[i, 0], p[i, 1])
+            if inside.any():
+                j = i[inside]
+                d = shapely.distance(shapely.points(p[j]), shape.boundary)
+                depth[j] = np.maximum(depth[j], d)
+    return depth
