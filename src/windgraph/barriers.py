@@ -67,8 +67,8 @@ class HalfPlanes:
 
     @classmethod
     def create(cls, a: ArrayLike, b: ArrayLike) -> HalfPlanes:
-        a_ = np.asarray(a, dtype=float)
-        b_ = np.asarray(b, dtype=float)
+        a_ = np.array(a, dtype=float)  # copies: the caller's arrays stay writeable
+        b_ = np.array(b, dtype=float)
         if a_.ndim != 2 or a_.shape[1] != 2 or len(a_) == 0:
             raise WindgraphError(f"a must have shape (K, 2) with K >= 1, got {a_.shape}")
         if b_.shape != (len(a_),):
@@ -171,10 +171,11 @@ class Polygon:
 
     vertices: NDArray[np.float64]
     _shape: Any = field(init=False, repr=False)
+    _core: Any = field(init=False, repr=False)
 
     @classmethod
     def create(cls, vertices: ArrayLike) -> Polygon:
-        v = np.asarray(vertices, dtype=float)
+        v = np.array(vertices, dtype=float)  # a copy: the caller's array stays writeable
         if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
             raise WindgraphError(f"vertices must have shape (V, 2) with V >= 3, got {v.shape}")
         if not np.all(np.isfinite(v)):
@@ -189,8 +190,14 @@ class Polygon:
             raise WindgraphError(f"vertices do not form a simple polygon ({reason})")
         if not poly.area > 0:
             raise WindgraphError("vertices form a degenerate polygon of zero area")
+        # "Strictly inside" is "inside the polygon eroded by the boundary tolerance", the
+        # same rule HalfPlanes applies with its snapped margins.
+        eps = BOUNDARY_TOL * (1.0 + float(np.abs(self.vertices).max()))
+        core = poly.buffer(-eps, join_style="mitre")
         shapely.prepare(poly)
+        shapely.prepare(core)
         object.__setattr__(self, "_shape", poly)
+        object.__setattr__(self, "_core", core)
 
     @cached_property
     def _bbox(self) -> NDArray[np.float64]:
@@ -198,7 +205,9 @@ class Polygon:
 
     def contains(self, points):
         p = np.asarray(points, dtype=float)
-        return shapely.contains_xy(self._shape, p[..., 0], p[..., 1])
+        if self._core.is_empty:
+            return np.zeros(p.shape[:-1], dtype=bool)
+        return shapely.contains_xy(self._core, p[..., 0], p[..., 1])
 
     def segment_hits(self, p, q):
         p = np.asarray(p, dtype=float)
@@ -209,13 +218,11 @@ class Polygon:
         near = (hi[:, 0] > x0) & (lo[:, 0] < x1) & (hi[:, 1] > y0) & (lo[:, 1] < y1)
         hits = np.zeros(len(p), dtype=bool)
         idx = np.flatnonzero(near)
-        if idx.size:
-            coords = np.stack([p[idx], q[idx]], axis=1)
-            lines = shapely.linestrings(coords)
-            # interior of the segment meets the interior of the polygon
-            hits[idx] = shapely.relate_pattern(lines, self._shape, "T********")
-            # a segment whose endpoint is strictly inside also hits (relate covers it,
-            # but a degenerate zero-length segment would not be a valid line)
+        if idx.size and not self._core.is_empty:
+            lines = shapely.linestrings(np.stack([p[idx], q[idx]], axis=1))
+            # the closed segment meets the interior of the eroded polygon
+            hits[idx] = shapely.intersects(lines, self._core) & ~shapely.touches(
+                lines, self._core)
         return hits
 
     def as_polygon(self, bounds):

@@ -47,7 +47,7 @@ class Grid:
     @classmethod
     def from_bounds(cls, bounds: ArrayLike, shape: tuple[int, int] | ArrayLike) -> Grid:
         """Build and validate a grid; raise :class:`WindgraphError` naming the bad argument."""
-        b = np.asarray(bounds, dtype=float)
+        b = np.array(bounds, dtype=float)  # a copy: the caller's array stays writeable
         if b.shape != (2, 2):
             raise WindgraphError(f"bounds must have shape (2, 2), got {b.shape}")
         if not np.all(np.isfinite(b)):

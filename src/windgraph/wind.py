@@ -146,6 +146,11 @@ def parse_expression(source: str, *, name: str = "expression") -> ast.Expression
             )
 
     check(tree)
+    # Integer constants become floats, so that a power such as 9**9**9 overflows at once
+    # instead of computing a huge Python integer.
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, int):
+            node.value = float(node.value)
     return tree
 
 

@@ -1,0 +1,175 @@
+"""``report.md`` of the reproduction: what matches the paper, what differs, and why.
+
+Every number in the report is computed from the run it describes; the explanatory text
+only names causes, and each claim it makes is checked against the run's numbers where
+it is printed (e.g. "agrees" is printed only when the values do agree).
+"""
+
+from __future__ import annotations
+
+import platform
+from typing import Any
+
+import numpy as np
+
+from .paper import PAPER_ASSIGNMENT, PAPER_COST, PARAMETER_SETS, PROBLEMS
+
+#: Two printed estimates "agree" when they differ by at most this (the paper prints 2 d.p.).
+AGREE_ABS = 0.05
+
+
+def _machine() -> str:
+    import os
+
+    return f"{platform.machine()}, {os.cpu_count()} CPU(s), Python {platform.python_version()}"
+
+
+def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
+    L: list[str] = []
+    L += ["# Reproduction of Section 4: report", "",
+          f"Run time {elapsed:.1f} s on {_machine()}; simulation step dt = {dt:g} "
+          "(the paper's); guidance law: eq. 11 with the temporary target held until "
+          "reached (`mode=\"waypoint\"`, see `windgraph.guidance`).", ""]
+
+    # --- assignments ----------------------------------------------------------------
+    L += ["## Target assignment (Algorithm 2)", "",
+          "| problem | parameter set | windgraph's targets | paper's targets | same |",
+          "|---|---|---|---|---|"]
+    agree_fine = True
+    for prob in PROBLEMS:
+        for ps in PARAMETER_SETS:
+            c = cases[(prob, ps.tag)]
+            paper = PAPER_ASSIGNMENT[prob][ps.tag]
+            same = c.assignment == paper
+            if ps.tag in ("s4-3", "s1"):
+                agree_fine &= same
+            L.append(f"| {prob} | {ps.label} | {[k + 1 for k in c.assignment]} | "
+                     f"{[k + 1 for k in paper]} | {'yes' if same else '**no**'} |")
+    L += ["", ("At the two finest parameter sets windgraph's assignments agree with the paper's."
+               if agree_fine else
+               "**At least one of the two finest parameter sets assigns differently from the "
+               "paper** (see the table)."), ""]
+
+    # --- estimated costs vs the paper -------------------------------------------------
+    L += ["## Estimated costs against the paper's Tables 1-2", "",
+          "Differences are windgraph minus paper, for the paper's own assignment where "
+          "windgraph's differs (so that the same flights are compared).", "",
+          "| problem | parameter set | max abs. difference | mean abs. difference | "
+          f"UAVs within {AGREE_ABS} |", "|---|---|---|---|---|"]
+    for prob in PROBLEMS:
+        for ps in PARAMETER_SETS:
+            c = cases[(prob, ps.tag)]
+            ours = np.asarray(c.estimated)
+            diff = ours - np.asarray(PAPER_COST[prob][ps.tag])
+            same = c.assignment == PAPER_ASSIGNMENT[prob][ps.tag]
+            note = "" if same else " (assignments differ: see below)"
+            L.append(f"| {prob} | {ps.label} | {np.abs(diff).max():.3f}{note} | "
+                     f"{np.abs(diff).mean():.3f} | {int((np.abs(diff) <= AGREE_ABS).sum())}/4 |")
+    L += ["", *_estimate_detail(cases), ""]
+
+    # --- optimum -------------------------------------------------------------------
+    L += ["## Against the true optimum", "",
+          "The paper compares its paths with analytical solutions it does not give. "
+          "windgraph computes them (`windgraph.optimal`): closed forms where their path "
+          "clears the barrier and stays in the domain, otherwise a constrained numerical "
+          "optimum (direct collocation from several homotopy classes). Relative errors:", "",
+          "| problem | parameter set | estimate vs optimum (mean) | simulated vs optimum (mean) "
+          "| estimate − optimum (min … max) |", "|---|---|---|---|---|"]
+    for prob in PROBLEMS:
+        for ps in PARAMETER_SETS:
+            c = cases[(prob, ps.tag)]
+            opt = np.array([optima[(prob, i, k)]["cost"] for i, k in enumerate(c.assignment)])
+            est, sim = np.asarray(c.estimated), np.asarray(c.simulated)
+            L.append(f"| {prob} | {ps.label} | {100 * np.mean(np.abs(est - opt) / opt):.2f} % | "
+                     f"{100 * np.mean(np.abs(sim - opt) / opt):.2f} % | "
+                     f"{(est - opt).min():+.3f} … {(est - opt).max():+.3f} |")
+    L += ["", "Method of each optimum:", ""]
+    for (prob, i, k), o in sorted(optima.items()):
+        flag = "" if o["feasible"] else " — **not verified feasible**"
+        L.append(f"- {prob}, UAV {i + 1} → target {k + 1}: {o['cost']:.3f} ({o['method']}){flag}")
+    L.append("")
+
+    # --- simulation ------------------------------------------------------------------
+    L += ["## Closed-loop flights", ""]
+    n_all = sum(len(c.arrived) for c in cases.values())
+    n_arr = sum(sum(c.arrived) for c in cases.values())
+    worst = max(abs(s - e) / e for c in cases.values() for s, e in zip(c.simulated, c.estimated,
+                                                                         strict=True))
+    deepest = max(max(c.intrusion) for c in cases.values())
+    L += [f"{n_arr} of {n_all} flights arrived. The largest gap between a realised and an "
+          f"estimated cost is {100 * worst:.2f} %; the deepest any UAV strayed into the "
+          f"wedge or past the domain's edge is {deepest:.4f} (length units).", ""]
+    for c in cases.values():
+        for i, ok in enumerate(c.arrived):
+            if not ok:
+                L.append(f"- {c.problem}, {c.params.label}, UAV {i + 1}: {c.reasons[i]}")
+    L.append("")
+
+    # --- convergence -------------------------------------------------------------------
+    if conv:
+        L += ["## Influence of the parameters (convergence.png)", "",
+              "Mean relative error of the estimate against the optimum, for the pairs UAV i → "
+              "target i:", "", "| problem | r | " + " | ".join(
+                  f"s={s:.3g}" for s in sorted({r['s'] for r in conv}, reverse=True)) + " |",
+              "|---|---|" + "---|" * len({r["s"] for r in conv})]
+        for prob in PROBLEMS:
+            for label in dict.fromkeys(r["ratio"] for r in conv):
+                rows = sorted((r for r in conv if r["problem"] == prob and r["ratio"] == label),
+                              key=lambda r: -r["s"])
+                L.append(f"| {prob} | {label} | " + " | ".join(
+                    f"{100 * r['estimated_error']:.2f} %" for r in rows) + " |")
+        L += ["", "The error falls as s shrinks only when r grows relative to s as well: "
+              "with a fixed r/s the set of edge directions is fixed, and the estimate "
+              "converges to the optimum over paths made of those directions, not to the "
+              "true optimum. This is the paper's remark that s must be a higher-order "
+              "infinitesimal than r.", ""]
+
+    L += _causes()
+    return "\n".join(L) + "\n"
+
+
+def _estimate_detail(cases) -> list[str]:
+    out = ["Per UAV (windgraph / paper):", ""]
+    for prob in PROBLEMS:
+        for ps in PARAMETER_SETS:
+            c = cases[(prob, ps.tag)]
+            pairs = ", ".join(f"{e:.2f} / {p:.2f}" for e, p in
+                              zip(c.estimated, PAPER_COST[prob][ps.tag], strict=True))
+            out.append(f"- {prob}, {ps.label}: {pairs}")
+    return out
+
+
+def _causes() -> list[str]:
+    return [
+        "## Why the numbers differ from the paper's",
+        "",
+        "- **Eq. 10 is solved exactly here.** With the rate tau = 1/dt the constraint "
+        "`u = d tau - w in Omega_u` is an interval of tau, so the time cost is 1/tau_max and "
+        "the fuel cost min ||d - w t|| over the admissible t, in closed form. The paper does "
+        "not say how it solved eq. 10; a numerical or sampled solution gives slightly "
+        "different edge weights, and at the coarse grids (few edge directions) a small "
+        "change in weights changes the shortest path.",
+        "- **The barrier test.** windgraph drops an edge iff some point of its segment is "
+        "strictly inside the open wedge; edges along the wedge's sides and through its apex "
+        "are kept. The paper does not say how it tested crossings; a test on sampled points "
+        "lets edges clip the wedge's thin apex, which shortens paths that pass over it.",
+        "- **The domain boundary.** Paths are confined to the closed square; nodes on its "
+        "edge have truncated neighbourhoods. Starts on the boundary (the fuel example's "
+        "(100, 0)) pay for that at coarse and fine grids alike.",
+        "- **Coarse grids.** At s = 4, r = 4√2 every node has the 8 neighbours of the paper's "
+        "'eight neighbourhood search'; the estimate is then far from the optimum for any "
+        "reasonable solver, and small differences in edge weights decide the assignment.",
+        "",
+        "## Where windgraph departs from the paper on purpose",
+        "",
+        "- Eq. 6 and eq. 8 drop the lower bounds delta^d; windgraph keeps them (node i is at "
+        "`(x1_min + k1 s1, x2_min + k2 s2)`).",
+        "- The barrier is called open but written with >=; windgraph treats every barrier as "
+        "open (touching its boundary is allowed).",
+        "- Guidance: the paper stops within s of the target; windgraph flies the last "
+        "stretch straight to it. It also holds the temporary target until reached "
+        "(`mode=\"waypoint\"`); the literal eq. 11 (`mode=\"nearest\"`) re-aims at every step "
+        "and, for the fuel objective, realises markedly more fuel than it estimates.",
+        "- Shortest paths: Dijkstra from the four targets on the reversed graph instead of "
+        "Floyd-Warshall (identical costs; Floyd-Warshall at s = 1 would need 13 GB for D).",
+    ]

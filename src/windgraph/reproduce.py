@@ -1,0 +1,323 @@
+"""``windgraph reproduce``: the paper's Section 4, end to end.
+
+For both examples (time-optimal 4.1, fuel-optimal 4.2) and the four parameter sets of
+Tables 1-2 it builds the roadmap, assigns the targets by enumerating permutations (the
+paper's Algorithm 2), flies the fleet under the guidance law, and computes the true
+optimal cost of every assigned pair (:mod:`windgraph.optimal`). A convergence study then
+answers the paper's question about "the influence of the parameters": the error of the
+estimated and simulated costs against the optimum as ``s`` shrinks, for several ``r/s``.
+
+Outputs (all written atomically into ``out``): ``tables.md``, ``results.json``,
+``figure2.png``, ``figure3.png``, ``convergence.png``, ``report.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .export import write_json, write_text
+from .optimal import optimal_path
+from .paper import (
+    PAPER_ASSIGNMENT,
+    PAPER_COST,
+    PARAMETER_SETS,
+    PROBLEMS,
+    ParameterSet,
+    ProblemName,
+    paper_scenario,
+    paper_scenario_dict,
+)
+from .planner import fly, plan_fleet
+from .scenario import scenario_from_dict
+
+#: r/s ratios and mesh sizes of the convergence study.
+CONVERGENCE_RATIOS: tuple[tuple[str, float], ...] = (
+    ("√2 s", math.sqrt(2.0)), ("√5 s", math.sqrt(5.0)), ("4 s", 4.0),
+)
+CONVERGENCE_SIZES: tuple[float, ...] = (4.0, 2.0, 4.0 / 3.0, 1.0, 0.8)
+#: Time step of the convergence study's simulations (the tables use the paper's 0.001;
+#: at 0.01 the simulated costs of the paper's cases move by less than 0.3 %).
+CONVERGENCE_DT = 0.01
+
+Progress = Callable[[str], None]
+
+
+@dataclass
+class CaseResult:
+    """One (problem, parameter set): the plan, the flight and their timings."""
+
+    problem: ProblemName
+    params: ParameterSet
+    nodes: int
+    edges: int
+    assignment: list[int]
+    estimated: list[float]
+    simulated: list[float]
+    arrived: list[bool]
+    reasons: list[str]
+    intrusion: list[float]
+    paths: list[np.ndarray]
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def _run_case(problem: ProblemName, params: ParameterSet, dt: float) -> CaseResult:
+    scenario = paper_scenario(problem, params)
+    t0 = time.perf_counter()
+    plan = plan_fleet(scenario, assignment="permutations")
+    t1 = time.perf_counter()
+    result = fly(plan, dt=dt, mode="waypoint")
+    t2 = time.perf_counter()
+    a = plan.assignment
+    assert a is not None
+    return CaseResult(
+        problem=problem, params=params,
+        nodes=int(plan.roadmap.info["nodes"]), edges=int(plan.roadmap.info["edges"]),
+        assignment=[int(k) for k in a.targets], estimated=[float(c) for c in a.costs],
+        simulated=[f.realised_cost for f in result.flights],
+        arrived=[f.arrived for f in result.flights],
+        reasons=[f.reason for f in result.flights],
+        intrusion=[f.max_intrusion for f in result.flights],
+        paths=[f.trajectory.positions[:: max(1, len(f.trajectory.positions) // 600)]
+               for f in result.flights],
+        seconds={"offline": t1 - t0, "simulation": t2 - t1},
+    )
+
+
+def _run_optimal(problem: ProblemName, start: int, target: int) -> dict[str, Any]:
+    scenario = paper_scenario(problem, PARAMETER_SETS[-1])
+    fleet = scenario.require_fleet()
+    t0 = time.perf_counter()
+    sol = optimal_path(scenario.problem, fleet.starts[start], fleet.targets[target])
+    return {"problem": problem, "start": start, "target": target, "cost": float(sol.cost),
+            "method": sol.method, "feasible": bool(sol.feasible), "positions": sol.positions,
+            "seconds": time.perf_counter() - t0}
+
+
+def _run_convergence(problem: ProblemName, s: float, label: str, ratio: float,
+                     optimal: list[float]) -> dict[str, Any]:
+    raw = paper_scenario_dict(problem, PARAMETER_SETS[0])
+    n = round(200.0 / s) + 1
+    raw["grid"] = {"nodes": [n, n], "radius": ratio * s}
+    scenario = scenario_from_dict(raw, source=f"convergence:{problem}:{s:g}:{label}")
+    plan = plan_fleet(scenario, assign_targets=False)
+    # fixed pairs (UAV i -> target i, the assignment of the finest parameter sets), so
+    # that every grid is scored on the same four flights
+    from .assignment import Assignment
+
+    m = len(plan.start_nodes)
+    est = plan.cost_matrix[np.arange(m), np.arange(m)]
+    fixed = Assignment(np.arange(m), est, "fixed", "sum")
+    plan = type(plan)(plan.scenario, plan.roadmap, plan.start_nodes, plan.target_nodes,
+                      plan.cost_matrix, fixed)
+    sim = fly(plan, dt=CONVERGENCE_DT, mode="waypoint")
+    simulated = np.array([f.realised_cost if f.arrived else np.inf for f in sim.flights])
+    opt = np.asarray(optimal)
+    return {
+        "problem": problem, "s": s, "ratio": label, "r_over_s": ratio, "r": ratio * s,
+        "nodes": int(plan.roadmap.info["nodes"]), "edges": int(plan.roadmap.info["edges"]),
+        "estimated": est.tolist(), "simulated": simulated.tolist(), "optimal": opt.tolist(),
+        "estimated_error": float(np.mean(np.abs(est - opt) / opt)),
+        "simulated_error": float(np.mean(np.abs(simulated - opt) / opt)),
+    }
+
+
+def reproduce(
+    out: str | os.PathLike = "paper-results",
+    *,
+    dt: float = 1e-3,
+    progress: Progress | None = None,
+    workers: int | None = None,
+    convergence: bool = True,
+) -> str:
+    """Run Section 4 and write every output into ``out``; returns a short summary.
+
+    Parameters
+    ----------
+    out : path
+        Output folder (created).
+    dt : float
+        Simulation step of Tables 1-2 and Figures 2-3 (the paper's 0.001).
+    progress : callable(str), optional
+        Receives one line per finished step.
+    workers : int, optional
+        Processes to use (default: the CPU count, at most 4).
+    convergence : bool
+        Also run the convergence study (``convergence.png``).
+    """
+    say = progress or (lambda _msg: None)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    workers = workers or min(4, os.cpu_count() or 1)
+    cases: dict[tuple[str, str], CaseResult] = {}
+    optima: dict[tuple[str, int, int], dict[str, Any]] = {}
+    conv: list[dict[str, Any]] = []
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        jobs = {pool.submit(_run_case, prob, ps, dt): (prob, ps.tag)
+                for prob in PROBLEMS for ps in PARAMETER_SETS}
+        pairs = sorted({(prob, i, k) for prob in PROBLEMS for tag, assigned in
+                        PAPER_ASSIGNMENT[prob].items() for i, k in enumerate(assigned)}
+                       | {(prob, i, i) for prob in PROBLEMS for i in range(4)})
+        opt_jobs = {pool.submit(_run_optimal, *pair): pair for pair in pairs}
+        total = len(jobs) + len(opt_jobs)
+        done = 0
+        for fut in list(jobs):
+            case = fut.result()
+            cases[jobs[fut]] = case
+            done += 1
+            say(f"[{done}/{total}] {case.problem}-optimal, {case.params.label}: "
+                f"{case.nodes} nodes, {case.edges} edges, off-line "
+                f"{case.seconds['offline']:.2f} s, flight {case.seconds['simulation']:.2f} s")
+        for fut in list(opt_jobs):
+            sol = fut.result()
+            optima[opt_jobs[fut]] = sol
+            done += 1
+            prob, i, k = opt_jobs[fut]
+            say(f"[{done}/{total}] optimum {prob} UAV {i + 1} -> target {k + 1}: "
+                f"{sol['cost']:.3f} ({sol['method']})")
+        for case in cases.values():
+            for i, k in enumerate(case.assignment):
+                key = (case.problem, i, k)
+                if key not in optima:  # an assignment differing from the paper's
+                    optima[key] = _run_optimal(case.problem, i, k)
+        if convergence:
+            conv_jobs = []
+            for prob in PROBLEMS:
+                ref = [optima[(prob, i, i)]["cost"] for i in range(4)]
+                for s in CONVERGENCE_SIZES:
+                    for label, ratio in CONVERGENCE_RATIOS:
+                        conv_jobs.append(pool.submit(_run_convergence, prob, s, label, ratio, ref))
+            for j, fut in enumerate(conv_jobs, 1):
+                rec = fut.result()
+                conv.append(rec)
+                say(f"[convergence {j}/{len(conv_jobs)}] {rec['problem']} s={rec['s']:.3g} "
+                    f"r={rec['ratio']}: estimate off by {100 * rec['estimated_error']:.2f} %")
+
+    records = _records(cases, optima)
+    write_json(out / "results.json", records)
+    write_text(out / "tables.md", _tables(cases, optima))
+    _figures(out, cases, optima)
+    if convergence:
+        write_json(out / "convergence.json", conv)
+        _convergence_figure(out / "convergence.png", conv)
+    elapsed = time.perf_counter() - t_start
+    write_text(out / "report.md", _report(cases, optima, conv, elapsed, dt))
+    say(f"done in {elapsed:.1f} s")
+    return (f"wrote tables.md, results.json, figure2.png, figure3.png"
+            f"{', convergence.png' if convergence else ''}, report.md to {out} "
+            f"({elapsed:.1f} s)")
+
+
+# --- outputs ---------------------------------------------------------------------------
+def _records(cases, optima) -> list[dict[str, Any]]:
+    rows = []
+    for (prob, tag), c in cases.items():
+        scenario_fleet = paper_scenario(prob, c.params).require_fleet()
+        for i, k in enumerate(c.assignment):
+            opt = optima[(prob, i, k)]
+            paper_k = PAPER_ASSIGNMENT[prob][tag][i]
+            rows.append({
+                "problem": prob, "s": c.params.s, "r": c.params.r, "parameter_set": c.params.label,
+                "uav": i, "start": scenario_fleet.starts[i].tolist(),
+                "target": scenario_fleet.targets[k].tolist(), "target_index": k,
+                "estimated_cost": c.estimated[i], "simulated_cost": c.simulated[i],
+                "arrived": c.arrived[i], "max_intrusion": c.intrusion[i],
+                "optimal_cost": opt["cost"], "optimal_method": opt["method"],
+                "paper_target": scenario_fleet.targets[paper_k].tolist(),
+                "paper_cost": PAPER_COST[prob][tag][i],
+                "same_target_as_paper": k == paper_k,
+            })
+    return rows
+
+
+def _pt(p) -> str:
+    return f"({p[0]:g}, {p[1]:g})"
+
+
+def _tables(cases, optima) -> str:
+    lines = ["# Tables 1 and 2, reproduced", "",
+             "Each cell: the target windgraph assigns (Algorithm 2, all permutations), its "
+             "estimated cost `D`, the cost realised in closed-loop simulation (dt = 0.001), "
+             "the true optimal cost of that pair, and the paper's assignment and printed "
+             "estimate. Bold marks a target that differs from the paper's.", ""]
+    for prob, title in (("time", "Table 1: time-optimal (cost: flight time)"),
+                        ("fuel", "Table 2: fuel-optimal (cost: integral of ||u||)")):
+        fleet = paper_scenario(prob, PARAMETER_SETS[0]).require_fleet()
+        lines += [f"## {title}", "",
+                  "| UAV | initial position | " + " | ".join(p.label for p in PARAMETER_SETS) + " |",
+                  "|---|---|" + "---|" * len(PARAMETER_SETS)]
+        for i in range(fleet.n_uavs):
+            cells = []
+            for ps in PARAMETER_SETS:
+                c = cases[(prob, ps.tag)]
+                k = c.assignment[i]
+                pk = PAPER_ASSIGNMENT[prob][ps.tag][i]
+                tgt = _pt(fleet.targets[k])
+                tgt = tgt if k == pk else f"**{tgt}**"
+                opt = optima[(prob, i, k)]["cost"]
+                sim = f"{c.simulated[i]:.2f}" if c.arrived[i] else f"did not arrive ({c.reasons[i]})"
+                cells.append(f"{tgt}<br>est {c.estimated[i]:.2f} · sim {sim} · opt {opt:.2f}"
+                             f"<br>paper: {_pt(fleet.targets[pk])} {PAPER_COST[prob][ps.tag][i]:.2f}")
+            lines.append(f"| {i + 1} | {_pt(fleet.starts[i])} | " + " | ".join(cells) + " |")
+        totals = []
+        for ps in PARAMETER_SETS:
+            c = cases[(prob, ps.tag)]
+            totals.append(f"est {sum(c.estimated):.2f} · sim {sum(c.simulated):.2f}"
+                          f"<br>paper {sum(PAPER_COST[prob][ps.tag]):.2f}")
+        lines += ["| sum | | " + " | ".join(totals) + " |", ""]
+    return "\n".join(lines) + "\n"
+
+
+def _figures(out: Path, cases, optima) -> None:
+    from .figures import _pyplot, plot_case_panel
+
+    plt = _pyplot()
+    for prob, name, title in (("time", "figure2.png", "Figure 2: time-optimal paths"),
+                              ("fuel", "figure3.png", "Figure 3: fuel-optimal paths")):
+        fig, axes = plt.subplots(2, 2, figsize=(11, 11), constrained_layout=True)
+        for ax, ps in zip(axes.flat, PARAMETER_SETS, strict=True):
+            c = cases[(prob, ps.tag)]
+            scenario = paper_scenario(prob, ps)
+            fleet = scenario.require_fleet()
+            opts = [optima[(prob, i, k)] for i, k in enumerate(c.assignment)]
+            plot_case_panel(
+                ax, scenario.problem, c.paths, [o["positions"] for o in opts], c.simulated,
+                [o["cost"] for o in opts], fleet.starts, fleet.targets[c.assignment],
+                f"{ps.label}   (red: simulated, blue: optimal)",
+            )
+        fig.suptitle(title, fontsize=13)
+        _save_figure(fig, out / name)
+        plt.close(fig)
+
+
+def _convergence_figure(path: Path, records) -> None:
+    from .figures import _pyplot, plot_convergence
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), constrained_layout=True)
+    plot_convergence(records, axes=axes)
+    fig.suptitle("Error of the estimated (solid) and simulated (dashed) cost against the "
+                 "optimum, mean over the four UAVs", fontsize=11)
+    _save_figure(fig, path)
+    plt.close(fig)
+
+
+def _save_figure(fig, path: Path) -> None:
+    from .roadmap import atomic_write
+
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=130))
+
+
+def _report(cases, optima, conv, elapsed: float, dt: float) -> str:
+    from .report import render_report
+
+    return render_report(cases, optima, conv, elapsed, dt)

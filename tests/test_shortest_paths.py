@@ -1,0 +1,354 @@
+"""Shortest paths (Algorithm 1, second part): Floyd-Warshall and Dijkstra give the same D.
+
+Hand-solved 3x3 graphs with exact ``D`` and ``P``; every method (windgraph's two, scipy's
+Bellman-Ford / Johnson / Dijkstra / Floyd-Warshall on the forward matrix, networkx)
+against every other on random scenarios; shortest paths re-summed to ``D``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from fractions import Fraction as F
+from itertools import pairwise, product
+
+import networkx as nx
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from conftest import (
+    assert_next_hops_consistent,
+    dense_weights,
+    grid3,
+    problem3,
+    random_problem,
+)
+from scipy.sparse.csgraph import shortest_path
+
+from windgraph import (
+    BoxControl,
+    DiskControl,
+    FuelCost,
+    Grid,
+    HalfPlanes,
+    MemoryLimitError,
+    Problem,
+    Roadmap,
+    TimeCost,
+    UniformWind,
+    WindgraphError,
+    build_graph,
+)
+from windgraph.shortest_paths import (
+    dijkstra_fields,
+    floyd_warshall_fields,
+    floyd_warshall_memory,
+    shortest_path_fields,
+    target_fields_memory,
+)
+
+#: Two shortest-path algorithms add the same edge weights in different orders: a few ulps
+#: per edge of a path of at most N edges.
+D_RTOL = 1e-12
+#: A path's edge weights re-summed in path order against D.
+PATH_RTOL = 1e-12
+
+SQ3, SQ5, SQ7 = np.sqrt(3.0), np.sqrt(5.0), np.sqrt(7.0)
+T_NW = (SQ7 + 1.0) / 3.0
+
+# --- hand-solved: 3x3, w = (1, 0), |u_k| <= 2, time ---------------------------------------
+# Step times (see test_edge_costs.py): E 1/3, W 1, N = S 1/2, NE = SE 1/2, NW = SW 1.
+STEPS_BOX_TIME = {(1, 0): F(1, 3), (-1, 0): F(1), (0, 1): F(1, 2), (0, -1): F(1, 2),
+                  (1, 1): F(1, 2), (1, -1): F(1, 2), (-1, 1): F(1), (-1, -1): F(1)}
+# D by displacement (dk1, dk2): in a uniform wind a least-time path only depends on it,
+# and within a 3x3 grid it never needs to leave the pair's bounding box. Worked by hand:
+D_BY_DISPLACEMENT = {
+    (0, 0): F(0),
+    (1, 0): F(1, 3), (-1, 0): F(1), (0, 1): F(1, 2), (0, -1): F(1, 2),  # single steps
+    (1, 1): F(1, 2), (1, -1): F(1, 2), (-1, 1): F(1), (-1, -1): F(1),  # beat E+N = 5/6...
+    (2, 0): F(2, 3),  # E + E (NE + SE = 1)
+    (-2, 0): F(2),  # W + W = NW + SW = 2
+    (0, 2): F(1), (0, -2): F(1),  # N + N (NE + NW = 3/2)
+    (2, 1): F(5, 6), (2, -1): F(5, 6),  # E + NE, in either order
+    (-2, 1): F(2), (-2, -1): F(2),  # W + NW, in either order
+    (1, 2): F(1), (1, -2): F(1),  # NE + N, in either order
+    (-1, 2): F(3, 2), (-1, -2): F(3, 2),  # NW + N, in either order
+    (2, 2): F(1), (2, -2): F(1), (-2, 2): F(2), (-2, -2): F(2),  # two diagonal steps
+}
+# First steps of the least-time paths; a displacement with several is a genuine tie (the
+# two orders of E + NE cost the same in a uniform wind), where P may hold any of them.
+FIRST_STEPS = {
+    (2, 0): {(1, 0)}, (0, 2): {(0, 1)}, (0, -2): {(0, -1)},
+    (2, 2): {(1, 1)}, (2, -2): {(1, -1)}, (-2, 2): {(-1, 1)}, (-2, -2): {(-1, -1)},
+    (-2, 0): {(-1, 0), (-1, 1), (-1, -1)},
+    (2, 1): {(1, 0), (1, 1)}, (2, -1): {(1, 0), (1, -1)},
+    (-2, 1): {(-1, 0), (-1, 1)}, (-2, -1): {(-1, 0), (-1, -1)},
+    (1, 2): {(1, 1), (0, 1)}, (1, -2): {(1, -1), (0, -1)},
+    (-1, 2): {(-1, 1), (0, 1)}, (-1, -2): {(-1, -1), (0, -1)},
+    **{s: {s} for s in STEPS_BOX_TIME},
+}
+
+
+def _exact_floyd(steps):
+    """Exact rational Floyd-Warshall on the 3x3 grid with the given step weights."""
+    inf = None
+    D = [[F(0) if i == j else inf for j in range(9)] for i in range(9)]
+    for i in range(9):
+        for (a, b), c in steps.items():
+            k1, k2 = i // 3 + a, i % 3 + b
+            if 0 <= k1 < 3 and 0 <= k2 < 3:
+                D[i][3 * k1 + k2] = c
+    for k, i, j in product(range(9), repeat=3):
+        if D[i][k] is not None and D[k][j] is not None:
+            if D[i][j] is None or D[i][k] + D[k][j] < D[i][j]:
+                D[i][j] = D[i][k] + D[k][j]
+    return D
+
+
+def test_hand_table_agrees_with_exact_floyd():
+    # the hand-worked D and tie sets, checked by exact rational arithmetic
+    exact = _exact_floyd(STEPS_BOX_TIME)
+    for i, j in product(range(9), repeat=2):
+        disp = (j // 3 - i // 3, j % 3 - i % 3)
+        assert exact[i][j] == D_BY_DISPLACEMENT[disp], (i, j)
+        if i != j:
+            best = {s for s, c in STEPS_BOX_TIME.items()
+                    if 0 <= i // 3 + s[0] < 3 and 0 <= i % 3 + s[1] < 3
+                    and c + exact[i + 3 * s[0] + s[1]][j] == exact[i][j]}
+            allowed = {s for s in FIRST_STEPS[disp]
+                       if 0 <= i // 3 + s[0] < 3 and 0 <= i % 3 + s[1] < 3}
+            assert best == allowed, (i, j)
+
+
+@pytest.mark.parametrize("method", ["floyd-warshall", "dijkstra"])
+def test_3x3_box_time_exact_D_and_P(method):
+    problem = problem3(BoxControl((2.0, 2.0)), TimeCost())
+    rm = Roadmap.build(problem, None, method=method)
+    D, P = rm.D, rm.P
+    assert D.shape == P.shape == (9, 9)
+    for i, j in product(range(9), repeat=2):
+        disp = (j // 3 - i // 3, j % 3 - i % 3)
+        assert D[i, j] == pytest.approx(float(D_BY_DISPLACEMENT[disp]), rel=1e-15, abs=0)
+        if i == j:
+            assert P[i, j] == i
+            continue
+        step = (P[i, j] // 3 - i // 3, P[i, j] % 3 - i % 3)
+        assert step in FIRST_STEPS[disp], (i, j, int(P[i, j]))
+        if len(FIRST_STEPS[disp]) == 1:  # unique: P is determined
+            (s,) = FIRST_STEPS[disp]
+            assert P[i, j] == i + 3 * s[0] + s[1]
+    # D is not symmetric: from the lower-left corner to the upper-right and back
+    assert D[0, 8] == 1.0 and D[8, 0] == 2.0
+    assert D[0, 6] == pytest.approx(2 / 3) and D[6, 0] == 2.0
+    assert P[0, 6] == 3 and P[0, 8] == 4 and P[8, 0] == 4
+
+
+# The other three (control, cost) pairs: the closed-form step weights of test_graph.py,
+# shortest paths by a pure-Python Floyd-Warshall on them.
+OTHER_STEPS = {
+    ("disk", "time"): {(1, 0): 1 / 3, (-1, 0): 1.0, (0, 1): 1 / SQ3, (0, -1): 1 / SQ3,
+                       (1, 1): 2 / (1 + SQ7), (1, -1): 2 / (1 + SQ7), (-1, 1): 2 / (SQ7 - 1),
+                       (-1, -1): 2 / (SQ7 - 1)},
+    ("box", "fuel"): {(1, 0): 0.0, (-1, 0): 2.0, (0, 1): SQ5 / 2, (0, -1): SQ5 / 2,
+                      (1, 1): 1.0, (1, -1): 1.0, (-1, 1): SQ5, (-1, -1): SQ5},
+    ("disk", "fuel"): {(1, 0): 0.0, (-1, 0): 2.0, (0, 1): 2 / SQ3, (0, -1): 2 / SQ3,
+                       (1, 1): 1.0, (1, -1): 1.0, (-1, 1): np.hypot(1 + T_NW, 1.0),
+                       (-1, -1): np.hypot(1 + T_NW, 1.0)},
+}
+
+
+@pytest.mark.parametrize("key", sorted(OTHER_STEPS), ids="-".join)
+@pytest.mark.parametrize("method", ["floyd-warshall", "dijkstra"])
+def test_3x3_other_pairs_against_pure_python_floyd(key, method):
+    control = BoxControl((2.0, 2.0)) if key[0] == "box" else DiskControl(2.0)
+    cost = TimeCost() if key[1] == "time" else FuelCost()
+    problem = problem3(control, cost)
+    rm = Roadmap.build(problem, None, method=method)
+    expected = np.array(_exact_floyd(OTHER_STEPS[key]), dtype=float)
+    np.testing.assert_allclose(rm.D, expected, rtol=D_RTOL, atol=1e-15)
+    W = dense_weights(build_graph(problem).forward())
+    assert_next_hops_consistent(W, rm.D, rm.P, PATH_RTOL)
+    if key[1] == "fuel":
+        # drifting with the wind is free: D is 0 along +x1, and those are real paths
+        assert rm.D[0, 6] == 0.0 and rm.P[0, 6] == 3 and rm.P[3, 6] == 6
+        assert rm.D[6, 0] == 4.0
+
+
+# --- every method against every other --------------------------------------------------------
+def _networkx_D(W: sp.csr_array) -> np.ndarray:
+    coo = W.tocoo()
+    G = nx.DiGraph()
+    G.add_nodes_from(range(W.shape[0]))
+    G.add_weighted_edges_from(zip(coo.row.tolist(), coo.col.tolist(), coo.data.tolist(),
+                                  strict=True))
+    return nx.floyd_warshall_numpy(G, nodelist=range(W.shape[0]))
+
+
+def _path_cost(W: np.ndarray, path) -> float:
+    return float(sum(W[a, b] for a, b in pairwise(path)))
+
+
+def test_methods_agree_on_random_scenarios():
+    rng = np.random.default_rng(2718)
+    n_unreachable = 0
+    for _ in range(20):
+        problem = random_problem(rng)
+        n = problem.grid.n_nodes
+        graph = build_graph(problem)
+        Wsp = graph.forward()
+        W = dense_weights(Wsp)
+        fw = Roadmap.build(problem, None, method="floyd-warshall", graph=graph)
+        dj = Roadmap.build(problem, None, method="dijkstra")
+        D = fw.D
+        references = {
+            "dijkstra": dj.D,
+            "scipy-BF": shortest_path(Wsp, method="BF", directed=True),
+            "scipy-J": shortest_path(Wsp, method="J", directed=True),
+            "scipy-D": shortest_path(Wsp, method="D", directed=True),
+            "scipy-FW": shortest_path(Wsp, method="FW", directed=True),
+            "networkx": _networkx_D(Wsp),
+        }
+        for name, R in references.items():
+            np.testing.assert_array_equal(np.isinf(R), np.isinf(D), err_msg=name)
+            np.testing.assert_allclose(R, D, rtol=D_RTOL, atol=1e-13, err_msg=name)
+        for rm in (fw, dj):
+            assert_next_hops_consistent(W, rm.D, rm.P, PATH_RTOL)
+        # every shortest path re-summed edge by edge is D, for both methods
+        for i, j in zip(*np.nonzero(np.isfinite(D)), strict=True):
+            for rm in (fw, dj):
+                path = rm.path(int(i), int(j))
+                assert path[0] == i and path[-1] == j and len(set(path.tolist())) == len(path)
+                np.testing.assert_allclose(_path_cost(W, path), D[i, j], rtol=PATH_RTOL,
+                                           atol=1e-13)
+        # invariants: triangle inequality and D <= c(i, j) on every edge
+        assert np.all(D[:, None, :] <= D[:, :, None] + D[None, :, :] + 1e-12 * (1 + D[:, None]))
+        assert np.all(D <= W + 1e-12)
+        # a target-only Dijkstra roadmap gives the same columns
+        targets = rng.choice(n, size=min(3, n), replace=False)
+        sub = Roadmap.build(problem, targets)
+        np.testing.assert_array_equal(sub.roots, np.sort(targets))
+        np.testing.assert_allclose(sub.cost(np.arange(n)[:, None], targets[None, :]),
+                                   D[:, targets], rtol=D_RTOL, atol=1e-13)
+        n_unreachable += int(np.isinf(D).sum())
+    assert n_unreachable > 100  # directed unreachability and barriers are exercised
+
+
+def test_fields_layout_is_target_rooted():
+    rng = np.random.default_rng(31)
+    problem = random_problem(rng)
+    rev = build_graph(problem, orientation="reverse").matrix
+    n = rev.shape[0]
+    cost, hop = floyd_warshall_fields(rev)
+    assert cost.shape == hop.shape == (n, n) and hop.dtype == np.int32
+    targets = np.array([n - 1, 0])
+    c2, h2 = dijkstra_fields(rev, targets)
+    np.testing.assert_allclose(c2, cost[targets], rtol=D_RTOL)
+    np.testing.assert_array_equal(h2[np.arange(2), targets], targets)
+    roots, c3, h3 = shortest_path_fields(rev, targets, "floyd-warshall")
+    np.testing.assert_array_equal(roots, [0, n - 1])
+    np.testing.assert_array_equal(c3, cost[[0, n - 1]])
+    np.testing.assert_array_equal(h3, hop[[0, n - 1]])
+    roots, c4, _ = shortest_path_fields(rev, np.array([2, 2, 0]), "dijkstra")
+    np.testing.assert_array_equal(roots, [0, 2])
+    np.testing.assert_allclose(c4, cost[[0, 2]], rtol=D_RTOL)
+    roots, c5, h5 = shortest_path_fields(rev, np.array([], dtype=int), "dijkstra")
+    assert c5.shape == (0, n) and h5.shape == (0, n)
+
+
+def test_inputs_not_mutated():
+    rng = np.random.default_rng(32)
+    problem = random_problem(rng)
+    rev = build_graph(problem, orientation="reverse").matrix
+    before = (rev.data.copy(), rev.indices.copy(), rev.indptr.copy())
+    targets = np.array([3, 1, 1])
+    t_before = targets.copy()
+    floyd_warshall_fields(rev)
+    dijkstra_fields(rev, targets)
+    shortest_path_fields(rev, targets, "floyd-warshall")
+    shortest_path_fields(rev, targets, "dijkstra")
+    for a, b in zip(before, (rev.data, rev.indices, rev.indptr), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(targets, t_before)
+
+
+# --- unreachable is a result ---------------------------------------------------------------
+@pytest.mark.parametrize("method", ["floyd-warshall", "dijkstra"])
+def test_barrier_wall_makes_targets_unreachable(method):
+    # the open strip 0.9 < x1 < 1.1 cuts [0, 2]^2; r = 0.75 cannot jump it, the nodes on
+    # x1 = 1 are inside the wall and isolated
+    grid = Grid.from_bounds([[0.0, 2.0], [0.0, 2.0]], (5, 5))
+    wall = HalfPlanes.create([[1.0, 0.0], [-1.0, 0.0]], [0.9, -1.1])
+    problem = Problem(grid, 0.75, UniformWind((0.3, 0.1)), DiskControl(1.0), TimeCost(),
+                      (wall,))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not even a RuntimeWarning
+        rm = Roadmap.build(problem, None, method=method)
+    x1 = grid.coordinates()[:, 0]
+    left, mid, right = x1 < 0.9, np.isclose(x1, 1.0), x1 > 1.1
+    D, P = rm.D, rm.P
+    assert np.all(np.isinf(D[np.ix_(left, right)])) and np.all(np.isinf(D[np.ix_(right, left)]))
+    assert np.all(P[np.ix_(left, right)] == -1) and np.all(P[np.ix_(right, left)] == -1)
+    assert np.all(np.isfinite(D[np.ix_(left, left)])) and np.all(
+        np.isfinite(D[np.ix_(right, right)]))
+    m = np.flatnonzero(mid)
+    off = ~np.eye(25, dtype=bool)
+    assert np.all(np.isinf(D[m][off[m]])) and np.all(P[m][off[m]] == -1)
+    np.testing.assert_array_equal(P[m, m], m)
+    # queries: inf, -1, an empty path; no exception
+    a, b = int(np.flatnonzero(left)[0]), int(np.flatnonzero(right)[-1])
+    assert rm.cost(a, b) == np.inf and rm.next_node(a, b) == -1
+    assert rm.path(a, b).size == 0
+    sub = Roadmap.build(problem, [b], method=method)
+    assert sub.cost(a, b) == np.inf and sub.next_node(a, b) == -1 and sub.path(a, b).size == 0
+
+
+def test_wind_too_strong_upstream_is_unreachable():
+    # w = (3, 0) against |u1| <= 2: every path moves +x1 each step (E 1/5, NE = SE 1/2)
+    problem = problem3(BoxControl((2.0, 2.0)), TimeCost(), wind=(3.0, 0.0))
+    for method in ("floyd-warshall", "dijkstra"):
+        rm = Roadmap.build(problem, None, method=method)
+        inf = np.inf
+        np.testing.assert_allclose(rm.D[0], [0, inf, inf, 0.2, 0.5, inf, 0.4, 0.7, 1.0],
+                                   rtol=D_RTOL)
+        np.testing.assert_array_equal(rm.P[0, [1, 2, 5]], [-1, -1, -1])
+        np.testing.assert_array_equal(rm.P[0, [3, 4, 6, 8]], [3, 4, 3, 4])
+        assert rm.P[0, 7] in (3, 4)  # E + NE or NE + E
+        k1 = grid3().indices(np.arange(9))[:, 0]
+        reach = np.isfinite(rm.D)
+        np.testing.assert_array_equal(reach & ~np.eye(9, dtype=bool),
+                                      reach & (k1[None, :] > k1[:, None]))
+        assert np.all(np.isinf(rm.D[8, :8]))  # the last column of nodes reaches nothing
+
+
+# --- memory refusal and bad arguments ---------------------------------------------------------
+def test_memory_estimates():
+    assert floyd_warshall_memory(40401) == 12 * 40401**2
+    assert target_fields_memory(40401, 4) == 12 * 40401 * 4
+
+
+def test_floyd_warshall_refuses_over_the_limit():
+    problem = problem3(BoxControl((2.0, 2.0)), TimeCost())
+    need = floyd_warshall_memory(9)
+    with pytest.raises(MemoryLimitError, match="memory_limit"):
+        Roadmap.build(problem, None, method="floyd-warshall", memory_limit=need - 1)
+    assert issubclass(MemoryLimitError, ValueError)
+    rm = Roadmap.build(problem, None, method="floyd-warshall", memory_limit=need)
+    assert rm.D.shape == (9, 9)
+    rev = build_graph(problem, orientation="reverse").matrix
+    with pytest.raises(MemoryLimitError):
+        floyd_warshall_fields(rev, memory_limit=100)
+    with pytest.raises(MemoryLimitError):
+        dijkstra_fields(rev, np.arange(9), memory_limit=12 * 9 * 9 - 1)
+    # the paper's finest grid would need 18 GiB all-pairs: refused at the default limit
+    # before anything is allocated (the estimate alone decides)
+    big = sp.csr_array((40401, 40401))
+    with pytest.raises(MemoryLimitError, match="GiB"):
+        floyd_warshall_fields(big)
+
+
+def test_unknown_method():
+    problem = problem3(BoxControl((2.0, 2.0)), TimeCost())
+    rev = build_graph(problem, orientation="reverse").matrix
+    with pytest.raises(WindgraphError, match="method"):
+        shortest_path_fields(rev, None, "bellman-ford")  # type: ignore[arg-type]
+    with pytest.raises(WindgraphError, match="method"):
+        Roadmap.build(problem, None, method="astar")  # type: ignore[arg-type]
