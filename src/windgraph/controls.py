@@ -41,6 +41,15 @@ class ControlSet(Protocol):
         """
         ...
 
+    def rate_interval_xy(self, d0, d1, w0, w1) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`rate_interval` with the components of ``d`` and ``w`` given apart.
+
+        The four arguments broadcast against each other (scalars allowed). Work that
+        depends on one axis only is done on that axis' own shape: the graph builder passes
+        a constant ``d`` and, for a separable wind, ``w0`` and ``w1`` as a row and a column.
+        """
+        ...
+
     def contains(self, u: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Whether controls ``u`` (shape (..., 2)) are admissible (tolerance 1e-9)."""
         ...
@@ -74,21 +83,25 @@ class BoxControl:
             raise WindgraphError(f"umax must be two finite numbers > 0, got {self.umax!r}")
 
     def rate_interval(self, d, w):
+        d = np.asarray(d, dtype=float)
+        w = np.asarray(w, dtype=float)
+        return self.rate_interval_xy(d[..., 0], d[..., 1], w[..., 0], w[..., 1])
+
+    def rate_interval_xy(self, d0, d1, w0, w1):
         # Per axis |d_k tau - w_k| <= umax_k  <=>  tau between (w_k -+ umax_k) / d_k.
         # For d_k = 0 the divisions give -inf/+inf (admissible for every tau), both +inf
         # or both -inf (never admissible); 0/0 (|w_k| = umax_k exactly) is admissible.
-        d = np.asarray(d, dtype=float)
-        w = np.asarray(w, dtype=float)
-        umax = np.asarray(self.umax, dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            a = (w - umax) / d
-            b = (w + umax) / d
-        if not np.all(d):
-            a[np.isnan(a)] = -np.inf
-            b[np.isnan(b)] = np.inf
-        lo = np.minimum(a, b).max(axis=-1)
-        hi = np.maximum(a, b).min(axis=-1)
-        return _finish(lo, hi)
+        bounds = []
+        for dk, wk, uk in ((d0, w0, float(self.umax[0])), (d1, w1, float(self.umax[1]))):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                a = np.true_divide(np.subtract(wk, uk), dk)
+                b = np.true_divide(np.add(wk, uk), dk)
+            if not np.all(dk):
+                a = np.where(np.isnan(a), -np.inf, a)
+                b = np.where(np.isnan(b), np.inf, b)
+            bounds.append((np.minimum(a, b), np.maximum(a, b)))
+        (lo0, hi0), (lo1, hi1) = bounds
+        return _finish(np.maximum(lo0, lo1), np.minimum(hi0, hi1))
 
     def contains(self, u):
         u = np.asarray(u, dtype=float)
@@ -120,23 +133,24 @@ class DiskControl:
     def rate_interval(self, d, w):
         d = np.asarray(d, dtype=float)
         w = np.asarray(w, dtype=float)
+        return self.rate_interval_xy(d[..., 0], d[..., 1], w[..., 0], w[..., 1])
+
+    def rate_interval_xy(self, d0, d1, w0, w1):
         # ||d tau - w||^2 <= V^2  <=>  a tau^2 - 2 b tau + c <= 0
-        a = np.einsum("...k,...k->...", d, d)
-        b = np.einsum("...k,...k->...", d, w)
-        c = np.einsum("...k,...k->...", w, w) - self.speed**2
+        a = d0 * d0 + d1 * d1
+        b = d0 * w0 + d1 * w1
+        c = (w0 * w0 + w1 * w1) - self.speed**2
         disc = b * b - a * c
         with np.errstate(invalid="ignore"):
             root = np.sqrt(np.maximum(disc, 0.0))
-        # Stable roots: q = b + sign(b) root; tau = q / a and c / q.
-        lo = np.full(a.shape, np.inf)
-        hi = np.full(a.shape, -np.inf)
         ok = disc >= 0.0
+        # Stable roots: q = b + sign(b) root; tau = q / a and c / q.
         q = b + np.copysign(root, b)
         with np.errstate(divide="ignore", invalid="ignore"):
             r1 = q / a
             r2 = np.where(q != 0.0, c / q, 0.0)
-        lo[ok] = np.minimum(r1, r2)[ok]
-        hi[ok] = np.maximum(r1, r2)[ok]
+        lo = np.where(ok, np.minimum(r1, r2), np.inf)
+        hi = np.where(ok, np.maximum(r1, r2), -np.inf)
         return _finish(lo, hi)
 
     def contains(self, u):

@@ -79,20 +79,10 @@ def optimal_duration(
     -------
     ndarray, shape (E,)
     """
+    if isinstance(cost, TimeCost | FuelCost):
+        return optimal_duration_xy(d[..., 0], d[..., 1], w[..., 0], w[..., 1], control, cost)
     tau_lo, tau_hi = control.rate_interval(d, w)
     feasible = tau_hi >= tau_lo
-    with np.errstate(divide="ignore"):
-        t_min = 1.0 / tau_hi  # shortest admissible duration (-0 where infeasible)
-    if isinstance(cost, TimeCost):
-        return np.where(feasible, t_min, np.inf)
-    if isinstance(cost, FuelCost):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_max = 1.0 / tau_lo  # longest (inf when hovering is admissible)
-            w1, w2 = w[..., 0], w[..., 1]
-            ww = w1 * w1 + w2 * w2
-            t_free = (d[..., 0] * w1 + d[..., 1] * w2) / ww  # argmin_t ||d - w t||
-        t_free = np.where(ww > 0.0, t_free, 0.0)
-        return np.where(feasible, np.minimum(np.maximum(t_free, t_min), t_max), np.inf)
     if isinstance(cost, CustomCost):
         if midpoints is None:
             raise TypeError("a CustomCost needs the segment midpoints")
@@ -103,6 +93,40 @@ def optimal_duration(
         )
         return dt
     raise TypeError(f"unknown running cost {cost!r}")  # pragma: no cover
+
+
+def optimal_duration_xy(d0, d1, w0, w1, control: ControlSet, cost: TimeCost | FuelCost):
+    """:func:`optimal_duration` for the closed forms, components given apart.
+
+    ``d0, d1, w0, w1`` broadcast against each other (see
+    :meth:`~windgraph.controls.ControlSet.rate_interval_xy`); so does the result.
+    """
+    tau_lo, tau_hi = control.rate_interval_xy(d0, d1, w0, w1)
+    feasible = tau_hi >= tau_lo
+    with np.errstate(divide="ignore"):
+        t_min = 1.0 / tau_hi  # shortest admissible duration (-0 where infeasible)
+    if isinstance(cost, TimeCost):
+        return np.where(feasible, t_min, np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_max = 1.0 / tau_lo  # longest (inf when hovering is admissible)
+        ww = w0 * w0 + w1 * w1
+        t_free = (d0 * w0 + d1 * w1) / ww  # argmin_t ||d - w t||
+    t_free = np.where(ww > 0.0, t_free, 0.0)
+    return np.where(feasible, np.minimum(np.maximum(t_free, t_min), t_max), np.inf)
+
+
+def edge_costs_xy(d0, d1, w0, w1, control: ControlSet, cost: TimeCost | FuelCost):
+    """Eq. 10 closed-form costs with components given apart (they broadcast).
+
+    The graph builder's form: a constant displacement per stencil offset and the wind
+    as broadcastable components. ``inf`` where no admissible control exists.
+    """
+    dt = optimal_duration_xy(d0, d1, w0, w1, control, cost)
+    if isinstance(cost, TimeCost):
+        return dt
+    t = np.where(np.isfinite(dt), dt, 0.0)
+    # ||u|| dt = ||d - w dt||, exact also for a zero-fuel drift (dt finite).
+    return np.where(np.isfinite(dt), np.hypot(d0 - w0 * t, d1 - w1 * t), np.inf)
 
 
 def _numeric_duration(d, w, m, tau_lo, tau_hi, cost: CustomCost):
@@ -169,11 +193,10 @@ def edge_costs(
 
 
 def _cost_of(d, w, dt, u, cost, midpoints):
-    feasible = np.isfinite(dt)
     if isinstance(cost, TimeCost):
         return dt
+    feasible = np.isfinite(dt)
     if isinstance(cost, FuelCost):
-        # ||u|| dt = ||d - w dt||, exact also for a zero-fuel drift (dt finite).
         t = np.where(feasible, dt, 0.0)
         fuel = np.hypot(d[..., 0] - w[..., 0] * t, d[..., 1] - w[..., 1] * t)
         return np.where(feasible, fuel, np.inf)

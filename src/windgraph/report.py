@@ -8,10 +8,10 @@ it is printed (e.g. "agrees" is printed only when the values do agree).
 from __future__ import annotations
 
 import platform
-from typing import Any
 
 import numpy as np
 
+from .figures import PAPER_SERIES
 from .paper import PAPER_ASSIGNMENT, PAPER_COST, PARAMETER_SETS, PROBLEMS
 
 #: Two printed estimates "agree" when they differ by at most this (the paper prints 2 d.p.).
@@ -66,6 +66,22 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
             L.append(f"| {prob} | {ps.label} | {np.abs(diff).max():.3f}{note} | "
                      f"{np.abs(diff).mean():.3f} | {int((np.abs(diff) <= AGREE_ABS).sum())}/4 |")
     L += ["", *_estimate_detail(cases), ""]
+    L += ["### Where the largest differences come from", "",
+          "Each estimate recomputed without the wedge, and on a wider domain (±120 with the "
+          "same s and r), for the five largest differences from the paper:", "",
+          "| problem | parameter set | UAV | windgraph | paper | without wedge | wider domain |",
+          "|---|---|---|---|---|---|---|"]
+    gaps = []
+    for (prob, tag), c in cases.items():
+        if c.assignment != PAPER_ASSIGNMENT[prob][tag]:
+            continue
+        for i, e in enumerate(c.estimated):
+            gaps.append((abs(e - PAPER_COST[prob][tag][i]), prob, c, i))
+    for _, prob, c, i in sorted(gaps, key=lambda g: -g[0])[:5]:
+        L.append(f"| {prob} | {c.params.label} | {i + 1} | {c.estimated[i]:.2f} | "
+                 f"{PAPER_COST[prob][c.params.tag][i]:.2f} | {c.estimated_no_barrier[i]:.2f} | "
+                 f"{c.estimated_wide_domain[i]:.2f} |")
+    L.append("")
 
     # --- optimum -------------------------------------------------------------------
     L += ["## Against the true optimum", "",
@@ -107,22 +123,35 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
 
     # --- convergence -------------------------------------------------------------------
     if conv:
+        sizes = sorted({r["s"] for r in conv}, reverse=True)
         L += ["## Influence of the parameters (convergence.png)", "",
               "Mean relative error of the estimate against the optimum, for the pairs UAV i → "
-              "target i:", "", "| problem | r | " + " | ".join(
-                  f"s={s:.3g}" for s in sorted({r['s'] for r in conv}, reverse=True)) + " |",
-              "|---|---|" + "---|" * len({r["s"] for r in conv})]
+              "target i (the finest sets' assignment), by mesh size s and adjacent radius r "
+              "(the row 'paper' follows the paper's own four (s, r) pairs):", "",
+              "| problem | r | " + " | ".join(f"s={x:.3g}" for x in sizes) + " |",
+              "|---|---|" + "---|" * len(sizes)]
+        trend = {}
         for prob in PROBLEMS:
             for label in dict.fromkeys(r["ratio"] for r in conv):
-                rows = sorted((r for r in conv if r["problem"] == prob and r["ratio"] == label),
-                              key=lambda r: -r["s"])
-                L.append(f"| {prob} | {label} | " + " | ".join(
-                    f"{100 * r['estimated_error']:.2f} %" for r in rows) + " |")
-        L += ["", "The error falls as s shrinks only when r grows relative to s as well: "
-              "with a fixed r/s the set of edge directions is fixed, and the estimate "
-              "converges to the optimum over paths made of those directions, not to the "
-              "true optimum. This is the paper's remark that s must be a higher-order "
-              "infinitesimal than r.", ""]
+                rows = {r["s"]: r for r in conv if r["problem"] == prob and r["ratio"] == label}
+                cells = [f"{100 * rows[x]['estimated_error']:.2f} %" if x in rows else ""
+                         for x in sizes]
+                L.append(f"| {prob} | {label} | " + " | ".join(cells) + " |")
+                ordered = [rows[x]["estimated_error"] for x in sizes if x in rows]
+                trend[(prob, label)] = ordered[-1] / ordered[0] if ordered[0] > 0 else 1.0
+        fixed = [v for (p, lab), v in trend.items() if lab != PAPER_SERIES]
+        paper = [v for (p, lab), v in trend.items() if lab == PAPER_SERIES]
+        L += ["", f"From the coarsest to the finest s, the error changes by a factor between "
+              f"{min(fixed):.2f} and {max(fixed):.2f} when r/s is held fixed, and by "
+              + ", ".join(f"{v:.2f} ({p})" for (p, lab), v in trend.items()
+                          if lab == PAPER_SERIES)
+              + " along the paper's parameter sets, where r/s grows from √2 to 5. "
+              + ("So refining the grid alone does not help: with a fixed r/s the edge "
+                 "directions are fixed and the estimate converges to the best path made of "
+                 "those directions, not to the optimum; r must grow relative to s, the paper's "
+                 "remark that s must be a higher-order infinitesimal than r."
+                 if paper and max(paper) < min(fixed) else
+                 "Here the run does not show the expected separation between the two."), ""]
 
     L += _causes()
     return "\n".join(L) + "\n"

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from .export import write_json, write_text
+from .figures import PAPER_SERIES
 from .optimal import optimal_path
 from .paper import (
     PAPER_ASSIGNMENT,
@@ -44,9 +45,8 @@ CONVERGENCE_RATIOS: tuple[tuple[str, float], ...] = (
     ("√2 s", math.sqrt(2.0)), ("√5 s", math.sqrt(5.0)), ("4 s", 4.0),
 )
 CONVERGENCE_SIZES: tuple[float, ...] = (4.0, 2.0, 4.0 / 3.0, 1.0, 0.8)
-#: Time step of the convergence study's simulations (the tables use the paper's 0.001;
-#: at 0.01 the simulated costs of the paper's cases move by less than 0.3 %).
-CONVERGENCE_DT = 0.01
+#: Time step of the convergence study's simulations (the paper's).
+CONVERGENCE_DT = 1e-3
 
 Progress = Callable[[str], None]
 
@@ -66,6 +66,10 @@ class CaseResult:
     reasons: list[str]
     intrusion: list[float]
     paths: list[np.ndarray]
+    #: estimated costs of the same pairs without the barrier, and on a wider domain
+    #: (+-120, same s and r): how much of each estimate the wedge and the edge explain
+    estimated_no_barrier: list[float] = field(default_factory=list)
+    estimated_wide_domain: list[float] = field(default_factory=list)
     seconds: dict[str, float] = field(default_factory=dict)
 
 
@@ -78,6 +82,8 @@ def _run_case(problem: ProblemName, params: ParameterSet, dt: float) -> CaseResu
     t2 = time.perf_counter()
     a = plan.assignment
     assert a is not None
+    no_barrier = _pair_estimates(problem, params, a.targets, barrier=False)
+    wide = _pair_estimates(problem, params, a.targets, half_width=120.0)
     return CaseResult(
         problem=problem, params=params,
         nodes=int(plan.roadmap.info["nodes"]), edges=int(plan.roadmap.info["edges"]),
@@ -88,15 +94,33 @@ def _run_case(problem: ProblemName, params: ParameterSet, dt: float) -> CaseResu
         intrusion=[f.max_intrusion for f in result.flights],
         paths=[f.trajectory.positions[:: max(1, len(f.trajectory.positions) // 600)]
                for f in result.flights],
+        estimated_no_barrier=no_barrier, estimated_wide_domain=wide,
         seconds={"offline": t1 - t0, "simulation": t2 - t1},
     )
 
 
-def _run_optimal(problem: ProblemName, start: int, target: int) -> dict[str, Any]:
+def _pair_estimates(problem: ProblemName, params: ParameterSet, targets, *,
+                    barrier: bool = True, half_width: float = 100.0) -> list[float]:
+    """Estimated cost of UAV i -> targets[i] on a variant of the paper's scenario."""
+    raw = paper_scenario_dict(problem, params)
+    if not barrier:
+        raw.pop("barrier")
+    if half_width != 100.0:
+        n = round(2 * half_width / params.s) + 1
+        raw["domain"] = {"bounds": [[-half_width, half_width], [-half_width, half_width]]}
+        raw["grid"] = {"nodes": [n, n], "radius": params.r}
+    plan = plan_fleet(scenario_from_dict(raw), assign_targets=False)
+    m = len(plan.start_nodes)
+    return [float(c) for c in plan.cost_matrix[np.arange(m), np.asarray(targets)]]
+
+
+def _run_optimal(problem: ProblemName, start: int, target: int,
+                 guess: np.ndarray | None = None) -> dict[str, Any]:
     scenario = paper_scenario(problem, PARAMETER_SETS[-1])
     fleet = scenario.require_fleet()
     t0 = time.perf_counter()
-    sol = optimal_path(scenario.problem, fleet.starts[start], fleet.targets[target])
+    sol = optimal_path(scenario.problem, fleet.starts[start], fleet.targets[target],
+                       initial_guess=guess)
     return {"problem": problem, "start": start, "target": target, "cost": float(sol.cost),
             "method": sol.method, "feasible": bool(sol.feasible), "positions": sol.positions,
             "seconds": time.perf_counter() - t0}
@@ -107,6 +131,7 @@ def _run_convergence(problem: ProblemName, s: float, label: str, ratio: float,
     raw = paper_scenario_dict(problem, PARAMETER_SETS[0])
     n = round(200.0 / s) + 1
     raw["grid"] = {"nodes": [n, n], "radius": ratio * s}
+    raw["fleet"]["assignment"] = "hungarian"  # unused: the pairs are fixed below
     scenario = scenario_from_dict(raw, source=f"convergence:{problem}:{s:g}:{label}")
     plan = plan_fleet(scenario, assign_targets=False)
     # fixed pairs (UAV i -> target i, the assignment of the finest parameter sets), so
@@ -164,31 +189,31 @@ def reproduce(
     with ProcessPoolExecutor(max_workers=workers) as pool:
         jobs = {pool.submit(_run_case, prob, ps, dt): (prob, ps.tag)
                 for prob in PROBLEMS for ps in PARAMETER_SETS}
-        pairs = sorted({(prob, i, k) for prob in PROBLEMS for tag, assigned in
-                        PAPER_ASSIGNMENT[prob].items() for i, k in enumerate(assigned)}
-                       | {(prob, i, i) for prob in PROBLEMS for i in range(4)})
-        opt_jobs = {pool.submit(_run_optimal, *pair): pair for pair in pairs}
-        total = len(jobs) + len(opt_jobs)
-        done = 0
-        for fut in list(jobs):
+        for j, fut in enumerate(list(jobs), 1):
             case = fut.result()
             cases[jobs[fut]] = case
-            done += 1
-            say(f"[{done}/{total}] {case.problem}-optimal, {case.params.label}: "
+            say(f"[plan {j}/{len(jobs)}] {case.problem}-optimal, {case.params.label}: "
                 f"{case.nodes} nodes, {case.edges} edges, off-line "
                 f"{case.seconds['offline']:.2f} s, flight {case.seconds['simulation']:.2f} s")
-        for fut in list(opt_jobs):
+        # the true optimum of every pair assigned anywhere, and of UAV i -> target i (the
+        # convergence study's pairs); seeded with the finest grid's flown path of the pair
+        pairs = sorted({(c.problem, i, k) for c in cases.values()
+                        for i, k in enumerate(c.assignment)}
+                       | {(prob, i, i) for prob in PROBLEMS for i in range(4)})
+        guesses = {}
+        for ps in PARAMETER_SETS:  # finest last, so it wins
+            for prob in PROBLEMS:
+                c = cases[(prob, ps.tag)]
+                for i, k in enumerate(c.assignment):
+                    if c.arrived[i]:
+                        guesses[(prob, i, k)] = c.paths[i]
+        opt_jobs = {pool.submit(_run_optimal, *pair, guesses.get(pair)): pair for pair in pairs}
+        for j, fut in enumerate(list(opt_jobs), 1):
             sol = fut.result()
             optima[opt_jobs[fut]] = sol
-            done += 1
             prob, i, k = opt_jobs[fut]
-            say(f"[{done}/{total}] optimum {prob} UAV {i + 1} -> target {k + 1}: "
-                f"{sol['cost']:.3f} ({sol['method']})")
-        for case in cases.values():
-            for i, k in enumerate(case.assignment):
-                key = (case.problem, i, k)
-                if key not in optima:  # an assignment differing from the paper's
-                    optima[key] = _run_optimal(case.problem, i, k)
+            say(f"[optimum {j}/{len(opt_jobs)}] {prob}, UAV {i + 1} -> target {k + 1}: "
+                f"{sol['cost']:.3f} ({sol['method']}, {sol['seconds']:.1f} s)")
         if convergence:
             conv_jobs = []
             for prob in PROBLEMS:
@@ -196,11 +221,15 @@ def reproduce(
                 for s in CONVERGENCE_SIZES:
                     for label, ratio in CONVERGENCE_RATIOS:
                         conv_jobs.append(pool.submit(_run_convergence, prob, s, label, ratio, ref))
+                for ps in PARAMETER_SETS:
+                    conv_jobs.append(pool.submit(_run_convergence, prob, ps.s, PAPER_SERIES,
+                                                 ps.r / ps.s, ref))
             for j, fut in enumerate(conv_jobs, 1):
                 rec = fut.result()
                 conv.append(rec)
-                say(f"[convergence {j}/{len(conv_jobs)}] {rec['problem']} s={rec['s']:.3g} "
-                    f"r={rec['ratio']}: estimate off by {100 * rec['estimated_error']:.2f} %")
+                say(f"[convergence {j}/{len(conv_jobs)}] {rec['problem']}, s={rec['s']:.3g}, "
+                    f"r={rec['ratio']}: estimate off the optimum by "
+                    f"{100 * rec['estimated_error']:.2f} %")
 
     records = _records(cases, optima)
     write_json(out / "results.json", records)
@@ -226,12 +255,15 @@ def _records(cases, optima) -> list[dict[str, Any]]:
             opt = optima[(prob, i, k)]
             paper_k = PAPER_ASSIGNMENT[prob][tag][i]
             rows.append({
-                "problem": prob, "s": c.params.s, "r": c.params.r, "parameter_set": c.params.label,
+                "problem": prob, "s": c.params.s, "r": c.params.r,
+                "parameter_set": c.params.label,
                 "uav": i, "start": scenario_fleet.starts[i].tolist(),
                 "target": scenario_fleet.targets[k].tolist(), "target_index": k,
                 "estimated_cost": c.estimated[i], "simulated_cost": c.simulated[i],
                 "arrived": c.arrived[i], "max_intrusion": c.intrusion[i],
                 "optimal_cost": opt["cost"], "optimal_method": opt["method"],
+                "estimated_cost_without_barrier": c.estimated_no_barrier[i],
+                "estimated_cost_wider_domain": c.estimated_wide_domain[i],
                 "paper_target": scenario_fleet.targets[paper_k].tolist(),
                 "paper_cost": PAPER_COST[prob][tag][i],
                 "same_target_as_paper": k == paper_k,
@@ -253,7 +285,8 @@ def _tables(cases, optima) -> str:
                         ("fuel", "Table 2: fuel-optimal (cost: integral of ||u||)")):
         fleet = paper_scenario(prob, PARAMETER_SETS[0]).require_fleet()
         lines += [f"## {title}", "",
-                  "| UAV | initial position | " + " | ".join(p.label for p in PARAMETER_SETS) + " |",
+                  "| UAV | initial position | "
+                  + " | ".join(p.label for p in PARAMETER_SETS) + " |",
                   "|---|---|" + "---|" * len(PARAMETER_SETS)]
         for i in range(fleet.n_uavs):
             cells = []
@@ -264,9 +297,11 @@ def _tables(cases, optima) -> str:
                 tgt = _pt(fleet.targets[k])
                 tgt = tgt if k == pk else f"**{tgt}**"
                 opt = optima[(prob, i, k)]["cost"]
-                sim = f"{c.simulated[i]:.2f}" if c.arrived[i] else f"did not arrive ({c.reasons[i]})"
+                sim = (f"{c.simulated[i]:.2f}" if c.arrived[i]
+                       else f"did not arrive ({c.reasons[i]})")
+                paper = f"{_pt(fleet.targets[pk])} {PAPER_COST[prob][ps.tag][i]:.2f}"
                 cells.append(f"{tgt}<br>est {c.estimated[i]:.2f} · sim {sim} · opt {opt:.2f}"
-                             f"<br>paper: {_pt(fleet.targets[pk])} {PAPER_COST[prob][ps.tag][i]:.2f}")
+                             f"<br>paper: {paper}")
             lines.append(f"| {i + 1} | {_pt(fleet.starts[i])} | " + " | ".join(cells) + " |")
         totals = []
         for ps in PARAMETER_SETS:

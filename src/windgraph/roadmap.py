@@ -4,13 +4,21 @@ A :class:`Roadmap` stores, for K root nodes (the targets, or every node), the co
 field and the next-hop field of every node (see :mod:`windgraph.shortest_paths` for the
 layout), whichever method built it. It answers vectorised queries for arrays of node
 pairs (:meth:`Roadmap.cost`, :meth:`Roadmap.next_node`), reconstructs paths, and is saved
-to / loaded from an ``.npz`` file, written atomically.
+to / loaded from an ``.npz`` file (or a directory field store, :mod:`windgraph.store`),
+written atomically. With ``Roadmap.load(path, mmap=True)`` the fields are memory-mapped,
+not read: a roadmap of 1,000 targets (or all pairs) costs no memory until it is queried.
+
+Scale (see :meth:`Roadmap.build`): ``workers`` runs the searches on several cores,
+``dtype=np.float32`` halves the cost fields (relative rounding ``2**-24``), ``store``
+writes the fields straight into a memory-mapped directory, and ``method="implicit"``
+never stores the graph.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -23,7 +31,17 @@ from .errors import RoadmapMismatchError, WindgraphError
 from .graph import Graph, build_graph
 from .grid import Grid
 from .problem import Problem
-from .shortest_paths import DEFAULT_MEMORY_LIMIT, METHODS, Method, shortest_path_fields
+from .shortest_paths import (
+    DEFAULT_MEMORY_LIMIT,
+    METHODS,
+    Method,
+    Progress,
+    shortest_path_fields,
+)
+from .store import FieldStore, is_store, npz_memmap
+
+#: Below this many roots, ``workers=None`` runs the searches serially (no start-up cost).
+PARALLEL_MIN_ROOTS = 32
 
 ROADMAP_FILE_VERSION = 1
 
@@ -67,6 +85,10 @@ class Roadmap:
         method: Method = "dijkstra",
         memory_limit: int = DEFAULT_MEMORY_LIMIT,
         graph: Graph | None = None,
+        dtype: type = np.float64,
+        workers: int | None = None,
+        progress: Progress | None = None,
+        store: str | os.PathLike | None = None,
     ) -> Roadmap:
         """Run the off-line part: build the graph, then shortest paths to ``targets``.
 
@@ -75,32 +97,66 @@ class Roadmap:
         problem : Problem
         targets : array_like of int, shape (K,), optional
             Root node numbers; ``None`` for all pairs (every node a root).
-        method : {"dijkstra", "floyd-warshall"}
+        method : {"dijkstra", "floyd-warshall", "implicit"}
+            See :mod:`windgraph.shortest_paths`. ``"implicit"`` builds no graph (numba).
         memory_limit : int
-            Bytes the shortest-path step may allocate before it refuses.
+            Bytes the shortest-path step may allocate before it refuses (the fields in
+            memory; a ``store`` is on disk and not limited).
         graph : Graph, optional
             A graph already built for ``problem`` (any orientation).
+        dtype : numpy float type
+            Of the stored costs; ``np.float32`` halves them (relative error ``2**-24``).
+        workers : int, optional
+            Cores for the searches; default all of them when there are at least
+            :data:`PARALLEL_MIN_ROOTS` roots, else 1.
+        progress : callable ``progress(done, total)``, optional
+            Called as target fields complete (``total`` = number of roots).
+        store : path, optional
+            Write the fields into a directory field store there (replacing it) and return
+            a roadmap that memory-maps it.
         """
         if method not in METHODS:
             raise WindgraphError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        n = problem.grid.n_nodes
+        roots = (np.arange(n) if targets is None
+                 else np.unique(np.asarray(targets, dtype=np.intp)))
+        if roots.size and (roots[0] < 0 or roots[-1] >= n):
+            raise WindgraphError(f"targets must be node numbers in [0, {n})")
+        if workers is None:
+            workers = 1 if len(roots) < PARALLEL_MIN_ROOTS else os.cpu_count() or 1
+        fields = None
+        if store is not None:
+            fields = FieldStore.create(store, roots, n, dtype=dtype)
+        out = None if fields is None else fields.out
         t0 = time.perf_counter()
-        if graph is None:
-            graph = build_graph(problem, orientation="reverse")
-        t1 = time.perf_counter()
-        roots, cost, hop = shortest_path_fields(
-            graph.reverse(), None if targets is None else np.asarray(targets), method,
-            memory_limit=memory_limit,
-        )
+        info: dict = {}
+        if method == "implicit":
+            from .implicit import ImplicitGraph, implicit_fields
+
+            implicit = ImplicitGraph(problem)
+            t1 = time.perf_counter()
+            cost, hop = implicit_fields(implicit, roots, dtype=dtype, workers=workers,
+                                        progress=progress, out=out)
+            info.update(nodes=n, edges=None)
+        else:
+            if graph is None:
+                graph = build_graph(problem, orientation="reverse")
+            t1 = time.perf_counter()
+            roots, cost, hop = shortest_path_fields(
+                graph.reverse(), None if targets is None else roots, method,
+                memory_limit=memory_limit, dtype=dtype, workers=workers, progress=progress,
+                out=out,
+            )
+            info.update(nodes=graph.n_nodes, edges=graph.n_edges,
+                        blocked_pairs=graph.n_blocked, infeasible_pairs=graph.n_infeasible)
         t2 = time.perf_counter()
-        info = {
-            "nodes": graph.n_nodes,
-            "edges": graph.n_edges,
-            "blocked_pairs": graph.n_blocked,
-            "infeasible_pairs": graph.n_infeasible,
-            "seconds_graph": t1 - t0,
-            "seconds_shortest_paths": t2 - t1,
-        }
-        return cls(problem.grid, roots, cost, hop, method, problem.fingerprint, info)
+        info.update(seconds_graph=t1 - t0, seconds_shortest_paths=t2 - t1,
+                    dtype=np.dtype(dtype).name, workers=workers)
+        roadmap = cls(problem.grid, roots, cost, hop, method, problem.fingerprint, info)
+        if fields is not None:
+            fields.finalize(roadmap._meta())
+            return cls.load(fields.path, mmap=True)
+        return roadmap
 
     # --- queries ----------------------------------------------------------------------
     @property
@@ -111,10 +167,29 @@ class Roadmap:
     def is_all_pairs(self) -> bool:
         return len(self.roots) == self.n_nodes
 
+    def _nodes(self, nodes: ArrayLike, what: str) -> NDArray[np.intp]:
+        """Node numbers as intp, checked to lie in ``0..N-1`` (never wrapped)."""
+        i = np.asarray(nodes)
+        if i.size and not np.issubdtype(i.dtype, np.integer):
+            if not np.all(np.mod(i, 1) == 0):
+                raise WindgraphError(f"{what} must be integer node numbers")
+        i = i.astype(np.intp)
+        bad = (i < 0) | (i >= self.n_nodes)
+        if np.any(bad):
+            raise WindgraphError(
+                f"{what} must be node numbers in [0, {self.n_nodes}), got {int(i[bad].flat[0])}"
+            )
+        return i
+
     def root_index(self, targets: ArrayLike) -> NDArray[np.intp]:
         """Row of each target node in the fields; error if a node is not a root."""
-        t = np.asarray(targets, dtype=np.intp)
         if self.is_all_pairs:
+            return self._nodes(targets, "targets")
+        t = np.asarray(targets).astype(np.intp)
+        if len(self.roots) == 0:
+            if t.size:
+                raise WindgraphError(f"node {int(t.flat[0])} is not a root of this roadmap "
+                                     "(it has no roots); build it with that target")
             return t
         k = np.searchsorted(self.roots, t)
         k = np.minimum(k, len(self.roots) - 1)
@@ -129,17 +204,18 @@ class Roadmap:
 
     def cost(self, sources: ArrayLike, targets: ArrayLike) -> NDArray[np.float64]:
         """Estimated least cost ``D[source, target]`` for broadcastable node arrays."""
-        s, t = np.broadcast_arrays(np.asarray(sources, np.intp), np.asarray(targets, np.intp))
+        s, t = np.broadcast_arrays(self._nodes(sources, "sources"), np.asarray(targets))
         return np.asarray(self.cost_to_go[self.root_index(t), s], dtype=np.float64)
 
     def next_node(self, sources: ArrayLike, targets: ArrayLike) -> NDArray[np.int32]:
         """``P[source, target]``: the next node toward ``target``; ``-1`` if unreachable."""
-        s, t = np.broadcast_arrays(np.asarray(sources, np.intp), np.asarray(targets, np.intp))
-        return self.next_hop[self.root_index(t), s]
+        s, t = np.broadcast_arrays(self._nodes(sources, "sources"), np.asarray(targets))
+        return np.asarray(self.next_hop[self.root_index(t), s])
 
     def path(self, source: int, target: int) -> NDArray[np.intp]:
         """Node sequence of a shortest path ``source -> target`` (empty if unreachable)."""
         k = int(self.root_index(np.asarray([target]))[0])
+        source = int(self._nodes(source, "source"))
         hops = self.next_hop[k]
         if hops[source] < 0:
             return np.zeros(0, dtype=np.intp)
@@ -169,32 +245,77 @@ class Roadmap:
             )
 
     # --- files ------------------------------------------------------------------------
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write to ``path`` (``.npz``) atomically: the file is whole or absent."""
-        path = Path(path)
-        meta = {
+    def _meta(self) -> dict:
+        return {
             "version": ROADMAP_FILE_VERSION,
             "grid": self.grid.to_dict(),
             "method": self.method,
             "fingerprint": self.fingerprint,
             "info": self.info,
         }
+
+    def save(self, path: str | os.PathLike, *, format: str | None = None) -> Path:
+        """Write to ``path`` atomically: the file (or directory) is whole or absent.
+
+        Parameters
+        ----------
+        path : path
+        format : {"npz", "dir"}, optional
+            ``"npz"``: one uncompressed ``.npz`` file (memory-mappable by
+            :meth:`load`); ``"dir"``: a directory field store (:mod:`windgraph.store`).
+            Default: ``"dir"`` when ``path`` is an existing field store, else ``"npz"``.
+        """
+        path = Path(path)
+        if format is None:
+            format = "dir" if is_store(path) else "npz"
+        if format not in ("npz", "dir"):
+            raise WindgraphError(f"format must be 'npz' or 'dir', got {format!r}")
+        if format == "dir":
+            tmp = Path(tempfile.mkdtemp(dir=path.parent if path.parent.exists() else None,
+                                        prefix=f".{path.name}."))
+            try:
+                fields = FieldStore.create(tmp / "store", self.roots, self.n_nodes,
+                                           dtype=self.cost_to_go.dtype)
+                fields.cost_to_go[...] = self.cost_to_go
+                fields.next_hop[...] = self.next_hop
+                fields.finalize(self._meta())
+                del fields
+                _replace_dir(tmp / "store", path)
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)
+            return path
         arrays = {
             "roots": self.roots,
-            "cost_to_go": self.cost_to_go,
-            "next_hop": self.next_hop,
-            "meta": np.array(json.dumps(meta)),
+            "cost_to_go": np.asarray(self.cost_to_go),
+            "next_hop": np.asarray(self.next_hop),
+            "meta": np.array(json.dumps(self._meta())),
         }
         atomic_write(path, lambda f: np.savez(f, **arrays))
         return path
 
     @classmethod
     def load(cls, path: str | os.PathLike, *, mmap: bool = False) -> Roadmap:
-        """Read a roadmap written by :meth:`save`."""
+        """Read a roadmap written by :meth:`save` (an ``.npz`` file or a field store).
+
+        With ``mmap=True`` the cost and next-hop fields are memory-mapped read-only
+        (nothing is read until queried); otherwise they are read into memory.
+        """
         try:
-            with np.load(path, allow_pickle=False) as z:
-                meta = json.loads(str(z["meta"]))
-                roots, cost, hop = z["roots"], z["cost_to_go"], z["next_hop"]
+            if is_store(path):
+                fields = FieldStore.open(path, mode="r")
+                meta = fields.meta
+                roots, cost, hop = fields.roots, fields.cost_to_go, fields.next_hop
+                if not mmap:
+                    cost, hop = np.array(cost), np.array(hop)
+            else:
+                with np.load(path, allow_pickle=False) as z:
+                    meta = json.loads(str(z["meta"]))
+                    roots = z["roots"]
+                    if not mmap:
+                        cost, hop = z["cost_to_go"], z["next_hop"]
+                if mmap:
+                    cost = npz_memmap(path, "cost_to_go")
+                    hop = npz_memmap(path, "next_hop")
         except (OSError, KeyError, ValueError) as exc:
             raise WindgraphError(f"cannot read roadmap {os.fspath(path)!r}: {exc}") from None
         if meta.get("version") != ROADMAP_FILE_VERSION:
@@ -212,6 +333,22 @@ class Roadmap:
             )
         if targets is not None:
             self.root_index(np.asarray(targets))
+
+
+def _replace_dir(src: Path, dst: Path) -> None:
+    """Move directory ``src`` to ``dst``, replacing ``dst`` (a file or a store)."""
+    dst = Path(dst)
+    if dst.exists():
+        old = dst.with_name(f".{dst.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(dst, old)
+        os.replace(src, dst)
+        if old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            old.unlink(missing_ok=True)
+    else:
+        os.replace(src, dst)
 
 
 def atomic_write(path: Path, write) -> None:

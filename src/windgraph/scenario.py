@@ -295,7 +295,8 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise ScenarioError("", f"cannot read scenario file {os.fspath(path)!r}: {reason}") from None
+        raise ScenarioError(
+            "", f"cannot read scenario file {os.fspath(path)!r}: {reason}") from None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

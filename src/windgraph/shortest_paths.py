@@ -19,10 +19,21 @@ Methods (both exact, identical results up to ties between equal-cost paths):
     The paper's choice: all pairs, O(N^3) time and O(N^2) memory (12 bytes per pair and
     a float64 working copy). Refused, with :class:`~windgraph.errors.MemoryLimitError`,
     when its estimate exceeds ``memory_limit``.
+``"implicit"``
+    Dijkstra from each target on the implicit stencil graph (edge costs computed on the
+    fly, :mod:`windgraph.implicit`): O(N) memory per target and no stored graph; needs
+    numba (the ``fast`` extra). Handled by :meth:`Roadmap.build`, which has the problem.
+
+All pairs by ``"dijkstra"`` (``targets=None``) is N searches, ``O(N (E + N log N))``:
+for the paper's grids far faster than Floyd-Warshall's ``O(N^3)`` (E is about 80 N at
+``r = 5 s``), and with ``dtype=np.float32`` it stores 8 bytes per pair. With
+``workers > 1`` the searches run on several cores (:mod:`windgraph.parallel`); the
+costs are the same bit for bit, next hops may differ between equal-cost paths.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -32,8 +43,9 @@ from scipy.sparse.csgraph import dijkstra, floyd_warshall
 
 from .errors import MemoryLimitError, WindgraphError
 
-Method = Literal["dijkstra", "floyd-warshall"]
-METHODS: tuple[str, ...] = ("dijkstra", "floyd-warshall")
+Method = Literal["dijkstra", "floyd-warshall", "implicit"]
+METHODS: tuple[str, ...] = ("dijkstra", "floyd-warshall", "implicit")
+Progress = Callable[[int, int], None]
 
 #: Default ceiling of the memory a shortest-path computation may allocate (bytes).
 DEFAULT_MEMORY_LIMIT = 4 * 2**30
@@ -46,9 +58,9 @@ def floyd_warshall_memory(n_nodes: int) -> int:
     return 12 * n_nodes * n_nodes
 
 
-def target_fields_memory(n_nodes: int, n_targets: int) -> int:
-    """Bytes of the cost-to-go fields: float64 cost + int32 next hop per (target, node)."""
-    return 12 * n_nodes * n_targets
+def target_fields_memory(n_nodes: int, n_targets: int, dtype: type = np.float64) -> int:
+    """Bytes of the cost-to-go fields: ``dtype`` cost + int32 next hop per (target, node)."""
+    return (np.dtype(dtype).itemsize + 4) * n_nodes * n_targets
 
 
 def _check_memory(needed: int, limit: int, what: str) -> None:
@@ -73,7 +85,11 @@ def dijkstra_fields(
     targets: NDArray[np.intp],
     *,
     memory_limit: int = DEFAULT_MEMORY_LIMIT,
-) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
+    dtype: type = np.float64,
+    workers: int | None = 1,
+    progress: Progress | None = None,
+    out: tuple[NDArray, NDArray] | None = None,
+) -> tuple[NDArray[np.floating], NDArray[np.int32]]:
     """Cost-to-go and next hop of every node toward each target.
 
     Parameters
@@ -82,6 +98,16 @@ def dijkstra_fields(
         Reversed graph: ``reverse[j, i] = c(i, j)``.
     targets : ndarray of int, shape (K,)
         Root nodes.
+    memory_limit : int
+        Bytes the fields may take (not checked when ``out`` is given).
+    dtype : numpy float type
+        Of the costs (float32: relative rounding ``2**-24``, half the memory).
+    workers : int, optional
+        Cores to use; ``None`` for all. With 1 (the default) scipy's Dijkstra runs here.
+    progress : callable ``progress(done, total)``, optional
+        Called as targets complete.
+    out : (cost, hop) arrays of shape (K, N), optional
+        Where to write (for example memory-mapped, :mod:`windgraph.store`).
 
     Returns
     -------
@@ -90,12 +116,21 @@ def dijkstra_fields(
     """
     targets = np.asarray(targets, dtype=np.intp)
     n = reverse.shape[0]
-    _check_memory(target_fields_memory(n, len(targets)), memory_limit,
-                  f"cost-to-go fields for {len(targets)} targets")
+    if out is None:
+        _check_memory(target_fields_memory(n, len(targets), dtype), memory_limit,
+                      f"cost-to-go fields for {len(targets)} targets")
     if len(targets) == 0:
-        return np.zeros((0, n)), np.zeros((0, n), dtype=np.int32)
-    dist, pred = dijkstra(reverse, directed=True, indices=targets, return_predecessors=True)
-    return np.atleast_2d(dist), _to_next_hop(np.atleast_2d(pred), targets)
+        return np.zeros((0, n), dtype=dtype), np.zeros((0, n), dtype=np.int32)
+    if workers == 1 and progress is None and out is None:
+        dist, pred = dijkstra(reverse, directed=True, indices=targets,
+                              return_predecessors=True)
+        return (np.atleast_2d(dist).astype(dtype, copy=False),
+                _to_next_hop(np.atleast_2d(pred), targets))
+    from .parallel import parallel_fields
+
+    backend = "scipy" if workers == 1 else "auto"
+    return parallel_fields(reverse, targets, out=out, dtype=dtype, workers=workers,
+                           backend=backend, progress=progress)
 
 
 def floyd_warshall_fields(
@@ -126,8 +161,15 @@ def shortest_path_fields(
     method: Method = "dijkstra",
     *,
     memory_limit: int = DEFAULT_MEMORY_LIMIT,
-) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.int32]]:
+    dtype: type = np.float64,
+    workers: int | None = 1,
+    progress: Progress | None = None,
+    out: tuple[NDArray, NDArray] | None = None,
+) -> tuple[NDArray[np.intp], NDArray[np.floating], NDArray[np.int32]]:
     """Dispatch on ``method``; ``targets=None`` means every node (all pairs).
+
+    ``dtype``, ``workers``, ``progress`` and ``out`` apply to ``"dijkstra"``
+    (see :func:`dijkstra_fields`); Floyd-Warshall runs in float64 and its result is cast.
 
     Returns
     -------
@@ -142,9 +184,18 @@ def shortest_path_fields(
         if targets is not None:
             roots = np.unique(np.asarray(targets, dtype=np.intp))
             cost, hop = cost[roots], hop[roots]
+        cost = cost.astype(dtype, copy=False)
+        if out is not None:
+            out[0][...] = cost
+            out[1][...] = hop
+            cost, hop = out
         return roots, cost, hop
     if method == "dijkstra":
         roots = np.arange(n) if targets is None else np.unique(np.asarray(targets, np.intp))
-        cost, hop = dijkstra_fields(reverse, roots, memory_limit=memory_limit)
+        cost, hop = dijkstra_fields(reverse, roots, memory_limit=memory_limit, dtype=dtype,
+                                    workers=workers, progress=progress, out=out)
         return roots, cost, hop
+    if method == "implicit":
+        raise WindgraphError("method 'implicit' needs the problem: use Roadmap.build or "
+                             "windgraph.implicit.implicit_fields")
     raise WindgraphError(f"method must be one of {', '.join(METHODS)}, got {method!r}")

@@ -29,7 +29,7 @@ or past the domain's edge is reported for every flight.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import shapely
@@ -40,6 +40,8 @@ from .errors import WindgraphError
 from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
 from .problem import Problem
 from .roadmap import Roadmap
+
+Engine = Literal["auto", "numpy", "numba"]
 
 #: Reasons a flight ended.
 ARRIVED = "arrived"
@@ -141,6 +143,7 @@ def simulate(
     estimated_costs: ArrayLike | None = None,
     target_indices: ArrayLike | None = None,
     record_interval: float | None = None,
+    engine: Engine = "auto",
 ) -> SimulationResult:
     """Fly every UAV from ``starts`` to ``targets`` under the eq. 11 guidance law.
 
@@ -172,7 +175,13 @@ def simulate(
     target_indices : array_like of int, shape (M,), optional
         Index of each target in the fleet's list (reported); default ``0..M-1``.
     record_interval : float, optional
-        Time between recorded trajectory samples; default ``max(dt, 0.01)``.
+        Time between recorded trajectory samples; default ``max(dt, 0.01)``. A compiled
+        flight longer than :data:`MAX_RECORDS` samples keeps every other one, repeatedly.
+    engine : {"auto", "numpy", "numba"}
+        ``"numba"`` runs the compiled kernel (the ``fast`` extra): the same algorithm,
+        about 100x faster for a small fleet, for rotation/uniform winds, box/disk
+        controls, time/fuel costs and half-plane/circle barriers. ``"auto"`` uses it
+        when numba is installed and the problem is of those kinds, else numpy.
 
     Returns
     -------
@@ -210,6 +219,19 @@ def simulate(
     shapes = [b.as_polygon(grid.bounds) for b in problem.barriers]
     boxes = np.asarray([sh.bounds for sh in shapes], dtype=float).reshape(-1, 4)
     intrusion = np.zeros(m)
+
+    if engine not in ENGINES:
+        raise WindgraphError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if engine != "numpy":
+        packed = _pack_for_kernel(problem)
+        if packed is None and engine == "numba":
+            raise WindgraphError(
+                "engine 'numba' supports rotation/uniform winds, box/disk controls, time/fuel "
+                "costs and half-plane/circle barriers only; use engine='numpy'")
+        kernel = _load_kernel(required=engine == "numba") if packed is not None else None
+        if kernel is not None:
+            return _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt,
+                                      tol, depth_tol, max_steps, every)
 
     wind = problem.wind
     custom = not isinstance(problem.cost, TimeCost | FuelCost)
@@ -275,7 +297,7 @@ def simulate(
                     ENTERED_BARRIER if crashed[i] else REASONS[GuidanceStatus.OUTSIDE])
                 t_end[i] = (step - 1 + lam[i]) * dt if hit[i] else step * dt
         if step % every == 0 or ended.any():
-            for i in np.flatnonzero(active):
+            for i in np.flatnonzero(active & (ended | (step % every == 0))):
                 rec_t[i].append(t_end[i] if ended[i] else step * dt)
                 rec_p[i].append(p[i].copy())
                 rec_u[i].append(u[i].copy())
@@ -303,6 +325,109 @@ def simulate(
         ))
     return SimulationResult(dt=dt, objective=problem.cost.kind, flights=tuple(flights),
                             steps=step)
+
+
+#: Engines of :func:`simulate`.
+ENGINES: tuple[str, ...] = ("auto", "numpy", "numba")
+#: Trajectory samples a compiled flight keeps per UAV (then it thins them by half).
+MAX_RECORDS = 20_000
+
+_END_REASONS = {
+    0: ARRIVED, 1: TIME_LIMIT, 2: REASONS[GuidanceStatus.UNREACHABLE],
+    3: REASONS[GuidanceStatus.NO_CONTROL], 4: REASONS[GuidanceStatus.OUTSIDE],
+    5: REASONS[GuidanceStatus.OUTSIDE], 6: ENTERED_BARRIER,
+}
+
+
+def _load_kernel(required: bool):
+    try:
+        from . import _flight_kernel
+    except ImportError:
+        if required:
+            raise ImportError("engine 'numba' needs numba; install the 'fast' extra: "
+                              "pip install 'windgraph[fast]'") from None
+        return None
+    return _flight_kernel
+
+
+def _pack_for_kernel(problem: Problem) -> dict[str, Any] | None:
+    """The problem as plain arrays for the compiled kernel, or None if unsupported."""
+    from .barriers import Circle, HalfPlanes
+    from .controls import BoxControl, DiskControl
+    from .wind import RotationWind, UniformWind
+
+    w = problem.wind
+    if isinstance(w, RotationWind):
+        wind_kind, wind_params = 1, np.array([w.omega, -w.omega])
+    elif isinstance(w, UniformWind):
+        wind_kind, wind_params = 0, np.asarray(w.velocity, dtype=float)
+    else:
+        return None
+    c = problem.control
+    if isinstance(c, BoxControl):
+        control, umax, speed = 0, np.asarray(c.umax, dtype=float), 0.0
+    elif isinstance(c, DiskControl):
+        control, umax, speed = 1, np.zeros(2), float(c.speed)
+    else:
+        return None
+    if isinstance(problem.cost, TimeCost):
+        cost = 0
+    elif isinstance(problem.cost, FuelCost):
+        cost = 1
+    else:
+        return None
+    halfplanes = [b for b in problem.barriers if isinstance(b, HalfPlanes)]
+    circles = [b for b in problem.barriers if isinstance(b, Circle)]
+    if len(halfplanes) + len(circles) != len(problem.barriers):
+        return None
+    kmax = max([len(b.b) for b in halfplanes], default=1)
+    hp_a = np.zeros((len(halfplanes), kmax, 2))
+    hp_b = np.zeros((len(halfplanes), kmax))
+    for j, b in enumerate(halfplanes):
+        hp_a[j, : len(b.b)] = b.a
+        hp_b[j, : len(b.b)] = b.b
+    return {
+        "wind_kind": wind_kind, "wind_params": wind_params, "control": control,
+        "umax0": float(umax[0]), "umax1": float(umax[1]), "speed": speed, "cost": cost,
+        "hp_a": hp_a, "hp_b": hp_b,
+        "hp_n": np.array([len(b.b) for b in halfplanes], dtype=np.int64),
+        "circles": np.array([[*b.center, b.radius] for b in circles],
+                            dtype=float).reshape(-1, 3),
+    }
+
+
+def _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt, tol, depth_tol,
+                       max_steps, every) -> SimulationResult:
+    grid = guide.roadmap.grid
+    m = len(p)
+    cap = int(min(max_steps // every + 3, MAX_RECORDS))
+    records = np.zeros((m, cap, 5))
+    code, t_end, fuel, length, intrusion, final, count = kernel.fly(
+        p, tgt, guide._rows.astype(np.int64), guide.roadmap.next_hop,
+        grid.lower.astype(float), grid.spacing.astype(float), grid.shape[1],
+        float(grid.shape[0] - 1), float(grid.shape[1] - 1),
+        packed["wind_kind"], packed["wind_params"], packed["control"], packed["umax0"],
+        packed["umax1"], packed["speed"], packed["cost"], packed["hp_a"], packed["hp_b"],
+        packed["hp_n"], packed["circles"], guide.mode == "waypoint", guide._hold2,
+        guide._switch2, guide.final_radius, dt, tol, depth_tol, max_steps, every, records,
+    )
+    flights = []
+    for i in range(m):
+        rec = records[i, : count[i]]
+        controls = rec[1:, 3:5] if len(rec) > 1 else np.zeros((0, 2))
+        controls = np.vstack([controls, controls[-1:] if len(controls) else np.zeros((1, 2))])
+        traj = Trajectory(rec[:, 0].copy(), rec[:, 1:3].copy(), controls)
+        realised = t_end[i] if isinstance(problem.cost, TimeCost) else fuel[i]
+        flights.append(Flight(
+            uav=i, target_index=int(idx[i]), target=tgt[i], arrived=bool(code[i] == 0),
+            reason=_END_REASONS[int(code[i])], time=float(t_end[i]), fuel=float(fuel[i]),
+            path_length=float(length[i]), realised_cost=float(realised),
+            estimated_cost=float(est[i]), final_position=final[i].copy(),
+            max_intrusion=float(intrusion[i]), trajectory=traj,
+        ))
+    steps = int(np.ceil(t_end.max() / dt)) if m else 0
+    return SimulationResult(dt=dt, objective=problem.cost.kind, flights=tuple(flights),
+                            steps=steps)
 
 
 def _barrier_depth(shapes, boxes, p: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -1,0 +1,36 @@
+# The two quick-start commands (see README.md):
+#   make demo   install windgraph and reproduce the paper's Section 4 into paper-results/
+#   make test   install windgraph with its test tools and run the test suite
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+OUT    ?= paper-results
+
+.PHONY: demo test lint bench bench-quick clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+demo: $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[plot,fast]"
+	$(BIN)/windgraph reproduce --out $(OUT)
+
+test: $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed]"
+	$(BIN)/python -m pytest -q
+
+lint: $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[dev]"
+	$(BIN)/ruff check src tests bench
+
+bench: $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed]"
+	$(BIN)/python bench/run.py
+
+bench-quick: $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed]"
+	$(BIN)/python bench/run.py --quick
+
+clean:
+	rm -rf $(VENV) $(OUT) build dist src/*.egg-info .pytest_cache
