@@ -34,11 +34,20 @@ Errors
 Main entry points
 -----------------
 load_scenario        read and validate a TOML scenario
-Roadmap.build        the off-line part (graph + shortest paths)
-build_graph          the directed graph alone (scipy sparse)
+plan_fleet           off-line part + cost matrix + target assignment for a scenario
+fly                  closed-loop simulation of a plan (eq. 11 guidance)
+Roadmap.build        the off-line part alone (graph + shortest paths), any targets
+build_graph          the directed graph (scipy sparse CSR)
 solve_segments       eq. 10 for arrays of segments (cost, duration, control)
+assign               target assignment (permutations, Hungarian, bottleneck)
+FleetGuidance        the guidance law, vectorised over a fleet
+simulate             fly any starts to any targets on a roadmap
+optimal_path         the true optimum of a start-target pair (closed forms, certificates)
+
+See docs/numerics.md for the methods and docs/scenario.md for the file format.
 """
 
+from .assignment import Assignment, assign
 from .barriers import Circle, HalfPlanes, Polygon
 from .controls import BoxControl, DiskControl
 from .costs import CustomCost, FuelCost, TimeCost
@@ -53,14 +62,19 @@ from .errors import (
 )
 from .graph import Graph, build_graph
 from .grid import Grid
+from .guidance import FleetGuidance, GuidanceStatus
+from .optimal import OptimalPath, optimal_path
+from .planner import FleetPlan, fly, plan_fleet, scenario_roadmap
 from .problem import Fleet, Problem
 from .roadmap import Roadmap
 from .scenario import Scenario, load_scenario, scenario_from_dict
+from .simulation import SimulationResult, simulate
 from .wind import CallableWind, ExpressionWind, RotationWind, UniformWind
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "Assignment",
     "AssignmentError",
     "BoxControl",
     "CallableWind",
@@ -69,11 +83,15 @@ __all__ = [
     "DiskControl",
     "ExpressionWind",
     "Fleet",
+    "FleetGuidance",
+    "FleetPlan",
     "FuelCost",
     "Graph",
     "Grid",
+    "GuidanceStatus",
     "HalfPlanes",
     "MemoryLimitError",
+    "OptimalPath",
     "OutsideDomainError",
     "Polygon",
     "Problem",
@@ -82,12 +100,19 @@ __all__ = [
     "RotationWind",
     "Scenario",
     "ScenarioError",
+    "SimulationResult",
     "TimeCost",
     "UniformWind",
     "WindgraphError",
+    "assign",
     "build_graph",
     "edge_costs",
+    "fly",
     "load_scenario",
+    "optimal_path",
+    "plan_fleet",
     "scenario_from_dict",
+    "scenario_roadmap",
+    "simulate",
     "solve_segments",
 ]

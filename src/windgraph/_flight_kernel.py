@@ -248,6 +248,15 @@ def fly(starts, targets, rows, next_hop, lower, spacing, n2, top0, top1,
                 break
         if code[i] == END_TIME_LIMIT:
             t_end[i] = step * dt
+            if step > 0 and records[i, n_rec - 1, 0] < t_end[i]:  # end where it ended
+                if n_rec == cap:
+                    n_rec -= 1
+                records[i, n_rec, 0] = t_end[i]
+                records[i, n_rec, 1] = p0
+                records[i, n_rec, 2] = p1
+                records[i, n_rec, 3] = u0
+                records[i, n_rec, 4] = u1
+                n_rec += 1
         final[i, 0] = p0
         final[i, 1] = p1
         count[i] = n_rec

@@ -84,17 +84,25 @@ def unserved_uavs(reachable: NDArray[np.bool_]) -> tuple[int, ...]:
 
 
 def _raise_unserved(c: NDArray[np.float64]) -> None:
+    """Raise unless some assignment reaches a target for every UAV.
+
+    The UAVs named are those a maximum matching of the reachable pairs leaves out: as
+    many as cannot be served, every UAV that reaches no target among them.
+    """
     reachable = np.isfinite(c)
     unserved = unserved_uavs(reachable)
     if not unserved:
         return
     stranded = [int(i) for i in np.flatnonzero(~reachable.any(axis=1))]
+    competing = [i for i in unserved if i not in stranded]
+    parts = []
     if stranded:
-        msg = f"UAV(s) {stranded} cannot reach any target"
-    else:
-        msg = (f"no assignment reaches a target for every UAV: UAV(s) {list(unserved)} are "
-               "left without a reachable target (they compete for the same few targets)")
-    raise AssignmentError(msg, unserved=tuple(stranded) or unserved)
+        parts.append(f"UAV(s) {stranded} cannot reach any target")
+    if competing:
+        parts.append(f"UAV(s) {competing} are left without a reachable target (they compete "
+                     "with others for the same few targets)")
+    raise AssignmentError("no assignment serves every UAV: " + "; ".join(parts),
+                          unserved=unserved)
 
 
 def assign_permutations(costs: ArrayLike) -> Assignment:
@@ -108,6 +116,8 @@ def assign_permutations(costs: ArrayLike) -> Assignment:
             f"{t} targets (limit {MAX_PERMUTATIONS:,}); use 'hungarian', which is exact at any size"
         )
     _raise_unserved(c)
+    if m == 0:
+        return Assignment(np.zeros(0, np.intp), np.zeros(0), "permutations", "sum")
     perms = np.array(list(itertools.permutations(range(t), m)), dtype=np.intp).reshape(-1, m)
     totals = c[np.arange(m), perms].sum(axis=1)
     best = perms[int(np.argmin(totals))]

@@ -16,6 +16,8 @@ Each barrier is a frozen object with two vectorised predicates:
 * ``contains(points (..., 2)) -> (...) bool``: strictly inside;
 * ``segment_hits(p (E, 2), q (E, 2)) -> (E,) bool``: the closed segment ``[p, q]`` meets
   the open set;
+* ``depth(points (..., 2)) -> (...) float``: the distance from a point inside to the
+  barrier's boundary (how deep a UAV has strayed in), 0 outside;
 
 and ``as_polygon(bounds)``, a shapely polygon of the barrier clipped to a box (for figures
 and for exact geometry in the optimal-path module).
@@ -41,6 +43,8 @@ class Barrier(Protocol):
     def contains(self, points: NDArray[np.float64]) -> NDArray[np.bool_]: ...
 
     def segment_hits(self, p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.bool_]: ...
+
+    def depth(self, points: NDArray[np.float64]) -> NDArray[np.float64]: ...
 
     def as_polygon(self, bounds: NDArray[np.float64]) -> shapely.Polygon: ...
 
@@ -107,6 +111,13 @@ class HalfPlanes:
         # {l in [0, 1] : l > lo, l < hi} is non-empty
         return ~never.any(axis=-1) & (lo < hi) & (lo < 1) & (hi > 0)
 
+    def depth(self, points):
+        # for a point of a convex set, the distance to the boundary is the least
+        # distance to one of its lines
+        p = np.asarray(points, dtype=float)
+        g = (p @ self.a.T - self.b) / np.hypot(self.a[:, 0], self.a[:, 1])
+        return np.maximum(g.min(axis=-1), 0.0)
+
     def as_polygon(self, bounds):
         box = _box(bounds, pad=1.0)
         big = 1e3 * (1 + np.abs(np.asarray(bounds)).max())
@@ -157,6 +168,10 @@ class Circle:
         t = np.where(len2 > 0, t, 0.0)
         closest = p + t[..., None] * dq - c
         return np.hypot(closest[..., 0], closest[..., 1]) < self._inside_radius()
+
+    def depth(self, points):
+        p = np.asarray(points, dtype=float) - np.asarray(self.center)
+        return np.maximum(self.radius - np.hypot(p[..., 0], p[..., 1]), 0.0)
 
     def as_polygon(self, bounds):
         return shapely.Point(self.center).buffer(self.radius, quad_segs=64)
@@ -224,6 +239,15 @@ class Polygon:
             hits[idx] = shapely.intersects(lines, self._core) & ~shapely.touches(
                 lines, self._core)
         return hits
+
+    def depth(self, points):
+        p = np.asarray(points, dtype=float)
+        flat = p.reshape(-1, 2)
+        out = np.zeros(len(flat))
+        inside = shapely.contains_xy(self._shape, flat[:, 0], flat[:, 1])
+        if inside.any():
+            out[inside] = shapely.distance(shapely.points(flat[inside]), self._shape.boundary)
+        return out.reshape(p.shape[:-1])
 
     def as_polygon(self, bounds):
         return self._shape

@@ -143,6 +143,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    if args.trajectories:
+        from .export import check_trajectory_path
+
+        check_trajectory_path(args.trajectories)  # before the flight, not after
     scenario = load_scenario(args.scenario)
     plan = _plan(args, scenario, assign_targets=True)
     options: dict[str, Any] = {"mode": args.mode}
@@ -193,7 +197,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"windgraph: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:
-        print(f"windgraph: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"windgraph: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
     except ImportError as exc:  # an optional extra is missing
         print(f"windgraph: error: {exc}", file=sys.stderr)

@@ -28,11 +28,8 @@ def trajectory_table(result: SimulationResult) -> np.ndarray:
     return np.vstack(blocks) if blocks else np.zeros((0, 6))
 
 
-def write_trajectories(result: SimulationResult, path: str | os.PathLike) -> Path:
-    """Write every UAV's trajectory to ``path``: CSV (``uav,t,x1,x2,u1,u2``) or ``.npz``.
-
-    The format follows the extension; the file is written whole or not at all.
-    """
+def check_trajectory_path(path: str | os.PathLike) -> Path:
+    """The path as a :class:`Path`, if its extension names a trajectory format."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in TRAJECTORY_FORMATS:
@@ -40,6 +37,16 @@ def write_trajectories(result: SimulationResult, path: str | os.PathLike) -> Pat
             f"trajectories file {os.fspath(path)!r}: unknown extension {suffix or '(none)'!r} "
             f"(expected one of {', '.join(TRAJECTORY_FORMATS)})"
         )
+    return path
+
+
+def write_trajectories(result: SimulationResult, path: str | os.PathLike) -> Path:
+    """Write every UAV's trajectory to ``path``: CSV (``uav,t,x1,x2,u1,u2``) or ``.npz``.
+
+    The format follows the extension; the file is written whole or not at all.
+    """
+    path = check_trajectory_path(path)
+    suffix = path.suffix.lower()
     table = trajectory_table(result)
     if suffix == ".csv":
         buf = io.StringIO()

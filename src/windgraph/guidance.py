@@ -188,7 +188,8 @@ class FleetGuidance:
         status[outside] = _OUTSIDE
         u = sol.control
         u[status >= _UNREACHABLE] = np.nan
-        return GuidanceCommand(u, aim, np.where(final, -1, hop), node, status)
+        waypoint = np.where(final, -1, hop).astype(np.intp)
+        return GuidanceCommand(u, aim, waypoint, node, status)
 
     def _blocked_switch(self, p, frac, waypoints, hop, keep, reach2):
         """UAVs that must hold their waypoint because the next leg would cut a barrier.

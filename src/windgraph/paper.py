@@ -8,6 +8,7 @@ only to be shown beside windgraph's own results; nothing is computed from them.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -79,7 +80,7 @@ def paper_scenario_dict(problem: ProblemName, params: ParameterSet) -> dict[str,
     if problem not in PROBLEMS:
         raise ValueError(f"problem must be one of {', '.join(PROBLEMS)}, got {problem!r}")
     n = params.nodes
-    return {
+    return copy.deepcopy({
         "domain": {"bounds": [[-100.0, 100.0], [-100.0, 100.0]]},
         "grid": {"nodes": [n, n], "radius": params.r},
         "wind": {"kind": "rotation", "omega": OMEGA},
@@ -89,7 +90,7 @@ def paper_scenario_dict(problem: ProblemName, params: ParameterSet) -> dict[str,
         "fleet": {"starts": STARTS[problem], "targets": TARGETS[problem],
                   "assignment": "permutations"},
         "simulation": {"dt": 0.001},
-    }
+    })  # a fresh mapping: callers may edit it
 
 
 def paper_scenario(problem: ProblemName, params: ParameterSet | str) -> Scenario:

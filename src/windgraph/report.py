@@ -67,8 +67,9 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
                      f"{np.abs(diff).mean():.3f} | {int((np.abs(diff) <= AGREE_ABS).sum())}/4 |")
     L += ["", *_estimate_detail(cases), ""]
     L += ["### Where the largest differences come from", "",
-          "Each estimate recomputed without the wedge, and on a wider domain (±120 with the "
-          "same s and r), for the five largest differences from the paper:", "",
+          "Each estimate recomputed without the wedge, and on a domain wider by at least 20 "
+          "on every side (the same s, r and nodes), for the five largest differences from "
+          "the paper:", "",
           "| problem | parameter set | UAV | windgraph | paper | without wedge | wider domain |",
           "|---|---|---|---|---|---|---|"]
     gaps = []
@@ -86,9 +87,12 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
     # --- optimum -------------------------------------------------------------------
     L += ["## Against the true optimum", "",
           "The paper compares its paths with analytical solutions it does not give. "
-          "windgraph computes them (`windgraph.optimal`): closed forms where their path "
-          "clears the barrier and stays in the domain, otherwise a constrained numerical "
-          "optimum (direct collocation from several homotopy classes). Relative errors:", "",
+          "windgraph computes them (`windgraph.optimal`): the closed forms where their path "
+          "clears the barrier and stays in the domain; where it does not, two closed-form "
+          "legs through the barrier's corner (proved optimal by a lower bound over the gap "
+          "every feasible path must cross), a search over radius profiles for fuel, or a "
+          "numerical transcription. The method of each number is listed below. Relative "
+          "errors:", "",
           "| problem | parameter set | estimate vs optimum (mean) | simulated vs optimum (mean) "
           "| estimate − optimum (min … max) |", "|---|---|---|---|---|"]
     for prob in PROBLEMS:
@@ -119,6 +123,19 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
         for i, ok in enumerate(c.arrived):
             if not ok:
                 L.append(f"- {c.problem}, {c.params.label}, UAV {i + 1}: {c.reasons[i]}")
+    L += ["", "The same flights under eq. 11 taken literally (`mode=\"nearest\"`: the "
+          "temporary target recomputed at every step), mean relative gap between the realised "
+          "and the estimated cost:", "",
+          "| problem | parameter set | waypoint hold (default) | literal eq. 11 | "
+          "literal eq. 11 arrived |", "|---|---|---|---|---|"]
+    for c in cases.values():
+        est = np.asarray(c.estimated)
+        hold = np.mean(np.abs(np.asarray(c.simulated) - est) / est)
+        lit = np.asarray(c.simulated_nearest)
+        ok = np.asarray(c.arrived_nearest)
+        lit_gap = np.mean(np.abs(lit[ok] - est[ok]) / est[ok]) if ok.any() else np.nan
+        L.append(f"| {c.problem} | {c.params.label} | {100 * hold:.2f} % | "
+                 f"{100 * lit_gap:.2f} % | {int(ok.sum())}/{len(ok)} |")
     L.append("")
 
     # --- convergence -------------------------------------------------------------------
@@ -153,7 +170,7 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
                  if paper and max(paper) < min(fixed) else
                  "Here the run does not show the expected separation between the two."), ""]
 
-    L += _causes()
+    L += _causes(cases, optima)
     return "\n".join(L) + "\n"
 
 
@@ -168,26 +185,55 @@ def _estimate_detail(cases) -> list[str]:
     return out
 
 
-def _causes() -> list[str]:
-    return [
-        "## Why the numbers differ from the paper's",
-        "",
-        "- **Eq. 10 is solved exactly here.** With the rate tau = 1/dt the constraint "
-        "`u = d tau - w in Omega_u` is an interval of tau, so the time cost is 1/tau_max and "
-        "the fuel cost min ||d - w t|| over the admissible t, in closed form. The paper does "
-        "not say how it solved eq. 10; a numerical or sampled solution gives slightly "
-        "different edge weights, and at the coarse grids (few edge directions) a small "
-        "change in weights changes the shortest path.",
-        "- **The barrier test.** windgraph drops an edge iff some point of its segment is "
-        "strictly inside the open wedge; edges along the wedge's sides and through its apex "
-        "are kept. The paper does not say how it tested crossings; a test on sampled points "
-        "lets edges clip the wedge's thin apex, which shortens paths that pass over it.",
-        "- **The domain boundary.** Paths are confined to the closed square; nodes on its "
-        "edge have truncated neighbourhoods. Starts on the boundary (the fuel example's "
-        "(100, 0)) pay for that at coarse and fine grids alike.",
-        "- **Coarse grids.** At s = 4, r = 4√2 every node has the 8 neighbours of the paper's "
-        "'eight neighbourhood search'; the estimate is then far from the optimum for any "
-        "reasonable solver, and small differences in edge weights decide the assignment.",
+def _causes(cases, optima) -> list[str]:
+    """Possible causes of the differences, each tested against this run's numbers."""
+    out = ["## Why the numbers differ from the paper's", ""]
+    rows = []
+    for (prob, tag), c in cases.items():
+        if c.assignment != PAPER_ASSIGNMENT[prob][tag]:
+            continue
+        for i, k in enumerate(c.assignment):
+            paper = PAPER_COST[prob][tag][i]
+            rows.append((prob, c, i, c.estimated[i], paper, c.estimated_no_barrier[i],
+                         c.estimated_wide_domain[i], optima[(prob, i, k)]["cost"]))
+    big = [r for r in rows if abs(r[3] - r[4]) > AGREE_ABS]
+    wedge = [r for r in big if abs(r[5] - r[4]) <= 0.5 * abs(r[3] - r[4])]
+    below_free = [r for r in big if r[4] < r[5] - AGREE_ABS]
+    edge = [r for r in big if abs(r[6] - r[4]) <= 0.5 * abs(r[3] - r[4])]
+    exact = [r for r in rows if abs(r[3] - r[4]) <= AGREE_ABS]
+    out += [
+        f"- **Where they agree.** {len(exact)} of {len(rows)} estimates (same assignment) "
+        f"agree with the paper's within {AGREE_ABS}; "
+        + (", ".join(f"{r[0]} UAV {r[2] + 1} at {r[1].params.label} ({r[3]:.2f})"
+                     for r in exact[:6])) + ". Where the paths are the same, the edge "
+        "weights are evidently the same: windgraph solves eq. 10 in closed form (with the "
+        "rate tau = 1/dt the control set is an interval of tau), and the paper's values "
+        "are consistent with that.",
+        f"- **The wedge.** Removing the barrier brings {len(wedge)} of the {len(big)} "
+        "larger differences to within half of their size"
+        + (": " + ", ".join(f"{r[0]} UAV {r[2] + 1} at {r[1].params.label} "
+                            f"({r[3]:.2f} → {r[5]:.2f}, paper {r[4]:.2f})" for r in wedge[:4])
+           if wedge else "") + ". The paper does not say how it tested crossings; "
+        "windgraph drops an edge iff some point of its segment is strictly inside the open "
+        "wedge, so a looser test (on nodes or sampled points) would give shorter paths near "
+        "the apex."
+        + (f" But {len(below_free)} of the paper's values are below windgraph's estimate "
+           "even without any barrier ("
+           + ", ".join(f"{r[0]} UAV {r[2] + 1} at {r[1].params.label}: paper {r[4]:.2f}, "
+                       f"no wedge {r[5]:.2f}, optimum {r[7]:.2f}" for r in below_free[:4])
+           + "), which no barrier test explains; their cause is not found."
+           if below_free else ""),
+        f"- **The domain's edge.** A wider domain (same s, r and nodes) brings {len(edge)} of "
+        "them to within half of their size"
+        + (" (" + ", ".join(f"{r[0]} UAV {r[2] + 1} at {r[1].params.label}: {r[3]:.2f} → "
+                            f"{r[6]:.2f}, paper {r[4]:.2f}" for r in edge[:4]) + ")"
+           if edge else "")
+        + ", so truncated neighbourhoods at the boundary "
+        + ("explain part of the gap." if edge else "are not the cause."),
+        "- **Coarse grids.** At s = 4, r = 4√2 every node has the 8 neighbours of the "
+        "paper's 'eight neighbourhood search'; the estimate is far from the optimum for any "
+        "solver (see the table above), and small differences in edge weights decide the "
+        "assignment.",
         "",
         "## Where windgraph departs from the paper on purpose",
         "",
@@ -198,7 +244,8 @@ def _causes() -> list[str]:
         "- Guidance: the paper stops within s of the target; windgraph flies the last "
         "stretch straight to it. It also holds the temporary target until reached "
         "(`mode=\"waypoint\"`); the literal eq. 11 (`mode=\"nearest\"`) re-aims at every step "
-        "and, for the fuel objective, realises markedly more fuel than it estimates.",
+        "(see the closed-loop table above for what that costs).",
         "- Shortest paths: Dijkstra from the four targets on the reversed graph instead of "
         "Floyd-Warshall (identical costs; Floyd-Warshall at s = 1 would need 13 GB for D).",
     ]
+    return out

@@ -66,10 +66,13 @@ class CaseResult:
     reasons: list[str]
     intrusion: list[float]
     paths: list[np.ndarray]
-    #: estimated costs of the same pairs without the barrier, and on a wider domain
-    #: (+-120, same s and r): how much of each estimate the wedge and the edge explain
+    #: estimated costs of the same pairs without the barrier, and on a domain wider by at
+    #: least 20 a side (same s, r and nodes): how much the wedge and the edge explain
     estimated_no_barrier: list[float] = field(default_factory=list)
     estimated_wide_domain: list[float] = field(default_factory=list)
+    #: realised costs under the literal eq. 11 (mode "nearest"), and whether they arrived
+    simulated_nearest: list[float] = field(default_factory=list)
+    arrived_nearest: list[bool] = field(default_factory=list)
     seconds: dict[str, float] = field(default_factory=dict)
 
 
@@ -82,8 +85,9 @@ def _run_case(problem: ProblemName, params: ParameterSet, dt: float) -> CaseResu
     t2 = time.perf_counter()
     a = plan.assignment
     assert a is not None
+    literal = fly(plan, dt=dt, mode="nearest")
     no_barrier = _pair_estimates(problem, params, a.targets, barrier=False)
-    wide = _pair_estimates(problem, params, a.targets, half_width=120.0)
+    wide = _pair_estimates(problem, params, a.targets, wider=True)
     return CaseResult(
         problem=problem, params=params,
         nodes=int(plan.roadmap.info["nodes"]), edges=int(plan.roadmap.info["edges"]),
@@ -95,19 +99,28 @@ def _run_case(problem: ProblemName, params: ParameterSet, dt: float) -> CaseResu
         paths=[f.trajectory.positions[:: max(1, len(f.trajectory.positions) // 600)]
                for f in result.flights],
         estimated_no_barrier=no_barrier, estimated_wide_domain=wide,
+        simulated_nearest=[f.realised_cost for f in literal.flights],
+        arrived_nearest=[f.arrived for f in literal.flights],
         seconds={"offline": t1 - t0, "simulation": t2 - t1},
     )
 
 
 def _pair_estimates(problem: ProblemName, params: ParameterSet, targets, *,
-                    barrier: bool = True, half_width: float = 100.0) -> list[float]:
-    """Estimated cost of UAV i -> targets[i] on a variant of the paper's scenario."""
+                    barrier: bool = True, wider: bool = False) -> list[float]:
+    """Estimated cost of UAV i -> targets[i] on a variant of the paper's scenario.
+
+    ``wider`` grows the domain by at least 20 on every side, by an even number of cells, so
+    that the nodes keep their positions and ``rint``'s half-to-even ties (the paper's
+    starts sit half-way between nodes at s = 4) round to the same nodes.
+    """
     raw = paper_scenario_dict(problem, params)
     if not barrier:
         raw.pop("barrier")
-    if half_width != 100.0:
-        n = round(2 * half_width / params.s) + 1
-        raw["domain"] = {"bounds": [[-half_width, half_width], [-half_width, half_width]]}
+    if wider:
+        cells = 2 * math.ceil(10.0 / params.s)
+        half = 100.0 + cells * params.s
+        n = params.nodes + 2 * cells
+        raw["domain"] = {"bounds": [[-half, half], [-half, half]]}
         raw["grid"] = {"nodes": [n, n], "radius": params.r}
     plan = plan_fleet(scenario_from_dict(raw), assign_targets=False)
     m = len(plan.start_nodes)
@@ -262,6 +275,8 @@ def _records(cases, optima) -> list[dict[str, Any]]:
                 "estimated_cost": c.estimated[i], "simulated_cost": c.simulated[i],
                 "arrived": c.arrived[i], "max_intrusion": c.intrusion[i],
                 "optimal_cost": opt["cost"], "optimal_method": opt["method"],
+                "simulated_cost_literal_eq11": c.simulated_nearest[i],
+                "arrived_literal_eq11": c.arrived_nearest[i],
                 "estimated_cost_without_barrier": c.estimated_no_barrier[i],
                 "estimated_cost_wider_domain": c.estimated_wide_domain[i],
                 "paper_target": scenario_fleet.targets[paper_k].tolist(),

@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
-import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from .costs import FuelCost, TimeCost
@@ -216,8 +215,8 @@ def simulate(
     max_steps = int(np.ceil(max_time / dt))
     every = max(1, round((record_interval or max(dt, 0.01)) / dt))
     lo_box, hi_box = grid.bounds[:, 0], grid.bounds[:, 1]
-    shapes = [b.as_polygon(grid.bounds) for b in problem.barriers]
-    boxes = np.asarray([sh.bounds for sh in shapes], dtype=float).reshape(-1, 4)
+    boxes = np.asarray([b.as_polygon(grid.bounds).bounds for b in problem.barriers],
+                       dtype=float).reshape(-1, 4)
     intrusion = np.zeros(m)
 
     if engine not in ENGINES:
@@ -285,7 +284,7 @@ def simulate(
         step += 1
         moved = active & ~hit
         excursion = np.maximum(lo_box - p, p - hi_box).max(axis=1)
-        depth = _barrier_depth(shapes, boxes, p) if len(boxes) else excursion * 0.0
+        depth = _barrier_depth(problem.barriers, boxes, p) if len(boxes) else excursion * 0.0
         np.maximum(intrusion, np.maximum(excursion, depth), out=intrusion)
         left = moved & (excursion > depth_tol)
         crashed = moved & (depth > depth_tol)
@@ -305,6 +304,10 @@ def simulate(
     for i in np.flatnonzero(active):
         reason[i] = TIME_LIMIT
         t_end[i] = step * dt
+        if rec_t[i][-1] < t_end[i]:  # the trajectory ends where the flight ended
+            rec_t[i].append(t_end[i])
+            rec_p[i].append(p[i].copy())
+            rec_u[i].append(u[i].copy())
 
     flights = []
     for i in range(m):
@@ -430,22 +433,18 @@ def _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt, tol
                             steps=steps)
 
 
-def _barrier_depth(shapes, boxes, p: NDArray[np.float64]) -> NDArray[np.float64]:
+def _barrier_depth(barriers, boxes, p: NDArray[np.float64]) -> NDArray[np.float64]:
     """Depth (M,) of each position inside the barriers (distance to their boundary), 0 outside.
 
-    Only positions inside a barrier's bounding box are tested exactly (shapely).
+    Only positions inside a barrier's bounding box (``boxes`` (B, 4)) are tested.
     """
     depth = np.zeros(len(p))
     near = ((p[:, None, 0] > boxes[:, 0]) & (p[:, None, 0] < boxes[:, 2])
             & (p[:, None, 1] > boxes[:, 1]) & (p[:, None, 1] < boxes[:, 3]))
     if not near.any():
         return depth
-    for b, shape in enumerate(shapes):
+    for b, barrier in enumerate(barriers):
         i = np.flatnonzero(near[:, b])
         if len(i):
-            inside = shapely.contains_xy(shape, p[i, 0], p[i, 1])
-            if inside.any():
-                j = i[inside]
-                d = shapely.distance(shapely.points(p[j]), shape.boundary)
-                depth[j] = np.maximum(depth[j], d)
+            depth[i] = np.maximum(depth[i], barrier.depth(p[i]))
     return depth

@@ -1,0 +1,92 @@
+"""The paper's Section 4 scenarios: ``examples/*.toml`` are the same as ``paper_scenario``."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+from conftest import EXAMPLES
+
+from windgraph import load_scenario, paper
+from windgraph.paper import (
+    PAPER_ASSIGNMENT,
+    PAPER_COST,
+    PARAMETER_SETS,
+    PROBLEMS,
+    STARTS,
+    TARGETS,
+    paper_scenario,
+    paper_scenario_dict,
+)
+
+NAMES = [(problem, ps.tag) for problem in PROBLEMS for ps in PARAMETER_SETS]
+
+
+def test_every_example_file_is_a_paper_scenario():
+    files = {p.name for p in EXAMPLES.glob("*.toml")}
+    assert files == {f"{problem}_{tag}.toml" for problem, tag in NAMES}
+
+
+@pytest.mark.parametrize(("problem", "tag"), NAMES)
+def test_example_file_equals_paper_scenario(problem, tag):
+    from_file = load_scenario(EXAMPLES / f"{problem}_{tag}.toml")
+    built = paper_scenario(problem, tag)
+    assert built.problem.fingerprint  # not a problem with user callables
+    assert from_file.problem.fingerprint == built.problem.fingerprint
+    a, b = from_file.require_fleet(), built.require_fleet()
+    np.testing.assert_array_equal(a.starts, b.starts)
+    np.testing.assert_array_equal(a.targets, b.targets)
+    assert a.assignment == b.assignment == "permutations"
+    assert from_file.simulation == built.simulation
+    assert built.simulation.dt == 1e-3
+
+
+@pytest.mark.parametrize("ps", PARAMETER_SETS, ids=lambda ps: ps.tag)
+def test_parameter_sets(ps):
+    expected = {"s4": (4.0, 4 * math.sqrt(2), 51), "s2": (2.0, 2 * math.sqrt(5), 101),
+                "s4-3": (4 / 3, 16 / 3, 151), "s1": (1.0, 5.0, 201)}[ps.tag]
+    s, r, nodes = expected
+    assert ps.nodes == nodes
+    for problem in PROBLEMS:
+        sc = paper_scenario(problem, ps)
+        grid = sc.problem.grid
+        assert grid.shape == (nodes, nodes)
+        np.testing.assert_allclose(grid.spacing, s, rtol=1e-12)
+        np.testing.assert_allclose(sc.problem.radius, r, rtol=1e-12)
+        assert sc.problem.cost.kind == problem
+        assert len(sc.problem.barriers) == 1
+
+
+def test_fleets_are_the_papers():
+    assert STARTS["time"] == [[-100.0, -10.0], [-100.0, 10.0], [-80.0, -10.0], [-80.0, 10.0]]
+    assert TARGETS["time"] == [[90.0, 50.0], [90.0, 25.0], [40.0, -70.0], [50.0, -80.0]]
+    for problem in PROBLEMS:
+        for tag, assignment in PAPER_ASSIGNMENT[problem].items():
+            assert sorted(assignment) == [0, 1, 2, 3], (problem, tag)
+            assert len(PAPER_COST[problem][tag]) == 4
+
+
+def test_scenario_dict_is_a_fresh_mapping(monkeypatch):
+    """Editing one returned mapping (say, to add a UAV) must not change the next one."""
+    # private copies of the module's tables, so that a failure here cannot leak into
+    # other tests of the session
+    for name in ("STARTS", "TARGETS", "WEDGE"):
+        monkeypatch.setattr(paper, name, copy.deepcopy(getattr(paper, name)))
+    ps = PARAMETER_SETS[0]
+    d = paper_scenario_dict("time", ps)
+    d["fleet"]["starts"].append([0.0, -50.0])
+    d["fleet"]["starts"][0][0] = -99.0
+    d["barrier"][0]["a"][0][0] = 0.0
+    again = paper_scenario_dict("time", ps)
+    assert again["fleet"]["starts"] == [[-100.0, -10.0], [-100.0, 10.0], [-80.0, -10.0],
+                                        [-80.0, 10.0]]
+    assert again["barrier"][0]["a"] == [[-8.0, 1.0], [8.0, 1.0]]
+
+
+def test_unknown_names_list_the_valid_ones():
+    with pytest.raises(ValueError, match="s4, s2, s4-3, s1"):
+        paper_scenario("time", "s3")
+    with pytest.raises(ValueError, match="time, fuel"):
+        paper_scenario("distance", "s4")
