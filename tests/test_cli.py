@@ -378,3 +378,56 @@ def test_console_script_bad_input(tmp_path):
     assert_one_line_error(proc.returncode, proc.stdout, proc.stderr, "missing.toml")
     proc = script("simulate", S4, "--no-such-option")
     assert_one_line_error(proc.returncode, proc.stdout, proc.stderr, "--no-such-option")
+
+
+# --- windgraph roadmap ----------------------------------------------------------------
+def test_roadmap_command_saves_what_plan_then_reuses(capsys, monkeypatch, tmp_path):
+    out = tmp_path / "fleet.npz"
+    code, stdout, _ = run(["roadmap", str(S4), "--out", str(out), "--quiet"], capsys)
+    assert code == 0 and out.exists() and "4 target fields over 2601 nodes" in stdout
+    direct = json.loads(run(["plan", str(S4), "--json"], capsys)[1])
+    monkeypatch.setattr(Roadmap, "build", no_build)  # the saved roadmap must serve
+    reused = json.loads(run(["plan", str(S4), "--json", "--roadmap", str(out)], capsys)[1])
+    assert reused == direct
+
+
+def test_roadmap_command_many_targets_into_a_store(capsys, tmp_path):
+    rng = np.random.default_rng(11)
+    positions = rng.uniform(-99.0, 99.0, size=(30, 2))
+    problem = load_scenario(S4).problem
+    positions = positions[~problem.blocked(positions)]
+    np.savetxt(tmp_path / "targets.csv", positions, delimiter=",")
+    store = tmp_path / "store"
+    code, _, err = run(["roadmap", str(S4), "--targets", str(tmp_path / "targets.csv"),
+                        "--out", str(store), "--format", "dir", "--dtype", "float32"], capsys)
+    assert code == 0
+    assert "target fields:" in err  # the progress display
+    nodes = np.unique(problem.grid.nearest_node(positions))
+    saved = Roadmap.load(store, mmap=True)
+    assert isinstance(saved.cost_to_go, np.memmap)  # read lazily
+    reference = Roadmap.build(problem, nodes)
+    np.testing.assert_array_equal(saved.roots, reference.roots)
+    # float32 storage: relative rounding of 2**-24 on each stored cost
+    np.testing.assert_allclose(saved.cost_to_go, reference.cost_to_go, rtol=2**-23)
+
+
+def test_roadmap_command_all_pairs_is_floyd_warshall(capsys, tmp_path):
+    out = tmp_path / "all.npz"
+    assert run(["roadmap", str(S4), "--targets", "all", "--out", str(out), "--quiet"],
+               capsys)[0] == 0
+    problem = load_scenario(S4).problem
+    fw = Roadmap.build(problem, None, method="floyd-warshall")
+    np.testing.assert_allclose(Roadmap.load(out).D, fw.D, rtol=METHOD_RTOL)
+
+
+@pytest.mark.parametrize(
+    ("targets", "fragment"),
+    [("targets.txt", "expected 'fleet', 'all', or a .csv or .npy"),
+     ("bad.csv", "expected finite positions of shape (K, 2)")],
+)
+def test_roadmap_command_bad_targets(capsys, tmp_path, targets, fragment):
+    (tmp_path / "bad.csv").write_text("1,2,3\n4,5,6\n")
+    code, out, err = run(["roadmap", str(S4), "--targets", str(tmp_path / targets),
+                          "--out", str(tmp_path / "x.npz")], capsys)
+    assert_one_line_error(code, out, err, fragment)
+    assert not (tmp_path / "x.npz").exists()

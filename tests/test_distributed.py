@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
+import distributed  # the "distributed" extra; `make test` installs it
 import numpy as np
 import pytest
 from conftest import EXAMPLES
 
 from windgraph import Roadmap, load_scenario
-
-distributed = pytest.importorskip("distributed")
-
-from windgraph.distributed import dask_roadmap  # noqa: E402
+from windgraph.distributed import dask_roadmap
 
 
 @pytest.fixture(scope="module")
@@ -24,8 +22,6 @@ def client():
 
 @pytest.mark.parametrize("method", ["dijkstra", "implicit"])
 def test_dask_store_matches_local_roadmap(client, tmp_path, method):
-    if method == "implicit":
-        pytest.importorskip("numba")
     problem = load_scenario(EXAMPLES / "fuel_s4.toml").problem
     targets = np.random.default_rng(5).choice(problem.grid.n_nodes, 37, replace=False)
     local = Roadmap.build(problem, targets, workers=1)

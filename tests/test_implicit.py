@@ -22,9 +22,6 @@ from windgraph import (
     build_graph,
     load_scenario,
 )
-
-pytest.importorskip("numba")
-
 from windgraph.implicit import ImplicitGraph, implicit_fields, implicit_support
 
 #: Different equal-cost paths sum in another order.

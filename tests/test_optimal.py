@@ -488,7 +488,7 @@ def test_inputs_are_not_mutated_and_start_equal_target_is_free():
 
 
 def test_plot_returns_the_line():
-    matplotlib = pytest.importorskip("matplotlib")
+    import matplotlib
     matplotlib.use("Agg")
     path = time_optimal_rotating((-80, -10), (40, -70), OMEGA, BOX, samples=11)
     line = path.plot()

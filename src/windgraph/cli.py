@@ -6,6 +6,8 @@
     windgraph plan      SCENARIO.toml [--assignment permutations|hungarian|bottleneck] [--json]
     windgraph simulate  SCENARIO.toml [--dt 0.001] [--mode waypoint|nearest] [--json]
                                       [--trajectories FILE.csv|FILE.npz]
+    windgraph roadmap   SCENARIO.toml --out FILE [--targets fleet|all|POSITIONS.csv|.npy]
+                                      [--format npz|dir] [--dtype float32] [--workers N]
     windgraph reproduce [--out DIR]
 
 ``costs``, ``plan`` and ``simulate`` take ``--roadmap FILE`` to reuse (or create) a saved
@@ -19,6 +21,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -79,6 +82,27 @@ def build_parser() -> argparse.ArgumentParser:
                    help="guidance law (default: waypoint; 'nearest' is eq. 11 literally)")
     p.add_argument("--trajectories", metavar="FILE",
                    help="write every trajectory to FILE (.csv: uav,t,x1,x2,u1,u2; or .npz)")
+
+    p = sub.add_parser("roadmap", help="build the off-line part once and save it",
+                       description="Build a roadmap (target fields) and save it; plan and "
+                                   "simulate reuse it with --roadmap.")
+    p.add_argument("scenario", help="scenario file (TOML)")
+    p.add_argument("--out", required=True, metavar="PATH",
+                   help="output: an .npz file, or a directory field store with --format dir")
+    p.add_argument("--targets", default="fleet", metavar="WHICH",
+                   help="'fleet' (the scenario's targets, default), 'all' (every node: all "
+                        "pairs), or a file of target positions (.csv with two columns x1,x2, "
+                        "or .npy of shape (K, 2))")
+    p.add_argument("--method", choices=METHODS, default="dijkstra")
+    p.add_argument("--format", choices=("npz", "dir"), default="npz",
+                   help="npz file, or a directory store written field by field (for many "
+                        "targets; memory-mapped when read)")
+    p.add_argument("--dtype", choices=("float64", "float32"), default="float64",
+                   help="of the stored costs (float32 halves them, relative error 6e-8)")
+    p.add_argument("--workers", type=int, metavar="N", help="cores to use (default: all)")
+    p.add_argument("--memory-limit", type=_positive_float, metavar="GIB",
+                   default=DEFAULT_MEMORY_LIMIT / 2**30)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = sub.add_parser("reproduce", help="reproduce the paper's Section 4 (tables, figures)",
                        description="Reproduce Section 4: Tables 1-2, Figures 2-3, convergence.")
@@ -172,6 +196,74 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if result.all_arrived else 1
 
 
+def _target_nodes(args: argparse.Namespace, scenario: Scenario):
+    grid = scenario.problem.grid
+    if args.targets == "all":
+        return None
+    if args.targets == "fleet":
+        return grid.nearest_node(scenario.require_fleet().targets)
+    path = Path(args.targets)
+    suffix = path.suffix.lower()
+    if suffix not in (".npy", ".csv"):
+        raise WindgraphError(f"--targets {args.targets!r}: expected 'fleet', 'all', or a "
+                             ".csv or .npy file of positions")
+    try:
+        if suffix == ".npy":
+            positions = np.load(path, allow_pickle=False)
+        else:
+            positions = np.loadtxt(path, delimiter=",", ndmin=2)
+    except ValueError as exc:
+        raise WindgraphError(f"--targets {args.targets!r}: cannot read positions: {exc}") from None
+    if positions.ndim != 2 or positions.shape[1] != 2 or not np.all(np.isfinite(positions)):
+        raise WindgraphError(f"--targets {args.targets!r}: expected finite positions of shape "
+                             f"(K, 2), got shape {positions.shape}")
+    return grid.nearest_node(positions)
+
+
+class _ProgressBar:
+    """``progress(done, total)`` drawn on stderr: a bar on a terminal, else a line per 10 %."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+        self.tty = sys.stderr.isatty()
+        self.shown = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        frac = done / total if total else 1.0
+        if self.tty:
+            bar = "#" * int(30 * frac)
+            print(f"\r{self.label} [{bar:<30}] {done}/{total}", end="", file=sys.stderr,
+                  flush=True)
+            if done >= total:
+                print(file=sys.stderr)
+        elif int(10 * frac) > self.shown:
+            self.shown = int(10 * frac)
+            print(f"{self.label}: {done}/{total}", file=sys.stderr, flush=True)
+
+
+def cmd_roadmap(args: argparse.Namespace) -> int:
+    from .roadmap import Roadmap
+
+    scenario = load_scenario(args.scenario)
+    targets = _target_nodes(args, scenario)
+    if args.workers is not None and args.workers < 1:
+        raise WindgraphError(f"--workers must be >= 1, got {args.workers}")
+    progress = None if args.quiet else _ProgressBar("target fields")
+    store = args.out if args.format == "dir" else None
+    roadmap = Roadmap.build(
+        scenario.problem, targets, method=args.method,
+        memory_limit=int(args.memory_limit * 2**30), dtype=np.dtype(args.dtype).type,
+        workers=args.workers, progress=progress, store=store,
+    )
+    if store is None:
+        roadmap.save(args.out, format="npz")
+    info = roadmap.info
+    print(f"wrote {args.out}: {len(roadmap.roots)} target fields over {roadmap.n_nodes} nodes "
+          f"({info.get('edges', 'implicit')} edges), graph {info.get('seconds_graph', 0):.2f} s, "
+          f"shortest paths {info.get('seconds_shortest_paths', 0):.2f} s")
+    return 0
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .reproduce import reproduce
 
@@ -185,7 +277,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"costs": cmd_costs, "plan": cmd_plan, "simulate": cmd_simulate,
-            "reproduce": cmd_reproduce}
+            "roadmap": cmd_roadmap, "reproduce": cmd_reproduce}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -111,7 +111,7 @@ def scenario_roadmap(
     roots = None if method == "floyd-warshall" else target_nodes
     if path is not None and Path(path).exists():
         try:
-            roadmap = Roadmap.load(path)
+            roadmap = Roadmap.load(path, mmap=True)  # fields read lazily, as queried
             roadmap.check_matches(problem, target_nodes)
             return roadmap
         except (RoadmapMismatchError, WindgraphError) as exc:
