@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from .errors import WindgraphError
-from .roadmap import atomic_write
+from .files import atomic_write
 from .simulation import SimulationResult
 
 TRAJECTORY_FORMATS = (".csv", ".npz")

@@ -362,7 +362,7 @@ def _convergence_figure(path: Path, records) -> None:
 
 
 def _save_figure(fig, path: Path) -> None:
-    from .roadmap import atomic_write
+    from .files import atomic_write
 
     atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=130))
 

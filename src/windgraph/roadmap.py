@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import RoadmapMismatchError, WindgraphError
+from .files import atomic_write
 from .graph import Graph, build_graph
 from .grid import Grid
 from .problem import Problem
@@ -349,17 +350,3 @@ def _replace_dir(src: Path, dst: Path) -> None:
             old.unlink(missing_ok=True)
     else:
         os.replace(src, dst)
-
-
-def atomic_write(path: Path, write) -> None:
-    """Call ``write(file)`` on a temporary file beside ``path``, then rename it over it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
