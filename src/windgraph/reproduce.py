@@ -42,7 +42,7 @@ from .scenario import scenario_from_dict
 
 #: r/s ratios and mesh sizes of the convergence study.
 CONVERGENCE_RATIOS: tuple[tuple[str, float], ...] = (
-    ("√2 s", math.sqrt(2.0)), ("√5 s", math.sqrt(5.0)), ("4 s", 4.0),
+    ("√2 s", math.sqrt(2.0)), ("√5 s", math.sqrt(5.0)), ("4 s", 4.0), ("8 s", 8.0),
 )
 CONVERGENCE_SIZES: tuple[float, ...] = (4.0, 2.0, 4.0 / 3.0, 1.0, 0.8)
 #: Time step of the convergence study's simulations (the paper's).
