@@ -23,6 +23,7 @@ test: $(BIN)/python
 lint: $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[dev]"
 	$(BIN)/ruff check src tests bench
+	$(BIN)/mypy
 
 bench: $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed]"

@@ -263,3 +263,11 @@ def test_check_matches(tmp_path):
     assert custom.fingerprint == ""
     with pytest.raises(RoadmapMismatchError):
         Roadmap.build(custom, [0]).check_matches(custom)
+
+
+def test_fractional_target_nodes_are_refused():
+    problem = load_scenario(EXAMPLES / "time_s4.toml").problem
+    with pytest.raises(WindgraphError, match="integer node numbers"):
+        Roadmap.build(problem, [1.5])
+    # whole numbers given as floats are node numbers
+    assert Roadmap.build(problem, np.array([3.0, 5.0])).roots.tolist() == [3, 5]

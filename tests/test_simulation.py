@@ -7,6 +7,8 @@ short flights (coarse grids, ``dt = 0.01``: numpy costs ~300 us per step).
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -25,10 +27,9 @@ from windgraph import (
     UniformWind,
     WindgraphError,
 )
-from windgraph.guidance import GuidanceStatus
 from windgraph.paper import paper_scenario
 from windgraph.planner import fly, plan_fleet
-from windgraph.simulation import ARRIVED, ENTERED_BARRIER, REASONS, TIME_LIMIT, simulate
+from windgraph.simulation import ARRIVED, ENTERED_BARRIER, TIME_LIMIT, simulate
 
 #: Realised time against the roadmap's estimate, paper time example, waypoint law.
 #: The estimate sums chord times with the wind at each chord's midpoint; the flight
@@ -342,14 +343,26 @@ def test_no_intrusion_in_an_open_domain(uniform_roadmap, engine):
 
 
 @pytest.mark.parametrize("engine", ["numpy", "numba"])
-def test_start_outside_the_domain_is_reported(uniform_roadmap, engine):
+def test_start_outside_the_domain_is_an_input_error(uniform_roadmap, engine):
+    # as for a scenario file and Grid.nearest_node: a position outside is bad input
     start = np.array([[-2.0 * UNIFORM.grid.mesh_size, 1.0]])
-    result = simulate(UNIFORM, uniform_roadmap, start, LINE[1], dt=1e-2, engine=engine,
-                      estimated_costs=[1.0])
-    f = result.flights[0]
-    assert not f.arrived
-    assert f.reason == REASONS[GuidanceStatus.OUTSIDE]
-    assert result.steps <= 1
+    with pytest.raises(WindgraphError, match=r"starts\[0\] .* is outside the domain"):
+        simulate(UNIFORM, uniform_roadmap, start, LINE[1], dt=1e-2, engine=engine,
+                 estimated_costs=[1.0])
+
+
+@pytest.mark.parametrize(("starts", "fragment"), [
+    ([[0.0, 0.0, 0.0]], "starts must have shape (..., 2)"),
+    ([[np.nan, 0.0]], "starts must be finite"),
+])
+def test_malformed_starts_name_the_argument(uniform_roadmap, starts, fragment):
+    with pytest.raises(WindgraphError, match=re.escape(fragment)):
+        simulate(UNIFORM, uniform_roadmap, starts, LINE[1], dt=1e-2)
+
+
+def test_unknown_engine_is_named_first(uniform_roadmap):
+    with pytest.raises(WindgraphError, match="engine must be one of auto, numpy, numba"):
+        simulate(UNIFORM, uniform_roadmap, [[500.0, 0.0]], LINE[1], engine="gpu")
 
 
 def test_result_records(uniform_roadmap):

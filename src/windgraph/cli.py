@@ -53,8 +53,14 @@ def _positive_float(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="windgraph", description=__doc__.split("\n\n")[0],
-                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _Parser(
+        prog="windgraph",
+        description="Path planning for UAV fleets in a steady wind: shortest paths on a "
+                    "wind-weighted directed graph (off-line), target assignment and eq. 11 "
+                    "guidance (on-line).",
+        epilog="Start with: windgraph reproduce (the paper's Section 4), or windgraph plan "
+               "examples/time_s1.toml. Scenario format: docs/scenario.md.",
+    )
     parser.add_argument("--version", action="version", version=f"windgraph {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
@@ -76,7 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--assignment", choices=ASSIGNMENT_METHODS,
                    help="assignment rule (default: the scenario's fleet.assignment)")
     p = scenario_command("simulate", "plan, then fly the fleet under the guidance law")
-    p.add_argument("--assignment", choices=ASSIGNMENT_METHODS)
+    p.add_argument("--assignment", choices=ASSIGNMENT_METHODS,
+                   help="assignment rule (default: the scenario's fleet.assignment)")
     p.add_argument("--dt", type=_positive_float, help="time step (default: scenario or 0.001)")
     p.add_argument("--mode", choices=GUIDANCE_MODES, default="waypoint",
                    help="guidance law (default: waypoint; 'nearest' is eq. 11 literally)")

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from .errors import WindgraphError
 
@@ -61,6 +61,10 @@ class ControlSet(Protocol):
     @property
     def max_speed(self) -> float:
         """``max ||u||_2`` over the set."""
+        ...
+
+    def to_dict(self) -> dict:
+        """A JSON-ready description: the scenario-file ``[control]`` table of this set."""
         ...
 
 
@@ -167,13 +171,3 @@ class DiskControl:
 
     def to_dict(self) -> dict:
         return {"kind": "disk", "speed": self.speed}
-
-
-def as_array2(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    """Check that ``value`` is an array of shape (..., 2) of finite floats."""
-    a = np.asarray(value, dtype=float)
-    if a.shape[-1:] != (2,):
-        raise WindgraphError(f"{name} must have shape (..., 2), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise WindgraphError(f"{name} must be finite")
-    return a

@@ -19,7 +19,7 @@ from __future__ import annotations
 import os
 import uuid
 from collections.abc import Callable
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -30,6 +30,9 @@ from .graph import Graph, build_graph
 from .problem import Problem
 from .roadmap import Roadmap
 from .store import FieldStore
+
+if TYPE_CHECKING:
+    from .implicit import ImplicitGraph
 
 DistributedMethod = Literal["dijkstra", "implicit"]
 
@@ -45,10 +48,10 @@ def _require_distributed():
     return distributed
 
 
-_WORKER_GRAPHS: dict[str, object] = {}
+_WORKER_GRAPHS: dict[str, ImplicitGraph] = {}
 
 
-def _chunk_task(payload, method: str, path: str, start: int, roots,
+def _chunk_task(payload, method: DistributedMethod, path: str, start: int, roots,
                 token: str) -> tuple[int, int]:
     """Worker side: fields of ``roots`` into rows ``start:`` of the store at ``path``."""
     fields = FieldStore.open(path, mode="r+", require_complete=False)
@@ -66,7 +69,8 @@ def _chunk_task(payload, method: str, path: str, start: int, roots,
 
         parallel_fields(payload, roots, out=out, workers=1)
     for a in (fields.cost_to_go, fields.next_hop):
-        a.flush()
+        if isinstance(a, np.memmap):  # always, for a store opened "r+"
+            a.flush()
     return start, len(roots)
 
 

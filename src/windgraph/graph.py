@@ -36,7 +36,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 import scipy.sparse as sp
@@ -303,10 +303,10 @@ def _build_block(plan: _Plan, block: tuple[int, int], n2: int, col_base, dtype) 
             n_blocked += _block_barrier(barrier, box, w, infeasible, here1, here2, there1,
                                         there2)
         weights[a1 - k1a : b1 - k1a, a2:b2, e] = w
-    weights = weights.reshape(n_rows * n2, n_off)
-    keep = np.isfinite(weights)
+    by_node = weights.reshape(n_rows * n2, n_off)
+    keep = np.isfinite(by_node)
     counts = np.count_nonzero(keep, axis=1)
-    data = weights[keep].astype(dtype, copy=False)
+    data = by_node[keep].astype(dtype, copy=False)
     nodes = np.arange(k1a * n2, k1b * n2, dtype=col_base.dtype)
     cols = nodes[:, None] + col_base[None, :]
     return _Block(counts, data, cols[keep], n_blocked, n_infeasible)
@@ -354,14 +354,16 @@ def _offset_weights(plan: _Plan, d, here1, here2, there1, there2) -> NDArray[np.
         w0, w1 = wind[..., 0], wind[..., 1]
     shape = (len(mid1), len(mid2))
     if plan.closed_form:
-        out = edge_costs_xy(float(d[0]), float(d[1]), w0, w1, problem.control, problem.cost)
+        # closed_form holds only for a TimeCost or FuelCost (see _Plan.create)
+        cost = cast("TimeCost | FuelCost", problem.cost)
+        out = edge_costs_xy(float(d[0]), float(d[1]), w0, w1, problem.control, cost)
         return np.broadcast_to(out, shape).copy() if out.shape != shape else out
     mids = np.empty((*shape, 2))
     mids[..., 0] = mid1[:, None]
     mids[..., 1] = mid2[None, :]
-    wind = np.stack(np.broadcast_arrays(w0, w1), axis=-1).reshape(-1, 2)
-    dd = np.broadcast_to(d, wind.shape)
-    out = edge_costs(dd, wind, problem.control, problem.cost, mids.reshape(-1, 2))
+    winds = np.stack(np.broadcast_arrays(w0, w1), axis=-1).reshape(-1, 2)
+    dd = np.broadcast_to(d, winds.shape)
+    out = edge_costs(dd, winds, problem.control, problem.cost, mids.reshape(-1, 2))
     return out.reshape(shape)
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -129,17 +130,18 @@ class ImplicitGraph:
             self.wind_kind = k.WIND_ROTATION
             self.wind_params = np.array([wind.omega, -wind.omega], dtype=float)
         else:
-            self.wind_kind = k.WIND_UNIFORM
-            self.wind_params = np.asarray(wind.velocity, dtype=float).copy()
+            self.wind_kind = k.WIND_UNIFORM  # the other kind implicit_support admits
+            uniform = cast(UniformWind, wind)
+            self.wind_params = np.asarray(uniform.velocity, dtype=float).copy()
         control = problem.control
         if type(control) is BoxControl:
             self.control = k.CONTROL_BOX
             self.umax = tuple(float(u) for u in np.asarray(control.umax, dtype=float))
             self.speed = 0.0
         else:
-            self.control = k.CONTROL_DISK
+            self.control = k.CONTROL_DISK  # the other kind implicit_support admits
             self.umax = (0.0, 0.0)
-            self.speed = float(control.speed)
+            self.speed = float(cast(DiskControl, control).speed)
         self.cost = k.COST_TIME if type(problem.cost) is TimeCost else k.COST_FUEL
         self.bits, self.n_bytes = blocked_bits(problem)
 
@@ -212,6 +214,8 @@ def implicit_fields(
     n = graph.n_nodes
     if np.any((roots < 0) | (roots >= n)):
         raise WindgraphError(f"targets must be node numbers in [0, {n}), got {roots.tolist()}")
+    cost: NDArray[np.floating]
+    hop: NDArray[np.int32]
     if out is None:
         cost = np.empty((len(roots), n), dtype=dtype)
         hop = np.empty((len(roots), n), dtype=np.int32)

@@ -73,7 +73,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import Any, Literal, cast, overload
 
 import numpy as np
 import shapely
@@ -81,11 +81,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq, minimize, minimize_scalar
 
 from .barriers import Barrier, Circle, HalfPlanes, any_segment_hits
-from .controls import BoxControl, ControlSet, DiskControl, as_array2
+from .controls import BoxControl, ControlSet, DiskControl
 from .costs import FuelCost, RunningCost, TimeCost
 from .edge_costs import solve_segments
 from .errors import OutsideDomainError, WindgraphError
 from .problem import Problem
+from .validation import as_points
 from .wind import RotationWind, UniformWind, WindField
 
 #: Default number of trajectory samples returned by the closed forms.
@@ -221,7 +222,13 @@ def _n_kinks(omega: float, t_max: float) -> int:
     return int(abs(omega) * t_max / (np.pi / 2)) + 2
 
 
-def _arc_factor(omega: float, length: NDArray[np.float64]) -> NDArray[np.float64]:
+@overload
+def _arc_factor(omega: float, length: float) -> np.float64: ...
+@overload
+def _arc_factor(omega: float, length: NDArray[np.float64]) -> NDArray[np.float64]: ...
+def _arc_factor(
+    omega: float, length: float | NDArray[np.float64]
+) -> np.float64 | NDArray[np.float64]:
     """``int_a^b R(omega s) ds = length * factor * R(omega (a + b) / 2)``: the factor."""
     return np.sinc(omega * length / (2 * np.pi))
 
@@ -377,7 +384,7 @@ def _polish_switches(bounds: NDArray[np.float64], u: NDArray[np.float64], start,
 
 # --- validation -------------------------------------------------------------------------
 def _point(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    p = as_array2(value, name)
+    p = as_points(value, name)
     if p.shape != (2,):
         raise WindgraphError(f"{name} must have shape (2,), got {p.shape}")
     return p
@@ -1240,7 +1247,7 @@ def collocate(
     """
     start = _point(start, "start")
     target = _point(target, "target")
-    path = as_array2(guess, "guess")
+    path = as_points(guess, "guess")
     if path.ndim != 2 or len(path) < 2:
         raise WindgraphError(f"guess must have shape (K, 2) with K >= 2, got {path.shape}")
     if nodes < 3:
@@ -1372,7 +1379,10 @@ def _linear_rows(problem: Problem, path: NDArray[np.float64], margin: float, *,
     for barrier in problem.barriers:
         if isinstance(barrier, Circle):
             continue
-        for hp in _convex_pieces(barrier, bounds, pad=COLLOCATION_MARGIN * _extent(bounds)):
+        # not a Circle (skipped above), so the pieces are half-plane sets
+        pieces = cast(list[HalfPlanes],
+                      _convex_pieces(barrier, bounds, pad=COLLOCATION_MARGIN * _extent(bounds)))
+        for hp in pieces:
             q, side = _side_rows(hp, path)
             norms = np.hypot(hp.a[side, 0], hp.a[side, 1])
             rq.append(q)
@@ -1489,7 +1499,8 @@ def _leg_cost(problem: Problem, start, target) -> float:
         return _least_time(start, target, problem.wind.omega, problem.control)
     if not np.any(target != start):
         return 0.0
-    seg = solve_segments((target - start)[None, :], np.asarray(problem.wind.velocity)[None, :],
+    wind = cast(UniformWind, problem.wind)  # the other kind _has_legs admits
+    seg = solve_segments((target - start)[None, :], np.asarray(wind.velocity)[None, :],
                          problem.control, problem.cost)
     return float(seg.cost[0])
 
@@ -1498,7 +1509,8 @@ def _leg(problem: Problem, start, target, samples: int) -> OptimalPath:
     if isinstance(problem.wind, RotationWind):
         return time_optimal_rotating(start, target, problem.wind.omega, problem.control,
                                      samples=samples)
-    return straight_line_optimal(start, target, problem.wind.velocity, problem.control,
+    wind = cast(UniformWind, problem.wind)  # the other kind _has_legs admits
+    return straight_line_optimal(start, target, wind.velocity, problem.control,
                                  problem.cost, samples=samples)
 
 
@@ -1720,7 +1732,7 @@ def optimal_path(
         raise WindgraphError(f"nodes must be >= 3, got {nodes!r}")
     if numeric not in ("fallback", "always"):
         raise WindgraphError(f"numeric must be one of 'fallback', 'always', got {numeric!r}")
-    guess = None if initial_guess is None else as_array2(initial_guess, "initial_guess")
+    guess = None if initial_guess is None else as_points(initial_guess, "initial_guess")
     bounds, barriers = problem.grid.bounds, problem.barriers
     tol = FEASIBILITY_RTOL * _extent(bounds)
 
@@ -1802,7 +1814,7 @@ def _radial_profiles(problem: Problem, start, target,
     then twice that clear of the barriers (what lies between them is checked), for the
     least angle and for one more turn.
     """
-    omega = problem.wind.omega
+    omega = cast(RotationWind, problem.wind).omega  # the caller's case
     if omega == 0.0:
         return []
     bounds = problem.grid.bounds

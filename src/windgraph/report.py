@@ -157,7 +157,7 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
                 ordered = [rows[x]["estimated_error"] for x in sizes if x in rows]
                 trend[(prob, label)] = ordered[-1] / ordered[0] if ordered[0] > 0 else 1.0
         fixed = [v for (p, lab), v in trend.items() if lab != PAPER_SERIES]
-        paper = [v for (p, lab), v in trend.items() if lab == PAPER_SERIES]
+        along_paper = [v for (p, lab), v in trend.items() if lab == PAPER_SERIES]
         L += ["", f"From the coarsest to the finest s, the error changes by a factor between "
               f"{min(fixed):.2f} and {max(fixed):.2f} when r/s is held fixed, and by "
               + ", ".join(f"{v:.2f} ({p})" for (p, lab), v in trend.items()
@@ -167,7 +167,7 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
                  "directions are fixed and the estimate converges to the best path made of "
                  "those directions, not to the optimum; r must grow relative to s, the paper's "
                  "remark that s must be a higher-order infinitesimal than r."
-                 if paper and max(paper) < min(fixed) else
+                 if along_paper and max(along_paper) < min(fixed) else
                  "Here the run does not show the expected separation between the two."), ""]
 
     L += _causes(cases, optima)

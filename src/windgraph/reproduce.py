@@ -196,15 +196,15 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     workers = workers or min(4, os.cpu_count() or 1)
-    cases: dict[tuple[str, str], CaseResult] = {}
-    optima: dict[tuple[str, int, int], dict[str, Any]] = {}
+    cases: dict[tuple[ProblemName, str], CaseResult] = {}
+    optima: dict[tuple[ProblemName, int, int], dict[str, Any]] = {}
     conv: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=workers) as pool:
         jobs = {pool.submit(_run_case, prob, ps, dt): (prob, ps.tag)
                 for prob in PROBLEMS for ps in PARAMETER_SETS}
-        for j, fut in enumerate(list(jobs), 1):
-            case = fut.result()
-            cases[jobs[fut]] = case
+        for j, case_fut in enumerate(list(jobs), 1):
+            case = case_fut.result()
+            cases[jobs[case_fut]] = case
             say(f"[plan {j}/{len(jobs)}] {case.problem}-optimal, {case.params.label}: "
                 f"{case.nodes} nodes, {case.edges} edges, off-line "
                 f"{case.seconds['offline']:.2f} s, flight {case.seconds['simulation']:.2f} s")
@@ -221,10 +221,10 @@ def reproduce(
                     if c.arrived[i]:
                         guesses[(prob, i, k)] = c.paths[i]
         opt_jobs = {pool.submit(_run_optimal, *pair, guesses.get(pair)): pair for pair in pairs}
-        for j, fut in enumerate(list(opt_jobs), 1):
-            sol = fut.result()
-            optima[opt_jobs[fut]] = sol
-            prob, i, k = opt_jobs[fut]
+        for j, opt_fut in enumerate(list(opt_jobs), 1):
+            sol = opt_fut.result()
+            optima[opt_jobs[opt_fut]] = sol
+            prob, i, k = opt_jobs[opt_fut]
             say(f"[optimum {j}/{len(opt_jobs)}] {prob}, UAV {i + 1} -> target {k + 1}: "
                 f"{sol['cost']:.3f} ({sol['method']}, {sol['seconds']:.1f} s)")
         if convergence:
@@ -237,8 +237,8 @@ def reproduce(
                 for ps in PARAMETER_SETS:
                     conv_jobs.append(pool.submit(_run_convergence, prob, ps.s, PAPER_SERIES,
                                                  ps.r / ps.s, ref))
-            for j, fut in enumerate(conv_jobs, 1):
-                rec = fut.result()
+            for j, conv_fut in enumerate(conv_jobs, 1):
+                rec = conv_fut.result()
                 conv.append(rec)
                 say(f"[convergence {j}/{len(conv_jobs)}] {rec['problem']}, s={rec['s']:.3g}, "
                     f"r={rec['ratio']}: estimate off the optimum by "
@@ -296,8 +296,10 @@ def _tables(cases, optima) -> str:
              "estimated cost `D`, the cost realised in closed-loop simulation (dt = 0.001), "
              "the true optimal cost of that pair, and the paper's assignment and printed "
              "estimate. Bold marks a target that differs from the paper's.", ""]
-    for prob, title in (("time", "Table 1: time-optimal (cost: flight time)"),
-                        ("fuel", "Table 2: fuel-optimal (cost: integral of ||u||)")):
+    tables: tuple[tuple[ProblemName, str], ...] = (
+        ("time", "Table 1: time-optimal (cost: flight time)"),
+        ("fuel", "Table 2: fuel-optimal (cost: integral of ||u||)"))
+    for prob, title in tables:
         fleet = paper_scenario(prob, PARAMETER_SETS[0]).require_fleet()
         lines += [f"## {title}", "",
                   "| UAV | initial position | "
@@ -331,8 +333,10 @@ def _figures(out: Path, cases, optima) -> None:
     from .figures import _pyplot, plot_case_panel
 
     plt = _pyplot()
-    for prob, name, title in (("time", "figure2.png", "Figure 2: time-optimal paths"),
-                              ("fuel", "figure3.png", "Figure 3: fuel-optimal paths")):
+    figures: tuple[tuple[ProblemName, str, str], ...] = (
+        ("time", "figure2.png", "Figure 2: time-optimal paths"),
+        ("fuel", "figure3.png", "Figure 3: fuel-optimal paths"))
+    for prob, name, title in figures:
         fig, axes = plt.subplots(2, 2, figsize=(11, 11), constrained_layout=True)
         for ax, ps in zip(axes.flat, PARAMETER_SETS, strict=True):
             c = cases[(prob, ps.tag)]

@@ -119,8 +119,16 @@ class Roadmap:
         if method not in METHODS:
             raise WindgraphError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
         n = problem.grid.n_nodes
+        if targets is not None:
+            given = np.asarray(targets)
+            if given.dtype.kind not in "iu" and given.size:
+                as_int = given.astype(np.intp) if np.all(np.isfinite(given)) else None
+                if as_int is None or not np.array_equal(as_int, given):
+                    raise WindgraphError(
+                        f"targets must be integer node numbers, got {given.ravel()[:4].tolist()}"
+                        " (positions? use grid.nearest_node)")
         roots = (np.arange(n) if targets is None
-                 else np.unique(np.asarray(targets, dtype=np.intp)))
+                 else np.unique(np.asarray(targets).astype(np.intp)))
         if roots.size and (roots[0] < 0 or roots[-1] >= n):
             raise WindgraphError(f"targets must be node numbers in [0, {n})")
         if workers is None:
@@ -291,7 +299,8 @@ class Roadmap:
             "next_hop": np.asarray(self.next_hop),
             "meta": np.array(json.dumps(self._meta())),
         }
-        atomic_write(path, lambda f: np.savez(f, **arrays))
+        # numpy's stubs let **arrays fill savez's bool allow_pickle: a stub limitation
+        atomic_write(path, lambda f: np.savez(f, **arrays))  # type: ignore[arg-type]
         return path
 
     @classmethod

@@ -34,7 +34,7 @@ costs are the same bit for bit, next hops may differ between equal-cost paths.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import scipy.sparse as sp
@@ -42,6 +42,9 @@ from numpy.typing import NDArray
 from scipy.sparse.csgraph import dijkstra, floyd_warshall
 
 from .errors import MemoryLimitError, WindgraphError
+
+if TYPE_CHECKING:
+    from .parallel import Backend
 
 Method = Literal["dijkstra", "floyd-warshall", "implicit"]
 METHODS: tuple[str, ...] = ("dijkstra", "floyd-warshall", "implicit")
@@ -128,7 +131,7 @@ def dijkstra_fields(
                 _to_next_hop(np.atleast_2d(pred), targets))
     from .parallel import parallel_fields
 
-    backend = "scipy" if workers == 1 else "auto"
+    backend: Backend = "scipy" if workers == 1 else "auto"
     return parallel_fields(reverse, targets, out=out, dtype=dtype, workers=workers,
                            backend=backend, progress=progress)
 
@@ -178,6 +181,8 @@ def shortest_path_fields(
     next_hop : ndarray of int32, shape (K, N)
     """
     n = reverse.shape[0]
+    cost: NDArray[np.floating]
+    hop: NDArray[np.int32]
     if method == "floyd-warshall":
         cost, hop = floyd_warshall_fields(reverse, memory_limit=memory_limit)
         roots = np.arange(n)

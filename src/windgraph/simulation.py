@@ -39,6 +39,7 @@ from .errors import WindgraphError
 from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
 from .problem import Problem
 from .roadmap import Roadmap
+from .validation import as_points
 
 Engine = Literal["auto", "numpy", "numba"]
 
@@ -186,14 +187,22 @@ def simulate(
     -------
     SimulationResult
     """
-    p = np.array(starts, dtype=float).reshape(-1, 2)
-    tgt = np.asarray(targets, dtype=float).reshape(-1, 2)
+    if engine not in ENGINES:
+        raise WindgraphError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    p = as_points(starts, "starts").reshape(-1, 2).copy()
+    tgt = as_points(targets, "targets").reshape(-1, 2)
     m = len(p)
     if tgt.shape != p.shape:
         raise WindgraphError(f"targets must have the shape of starts {p.shape}, got {tgt.shape}")
     if not (np.isfinite(dt) and dt > 0):
         raise WindgraphError(f"dt must be a finite number > 0, got {dt!r}")
     grid = roadmap.grid
+    for name, points in (("starts", p), ("targets", tgt)):
+        outside = ~grid.contains(points)
+        if outside.any():
+            first = int(np.flatnonzero(outside)[0])
+            raise WindgraphError(f"{name}[{first}] {points[first].tolist()} is outside the domain "
+                                 f"{grid.bounds.tolist()}")
     guide = FleetGuidance(problem, roadmap, tgt, mode=mode)
     if estimated_costs is None:
         estimated_costs = roadmap.cost(grid.nearest_node(p), guide.target_nodes)
@@ -219,8 +228,6 @@ def simulate(
                        dtype=float).reshape(-1, 4)
     intrusion = np.zeros(m)
 
-    if engine not in ENGINES:
-        raise WindgraphError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if engine != "numpy":
         packed = _pack_for_kernel(problem)
         if packed is None and engine == "numba":
@@ -310,21 +317,21 @@ def simulate(
             rec_u[i].append(u[i].copy())
 
     flights = []
-    for i in range(m):
-        controls = np.array([*rec_u[i], rec_u[i][-1] if rec_u[i] else np.zeros(2)])
-        traj = Trajectory(np.asarray(rec_t[i]), np.asarray(rec_p[i]), controls)
+    for k in range(m):
+        controls = np.array([*rec_u[k], rec_u[k][-1] if rec_u[k] else np.zeros(2)])
+        traj = Trajectory(np.asarray(rec_t[k]), np.asarray(rec_p[k]), controls)
         if isinstance(problem.cost, TimeCost):
-            realised = t_end[i]
+            realised = t_end[k]
         elif isinstance(problem.cost, FuelCost):
-            realised = fuel[i]
+            realised = fuel[k]
         else:
-            realised = realised_custom[i]
+            realised = realised_custom[k]
         flights.append(Flight(
-            uav=i, target_index=int(idx[i]), target=tgt[i], arrived=bool(arrived[i]),
-            reason=reason[i], time=float(t_end[i]), fuel=float(fuel[i]),
-            path_length=float(length[i]), realised_cost=float(realised),
-            estimated_cost=float(est[i]), final_position=p[i].copy(),
-            max_intrusion=float(intrusion[i]), trajectory=traj,
+            uav=k, target_index=int(idx[k]), target=tgt[k], arrived=bool(arrived[k]),
+            reason=reason[k], time=float(t_end[k]), fuel=float(fuel[k]),
+            path_length=float(length[k]), realised_cost=float(realised),
+            estimated_cost=float(est[k]), final_position=p[k].copy(),
+            max_intrusion=float(intrusion[k]), trajectory=traj,
         ))
     return SimulationResult(dt=dt, objective=problem.cost.kind, flights=tuple(flights),
                             steps=step)

@@ -27,15 +27,19 @@ import shutil
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from numpy.lib import format as npy_format
-from numpy.typing import NDArray
+from numpy.typing import DTypeLike, NDArray
 
 from .errors import WindgraphError
 
 STORE_VERSION = 1
 _FILES = ("roots.npy", "cost_to_go.npy", "next_hop.npy")
+
+#: How a store or ``.npz`` member is mapped: read-only, read-write, or copy-on-write.
+MapMode = Literal["r", "r+", "c"]
 
 
 @dataclass(eq=False)
@@ -60,7 +64,7 @@ class FieldStore:
 
     @classmethod
     def create(cls, path: str | os.PathLike, roots, n_nodes: int, *,
-               dtype: type = np.float32) -> FieldStore:
+               dtype: DTypeLike = np.float32) -> FieldStore:
         """Create (replacing any store at ``path``) a store of K = len(roots) empty rows."""
         path = Path(path)
         if path.exists():
@@ -79,7 +83,7 @@ class FieldStore:
         return cls(path, r, cost, hop, {})
 
     @classmethod
-    def open(cls, path: str | os.PathLike, *, mode: str = "r",
+    def open(cls, path: str | os.PathLike, *, mode: MapMode = "r",
              require_complete: bool = True) -> FieldStore:
         """Open an existing store; ``mode`` ``"r"`` or ``"r+"`` (workers writing rows)."""
         path = Path(path)
@@ -121,7 +125,7 @@ def is_store(path: str | os.PathLike) -> bool:
     return p.is_dir() and (p / "roots.npy").exists()
 
 
-def npz_memmap(path: str | os.PathLike, name: str, mode: str = "r") -> np.ndarray:
+def npz_memmap(path: str | os.PathLike, name: str, mode: MapMode = "r") -> np.ndarray:
     """Memory-map member ``name`` (without ``.npy``) of an uncompressed ``.npz`` file.
 
     Raises
@@ -152,7 +156,7 @@ def npz_memmap(path: str | os.PathLike, name: str, mode: str = "r") -> np.ndarra
         else:
             shape, fortran, dtype = npy_format.read_array_header_2_0(f)
         data_offset = f.tell()
-    order = "F" if fortran else "C"
+    order: Literal["C", "F"] = "F" if fortran else "C"
     if int(np.prod(shape)) == 0:
         return np.zeros(shape, dtype=dtype, order=order)
     return np.memmap(path, dtype=dtype, mode=mode, offset=data_offset, shape=shape, order=order)

@@ -32,6 +32,10 @@ class WindField(Protocol):
         """Wind velocity at ``points`` (shape (..., 2)), same shape as ``points``."""
         ...
 
+    def to_dict(self) -> dict:
+        """A JSON-ready description: the scenario-file ``[wind]`` table for built-in kinds."""
+        ...
+
 
 @dataclass(frozen=True)
 class UniformWind:
