@@ -159,3 +159,24 @@ def assert_next_hops_consistent(W: np.ndarray, D: np.ndarray, P: np.ndarray, rto
     k = P[i, j]
     assert np.all(np.isfinite(W[i, k])), "a next hop that is not an out-neighbour"
     np.testing.assert_allclose(W[i, k] + D[k, j], D[i, j], rtol=rtol, atol=rtol)
+
+
+# --- the hand-solved 3x3 grid ---------------------------------------------------------------
+SQ3, SQ5, SQ7 = np.sqrt(3.0), np.sqrt(5.0), np.sqrt(7.0)
+T_NW = (SQ7 + 1.0) / 3.0
+
+# Eq. 10 by hand in the wind w = (1, 0), control bound 2 (see test_edge_costs.py for the
+# derivations), for the eight unit steps (dk1, dk2) of the 3x3 grid.
+#: shared by test_graph.py (edge weights) and test_shortest_paths.py (D and P).
+STEP_COSTS = {
+    ("box", "time"): {(1, 0): 1 / 3, (-1, 0): 1.0, (0, 1): 0.5, (0, -1): 0.5, (1, 1): 0.5,
+                      (1, -1): 0.5, (-1, 1): 1.0, (-1, -1): 1.0},
+    ("disk", "time"): {(1, 0): 1 / 3, (-1, 0): 1.0, (0, 1): 1 / SQ3, (0, -1): 1 / SQ3,
+                       (1, 1): 2 / (1 + SQ7), (1, -1): 2 / (1 + SQ7), (-1, 1): 2 / (SQ7 - 1),
+                       (-1, -1): 2 / (SQ7 - 1)},
+    ("box", "fuel"): {(1, 0): 0.0, (-1, 0): 2.0, (0, 1): SQ5 / 2, (0, -1): SQ5 / 2,
+                      (1, 1): 1.0, (1, -1): 1.0, (-1, 1): SQ5, (-1, -1): SQ5},
+    ("disk", "fuel"): {(1, 0): 0.0, (-1, 0): 2.0, (0, 1): 2 / SQ3, (0, -1): 2 / SQ3,
+                       (1, 1): 1.0, (1, -1): 1.0, (-1, 1): np.hypot(1 + T_NW, 1.0),
+                       (-1, -1): np.hypot(1 + T_NW, 1.0)},
+}

@@ -86,11 +86,11 @@ def check_valid(a: Assignment, c: np.ndarray, method: str) -> None:
 
 
 # --- against brute force ---------------------------------------------------------------
-@pytest.mark.parametrize("seed", range(60))
-def test_random_matrices_against_brute_force(seed):
-    rng = np.random.default_rng(seed)
-    c = random_costs(rng, p_inf=[0.0, 0.25, 0.5][seed % 3])
-    original = c.copy()
+def check_against_brute_force(c, *, exact: bool) -> None:
+    """Every method's assignment against the brute-force optimum of ``c``.
+
+    ``exact``: compare sums with ``==`` (small integer costs), else within SUM_RTOL.
+    """
     best_sum, best_bottleneck = brute_force(c)
     for method in METHODS:
         if best_sum is None:
@@ -101,11 +101,25 @@ def test_random_matrices_against_brute_force(seed):
         check_valid(a, c, method)
         if method in SUM_METHODS:
             assert a.objective == "sum"
-            np.testing.assert_allclose(a.total_cost, best_sum, rtol=SUM_RTOL)
+            if exact:
+                assert a.total_cost == best_sum
+            else:
+                np.testing.assert_allclose(a.total_cost, best_sum, rtol=SUM_RTOL)
         else:
             assert a.objective == "bottleneck"
             assert a.makespan == best_bottleneck[0]  # one of the entries: exact
-            np.testing.assert_allclose(a.total_cost, best_bottleneck[1], rtol=SUM_RTOL)
+            if exact:
+                assert a.total_cost == best_bottleneck[1]
+            else:
+                np.testing.assert_allclose(a.total_cost, best_bottleneck[1], rtol=SUM_RTOL)
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_random_matrices_against_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    c = random_costs(rng, p_inf=[0.0, 0.25, 0.5][seed % 3])
+    original = c.copy()
+    check_against_brute_force(c, exact=False)
     np.testing.assert_array_equal(c, original)  # the input is never mutated
 
 
@@ -113,18 +127,7 @@ def test_random_matrices_against_brute_force(seed):
     lambda mt: (mt[0], mt[0] + mt[1])), elements=st.sampled_from([1.0, 2.0, 3.0, INF])))
 def test_ties_and_inf_against_brute_force(c):
     """Few distinct values: many ties in the sum and in the bottleneck's tie-break."""
-    best_sum, best_bottleneck = brute_force(c)
-    for method in METHODS:
-        if best_sum is None:
-            with pytest.raises(AssignmentError):
-                assign(c, method)
-            continue
-        a = assign(c, method)
-        check_valid(a, c, method)
-        if method in SUM_METHODS:
-            assert a.total_cost == best_sum  # small integers: exact
-        else:
-            assert (a.makespan, a.total_cost) == best_bottleneck
+    check_against_brute_force(c, exact=True)  # small integers: exact
 
 
 def test_hand_solved_square():

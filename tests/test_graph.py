@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
-from conftest import EXAMPLES, grid3, problem3, random_problem, wedge
+from conftest import EXAMPLES, STEP_COSTS, grid3, problem3, random_problem, wedge
 
 from windgraph import (
     BoxControl,
@@ -30,23 +30,6 @@ NAIVE_RTOL = 1e-11
 #: float32 weights: one rounding to single precision.
 FLOAT32_RTOL = 2**-23
 
-SQ3, SQ5, SQ7 = np.sqrt(3.0), np.sqrt(5.0), np.sqrt(7.0)
-T_NW = (SQ7 + 1.0) / 3.0
-
-# Eq. 10 by hand in the wind w = (1, 0), control bound 2 (see test_edge_costs.py for the
-# derivations), for the eight unit steps (dk1, dk2) of the 3x3 grid.
-STEP_COSTS = {
-    ("box", "time"): {(1, 0): 1 / 3, (-1, 0): 1.0, (0, 1): 0.5, (0, -1): 0.5, (1, 1): 0.5,
-                      (1, -1): 0.5, (-1, 1): 1.0, (-1, -1): 1.0},
-    ("disk", "time"): {(1, 0): 1 / 3, (-1, 0): 1.0, (0, 1): 1 / SQ3, (0, -1): 1 / SQ3,
-                       (1, 1): 2 / (1 + SQ7), (1, -1): 2 / (1 + SQ7), (-1, 1): 2 / (SQ7 - 1),
-                       (-1, -1): 2 / (SQ7 - 1)},
-    ("box", "fuel"): {(1, 0): 0.0, (-1, 0): 2.0, (0, 1): SQ5 / 2, (0, -1): SQ5 / 2,
-                      (1, 1): 1.0, (1, -1): 1.0, (-1, 1): SQ5, (-1, -1): SQ5},
-    ("disk", "fuel"): {(1, 0): 0.0, (-1, 0): 2.0, (0, 1): 2 / SQ3, (0, -1): 2 / SQ3,
-                       (1, 1): 1.0, (1, -1): 1.0, (-1, 1): np.hypot(1 + T_NW, 1.0),
-                       (-1, -1): np.hypot(1 + T_NW, 1.0)},
-}
 CONTROLS = {"box": BoxControl((2.0, 2.0)), "disk": DiskControl(2.0)}
 COSTS = {"time": TimeCost(), "fuel": FuelCost()}
 

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from conftest import (
+    STEP_COSTS,
     assert_next_hops_consistent,
     dense_weights,
     grid3,
@@ -51,9 +52,6 @@ from windgraph.shortest_paths import (
 D_RTOL = 1e-12
 #: A path's edge weights re-summed in path order against D.
 PATH_RTOL = 1e-12
-
-SQ3, SQ5, SQ7 = np.sqrt(3.0), np.sqrt(5.0), np.sqrt(7.0)
-T_NW = (SQ7 + 1.0) / 3.0
 
 # --- hand-solved: 3x3, w = (1, 0), |u_k| <= 2, time ---------------------------------------
 # Step times (see test_edge_costs.py): E 1/3, W 1, N = S 1/2, NE = SE 1/2, NW = SW 1.
@@ -144,16 +142,7 @@ def test_3x3_box_time_exact_D_and_P(method):
 
 # The other three (control, cost) pairs: the closed-form step weights of test_graph.py,
 # shortest paths by a pure-Python Floyd-Warshall on them.
-OTHER_STEPS = {
-    ("disk", "time"): {(1, 0): 1 / 3, (-1, 0): 1.0, (0, 1): 1 / SQ3, (0, -1): 1 / SQ3,
-                       (1, 1): 2 / (1 + SQ7), (1, -1): 2 / (1 + SQ7), (-1, 1): 2 / (SQ7 - 1),
-                       (-1, -1): 2 / (SQ7 - 1)},
-    ("box", "fuel"): {(1, 0): 0.0, (-1, 0): 2.0, (0, 1): SQ5 / 2, (0, -1): SQ5 / 2,
-                      (1, 1): 1.0, (1, -1): 1.0, (-1, 1): SQ5, (-1, -1): SQ5},
-    ("disk", "fuel"): {(1, 0): 0.0, (-1, 0): 2.0, (0, 1): 2 / SQ3, (0, -1): 2 / SQ3,
-                       (1, 1): 1.0, (1, -1): 1.0, (-1, 1): np.hypot(1 + T_NW, 1.0),
-                       (-1, -1): np.hypot(1 + T_NW, 1.0)},
-}
+OTHER_STEPS = {key: steps for key, steps in STEP_COSTS.items() if key != ("box", "time")}
 
 
 @pytest.mark.parametrize("key", sorted(OTHER_STEPS), ids="-".join)
