@@ -431,3 +431,16 @@ def test_roadmap_command_bad_targets(capsys, tmp_path, targets, fragment):
                           "--out", str(tmp_path / "x.npz")], capsys)
     assert_one_line_error(code, out, err, fragment)
     assert not (tmp_path / "x.npz").exists()
+
+
+@pytest.mark.parametrize("method", ["floyd-warshall", "implicit"])
+def test_every_method_gives_the_same_costs(capsys, method):
+    reference = json.loads(run(["costs", str(S4), "--json"], capsys)[1])
+    code, out, _ = run(["costs", str(S4), "--json", "--method", method], capsys)
+    assert code == 0
+    record = json.loads(out)
+    np.testing.assert_allclose(record["costs"], reference["costs"], rtol=METHOD_RTOL)
+    # the implicit graph computes its edges on the fly and stores none
+    assert record["edges"] == (None if method == "implicit" else reference["edges"])
+    code, table, _ = run(["costs", str(S4), "--method", method], capsys)
+    assert code == 0 and "2601 nodes" in table

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -148,7 +149,9 @@ def cmd_costs(args: argparse.Namespace) -> int:
         return 0
     fleet = scenario.require_fleet()
     info = plan.roadmap.info
-    print(f"{info.get('nodes')} nodes, {info.get('edges')} edges; estimated cost "
+    edges = info.get("edges")
+    edges_text = "implicit (unstored)" if edges is None else str(edges)
+    print(f"{info.get('nodes')} nodes, {edges_text} edges; estimated cost "
           f"({scenario.problem.cost.kind}) from each start (row) to each target (column)")
     header = "".join(f"{_point(t):>16}" for t in fleet.targets)
     print(f"{'start':>18}{header}")
@@ -265,8 +268,10 @@ def cmd_roadmap(args: argparse.Namespace) -> int:
     if store is None:
         roadmap.save(args.out, format="npz")
     info = roadmap.info
+    edges = info.get("edges")
     print(f"wrote {args.out}: {len(roadmap.roots)} target fields over {roadmap.n_nodes} nodes "
-          f"({info.get('edges', 'implicit')} edges), graph {info.get('seconds_graph', 0):.2f} s, "
+          f"({'implicit' if edges is None else edges} edges), "
+          f"graph {info.get('seconds_graph', 0):.2f} s, "
           f"shortest paths {info.get('seconds_shortest_paths', 0):.2f} s")
     return 0
 
@@ -295,6 +300,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except WindgraphError as exc:
         print(f"windgraph: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:  # the reader went away (`windgraph ... | head`): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"windgraph: error: {where}{exc.strerror or exc}", file=sys.stderr)

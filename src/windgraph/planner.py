@@ -52,9 +52,10 @@ class FleetPlan:
 
     def costs_dict(self) -> dict[str, Any]:
         """The ``windgraph costs --json`` record."""
+        edges = self.roadmap.info.get("edges")  # None: an implicit graph stores none
         return {
             "nodes": int(self.roadmap.info.get("nodes", self.roadmap.n_nodes)),
-            "edges": int(self.roadmap.info.get("edges", -1)),
+            "edges": None if edges is None else int(edges),
             "start_nodes": self.start_nodes.tolist(),
             "target_nodes": self.target_nodes.tolist(),
             "costs": [[_finite_or_none(c) for c in row] for row in self.cost_matrix],
