@@ -27,9 +27,10 @@ from windgraph import (
     UniformWind,
     WindgraphError,
 )
+from windgraph.guidance import GuidanceStatus
 from windgraph.paper import paper_scenario
 from windgraph.planner import fly, plan_fleet
-from windgraph.simulation import ARRIVED, ENTERED_BARRIER, TIME_LIMIT, simulate
+from windgraph.simulation import ARRIVED, ENTERED_BARRIER, REASONS, TIME_LIMIT, simulate
 
 #: Realised time against the roadmap's estimate, paper time example, waypoint law.
 #: The estimate sums chord times with the wind at each chord's midpoint; the flight
@@ -394,3 +395,37 @@ def test_bad_arguments_name_the_argument(uniform_roadmap, kwargs, match):
 def test_targets_must_match_starts(uniform_roadmap):
     with pytest.raises(WindgraphError, match="targets"):
         simulate(UNIFORM, uniform_roadmap, [[1.0, 1.0], [2.0, 2.0]], LINE[1])
+
+
+# --- the domain's edge ---------------------------------------------------------------------
+#: A fuel drift along the edge of [-10, 10]^2 in a rotation (omega = 0.3, s = 1, r = 3):
+#: the flown path bulges 0.0914 past the edge (measured, both engines, dt = 0.01); the
+#: default domain tolerance is 0.5 s, the barrier tolerance 0.05 s.
+EDGE_BULGE = 0.0914
+EDGE_ATOL = 1e-3
+
+
+@pytest.fixture(scope="module")
+def edge_case():
+    grid = Grid.from_bounds([[-10.0, 10.0], [-10.0, 10.0]], (21, 21))
+    problem = Problem(grid, 3.0, RotationWind(0.3), BoxControl((5.0, 5.0)), FuelCost())
+    start, target = np.array([[10.0, -8.0]]), np.array([[10.0, 8.0]])
+    return problem, Roadmap.build(problem, grid.nearest_node(target)), start, target
+
+
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_a_route_along_the_edge_may_bulge_past_it(edge_case, engine):
+    problem, roadmap, start, target = edge_case
+    f = simulate(problem, roadmap, start, target, dt=1e-2, engine=engine).flights[0]
+    assert f.arrived  # 0.09 past the edge: within the default 0.5 s
+    assert f.max_intrusion == pytest.approx(EDGE_BULGE, abs=EDGE_ATOL)  # but reported
+
+
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_straying_past_the_domain_tolerance_ends_the_flight(edge_case, engine):
+    problem, roadmap, start, target = edge_case
+    f = simulate(problem, roadmap, start, target, dt=1e-2, engine=engine,
+                 domain_tolerance=0.05).flights[0]
+    assert not f.arrived
+    assert f.reason == REASONS[GuidanceStatus.OUTSIDE]
+    assert 0.05 < f.max_intrusion <= 0.05 + 0.01  # ended on the first step past it

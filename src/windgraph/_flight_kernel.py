@@ -116,7 +116,7 @@ def _corner(next_hop, row, f0, f1, top0, top1, n2, s0, s1):
 def fly(starts, targets, rows, next_hop, lower, spacing, n2, top0, top1,
         wind_kind, wind_params, control, umax0, umax1, speed, cost,
         hp_a, hp_b, hp_n, circles, waypoint_mode, hold2, switch2, final_radius,
-        dt, tol, depth_tol, max_steps, every, records):
+        dt, tol, depth_tol, edge_tol, max_steps, every, records):
     """Fly M UAVs; see simulation.simulate. ``records`` is (M, R, 5): t, x1, x2, u1, u2.
 
     Returns per-UAV arrays: end code, end time, fuel, length, intrusion, final position,
@@ -223,7 +223,7 @@ def fly(starts, targets, rows, next_hop, lower, spacing, n2, top0, top1,
             if hit:
                 code[i] = END_ARRIVED
                 t_end[i] = (step - 1 + lam) * dt
-            elif excursion > depth_tol:
+            elif excursion > edge_tol:
                 code[i] = END_LEFT_DOMAIN if depth <= depth_tol else END_BARRIER
                 t_end[i] = step * dt
             elif depth > depth_tol:

@@ -21,9 +21,10 @@ Arrival is detected on each step's chord: a UAV has arrived when the chord passe
 interpolated to the closest point, so they are not rounded up to a whole step.
 
 A UAV stops, reported with its reason, when it arrives, when the roadmap has no path,
-when no admissible control exists, when it enters a barrier or leaves the domain by more
-than ``boundary_tolerance``, or at the time limit. The deepest intrusion into a barrier
-or past the domain's edge is reported for every flight.
+when no admissible control exists, when it enters a barrier by more than
+``boundary_tolerance`` or strays past the domain's edge by more than ``domain_tolerance``,
+or at the time limit. The deepest intrusion into a barrier or past the domain's edge is
+reported for every flight.
 """
 
 from __future__ import annotations
@@ -139,6 +140,7 @@ def simulate(
     mode: GuidanceMode = "waypoint",
     arrival_tolerance: float | None = None,
     boundary_tolerance: float | None = None,
+    domain_tolerance: float | None = None,
     max_time: float | None = None,
     estimated_costs: ArrayLike | None = None,
     target_indices: ArrayLike | None = None,
@@ -161,11 +163,18 @@ def simulate(
     arrival_tolerance : float, optional
         Arrival distance (length units); default ``1e-3 * s``.
     boundary_tolerance : float, optional
-        Depth (length units) by which a UAV may graze a barrier or the domain's edge
-        before its flight ends there; default ``0.05 * s``. Planned paths may touch a
-        barrier's boundary (barriers are open sets), and a feedback law flying such a path
-        through the wind strays by a small fraction of the mesh size. The deepest
-        intrusion of every flight is reported (:attr:`Flight.max_intrusion`), whatever it is.
+        Depth (length units) by which a UAV may graze a barrier before its flight ends
+        there; default ``0.05 * s``. Planned paths may touch a barrier's boundary
+        (barriers are open sets), and a feedback law flying such a path through the wind
+        strays by a small fraction of the mesh size.
+    domain_tolerance : float, optional
+        Distance (length units) a UAV may stray past the domain's edge before its flight
+        ends; default ``0.5 * s``, the reach of the boundary nodes' own cells (the
+        guidance works there, see :data:`GuidanceStatus.OUTSIDE`). The domain is the
+        meshed task area, not an obstacle: a route along its edge through an outward
+        wind bulges past it by a few hundredths of ``s``. The deepest intrusion into a
+        barrier or past the edge is reported for every flight
+        (:attr:`Flight.max_intrusion`), whatever the tolerances.
     max_time : float, optional
         Flight-time limit; default ``20 * max(estimated_costs)`` for a time objective,
         else ``20 *`` the domain's diagonal over the largest airspeed, and never less
@@ -214,6 +223,9 @@ def simulate(
     depth_tol = 0.05 * grid.mesh_size if boundary_tolerance is None else float(boundary_tolerance)
     if not (np.isfinite(depth_tol) and depth_tol >= 0):
         raise WindgraphError(f"boundary_tolerance must be >= 0, got {boundary_tolerance!r}")
+    edge_tol = 0.5 * grid.mesh_size if domain_tolerance is None else float(domain_tolerance)
+    if not (np.isfinite(edge_tol) and edge_tol >= 0):
+        raise WindgraphError(f"domain_tolerance must be >= 0, got {domain_tolerance!r}")
     if max_time is None:
         finite = est[np.isfinite(est)]
         if isinstance(problem.cost, TimeCost) and len(finite):
@@ -237,7 +249,7 @@ def simulate(
         kernel = _load_kernel(required=engine == "numba") if packed is not None else None
         if kernel is not None:
             return _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt,
-                                      tol, depth_tol, max_steps, every)
+                                      tol, depth_tol, edge_tol, max_steps, every)
 
     wind = problem.wind
     custom = not isinstance(problem.cost, TimeCost | FuelCost)
@@ -293,7 +305,7 @@ def simulate(
         excursion = np.maximum(lo_box - p, p - hi_box).max(axis=1)
         depth = _barrier_depth(problem.barriers, boxes, p) if len(boxes) else excursion * 0.0
         np.maximum(intrusion, np.maximum(excursion, depth), out=intrusion)
-        left = moved & (excursion > depth_tol)
+        left = moved & (excursion > edge_tol)
         crashed = moved & (depth > depth_tol)
         ended = hit | left | crashed
         if ended.any():
@@ -407,7 +419,7 @@ def _pack_for_kernel(problem: Problem) -> dict[str, Any] | None:
 
 
 def _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt, tol, depth_tol,
-                       max_steps, every) -> SimulationResult:
+                       edge_tol, max_steps, every) -> SimulationResult:
     grid = guide.roadmap.grid
     m = len(p)
     cap = int(min(max_steps // every + 3, MAX_RECORDS))
@@ -419,7 +431,8 @@ def _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt, tol
         packed["wind_kind"], packed["wind_params"], packed["control"], packed["umax0"],
         packed["umax1"], packed["speed"], packed["cost"], packed["hp_a"], packed["hp_b"],
         packed["hp_n"], packed["circles"], guide.mode == "waypoint", guide._hold2,
-        guide._switch2, guide.final_radius, dt, tol, depth_tol, max_steps, every, records,
+        guide._switch2, guide.final_radius, dt, tol, depth_tol, edge_tol, max_steps, every,
+        records,
     )
     flights = []
     for i in range(m):
