@@ -373,3 +373,23 @@ def test_toml_with_barrier_kinds_and_expression(tmp_path):
     np.testing.assert_allclose(sc.problem.wind(x)[:, 0], 2 * np.sin(x[:, 1] / 20), rtol=1e-14)
     np.testing.assert_allclose(sc.problem.wind(x)[:, 1], 1.5 * np.cos(x[:, 0] / 15),
                                rtol=1e-14)
+
+
+def test_beyond_the_paper_example_plans_and_flies():
+    """examples/beyond/corridor.toml: polygon + circle, expression wind, disk, fuel."""
+    from windgraph.planner import fly, plan_fleet
+
+    scenario = load_scenario(EXAMPLES / "beyond" / "corridor.toml")
+    plan = plan_fleet(scenario)
+    assert plan.assignment is not None and plan.assignment.objective == "bottleneck"
+    assert np.all(np.isfinite(plan.assignment.costs))
+    # the target inside the U is reachable only through its opening at the top
+    inside = 3
+    assert inside in plan.assignment.targets.tolist()
+    result = fly(plan)
+    assert result.all_arrived
+    for f in result.flights:
+        # waypoint guidance tracks the estimate; 3 % covers the midpoint-wind model error
+        # of eq. 10 in this strongly varying wind (measured at most 1 %)
+        assert f.realised_cost == pytest.approx(f.estimated_cost, rel=0.03)
+        assert f.barrier_depth < 0.05 * scenario.problem.grid.mesh_size

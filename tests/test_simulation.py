@@ -190,8 +190,9 @@ def compare_engines(a, b):
         np.testing.assert_allclose(ta.positions, tb.positions, atol=PARITY_ATOL)
         np.testing.assert_allclose(ta.controls, tb.controls, atol=PARITY_ATOL)
     for fa, fb in zip(a.flights, b.flights, strict=True):  # last: see test_circle_depth_*
-        np.testing.assert_allclose(fa.max_intrusion, fb.max_intrusion, atol=PARITY_ATOL,
-                                   err_msg=f"UAV {fa.uav}: max_intrusion")
+        for name in ("barrier_depth", "domain_excursion"):
+            np.testing.assert_allclose(getattr(fa, name), getattr(fb, name), atol=PARITY_ATOL,
+                                       err_msg=f"UAV {fa.uav}: {name}")
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -418,7 +419,8 @@ def test_a_route_along_the_edge_may_bulge_past_it(edge_case, engine):
     problem, roadmap, start, target = edge_case
     f = simulate(problem, roadmap, start, target, dt=1e-2, engine=engine).flights[0]
     assert f.arrived  # 0.09 past the edge: within the default 0.5 s
-    assert f.max_intrusion == pytest.approx(EDGE_BULGE, abs=EDGE_ATOL)  # but reported
+    assert f.domain_excursion == pytest.approx(EDGE_BULGE, abs=EDGE_ATOL)  # but reported
+    assert f.barrier_depth == 0.0
 
 
 @pytest.mark.parametrize("engine", ["numpy", "numba"])

@@ -119,15 +119,16 @@ def fly(starts, targets, rows, next_hop, lower, spacing, n2, top0, top1,
         dt, tol, depth_tol, edge_tol, max_steps, every, records):
     """Fly M UAVs; see simulation.simulate. ``records`` is (M, R, 5): t, x1, x2, u1, u2.
 
-    Returns per-UAV arrays: end code, end time, fuel, length, intrusion, final position,
-    number of records.
+    Returns per-UAV arrays: end code, end time, fuel, length, deepest barrier depth,
+    farthest domain excursion, final position, number of records.
     """
     m = len(starts)
     code = np.full(m, END_TIME_LIMIT, dtype=np.int64)
     t_end = np.zeros(m)
     fuel = np.zeros(m)
     length = np.zeros(m)
-    intrusion = np.zeros(m)
+    deepest = np.zeros(m)
+    farthest = np.zeros(m)
     final = np.zeros((m, 2))
     count = np.zeros(m, dtype=np.int64)
     lo0, lo1 = lower[0], lower[1]
@@ -218,7 +219,8 @@ def fly(starts, targets, rows, next_hop, lower, spacing, n2, top0, top1,
             step += 1
             excursion = max(max(lo0 - p0, p0 - hi0), max(lo1 - p1, p1 - hi1))
             depth = _depth(hp_a, hp_b, hp_n, circles, p0, p1) if has_barriers else 0.0
-            intrusion[i] = max(intrusion[i], max(excursion, depth))
+            deepest[i] = max(deepest[i], depth)
+            farthest[i] = max(farthest[i], excursion)
             ended = True
             if hit:
                 code[i] = END_ARRIVED
@@ -260,4 +262,4 @@ def fly(starts, targets, rows, next_hop, lower, spacing, n2, top0, top1,
         final[i, 0] = p0
         final[i, 1] = p1
         count[i] = n_rec
-    return code, t_end, fuel, length, intrusion, final, count
+    return code, t_end, fuel, length, deepest, farthest, final, count

@@ -115,10 +115,12 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
     n_arr = sum(sum(c.arrived) for c in cases.values())
     worst = max(abs(s - e) / e for c in cases.values() for s, e in zip(c.simulated, c.estimated,
                                                                          strict=True))
-    deepest = max(max(c.intrusion) for c in cases.values())
+    deepest = max(max(c.barrier_depth) for c in cases.values())
+    farthest = max(max(c.domain_excursion) for c in cases.values())
     L += [f"{n_arr} of {n_all} flights arrived. The largest gap between a realised and an "
           f"estimated cost is {100 * worst:.2f} %; the deepest any UAV strayed into the "
-          f"wedge or past the domain's edge is {deepest:.4f} (length units).", ""]
+          f"wedge is {deepest:.4f} and the farthest past the domain's edge {farthest:.4f} "
+          "(length units).", ""]
     for c in cases.values():
         for i, ok in enumerate(c.arrived):
             if not ok:

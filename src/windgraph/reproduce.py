@@ -64,7 +64,8 @@ class CaseResult:
     simulated: list[float]
     arrived: list[bool]
     reasons: list[str]
-    intrusion: list[float]
+    barrier_depth: list[float]
+    domain_excursion: list[float]
     paths: list[np.ndarray]
     #: estimated costs of the same pairs without the barrier, and on a domain wider by at
     #: least 20 a side (same s, r and nodes): how much the wedge and the edge explain
@@ -95,7 +96,8 @@ def _run_case(problem: ProblemName, params: ParameterSet, dt: float) -> CaseResu
         simulated=[f.realised_cost for f in result.flights],
         arrived=[f.arrived for f in result.flights],
         reasons=[f.reason for f in result.flights],
-        intrusion=[f.max_intrusion for f in result.flights],
+        barrier_depth=[f.barrier_depth for f in result.flights],
+        domain_excursion=[f.domain_excursion for f in result.flights],
         paths=[f.trajectory.positions[:: max(1, len(f.trajectory.positions) // 600)]
                for f in result.flights],
         estimated_no_barrier=no_barrier, estimated_wide_domain=wide,
@@ -273,7 +275,8 @@ def _records(cases, optima) -> list[dict[str, Any]]:
                 "uav": i, "start": scenario_fleet.starts[i].tolist(),
                 "target": scenario_fleet.targets[k].tolist(), "target_index": k,
                 "estimated_cost": c.estimated[i], "simulated_cost": c.simulated[i],
-                "arrived": c.arrived[i], "max_intrusion": c.intrusion[i],
+                "arrived": c.arrived[i], "barrier_depth": c.barrier_depth[i],
+                "domain_excursion": c.domain_excursion[i],
                 "optimal_cost": opt["cost"], "optimal_method": opt["method"],
                 "simulated_cost_literal_eq11": c.simulated_nearest[i],
                 "arrived_literal_eq11": c.arrived_nearest[i],

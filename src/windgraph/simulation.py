@@ -70,8 +70,9 @@ class Flight:
     """The outcome of one UAV's flight.
 
     ``time`` in time units; ``fuel`` (the integral of ``||u|| dt``) and ``path_length``
-    in length units; ``max_intrusion`` the deepest the UAV went into a barrier or past
-    the domain's edge (length units, 0 if never); ``realised_cost`` is the scenario's
+    in length units; ``barrier_depth`` the deepest the UAV went into a barrier and
+    ``domain_excursion`` the farthest it went past the domain's edge (length units, 0 if
+    never; :attr:`max_intrusion` is the larger); ``realised_cost`` is the scenario's
     objective along the flight (time or fuel); ``estimated_cost`` the roadmap's ``D``
     entry it was assigned on.
     """
@@ -87,8 +88,14 @@ class Flight:
     realised_cost: float
     estimated_cost: float
     final_position: NDArray[np.float64]
-    max_intrusion: float
+    barrier_depth: float
+    domain_excursion: float
     trajectory: Trajectory = field(repr=False)
+
+    @property
+    def max_intrusion(self) -> float:
+        """The larger of :attr:`barrier_depth` and :attr:`domain_excursion`."""
+        return max(self.barrier_depth, self.domain_excursion)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -102,6 +109,8 @@ class Flight:
             "realised_cost": self.realised_cost,
             "estimated_cost": self.estimated_cost,
             "final_position": self.final_position.tolist(),
+            "barrier_depth": self.barrier_depth,
+            "domain_excursion": self.domain_excursion,
             "max_intrusion": self.max_intrusion,
         }
 
@@ -173,8 +182,9 @@ def simulate(
         guidance works there, see :data:`GuidanceStatus.OUTSIDE`). The domain is the
         meshed task area, not an obstacle: a route along its edge through an outward
         wind bulges past it by a few hundredths of ``s``. The deepest intrusion into a
-        barrier or past the edge is reported for every flight
-        (:attr:`Flight.max_intrusion`), whatever the tolerances.
+        barrier and past the edge are reported for every flight
+        (:attr:`Flight.barrier_depth`, :attr:`Flight.domain_excursion`), whatever the
+        tolerances.
     max_time : float, optional
         Flight-time limit; default ``20 * max(estimated_costs)`` for a time objective,
         else ``20 *`` the domain's diagonal over the largest airspeed, and never less
@@ -238,7 +248,8 @@ def simulate(
     lo_box, hi_box = grid.bounds[:, 0], grid.bounds[:, 1]
     boxes = np.asarray([b.as_polygon(grid.bounds).bounds for b in problem.barriers],
                        dtype=float).reshape(-1, 4)
-    intrusion = np.zeros(m)
+    deepest = np.zeros(m)  # into a barrier
+    farthest = np.zeros(m)  # past the domain's edge
 
     if engine != "numpy":
         packed = _pack_for_kernel(problem)
@@ -304,7 +315,8 @@ def simulate(
         moved = active & ~hit
         excursion = np.maximum(lo_box - p, p - hi_box).max(axis=1)
         depth = _barrier_depth(problem.barriers, boxes, p) if len(boxes) else excursion * 0.0
-        np.maximum(intrusion, np.maximum(excursion, depth), out=intrusion)
+        np.maximum(deepest, depth, out=deepest)
+        np.maximum(farthest, excursion, out=farthest)
         left = moved & (excursion > edge_tol)
         crashed = moved & (depth > depth_tol)
         ended = hit | left | crashed
@@ -343,7 +355,8 @@ def simulate(
             reason=reason[k], time=float(t_end[k]), fuel=float(fuel[k]),
             path_length=float(length[k]), realised_cost=float(realised),
             estimated_cost=float(est[k]), final_position=p[k].copy(),
-            max_intrusion=float(intrusion[k]), trajectory=traj,
+            barrier_depth=float(deepest[k]), domain_excursion=float(max(farthest[k], 0.0)),
+            trajectory=traj,
         ))
     return SimulationResult(dt=dt, objective=problem.cost.kind, flights=tuple(flights),
                             steps=step)
@@ -424,7 +437,7 @@ def _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt, tol
     m = len(p)
     cap = int(min(max_steps // every + 3, MAX_RECORDS))
     records = np.zeros((m, cap, 5))
-    code, t_end, fuel, length, intrusion, final, count = kernel.fly(
+    code, t_end, fuel, length, deepest, farthest, final, count = kernel.fly(
         p, tgt, guide._rows.astype(np.int64), guide.roadmap.next_hop,
         grid.lower.astype(float), grid.spacing.astype(float), grid.shape[1],
         float(grid.shape[0] - 1), float(grid.shape[1] - 1),
@@ -446,7 +459,8 @@ def _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt, tol
             reason=_END_REASONS[int(code[i])], time=float(t_end[i]), fuel=float(fuel[i]),
             path_length=float(length[i]), realised_cost=float(realised),
             estimated_cost=float(est[i]), final_position=final[i].copy(),
-            max_intrusion=float(intrusion[i]), trajectory=traj,
+            barrier_depth=float(deepest[i]), domain_excursion=float(farthest[i]),
+            trajectory=traj,
         ))
     steps = int(np.ceil(t_end.max() / dt)) if m else 0
     return SimulationResult(dt=dt, objective=problem.cost.kind, flights=tuple(flights),
