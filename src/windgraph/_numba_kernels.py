@@ -128,6 +128,18 @@ def wind_at(kind, params, x0, x1):
     return params[0], params[1]
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _box_axis(dk, wk, uk):
+    """Rates ``tau`` with ``|dk tau - wk| <= uk`` (see BoxControl.rate_interval_xy)."""
+    a = (wk - uk) / dk
+    b = (wk + uk) / dk
+    if math.isnan(a):
+        a = -np.inf
+    if math.isnan(b):
+        b = np.inf
+    return min(a, b), max(a, b)
+
+
 @njit(cache=True, error_model="numpy")
 def segment_duration(d0, d1, w0, w1, control, umax0, umax1, speed, cost):
     """Optimal dt of eq. 10 for one segment (``inf`` if infeasible).
@@ -137,22 +149,10 @@ def segment_duration(d0, d1, w0, w1, control, umax0, umax1, speed, cost):
     ``rate_interval_xy``, so compiled and numpy weights agree bit for bit.
     """
     if control == CONTROL_BOX:
-        a = (w0 - umax0) / d0
-        b = (w0 + umax0) / d0
-        if math.isnan(a):
-            a = -np.inf
-        if math.isnan(b):
-            b = np.inf
-        lo = min(a, b)
-        hi = max(a, b)
-        a = (w1 - umax1) / d1
-        b = (w1 + umax1) / d1
-        if math.isnan(a):
-            a = -np.inf
-        if math.isnan(b):
-            b = np.inf
-        lo = max(lo, min(a, b))
-        hi = min(hi, max(a, b))
+        lo0, hi0 = _box_axis(d0, w0, umax0)
+        lo1, hi1 = _box_axis(d1, w1, umax1)
+        lo = max(lo0, lo1)
+        hi = min(hi0, hi1)
     else:
         qa = d0 * d0 + d1 * d1
         qb = d0 * w0 + d1 * w1

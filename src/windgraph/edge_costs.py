@@ -121,7 +121,12 @@ def edge_costs_xy(d0, d1, w0, w1, control: ControlSet, cost: TimeCost | FuelCost
     The graph builder's form: a constant displacement per stencil offset and the wind
     as broadcastable components. ``inf`` where no admissible control exists.
     """
-    dt = optimal_duration_xy(d0, d1, w0, w1, control, cost)
+    return _closed_form_cost_xy(d0, d1, w0, w1,
+                                optimal_duration_xy(d0, d1, w0, w1, control, cost), cost)
+
+
+def _closed_form_cost_xy(d0, d1, w0, w1, dt, cost: TimeCost | FuelCost):
+    """``L * dt`` at the duration ``dt`` (``inf`` where infeasible), components apart."""
     if isinstance(cost, TimeCost):
         return dt
     t = np.where(np.isfinite(dt), dt, 0.0)
@@ -193,13 +198,9 @@ def edge_costs(
 
 
 def _cost_of(d, w, dt, u, cost, midpoints):
-    if isinstance(cost, TimeCost):
-        return dt
+    if isinstance(cost, TimeCost | FuelCost):
+        return _closed_form_cost_xy(d[..., 0], d[..., 1], w[..., 0], w[..., 1], dt, cost)
     feasible = np.isfinite(dt)
-    if isinstance(cost, FuelCost):
-        t = np.where(feasible, dt, 0.0)
-        fuel = np.hypot(d[..., 0] - w[..., 0] * t, d[..., 1] - w[..., 1] * t)
-        return np.where(feasible, fuel, np.inf)
     out = np.full(dt.shape, np.inf)
     out[feasible] = cost(midpoints[feasible], u[feasible]) * dt[feasible]
     return out

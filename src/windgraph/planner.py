@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .assignment import Assignment, assign
-from .errors import RoadmapMismatchError, WindgraphError
+from .errors import WindgraphError
 from .problem import AssignmentMethod
 from .roadmap import Roadmap
 from .scenario import Scenario
@@ -115,7 +115,7 @@ def scenario_roadmap(
             roadmap = Roadmap.load(path, mmap=True)  # fields read lazily, as queried
             roadmap.check_matches(problem, target_nodes)
             return roadmap
-        except (RoadmapMismatchError, WindgraphError) as exc:
+        except WindgraphError as exc:  # a mismatch, or an unreadable file
             if notify:
                 notify(f"not reusing roadmap {os.fspath(path)!r} ({exc}); rebuilding it")
     roadmap = Roadmap.build(problem, roots, method=method, memory_limit=memory_limit)

@@ -13,6 +13,7 @@ Outputs (all written atomically into ``out``): ``tables.md``, ``results.json``,
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -156,8 +157,7 @@ def _run_convergence(problem: ProblemName, s: float, label: str, ratio: float,
     m = len(plan.start_nodes)
     est = plan.cost_matrix[np.arange(m), np.arange(m)]
     fixed = Assignment(np.arange(m), est, "fixed", "sum")
-    plan = type(plan)(plan.scenario, plan.roadmap, plan.start_nodes, plan.target_nodes,
-                      plan.cost_matrix, fixed)
+    plan = dataclasses.replace(plan, assignment=fixed)
     sim = fly(plan, dt=CONVERGENCE_DT, mode="waypoint")
     simulated = np.array([f.realised_cost if f.arrived else np.inf for f in sim.flights])
     opt = np.asarray(optimal)

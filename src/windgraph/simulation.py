@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .costs import FuelCost, TimeCost
 from .errors import WindgraphError
-from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
+from .guidance import _UNREACHABLE, FleetGuidance, GuidanceMode, GuidanceStatus
 from .problem import Problem
 from .roadmap import Roadmap
 from .validation import as_points
@@ -52,7 +52,6 @@ REASONS = {
     GuidanceStatus.OUTSIDE: "left the domain",
 }
 ENTERED_BARRIER = "entered a barrier"
-_UNREACHABLE = int(GuidanceStatus.UNREACHABLE)
 TIME_LIMIT = "time limit reached before arrival"
 
 
@@ -340,26 +339,14 @@ def simulate(
             rec_p[i].append(p[i].copy())
             rec_u[i].append(u[i].copy())
 
-    flights = []
-    for k in range(m):
-        controls = np.array([*rec_u[k], rec_u[k][-1] if rec_u[k] else np.zeros(2)])
-        traj = Trajectory(np.asarray(rec_t[k]), np.asarray(rec_p[k]), controls)
-        if isinstance(problem.cost, TimeCost):
-            realised = t_end[k]
-        elif isinstance(problem.cost, FuelCost):
-            realised = fuel[k]
-        else:
-            realised = realised_custom[k]
-        flights.append(Flight(
-            uav=k, target_index=int(idx[k]), target=tgt[k], arrived=bool(arrived[k]),
-            reason=reason[k], time=float(t_end[k]), fuel=float(fuel[k]),
-            path_length=float(length[k]), realised_cost=float(realised),
-            estimated_cost=float(est[k]), final_position=p[k].copy(),
-            barrier_depth=float(deepest[k]), domain_excursion=float(max(farthest[k], 0.0)),
-            trajectory=traj,
-        ))
-    return SimulationResult(dt=dt, objective=problem.cost.kind, flights=tuple(flights),
-                            steps=step)
+    trajectories = [
+        Trajectory(np.asarray(rec_t[k]), np.asarray(rec_p[k]),
+                   np.array([*rec_u[k], rec_u[k][-1] if rec_u[k] else np.zeros(2)]))
+        for k in range(m)
+    ]
+    flights = _flights(problem, tgt, est, idx, arrived, reason, t_end, fuel, length,
+                       realised_custom, p, deepest, farthest, trajectories)
+    return SimulationResult(dt=dt, objective=problem.cost.kind, flights=flights, steps=step)
 
 
 #: Engines of :func:`simulate`.
@@ -447,24 +434,39 @@ def _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt, tol
         guide._switch2, guide.final_radius, dt, tol, depth_tol, edge_tol, max_steps, every,
         records,
     )
-    flights = []
+    trajectories = []
     for i in range(m):
         rec = records[i, : count[i]]
         controls = rec[1:, 3:5] if len(rec) > 1 else np.zeros((0, 2))
         controls = np.vstack([controls, controls[-1:] if len(controls) else np.zeros((1, 2))])
-        traj = Trajectory(rec[:, 0].copy(), rec[:, 1:3].copy(), controls)
-        realised = t_end[i] if isinstance(problem.cost, TimeCost) else fuel[i]
-        flights.append(Flight(
-            uav=i, target_index=int(idx[i]), target=tgt[i], arrived=bool(code[i] == 0),
-            reason=_END_REASONS[int(code[i])], time=float(t_end[i]), fuel=float(fuel[i]),
-            path_length=float(length[i]), realised_cost=float(realised),
-            estimated_cost=float(est[i]), final_position=final[i].copy(),
-            barrier_depth=float(deepest[i]), domain_excursion=float(farthest[i]),
-            trajectory=traj,
-        ))
+        trajectories.append(Trajectory(rec[:, 0].copy(), rec[:, 1:3].copy(), controls))
+    flights = _flights(problem, tgt, est, idx, code == 0,
+                       [_END_REASONS[int(c)] for c in code], t_end, fuel, length, None,
+                       final, deepest, farthest, trajectories)
     steps = int(np.ceil(t_end.max() / dt)) if m else 0
-    return SimulationResult(dt=dt, objective=problem.cost.kind, flights=tuple(flights),
-                            steps=steps)
+    return SimulationResult(dt=dt, objective=problem.cost.kind, flights=flights, steps=steps)
+
+
+def _flights(problem, tgt, est, idx, arrived, reasons, t_end, fuel, length, custom, final,
+             deepest, farthest, trajectories) -> tuple[Flight, ...]:
+    """The per-UAV records of either engine; ``custom`` is the integral of a custom ``L``."""
+    if isinstance(problem.cost, TimeCost):
+        realised = t_end
+    elif isinstance(problem.cost, FuelCost):
+        realised = fuel
+    else:
+        realised = custom
+    return tuple(
+        Flight(
+            uav=k, target_index=int(idx[k]), target=tgt[k], arrived=bool(arrived[k]),
+            reason=reasons[k], time=float(t_end[k]), fuel=float(fuel[k]),
+            path_length=float(length[k]), realised_cost=float(realised[k]),
+            estimated_cost=float(est[k]), final_position=final[k].copy(),
+            barrier_depth=float(deepest[k]), domain_excursion=float(farthest[k]),
+            trajectory=trajectories[k],
+        )
+        for k in range(len(tgt))
+    )
 
 
 def _barrier_depth(barriers, boxes, p: NDArray[np.float64]) -> NDArray[np.float64]:
