@@ -2,7 +2,7 @@
 
 Workloads (the paper's time example, s = 1, r = 5, 40,401 nodes, four target fields):
 
-* ``guidance_call``: one :class:`~windgraph.guidance.FleetGuidance` call for fleets of 4 and
+* ``guidance_call``: one :class:`~windgraph.online.guidance.FleetGuidance` call for fleets of 4 and
   1,000 UAVs (numpy, vectorised over the fleet): microseconds per call and per UAV.
 * ``paper_flight``: the paper's four UAVs flown to arrival at dt = 0.001, time and fuel
   examples, with the compiled engine and with numpy (the same algorithm).
@@ -18,10 +18,10 @@ import time
 import numpy as np
 from _measure import Phases, peak_rss_mib
 
-from windgraph.guidance import FleetGuidance
-from windgraph.paper import paper_scenario
+from windgraph.online.guidance import FleetGuidance
+from windgraph.paper.data import paper_scenario
 from windgraph.planner import fly, plan_fleet
-from windgraph.simulation import simulate
+from windgraph.online.simulation import simulate
 
 
 def _best_of(fn, repeat: int) -> float:

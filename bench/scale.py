@@ -153,7 +153,7 @@ def fine_explicit(n: int) -> dict:
 def fine_implicit(n: int, n_targets: int) -> dict:
     """n x n grid, r = 5 s: implicit graph (no stored edges), target fields on all cores."""
     from windgraph import Roadmap
-    from windgraph.graph import n_candidate_pairs
+    from windgraph.offline.graph import n_candidate_pairs
 
     ph = Phases()
     problem, fleet = _fine_problem(n)

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from windgraph import AssignmentError, WindgraphError
-from windgraph.assignment import (
+from windgraph.online.assignment import (
     MAX_PERMUTATIONS,
     Assignment,
     assign,

@@ -23,7 +23,7 @@ from windgraph import (
     WindgraphError,
     build_graph,
 )
-from windgraph.barriers import any_contains, any_segment_hits
+from windgraph.model.barriers import any_contains, any_segment_hits
 
 #: Random segments closer than this (relative) to a barrier's boundary are left out of
 #: comparisons with shapely: there "touching" depends on rounding.

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from conftest import EXAMPLES
 
-import windgraph.export
+import windgraph.io.export
 from windgraph import Roadmap, load_scenario
 from windgraph.cli import main
 from windgraph.planner import scenario_roadmap
@@ -329,7 +329,7 @@ def test_failing_npz_write_leaves_no_file(capsys, tmp_path, monkeypatch):
         f.write(b"PK\x03\x04 a partial archive")
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(windgraph.export.np, "savez_compressed", full_disk)
+    monkeypatch.setattr(windgraph.io.export.np, "savez_compressed", full_disk)
     target = tmp_path / "paths.npz"
     code, out, err = run(["simulate", S4, "--dt", "0.01", "--trajectories", target], capsys)
     assert_one_line_error(code, out, err, "No space left on device")
@@ -350,7 +350,7 @@ class _FailingRename:
 def test_failing_csv_write_keeps_the_old_file(capsys, tmp_path, monkeypatch):
     target = tmp_path / "paths.csv"
     target.write_text("old contents\n")
-    writer_globals = windgraph.export.atomic_write.__globals__
+    writer_globals = windgraph.io.export.atomic_write.__globals__
     monkeypatch.setitem(writer_globals, "os", _FailingRename())
     code, out, err = run(["simulate", S4, "--dt", "0.01", "--trajectories", target], capsys)
     assert_one_line_error(code, out, err, "cross-device")

@@ -8,7 +8,7 @@ import pytest
 from conftest import EXAMPLES
 
 from windgraph import Roadmap, load_scenario
-from windgraph.distributed import dask_roadmap
+from windgraph.fields.distributed import dask_roadmap
 
 
 @pytest.fixture(scope="module")

@@ -17,8 +17,8 @@ from windgraph import (
     TimeCost,
     WindgraphError,
 )
-from windgraph.export import trajectory_table, write_trajectories
-from windgraph.simulation import simulate
+from windgraph.io.export import trajectory_table, write_trajectories
+from windgraph.online.simulation import simulate
 
 #: CSV positions and controls are written with %.9g: half a unit in the 9th digit.
 CSV_RTOL = 1e-8

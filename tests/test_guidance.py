@@ -3,7 +3,7 @@
 In a uniform wind with no barrier everything has a closed form: the commanded ground
 velocity ``w + u*`` points at the aim point, and along a grid-stencil direction the
 time-optimal path is the straight segment, flown at the ground speed of
-:func:`windgraph.edge_costs.solve_segments` on the whole segment.
+:func:`windgraph.model.edge_costs.solve_segments` on the whole segment.
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ from windgraph import (
     WindgraphError,
     solve_segments,
 )
-from windgraph.guidance import FleetGuidance, GuidanceStatus, guidance_velocity
-from windgraph.simulation import REASONS, simulate
+from windgraph.online.guidance import FleetGuidance, GuidanceStatus, guidance_velocity
+from windgraph.online.simulation import REASONS, simulate
 
 #: Direction of the ground track against the direction to the aim point: |sin| of the
 #: angle between them, rounding only (u* = d/dt - w, then w + u* re-assembled).

@@ -22,7 +22,7 @@ from windgraph import (
     build_graph,
     load_scenario,
 )
-from windgraph.implicit import ImplicitGraph, implicit_fields, implicit_support
+from windgraph.fields.implicit import ImplicitGraph, implicit_fields, implicit_support
 
 #: Different equal-cost paths sum in another order.
 COST_RTOL = 1e-12

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from conftest import EXAMPLES
 
-from windgraph import load_scenario, paper
-from windgraph.paper import (
+from windgraph import load_scenario
+from windgraph.paper import data as paper
+from windgraph.paper.data import (
     PAPER_ASSIGNMENT,
     PAPER_COST,
     PARAMETER_SETS,

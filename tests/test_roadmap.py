@@ -26,7 +26,7 @@ from windgraph import (
     build_graph,
     load_scenario,
 )
-from windgraph.problem import Problem
+from windgraph.model.problem import Problem
 
 #: Two shortest-path methods, or a path re-summed: a few ulps per edge.
 D_RTOL = 1e-12

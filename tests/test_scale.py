@@ -38,9 +38,9 @@ from windgraph import (
     edge_costs,
     load_scenario,
 )
-from windgraph.barriers import any_segment_hits
-from windgraph.graph import barrier_box, graph_memory, n_candidate_pairs
-from windgraph.shortest_paths import dijkstra_fields
+from windgraph.model.barriers import any_segment_hits
+from windgraph.offline.graph import barrier_box, graph_memory, n_candidate_pairs
+from windgraph.fields.shortest_paths import dijkstra_fields
 
 #: The build evaluates eq. 10 with the operations of edge_costs: equal up to rounding
 #: (bit for bit today; a few ulps if edge_costs reorders its arithmetic).
@@ -196,7 +196,7 @@ def test_parallel_backends_agree_with_scipy():
     roots = np.random.default_rng(3).choice(problem.grid.n_nodes, 40, replace=False)
     ref_cost, _ = dijkstra_fields(reverse, roots)
     W = dense_weights(reverse.T)
-    from windgraph.parallel import parallel_fields
+    from windgraph.fields.parallel import parallel_fields
 
     seen = []
     for backend, workers in (("scipy", 1), ("scipy", 2), ("numba", 1), ("numba", 2)):
@@ -271,12 +271,12 @@ def test_store_refuses_a_foreign_directory(tmp_path):
 def test_missing_numba_names_the_fast_extra(monkeypatch):
     import sys
 
-    from windgraph import _kernels
+    from windgraph import _compiled as _kernels
 
     monkeypatch.setitem(sys.modules, "numba", None)  # import numba -> ImportError
     monkeypatch.setattr(_kernels, "_CACHE", {})
     with pytest.raises(_kernels.MissingDependencyError, match=r"windgraph\[fast\]"):
         _kernels.load()
-    from windgraph.parallel import numba_available
+    from windgraph.fields.parallel import numba_available
 
     assert not numba_available()

@@ -39,7 +39,7 @@ from windgraph import (
     WindgraphError,
     build_graph,
 )
-from windgraph.shortest_paths import (
+from windgraph.fields.shortest_paths import (
     dijkstra_fields,
     floyd_warshall_fields,
     floyd_warshall_memory,

@@ -27,10 +27,10 @@ from windgraph import (
     UniformWind,
     WindgraphError,
 )
-from windgraph.guidance import GuidanceStatus
-from windgraph.paper import paper_scenario
+from windgraph.online.guidance import GuidanceStatus
+from windgraph.paper.data import paper_scenario
 from windgraph.planner import fly, plan_fleet
-from windgraph.simulation import ARRIVED, ENTERED_BARRIER, REASONS, TIME_LIMIT, simulate
+from windgraph.online.simulation import ARRIVED, ENTERED_BARRIER, REASONS, TIME_LIMIT, simulate
 
 #: Realised time against the roadmap's estimate, paper time example, waypoint law.
 #: The estimate sums chord times with the wind at each chord's midpoint; the flight

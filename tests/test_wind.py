@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from windgraph import CallableWind, ExpressionWind, RotationWind, UniformWind, WindgraphError
-from windgraph.wind import EXPRESSION_FUNCTIONS
+from windgraph.model.wind import EXPRESSION_FUNCTIONS
 
 #: An expression wind and the same numpy formula: same operations, rounding aside.
 EXPR_RTOL = 1e-13

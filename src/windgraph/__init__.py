@@ -47,11 +47,11 @@ optimal_path         the true optimum of a start-target pair (closed forms, cert
 See docs/numerics.md for the methods and docs/scenario.md for the file format.
 """
 
-from .assignment import Assignment, assign
-from .barriers import Circle, HalfPlanes, Polygon
-from .controls import BoxControl, DiskControl
-from .costs import CustomCost, FuelCost, TimeCost
-from .edge_costs import edge_costs, solve_segments
+from .online.assignment import Assignment, assign
+from .model.barriers import Circle, HalfPlanes, Polygon
+from .model.controls import BoxControl, DiskControl
+from .model.costs import CustomCost, FuelCost, TimeCost
+from .model.edge_costs import edge_costs, solve_segments
 from .errors import (
     AssignmentError,
     MemoryLimitError,
@@ -60,16 +60,16 @@ from .errors import (
     ScenarioError,
     WindgraphError,
 )
-from .graph import Graph, build_graph
-from .grid import Grid
-from .guidance import FleetGuidance, GuidanceStatus
+from .offline.graph import Graph, build_graph
+from .model.grid import Grid
+from .online.guidance import FleetGuidance, GuidanceStatus
 from .optimal import OptimalPath, optimal_path
 from .planner import FleetPlan, fly, plan_fleet, scenario_roadmap
-from .problem import Fleet, Problem
-from .roadmap import Roadmap
-from .scenario import Scenario, load_scenario, scenario_from_dict
-from .simulation import SimulationResult, simulate
-from .wind import CallableWind, ExpressionWind, RotationWind, UniformWind
+from .model.problem import Fleet, Problem
+from .offline.roadmap import Roadmap
+from .io.scenario import Scenario, load_scenario, scenario_from_dict
+from .online.simulation import SimulationResult, simulate
+from .model.wind import CallableWind, ExpressionWind, RotationWind, UniformWind
 
 __version__ = "0.1.0"
 

@@ -28,12 +28,12 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .assignment import ASSIGNMENT_METHODS
+from .online.assignment import ASSIGNMENT_METHODS
 from .errors import WindgraphError
-from .guidance import GUIDANCE_MODES
+from .online.guidance import GUIDANCE_MODES
 from .planner import FleetPlan, fly, plan_fleet, scenario_roadmap
-from .scenario import Scenario, load_scenario
-from .shortest_paths import DEFAULT_MEMORY_LIMIT, METHODS
+from .io.scenario import Scenario, load_scenario
+from .fields.shortest_paths import DEFAULT_MEMORY_LIMIT, METHODS
 
 EXIT_USAGE = 2
 
@@ -178,7 +178,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     if args.trajectories:
-        from .export import check_trajectory_path
+        from .io.export import check_trajectory_path
 
         check_trajectory_path(args.trajectories)  # before the flight, not after
     scenario = load_scenario(args.scenario)
@@ -188,7 +188,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         options["dt"] = args.dt
     result = fly(plan, **options)
     if args.trajectories:
-        from .export import write_trajectories
+        from .io.export import write_trajectories
 
         write_trajectories(result, args.trajectories)
     record = result.to_dict()
@@ -252,7 +252,7 @@ class _ProgressBar:
 
 
 def cmd_roadmap(args: argparse.Namespace) -> int:
-    from .roadmap import Roadmap
+    from .offline.roadmap import Roadmap
 
     scenario = load_scenario(args.scenario)
     targets = _target_nodes(args, scenario)
@@ -277,7 +277,7 @@ def cmd_roadmap(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from .reproduce import reproduce
+    from .paper.reproduce import reproduce
 
     def progress(message: str) -> None:
         if not args.quiet:

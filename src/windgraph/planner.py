@@ -18,13 +18,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .assignment import Assignment, assign
+from .online.assignment import Assignment, assign
 from .errors import WindgraphError
-from .problem import AssignmentMethod
-from .roadmap import Roadmap
-from .scenario import Scenario
-from .shortest_paths import DEFAULT_MEMORY_LIMIT, Method
-from .simulation import SimulationResult, simulate
+from .model.problem import AssignmentMethod
+from .offline.roadmap import Roadmap
+from .io.scenario import Scenario
+from .fields.shortest_paths import DEFAULT_MEMORY_LIMIT, Method
+from .online.simulation import SimulationResult, simulate
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,7 +162,7 @@ def plan_fleet(
 
 
 def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
-    """Simulate the planned fleet (keyword options as :func:`~windgraph.simulation.simulate`).
+    """Simulate the planned fleet (keyword options as :func:`~windgraph.online.simulation.simulate`).
 
     The scenario's ``[simulation]`` settings are the defaults.
     """

@@ -1,6 +1,6 @@
 """Shared checks for array arguments of the public functions.
 
-Scenario files are validated in :mod:`windgraph.scenario`; this module serves the Python
+Scenario files are validated in :mod:`windgraph.io.scenario`; this module serves the Python
 API, so that a function called with a wrongly shaped or non-finite array raises a
 :class:`~windgraph.errors.WindgraphError` naming the argument, not a numpy error from deep
 inside a kernel.

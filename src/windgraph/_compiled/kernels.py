@@ -1,0 +1,257 @@
+"""numba kernels (imported by :mod:`windgraph._compiled` only when numba is present)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# wind / control / cost codes of the implicit kernel
+WIND_UNIFORM, WIND_ROTATION = 0, 1
+CONTROL_BOX, CONTROL_DISK = 0, 1
+COST_TIME, COST_FUEL = 0, 1
+
+
+# --- indexed binary heap on (key[node]) ----------------------------------------------
+@njit(cache=True, inline="always")
+def _sift_up(heap, pos, key, i):
+    node = heap[i]
+    k = key[node]
+    while i > 0:
+        parent = (i - 1) >> 1
+        pn = heap[parent]
+        if key[pn] <= k:
+            break
+        heap[i] = pn
+        pos[pn] = i
+        i = parent
+    heap[i] = node
+    pos[node] = i
+
+
+@njit(cache=True, inline="always")
+def _sift_down(heap, pos, key, i, size):
+    node = heap[i]
+    k = key[node]
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        right = child + 1
+        if right < size and key[heap[right]] < key[heap[child]]:
+            child = right
+        cn = heap[child]
+        if key[cn] >= k:
+            break
+        heap[i] = cn
+        pos[cn] = i
+        i = child
+    heap[i] = node
+    pos[node] = i
+
+
+@njit(cache=True, inline="always")
+def _push_or_decrease(heap, pos, key, node, size):
+    """Insert ``node`` (pos < 0) or restore order after its key decreased."""
+    if pos[node] < 0:
+        heap[size] = node
+        pos[node] = size
+        _sift_up(heap, pos, key, size)
+        return size + 1
+    _sift_up(heap, pos, key, pos[node])
+    return size
+
+
+@njit(cache=True, inline="always")
+def _pop(heap, pos, key, size):
+    top = heap[0]
+    size -= 1
+    if size > 0:
+        heap[0] = heap[size]
+        pos[heap[0]] = 0
+        _sift_down(heap, pos, key, 0, size)
+    pos[top] = -2  # settled
+    return top, size
+
+
+# --- Dijkstra on a CSR graph -------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def csr_dijkstra(indptr, indices, data, root, dist, hop):
+    """Shortest paths from ``root`` on CSR ``(indptr, indices, data)``; fills dist, hop.
+
+    On the reversed graph (row = edge head) ``dist[i]`` is the cost-to-go of ``i`` to the
+    root and ``hop[i]`` the first node after ``i``: ``hop[root] = root``, ``-1`` where
+    unreachable.
+    """
+    n = len(indptr) - 1
+    pos = np.full(n, -1, np.int32)
+    heap = np.empty(n, np.int32)
+    dist[:] = np.inf
+    hop[:] = -1
+    dist[root] = 0.0
+    hop[root] = root
+    size = _push_or_decrease(heap, pos, dist, root, 0)
+    while size > 0:
+        u, size = _pop(heap, pos, dist, size)
+        du = dist[u]
+        for p in range(indptr[u], indptr[u + 1]):
+            v = indices[p]
+            if pos[v] == -2:
+                continue
+            nd = du + data[p]
+            if nd < dist[v]:
+                dist[v] = nd
+                hop[v] = u
+                size = _push_or_decrease(heap, pos, dist, v, size)
+
+
+@njit(cache=True, nogil=True)
+def csr_dijkstra_many(indptr, indices, data, roots, dist_out, hop_out):
+    """:func:`csr_dijkstra` for each root; rows of ``dist_out`` (any float) and hop_out."""
+    n = len(indptr) - 1
+    dist = np.empty(n, np.float64)
+    hop = np.empty(n, np.int32)
+    for k in range(len(roots)):
+        csr_dijkstra(indptr, indices, data, roots[k], dist, hop)
+        for i in range(n):
+            dist_out[k, i] = dist[i]
+            hop_out[k, i] = hop[i]
+
+
+# --- eq. 10 for one segment: the scalar form of windgraph.model.edge_costs.edge_costs_xy ---------
+@njit(cache=True, inline="always")
+def wind_at(kind, params, x0, x1):
+    """Wind at (x0, x1): rotation ``(x1 p0, x0 p1)``, ``p = (omega, -omega)``; uniform ``p``."""
+    if kind == WIND_ROTATION:
+        return x1 * params[0], x0 * params[1]
+    return params[0], params[1]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _box_axis(dk, wk, uk):
+    """Rates ``tau`` with ``|dk tau - wk| <= uk`` (see BoxControl.rate_interval_xy)."""
+    a = (wk - uk) / dk
+    b = (wk + uk) / dk
+    if math.isnan(a):
+        a = -np.inf
+    if math.isnan(b):
+        b = np.inf
+    return min(a, b), max(a, b)
+
+
+@njit(cache=True, error_model="numpy")
+def segment_duration(d0, d1, w0, w1, control, umax0, umax1, speed, cost):
+    """Optimal dt of eq. 10 for one segment (``inf`` if infeasible).
+
+    The same floating-point operations, in the same order, as
+    :func:`windgraph.model.edge_costs.optimal_duration_xy` and the control sets'
+    ``rate_interval_xy``, so compiled and numpy weights agree bit for bit.
+    """
+    if control == CONTROL_BOX:
+        lo0, hi0 = _box_axis(d0, w0, umax0)
+        lo1, hi1 = _box_axis(d1, w1, umax1)
+        lo = max(lo0, lo1)
+        hi = min(hi0, hi1)
+    else:
+        qa = d0 * d0 + d1 * d1
+        qb = d0 * w0 + d1 * w1
+        qc = w0 * w0 + w1 * w1 - speed * speed
+        disc = qb * qb - qa * qc
+        if disc >= 0.0:
+            q = qb + math.copysign(math.sqrt(max(disc, 0.0)), qb)
+            r1 = q / qa
+            r2 = qc / q if q != 0.0 else 0.0
+            lo = min(r1, r2)
+            hi = max(r1, r2)
+        else:
+            lo = np.inf
+            hi = -np.inf
+    lo = max(lo, 0.0)
+    if hi < lo or hi <= 0.0:
+        return np.inf
+    t_min = 1.0 / hi
+    if cost == COST_TIME:
+        return t_min
+    t_max = 1.0 / lo
+    ww = w0 * w0 + w1 * w1
+    t_free = (d0 * w0 + d1 * w1) / ww if ww > 0.0 else 0.0
+    return min(max(t_free, t_min), t_max)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _edge_cost(d0, d1, w0, w1, control, umax0, umax1, speed, cost):
+    dt = segment_duration(d0, d1, w0, w1, control, umax0, umax1, speed, cost)
+    if cost == COST_TIME or dt == np.inf:
+        return dt
+    return np.hypot(d0 - w0 * dt, d1 - w1 * dt)
+
+
+@njit(cache=True, nogil=True)
+def stencil_costs(k1, k2, lower, spacing, steps, disp, wind_kind, wind_params,
+                  control, umax0, umax1, speed, cost, out):
+    """Weights of every stencil entry at row node ``(k1, k2)`` (testing aid); inf if none."""
+    here1 = lower[0] + k1 * spacing[0]
+    here2 = lower[1] + k2 * spacing[1]
+    for e in range(steps.shape[0]):
+        m1 = 0.5 * (here1 + (here1 + steps[e, 0]))
+        m2 = 0.5 * (here2 + (here2 + steps[e, 1]))
+        w0, w1 = wind_at(wind_kind, wind_params, m1, m2)
+        out[e] = _edge_cost(disp[e, 0], disp[e, 1], w0, w1, control, umax0, umax1, speed,
+                            cost)
+
+
+# --- Dijkstra on the implicit stencil graph ----------------------------------------------
+@njit(cache=True, nogil=True)
+def implicit_dijkstra(n1, n2, offsets, steps, disp, lower, spacing, wind_kind, wind_params,
+                      control, umax0, umax1, speed, cost, blocked_bits, n_bytes, root,
+                      dist, hop):
+    """Cost-to-go and next hops toward ``root`` on the stencil graph, weights on the fly.
+
+    ``offsets`` (K, 2) int, ``steps = offsets * spacing`` and ``disp`` (K, 2) the
+    displacement tail -> head of the reversed edge (``-steps``); ``blocked_bits``
+    (N * n_bytes,) uint8 marks the segments that meet a barrier (row node, offset bit);
+    ``n_bytes == 0`` means no barrier.
+    """
+    n = n1 * n2
+    n_off = offsets.shape[0]
+    pos = np.full(n, -1, np.int32)
+    heap = np.empty(n, np.int32)
+    dist[:] = np.inf
+    hop[:] = -1
+    dist[root] = 0.0
+    hop[root] = root
+    size = _push_or_decrease(heap, pos, dist, root, 0)
+    lo0 = lower[0]
+    lo1 = lower[1]
+    s0 = spacing[0]
+    s1 = spacing[1]
+    while size > 0:
+        u, size = _pop(heap, pos, dist, size)
+        du = dist[u]
+        k1 = u // n2
+        k2 = u - k1 * n2
+        here1 = lo0 + k1 * s0
+        here2 = lo1 + k2 * s1
+        for e in range(n_off):
+            j1 = k1 + offsets[e, 0]
+            j2 = k2 + offsets[e, 1]
+            if j1 < 0 or j1 >= n1 or j2 < 0 or j2 >= n2:
+                continue
+            v = j1 * n2 + j2
+            if pos[v] == -2:
+                continue
+            if n_bytes > 0 and (blocked_bits[u * n_bytes + (e >> 3)] >> (e & 7)) & 1:
+                continue
+            m1 = 0.5 * (here1 + (here1 + steps[e, 0]))
+            m2 = 0.5 * (here2 + (here2 + steps[e, 1]))
+            w0, w1 = wind_at(wind_kind, wind_params, m1, m2)
+            c = _edge_cost(disp[e, 0], disp[e, 1], w0, w1, control, umax0, umax1, speed,
+                           cost)
+            if c == np.inf:
+                continue
+            nd = du + c
+            if nd < dist[v]:
+                dist[v] = nd
+                hop[v] = u
+                size = _push_or_decrease(heap, pos, dist, v, size)

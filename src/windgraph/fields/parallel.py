@@ -1,0 +1,227 @@
+"""Cost-to-go fields for many targets on all cores (explicit graph).
+
+The fields of different targets are independent Dijkstra searches on the same reversed
+graph. Two backends share it between workers without copying it per target:
+
+``"numba"`` (default when numba is installed)
+    Threads running the compiled :func:`~windgraph._compiled.kernels.csr_dijkstra`, which
+    releases the GIL; the graph is shared by reference.
+``"scipy"``
+    :func:`scipy.sparse.csgraph.dijkstra` in worker processes (it holds the GIL). The CSR
+    arrays are copied once into shared memory (:mod:`multiprocessing.shared_memory`) and
+    every worker maps them; each task is a chunk of targets whose rows come back as
+    ``dtype`` costs and int32 next hops.
+
+Both give the same costs as :func:`windgraph.fields.shortest_paths.dijkstra_fields` (bit for
+bit in float64: the same sums along the same paths; next hops may differ between
+equal-cost paths). Results are written into ``out`` arrays, which may be memory-mapped
+(:mod:`windgraph.fields.store`), so 1,000 fields need not fit in memory at once.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from multiprocessing import shared_memory
+from typing import Literal
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse.csgraph import dijkstra
+
+from ..errors import WindgraphError
+
+Backend = Literal["auto", "numba", "scipy"]
+BACKENDS: tuple[str, ...] = ("auto", "numba", "scipy")
+Progress = Callable[[int, int], None]
+
+_SCIPY_NO_PREDECESSOR = -9999
+
+
+def numba_available() -> bool:
+    try:
+        import numba  # noqa: F401
+    except ImportError:  # pragma: no cover - depends on the environment
+        return False
+    return True
+
+
+def default_workers(workers: int | None, n_tasks: int) -> int:
+    """``workers`` or the CPU count, at least 1 and at most ``n_tasks``."""
+    if workers is None:
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+            os.cpu_count() or 1)
+    return max(1, min(int(workers), max(1, n_tasks)))
+
+
+def parallel_fields(
+    reverse: sp.csr_array,
+    roots: ArrayLike,
+    *,
+    out: tuple[NDArray, NDArray] | None = None,
+    dtype: type = np.float64,
+    workers: int | None = None,
+    backend: Backend = "auto",
+    progress: Progress | None = None,
+    chunk: int | None = None,
+) -> tuple[NDArray, NDArray[np.int32]]:
+    """Cost-to-go and next hop of every node toward each root, on ``workers`` cores.
+
+    Parameters
+    ----------
+    reverse : csr_array, shape (N, N)
+        Reversed graph, ``reverse[j, i] = c(i, j)``.
+    roots : array_like of int, shape (K,)
+        Root (target) nodes, in the order of the output rows.
+    out : (cost, hop) arrays of shape (K, N), optional
+        Where to write (``hop`` int32); for example a :class:`~windgraph.fields.store.FieldStore`.
+    dtype : numpy float type
+        Of the costs when ``out`` is not given (float32: relative rounding ``2**-24``).
+    workers : int, optional
+        Threads or processes; default the CPU count.
+    backend : {"auto", "numba", "scipy"}
+    progress : callable ``progress(done, total)``, optional
+        Called in the calling thread as targets complete (``done`` counts targets).
+    chunk : int, optional
+        Targets per task of the ``"scipy"`` backend.
+
+    Returns
+    -------
+    cost_to_go : ndarray, shape (K, N)
+    next_hop : ndarray of int32, shape (K, N)
+    """
+    if backend not in BACKENDS:
+        raise WindgraphError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    roots = np.asarray(roots, dtype=np.int64).reshape(-1)
+    n = reverse.shape[0]
+    if np.any((roots < 0) | (roots >= n)):
+        raise WindgraphError(f"roots must be node numbers in [0, {n})")
+    if out is None:
+        out = (np.empty((len(roots), n), dtype=dtype), np.empty((len(roots), n), np.int32))
+    cost, hop = out
+    if cost.shape != (len(roots), n) or hop.shape != cost.shape or hop.dtype != np.int32:
+        raise WindgraphError(f"out must be (cost, int32 hop) arrays of shape ({len(roots)}, {n})")
+    if len(roots) == 0:
+        return cost, hop
+    workers = default_workers(workers, len(roots))
+    if backend == "auto":
+        backend = "numba" if numba_available() else "scipy"
+    if backend == "numba":
+        _numba_fields(reverse, roots, cost, hop, workers, progress)
+    else:
+        _scipy_fields(reverse, roots, cost, hop, workers, progress, chunk)
+    return cost, hop
+
+
+# --- numba threads -----------------------------------------------------------------------
+def _numba_fields(reverse, roots, cost, hop, workers, progress) -> None:
+    from .. import _compiled as _kernels
+
+    k = _kernels.load()
+    indptr, indices, data = reverse.indptr, reverse.indices, reverse.data
+    direct = cost.dtype == np.float64
+
+    def one(i: int) -> None:
+        dist = cost[i] if direct else np.empty(reverse.shape[0])
+        k.csr_dijkstra(indptr, indices, data, int(roots[i]), dist, hop[i])
+        if not direct:
+            cost[i] = dist
+
+    done = 0
+    for _ in _threaded(one, range(len(roots)), workers):
+        done += 1
+        if progress is not None:
+            progress(done, len(roots))
+
+
+def _threaded(fn, items, workers) -> Iterator:
+    if workers == 1:
+        yield from map(fn, items)
+        return
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        yield from pool.map(fn, items)
+
+
+# --- scipy in processes, graph in shared memory ------------------------------------------
+_WORKER: dict = {}
+
+
+def _share(arrays: dict[str, NDArray]) -> tuple[list, dict]:
+    blocks, spec = [], {}
+    for name, a in arrays.items():
+        shm = shared_memory.SharedMemory(create=True, size=max(1, a.nbytes))
+        view = np.ndarray(a.shape, a.dtype, buffer=shm.buf)
+        view[...] = a
+        blocks.append(shm)
+        spec[name] = (shm.name, a.shape, a.dtype.str)
+    return blocks, spec
+
+
+def _worker_init(spec: dict, shape: tuple[int, int]) -> None:
+    arrays = {}
+    for name, (shm_name, a_shape, a_dtype) in spec.items():
+        shm = shared_memory.SharedMemory(name=shm_name)
+        _WORKER.setdefault("shm", []).append(shm)
+        arrays[name] = np.ndarray(a_shape, np.dtype(a_dtype), buffer=shm.buf)
+    _WORKER["graph"] = sp.csr_matrix(
+        (arrays["data"], arrays["indices"], arrays["indptr"]), shape=shape, copy=False
+    )
+
+
+def _worker_task(start: int, roots: NDArray[np.int64], dtype: str):
+    dist, pred = dijkstra(_WORKER["graph"], directed=True, indices=roots,
+                          return_predecessors=True)
+    dist = np.atleast_2d(dist)
+    pred = np.atleast_2d(pred).astype(np.int32, copy=False)
+    pred[pred == _SCIPY_NO_PREDECESSOR] = -1
+    pred[np.arange(len(roots)), roots] = roots
+    return start, dist.astype(np.dtype(dtype), copy=False), pred
+
+
+def _scipy_fields(reverse, roots, cost, hop, workers, progress, chunk) -> None:
+    n_roots = len(roots)
+    if chunk is None:
+        chunk = max(1, min(32, -(-n_roots // (4 * workers))))
+    starts = range(0, n_roots, chunk)
+    if workers == 1:
+        g = reverse.astype(np.float64, copy=False)
+        _WORKER["graph"] = g
+        try:
+            done = 0
+            for s in starts:
+                _, dist, pred = _worker_task(s, roots[s : s + chunk], cost.dtype.str)
+                cost[s : s + len(dist)] = dist
+                hop[s : s + len(dist)] = pred
+                done += len(dist)
+                if progress is not None:
+                    progress(done, n_roots)
+        finally:
+            _WORKER.pop("graph", None)
+        return
+    data = np.asarray(reverse.data, dtype=np.float64)  # scipy searches in float64
+    blocks, spec = _share({"data": data, "indices": reverse.indices, "indptr": reverse.indptr})
+    try:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
+                                 initargs=(spec, reverse.shape)) as pool:
+            futures = [pool.submit(_worker_task, s, roots[s : s + chunk], cost.dtype.str)
+                       for s in starts]
+            done = 0
+            for fut in _as_completed(futures):
+                s, dist, pred = fut.result()
+                cost[s : s + len(dist)] = dist
+                hop[s : s + len(dist)] = pred
+                done += len(dist)
+                if progress is not None:
+                    progress(done, n_roots)
+    finally:
+        for shm in blocks:
+            shm.close()
+            shm.unlink()
+
+
+def _as_completed(futures):
+    from concurrent.futures import as_completed
+
+    return as_completed(futures)

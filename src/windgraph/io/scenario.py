@@ -1,0 +1,304 @@
+"""Scenario files (TOML): one file describes a whole problem. The validation layer.
+
+Every check on user input happens here, once; the kernels trust what they are given.
+Every error is a :class:`~windgraph.errors.ScenarioError` whose message starts with the
+key path (``grid.radius: must be > 0, got -1``). The format (see ``docs/scenario.md``)::
+
+    [domain]   bounds = [[x1_min, x1_max], [x2_min, x2_max]]
+    [grid]     nodes = [N1, N2]     radius = r
+    [wind]     kind = "rotation" (omega) | "uniform" (velocity) | "expression" (w1, w2)
+    [control]  kind = "box" (umax = [u1, u2]) | "disk" (speed)
+    [cost]     kind = "time" | "fuel"
+    [[barrier]] kind = "halfplanes" (a, b) | "polygon" (vertices) | "circle" (center, radius)
+    [fleet]    starts, targets, assignment = "permutations" | "hungarian" | "bottleneck"
+    [simulation]  dt, arrival_tolerance, max_time     (all optional)
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..model.barriers import Circle, HalfPlanes, Polygon
+from ..model.controls import BoxControl, DiskControl
+from ..model.costs import FuelCost, TimeCost
+from ..errors import ScenarioError, WindgraphError
+from ..model.grid import Grid
+from ..model.problem import ASSIGNMENT_METHODS, Fleet, Problem
+from ..model.wind import ExpressionWind, RotationWind, UniformWind
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Closed-loop simulation settings (``[simulation]``).
+
+    Attributes
+    ----------
+    dt : float
+        Integration and control-update step (time units); the paper uses 0.001.
+    arrival_tolerance : float or None
+        Distance to the target at which a UAV has arrived; ``None`` means
+        ``1e-3 * s`` (s the mesh size).
+    max_time : float or None
+        Give up after this flight time; ``None`` means ``20 x`` the largest estimate.
+    """
+
+    dt: float = 1e-3
+    arrival_tolerance: float | None = None
+    max_time: float | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario: the off-line problem, the fleet and simulation settings."""
+
+    problem: Problem
+    fleet: Fleet | None
+    simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    source: str = "<mapping>"
+    raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
+
+    def require_fleet(self) -> Fleet:
+        if self.fleet is None:
+            raise ScenarioError("fleet", "this command needs a [fleet] section")
+        return self.fleet
+
+
+# --- small typed readers ---------------------------------------------------------------
+def _check_keys(table: Any, key: str, required: tuple[str, ...], optional: tuple[str, ...] = ()):
+    if not isinstance(table, Mapping):
+        raise ScenarioError(key, f"expected a table, got {type(table).__name__}")
+    for name in required:
+        if name not in table:
+            raise ScenarioError(f"{key}.{name}" if key else name, "missing required key")
+    unknown = sorted(set(table) - set(required) - set(optional))
+    if unknown:
+        allowed = ", ".join((*required, *optional))
+        raise ScenarioError(
+            f"{key}.{unknown[0]}" if key else unknown[0], f"unknown key (allowed: {allowed})"
+        )
+    return table
+
+
+def _number(value: Any, key: str, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScenarioError(key, f"expected a number, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ScenarioError(key, f"must be finite, got {value!r}")
+    if positive and not x > 0:
+        raise ScenarioError(key, f"must be > 0, got {value!r}")
+    return x
+
+
+def _array(value: Any, key: str, shape: tuple[int | None, ...]) -> NDArray[np.float64]:
+    """A nested list of numbers of the given shape (None = any length >= 1)."""
+    def walk(v, depth, path):
+        if depth == len(shape):
+            return _number(v, path)
+        if not isinstance(v, list):
+            raise ScenarioError(path, f"expected a list, got {v!r}")
+        want = shape[depth]
+        if want is not None and len(v) != want:
+            raise ScenarioError(path, f"expected {want} entries, got {len(v)}")
+        if want is None and len(v) == 0:
+            raise ScenarioError(path, "must not be empty")
+        return [walk(x, depth + 1, f"{path}[{i}]") for i, x in enumerate(v)]
+    return np.asarray(walk(value, 0, key), dtype=float)
+
+
+def _kind(table: Mapping, key: str, kinds: tuple[str, ...]) -> str:
+    if "kind" not in table:
+        raise ScenarioError(f"{key}.kind", f"missing required key (one of {', '.join(kinds)})")
+    kind = table["kind"]
+    if kind not in kinds:
+        raise ScenarioError(f"{key}.kind", f"unknown kind {kind!r} (expected one of "
+                                           f"{', '.join(kinds)})")
+    return kind
+
+
+def _wrap(key: str, fn, *args):
+    """Call a core constructor and re-raise its error under the scenario key."""
+    try:
+        return fn(*args)
+    except ScenarioError:
+        raise
+    except WindgraphError as exc:
+        raise ScenarioError(key, str(exc)) from None
+
+
+# --- sections --------------------------------------------------------------------------
+def _grid(raw: Mapping) -> tuple[Grid, float]:
+    domain = _check_keys(raw["domain"], "domain", ("bounds",))
+    bounds = _array(domain["bounds"], "domain.bounds", (2, 2))
+    if not np.all(bounds[:, 1] > bounds[:, 0]):
+        raise ScenarioError("domain.bounds", f"each axis needs min < max (empty domain), got "
+                                             f"{bounds.tolist()}")
+    grid_t = _check_keys(raw["grid"], "grid", ("nodes", "radius"))
+    nodes = grid_t["nodes"]
+    if (not isinstance(nodes, list) or len(nodes) != 2
+            or not all(isinstance(n, int) and not isinstance(n, bool) for n in nodes)):
+        raise ScenarioError("grid.nodes", f"expected two integers [N1, N2], got {nodes!r}")
+    if min(nodes) < 2:
+        raise ScenarioError("grid.nodes", f"need N_k >= 2 on each axis, got {nodes}")
+    radius = _number(grid_t["radius"], "grid.radius", positive=True)
+    grid = Grid.from_bounds(bounds, tuple(nodes))
+    if radius < grid.spacing.min() * (1 - 1e-9):
+        raise ScenarioError(
+            "grid.radius", f"{radius:g} is smaller than the grid spacing "
+            f"{grid.spacing.min():g}: no two nodes would be adjacent (the graph has no edges)"
+        )
+    return grid, radius
+
+
+def _wind(raw: Mapping):
+    t = raw["wind"]
+    _check_keys(t, "wind", ("kind",), ("omega", "velocity", "w1", "w2"))
+    kind = _kind(t, "wind", ("rotation", "uniform", "expression"))
+    if kind == "rotation":
+        _check_keys(t, "wind", ("kind", "omega"))
+        return RotationWind(_number(t["omega"], "wind.omega"))
+    if kind == "uniform":
+        _check_keys(t, "wind", ("kind", "velocity"))
+        return UniformWind(tuple(_array(t["velocity"], "wind.velocity", (2,)).tolist()))
+    _check_keys(t, "wind", ("kind", "w1", "w2"))
+    for k in ("w1", "w2"):
+        if not isinstance(t[k], str):
+            raise ScenarioError(f"wind.{k}", f"expected a formula string, got {t[k]!r}")
+    try:
+        return ExpressionWind(t["w1"], t["w2"])
+    except WindgraphError as exc:  # already prefixed with wind.w1 / wind.w2
+        msg = str(exc)
+        key, _, rest = msg.partition(": ")
+        raise ScenarioError(key, rest) from None
+
+
+def _control(raw: Mapping):
+    t = raw["control"]
+    _check_keys(t, "control", ("kind",), ("umax", "speed"))
+    kind = _kind(t, "control", ("box", "disk"))
+    if kind == "box":
+        _check_keys(t, "control", ("kind", "umax"))
+        umax = _array(t["umax"], "control.umax", (2,))
+        if not np.all(umax > 0):
+            raise ScenarioError("control.umax", f"each bound must be > 0, got {umax.tolist()}")
+        return BoxControl(tuple(umax.tolist()))
+    _check_keys(t, "control", ("kind", "speed"))
+    return DiskControl(_number(t["speed"], "control.speed", positive=True))
+
+
+def _cost(raw: Mapping):
+    t = _check_keys(raw["cost"], "cost", ("kind",))
+    kind = _kind(t, "cost", ("time", "fuel"))
+    return TimeCost() if kind == "time" else FuelCost()
+
+
+def _barriers(raw: Mapping) -> tuple:
+    items = raw.get("barrier", [])
+    if isinstance(items, Mapping):
+        items = [items]
+    if not isinstance(items, list):
+        raise ScenarioError("barrier", "expected an array of tables ([[barrier]])")
+    out = []
+    for i, t in enumerate(items):
+        key = f"barrier[{i}]"
+        _check_keys(t, key, ("kind",), ("a", "b", "vertices", "center", "radius"))
+        kind = _kind(t, key, ("halfplanes", "polygon", "circle"))
+        if kind == "halfplanes":
+            _check_keys(t, key, ("kind", "a", "b"))
+            a = _array(t["a"], f"{key}.a", (None, 2))
+            b = _array(t["b"], f"{key}.b", (len(a),))
+            out.append(_wrap(key, HalfPlanes.create, a, b))
+        elif kind == "polygon":
+            _check_keys(t, key, ("kind", "vertices"))
+            v = _array(t["vertices"], f"{key}.vertices", (None, 2))
+            if len(v) < 3:
+                raise ScenarioError(f"{key}.vertices", f"need at least 3 vertices, got {len(v)}")
+            out.append(_wrap(f"{key}.vertices", Polygon.create, v))
+        else:
+            _check_keys(t, key, ("kind", "center", "radius"))
+            c = _array(t["center"], f"{key}.center", (2,))
+            r = _number(t["radius"], f"{key}.radius", positive=True)
+            out.append(Circle(tuple(c.tolist()), r))
+    return tuple(out)
+
+
+def _fleet(raw: Mapping, problem: Problem) -> Fleet | None:
+    if "fleet" not in raw:
+        return None
+    t = _check_keys(raw["fleet"], "fleet", ("starts", "targets"), ("assignment",))
+    starts = _array(t["starts"], "fleet.starts", (None, 2))
+    targets = _array(t["targets"], "fleet.targets", (None, 2))
+    assignment = t.get("assignment", "permutations")
+    if assignment not in ASSIGNMENT_METHODS:
+        raise ScenarioError("fleet.assignment", f"unknown method {assignment!r} (expected one "
+                                                f"of {', '.join(ASSIGNMENT_METHODS)})")
+    for name, pts in (("starts", starts), ("targets", targets)):
+        inside = problem.grid.contains(pts)
+        if not np.all(inside):
+            i = int(np.flatnonzero(~inside)[0])
+            raise ScenarioError(f"fleet.{name}[{i}]", f"{pts[i].tolist()} is outside the domain "
+                                                      f"{problem.grid.bounds.tolist()}")
+        blocked = problem.blocked(pts)
+        if np.any(blocked):
+            i = int(np.flatnonzero(blocked)[0])
+            raise ScenarioError(f"fleet.{name}[{i}]", f"{pts[i].tolist()} is inside a barrier")
+    if len(targets) < len(starts):
+        raise ScenarioError("fleet.targets", f"{len(targets)} targets for {len(starts)} UAVs: "
+                                             "each UAV needs its own target")
+    return Fleet(starts, targets, assignment)
+
+
+def _simulation(raw: Mapping) -> SimulationSettings:
+    if "simulation" not in raw:
+        return SimulationSettings()
+    t = _check_keys(raw["simulation"], "simulation", (), ("dt", "arrival_tolerance", "max_time"))
+    kw = {k: _number(t[k], f"simulation.{k}", positive=True) for k in t}
+    return SimulationSettings(**kw)
+
+
+SECTIONS_REQUIRED = ("domain", "grid", "wind", "control", "cost")
+SECTIONS_OPTIONAL = ("barrier", "fleet", "simulation")
+
+
+def scenario_from_dict(raw: Mapping[str, Any], source: str = "<mapping>") -> Scenario:
+    """Validate a scenario given as a mapping (the parsed TOML) and build it."""
+    _check_keys(raw, "", SECTIONS_REQUIRED, SECTIONS_OPTIONAL)
+    grid, radius = _grid(raw)
+    wind = _wind(raw)
+    control = _control(raw)
+    cost = _cost(raw)
+    barriers = _barriers(raw)
+    problem = _wrap("grid", Problem, grid, radius, wind, control, cost, barriers)
+    fleet = _fleet(raw, problem)
+    return Scenario(problem, fleet, _simulation(raw), source, raw)
+
+
+def load_scenario(path: str | os.PathLike) -> Scenario:
+    """Read and validate a TOML scenario file.
+
+    Raises
+    ------
+    ScenarioError
+        For an unreadable file, invalid TOML or any invalid key, naming it.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ScenarioError(
+            "", f"cannot read scenario file {os.fspath(path)!r}: {reason}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError("", f"{os.fspath(path)}: invalid TOML: {exc}") from None
+    return scenario_from_dict(raw, os.fspath(path))

@@ -1,0 +1,281 @@
+"""Barriers ``Omega_b``: open sets the UAVs must not enter (paper eq. 1 and 10).
+
+The paper calls the barrier an open set but writes its Section 4 wedge with ``>=``; we
+implement what is meant: every barrier is **open**. A node strictly inside a barrier has
+no edges, and the straight segment between two nodes is blocked iff some point of it lies
+strictly inside a barrier. A segment that only touches a barrier's boundary (runs along
+an edge of the wedge, or through its apex) is kept.
+
+"Strictly" is decided with a tolerance: a point whose signed margin to the boundary is
+within ``BOUNDARY_TOL`` (relative to the size of the numbers involved) counts as on the
+boundary, so that floating-point rounding of grid coordinates never flips a touching
+segment into a crossing one.
+
+Each barrier is a frozen object with two vectorised predicates:
+
+* ``contains(points (..., 2)) -> (...) bool``: strictly inside;
+* ``segment_hits(p (E, 2), q (E, 2)) -> (E,) bool``: the closed segment ``[p, q]`` meets
+  the open set;
+* ``depth(points (..., 2)) -> (...) float``: the distance from a point inside to the
+  barrier's boundary (how deep a UAV has strayed in), 0 outside;
+
+and ``as_polygon(bounds)``, a shapely polygon of the barrier clipped to a box (for figures
+and for exact geometry in the optimal-path module).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any, Protocol
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import WindgraphError
+
+#: Relative tolerance of "strictly inside" (see the module docstring).
+BOUNDARY_TOL = 1e-9
+
+
+class Barrier(Protocol):
+    def contains(self, points: NDArray[np.float64]) -> NDArray[np.bool_]: ...
+
+    def segment_hits(self, p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.bool_]: ...
+
+    def depth(self, points: NDArray[np.float64]) -> NDArray[np.float64]: ...
+
+    def as_polygon(self, bounds: NDArray[np.float64]) -> shapely.Polygon: ...
+
+    def to_dict(self) -> dict: ...
+
+
+@dataclass(frozen=True, eq=False)
+class HalfPlanes:
+    """The open convex set ``{x : a_k . x > b_k for every k}``.
+
+    Parameters
+    ----------
+    a : ndarray, shape (K, 2)
+        Inward normals (need not be unit).
+    b : ndarray, shape (K,)
+        Offsets.
+
+    The paper's wedge ``x2 > 8 x1 + 60, x2 > -8 x1 + 60`` is
+    ``HalfPlanes(a=[[-8, 1], [8, 1]], b=[60, 60])``.
+    """
+
+    a: NDArray[np.float64]
+    b: NDArray[np.float64]
+
+    @classmethod
+    def create(cls, a: ArrayLike, b: ArrayLike) -> HalfPlanes:
+        a_ = np.array(a, dtype=float)  # copies: the caller's arrays stay writeable
+        b_ = np.array(b, dtype=float)
+        if a_.ndim != 2 or a_.shape[1] != 2 or len(a_) == 0:
+            raise WindgraphError(f"a must have shape (K, 2) with K >= 1, got {a_.shape}")
+        if b_.shape != (len(a_),):
+            raise WindgraphError(f"b must have shape ({len(a_)},) to match a, got {b_.shape}")
+        if not (np.all(np.isfinite(a_)) and np.all(np.isfinite(b_))):
+            raise WindgraphError("a and b must be finite")
+        if np.any(np.hypot(a_[:, 0], a_[:, 1]) == 0):
+            raise WindgraphError("every row of a must be a non-zero normal")
+        a_.setflags(write=False)
+        b_.setflags(write=False)
+        return cls(a_, b_)
+
+    def _margins(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Signed margins ``a_k . x - b_k`` snapped to 0 within tolerance, shape (..., K)."""
+        p = np.asarray(points, dtype=float)
+        ax = p @ self.a.T
+        g = ax - self.b
+        tol = BOUNDARY_TOL * (np.abs(p) @ np.abs(self.a).T + np.abs(self.b))
+        g[np.abs(g) <= tol] = 0.0
+        return g
+
+    def contains(self, points):
+        return np.all(self._margins(points) > 0.0, axis=-1)
+
+    def segment_hits(self, p, q):
+        # Margins are affine along the segment: g(l) = (1 - l) g0 + l g1, l in [0, 1].
+        g0 = self._margins(p)
+        g1 = self._margins(q)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = g0 / (g0 - g1)  # where g crosses 0
+        lower = np.where((g0 <= 0) & (g1 > 0), root, -np.inf)  # need l > root
+        upper = np.where((g0 > 0) & (g1 <= 0), root, np.inf)  # need l < root
+        never = (g0 <= 0) & (g1 <= 0)
+        lo = lower.max(axis=-1)
+        hi = upper.min(axis=-1)
+        # {l in [0, 1] : l > lo, l < hi} is non-empty
+        return ~never.any(axis=-1) & (lo < hi) & (lo < 1) & (hi > 0)
+
+    def depth(self, points):
+        # for a point of a convex set, the distance to the boundary is the least
+        # distance to one of its lines
+        p = np.asarray(points, dtype=float)
+        g = (p @ self.a.T - self.b) / np.hypot(self.a[:, 0], self.a[:, 1])
+        return np.maximum(g.min(axis=-1), 0.0)
+
+    def as_polygon(self, bounds):
+        box = _box(bounds, pad=1.0)
+        big = 1e3 * (1 + np.abs(np.asarray(bounds)).max())
+        poly = box
+        for ak, bk in zip(self.a, self.b, strict=True):
+            n = ak / np.hypot(*ak)
+            x0 = n * bk / np.hypot(*ak)  # a point on the line
+            t = np.array([-n[1], n[0]])
+            half = shapely.Polygon(
+                [x0 - big * t, x0 + big * t, x0 + big * t + big * n, x0 - big * t + big * n]
+            )
+            poly = poly.intersection(half)
+        return poly
+
+    def to_dict(self) -> dict:
+        return {"kind": "halfplanes", "a": self.a.tolist(), "b": self.b.tolist()}
+
+
+@dataclass(frozen=True, eq=False)
+class Circle:
+    """The open disk ``{x : ||x - center|| < radius}``."""
+
+    center: tuple[float, float]
+    radius: float
+
+    def __post_init__(self) -> None:
+        c = np.asarray(self.center, dtype=float)
+        if c.shape != (2,) or not np.all(np.isfinite(c)):
+            raise WindgraphError(f"center must be two finite numbers, got {self.center!r}")
+        if not np.isfinite(self.radius) or not self.radius > 0:
+            raise WindgraphError(f"radius must be a finite number > 0, got {self.radius!r}")
+
+    def _inside_radius(self) -> float:
+        return self.radius * (1 - BOUNDARY_TOL)
+
+    def contains(self, points):
+        p = np.asarray(points, dtype=float) - np.asarray(self.center)
+        return np.hypot(p[..., 0], p[..., 1]) < self._inside_radius()
+
+    def segment_hits(self, p, q):
+        c = np.asarray(self.center, dtype=float)
+        p = np.asarray(p, dtype=float)
+        dq = np.asarray(q, dtype=float) - p
+        dc = c - p
+        len2 = np.einsum("...k,...k->...", dq, dq)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.clip(np.einsum("...k,...k->...", dc, dq) / len2, 0.0, 1.0)
+        t = np.where(len2 > 0, t, 0.0)
+        closest = p + t[..., None] * dq - c
+        return np.hypot(closest[..., 0], closest[..., 1]) < self._inside_radius()
+
+    def depth(self, points):
+        p = np.asarray(points, dtype=float) - np.asarray(self.center)
+        return np.maximum(self.radius - np.hypot(p[..., 0], p[..., 1]), 0.0)
+
+    def as_polygon(self, bounds):
+        return shapely.Point(self.center).buffer(self.radius, quad_segs=64)
+
+    def to_dict(self) -> dict:
+        return {"kind": "circle", "center": list(self.center), "radius": self.radius}
+
+
+@dataclass(frozen=True, eq=False)
+class Polygon:
+    """The interior of a simple polygon (convex or not), given by its vertices (V, 2)."""
+
+    vertices: NDArray[np.float64]
+    _shape: Any = field(init=False, repr=False)
+    _core: Any = field(init=False, repr=False)
+
+    @classmethod
+    def create(cls, vertices: ArrayLike) -> Polygon:
+        v = np.array(vertices, dtype=float)  # a copy: the caller's array stays writeable
+        if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
+            raise WindgraphError(f"vertices must have shape (V, 2) with V >= 3, got {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise WindgraphError("vertices must be finite")
+        v.setflags(write=False)
+        return cls(v)
+
+    def __post_init__(self) -> None:
+        poly = shapely.Polygon(self.vertices)
+        if not poly.is_valid:
+            reason = shapely.is_valid_reason(poly)
+            raise WindgraphError(f"vertices do not form a simple polygon ({reason})")
+        if not poly.area > 0:
+            raise WindgraphError("vertices form a degenerate polygon of zero area")
+        # "Strictly inside" is "inside the polygon eroded by the boundary tolerance", the
+        # same rule HalfPlanes applies with its snapped margins.
+        eps = BOUNDARY_TOL * (1.0 + float(np.abs(self.vertices).max()))
+        core = poly.buffer(-eps, join_style="mitre")
+        shapely.prepare(poly)
+        shapely.prepare(core)
+        object.__setattr__(self, "_shape", poly)
+        object.__setattr__(self, "_core", core)
+
+    @cached_property
+    def _bbox(self) -> NDArray[np.float64]:
+        return np.asarray(self._shape.bounds)
+
+    def contains(self, points):
+        p = np.asarray(points, dtype=float)
+        if self._core.is_empty:
+            return np.zeros(p.shape[:-1], dtype=bool)
+        return shapely.contains_xy(self._core, p[..., 0], p[..., 1])
+
+    def segment_hits(self, p, q):
+        p = np.asarray(p, dtype=float)
+        q = np.asarray(q, dtype=float)
+        x0, y0, x1, y1 = self._bbox
+        lo = np.minimum(p, q)
+        hi = np.maximum(p, q)
+        near = (hi[:, 0] > x0) & (lo[:, 0] < x1) & (hi[:, 1] > y0) & (lo[:, 1] < y1)
+        hits = np.zeros(len(p), dtype=bool)
+        idx = np.flatnonzero(near)
+        if idx.size and not self._core.is_empty:
+            lines = shapely.linestrings(np.stack([p[idx], q[idx]], axis=1))
+            # the closed segment meets the interior of the eroded polygon
+            hits[idx] = shapely.intersects(lines, self._core) & ~shapely.touches(
+                lines, self._core)
+        return hits
+
+    def depth(self, points):
+        p = np.asarray(points, dtype=float)
+        flat = p.reshape(-1, 2)
+        out = np.zeros(len(flat))
+        inside = shapely.contains_xy(self._shape, flat[:, 0], flat[:, 1])
+        if inside.any():
+            out[inside] = shapely.distance(shapely.points(flat[inside]), self._shape.boundary)
+        return out.reshape(p.shape[:-1])
+
+    def as_polygon(self, bounds):
+        return self._shape
+
+    def to_dict(self) -> dict:
+        return {"kind": "polygon", "vertices": self.vertices.tolist()}
+
+
+def _box(bounds, pad: float = 0.0) -> shapely.Polygon:
+    b = np.asarray(bounds, dtype=float)
+    ext = pad * (b[:, 1] - b[:, 0])
+    return shapely.box(b[0, 0] - ext[0], b[1, 0] - ext[1], b[0, 1] + ext[0], b[1, 1] + ext[1])
+
+
+def any_contains(barriers: tuple[Barrier, ...], points: ArrayLike) -> NDArray[np.bool_]:
+    """Whether each point (shape (..., 2)) is strictly inside some barrier."""
+    p = np.asarray(points, dtype=float)
+    out = np.zeros(p.shape[:-1], dtype=bool)
+    for barrier in barriers:
+        out |= barrier.contains(p)
+    return out
+
+
+def any_segment_hits(
+    barriers: tuple[Barrier, ...], p: NDArray[np.float64], q: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """Whether each segment ``[p_e, q_e]`` (shapes (E, 2)) meets some barrier."""
+    out = np.zeros(p.shape[:-1], dtype=bool)
+    for barrier in barriers:
+        out |= barrier.segment_hits(p, q)
+    return out

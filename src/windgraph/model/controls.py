@@ -1,0 +1,173 @@
+"""Control sets ``Omega_u`` (paper eq. 1): the air-relative velocities a UAV can command.
+
+Each control set answers one question, the only one eq. 10 needs: for a displacement
+``d`` flown in time ``dt`` against the wind ``w``, the control is ``u = d * tau - w`` with
+``tau = 1 / dt``; for which rates ``tau >= 0`` is ``u`` admissible? For a convex control
+set the answer is an interval ``[tau_lo, tau_hi]`` (possibly empty), computed in closed
+form and vectorised over any number of edges by :meth:`rate_interval`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import WindgraphError
+
+
+class ControlSet(Protocol):
+    """Protocol of a convex, compact control set containing the origin."""
+
+    def rate_interval(
+        self, d: NDArray[np.float64], w: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Admissible rates ``tau = 1/dt``: ``{tau >= 0 : d * tau - w in Omega_u}``.
+
+        Parameters
+        ----------
+        d : ndarray, shape (E, 2)
+            Displacements (length units), non-zero.
+        w : ndarray, shape (E, 2)
+            Wind velocities (length units per time unit).
+
+        Returns
+        -------
+        tau_lo, tau_hi : ndarray, shape (E,)
+            Interval bounds, ``0 <= tau_lo``; the interval is empty where
+            ``tau_hi < tau_lo`` (written ``tau_lo = inf, tau_hi = -inf``).
+        """
+        ...
+
+    def rate_interval_xy(self, d0, d1, w0, w1) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`rate_interval` with the components of ``d`` and ``w`` given apart.
+
+        The four arguments broadcast against each other (scalars allowed). Work that
+        depends on one axis only is done on that axis' own shape: the graph builder passes
+        a constant ``d`` and, for a separable wind, ``w0`` and ``w1`` as a row and a column.
+        """
+        ...
+
+    def contains(self, u: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether controls ``u`` (shape (..., 2)) are admissible (tolerance 1e-9)."""
+        ...
+
+    def support(self, direction: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Support function ``max_{u in Omega_u} u . n`` for directions of shape (..., 2)."""
+        ...
+
+    @property
+    def max_speed(self) -> float:
+        """``max ||u||_2`` over the set."""
+        ...
+
+    def to_dict(self) -> dict:
+        """A JSON-ready description: the scenario-file ``[control]`` table of this set."""
+        ...
+
+
+def _finish(lo: NDArray[np.float64], hi: NDArray[np.float64]):
+    """Clip to ``tau >= 0`` and write empty intervals as ``(inf, -inf)``."""
+    lo = np.maximum(lo, 0.0)
+    empty = (hi < lo) | (hi <= 0.0)
+    return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
+
+
+@dataclass(frozen=True)
+class BoxControl:
+    """``Omega_u = {u : |u_k| <= umax_k}`` (the paper's Section 4 uses ``umax = (10, 10)``)."""
+
+    umax: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        u = np.asarray(self.umax, dtype=float)
+        if u.shape != (2,) or not np.all(np.isfinite(u)) or not np.all(u > 0):
+            raise WindgraphError(f"umax must be two finite numbers > 0, got {self.umax!r}")
+
+    def rate_interval(self, d, w):
+        d = np.asarray(d, dtype=float)
+        w = np.asarray(w, dtype=float)
+        return self.rate_interval_xy(d[..., 0], d[..., 1], w[..., 0], w[..., 1])
+
+    def rate_interval_xy(self, d0, d1, w0, w1):
+        # Per axis |d_k tau - w_k| <= umax_k  <=>  tau between (w_k -+ umax_k) / d_k.
+        # For d_k = 0 the divisions give -inf/+inf (admissible for every tau), both +inf
+        # or both -inf (never admissible); 0/0 (|w_k| = umax_k exactly) is admissible.
+        bounds = []
+        for dk, wk, uk in ((d0, w0, float(self.umax[0])), (d1, w1, float(self.umax[1]))):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                a = np.true_divide(np.subtract(wk, uk), dk)
+                b = np.true_divide(np.add(wk, uk), dk)
+            if not np.all(dk):
+                a = np.where(np.isnan(a), -np.inf, a)
+                b = np.where(np.isnan(b), np.inf, b)
+            bounds.append((np.minimum(a, b), np.maximum(a, b)))
+        (lo0, hi0), (lo1, hi1) = bounds
+        return _finish(np.maximum(lo0, lo1), np.minimum(hi0, hi1))
+
+    def contains(self, u):
+        u = np.asarray(u, dtype=float)
+        umax = np.asarray(self.umax)
+        return np.all(np.abs(u) <= umax * (1 + 1e-9), axis=-1)
+
+    def support(self, direction):
+        n = np.asarray(direction, dtype=float)
+        return np.abs(n) @ np.asarray(self.umax, dtype=float)
+
+    @property
+    def max_speed(self) -> float:
+        return float(np.hypot(*self.umax))
+
+    def to_dict(self) -> dict:
+        return {"kind": "box", "umax": list(self.umax)}
+
+
+@dataclass(frozen=True)
+class DiskControl:
+    """``Omega_u = {u : ||u||_2 <= speed}``: a maximum airspeed in any direction."""
+
+    speed: float
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.speed) or not self.speed > 0:
+            raise WindgraphError(f"speed must be a finite number > 0, got {self.speed!r}")
+
+    def rate_interval(self, d, w):
+        d = np.asarray(d, dtype=float)
+        w = np.asarray(w, dtype=float)
+        return self.rate_interval_xy(d[..., 0], d[..., 1], w[..., 0], w[..., 1])
+
+    def rate_interval_xy(self, d0, d1, w0, w1):
+        # ||d tau - w||^2 <= V^2  <=>  a tau^2 - 2 b tau + c <= 0
+        a = d0 * d0 + d1 * d1
+        b = d0 * w0 + d1 * w1
+        c = (w0 * w0 + w1 * w1) - self.speed**2
+        disc = b * b - a * c
+        with np.errstate(invalid="ignore"):
+            root = np.sqrt(np.maximum(disc, 0.0))
+        ok = disc >= 0.0
+        # Stable roots: q = b + sign(b) root; tau = q / a and c / q.
+        q = b + np.copysign(root, b)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r1 = q / a
+            r2 = np.where(q != 0.0, c / q, 0.0)
+        lo = np.where(ok, np.minimum(r1, r2), np.inf)
+        hi = np.where(ok, np.maximum(r1, r2), -np.inf)
+        return _finish(lo, hi)
+
+    def contains(self, u):
+        u = np.asarray(u, dtype=float)
+        return np.hypot(u[..., 0], u[..., 1]) <= self.speed * (1 + 1e-9)
+
+    def support(self, direction):
+        n = np.asarray(direction, dtype=float)
+        return self.speed * np.hypot(n[..., 0], n[..., 1])
+
+    @property
+    def max_speed(self) -> float:
+        return float(self.speed)
+
+    def to_dict(self) -> dict:
+        return {"kind": "disk", "speed": self.speed}

@@ -1,0 +1,66 @@
+"""Running costs ``L(p, u)`` of the objective (paper eq. 4).
+
+* :class:`TimeCost`: ``L = 1``, the time-optimal problem (eq. 13);
+* :class:`FuelCost`: ``L = ||u||_2``, the fuel-optimal problem (eq. 14);
+* :class:`CustomCost`: any vectorised ``L(p, u)`` given through the Python API; its
+  edge costs are found numerically (see :mod:`windgraph.model.edge_costs`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True)
+class TimeCost:
+    """``L(p, u) = 1``: the cost of a flight is its duration."""
+
+    kind: Literal["time"] = "time"
+
+    def __call__(self, p: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.ones(np.shape(u)[:-1])
+
+    def to_dict(self) -> dict:
+        return {"kind": "time"}
+
+
+@dataclass(frozen=True)
+class FuelCost:
+    """``L(p, u) = ||u||_2``: the cost of a flight is the integral of the airspeed."""
+
+    kind: Literal["fuel"] = "fuel"
+
+    def __call__(self, p: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
+        u = np.asarray(u, dtype=float)
+        return np.hypot(u[..., 0], u[..., 1])
+
+    def to_dict(self) -> dict:
+        return {"kind": "fuel"}
+
+
+@dataclass(frozen=True)
+class CustomCost:
+    """A user running cost ``L(p, u)``, vectorised: ``p, u`` of shape (E, 2) -> (E,).
+
+    ``L`` must be non-negative. Its eq. 10 minimum over the admissible durations is found
+    numerically per edge (bounded Brent search, which assumes the cost of an edge is
+    unimodal in the rate ``1/dt``), so it is much slower than the closed forms.
+    """
+
+    function: Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
+    name: str = "custom"
+    kind: Literal["custom"] = "custom"
+
+    def __call__(self, p: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.asarray(self.function(p, u), dtype=float)
+
+    def to_dict(self) -> dict:
+        return {"kind": "custom", "name": self.name}
+
+
+RunningCost = TimeCost | FuelCost | CustomCost

@@ -1,0 +1,203 @@
+"""Figures (matplotlib, the ``plot`` extra). Drawing only: every function takes results
+computed elsewhere, draws on the given axes (new ones if ``None``) and returns handles.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..errors import WindgraphError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..model.problem import Problem
+    from ..online.simulation import SimulationResult
+
+#: ``ratio`` label of the convergence series that follows the paper's own (s, r) pairs.
+PAPER_SERIES = "paper"
+
+SIMULATED_COLOR = "#d62728"  # red, as the paper's simulated-cost boxes
+OPTIMAL_COLOR = "#1f4e9c"  # blue, as the paper's analytical-cost boxes
+
+
+def _pyplot():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            "figures need matplotlib, which is not installed; install the 'plot' extra: "
+            "pip install 'windgraph[plot]'"
+        ) from None
+    return plt
+
+
+def _axes(ax):
+    if ax is None:
+        plt = _pyplot()
+        _, ax = plt.subplots(figsize=(6, 6))
+    return ax
+
+
+def plot_problem(problem: Problem, ax=None, *, quiver: int = 13) -> dict[str, Any]:
+    """Draw the task area, the barriers (grey) and the wind field (quiver).
+
+    Returns a dict of the artists: ``{"barriers": [...], "wind": Quiver}``.
+    """
+    ax = _axes(ax)
+    b = problem.grid.bounds
+    handles: dict[str, Any] = {"barriers": []}
+    for barrier in problem.barriers:
+        shape = barrier.as_polygon(b).intersection(_box(b))
+        for poly in getattr(shape, "geoms", [shape]):
+            if poly.is_empty:
+                continue
+            x, y = poly.exterior.xy
+            handles["barriers"].append(ax.fill(x, y, color="0.55", alpha=0.6, lw=0, zorder=1)[0])
+    g1 = np.linspace(b[0, 0], b[0, 1], quiver)
+    g2 = np.linspace(b[1, 0], b[1, 1], quiver)
+    x1, x2 = np.meshgrid(g1, g2)
+    w = problem.wind(np.stack([x1, x2], axis=-1))
+    handles["wind"] = ax.quiver(x1, x2, w[..., 0], w[..., 1], color="0.7", width=0.003,
+                                zorder=0, angles="xy")
+    ax.set_xlim(b[0])
+    ax.set_ylim(b[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("$x_1$")
+    ax.set_ylabel("$x_2$")
+    return handles
+
+
+def _box(b):
+    import shapely
+
+    return shapely.box(b[0, 0], b[1, 0], b[0, 1], b[1, 1])
+
+
+def plot_flights(result: SimulationResult, ax=None, *, color: str = SIMULATED_COLOR,
+                 label_costs: bool = False, **line_kwargs) -> list:
+    """Draw each UAV's simulated trajectory; returns the line handles."""
+    ax = _axes(ax)
+    lines = []
+    for f in result.flights:
+        p = f.trajectory.positions
+        (line,) = ax.plot(p[:, 0], p[:, 1], color=color, lw=1.4, zorder=3, **line_kwargs)
+        lines.append(line)
+        ax.plot(*p[0], "o", color="k", ms=4, zorder=4)
+        ax.plot(*f.target, "*", color="k", ms=8, zorder=4)
+        if label_costs:
+            _cost_label(ax, p, f"{f.realised_cost:.2f}", color)
+    return lines
+
+
+def _cost_label(ax, path: np.ndarray, text: str, color: str, where: float = 0.5,
+                side: float = 1.0):
+    """Write ``text`` in a box beside ``path`` (K, 2), at fraction ``where`` of its length,
+    pushed ``side`` (+1 left, -1 right of the direction of travel) off the path."""
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    if arc[-1] == 0:
+        k = 0
+        normal = np.array([0.0, 1.0])
+    else:
+        k = int(np.searchsorted(arc, where * arc[-1]).clip(1, len(path) - 1))
+        tangent = path[k] - path[k - 1]
+        tangent = tangent / max(np.hypot(*tangent), 1e-12)
+        normal = np.array([-tangent[1], tangent[0]])
+    off = 11.0 * side * normal
+    return ax.annotate(text, path[k], xytext=tuple(off), textcoords="offset points",
+                       color=color, fontsize=7.5, ha="center", va="center", zorder=5,
+                       bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": color,
+                             "lw": 0.8, "alpha": 0.9})
+
+
+def plot_case_panel(ax, problem: Problem, simulated: Sequence[np.ndarray],
+                    optimal: Sequence[np.ndarray | None], simulated_costs: Sequence[float],
+                    optimal_costs: Sequence[float], starts: np.ndarray, targets: np.ndarray,
+                    title: str) -> dict[str, Any]:
+    """One panel of Figures 2-3: wind, barrier, simulated (red) and optimal (blue) paths.
+
+    Parameters
+    ----------
+    simulated, optimal : sequences of ndarray (K_i, 2)
+        Paths per UAV (``None`` for a missing optimal path).
+    simulated_costs, optimal_costs : sequences of float
+        Written in red and blue boxes beside each path.
+    starts, targets : ndarray (M, 2)
+    """
+    handles = plot_problem(problem, ax)
+    handles["simulated"], handles["optimal"] = [], []
+    m = len(simulated)
+    for i, path in enumerate(simulated):
+        # stagger the labels of neighbouring paths along their length
+        where = 0.2 + 0.6 * (i + 0.5) / max(m, 1)
+        (h,) = ax.plot(path[:, 0], path[:, 1], color=SIMULATED_COLOR, lw=1.3, zorder=3)
+        handles["simulated"].append(h)
+        _cost_label(ax, path, f"{i + 1}: {simulated_costs[i]:.2f}", SIMULATED_COLOR,
+                    where=where, side=1.0)
+        opt = optimal[i]
+        if opt is not None:
+            (h,) = ax.plot(opt[:, 0], opt[:, 1], color=OPTIMAL_COLOR, lw=1.1, ls="--", zorder=2)
+            handles["optimal"].append(h)
+            _cost_label(ax, opt, f"{i + 1}: {optimal_costs[i]:.2f}", OPTIMAL_COLOR,
+                        where=where, side=-1.0)
+        ax.annotate(str(i + 1), starts[i], xytext=(-7, 5), textcoords="offset points",
+                    fontsize=8, fontweight="bold", zorder=5)
+    ax.plot(starts[:, 0], starts[:, 1], "o", color="k", ms=4, zorder=4)
+    ax.plot(targets[:, 0], targets[:, 1], "*", color="k", ms=9, zorder=4)
+    ax.set_title(title, fontsize=10)
+    return handles
+
+
+def plot_convergence(records: Sequence[dict], axes=None) -> dict[str, Any]:
+    """Relative error of the estimated and simulated costs against the optimum versus ``s``.
+
+    ``records``: dicts with keys ``problem``, ``s``, ``ratio`` (r/s, as a label; the label
+    :data:`PAPER_SERIES` draws the paper's own parameter sets in black), ``r_over_s``,
+    ``estimated_error``, ``simulated_error`` (relative, >= 0).
+    """
+    plt = _pyplot()
+    problems = sorted({r["problem"] for r in records}, key=["time", "fuel"].index)
+    if axes is None:
+        _, axes = plt.subplots(1, len(problems), figsize=(5.2 * len(problems), 4.2),
+                               squeeze=False)
+        axes = axes[0]
+    if len(axes) != len(problems):
+        raise WindgraphError(f"need {len(problems)} axes, got {len(axes)}")
+    ratios = sorted({r["ratio"] for r in records},
+                    key=lambda lab: next(x["r_over_s"] for x in records if x["ratio"] == lab))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    lines = []
+    for ax, prob in zip(axes, problems, strict=True):
+        for c, ratio in enumerate(ratios):
+            rows = sorted((r for r in records if r["problem"] == prob and r["ratio"] == ratio),
+                          key=lambda r: -r["s"])
+            s = [r["s"] for r in rows]
+            color = "k" if ratio == PAPER_SERIES else colors[c % len(colors)]
+            name = "paper's (s, r)" if ratio == PAPER_SERIES else f"r = {ratio}"
+            lines += ax.plot(s, [100 * r["estimated_error"] for r in rows], "-o", ms=4,
+                             color=color, label=f"estimated, {name}")
+            lines += ax.plot(s, [100 * r["simulated_error"] for r in rows], "--s", ms=3,
+                             color=color, alpha=0.75, label=f"simulated, {name}")
+        from matplotlib.ticker import FuncFormatter, NullFormatter
+
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        sizes = sorted({r["s"] for r in records})
+        ax.set_xticks(sizes)
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.tick_params(axis="y", which="minor", labelsize=7)
+        ax.invert_xaxis()
+        ax.set_xlabel("mesh size $s$")
+        ax.set_ylabel("mean relative error vs optimum (%)")
+        ax.set_title(f"{prob}-optimal problem", fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    return {"axes": axes, "lines": lines}
