@@ -19,9 +19,9 @@ import numpy as np
 from _measure import Phases, peak_rss_mib
 
 from windgraph.online.guidance import FleetGuidance
+from windgraph.online.simulation import simulate
 from windgraph.paper.data import paper_scenario
 from windgraph.planner import fly, plan_fleet
-from windgraph.online.simulation import simulate
 
 
 def _best_of(fn, repeat: int) -> float:

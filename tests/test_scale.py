@@ -38,9 +38,9 @@ from windgraph import (
     edge_costs,
     load_scenario,
 )
+from windgraph.fields.shortest_paths import dijkstra_fields
 from windgraph.model.barriers import any_segment_hits
 from windgraph.offline.graph import barrier_box, graph_memory, n_candidate_pairs
-from windgraph.fields.shortest_paths import dijkstra_fields
 
 #: The build evaluates eq. 10 with the operations of edge_costs: equal up to rounding
 #: (bit for bit today; a few ulps if edge_costs reorders its arithmetic).

@@ -28,9 +28,9 @@ from windgraph import (
     WindgraphError,
 )
 from windgraph.online.guidance import GuidanceStatus
+from windgraph.online.simulation import ARRIVED, ENTERED_BARRIER, REASONS, TIME_LIMIT, simulate
 from windgraph.paper.data import paper_scenario
 from windgraph.planner import fly, plan_fleet
-from windgraph.online.simulation import ARRIVED, ENTERED_BARRIER, REASONS, TIME_LIMIT, simulate
 
 #: Realised time against the roadmap's estimate, paper time example, waypoint law.
 #: The estimate sums chord times with the wind at each chord's midpoint; the flight

@@ -47,11 +47,6 @@ optimal_path         the true optimum of a start-target pair (closed forms, cert
 See docs/numerics.md for the methods and docs/scenario.md for the file format.
 """
 
-from .online.assignment import Assignment, assign
-from .model.barriers import Circle, HalfPlanes, Polygon
-from .model.controls import BoxControl, DiskControl
-from .model.costs import CustomCost, FuelCost, TimeCost
-from .model.edge_costs import edge_costs, solve_segments
 from .errors import (
     AssignmentError,
     MemoryLimitError,
@@ -60,16 +55,21 @@ from .errors import (
     ScenarioError,
     WindgraphError,
 )
-from .offline.graph import Graph, build_graph
+from .io.scenario import Scenario, load_scenario, scenario_from_dict
+from .model.barriers import Circle, HalfPlanes, Polygon
+from .model.controls import BoxControl, DiskControl
+from .model.costs import CustomCost, FuelCost, TimeCost
+from .model.edge_costs import edge_costs, solve_segments
 from .model.grid import Grid
+from .model.problem import Fleet, Problem
+from .model.wind import CallableWind, ExpressionWind, RotationWind, UniformWind
+from .offline.graph import Graph, build_graph
+from .offline.roadmap import Roadmap
+from .online.assignment import Assignment, assign
 from .online.guidance import FleetGuidance, GuidanceStatus
+from .online.simulation import SimulationResult, simulate
 from .optimal import OptimalPath, optimal_path
 from .planner import FleetPlan, fly, plan_fleet, scenario_roadmap
-from .model.problem import Fleet, Problem
-from .offline.roadmap import Roadmap
-from .io.scenario import Scenario, load_scenario, scenario_from_dict
-from .online.simulation import SimulationResult, simulate
-from .model.wind import CallableWind, ExpressionWind, RotationWind, UniformWind
 
 __version__ = "0.1.0"
 

@@ -28,12 +28,12 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .online.assignment import ASSIGNMENT_METHODS
 from .errors import WindgraphError
+from .fields.shortest_paths import DEFAULT_MEMORY_LIMIT, METHODS
+from .io.scenario import Scenario, load_scenario
+from .online.assignment import ASSIGNMENT_METHODS
 from .online.guidance import GUIDANCE_MODES
 from .planner import FleetPlan, fly, plan_fleet, scenario_roadmap
-from .io.scenario import Scenario, load_scenario
-from .fields.shortest_paths import DEFAULT_MEMORY_LIMIT, METHODS
 
 EXIT_USAGE = 2
 

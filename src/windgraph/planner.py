@@ -18,12 +18,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .online.assignment import Assignment, assign
 from .errors import WindgraphError
+from .fields.shortest_paths import DEFAULT_MEMORY_LIMIT, Method
+from .io.scenario import Scenario
 from .model.problem import AssignmentMethod
 from .offline.roadmap import Roadmap
-from .io.scenario import Scenario
-from .fields.shortest_paths import DEFAULT_MEMORY_LIMIT, Method
+from .online.assignment import Assignment, assign
 from .online.simulation import SimulationResult, simulate
 
 
@@ -162,7 +162,9 @@ def plan_fleet(
 
 
 def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
-    """Simulate the planned fleet (keyword options as :func:`~windgraph.online.simulation.simulate`).
+    """Simulate the planned fleet.
+
+    Keyword options as :func:`~windgraph.online.simulation.simulate`.
 
     The scenario's ``[simulation]`` settings are the defaults.
     """

@@ -1,4 +1,6 @@
-"""Compiled (numba) closed-loop flight: the same algorithm as :func:`windgraph.online.simulation.simulate`.
+"""Compiled (numba) closed-loop flight.
+
+The same algorithm as :func:`windgraph.online.simulation.simulate`.
 
 This module mirrors, step for step and in scalar form, what the numpy implementation
 does with arrays: the nearest node, the waypoint hold and barrier-aware switch of

@@ -26,8 +26,8 @@ from numpy.typing import ArrayLike
 
 from .._compiled import MissingDependencyError
 from ..errors import WindgraphError
-from ..offline.graph import Graph, build_graph
 from ..model.problem import Problem
+from ..offline.graph import Graph, build_graph
 from ..offline.roadmap import Roadmap
 from .store import FieldStore
 

@@ -27,12 +27,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _compiled as _kernels
+from ..errors import WindgraphError
 from ..model.controls import BoxControl, DiskControl
 from ..model.costs import FuelCost, TimeCost
-from ..errors import WindgraphError
-from ..offline.graph import _Plan
 from ..model.problem import Problem
 from ..model.wind import RotationWind, UniformWind
+from ..offline.graph import _Plan
 
 Progress = Callable[[int, int], None]
 

@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import WindgraphError
-from .files import atomic_write
 from ..online.simulation import SimulationResult
+from .files import atomic_write
 
 TRAJECTORY_FORMATS = (".csv", ".npz")
 

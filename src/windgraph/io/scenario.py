@@ -27,10 +27,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import ScenarioError, WindgraphError
 from ..model.barriers import Circle, HalfPlanes, Polygon
 from ..model.controls import BoxControl, DiskControl
 from ..model.costs import FuelCost, TimeCost
-from ..errors import ScenarioError, WindgraphError
 from ..model.grid import Grid
 from ..model.problem import ASSIGNMENT_METHODS, Fleet, Problem
 from ..model.wind import ExpressionWind, RotationWind, UniformWind

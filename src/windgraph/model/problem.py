@@ -17,10 +17,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import WindgraphError
 from .barriers import Barrier, any_contains
 from .controls import ControlSet
 from .costs import RunningCost
-from ..errors import WindgraphError
 from .grid import Grid
 from .wind import WindField
 

@@ -28,10 +28,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import RoadmapMismatchError, WindgraphError
-from ..io.files import atomic_write
-from .graph import Graph, build_graph
-from ..model.grid import Grid
-from ..model.problem import Problem
 from ..fields.shortest_paths import (
     DEFAULT_MEMORY_LIMIT,
     METHODS,
@@ -40,6 +36,10 @@ from ..fields.shortest_paths import (
     shortest_path_fields,
 )
 from ..fields.store import FieldStore, is_store, npz_memmap
+from ..io.files import atomic_write
+from ..model.grid import Grid
+from ..model.problem import Problem
+from .graph import Graph, build_graph
 
 #: Below this many roots, ``workers=None`` runs the searches serially (no start-up cost).
 PARALLEL_MIN_ROOTS = 32

@@ -5,7 +5,8 @@ For a UAV at position ``p`` bound for target position ``T`` (target node ``b``):
 1. ``a`` = nearest node of ``p`` (eq. 8-9);
 2. the aim point is node ``P[a, b]``, the next hop of the roadmap;
 3. ``u*`` solves eq. 10 from ``p`` to the aim point with the wind at their midpoint, by
-   the same closed forms as the off-line edge costs (:func:`~windgraph.model.edge_costs.solve_segments`).
+   the same closed forms as the off-line edge costs
+   (:func:`~windgraph.model.edge_costs.solve_segments`).
 
 The paper stops guiding once ``||p - T|| <= s`` (the mesh size), which leaves the UAV up
 to ``s`` short of its target. windgraph instead flies that **last stretch straight to the
@@ -44,9 +45,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import WindgraphError
 from ..model.barriers import any_segment_hits
 from ..model.edge_costs import solve_segments
-from ..errors import WindgraphError
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 

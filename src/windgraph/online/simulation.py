@@ -35,12 +35,12 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..model.costs import FuelCost, TimeCost
 from ..errors import WindgraphError
-from .guidance import _UNREACHABLE, FleetGuidance, GuidanceMode, GuidanceStatus
+from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..validation import as_points
+from .guidance import _UNREACHABLE, FleetGuidance, GuidanceMode, GuidanceStatus
 
 Engine = Literal["auto", "numpy", "numba"]
 

@@ -80,14 +80,14 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq, minimize, minimize_scalar
 
+from ..errors import OutsideDomainError, WindgraphError
 from ..model.barriers import Barrier, Circle, HalfPlanes, any_segment_hits
 from ..model.controls import BoxControl, ControlSet, DiskControl
 from ..model.costs import FuelCost, RunningCost, TimeCost
 from ..model.edge_costs import solve_segments
-from ..errors import OutsideDomainError, WindgraphError
 from ..model.problem import Problem
-from ..validation import as_points
 from ..model.wind import RotationWind, UniformWind, WindField
+from ..validation import as_points
 
 #: Default number of trajectory samples returned by the closed forms.
 DEFAULT_SAMPLES = 401

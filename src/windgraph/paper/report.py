@@ -11,8 +11,8 @@ import platform
 
 import numpy as np
 
-from .figures import PAPER_SERIES
 from .data import PAPER_ASSIGNMENT, PAPER_COST, PARAMETER_SETS, PROBLEMS
+from .figures import PAPER_SERIES
 
 #: Two printed estimates "agree" when they differ by at most this (the paper prints 2 d.p.).
 AGREE_ABS = 0.05

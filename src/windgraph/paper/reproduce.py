@@ -26,8 +26,9 @@ from typing import Any
 import numpy as np
 
 from ..io.export import write_json, write_text
-from .figures import PAPER_SERIES
+from ..io.scenario import scenario_from_dict
 from ..optimal import optimal_path
+from ..planner import fly, plan_fleet
 from .data import (
     PAPER_ASSIGNMENT,
     PAPER_COST,
@@ -38,8 +39,7 @@ from .data import (
     paper_scenario,
     paper_scenario_dict,
 )
-from ..planner import fly, plan_fleet
-from ..io.scenario import scenario_from_dict
+from .figures import PAPER_SERIES
 
 #: r/s ratios and mesh sizes of the convergence study.
 CONVERGENCE_RATIOS: tuple[tuple[str, float], ...] = (
