@@ -6,9 +6,13 @@ and allocates O(N): the tentative costs (float64), the next hops (int32) and an 
 binary heap (two int32 arrays).
 
 The implicit kernel computes each edge weight when it relaxes the edge, with the same
-floating-point operations, in the same order, as :func:`windgraph.offline.graph.closed_form_costs`
-(time/fuel cost, box/disk control, rotation/uniform wind), so its costs equal the
-explicit graph's bit for bit.
+floating-point operations, in the same order, as
+:func:`windgraph.model.edge_costs.edge_costs_xy` (time/fuel cost, box/disk control,
+rotation/uniform wind), so its costs equal the explicit graph's bit for bit.
+
+Modules: :mod:`.pack` (the one packer of a problem into kernel arguments and the kind and
+end codes; pure Python, importable without numba), :mod:`.kernels` (heap, Dijkstra, scalar
+eq. 10, ``wind_at``), :mod:`.flight` (the compiled closed-loop flight).
 """
 
 from __future__ import annotations

@@ -20,13 +20,15 @@ import math
 import numpy as np
 from numba import njit
 
+from ..model.barriers import BOUNDARY_TOL
 from .kernels import segment_duration, wind_at  # the shared scalar eq. 10, wind
+from .pack import EndCode
 
-# end codes of a flight
-END_ARRIVED, END_TIME_LIMIT, END_UNREACHABLE, END_NO_CONTROL = 0, 1, 2, 3
-END_OUTSIDE, END_LEFT_DOMAIN, END_BARRIER = 4, 5, 6
-
-BOUNDARY_TOL = 1e-9  # = windgraph.model.barriers.BOUNDARY_TOL
+# end codes of a flight, as plain integers for numba (defined in pack.EndCode)
+END_ARRIVED, END_TIME_LIMIT = int(EndCode.ARRIVED), int(EndCode.TIME_LIMIT)
+END_UNREACHABLE, END_NO_CONTROL = int(EndCode.UNREACHABLE), int(EndCode.NO_CONTROL)
+END_OUTSIDE, END_LEFT_DOMAIN = int(EndCode.OUTSIDE), int(EndCode.LEFT_DOMAIN)
+END_BARRIER = int(EndCode.BARRIER)
 
 
 @njit(cache=True, inline="always")

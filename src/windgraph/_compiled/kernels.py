@@ -7,10 +7,12 @@ import math
 import numpy as np
 from numba import njit
 
-# wind / control / cost codes of the implicit kernel
-WIND_UNIFORM, WIND_ROTATION = 0, 1
-CONTROL_BOX, CONTROL_DISK = 0, 1
-COST_TIME, COST_FUEL = 0, 1
+from .pack import ControlCode, CostCode, WindCode
+
+# the codes as plain integers (numba freezes module globals into the compiled code)
+WIND_UNIFORM, WIND_ROTATION = int(WindCode.UNIFORM), int(WindCode.ROTATION)
+CONTROL_BOX, CONTROL_DISK = int(ControlCode.BOX), int(ControlCode.DISK)
+COST_TIME, COST_FUEL = int(CostCode.TIME), int(CostCode.FUEL)
 
 
 # --- indexed binary heap on (key[node]) ----------------------------------------------
@@ -122,7 +124,11 @@ def csr_dijkstra_many(indptr, indices, data, roots, dist_out, hop_out):
 # --- eq. 10 for one segment: the scalar form of windgraph.model.edge_costs.edge_costs_xy ---------
 @njit(cache=True, inline="always")
 def wind_at(kind, params, x0, x1):
-    """Wind at (x0, x1): rotation ``(x1 p0, x0 p1)``, ``p = (omega, -omega)``; uniform ``p``."""
+    """Wind at (x0, x1) of the wind packed as ``(kind, params)`` (see :mod:`.pack`).
+
+    Rotation: ``(x1 p0, x0 p1)`` with ``p = (omega, -omega)``; uniform: ``p``. A new
+    compiled wind kind adds its branch here, selected by its :class:`~.pack.WindCode`.
+    """
     if kind == WIND_ROTATION:
         return x1 * params[0], x0 * params[1]
     return params[0], params[1]

@@ -7,10 +7,9 @@ eq. 10 weight of ``v -> u`` when it relaxes it, and never store the graph: memor
 O(N) per target (float64 costs, int32 next hops, an int32 indexed heap), plus one bit
 per (node, offset) for barriers, set only where a barrier blocks the segment.
 
-Supported (the closed forms): :class:`~windgraph.model.costs.TimeCost` and
-:class:`~windgraph.model.costs.FuelCost`, :class:`~windgraph.model.controls.BoxControl` and
-:class:`~windgraph.model.controls.DiskControl`, :class:`~windgraph.model.wind.RotationWind` and
-:class:`~windgraph.model.wind.UniformWind`; any barriers. The weights are those of
+Supported: every wind, control set and running cost with a compiled form (their
+``kernel_params()``, see :mod:`windgraph._compiled.pack`: rotation and uniform winds, box
+and disk controls, time and fuel costs); any barriers. The weights are those of
 :func:`windgraph.offline.graph.build_graph` bit for bit, so the costs equal the explicit graph's
 (next hops may differ only between equal-cost paths). Needs numba (the ``fast`` extra).
 
@@ -21,17 +20,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _compiled as _kernels
+from .._compiled.pack import pack_model, unsupported
 from ..errors import WindgraphError
-from ..model.controls import BoxControl, DiskControl
-from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
-from ..model.wind import RotationWind, UniformWind
 from ..offline.graph import _Plan
 
 Progress = Callable[[int, int], None]
@@ -39,16 +35,7 @@ Progress = Callable[[int, int], None]
 
 def implicit_support(problem: Problem) -> str | None:
     """``None`` when :func:`implicit_fields` supports ``problem``, else the reason why not."""
-    if type(problem.wind) not in (RotationWind, UniformWind):
-        return (f"the implicit graph supports rotation and uniform winds, not "
-                f"{type(problem.wind).__name__}")
-    if type(problem.control) not in (BoxControl, DiskControl):
-        return (f"the implicit graph supports box and disk controls, not "
-                f"{type(problem.control).__name__}")
-    if type(problem.cost) not in (TimeCost, FuelCost):
-        return (f"the implicit graph supports time and fuel costs, not "
-                f"{type(problem.cost).__name__}")
-    return None
+    return unsupported(problem, "the implicit graph")
 
 
 def blocked_bits(problem: Problem) -> tuple[NDArray[np.uint8], int]:
@@ -112,11 +99,10 @@ class ImplicitGraph:
     """
 
     def __init__(self, problem: Problem) -> None:
-        reason = implicit_support(problem)
-        if reason is not None:
-            raise WindgraphError(reason)
+        model = pack_model(problem)
+        if model is None:
+            raise WindgraphError(str(implicit_support(problem)))
         self._k = _kernels.load()
-        k = self._k
         grid = problem.grid
         self.problem = problem
         self.shape = grid.shape
@@ -125,24 +111,12 @@ class ImplicitGraph:
         self.disp = -1.0 * self.offsets * grid.spacing  # reversed edges: tail -> head
         self.lower = np.ascontiguousarray(grid.lower, dtype=float)
         self.spacing = np.ascontiguousarray(grid.spacing, dtype=float)
-        wind = problem.wind
-        if type(wind) is RotationWind:
-            self.wind_kind = k.WIND_ROTATION
-            self.wind_params = np.array([wind.omega, -wind.omega], dtype=float)
-        else:
-            self.wind_kind = k.WIND_UNIFORM  # the other kind implicit_support admits
-            uniform = cast(UniformWind, wind)
-            self.wind_params = np.asarray(uniform.velocity, dtype=float).copy()
-        control = problem.control
-        if type(control) is BoxControl:
-            self.control = k.CONTROL_BOX
-            self.umax = tuple(float(u) for u in np.asarray(control.umax, dtype=float))
-            self.speed = 0.0
-        else:
-            self.control = k.CONTROL_DISK  # the other kind implicit_support admits
-            self.umax = (0.0, 0.0)
-            self.speed = float(cast(DiskControl, control).speed)
-        self.cost = k.COST_TIME if type(problem.cost) is TimeCost else k.COST_FUEL
+        self.wind_kind = model.wind_kind
+        self.wind_params = model.wind_params
+        self.control = model.control
+        self.umax = (model.umax0, model.umax1)
+        self.speed = model.speed
+        self.cost = model.cost
         self.bits, self.n_bytes = blocked_bits(problem)
 
     @property

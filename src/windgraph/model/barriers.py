@@ -20,7 +20,9 @@ Each barrier is a frozen object with two vectorised predicates:
   barrier's boundary (how deep a UAV has strayed in), 0 outside;
 
 and ``as_polygon(bounds)``, a shapely polygon of the barrier clipped to a box (for figures
-and for exact geometry in the optimal-path module).
+and for exact geometry in the optimal-path module); ``bounding_box(bounds, pad)``, a box
+holding its part inside the domain (the graph builder's prefilter); ``kernel_params()``,
+its compiled form (:mod:`windgraph._compiled.pack`) or ``None``.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
+from .._compiled.pack import BarrierCode, KernelParams
 from ..errors import WindgraphError
 
 #: Relative tolerance of "strictly inside" (see the module docstring).
@@ -49,6 +52,16 @@ class Barrier(Protocol):
     def as_polygon(self, bounds: NDArray[np.float64]) -> shapely.Polygon: ...
 
     def to_dict(self) -> dict: ...
+
+    def bounding_box(self, bounds: NDArray[np.float64], pad: float) -> NDArray[np.float64] | None:
+        """``[[x1_lo, x1_hi], [x2_lo, x2_hi]]`` holding every point of the barrier inside
+        the domain ``bounds`` (2, 2) grown by ``pad``; shape (0, 2) when the barrier does
+        not meet it; ``None`` when no box is known."""
+        ...
+
+    def kernel_params(self) -> KernelParams | None:
+        """The compiled form (a :class:`~windgraph._compiled.pack.BarrierCode`), or ``None``."""
+        ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,6 +148,18 @@ class HalfPlanes:
     def to_dict(self) -> dict:
         return {"kind": "halfplanes", "a": self.a.tolist(), "b": self.b.tolist()}
 
+    def bounding_box(self, bounds, pad):
+        b = np.asarray(bounds, dtype=float)
+        domain = shapely.box(b[0, 0] - pad, b[1, 0] - pad, b[0, 1] + pad, b[1, 1] + pad)
+        clipped = self.as_polygon(b).intersection(domain)
+        if clipped.is_empty:
+            return np.zeros((0, 2))
+        x0, y0, x1, y1 = clipped.bounds
+        return np.array([[x0, x1], [y0, y1]])
+
+    def kernel_params(self) -> KernelParams:
+        return KernelParams.of(BarrierCode.HALFPLANES, np.concatenate([self.a.ravel(), self.b]))
+
 
 @dataclass(frozen=True, eq=False)
 class Circle:
@@ -178,6 +203,13 @@ class Circle:
 
     def to_dict(self) -> dict:
         return {"kind": "circle", "center": list(self.center), "radius": self.radius}
+
+    def bounding_box(self, bounds, pad):
+        c = np.asarray(self.center, dtype=float)
+        return np.stack([c - self.radius, c + self.radius], axis=-1)
+
+    def kernel_params(self) -> KernelParams:
+        return KernelParams.of(BarrierCode.CIRCLE, (*self.center, self.radius))
 
 
 @dataclass(frozen=True, eq=False)
@@ -254,6 +286,13 @@ class Polygon:
 
     def to_dict(self) -> dict:
         return {"kind": "polygon", "vertices": self.vertices.tolist()}
+
+    def bounding_box(self, bounds, pad):
+        v = self.vertices
+        return np.stack([v.min(axis=0), v.max(axis=0)], axis=-1)
+
+    def kernel_params(self) -> None:
+        return None  # tested by shapely, in numpy
 
 
 def _box(bounds, pad: float = 0.0) -> shapely.Polygon:

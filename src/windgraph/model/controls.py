@@ -5,6 +5,12 @@ Each control set answers one question, the only one eq. 10 needs: for a displace
 ``tau = 1 / dt``; for which rates ``tau >= 0`` is ``u`` admissible? For a convex control
 set the answer is an interval ``[tau_lo, tau_hi]`` (possibly empty), computed in closed
 form and vectorised over any number of edges by :meth:`rate_interval`.
+
+A control set also answers what the compiled kernels and the optimiser ask of it (the
+:class:`ControlSet` protocol): ``kernel_params()`` (its compiled form, see
+:mod:`windgraph._compiled.pack`), ``project(u)`` (the nearest admissible control),
+``axis_limits()`` (per-axis bounds, a box) and ``radial_limit()`` (a bound on ``||u||``,
+a disk).
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from .._compiled.pack import ControlCode, KernelParams
 from ..errors import WindgraphError
 
 
@@ -65,6 +72,23 @@ class ControlSet(Protocol):
 
     def to_dict(self) -> dict:
         """A JSON-ready description: the scenario-file ``[control]`` table of this set."""
+        ...
+
+    def kernel_params(self) -> KernelParams | None:
+        """The compiled form (a :class:`~windgraph._compiled.pack.ControlCode` and
+        ``(umax1, umax2, speed)``), or ``None``."""
+        ...
+
+    def project(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The nearest admissible controls to ``u`` (shape (M, 2)), same shape."""
+        ...
+
+    def axis_limits(self) -> NDArray[np.float64] | None:
+        """``umax`` (2,) if the set is exactly ``{|u_k| <= umax_k}``, else ``None``."""
+        ...
+
+    def radial_limit(self) -> float | None:
+        """``V`` if the set is exactly ``{||u||_2 <= V}``, else ``None``."""
         ...
 
 
@@ -123,6 +147,19 @@ class BoxControl:
     def to_dict(self) -> dict:
         return {"kind": "box", "umax": list(self.umax)}
 
+    def kernel_params(self) -> KernelParams:
+        return KernelParams.of(ControlCode.BOX, (*np.asarray(self.umax, dtype=float), 0.0))
+
+    def project(self, u):
+        umax = np.asarray(self.umax, dtype=float)
+        return np.clip(u, -umax, umax)
+
+    def axis_limits(self) -> NDArray[np.float64]:
+        return np.asarray(self.umax, dtype=float)
+
+    def radial_limit(self) -> None:
+        return None
+
 
 @dataclass(frozen=True)
 class DiskControl:
@@ -171,3 +208,16 @@ class DiskControl:
 
     def to_dict(self) -> dict:
         return {"kind": "disk", "speed": self.speed}
+
+    def kernel_params(self) -> KernelParams:
+        return KernelParams.of(ControlCode.DISK, (0.0, 0.0, float(self.speed)))
+
+    def project(self, u):
+        speed = np.hypot(u[:, 0], u[:, 1])
+        return u * np.minimum(1.0, self.max_speed / np.maximum(speed, 1e-300))[:, None]
+
+    def axis_limits(self) -> None:
+        return None
+
+    def radial_limit(self) -> float:
+        return self.max_speed

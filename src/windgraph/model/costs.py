@@ -4,6 +4,9 @@
 * :class:`FuelCost`: ``L = ||u||_2``, the fuel-optimal problem (eq. 14);
 * :class:`CustomCost`: any vectorised ``L(p, u)`` given through the Python API; its
   edge costs are found numerically (see :mod:`windgraph.model.edge_costs`).
+
+``kernel_params()`` gives a cost's compiled form (:mod:`windgraph._compiled.pack`) or
+``None``; ``closed_form`` says whether eq. 10 has a closed form for it (the same costs).
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .._compiled.pack import CostCode, KernelParams
 
 
 @dataclass(frozen=True)
@@ -28,6 +33,11 @@ class TimeCost:
     def to_dict(self) -> dict:
         return {"kind": "time"}
 
+    closed_form = True
+
+    def kernel_params(self) -> KernelParams:
+        return KernelParams.of(CostCode.TIME)
+
 
 @dataclass(frozen=True)
 class FuelCost:
@@ -41,6 +51,11 @@ class FuelCost:
 
     def to_dict(self) -> dict:
         return {"kind": "fuel"}
+
+    closed_form = True
+
+    def kernel_params(self) -> KernelParams:
+        return KernelParams.of(CostCode.FUEL)
 
 
 @dataclass(frozen=True)
@@ -61,6 +76,11 @@ class CustomCost:
 
     def to_dict(self) -> dict:
         return {"kind": "custom", "name": self.name}
+
+    closed_form = False
+
+    def kernel_params(self) -> None:
+        return None  # found numerically, in numpy
 
 
 RunningCost = TimeCost | FuelCost | CustomCost

@@ -10,6 +10,19 @@ units per time unit). Three are built in, matching the scenario file's ``[wind]`
 * :class:`ExpressionWind`: two formulas in ``x1`` and ``x2``, parsed safely.
 
 Any Python callable of the same signature can be wrapped in :class:`CallableWind`.
+
+Besides evaluating itself, a wind answers what the fast paths ask of it (the
+:class:`WindField` protocol), so that no caller switches on its type:
+
+* ``separable_by_axis``: ``w1`` depends on ``x2`` only and ``w2`` on ``x1`` only (the
+  graph builder then evaluates it on two lines of midpoints instead of a rectangle);
+* ``kernel_params()``: its compiled form (:mod:`windgraph._compiled.pack`), or ``None``;
+* ``rigid_motion()``: ``w = omega (x2, -x1) + drift`` exactly, or ``None`` (the optimiser
+  flies such a wind in closed form).
+
+A new wind kind is one class answering these plus its scenario parser
+(:mod:`windgraph.io.scenario`); a compiled one also adds its branch to
+``windgraph._compiled.kernels.wind_at``.
 """
 
 from __future__ import annotations
@@ -22,7 +35,20 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._compiled.pack import KernelParams, WindCode
 from ..errors import WindgraphError
+
+
+@dataclass(frozen=True)
+class RigidMotion:
+    """A wind ``w(x) = omega * (x2, -x1) + drift``: a rigid rotation plus a uniform drift.
+
+    ``omega`` in radians per time unit (positive clockwise); ``drift`` shape (2,), length
+    units per time unit.
+    """
+
+    omega: float
+    drift: NDArray[np.float64]
 
 
 class WindField(Protocol):
@@ -34,6 +60,19 @@ class WindField(Protocol):
 
     def to_dict(self) -> dict:
         """A JSON-ready description: the scenario-file ``[wind]`` table for built-in kinds."""
+        ...
+
+    @property
+    def separable_by_axis(self) -> bool:
+        """Whether ``w1`` depends on ``x2`` only and ``w2`` on ``x1`` only."""
+        ...
+
+    def kernel_params(self) -> KernelParams | None:
+        """The compiled form (a :class:`~windgraph._compiled.pack.WindCode`), or ``None``."""
+        ...
+
+    def rigid_motion(self) -> RigidMotion | None:
+        """This wind as a :class:`RigidMotion` if it is one exactly, else ``None``."""
         ...
 
 
@@ -48,6 +87,14 @@ class UniformWind:
 
     def to_dict(self) -> dict:
         return {"kind": "uniform", "velocity": list(self.velocity)}
+
+    separable_by_axis = True
+
+    def kernel_params(self) -> KernelParams:
+        return KernelParams.of(WindCode.UNIFORM, self.velocity)
+
+    def rigid_motion(self) -> RigidMotion:
+        return RigidMotion(0.0, np.asarray(self.velocity, dtype=float))
 
 
 @dataclass(frozen=True)
@@ -68,6 +115,14 @@ class RotationWind:
 
     def to_dict(self) -> dict:
         return {"kind": "rotation", "omega": self.omega}
+
+    separable_by_axis = True
+
+    def kernel_params(self) -> KernelParams:
+        return KernelParams.of(WindCode.ROTATION, (self.omega, -self.omega))
+
+    def rigid_motion(self) -> RigidMotion:
+        return RigidMotion(self.omega, np.zeros(2))
 
 
 #: Functions an expression wind may call, by the name it uses.
@@ -199,6 +254,14 @@ class ExpressionWind:
     def to_dict(self) -> dict:
         return {"kind": "expression", "w1": self.w1, "w2": self.w2}
 
+    separable_by_axis = False
+
+    def kernel_params(self) -> None:
+        return None  # evaluated by numpy only
+
+    def rigid_motion(self) -> None:
+        return None
+
 
 @dataclass(frozen=True)
 class CallableWind:
@@ -218,3 +281,11 @@ class CallableWind:
 
     def to_dict(self) -> dict:
         return {"kind": "callable", "name": self.name}
+
+    separable_by_axis = False
+
+    def kernel_params(self) -> None:
+        return None  # evaluated by numpy only
+
+    def rigid_motion(self) -> None:
+        return None

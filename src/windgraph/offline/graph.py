@@ -11,14 +11,15 @@ blocks of grid rows), each pass vectorised over a rectangle of nodes: no Python 
 node or per edge. For one offset ``o`` the displacement ``d = o * s`` is a constant and
 the midpoints form a shifted grid, so
 
-* a wind that is separable by axis (:class:`~windgraph.model.wind.RotationWind`,
-  :class:`~windgraph.model.wind.UniformWind`) is evaluated on two lines of midpoints, and the
+* a wind that is separable by axis (its ``separable_by_axis``: a rotation or a uniform
+  wind) is evaluated on two lines of midpoints, and the
   box control's rate interval (one factor per axis) on those lines, then combined by an
   outer max/min; other winds are evaluated on the rectangle of midpoints;
 * the closed forms of eq. 10 (time and fuel, box and disk controls) are evaluated by
   :func:`~windgraph.model.edge_costs.edge_costs_xy`, the component form of
   :func:`~windgraph.model.edge_costs.edge_costs` (one implementation), on those broadcast
-  shapes; any other control set or running cost goes through
+  shapes (any control set, through its ``rate_interval_xy``); any other running cost
+  goes through
   :func:`~windgraph.model.edge_costs.edge_costs` itself;
 * the exact barrier test runs only on the nodes whose segment's bounding box meets the
   barrier's bounding box (clipped to the domain), a sub-rectangle per offset.
@@ -40,15 +41,12 @@ from typing import Literal, cast
 
 import numpy as np
 import scipy.sparse as sp
-import shapely
 from numpy.typing import NDArray
 
-from ..model.barriers import Barrier, Circle, HalfPlanes, Polygon
-from ..model.controls import BoxControl, DiskControl
+from ..model.barriers import Barrier
 from ..model.costs import FuelCost, TimeCost
 from ..model.edge_costs import edge_costs, edge_costs_xy
 from ..model.problem import Problem
-from ..model.wind import RotationWind, UniformWind
 
 Orientation = Literal["forward", "reverse"]
 
@@ -226,9 +224,8 @@ class _Plan:
             offsets=offsets,
             steps=offsets * grid.spacing,
             displacements=sign * offsets * grid.spacing,
-            separable_wind=type(problem.wind) in (RotationWind, UniformWind),
-            closed_form=(type(problem.control) in (BoxControl, DiskControl)
-                         and type(problem.cost) in (TimeCost, FuelCost)),
+            separable_wind=problem.wind.separable_by_axis,
+            closed_form=problem.cost.closed_form,
             barrier_boxes=tuple(boxes),
         )
 
@@ -243,21 +240,9 @@ def barrier_box(barrier: Barrier, bounds: NDArray[np.float64]) -> NDArray[np.flo
     """
     b = np.asarray(bounds, dtype=float)
     pad = BOX_PAD_RTOL * float(np.max(b[:, 1] - b[:, 0]))
-    if type(barrier) is Circle:
-        c = np.asarray(barrier.center, dtype=float)
-        box = np.stack([c - barrier.radius, c + barrier.radius], axis=-1)
-    elif type(barrier) is Polygon:
-        v = barrier.vertices
-        box = np.stack([v.min(axis=0), v.max(axis=0)], axis=-1)
-    elif type(barrier) is HalfPlanes:
-        domain = shapely.box(b[0, 0] - pad, b[1, 0] - pad, b[0, 1] + pad, b[1, 1] + pad)
-        clipped = barrier.as_polygon(b).intersection(domain)
-        if clipped.is_empty:
-            return np.zeros((0, 2))
-        x0, y0, x1, y1 = clipped.bounds
-        box = np.array([[x0, x1], [y0, y1]])
-    else:
-        return None
+    box = barrier.bounding_box(b, pad)
+    if box is None or box.size == 0:
+        return box
     box = box + np.array([-pad, pad])
     lo = np.maximum(box[:, 0], b[:, 0] - pad)
     hi = np.minimum(box[:, 1], b[:, 1] + pad)
@@ -341,7 +326,7 @@ def _offset_weights(plan: _Plan, d, here1, here2, there1, there2) -> NDArray[np.
     mid1 = 0.5 * (here1 + there1)
     mid2 = 0.5 * (here2 + there2)
     if plan.separable_wind:
-        # w1 depends on x2 only and w2 on x1 only (rotation) or on nothing (uniform)
+        # w1 depends on x2 only and w2 on x1 only (or on nothing)
         line2 = np.stack([np.zeros_like(mid2), mid2], axis=-1)
         line1 = np.stack([mid1, np.zeros_like(mid1)], axis=-1)
         w0 = problem.wind(line2)[:, 0][None, :]

@@ -374,48 +374,9 @@ def _load_kernel(required: bool):
 
 def _pack_for_kernel(problem: Problem) -> dict[str, Any] | None:
     """The problem as plain arrays for the compiled kernel, or None if unsupported."""
-    from ..model.barriers import Circle, HalfPlanes
-    from ..model.controls import BoxControl, DiskControl
-    from ..model.wind import RotationWind, UniformWind
+    from .._compiled.pack import pack_flight
 
-    w = problem.wind
-    if isinstance(w, RotationWind):
-        wind_kind, wind_params = 1, np.array([w.omega, -w.omega])
-    elif isinstance(w, UniformWind):
-        wind_kind, wind_params = 0, np.asarray(w.velocity, dtype=float)
-    else:
-        return None
-    c = problem.control
-    if isinstance(c, BoxControl):
-        control, umax, speed = 0, np.asarray(c.umax, dtype=float), 0.0
-    elif isinstance(c, DiskControl):
-        control, umax, speed = 1, np.zeros(2), float(c.speed)
-    else:
-        return None
-    if isinstance(problem.cost, TimeCost):
-        cost = 0
-    elif isinstance(problem.cost, FuelCost):
-        cost = 1
-    else:
-        return None
-    halfplanes = [b for b in problem.barriers if isinstance(b, HalfPlanes)]
-    circles = [b for b in problem.barriers if isinstance(b, Circle)]
-    if len(halfplanes) + len(circles) != len(problem.barriers):
-        return None
-    kmax = max([len(b.b) for b in halfplanes], default=1)
-    hp_a = np.zeros((len(halfplanes), kmax, 2))
-    hp_b = np.zeros((len(halfplanes), kmax))
-    for j, b in enumerate(halfplanes):
-        hp_a[j, : len(b.b)] = b.a
-        hp_b[j, : len(b.b)] = b.b
-    return {
-        "wind_kind": wind_kind, "wind_params": wind_params, "control": control,
-        "umax0": float(umax[0]), "umax1": float(umax[1]), "speed": speed, "cost": cost,
-        "hp_a": hp_a, "hp_b": hp_b,
-        "hp_n": np.array([len(b.b) for b in halfplanes], dtype=np.int64),
-        "circles": np.array([[*b.center, b.radius] for b in circles],
-                            dtype=float).reshape(-1, 3),
-    }
+    return pack_flight(problem)
 
 
 def _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt, tol, depth_tol,

@@ -1102,11 +1102,12 @@ class _Trapezoidal:
         return x, u, z[-1] * self.time
 
     def _wind(self, x):
-        if isinstance(self.wind, RotationWind):
-            jac = self.wind.omega * np.array([[0.0, 1.0], [-1.0, 0.0]])
-            return self.wind(x), np.broadcast_to(jac, (len(x), 2, 2))
-        if isinstance(self.wind, UniformWind):
+        motion = self.wind.rigid_motion()
+        if motion is not None and motion.omega == 0.0:
             return self.wind(x), np.zeros((len(x), 2, 2))
+        if motion is not None:
+            jac = motion.omega * np.array([[0.0, 1.0], [-1.0, 0.0]])
+            return self.wind(x), np.broadcast_to(jac, (len(x), 2, 2))
         step = 1e-6 * self.length
         jac = np.empty((len(x), 2, 2))
         for j in range(2):  # central differences, one axis at a time
@@ -1263,10 +1264,9 @@ def collocate(
     wind = problem.wind
     scales = (extent / 2, vmax, final_time)
     tr: _ExactFlow | _Trapezoidal
-    if isinstance(wind, RotationWind):
-        tr = _ExactFlow(start, target, wind.omega, np.zeros(2), n - 1, objective, *scales)
-    elif isinstance(wind, UniformWind):
-        tr = _ExactFlow(start, target, 0.0, wind.velocity, n - 1, objective, *scales)
+    motion = wind.rigid_motion()
+    if motion is not None:
+        tr = _ExactFlow(start, target, motion.omega, motion.drift, n - 1, objective, *scales)
     else:
         tr = _Trapezoidal(start, target, wind, n, objective, *scales)
 
@@ -1278,12 +1278,13 @@ def collocate(
     x0[0], x0[-1] = start, target
     z0 = tr.seed(x0, final_time)
     cols = tr.control_columns()
-    z0 = tr.with_controls(z0, _project_control(z0[cols] * vmax, control))
+    z0 = tr.with_controls(z0, control.project(z0[cols] * vmax))
     lo = np.full(tr.nz, -np.inf)
     hi = np.full(tr.nz, np.inf)
     lo[-1], hi[-1] = 0.2, 5.0  # the final time, relative to the guess's
-    if isinstance(control, BoxControl):
-        umax = np.asarray(control.umax, dtype=float) / vmax
+    axis_limits = control.axis_limits()
+    if axis_limits is not None:
+        umax = axis_limits / vmax
         lo[cols], hi[cols] = -umax, umax
     if isinstance(tr, _Trapezoidal):
         inner = np.arange(2 * (n - 2))
@@ -1302,7 +1303,7 @@ def collocate(
             step = float(np.max(np.hypot(*np.diff(seed_points, axis=0).T)))
             circles.append((np.asarray(barrier.center, dtype=float),
                             barrier.radius + margin + 2 * step**2 / (8 * barrier.radius)))
-    disk = isinstance(control, DiskControl)
+    disk = control.radial_limit() is not None  # |u| <= vmax, scaled: |z[cols]| <= 1
     z = z0
     for prune in (True, False):
         keep = rows[3] <= PRUNE_RTOL * extent if prune else np.ones(len(rows[0]), dtype=bool)
@@ -1337,7 +1338,7 @@ def collocate(
         res = minimize(tr.objective_value, z, jac=tr.objective_gradient, method="SLSQP",
                        bounds=list(zip(lo, hi, strict=True)), constraints=constraints,
                        options={"maxiter": max_iter, "ftol": 1e-12})
-        z = tr.with_controls(res.x, _project_control(res.x[cols] * vmax, control))
+        z = tr.with_controls(res.x, control.project(res.x[cols] * vmax))
         times, positions, controls, cost = tr.result(z)
         miss = float(np.max(np.abs(tr.equalities(z)))) * tr.length
         violation = path_violation(positions, bounds, problem.barriers)
@@ -1392,15 +1393,6 @@ def _linear_rows(problem: Problem, path: NDArray[np.float64], margin: float, *,
         return np.zeros(0, dtype=np.intp), np.zeros((0, 2)), np.zeros(0), np.zeros(0)
     q, a, b = np.concatenate(rq), np.concatenate(ra), np.concatenate(rb)
     return q, a, b, b - np.einsum("rk,rk->r", a, points[q])
-
-
-def _project_control(u: NDArray[np.float64], control: ControlSet) -> NDArray[np.float64]:
-    """The nearest admissible control (box: clip; disk: scale onto the disk), shape (M, 2)."""
-    if isinstance(control, BoxControl):
-        umax = np.asarray(control.umax, dtype=float)
-        return np.clip(u, -umax, umax)
-    speed = np.hypot(u[:, 0], u[:, 1])
-    return u * np.minimum(1.0, control.max_speed / np.maximum(speed, 1e-300))[:, None]
 
 
 # --- homotopy classes --------------------------------------------------------------------------
