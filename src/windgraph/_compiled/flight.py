@@ -1,14 +1,10 @@
-"""Compiled (numba) closed-loop flight.
+"""The compiled (numba) binding of the closed loop.
 
-The same algorithm as :func:`windgraph.online.simulation.simulate`.
-
-This module mirrors, step for step and in scalar form, what the numpy implementation
-does with arrays: the nearest node, the waypoint hold and barrier-aware switch of
-:class:`~windgraph.online.guidance.FleetGuidance`, the corner fallback, the eq. 10 closed forms
-(the scalar ``segment_duration`` shared with the implicit-graph Dijkstra), the RK2 step with a
-held control, the arrival interpolation and the intrusion checks. It covers the built-in
-kinds only (rotation/uniform wind, half-plane/circle barriers); anything else runs in
-numpy. The tests fly both on the same problems and compare the results.
+The loop itself is :func:`windgraph.online.closed_loop.make_fly`, written once; this
+module supplies the physics it needs as numba functions over a problem packed into
+arrays (:class:`windgraph.online.simulation.PackedProblem`: rotation/uniform wind, box/disk control, time/fuel cost,
+half-plane/circle barriers) and compiles it. The scalar eq. 10 (``segment_duration``) and
+wind are the ones the implicit-graph Dijkstra uses.
 
 Imported only when numba is installed (see :func:`windgraph.online.simulation.simulate`).
 """
@@ -16,19 +12,14 @@ Imported only when numba is installed (see :func:`windgraph.online.simulation.si
 from __future__ import annotations
 
 import math
-
 import numpy as np
 from numba import njit
 
 from ..model.barriers import BOUNDARY_TOL
-from .kernels import segment_duration, wind_at  # the shared scalar eq. 10, wind
-from .pack import EndCode
+from ..online.closed_loop import make_fly
+from .kernels import CONTROL_BOX, COST_FUEL, segment_duration, wind_at
 
-# end codes of a flight, as plain integers for numba (defined in pack.EndCode)
-END_ARRIVED, END_TIME_LIMIT = int(EndCode.ARRIVED), int(EndCode.TIME_LIMIT)
-END_UNREACHABLE, END_NO_CONTROL = int(EndCode.UNREACHABLE), int(EndCode.NO_CONTROL)
-END_OUTSIDE, END_LEFT_DOMAIN = int(EndCode.OUTSIDE), int(EndCode.LEFT_DOMAIN)
-END_BARRIER = int(EndCode.BARRIER)
+HOVER_RTOL = 1e-9  # = the control sets' ``contains`` tolerance
 
 
 @njit(cache=True, inline="always")
@@ -97,173 +88,47 @@ def _depth(hp_a, hp_b, hp_n, circles, x0, x1):
     return depth
 
 
-@njit(cache=True)
-def _corner(next_hop, row, f0, f1, top0, top1, n2, s0, s1):
-    b0 = min(max(math.floor(f0), 0.0), top0 - 1.0)
-    b1 = min(max(math.floor(f1), 0.0), top1 - 1.0)
-    best = -1
-    best_d = np.inf
-    for c0 in range(2):
-        for c1 in range(2):
-            k0 = int(b0) + c0
-            k1 = int(b1) + c1
-            node = k0 * n2 + k1
-            if next_hop[row, node] >= 0:
-                d = math.hypot((k0 - f0) * s0, (k1 - f1) * s1)
-                if d < best_d:
-                    best_d = d
-                    best = node
-    return best
+@njit(cache=True, inline="always")
+def _wind(phys, x0, x1):
+    return wind_at(phys.wind_kind, phys.wind_params, x0, x1)
 
 
 @njit(cache=True, error_model="numpy")
-def fly(starts, targets, rows, next_hop, lower, spacing, n2, top0, top1,
-        wind_kind, wind_params, control, umax0, umax1, speed, cost,
-        hp_a, hp_b, hp_n, circles, waypoint_mode, hold2, switch2, final_radius,
-        dt, tol, depth_tol, edge_tol, max_steps, every, records):
-    """Fly M UAVs; see simulation.simulate. ``records`` is (M, R, 5): t, x1, x2, u1, u2.
+def _duration(phys, d0, d1, w0, w1, m0, m1):
+    return segment_duration(d0, d1, w0, w1, phys.control, phys.umax0, phys.umax1,
+                            phys.speed, phys.cost)
 
-    Returns per-UAV arrays: end code, end time, fuel, length, deepest barrier depth,
-    farthest domain excursion, final position, number of records.
-    """
-    m = len(starts)
-    code = np.full(m, END_TIME_LIMIT, dtype=np.int64)
-    t_end = np.zeros(m)
-    fuel = np.zeros(m)
-    length = np.zeros(m)
-    deepest = np.zeros(m)
-    farthest = np.zeros(m)
-    final = np.zeros((m, 2))
-    count = np.zeros(m, dtype=np.int64)
-    lo0, lo1 = lower[0], lower[1]
-    s0, s1 = spacing[0], spacing[1]
-    hi0, hi1 = lo0 + top0 * s0, lo1 + top1 * s1
-    has_barriers = len(hp_n) + len(circles) > 0
-    cap = records.shape[1]
-    for i in range(m):
-        p0, p1 = starts[i, 0], starts[i, 1]
-        g0, g1 = targets[i, 0], targets[i, 1]
-        row = rows[i]
-        records[i, 0, 0] = 0.0
-        records[i, 0, 1] = p0
-        records[i, 0, 2] = p1
-        n_rec = 1
-        stride = every
-        wp = -1
-        first = True
-        step = 0
-        if (g0 - p0) ** 2 + (g1 - p1) ** 2 <= tol * tol:
-            code[i] = END_ARRIVED
-            step = max_steps  # skip the loop
-        while step < max_steps:
-            # --- guidance (FleetGuidance.__call__) ---
-            f0 = (p0 - lo0) / s0
-            f1 = (p1 - lo1) / s1
-            outside = f0 < -0.5 or f0 > top0 + 0.5 or f1 < -0.5 or f1 > top1 + 0.5
-            k0 = min(max(np.rint(f0), 0.0), top0)
-            k1 = min(max(np.rint(f1), 0.0), top1)
-            node = int(k0) * n2 + int(k1)
-            hop = next_hop[row, node]
-            if waypoint_mode and not first:
-                w_0 = (wp if wp > 0 else 0) // n2
-                w_1 = (wp if wp > 0 else 0) % n2
-                reach2 = (f0 - w_0) ** 2 + (f1 - w_1) ** 2
-                keep = wp >= 0 and wp != node and reach2 <= hold2
-                if (has_barriers and not keep and wp >= 0 and hop >= 0 and hop != wp
-                        and reach2 > switch2):
-                    keep = _segment_blocked(hp_a, hp_b, hp_n, circles, p0, p1,
-                                            lo0 + (hop // n2) * s0, lo1 + (hop % n2) * s1)
-                if keep:
-                    hop = wp
-            first = False
-            is_final = (g0 - p0) ** 2 + (g1 - p1) ** 2 <= final_radius * final_radius
-            lost = hop < 0 and not is_final
-            if lost:
-                hop = _corner(next_hop, row, f0, f1, top0, top1, n2, s0, s1)
-                lost = hop < 0
-            h = hop if hop > 0 else 0
-            a0 = lo0 + (h // n2) * s0
-            a1 = lo1 + (h % n2) * s1
-            if is_final:
-                a0, a1 = g0, g1
-            wp = -1 if is_final else hop
-            d0, d1 = a0 - p0, a1 - p1
-            wm0, wm1 = wind_at(wind_kind, wind_params, 0.5 * (p0 + a0), 0.5 * (p1 + a1))
-            dur = segment_duration(d0, d1, wm0, wm1, control, umax0, umax1, speed, cost)
-            end = -1
-            if not math.isfinite(dur):
-                end = END_NO_CONTROL
-            if lost:
-                end = END_UNREACHABLE
-            if outside:
-                end = END_OUTSIDE
-            if end >= 0:
-                code[i] = end
-                t_end[i] = step * dt
-                break
-            u0 = d0 / dur - wm0
-            u1 = d1 / dur - wm1
-            # --- RK2 with the control held ---
-            w0, w1 = wind_at(wind_kind, wind_params, p0, p1)
-            x0 = p0 + (0.5 * dt) * (w0 + u0)
-            x1 = p1 + (0.5 * dt) * (w1 + u1)
-            w0, w1 = wind_at(wind_kind, wind_params, x0, x1)
-            c0 = dt * (w0 + u0)
-            c1 = dt * (w1 + u1)
-            r0, r1 = g0 - p0, g1 - p1
-            c2 = c0 * c0 + c1 * c1
-            lam = min(max((r0 * c0 + r1 * c1) / (c2 if c2 > 0.0 else 1.0), 0.0), 1.0)
-            m0, m1 = r0 - lam * c0, r1 - lam * c1
-            hit = m0 * m0 + m1 * m1 <= tol * tol
-            frac = lam if hit else 1.0
-            fuel[i] += math.hypot(u0, u1) * (frac * dt)
-            length[i] += math.hypot(c0, c1) * frac
-            p0 += frac * c0
-            p1 += frac * c1
-            step += 1
-            excursion = max(max(lo0 - p0, p0 - hi0), max(lo1 - p1, p1 - hi1))
-            depth = _depth(hp_a, hp_b, hp_n, circles, p0, p1) if has_barriers else 0.0
-            deepest[i] = max(deepest[i], depth)
-            farthest[i] = max(farthest[i], excursion)
-            ended = True
-            if hit:
-                code[i] = END_ARRIVED
-                t_end[i] = (step - 1 + lam) * dt
-            elif excursion > edge_tol:
-                code[i] = END_LEFT_DOMAIN if depth <= depth_tol else END_BARRIER
-                t_end[i] = step * dt
-            elif depth > depth_tol:
-                code[i] = END_BARRIER
-                t_end[i] = step * dt
-            else:
-                ended = False
-            if ended or step % stride == 0:
-                if n_rec == cap:  # full: keep every other sample, halve the rate
-                    half = (cap + 1) // 2
-                    for j in range(half):
-                        records[i, j, :] = records[i, 2 * j, :]
-                    n_rec = half
-                    stride *= 2
-                records[i, n_rec, 0] = t_end[i] if ended else step * dt
-                records[i, n_rec, 1] = p0
-                records[i, n_rec, 2] = p1
-                records[i, n_rec, 3] = u0
-                records[i, n_rec, 4] = u1
-                n_rec += 1
-            if ended:
-                break
-        if code[i] == END_TIME_LIMIT:
-            t_end[i] = step * dt
-            if step > 0 and records[i, n_rec - 1, 0] < t_end[i]:  # end where it ended
-                if n_rec == cap:
-                    n_rec -= 1
-                records[i, n_rec, 0] = t_end[i]
-                records[i, n_rec, 1] = p0
-                records[i, n_rec, 2] = p1
-                records[i, n_rec, 3] = u0
-                records[i, n_rec, 4] = u1
-                n_rec += 1
-        final[i, 0] = p0
-        final[i, 1] = p1
-        count[i] = n_rec
-    return code, t_end, fuel, length, deepest, farthest, final, count
+
+@njit(cache=True)
+def _barrier_depth(phys, x0, x1):
+    return _depth(phys.hp_a, phys.hp_b, phys.hp_n, phys.circles, x0, x1)
+
+
+@njit(cache=True)
+def _blocked(phys, p0, p1, q0, q1):
+    return _segment_blocked(phys.hp_a, phys.hp_b, phys.hp_n, phys.circles, p0, p1, q0, q1)
+
+
+@njit(cache=True)
+def _hover_ok(phys, w0, w1):
+    if phys.control == CONTROL_BOX:
+        return (abs(w0) <= phys.umax0 * (1 + HOVER_RTOL)
+                and abs(w1) <= phys.umax1 * (1 + HOVER_RTOL))
+    return math.hypot(w0, w1) <= phys.speed * (1 + HOVER_RTOL)
+
+
+@njit(cache=True)
+def _running(phys, x0, x1, u0, u1):
+    if phys.cost == COST_FUEL:
+        return math.hypot(u0, u1)
+    return 1.0
+
+
+@njit(cache=True)
+def _has_barriers(phys):
+    return len(phys.hp_n) + len(phys.circles) > 0
+
+
+#: The closed loop, compiled: ``fly(packed, guide, fleet, stepping, outcome)``.
+fly = make_fly(_wind, _duration, _barrier_depth, _blocked, _hover_ok, _running,
+               _has_barriers, jit=njit(cache=True, error_model="numpy"))

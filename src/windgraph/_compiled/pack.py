@@ -19,7 +19,7 @@ Codes and layouts (each defined once, here):
 * :class:`CostCode`: ``TIME``, ``FUEL`` (no params).
 * :class:`BarrierCode`: ``HALFPLANES`` params ``(a (K, 2) row by row, b (K,))``;
   ``CIRCLE`` params ``(c1, c2, radius)``.
-* :class:`EndCode`: how a compiled flight ended.
+* :class:`EndCode`: how a flight ended (:class:`windgraph.online.stops.StopReason`).
 
 Adding a compiled wind kind: give the class a ``kernel_params()`` with a new
 :class:`WindCode` member and add its branch to ``kernels.wind_at``; nothing here changes.
@@ -35,6 +35,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from ..online.stops import StopReason
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..model.problem import Problem
@@ -68,16 +70,8 @@ class BarrierCode(IntEnum):
     CIRCLE = 1
 
 
-class EndCode(IntEnum):
-    """How a compiled flight ended (``flight.fly``'s first output)."""
-
-    ARRIVED = 0
-    TIME_LIMIT = 1
-    UNREACHABLE = 2
-    NO_CONTROL = 3
-    OUTSIDE = 4
-    LEFT_DOMAIN = 5
-    BARRIER = 6
+#: How a flight ended: the one enum of stop reasons, shared by both bindings of the loop.
+EndCode = StopReason
 
 
 @dataclass(frozen=True, eq=False)

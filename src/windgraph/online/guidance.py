@@ -50,6 +50,7 @@ from ..model.barriers import any_segment_hits
 from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
+from .stops import StopReason
 
 
 class GuidanceStatus(IntEnum):
@@ -57,9 +58,12 @@ class GuidanceStatus(IntEnum):
 
     EN_ROUTE = 0  #: heading for the next node of its shortest path
     FINAL_APPROACH = 1  #: within ``s`` of the target, heading straight for it
-    UNREACHABLE = 2  #: no path from its nearest node (or its cell's corners) to the target
-    NO_CONTROL = 3  #: no admissible control flies toward the aim point (wind too strong)
-    OUTSIDE = 4  #: the UAV is outside the domain by more than half a grid spacing
+    #: no path from its nearest node (or its cell's corners) to the target
+    UNREACHABLE = int(StopReason.UNREACHABLE)
+    #: no admissible control flies toward the aim point (wind too strong)
+    NO_CONTROL = int(StopReason.NO_CONTROL)
+    #: the UAV is outside the domain by more than half a grid spacing
+    OUTSIDE = int(StopReason.OUTSIDE)
 
 
 # plain ints for the hot path (an IntEnum in numpy expressions is slow)

@@ -29,8 +29,9 @@ reported for every flight.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -40,19 +41,22 @@ from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..validation import as_points
-from .guidance import _UNREACHABLE, FleetGuidance, GuidanceMode, GuidanceStatus
+from .closed_loop import FleetArrays, Guide, Outcome, ProblemPhysics, Stepping, fly_python
+from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
+from .reference import Reference, pack_references
+from .stops import StopReason
 
 Engine = Literal["auto", "numpy", "numba"]
 
-#: Reasons a flight ended.
-ARRIVED = "arrived"
+#: The prose of the reasons a flight ended (rendered from :class:`StopReason`).
+ARRIVED = StopReason.ARRIVED.prose
 REASONS = {
-    GuidanceStatus.UNREACHABLE: "target unreachable from the nearest node (no path in the roadmap)",
-    GuidanceStatus.NO_CONTROL: "no admissible control toward the next node (wind too strong)",
-    GuidanceStatus.OUTSIDE: "left the domain",
+    GuidanceStatus.UNREACHABLE: StopReason.UNREACHABLE.prose,
+    GuidanceStatus.NO_CONTROL: StopReason.NO_CONTROL.prose,
+    GuidanceStatus.OUTSIDE: StopReason.OUTSIDE.prose,
 }
-ENTERED_BARRIER = "entered a barrier"
-TIME_LIMIT = "time limit reached before arrival"
+ENTERED_BARRIER = StopReason.ENTERED_BARRIER.prose
+TIME_LIMIT = StopReason.TIME_LIMIT.prose
 
 
 @dataclass(frozen=True)
@@ -68,19 +72,21 @@ class Trajectory:
 class Flight:
     """The outcome of one UAV's flight.
 
-    ``time`` in time units; ``fuel`` (the integral of ``||u|| dt``) and ``path_length``
+    ``time`` in time units (from the fleet's ``t = 0``, departure delay and holds
+    included); ``fuel`` (the integral of ``||u|| dt``) and ``path_length``
     in length units; ``barrier_depth`` the deepest the UAV went into a barrier and
     ``domain_excursion`` the farthest it went past the domain's edge (length units, 0 if
     never; :attr:`max_intrusion` is the larger); ``realised_cost`` is the scenario's
-    objective along the flight (time or fuel); ``estimated_cost`` the roadmap's ``D``
-    entry it was assigned on.
+    objective along the flight (time or fuel); ``estimated_cost`` the estimate it was
+    assigned on (the roadmap's ``D`` entry, or a refined path's cost); ``stop`` why the
+    flight ended (:attr:`reason` is its prose).
     """
 
     uav: int
     target_index: int
     target: NDArray[np.float64]
     arrived: bool
-    reason: str
+    stop: StopReason
     time: float
     fuel: float
     path_length: float
@@ -92,9 +98,23 @@ class Flight:
     trajectory: Trajectory = field(repr=False)
 
     @property
+    def reason(self) -> str:
+        """Why the flight ended, in words (rendered from :attr:`stop`)."""
+        return self.stop.prose
+
+    @property
     def max_intrusion(self) -> float:
         """The larger of :attr:`barrier_depth` and :attr:`domain_excursion`."""
         return max(self.barrier_depth, self.domain_excursion)
+
+    def position_at(self, times: ArrayLike) -> NDArray[np.float64]:
+        """Position (n, 2) at ``times`` (n,): linear between the recorded samples; the
+        start before the first sample, the final position after the flight ended (an
+        arrived UAV holds at its target)."""
+        t = np.asarray(times, dtype=float).reshape(-1)
+        traj = self.trajectory
+        return np.stack([np.interp(t, traj.times, traj.positions[:, a]) for a in range(2)],
+                        axis=-1)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -127,6 +147,26 @@ class SimulationResult:
     def all_arrived(self) -> bool:
         return all(f.arrived for f in self.flights)
 
+    @property
+    def end_time(self) -> float:
+        """When the last flight ended (time units; 0 for an empty fleet)."""
+        return max((f.time for f in self.flights), default=0.0)
+
+    def sample(self, times: ArrayLike) -> NDArray[np.float64]:
+        """Positions of the whole fleet at common ``times`` (n,): shape (n, M, 2).
+
+        Linear between each flight's recorded samples (every ``record_interval``; pass
+        ``record_interval=dt`` to :func:`simulate` for every step). A UAV is at its start
+        before it departs and stays at its final position after its flight ended.
+        """
+        t = np.asarray(times, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(t)):
+            raise WindgraphError("times must be finite numbers")
+        out = np.empty((len(t), len(self.flights), 2))
+        for k, f in enumerate(self.flights):
+            out[:, k] = f.position_at(t)
+        return out
+
     def to_dict(self) -> dict[str, Any]:
         return {"dt": self.dt, "objective": self.objective,
                 "uavs": [f.to_dict() for f in self.flights]}
@@ -154,6 +194,7 @@ def simulate(
     target_indices: ArrayLike | None = None,
     record_interval: float | None = None,
     engine: Engine = "auto",
+    references: Sequence[Reference | None] | None = None,
 ) -> SimulationResult:
     """Fly every UAV from ``starts`` to ``targets`` under the eq. 11 guidance law.
 
@@ -196,10 +237,18 @@ def simulate(
         Time between recorded trajectory samples; default ``max(dt, 0.01)``. A compiled
         flight longer than :data:`MAX_RECORDS` samples keeps every other one, repeatedly.
     engine : {"auto", "numpy", "numba"}
-        ``"numba"`` runs the compiled kernel (the ``fast`` extra): the same algorithm,
-        about 100x faster for a small fleet, for rotation/uniform winds, box/disk
-        controls, time/fuel costs and half-plane/circle barriers. ``"auto"`` uses it
-        when numba is installed and the problem is of those kinds, else numpy.
+        The closed loop is written once (:mod:`windgraph.online.closed_loop`) and bound
+        twice. ``"numba"`` runs it compiled (the ``fast`` extra), about 100x faster, for
+        rotation/uniform winds, box/disk controls, time/fuel costs and
+        half-plane/circle barriers; ``"numpy"`` runs it as plain Python on the
+        problem's own objects (any kind). ``"auto"`` compiles when numba is installed
+        and the problem is of those kinds.
+    references : sequence of Reference or None, shape (M,), optional
+        A route per UAV to follow instead of the roadmap's next hops
+        (:class:`~windgraph.online.reference.Reference`: waypoints, holds, departure
+        delay); ``None`` for the fleet or for a UAV is the roadmap guidance. The last
+        waypoint must be the UAV's target. The default time limit is extended by the
+        latest hold.
 
     Returns
     -------
@@ -221,6 +270,12 @@ def simulate(
             first = int(np.flatnonzero(outside)[0])
             raise WindgraphError(f"{name}[{first}] {points[first].tolist()} is outside the domain "
                                  f"{grid.bounds.tolist()}")
+    ref_points, ref_count, ref_hold = pack_references(references, m)
+    for i in np.flatnonzero(ref_count):
+        end = ref_points[i, ref_count[i] - 1]
+        if not np.allclose(end, tgt[i], rtol=0.0, atol=1e-9 * (1.0 + np.abs(tgt[i]).max())):
+            raise WindgraphError(f"references[{i}]: the last waypoint {end.tolist()} must be "
+                                 f"the target {tgt[i].tolist()}")
     guide = FleetGuidance(problem, roadmap, tgt, mode=mode)
     if estimated_costs is None:
         estimated_costs = roadmap.cost(grid.nearest_node(p), guide.target_nodes)
@@ -242,14 +297,13 @@ def simulate(
         else:
             span = float(np.hypot(*(grid.bounds[:, 1] - grid.bounds[:, 0])))
             max_time = max(100.0, 20.0 * span / problem.control.max_speed)
+        finite_holds = ref_hold[np.isfinite(ref_hold)]
+        if len(finite_holds):  # the time limit counts from the last hold's end
+            max_time += max(0.0, float(finite_holds.max()))
     max_steps = int(np.ceil(max_time / dt))
     every = max(1, round((record_interval or max(dt, 0.01)) / dt))
-    lo_box, hi_box = grid.bounds[:, 0], grid.bounds[:, 1]
-    boxes = np.asarray([b.as_polygon(grid.bounds).bounds for b in problem.barriers],
-                       dtype=float).reshape(-1, 4)
-    deepest = np.zeros(m)  # into a barrier
-    farthest = np.zeros(m)  # past the domain's edge
 
+    fly, phys = fly_python, None
     if engine != "numpy":
         packed = _pack_for_kernel(problem)
         if packed is None and engine == "numba":
@@ -258,107 +312,55 @@ def simulate(
                 "costs and half-plane/circle barriers only; use engine='numpy'")
         kernel = _load_kernel(required=engine == "numba") if packed is not None else None
         if kernel is not None:
-            return _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt,
-                                      tol, depth_tol, edge_tol, max_steps, every)
+            fly, phys = kernel.fly, packed
+    if phys is None:
+        phys = ProblemPhysics(problem)
 
-    wind = problem.wind
-    custom = not isinstance(problem.cost, TimeCost | FuelCost)
-    active = np.ones(m, dtype=bool)
-    arrived = np.zeros(m, dtype=bool)
-    reason = [""] * m
-    t_end = np.zeros(m)
-    fuel = np.zeros(m)
-    length = np.zeros(m)
-    realised_custom = np.zeros(m)
-    rec_t = [[0.0] for _ in range(m)]
-    rec_p = [[p[i].copy()] for i in range(m)]
-    rec_u: list[list[NDArray[np.float64]]] = [[] for _ in range(m)]
+    top0, top1 = float(grid.shape[0] - 1), float(grid.shape[1] - 1)
+    lo0, lo1 = (float(x) for x in grid.lower)
+    s0, s1 = (float(x) for x in grid.spacing)
+    road = Guide(roadmap.next_hop, lo0, lo1, s0, s1, int(grid.shape[1]), top0, top1,
+                 guide.mode == "waypoint", float(guide._hold2), float(guide._switch2),
+                 float(guide.final_radius))
+    fleet = FleetArrays(p, tgt, guide._rows.astype(np.int64), ref_points, ref_count, ref_hold)
+    stepping = Stepping(float(dt), tol, depth_tol, edge_tol, max_steps, every,
+                        lo0 + top0 * s0, lo1 + top1 * s1)
+    cap = int(min(max_steps // every + 3, MAX_RECORDS))
+    out = Outcome.allocate(m, cap)
+    fly(phys, road, fleet, stepping, out)
 
-    at_target = np.hypot(*(tgt - p).T) <= tol  # a UAV that starts on its target
-    arrived |= at_target
-    active &= ~at_target
-    for i in np.flatnonzero(at_target):
-        reason[i] = ARRIVED
-
-    waypoints = None
-    step = 0
-    while step < max_steps and active.any():
-        cmd = guide(p, waypoints)
-        waypoints = cmd.waypoint
-        bad = active & (cmd.status >= _UNREACHABLE)
-        if bad.any():
-            for i in np.flatnonzero(bad):
-                reason[i] = REASONS[GuidanceStatus(cmd.status[i])]
-                t_end[i] = step * dt
-            active &= ~bad
-            if not active.any():
-                break
-        u = cmd.velocity
-        u[~active] = 0.0
-        half = p + (0.5 * dt) * (wind(p) + u)
-        chord = dt * (wind(half) + u)
-        chord[~active] = 0.0
-        # closest approach of the step's chord to the target: arrival inside the step
-        rel = tgt - p
-        c2 = (chord * chord).sum(axis=1)
-        lam = np.clip((rel * chord).sum(axis=1) / np.where(c2 > 0, c2, 1.0), 0.0, 1.0)
-        miss = rel - lam[:, None] * chord
-        hit = active & ((miss * miss).sum(axis=1) <= tol * tol)
-        frac = np.where(hit, lam, 1.0) * active
-        fuel += np.hypot(u[:, 0], u[:, 1]) * (frac * dt)
-        length += np.hypot(chord[:, 0], chord[:, 1]) * frac
-        if custom:
-            realised_custom += problem.cost(p, u) * (frac * dt)
-        p = p + frac[:, None] * chord
-        step += 1
-        moved = active & ~hit
-        excursion = np.maximum(lo_box - p, p - hi_box).max(axis=1)
-        depth = _barrier_depth(problem.barriers, boxes, p) if len(boxes) else excursion * 0.0
-        np.maximum(deepest, depth, out=deepest)
-        np.maximum(farthest, excursion, out=farthest)
-        left = moved & (excursion > edge_tol)
-        crashed = moved & (depth > depth_tol)
-        ended = hit | left | crashed
-        if ended.any():
-            for i in np.flatnonzero(ended):
-                arrived[i] = hit[i]
-                reason[i] = ARRIVED if hit[i] else (
-                    ENTERED_BARRIER if crashed[i] else REASONS[GuidanceStatus.OUTSIDE])
-                t_end[i] = (step - 1 + lam[i]) * dt if hit[i] else step * dt
-        if step % every == 0 or ended.any():
-            for i in np.flatnonzero(active & (ended | (step % every == 0))):
-                rec_t[i].append(t_end[i] if ended[i] else step * dt)
-                rec_p[i].append(p[i].copy())
-                rec_u[i].append(u[i].copy())
-        active &= ~ended
-    for i in np.flatnonzero(active):
-        reason[i] = TIME_LIMIT
-        t_end[i] = step * dt
-        if rec_t[i][-1] < t_end[i]:  # the trajectory ends where the flight ended
-            rec_t[i].append(t_end[i])
-            rec_p[i].append(p[i].copy())
-            rec_u[i].append(u[i].copy())
-
-    trajectories = [
-        Trajectory(np.asarray(rec_t[k]), np.asarray(rec_p[k]),
-                   np.array([*rec_u[k], rec_u[k][-1] if rec_u[k] else np.zeros(2)]))
+    trajectories = []
+    for i in range(m):
+        rec = out.records[i, : out.count[i]]
+        controls = rec[1:, 3:5] if len(rec) > 1 else np.zeros((0, 2))
+        controls = np.vstack([controls, controls[-1:] if len(controls) else np.zeros((1, 2))])
+        trajectories.append(Trajectory(rec[:, 0].copy(), rec[:, 1:3].copy(), controls))
+    if isinstance(problem.cost, TimeCost):
+        realised = out.t_end
+    elif isinstance(problem.cost, FuelCost):
+        realised = out.fuel
+    else:
+        realised = out.custom
+    flights = tuple(
+        Flight(
+            uav=k, target_index=int(idx[k]), target=tgt[k],
+            arrived=bool(out.code[k] == StopReason.ARRIVED), stop=StopReason(int(out.code[k])),
+            time=float(out.t_end[k]), fuel=float(out.fuel[k]),
+            path_length=float(out.length[k]), realised_cost=float(realised[k]),
+            estimated_cost=float(est[k]), final_position=out.final[k].copy(),
+            barrier_depth=float(out.deepest[k]), domain_excursion=float(out.farthest[k]),
+            trajectory=trajectories[k],
+        )
         for k in range(m)
-    ]
-    flights = _flights(problem, tgt, est, idx, arrived, reason, t_end, fuel, length,
-                       realised_custom, p, deepest, farthest, trajectories)
-    return SimulationResult(dt=dt, objective=problem.cost.kind, flights=flights, steps=step)
+    )
+    steps = int(np.ceil(out.t_end.max() / dt)) if m else 0
+    return SimulationResult(dt=dt, objective=problem.cost.kind, flights=flights, steps=steps)
 
 
 #: Engines of :func:`simulate`.
 ENGINES: tuple[str, ...] = ("auto", "numpy", "numba")
-#: Trajectory samples a compiled flight keeps per UAV (then it thins them by half).
+#: Trajectory samples a flight keeps per UAV (then it thins them by half).
 MAX_RECORDS = 20_000
-
-_END_REASONS = {
-    0: ARRIVED, 1: TIME_LIMIT, 2: REASONS[GuidanceStatus.UNREACHABLE],
-    3: REASONS[GuidanceStatus.NO_CONTROL], 4: REASONS[GuidanceStatus.OUTSIDE],
-    5: REASONS[GuidanceStatus.OUTSIDE], 6: ENTERED_BARRIER,
-}
 
 
 def _load_kernel(required: bool):
@@ -372,76 +374,28 @@ def _load_kernel(required: bool):
     return _flight_kernel
 
 
-def _pack_for_kernel(problem: Problem) -> dict[str, Any] | None:
-    """The problem as plain arrays for the compiled kernel, or None if unsupported."""
+class PackedProblem(NamedTuple):
+    """A problem as the compiled physics takes it: the fields of
+    :class:`~windgraph._compiled.pack.KernelModel` and
+    :class:`~windgraph._compiled.pack.KernelBarriers`, as one tuple for numba."""
+
+    wind_kind: int
+    wind_params: NDArray[np.float64]
+    control: int
+    umax0: float
+    umax1: float
+    speed: float
+    cost: int
+    hp_a: NDArray[np.float64]
+    hp_b: NDArray[np.float64]
+    hp_n: NDArray[np.int64]
+    circles: NDArray[np.float64]
+
+
+def _pack_for_kernel(problem: Problem) -> PackedProblem | None:
+    """The problem for the compiled physics (:func:`~windgraph._compiled.pack.pack_flight`),
+    or None if unsupported."""
     from .._compiled.pack import pack_flight
 
-    return pack_flight(problem)
-
-
-def _simulate_compiled(kernel, packed, problem, guide, p, tgt, est, idx, dt, tol, depth_tol,
-                       edge_tol, max_steps, every) -> SimulationResult:
-    grid = guide.roadmap.grid
-    m = len(p)
-    cap = int(min(max_steps // every + 3, MAX_RECORDS))
-    records = np.zeros((m, cap, 5))
-    code, t_end, fuel, length, deepest, farthest, final, count = kernel.fly(
-        p, tgt, guide._rows.astype(np.int64), guide.roadmap.next_hop,
-        grid.lower.astype(float), grid.spacing.astype(float), grid.shape[1],
-        float(grid.shape[0] - 1), float(grid.shape[1] - 1),
-        packed["wind_kind"], packed["wind_params"], packed["control"], packed["umax0"],
-        packed["umax1"], packed["speed"], packed["cost"], packed["hp_a"], packed["hp_b"],
-        packed["hp_n"], packed["circles"], guide.mode == "waypoint", guide._hold2,
-        guide._switch2, guide.final_radius, dt, tol, depth_tol, edge_tol, max_steps, every,
-        records,
-    )
-    trajectories = []
-    for i in range(m):
-        rec = records[i, : count[i]]
-        controls = rec[1:, 3:5] if len(rec) > 1 else np.zeros((0, 2))
-        controls = np.vstack([controls, controls[-1:] if len(controls) else np.zeros((1, 2))])
-        trajectories.append(Trajectory(rec[:, 0].copy(), rec[:, 1:3].copy(), controls))
-    flights = _flights(problem, tgt, est, idx, code == 0,
-                       [_END_REASONS[int(c)] for c in code], t_end, fuel, length, None,
-                       final, deepest, farthest, trajectories)
-    steps = int(np.ceil(t_end.max() / dt)) if m else 0
-    return SimulationResult(dt=dt, objective=problem.cost.kind, flights=flights, steps=steps)
-
-
-def _flights(problem, tgt, est, idx, arrived, reasons, t_end, fuel, length, custom, final,
-             deepest, farthest, trajectories) -> tuple[Flight, ...]:
-    """The per-UAV records of either engine; ``custom`` is the integral of a custom ``L``."""
-    if isinstance(problem.cost, TimeCost):
-        realised = t_end
-    elif isinstance(problem.cost, FuelCost):
-        realised = fuel
-    else:
-        realised = custom
-    return tuple(
-        Flight(
-            uav=k, target_index=int(idx[k]), target=tgt[k], arrived=bool(arrived[k]),
-            reason=reasons[k], time=float(t_end[k]), fuel=float(fuel[k]),
-            path_length=float(length[k]), realised_cost=float(realised[k]),
-            estimated_cost=float(est[k]), final_position=final[k].copy(),
-            barrier_depth=float(deepest[k]), domain_excursion=float(farthest[k]),
-            trajectory=trajectories[k],
-        )
-        for k in range(len(tgt))
-    )
-
-
-def _barrier_depth(barriers, boxes, p: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Depth (M,) of each position inside the barriers (distance to their boundary), 0 outside.
-
-    Only positions inside a barrier's bounding box (``boxes`` (B, 4)) are tested.
-    """
-    depth = np.zeros(len(p))
-    near = ((p[:, None, 0] > boxes[:, 0]) & (p[:, None, 0] < boxes[:, 2])
-            & (p[:, None, 1] > boxes[:, 1]) & (p[:, None, 1] < boxes[:, 3]))
-    if not near.any():
-        return depth
-    for b, barrier in enumerate(barriers):
-        i = np.flatnonzero(near[:, b])
-        if len(i):
-            depth[i] = np.maximum(depth[i], barrier.depth(p[i]))
-    return depth
+    packed = pack_flight(problem)
+    return None if packed is None else PackedProblem(**packed)

@@ -1,0 +1,447 @@
+"""The closed loop, written once: one guidance step and one integration step per ``dt``.
+
+:func:`make_fly` builds the flight loop from five scalar *physics* functions (the wind,
+eq. 10's optimal duration, a barrier's depth, whether a segment is blocked, whether a
+hold is admissible) and a ``jit`` decorator. It is bound twice:
+
+* compiled (:mod:`windgraph._compiled.flight`): ``numba.njit`` and physics read from a
+  problem packed into arrays (built-in wind, control, cost and barrier kinds);
+* plain Python (:data:`fly_python` here): the identity decorator and physics that call
+  the :class:`~windgraph.model.problem.Problem`'s own objects, so any wind, control set,
+  cost or barrier the library accepts flies the same algorithm.
+
+The algorithm (see :mod:`windgraph.online.simulation` for the integration scheme and
+:mod:`windgraph.online.guidance` for the law) is, for each UAV and each step:
+
+1. aim point: the roadmap guidance's (nearest node, next hop, waypoint hold,
+   barrier-aware switch, cell-corner fallback, straight final approach), or, for a UAV
+   given a :class:`~windgraph.online.reference.Reference`, its current waypoint;
+2. control: eq. 10 from the position to the aim point with the wind at their midpoint
+   (or ``u = -w(p)`` while holding at a reference waypoint);
+3. RK2 step with the control held; arrival on the step's chord (interpolated);
+   waypoint switches of a reference on the chord too; intrusion checks.
+
+Every argument is one of a few packed structures (:class:`Guide`, :class:`FleetArrays`,
+:class:`Stepping`, :class:`Outcome`) plus the physics data, so the two bindings and
+their callers share one signature.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .stops import StopReason
+
+# plain ints for the loop (numba reads module globals as constants)
+_ARRIVED = int(StopReason.ARRIVED)
+_TIME_LIMIT = int(StopReason.TIME_LIMIT)
+_UNREACHABLE = int(StopReason.UNREACHABLE)
+_NO_CONTROL = int(StopReason.NO_CONTROL)
+_OUTSIDE = int(StopReason.OUTSIDE)
+_LEFT_DOMAIN = int(StopReason.LEFT_DOMAIN)
+_BARRIER = int(StopReason.ENTERED_BARRIER)
+_HOLD_NOT_ADMISSIBLE = int(StopReason.HOLD_NOT_ADMISSIBLE)
+
+#: columns of a trajectory record: t, x1, x2, u1, u2
+RECORD_WIDTH = 5
+
+
+class Guide(NamedTuple):
+    """The roadmap guidance's data (see :class:`~windgraph.online.guidance.FleetGuidance`).
+
+    ``next_hop`` (R, N) int; ``lower``/``spacing`` per axis (length units); ``n2`` nodes
+    on axis 2; ``top0``/``top1`` the last node index per axis (float); ``hold2`` and
+    ``switch2`` squared radii in index units; ``final_radius`` in length units.
+    """
+
+    next_hop: NDArray[Any]
+    lo0: float
+    lo1: float
+    s0: float
+    s1: float
+    n2: int
+    top0: float
+    top1: float
+    waypoint_mode: bool
+    hold2: float
+    switch2: float
+    final_radius: float
+
+
+class FleetArrays(NamedTuple):
+    """The fleet: ``starts``/``targets`` (M, 2); ``rows`` (M,) roadmap rows of the targets;
+    references as ``ref_points`` (M, K, 2), ``ref_count`` (M,) (0: roadmap guidance) and
+    ``ref_hold`` (M, K) (hold-until times, ``-inf`` for none)."""
+
+    starts: NDArray[np.float64]
+    targets: NDArray[np.float64]
+    rows: NDArray[np.int64]
+    ref_points: NDArray[np.float64]
+    ref_count: NDArray[np.int64]
+    ref_hold: NDArray[np.float64]
+
+
+class Stepping(NamedTuple):
+    """Step ``dt``; tolerances (length units): arrival ``tol``, barrier ``depth_tol``,
+    domain ``edge_tol``; ``max_steps``; a record every ``every`` steps; domain box."""
+
+    dt: float
+    tol: float
+    depth_tol: float
+    edge_tol: float
+    max_steps: int
+    every: int
+    hi0: float
+    hi1: float
+
+
+class Outcome(NamedTuple):
+    """Per-UAV results, filled by the loop: ``code`` (M,) :class:`StopReason`; ``t_end``,
+    ``fuel``, ``length``, ``custom`` (the integral of the physics' running cost),
+    ``deepest``, ``farthest`` (M,); ``final`` (M, 2); ``count`` (M,) records kept in
+    ``records`` (M, R, 5)."""
+
+    code: NDArray[np.int64]
+    t_end: NDArray[np.float64]
+    fuel: NDArray[np.float64]
+    length: NDArray[np.float64]
+    custom: NDArray[np.float64]
+    deepest: NDArray[np.float64]
+    farthest: NDArray[np.float64]
+    final: NDArray[np.float64]
+    count: NDArray[np.int64]
+    records: NDArray[np.float64]
+
+    @classmethod
+    def allocate(cls, m: int, cap: int) -> Outcome:
+        return cls(np.full(m, _TIME_LIMIT, dtype=np.int64), np.zeros(m), np.zeros(m),
+                   np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m), np.zeros((m, 2)),
+                   np.zeros(m, dtype=np.int64), np.zeros((m, cap, RECORD_WIDTH)))
+
+
+def _identity(f):
+    return f
+
+
+def make_fly(wind: Callable, duration: Callable, depth: Callable, blocked: Callable,
+             hover_ok: Callable, running: Callable, has_barriers: Callable,
+             jit: Callable = _identity) -> Callable:
+    """The flight loop ``fly(phys, guide, fleet, stepping, out)`` for one physics binding.
+
+    Physics functions, each taking the physics data ``phys`` first:
+    ``wind(phys, x0, x1) -> (w0, w1)``; ``duration(phys, d0, d1, w0, w1, m0, m1) -> dt``
+    (eq. 10's optimal duration of the segment ``d`` with wind ``w`` at midpoint ``m``,
+    ``inf`` if infeasible); ``depth(phys, x0, x1)`` (into the barriers, 0 outside);
+    ``blocked(phys, p0, p1, q0, q1) -> bool``; ``hover_ok(phys, w0, w1) -> bool``
+    (``-w`` admissible); ``running(phys, x0, x1, u0, u1)`` (the running cost ``L``);
+    ``has_barriers(phys) -> bool``.
+    """
+
+    @jit
+    def corner(next_hop, row, f0, f1, top0, top1, n2, s0, s1):
+        """Nearest corner of the UAV's grid cell with a path to the target, or -1."""
+        b0 = min(max(math.floor(f0), 0.0), top0 - 1.0)
+        b1 = min(max(math.floor(f1), 0.0), top1 - 1.0)
+        best = -1
+        best_d = np.inf
+        for c0 in range(2):
+            for c1 in range(2):
+                k0 = int(b0) + c0
+                k1 = int(b1) + c1
+                node = k0 * n2 + k1
+                if next_hop[row, node] >= 0:
+                    d = math.hypot((k0 - f0) * s0, (k1 - f1) * s1)
+                    if d < best_d:
+                        best_d = d
+                        best = node
+        return best
+
+    @jit
+    def roadmap_aim(phys, g, row, p0, p1, t0, t1, wp, first, barriers):
+        """Aim point of the roadmap guidance: (a0, a1, waypoint, code or -1)."""
+        f0 = (p0 - g.lo0) / g.s0
+        f1 = (p1 - g.lo1) / g.s1
+        outside = f0 < -0.5 or f0 > g.top0 + 0.5 or f1 < -0.5 or f1 > g.top1 + 0.5
+        k0 = min(max(np.rint(f0), 0.0), g.top0)
+        k1 = min(max(np.rint(f1), 0.0), g.top1)
+        node = int(k0) * g.n2 + int(k1)
+        hop = g.next_hop[row, node]
+        if g.waypoint_mode and not first:
+            w_0 = (wp if wp > 0 else 0) // g.n2
+            w_1 = (wp if wp > 0 else 0) % g.n2
+            reach2 = (f0 - w_0) ** 2 + (f1 - w_1) ** 2
+            keep = wp >= 0 and wp != node and reach2 <= g.hold2
+            if (barriers and not keep and wp >= 0 and hop >= 0 and hop != wp
+                    and reach2 > g.switch2):
+                keep = blocked(phys, p0, p1, g.lo0 + (hop // g.n2) * g.s0,
+                               g.lo1 + (hop % g.n2) * g.s1)
+            if keep:
+                hop = wp
+        is_final = (t0 - p0) ** 2 + (t1 - p1) ** 2 <= g.final_radius * g.final_radius
+        lost = hop < 0 and not is_final
+        if lost:
+            hop = corner(g.next_hop, row, f0, f1, g.top0, g.top1, g.n2, g.s0, g.s1)
+            lost = hop < 0
+        h = hop if hop > 0 else 0
+        a0 = g.lo0 + (h // g.n2) * g.s0
+        a1 = g.lo1 + (h % g.n2) * g.s1
+        if is_final:
+            a0, a1 = t0, t1
+        code = -1
+        if lost:
+            code = _UNREACHABLE
+        if outside:
+            code = _OUTSIDE
+        return a0, a1, (-1 if is_final else hop), code
+
+    @jit
+    def outside_domain(g, p0, p1):
+        f0 = (p0 - g.lo0) / g.s0
+        f1 = (p1 - g.lo1) / g.s1
+        return f0 < -0.5 or f0 > g.top0 + 0.5 or f1 < -0.5 or f1 > g.top1 + 0.5
+
+    @jit
+    def control_toward(phys, p0, p1, a0, a1):
+        """Eq. 10 control from (p0, p1) to the aim (a0, a1), midpoint wind; nan if none."""
+        d0, d1 = a0 - p0, a1 - p1
+        m0, m1 = 0.5 * (p0 + a0), 0.5 * (p1 + a1)
+        wm0, wm1 = wind(phys, m0, m1)
+        dur = duration(phys, d0, d1, wm0, wm1, m0, m1)
+        if not math.isfinite(dur):
+            return np.nan, np.nan
+        return d0 / dur - wm0, d1 / dur - wm1
+
+    @jit
+    def chord_of(phys, p0, p1, u0, u1, dt):
+        """RK2 step with the control held: the displacement (c0, c1)."""
+        w0, w1 = wind(phys, p0, p1)
+        x0 = p0 + (0.5 * dt) * (w0 + u0)
+        x1 = p1 + (0.5 * dt) * (w1 + u1)
+        w0, w1 = wind(phys, x0, x1)
+        return dt * (w0 + u0), dt * (w1 + u1)
+
+    @jit
+    def closest(p0, p1, c0, c1, q0, q1):
+        """Fraction of the chord closest to q, and the squared miss distance."""
+        r0, r1 = q0 - p0, q1 - p1
+        c2 = c0 * c0 + c1 * c1
+        lam = min(max((r0 * c0 + r1 * c1) / (c2 if c2 > 0.0 else 1.0), 0.0), 1.0)
+        m0, m1 = r0 - lam * c0, r1 - lam * c1
+        return lam, m0 * m0 + m1 * m1
+
+    @jit
+    def record(out, i, n_rec, stride, t, p0, p1, u0, u1):
+        """Append a trajectory sample, thinning by half when full: (n_rec, stride)."""
+        cap = out.records.shape[1]
+        if n_rec == cap:  # full: keep every other sample, halve the rate
+            half = (cap + 1) // 2
+            for j in range(half):
+                out.records[i, j, :] = out.records[i, 2 * j, :]
+            n_rec = half
+            stride *= 2
+        out.records[i, n_rec, 0] = t
+        out.records[i, n_rec, 1] = p0
+        out.records[i, n_rec, 2] = p1
+        out.records[i, n_rec, 3] = u0
+        out.records[i, n_rec, 4] = u1
+        return n_rec + 1, stride
+
+    @jit
+    def fly_one(phys, g, fleet, st, out, i, barriers):
+        dt, tol = st.dt, st.tol
+        p0, p1 = fleet.starts[i, 0], fleet.starts[i, 1]
+        t0, t1 = fleet.targets[i, 0], fleet.targets[i, 1]
+        row = fleet.rows[i]
+        n_ref = fleet.ref_count[i]
+        out.records[i, 0, 0] = 0.0
+        out.records[i, 0, 1] = p0
+        out.records[i, 0, 2] = p1
+        n_rec = 1
+        stride = st.every
+        wp = -1
+        first = True
+        step = 0
+        u0 = 0.0
+        u1 = 0.0
+        # reference state: aim at waypoint k; ``holding`` once reached before its hold ends
+        k = 0
+        holding = False
+        if n_ref > 0:
+            while k < n_ref - 1 and ((fleet.ref_points[i, k, 0] - p0) ** 2
+                                     + (fleet.ref_points[i, k, 1] - p1) ** 2 <= tol * tol):
+                if fleet.ref_hold[i, k] > 0.0:
+                    holding = True
+                    break
+                k += 1
+        if (t0 - p0) ** 2 + (t1 - p1) ** 2 <= tol * tol and (n_ref == 0 or k == n_ref - 1):
+            out.code[i] = _ARRIVED
+            step = st.max_steps  # skip the loop
+        while step < st.max_steps:
+            # --- guidance ---
+            end = -1
+            if n_ref == 0:
+                a0, a1, wp, end = roadmap_aim(phys, g, row, p0, p1, t0, t1, wp, first,
+                                              barriers)
+                first = False
+                if end < 0:
+                    u0, u1 = control_toward(phys, p0, p1, a0, a1)
+                    if not math.isfinite(u0):
+                        end = _NO_CONTROL
+            else:
+                if holding and step * dt >= fleet.ref_hold[i, k]:
+                    holding = False
+                    k += 1
+                if outside_domain(g, p0, p1):
+                    end = _OUTSIDE
+                elif holding:
+                    w0, w1 = wind(phys, p0, p1)
+                    if hover_ok(phys, w0, w1):
+                        u0, u1 = -w0, -w1
+                    else:
+                        end = _HOLD_NOT_ADMISSIBLE
+                else:
+                    a0, a1 = fleet.ref_points[i, k, 0], fleet.ref_points[i, k, 1]
+                    if k == n_ref - 1:
+                        a0, a1 = t0, t1
+                    u0, u1 = control_toward(phys, p0, p1, a0, a1)
+                    if not math.isfinite(u0):
+                        end = _NO_CONTROL
+            if end >= 0:
+                out.code[i] = end
+                out.t_end[i] = step * dt
+                break
+            # --- RK2 with the control held ---
+            c0, c1 = chord_of(phys, p0, p1, u0, u1, dt)
+            lam, miss2 = closest(p0, p1, c0, c1, t0, t1)
+            hit = miss2 <= tol * tol and (n_ref == 0 or k == n_ref - 1)
+            frac = lam if hit else 1.0
+            out.custom[i] += running(phys, p0, p1, u0, u1) * (frac * dt)
+            out.fuel[i] += math.hypot(u0, u1) * (frac * dt)
+            out.length[i] += math.hypot(c0, c1) * frac
+            q0 = p0
+            q1 = p1
+            p0 += frac * c0
+            p1 += frac * c1
+            step += 1
+            if n_ref > 0 and not hit:  # waypoints passed on this step's chord
+                while not holding and k < n_ref - 1:
+                    lam_k, miss_k = closest(q0, q1, c0, c1, fleet.ref_points[i, k, 0],
+                                            fleet.ref_points[i, k, 1])
+                    if miss_k > tol * tol:
+                        break
+                    if (step - 1 + lam_k) * dt < fleet.ref_hold[i, k]:
+                        holding = True
+                    else:
+                        k += 1
+            excursion = max(max(g.lo0 - p0, p0 - st.hi0), max(g.lo1 - p1, p1 - st.hi1))
+            dep = depth(phys, p0, p1) if barriers else 0.0
+            out.deepest[i] = max(out.deepest[i], dep)
+            out.farthest[i] = max(out.farthest[i], excursion)
+            ended = True
+            if hit:
+                out.code[i] = _ARRIVED
+                out.t_end[i] = (step - 1 + lam) * dt
+            elif excursion > st.edge_tol:
+                out.code[i] = _LEFT_DOMAIN if dep <= st.depth_tol else _BARRIER
+                out.t_end[i] = step * dt
+            elif dep > st.depth_tol:
+                out.code[i] = _BARRIER
+                out.t_end[i] = step * dt
+            else:
+                ended = False
+            if ended or step % stride == 0:
+                t_rec = out.t_end[i] if ended else step * dt
+                n_rec, stride = record(out, i, n_rec, stride, t_rec, p0, p1, u0, u1)
+            if ended:
+                break
+        if out.code[i] == _TIME_LIMIT:
+            out.t_end[i] = step * dt
+            if step > 0 and out.records[i, n_rec - 1, 0] < out.t_end[i]:  # end where it ended
+                if n_rec == out.records.shape[1]:
+                    n_rec -= 1
+                n_rec, stride = record(out, i, n_rec, stride, out.t_end[i], p0, p1, u0, u1)
+        out.final[i, 0] = p0
+        out.final[i, 1] = p1
+        out.count[i] = n_rec
+
+    @jit
+    def fly(phys, g, fleet, st, out):
+        """Fly every UAV of ``fleet``; fills ``out`` (see :class:`Outcome`)."""
+        barriers = has_barriers(phys)
+        for i in range(len(fleet.starts)):
+            fly_one(phys, g, fleet, st, out, i, barriers)
+
+    return fly
+
+
+# --- the plain-Python binding: physics from the Problem's own objects --------------------
+class ProblemPhysics:
+    """A :class:`~windgraph.model.problem.Problem` seen one point at a time."""
+
+    def __init__(self, problem) -> None:
+        from ..model.costs import FuelCost, TimeCost
+
+        self.problem = problem
+        self.closed_form = isinstance(problem.cost, TimeCost | FuelCost)
+        self.barriers = tuple(problem.barriers)
+        self.boxes = np.asarray([b.as_polygon(problem.grid.bounds).bounds
+                                 for b in problem.barriers], dtype=float).reshape(-1, 4)
+
+
+def _py_wind(phys: ProblemPhysics, x0, x1):
+    w = phys.problem.wind(np.array([[x0, x1]]))
+    return float(w[0, 0]), float(w[0, 1])
+
+
+def _py_duration(phys: ProblemPhysics, d0, d1, w0, w1, m0, m1):
+    from ..model.edge_costs import optimal_duration, optimal_duration_xy
+
+    problem = phys.problem
+    if phys.closed_form:
+        return float(optimal_duration_xy(np.float64(d0), np.float64(d1), np.float64(w0),
+                                         np.float64(w1), problem.control, problem.cost))
+    return float(optimal_duration(np.array([[d0, d1]]), np.array([[w0, w1]]),
+                                  problem.control, problem.cost, np.array([[m0, m1]]))[0])
+
+
+def _py_depth(phys: ProblemPhysics, x0, x1):
+    deepest = 0.0
+    b = phys.boxes
+    point = None
+    for j, barrier in enumerate(phys.barriers):
+        if b[j, 0] < x0 < b[j, 2] and b[j, 1] < x1 < b[j, 3]:
+            if point is None:
+                point = np.array([[x0, x1]])
+            deepest = max(deepest, float(barrier.depth(point)[0]))
+    return deepest
+
+
+def _py_blocked(phys: ProblemPhysics, p0, p1, q0, q1):
+    from ..model.barriers import any_segment_hits
+
+    return bool(any_segment_hits(phys.barriers, np.array([[p0, p1]]),
+                                 np.array([[q0, q1]]))[0])
+
+
+def _py_hover_ok(phys: ProblemPhysics, w0, w1):
+    return bool(phys.problem.control.contains(np.array([-w0, -w1])))
+
+
+def _py_running(phys: ProblemPhysics, x0, x1, u0, u1):
+    if phys.closed_form:
+        return 0.0  # time and fuel are integrated by the loop itself
+    return float(phys.problem.cost(np.array([[x0, x1]]), np.array([[u0, u1]]))[0])
+
+
+def _py_has_barriers(phys: ProblemPhysics):
+    return len(phys.barriers) > 0
+
+
+#: The closed loop in plain Python, for any problem (physics: :class:`ProblemPhysics`).
+fly_python = make_fly(_py_wind, _py_duration, _py_depth, _py_blocked, _py_hover_ok,
+                      _py_running, _py_has_barriers)
