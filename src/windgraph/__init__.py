@@ -41,7 +41,8 @@ build_graph          the directed graph (scipy sparse CSR)
 solve_segments       eq. 10 for arrays of segments (cost, duration, control)
 assign               target assignment (permutations, Hungarian, bottleneck)
 FleetGuidance        the guidance law, vectorised over a fleet
-simulate             fly any starts to any targets on a roadmap
+simulate             fly any starts to any targets on a roadmap (or along references)
+Reference            a route of waypoints with holds for one UAV to follow
 optimal_path         the true optimum of a start-target pair (closed forms, certificates)
 
 See docs/numerics.md for the methods and docs/scenario.md for the file format.
@@ -67,7 +68,9 @@ from .offline.graph import Graph, build_graph
 from .offline.roadmap import Roadmap
 from .online.assignment import Assignment, assign
 from .online.guidance import FleetGuidance, GuidanceStatus
-from .online.simulation import SimulationResult, simulate
+from .online.reference import Reference
+from .online.simulation import Flight, SimulationResult, simulate
+from .online.stops import StopReason
 from .optimal import OptimalPath, optimal_path
 from .planner import FleetPlan, fly, plan_fleet, scenario_roadmap
 
@@ -85,6 +88,7 @@ __all__ = [
     "Fleet",
     "FleetGuidance",
     "FleetPlan",
+    "Flight",
     "FuelCost",
     "Graph",
     "Grid",
@@ -95,12 +99,14 @@ __all__ = [
     "OutsideDomainError",
     "Polygon",
     "Problem",
+    "Reference",
     "Roadmap",
     "RoadmapMismatchError",
     "RotationWind",
     "Scenario",
     "ScenarioError",
     "SimulationResult",
+    "StopReason",
     "TimeCost",
     "UniformWind",
     "WindgraphError",

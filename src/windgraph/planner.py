@@ -24,6 +24,7 @@ from .io.scenario import Scenario
 from .model.problem import AssignmentMethod
 from .offline.roadmap import Roadmap
 from .online.assignment import Assignment, assign
+from .online.reference import Reference
 from .online.simulation import SimulationResult, simulate
 
 
@@ -41,6 +42,9 @@ class FleetPlan:
         ``D[start_node_i, target_node_k]``; ``inf`` where unreachable.
     assignment : Assignment or None
         ``None`` when the plan was made for costs only.
+    references : tuple of Reference or None, shape (M,), optional
+        A route per UAV (its assigned target's) for :func:`fly` to follow instead of the
+        roadmap's next hops; ``None`` (for the fleet or a UAV): the roadmap guidance.
     """
 
     scenario: Scenario
@@ -49,6 +53,7 @@ class FleetPlan:
     target_nodes: NDArray[np.intp]
     cost_matrix: NDArray[np.float64]
     assignment: Assignment | None
+    references: tuple[Reference | None, ...] | None = None
 
     def costs_dict(self) -> dict[str, Any]:
         """The ``windgraph costs --json`` record."""
@@ -166,7 +171,8 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
 
     Keyword options as :func:`~windgraph.online.simulation.simulate`.
 
-    The scenario's ``[simulation]`` settings are the defaults.
+    The scenario's ``[simulation]`` settings are the defaults; the plan's
+    :attr:`~FleetPlan.references` (if any) are followed unless ``references`` is given.
     """
     a = plan._require_assignment()
     fleet = plan.scenario.require_fleet()
@@ -174,6 +180,8 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
     options.setdefault("dt", settings.dt)
     options.setdefault("arrival_tolerance", settings.arrival_tolerance)
     options.setdefault("max_time", settings.max_time)
+    if plan.references is not None:
+        options.setdefault("references", plan.references)
     return simulate(
         plan.scenario.problem,
         plan.roadmap,

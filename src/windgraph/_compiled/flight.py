@@ -2,9 +2,9 @@
 
 The loop itself is :func:`windgraph.online.closed_loop.make_fly`, written once; this
 module supplies the physics it needs as numba functions over a problem packed into
-arrays (:class:`windgraph.online.simulation.PackedProblem`: rotation/uniform wind, box/disk control, time/fuel cost,
-half-plane/circle barriers) and compiles it. The scalar eq. 10 (``segment_duration``) and
-wind are the ones the implicit-graph Dijkstra uses.
+arrays (:class:`windgraph.online.simulation.PackedProblem`: rotation/uniform wind,
+box/disk control, time/fuel cost, half-plane/circle barriers) and compiles it. The scalar eq. 10
+(``segment_duration``) and wind are the ones the implicit-graph Dijkstra uses.
 
 Imported only when numba is installed (see :func:`windgraph.online.simulation.simulate`).
 """
@@ -12,6 +12,7 @@ Imported only when numba is installed (see :func:`windgraph.online.simulation.si
 from __future__ import annotations
 
 import math
+
 import numpy as np
 from numba import njit
 

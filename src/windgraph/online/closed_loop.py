@@ -103,7 +103,7 @@ class Stepping(NamedTuple):
 class Outcome(NamedTuple):
     """Per-UAV results, filled by the loop: ``code`` (M,) :class:`StopReason`; ``t_end``,
     ``fuel``, ``length``, ``custom`` (the integral of the physics' running cost),
-    ``deepest``, ``farthest`` (M,); ``final`` (M, 2); ``count`` (M,) records kept in
+    ``deepest``, ``farthest`` (M,); ``final`` (M, 2); ``n_records`` (M,) records kept in
     ``records`` (M, R, 5)."""
 
     code: NDArray[np.int64]
@@ -114,7 +114,7 @@ class Outcome(NamedTuple):
     deepest: NDArray[np.float64]
     farthest: NDArray[np.float64]
     final: NDArray[np.float64]
-    count: NDArray[np.int64]
+    n_records: NDArray[np.int64]
     records: NDArray[np.float64]
 
     @classmethod
@@ -367,7 +367,7 @@ def make_fly(wind: Callable, duration: Callable, depth: Callable, blocked: Calla
                 n_rec, stride = record(out, i, n_rec, stride, out.t_end[i], p0, p1, u0, u1)
         out.final[i, 0] = p0
         out.final[i, 1] = p1
-        out.count[i] = n_rec
+        out.n_records[i] = n_rec
 
     @jit
     def fly(phys, g, fleet, st, out):

@@ -151,6 +151,21 @@ class FleetGuidance:
         self.switch_radius = 0.02 * grid.mesh_size
         self._switch2 = (self.switch_radius / grid.spacing.max()) ** 2
 
+    @property
+    def rows(self) -> NDArray[np.intp]:
+        """Row of each UAV's target node in the roadmap's fields, shape (M,)."""
+        return self._rows
+
+    def pack(self):
+        """This law's data for the scalar closed loop
+        (:class:`windgraph.online.closed_loop.Guide`)."""
+        from .closed_loop import Guide
+
+        return Guide(self.roadmap.next_hop, float(self._lower[0]), float(self._lower[1]),
+                     float(self._spacing[0]), float(self._spacing[1]), int(self._n2),
+                     float(self._top[0]), float(self._top[1]), self.mode == "waypoint",
+                     float(self._hold2), float(self._switch2), float(self.final_radius))
+
     def __call__(
         self, positions: ArrayLike, waypoints: NDArray[np.intp] | None = None
     ) -> GuidanceCommand:

@@ -41,7 +41,7 @@ from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..validation import as_points
-from .closed_loop import FleetArrays, Guide, Outcome, ProblemPhysics, Stepping, fly_python
+from .closed_loop import FleetArrays, Outcome, ProblemPhysics, Stepping, fly_python
 from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
 from .reference import Reference, pack_references
 from .stops import StopReason
@@ -271,11 +271,11 @@ def simulate(
             raise WindgraphError(f"{name}[{first}] {points[first].tolist()} is outside the domain "
                                  f"{grid.bounds.tolist()}")
     ref_points, ref_count, ref_hold = pack_references(references, m)
-    for i in np.flatnonzero(ref_count):
-        end = ref_points[i, ref_count[i] - 1]
-        if not np.allclose(end, tgt[i], rtol=0.0, atol=1e-9 * (1.0 + np.abs(tgt[i]).max())):
-            raise WindgraphError(f"references[{i}]: the last waypoint {end.tolist()} must be "
-                                 f"the target {tgt[i].tolist()}")
+    for j in np.flatnonzero(ref_count):
+        end = ref_points[j, ref_count[j] - 1]
+        if not np.allclose(end, tgt[j], rtol=0.0, atol=1e-9 * (1.0 + np.abs(tgt[j]).max())):
+            raise WindgraphError(f"references[{j}]: the last waypoint {end.tolist()} must be "
+                                 f"the target {tgt[j].tolist()}")
     guide = FleetGuidance(problem, roadmap, tgt, mode=mode)
     if estimated_costs is None:
         estimated_costs = roadmap.cost(grid.nearest_node(p), guide.target_nodes)
@@ -303,7 +303,8 @@ def simulate(
     max_steps = int(np.ceil(max_time / dt))
     every = max(1, round((record_interval or max(dt, 0.01)) / dt))
 
-    fly, phys = fly_python, None
+    fly: Any = fly_python
+    phys: Any = None
     if engine != "numpy":
         packed = _pack_for_kernel(problem)
         if packed is None and engine == "numba":
@@ -316,22 +317,17 @@ def simulate(
     if phys is None:
         phys = ProblemPhysics(problem)
 
-    top0, top1 = float(grid.shape[0] - 1), float(grid.shape[1] - 1)
-    lo0, lo1 = (float(x) for x in grid.lower)
-    s0, s1 = (float(x) for x in grid.spacing)
-    road = Guide(roadmap.next_hop, lo0, lo1, s0, s1, int(grid.shape[1]), top0, top1,
-                 guide.mode == "waypoint", float(guide._hold2), float(guide._switch2),
-                 float(guide.final_radius))
-    fleet = FleetArrays(p, tgt, guide._rows.astype(np.int64), ref_points, ref_count, ref_hold)
+    road = guide.pack()
+    fleet = FleetArrays(p, tgt, guide.rows.astype(np.int64), ref_points, ref_count, ref_hold)
     stepping = Stepping(float(dt), tol, depth_tol, edge_tol, max_steps, every,
-                        lo0 + top0 * s0, lo1 + top1 * s1)
+                        road.lo0 + road.top0 * road.s0, road.lo1 + road.top1 * road.s1)
     cap = int(min(max_steps // every + 3, MAX_RECORDS))
     out = Outcome.allocate(m, cap)
     fly(phys, road, fleet, stepping, out)
 
     trajectories = []
     for i in range(m):
-        rec = out.records[i, : out.count[i]]
+        rec = out.records[i, : out.n_records[i]]
         controls = rec[1:, 3:5] if len(rec) > 1 else np.zeros((0, 2))
         controls = np.vstack([controls, controls[-1:] if len(controls) else np.zeros((1, 2))])
         trajectories.append(Trajectory(rec[:, 0].copy(), rec[:, 1:3].copy(), controls))
@@ -353,8 +349,8 @@ def simulate(
         )
         for k in range(m)
     )
-    steps = int(np.ceil(out.t_end.max() / dt)) if m else 0
-    return SimulationResult(dt=dt, objective=problem.cost.kind, flights=flights, steps=steps)
+    n_steps = int(np.ceil(out.t_end.max() / dt)) if m else 0
+    return SimulationResult(dt=dt, objective=problem.cost.kind, flights=flights, steps=n_steps)
 
 
 #: Engines of :func:`simulate`.

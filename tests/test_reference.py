@@ -1,0 +1,168 @@
+"""Flight references: hand-solved legs, holds, engine parity, barrier corners, sampling."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from windgraph import (
+    DiskControl,
+    FuelCost,
+    Grid,
+    HalfPlanes,
+    Problem,
+    Roadmap,
+    TimeCost,
+    UniformWind,
+    WindgraphError,
+)
+from windgraph.online.reference import Reference
+from windgraph.online.simulation import simulate
+from windgraph.online.stops import StopReason
+
+#: Arrival time of a flight along straight legs against the sum of the closed-form leg
+#: times: each waypoint is passed up to one step early or late (the switch happens on
+#: the step whose chord passes it), so a few steps in all.
+LEG_STEPS = 3
+#: The compiled and plain-Python bindings run the same operations: agreement (absolute).
+PARITY = 1e-9
+
+GRID = Grid.from_bounds([[0.0, 10.0], [0.0, 10.0]], (21, 21))  # s = 0.5
+WIND = np.array([0.6, -0.3])
+SPEED = 2.0
+TIME = Problem(GRID, 1.2, UniformWind(tuple(WIND)), DiskControl(SPEED), TimeCost())
+FUEL = Problem(GRID, 1.2, UniformWind(tuple(WIND)), DiskControl(SPEED), FuelCost())
+ROUTE = np.array([[1.0, 1.0], [6.3, 2.1], [8.0, 8.5], [2.2, 7.7]])
+
+
+def roadmap(problem, targets):
+    return Roadmap.build(problem, problem.grid.nearest_node(np.asarray(targets)))
+
+
+def leg_time(d: np.ndarray) -> float:
+    """Time-optimal duration of a straight leg ``d`` in the uniform wind, disk control:
+    the ground speed along ``e = d/|d|`` is ``w.e + sqrt(V^2 - |w|^2 + (w.e)^2)``."""
+    length = float(np.hypot(*d))
+    we = float(WIND @ d) / length
+    return length / (we + np.sqrt(SPEED**2 - WIND @ WIND + we**2))
+
+
+@pytest.mark.parametrize(("engine", "dt"), [("numba", 1e-3), ("numpy", 1e-2)])
+def test_arrival_time_is_the_sum_of_closed_form_leg_times(engine, dt):
+    rm = roadmap(TIME, ROUTE[-1:])
+    f = simulate(TIME, rm, ROUTE[:1], ROUTE[-1:], dt=dt, engine=engine,
+                 references=[Reference(ROUTE)]).flights[0]
+    expected = sum(leg_time(b - a) for a, b in itertools.pairwise(ROUTE))
+    assert f.arrived and f.stop is StopReason.ARRIVED
+    assert abs(f.time - expected) <= LEG_STEPS * dt
+    assert f.realised_cost == f.time
+
+
+@pytest.mark.parametrize("problem", [TIME, FUEL], ids=["time", "fuel"])
+def test_a_departure_hold_delays_arrival_by_its_length(problem):
+    dt = 1e-3
+    rm = roadmap(problem, ROUTE[-1:])
+    runs = [simulate(problem, rm, ROUTE[:1], ROUTE[-1:], dt=dt,
+                     references=[Reference.polyline(ROUTE, departure=delay)]).flights[0]
+            for delay in (0.0, 5.0)]
+    assert all(f.arrived for f in runs)
+    assert abs(runs[1].time - runs[0].time - 5.0) <= dt
+    # holding in a uniform wind costs |w| per time unit of fuel, and the route is the same
+    np.testing.assert_allclose(runs[1].fuel - runs[0].fuel, 5.0 * np.hypot(*WIND), atol=2 * dt)
+    np.testing.assert_allclose(runs[1].path_length, runs[0].path_length, rtol=1e-9)
+    # the fleet samples at common times: the held UAV is at its start until it departs
+    late = simulate(problem, rm, ROUTE[:1], ROUTE[-1:], dt=dt, record_interval=dt,
+                    references=[Reference.polyline(ROUTE, departure=5.0)])
+    at = late.sample([0.0, 2.5, 4.99])
+    np.testing.assert_allclose(at[:, 0], np.repeat(ROUTE[:1], 3, axis=0), atol=1e-12)
+
+
+def test_a_hold_at_an_intermediate_waypoint():
+    dt = 1e-3
+    rm = roadmap(TIME, ROUTE[-1:])
+    free = simulate(TIME, rm, ROUTE[:1], ROUTE[-1:], dt=dt, record_interval=dt,
+                    references=[Reference(ROUTE)]).flights[0]
+    t_b = leg_time(ROUTE[1] - ROUTE[0])  # reaches waypoint 1 then; may leave at 10
+    hold = np.array([-np.inf, 10.0, -np.inf, -np.inf])
+    held = simulate(TIME, rm, ROUTE[:1], ROUTE[-1:], dt=dt, record_interval=dt,
+                    references=[Reference(ROUTE, hold)]).flights[0]
+    assert held.arrived
+    assert abs(held.time - free.time - (10.0 - t_b)) <= 2 * LEG_STEPS * dt
+    during = held.position_at(np.linspace(t_b + 2 * dt, 10.0 - dt, 7))
+    np.testing.assert_allclose(during, np.repeat(ROUTE[1:2], 7, axis=0), atol=2 * dt * 3.0)
+    assert np.ptp(during, axis=0).max() == 0.0  # u = -w: the hold does not move at all
+
+
+@pytest.mark.parametrize("problem", [TIME, FUEL], ids=["time", "fuel"])
+def test_engines_agree_on_references(problem):
+    starts = np.array([ROUTE[0], [9.0, 1.0], [5.0, 5.0]])
+    targets = np.array([ROUTE[-1], [1.0, 9.0], [9.5, 9.0]])
+    refs = [Reference(ROUTE, [2.0, -np.inf, 3.5, -np.inf]), None,
+            Reference.polyline([[5.0, 5.0], [9.5, 5.0], [9.5, 9.0]], departure=1.0)]
+    rm = roadmap(problem, targets)
+    a, b = (simulate(problem, rm, starts, targets, dt=1e-2, engine=engine, references=refs)
+            for engine in ("numpy", "numba"))
+    for fa, fb in zip(a.flights, b.flights, strict=True):
+        assert fa.stop == fb.stop and fa.arrived
+        for name in ("time", "fuel", "path_length", "realised_cost"):
+            assert abs(getattr(fa, name) - getattr(fb, name)) <= PARITY, name
+        np.testing.assert_allclose(fa.trajectory.positions, fb.trajectory.positions,
+                                   rtol=0, atol=PARITY)
+    # the UAV without a reference flies exactly as in a fleet without references
+    plain = simulate(problem, rm, starts, targets, dt=1e-2, engine="numba")
+    assert plain.flights[1].time == b.flights[1].time
+    assert plain.flights[1].fuel == b.flights[1].fuel
+
+
+def test_a_reference_round_a_barrier_corner_stays_out():
+    """Legs that touch the corners of a square barrier (an open set) stay outside it."""
+    square = HalfPlanes.create([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]],
+                               [3.0, -7.0, 3.0, -7.0])  # 3 < x1, x2 < 7
+    problem = Problem(GRID, 1.2, UniformWind((0.6, -0.3)), DiskControl(SPEED), TimeCost(),
+                      (square,))
+    route = np.array([[1.0, 5.0], [3.0, 3.0], [7.0, 3.0], [9.0, 5.0]])  # under the square
+    rm = roadmap(problem, route[-1:])
+    for engine, dt in (("numba", 1e-3), ("numpy", 1e-2)):
+        f = simulate(problem, rm, route[:1], route[-1:], dt=dt, engine=engine,
+                     references=[Reference(route)]).flights[0]
+        assert f.arrived
+        assert f.barrier_depth <= 1e-9
+        expected = sum(leg_time(b - a) for a, b in itertools.pairwise(route))
+        assert abs(f.time - expected) <= LEG_STEPS * dt
+
+
+def test_a_hold_the_wind_does_not_allow_is_reported():
+    strong = Problem(GRID, 1.2, UniformWind((2.5, 0.0)), DiskControl(SPEED), TimeCost())
+    rm = roadmap(strong, [[9.0, 5.0]])
+    for engine in ("numba", "numpy"):
+        f = simulate(strong, rm, [[1.0, 5.0]], [[9.0, 5.0]], dt=1e-2, engine=engine,
+                     references=[Reference.polyline([[1.0, 5.0], [9.0, 5.0]], departure=1.0)]
+                     ).flights[0]
+        assert not f.arrived and f.stop is StopReason.HOLD_NOT_ADMISSIBLE
+        assert f.time == 0.0 and "hold" in f.reason
+
+
+def test_sample_shapes_and_ends():
+    starts = np.array([[1.0, 1.0], [9.0, 9.0]])
+    targets = np.array([[8.0, 2.0], [2.0, 8.0]])
+    result = simulate(TIME, roadmap(TIME, targets), starts, targets, dt=1e-3)
+    times = np.array([0.0, 1.0, 1e6])
+    at = result.sample(times)
+    assert at.shape == (3, 2, 2)
+    np.testing.assert_array_equal(at[0], starts)
+    np.testing.assert_allclose(at[-1], targets, atol=1e-3 * GRID.mesh_size)
+    assert result.end_time == max(f.time for f in result.flights)
+
+
+def test_bad_references_are_refused():
+    rm = roadmap(TIME, ROUTE[-1:])
+    with pytest.raises(WindgraphError, match="last waypoint"):
+        simulate(TIME, rm, ROUTE[:1], ROUTE[-1:], references=[Reference(ROUTE[:-1])])
+    with pytest.raises(WindgraphError, match="one Reference"):
+        simulate(TIME, rm, ROUTE[:1], ROUTE[-1:], references=[])
+    with pytest.raises(WindgraphError, match="hold_until"):
+        Reference(ROUTE, [0.0, 1.0])
+    with pytest.raises(WindgraphError, match="waypoints"):
+        Reference(np.zeros((3, 3)))
