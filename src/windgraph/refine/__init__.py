@@ -1,0 +1,55 @@
+"""Refinement: from the graph's route to the continuous optimum (issue 8).
+
+refine_path     refine one (start, target) pair into a :class:`RefinedPath`
+refine_pairs    refine (UAV, target) pairs; the refined cost matrix for the assignment
+RefineOptions   settings (method, chain resolution, tolerances, iteration limits)
+RefinedPath     times, positions, controls, cost, graph cost, status and reason
+RefineStatus    REFINED, FALLBACK (graph path kept) or UNREACHABLE
+RefineReason    why a fallback happened
+SeedKind        which starting chain the path grew from
+
+The graph answers the global question (which way round each barrier, which target for
+which UAV) and is poor at the local one: its lattice has few directions. The refinement
+takes the graph's path as a seed and optimises it as a continuous trajectory:
+
+* an **elastic chain** of free waypoints whose legs are costed by eq. 10's closed form
+  with the midpoint wind (:mod:`~windgraph.refine.chain`), the midpoint-rule quadrature of
+  the trajectory's cost, which converges to the continuous optimum as the legs shrink
+  (``O(h^2)``);
+* minimised coarse to fine (legs doubled per level) by SLSQP with analytic gradients
+  (:mod:`~windgraph.refine.solver`), the domain as bounds and linear no-crossing rows
+  that keep each leg beyond a supporting line of each convex barrier piece
+  (:mod:`~windgraph.refine.constraints`): the seed's homotopy class is kept;
+* for fuel, also from drift-with-the-wind seeds (:mod:`~windgraph.refine.seeds`);
+* optionally polished by direct collocation with CasADi + IPOPT
+  (``RefineOptions(method="casadi")``, :mod:`~windgraph.refine.collocation`).
+
+The result is checked on a dense sampling (:func:`windgraph.optimal.path_violation`);
+a refinement that fails or costs more than the graph path falls back to it, saying why.
+See ``docs/numerics.md``, section "Refinement".
+"""
+
+from .api import refine_pairs, refine_path
+from .types import (
+    REFINE_METHODS,
+    RefinedPairs,
+    RefinedPath,
+    RefineMethod,
+    RefineOptions,
+    RefineReason,
+    RefineStatus,
+    SeedKind,
+)
+
+__all__ = [
+    "REFINE_METHODS",
+    "RefineMethod",
+    "RefineOptions",
+    "RefineReason",
+    "RefineStatus",
+    "RefinedPairs",
+    "RefinedPath",
+    "SeedKind",
+    "refine_pairs",
+    "refine_path",
+]

@@ -1,0 +1,162 @@
+"""Starting chains: the graph's node path, and drift-with-the-wind paths (fuel).
+
+* :func:`graph_seed`: the roadmap's node path from the start's nearest node to the
+  target's node, with the exact start and target added (the path the graph flies), and
+  :func:`simplify`, which keeps only the nodes needed to stay within a tolerance of it
+  and clear of the barriers (Douglas-Peucker with a barrier test), so that the coarsest
+  chain has few legs that each follow the graph's route.
+* :func:`drift_seeds`: in a wind, the cheapest fuel paths drift: a zero control costs no
+  fuel. The streamline of the wind from the start (forward in time) and into the target
+  (backward in time) are sampled (scipy's ``solve_ivp``); every pair of samples joined
+  by one straight leg is a candidate path, costed by the eq. 10 chain, and the best few
+  that stay clear seed the chain. The lattice of the graph cannot price such drifts (a
+  drift is free only along the wind's exact direction), which is why the graph's fuel
+  route can be far from the optimum's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.integrate import solve_ivp
+
+from ..model.barriers import any_segment_hits
+from ..model.edge_costs import edge_costs
+from ..model.problem import Problem
+from ..offline.roadmap import Roadmap
+from .chain import chain_cost
+
+#: Tolerance of :func:`simplify`, as a fraction of the domain's extent.
+SIMPLIFY_RTOL = 0.01
+#: Drift seeds kept (the cheapest clear candidates, on distinct streamline samples).
+DRIFT_SEEDS_KEPT = 2
+#: Horizon of a streamline, in multiples of the domain's extent over the mean wind speed.
+DRIFT_HORIZON = 4.0
+
+
+def graph_seed(roadmap: Roadmap, start: NDArray[np.float64], target: NDArray[np.float64],
+               start_node: int, target_node: int) -> NDArray[np.float64]:
+    """The graph path with the exact ends, shape (K, 2); consecutive repeats dropped."""
+    nodes = roadmap.path(start_node, target_node)
+    x = np.concatenate([start[None], roadmap.grid.coordinates(nodes), target[None]])
+    keep = np.ones(len(x), dtype=bool)
+    keep[1:] = np.any(np.diff(x, axis=0) != 0, axis=1)
+    keep[-1] = True
+    x = x[keep]
+    if len(x) >= 2 and np.all(x[-1] == x[-2]):
+        x = x[:-1]
+    if len(x) == 1:
+        x = np.concatenate([x, x])
+    return x
+
+
+def simplify(problem: Problem, x: NDArray[np.float64], tol: float) -> NDArray[np.float64]:
+    """Vertices of ``x`` (K, 2) kept so that each kept chord is within ``tol`` (length
+    units) of the polyline it replaces and clear of the barriers; shape (K', 2)."""
+    keep = np.zeros(len(x), dtype=bool)
+    keep[[0, -1]] = True
+    stack = [(0, len(x) - 1)]
+    barriers = problem.barriers
+    while stack:  # Douglas-Peucker: each split depends on the chord before
+        i, j = stack.pop()
+        if j - i < 2:
+            continue
+        p, q = x[i], x[j]
+        d = q - p
+        inner = x[i + 1:j]
+        length = float(np.hypot(*d))
+        if length > 0:
+            dist = np.abs(d[0] * (inner[:, 1] - p[1]) - d[1] * (inner[:, 0] - p[0])) / length
+        else:
+            dist = np.hypot(*(inner - p).T)
+        blocked = bool(barriers) and bool(any_segment_hits(barriers, p[None], q[None])[0])
+        if dist.max() > tol or blocked:
+            k = i + 1 + int(np.argmax(dist))
+            keep[k] = True
+            stack += [(i, k), (k, j)]
+    return x[keep]
+
+
+def _streamline(problem: Problem, point: NDArray[np.float64], horizon: float,
+                samples: int, direction: float) -> NDArray[np.float64]:
+    """Samples (S, 2) of the wind's streamline from ``point`` (``direction = -1``: back in
+    time), cut where it leaves the domain or a leg between samples meets a barrier."""
+    wind = problem.wind
+
+    def rhs(_t, y):
+        return direction * wind(y[None, :])[0]
+
+    times = np.linspace(0.0, horizon, samples)
+    sol = solve_ivp(rhs, (0.0, horizon), point, t_eval=times, rtol=1e-8, atol=1e-9)
+    y = sol.y.T
+    if len(y) == 0:
+        return point[None, :]
+    inside = problem.grid.contains(y)
+    cut = len(y) if inside.all() else int(np.argmin(inside))
+    y = y[:max(cut, 1)]
+    if problem.barriers and len(y) > 1:
+        hits = any_segment_hits(problem.barriers, y[:-1], y[1:])
+        if hits.any():
+            y = y[:int(np.argmax(hits)) + 1]
+    y[0] = point
+    return y
+
+
+def drift_seeds(problem: Problem, start: NDArray[np.float64], target: NDArray[np.float64],
+                samples: int, kept: int = DRIFT_SEEDS_KEPT) -> list[NDArray[np.float64]]:
+    """The cheapest clear "drift, one leg, drift" paths, each of shape (K, 2).
+
+    The start's streamline ``a_0 = start, a_1, ...`` and the target's backward one
+    ``b_0 = target, b_1, ...`` (``samples`` points each over a horizon of
+    :data:`DRIFT_HORIZON` extents over the mean wind speed) give the candidates
+    ``a_0 .. a_i, b_j .. b_0``; a candidate's cost is the eq. 10 cost of its drift legs
+    (cumulative sums) plus that of the joining leg (all ``samples ** 2`` at once).
+    """
+    bounds = problem.grid.bounds
+    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    probe = problem.grid.coordinates()[:: max(1, problem.grid.n_nodes // 400)]
+    speed = float(np.mean(np.hypot(*problem.wind(probe).T)))
+    if not speed > 0:
+        return []
+    horizon = DRIFT_HORIZON * extent / speed
+    a = _streamline(problem, start, horizon, samples, 1.0)
+    b = _streamline(problem, target, horizon, samples, -1.0)
+    wind, control, cost = problem.wind, problem.control, problem.cost
+
+    def cumulative(y, forward: bool):
+        if len(y) < 2:
+            return np.zeros(1)
+        p, q = (y[:-1], y[1:]) if forward else (y[1:], y[:-1])
+        c = edge_costs(q - p, wind(0.5 * (p + q)), control, cost, 0.5 * (p + q))
+        return np.concatenate([[0.0], np.cumsum(c)])
+
+    ca, cb = cumulative(a, True), cumulative(b, False)
+    pa = np.repeat(a, len(b), axis=0)
+    pb = np.tile(b, (len(a), 1))
+    d = pb - pa
+    moving = np.any(d != 0, axis=1)
+    join = np.zeros(len(d))
+    mid = 0.5 * (pa + pb)
+    join[moving] = edge_costs(d[moving], wind(mid[moving]), control, cost, mid[moving])
+    total = (ca[:, None] + cb[None, :]).ravel() + join
+    order = np.argsort(total)
+    out: list[NDArray[np.float64]] = []
+    used_a: set[int] = set()
+    for flat in order[: 64 * kept]:  # the cheapest first; a few barrier tests
+        if not np.isfinite(total[flat]) or len(out) >= kept:
+            break
+        i, j = divmod(int(flat), len(b))
+        if i in used_a:
+            continue
+        if problem.barriers and moving[flat] and any_segment_hits(
+                problem.barriers, pa[flat][None], pb[flat][None])[0]:
+            continue
+        path = np.concatenate([a[: i + 1], b[: j + 1][::-1]])
+        keep = np.ones(len(path), dtype=bool)
+        keep[1:] = np.any(np.diff(path, axis=0) != 0, axis=1)
+        path = path[keep]
+        if len(path) < 2 or not np.isfinite(chain_cost(path, wind, control, cost)):
+            continue
+        used_a.add(i)
+        out.append(path)
+    return out

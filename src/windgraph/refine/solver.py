@@ -1,0 +1,255 @@
+"""Coarse-to-fine minimisation of the elastic chain under the no-crossing rows.
+
+Level ``l`` optimises a chain of ``n_l = n_0 2^l`` legs: SLSQP (scipy) on the interior
+vertices, scaled by the domain's extent, with the analytic gradient of
+:func:`~windgraph.refine.chain.chain_objective`, the domain as bounds and the linear
+no-crossing rows of :mod:`windgraph.refine.constraints` (re-chosen after each solve until
+the cost stops falling). The next level starts from the solution with every leg split
+at its midpoint. Refining stops when a doubling gains less than ``rtol`` or at
+``max_segments`` legs.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+
+try:  # small dense NLPs run ~20x slower when BLAS spreads them over busy cores
+    from threadpoolctl import threadpool_limits
+except ImportError:  # pragma: no cover - optional
+    threadpool_limits = None
+
+from ..model.barriers import any_segment_hits
+from ..model.problem import Problem
+from ..model.edge_costs import solve_segments
+from .chain import INFEASIBLE_COST, chain_cost
+from .constraints import ConvexPiece, separating_normals
+from .nlp import ChainNLP
+from .types import RefineOptions, RefineReason
+
+#: Legs farther than this fraction of the domain's extent from a barrier piece get no
+#: row for it (SLSQP's work grows with the rows); a solve that then crosses the piece is
+#: redone with every row.
+PRUNE_RTOL = 0.1
+#: Re-linearisations of the no-crossing rows per level, at most.
+MAX_RELINEARISATIONS = 6
+#: A re-linearisation that lowers the cost by less than this fraction ends the level.
+RELINEARISE_RTOL = 1e-9
+#: SLSQP statuses that mean "converged as far as the precision allows" (0: success;
+#: 8: positive directional derivative in the line search, at the optimum's noise floor).
+_CONVERGED = (0, 8)
+#: SLSQP's tolerance on the (scaled, O(1)) objective.
+SLSQP_FTOL = 1e-10
+#: Fuel smoothing ``eps`` of :class:`ChainNLP`, as a fraction of the cost per leg.
+FUEL_SMOOTHING_RTOL = 1e-4
+#: Least leg duration, as a fraction of the mean duration (keeps ``T > 0``).
+MIN_DURATION_RTOL = 1e-9
+_ITERATION_LIMIT = 9
+
+
+class _Outcome(enum.Enum):
+    OK = 0
+    FAILED = 1
+
+
+@dataclass(frozen=True)
+class ChainResult:
+    """The best chain found.
+
+    Attributes
+    ----------
+    vertices : ndarray, shape (K, 2)
+        Length units, start and target included.
+    cost : float
+        Eq. 10 chain cost.
+    reason : RefineReason or None
+        Set when a solve failed (the chain is then the seed's).
+    levels : list of (int, float)
+        ``(legs, cost)`` after each level.
+    iterations : int
+        SLSQP iterations, all solves together.
+    """
+
+    vertices: NDArray[np.float64]
+    cost: float
+    reason: RefineReason | None
+    levels: tuple[tuple[int, float], ...]
+    iterations: int
+
+
+def subdivide(x: NDArray[np.float64], legs: int) -> NDArray[np.float64]:
+    """The polyline ``x`` (K, 2) with its legs split evenly into about ``legs`` legs.
+
+    Each leg gets ``max(1, round(legs * length / total))`` pieces, so the new vertices lie
+    on the old legs (a chain clear of the barriers stays clear). Shape (K', 2).
+    """
+    d = np.diff(x, axis=0)
+    length = np.hypot(d[:, 0], d[:, 1])
+    total = float(length.sum())
+    pieces = np.maximum(1, np.rint(legs * length / total).astype(int)) if total > 0 else (
+        np.ones(len(d), dtype=int))
+    out = [x[:1]]
+    for k in range(len(d)):  # a short loop over the coarse legs
+        lam = np.arange(1, pieces[k] + 1)[:, None] / pieces[k]
+        out.append(x[k] + lam * d[k])
+    return np.concatenate(out)
+
+
+def split(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The polyline ``x`` (K, 2) with every leg split at its midpoint, shape (2K - 1, 2)."""
+    out = np.empty((2 * len(x) - 1, 2))
+    out[::2] = x
+    out[1::2] = 0.5 * (x[:-1] + x[1:])
+    return out
+
+
+def _clear(problem: Problem, x: NDArray[np.float64]) -> bool:
+    """Whether the chain stays in the domain and its legs miss every barrier."""
+    if not np.all(problem.grid.contains(x)):
+        return False
+    return not problem.barriers or not np.any(any_segment_hits(problem.barriers, x[:-1], x[1:]))
+
+
+def _rows(pieces: list[ConvexPiece], x: NDArray[np.float64], prune: float):
+    """No-crossing rows ``A z >= b`` over the interior vertices (see constraints)."""
+    k_vert = len(x)
+    if not pieces:
+        return None
+    normals, offsets, margins = separating_normals(pieces, x)
+    near = margins < prune  # (P, E)
+    piece_idx, leg_idx = np.nonzero(near)
+    if len(leg_idx) == 0:
+        return None
+    a_rows, b_rows = [], []
+    for end in (0, 1):  # each leg's first and second vertex
+        vert = leg_idx + end
+        interior = (vert >= 1) & (vert <= k_vert - 2)
+        n = normals[piece_idx[interior], leg_idx[interior]]
+        a = np.zeros((int(interior.sum()), 2 * (k_vert - 2)))
+        cols = 2 * (vert[interior] - 1)
+        rows = np.arange(len(cols))
+        a[rows, cols] = n[:, 0]
+        a[rows, cols + 1] = n[:, 1]
+        a_rows.append(a)
+        b_rows.append(offsets[piece_idx[interior], leg_idx[interior]])
+    a = np.concatenate(a_rows)
+    b = np.concatenate(b_rows)
+    return (a, b) if len(b) else None
+
+
+def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
+                 options: RefineOptions, extent: float, center: NDArray[np.float64]):
+    """Optimise the chain ``x`` at a fixed number of legs (:class:`ChainNLP`, SLSQP).
+
+    Returns ``(x, cost, outcome, reason, iterations)``; the cost is the eq. 10 chain cost.
+    """
+    start, target = x[0], x[-1]
+    wind, control, cost = problem.wind, problem.control, problem.cost
+    bounds = problem.grid.bounds
+    legs = len(x) - 1
+    value = chain_cost(x, wind, control, cost)
+    iterations = 0
+    for _ in range(MAX_RELINEARISATIONS):
+        durations = _durations(problem, x)
+        t_scale = float(np.mean(durations))
+        nlp = ChainNLP(problem, start, target, legs, extent, center, t_scale,
+                       eps=FUEL_SMOOTHING_RTOL * max(value, 1e-12 * extent) / legs)
+        z0 = nlp.pack(x, durations)
+        f_scale = max(nlp.objective(z0)[0], 1e-12 * extent)
+        lower = np.concatenate([np.tile((bounds[:, 0] - center) / extent, legs - 1),
+                                np.full(legs, MIN_DURATION_RTOL)])
+        upper = np.concatenate([np.tile((bounds[:, 1] - center) / extent, legs - 1),
+                                np.full(legs, np.inf)])
+        box = list(zip(lower, upper, strict=True))
+        cons: list[dict] = [{"type": "ineq", "fun": nlp.control_rows,
+                             "jac": nlp.control_jacobian}]
+
+        def fun(z, nlp=nlp, f_scale=f_scale):
+            f, g = nlp.objective(z)
+            return f / f_scale, g / f_scale
+
+        accepted = False
+        for attempt in range(2):  # pruned rows first; every row if that crosses
+            rows = _rows(pieces, x, PRUNE_RTOL * extent if attempt == 0 else np.inf)
+            side = list(cons)
+            if rows is not None:
+                a, b = rows
+                a_s = np.zeros((len(b), nlp.n_vars))
+                a_s[:, : nlp.n_vertex_vars] = a * extent
+                b_s = b - a @ np.tile(center, legs - 1)
+                side.append({"type": "ineq", "fun": lambda z, a_s=a_s, b_s=b_s: a_s @ z - b_s,
+                             "jac": lambda z, a_s=a_s: a_s})
+            res = minimize(fun, z0, jac=True, method="SLSQP", bounds=box, constraints=side,
+                           options={"maxiter": options.max_iterations, "ftol": SLSQP_FTOL})
+            iterations += int(res.nit)
+            if res.status not in _CONVERGED:
+                reason = (RefineReason.ITERATION_LIMIT if res.status == _ITERATION_LIMIT
+                          else RefineReason.SOLVER_FAILED)
+                return x, value, _Outcome.FAILED, reason, iterations
+            candidate = nlp.vertices(np.clip(res.x, lower, upper))
+            new_value = chain_cost(candidate, wind, control, cost)
+            if _clear(problem, candidate) and new_value < INFEASIBLE_COST:
+                accepted = True
+                break
+            if rows is None:
+                break
+        if not accepted or new_value > value:
+            break
+        gain = value - new_value
+        x, value = candidate, new_value
+        if gain <= RELINEARISE_RTOL * value:
+            break
+    return x, value, _Outcome.OK, None, iterations
+
+
+def _durations(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Eq. 10 durations of the chain's legs (n,); a leg with none gets its length over
+    the largest airspeed (an infeasible start the NLP repairs)."""
+    d = np.diff(x, axis=0)
+    mid = 0.5 * (x[:-1] + x[1:])
+    sol = solve_segments(d, problem.wind(mid), problem.control, problem.cost, mid)
+    fallback = np.hypot(d[:, 0], d[:, 1]) / problem.control.max_speed
+    return np.where(np.isfinite(sol.duration), sol.duration, fallback)
+
+
+def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np.float64],
+                   options: RefineOptions) -> ChainResult:
+    """Coarse-to-fine chain optimisation from the polyline ``seed`` (K, 2).
+
+    ``seed`` must stay clear (see :func:`_clear`); its ends are kept exactly. BLAS runs
+    on one thread meanwhile (``threadpoolctl``, when installed).
+    """
+    if threadpool_limits is None:  # pragma: no cover - optional
+        return _optimise_chain(problem, pieces, seed, options)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _optimise_chain(problem, pieces, seed, options)
+
+
+def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np.float64],
+                    options: RefineOptions) -> ChainResult:
+    bounds = problem.grid.bounds
+    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    center = bounds.mean(axis=1)
+    x = subdivide(seed, options.initial_segments)
+    levels: list[tuple[int, float]] = []
+    iterations = 0
+    previous = np.inf
+    while True:
+        x, value, outcome, reason, nit = _solve_level(problem, pieces, x, options, extent,
+                                                      center)
+        iterations += nit
+        if outcome is _Outcome.FAILED:
+            return ChainResult(seed, chain_cost(seed, problem.wind, problem.control,
+                                                problem.cost), reason, tuple(levels),
+                               iterations)
+        legs = len(x) - 1
+        levels.append((legs, value))
+        if abs(previous - value) < options.rtol * value or 2 * legs > options.max_segments:
+            break
+        previous = value
+        x = split(x)
+    return ChainResult(x, value, None, tuple(levels), iterations)

@@ -1,0 +1,247 @@
+"""Options and results of the refinement (see :mod:`windgraph.refine`)."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import WindgraphError
+
+if TYPE_CHECKING:  # the flight helper's module; imported lazily by RefinedPath.reference
+    from ..online.reference import Reference
+
+RefineMethod = Literal["chain", "casadi"]
+REFINE_METHODS: tuple[str, ...] = ("chain", "casadi")
+
+
+class RefineStatus(enum.Enum):
+    """What a :class:`RefinedPath` holds."""
+
+    #: The optimised trajectory (cheaper than the graph path, clear of barriers).
+    REFINED = "refined"
+    #: The graph path (seed polyline) kept; :attr:`RefinedPath.reason` says why.
+    FALLBACK = "fallback"
+    #: The roadmap has no path for the pair (``cost = inf``).
+    UNREACHABLE = "unreachable"
+
+
+class RefineReason(enum.Enum):
+    """Why a refinement fell back to the graph path."""
+
+    #: The NLP solver stopped at its iteration limit (``RefineOptions.max_iterations``).
+    ITERATION_LIMIT = "iteration_limit"
+    #: The NLP solver reported a failure other than the iteration limit.
+    SOLVER_FAILED = "solver_failed"
+    #: The optimised path enters a barrier or leaves the domain on the dense check.
+    CONSTRAINT_VIOLATION = "constraint_violation"
+    #: The optimised path costs more than the graph path (eq. 10 chain of the seed).
+    NOT_BETTER = "not_better"
+    #: The problem is outside what the method handles (a custom cost or control set,
+    #: or a wind CasADi cannot express); the message in ``RefinedPath.method`` says which.
+    UNSUPPORTED = "unsupported"
+    #: The seed itself (the graph path with the exact start and target) crosses a barrier
+    #: or has a leg no admissible control can fly.
+    SEED_INFEASIBLE = "seed_infeasible"
+
+
+class SeedKind(enum.Enum):
+    """Where the refined path's starting chain came from."""
+
+    #: The roadmap's node path (start's node to target's node) plus the exact ends.
+    GRAPH = "graph"
+    #: A free drift with the wind from the start, one straight leg, and a drift into the
+    #: target (the best of a family of such paths; fuel).
+    DRIFT = "drift"
+
+
+@dataclass(frozen=True)
+class RefineOptions:
+    """Settings of :func:`~windgraph.refine.refine_path`.
+
+    Attributes
+    ----------
+    method : {"chain", "casadi"}
+        ``"chain"`` (default, needs scipy only): the elastic chain of eq. 10 legs,
+        coarse to fine. ``"casadi"``: direct collocation of ``p' = w(p) + u`` with
+        CasADi + IPOPT (the ``refine`` extra), started from the refined chain's shape.
+    initial_segments : int
+        Legs of the first (coarsest) chain, ``>= 2``.
+    max_segments : int
+        Most legs of the finest chain; each level doubles the legs. ``>= initial_segments``.
+    rtol : float
+        Stop refining when one doubling of the legs lowers the cost by less than this
+        fraction (the chain's error is ``O(h^2)``, so the next doubling would gain about a
+        third as much). In ``(0, 1)``.
+    max_iterations : int
+        Iteration limit of each NLP solve, ``>= 0``. A solve that hits it makes the
+        refinement fall back (:attr:`RefineReason.ITERATION_LIMIT`).
+    drift_seeds : bool or None
+        Also start from drift-with-the-wind paths (:attr:`SeedKind.DRIFT`); ``None``
+        (default) does so for fuel costs, where the graph's lattice prices a drift badly.
+    drift_samples : int
+        Points on each drift streamline (the drift family has ``drift_samples ** 2``
+        members), ``>= 2``.
+    collocation_nodes : int
+        Collocation intervals of ``method="casadi"``, ``>= 2``.
+    """
+
+    method: RefineMethod = "chain"
+    initial_segments: int = 16
+    max_segments: int = 256
+    rtol: float = 2e-5
+    max_iterations: int = 500
+    drift_seeds: bool | None = None
+    drift_samples: int = 64
+    collocation_nodes: int = 80
+
+    def __post_init__(self) -> None:
+        def bad(name: str, why: str, value: Any) -> WindgraphError:
+            return WindgraphError(f"refine option {name}: {why}, got {value!r}")
+
+        if self.method not in REFINE_METHODS:
+            raise bad("method", f"must be one of {', '.join(REFINE_METHODS)}", self.method)
+        for name, low in (("initial_segments", 2), ("max_segments", 2),
+                          ("max_iterations", 0), ("drift_samples", 2),
+                          ("collocation_nodes", 2)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+                raise bad(name, f"must be an integer >= {low}", value)
+        if self.max_segments < self.initial_segments:
+            raise bad("max_segments", f"must be >= initial_segments ({self.initial_segments})",
+                      self.max_segments)
+        rtol = self.rtol
+        if isinstance(rtol, bool) or not isinstance(rtol, int | float) or not (
+                math.isfinite(rtol) and 0.0 < rtol < 1.0):
+            raise bad("rtol", "must be a number in (0, 1)", rtol)
+        if self.drift_seeds is not None and not isinstance(self.drift_seeds, bool):
+            raise bad("drift_seeds", "must be true, false or None", self.drift_seeds)
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any]) -> RefineOptions:
+        """Options from a mapping (e.g. a scenario's ``[refine]`` table); unknown keys are
+        an error naming them."""
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise WindgraphError(f"refine option {unknown[0]}: unknown; known options: "
+                                 f"{', '.join(sorted(known))}")
+        return cls(**raw)
+
+
+@dataclass(frozen=True, eq=False)
+class RefinedPath:
+    """A refined trajectory for one (start, target) pair.
+
+    Attributes
+    ----------
+    times : ndarray, shape (K,)
+        Time units from departure; ``times[0] = 0``, ``times[-1]`` the flight's duration.
+    positions : ndarray, shape (K, 2)
+        Length units; ``positions[0]`` is the start and ``positions[-1]`` the target,
+        exactly. The trajectory is the polyline through them.
+    controls : ndarray, shape (K - 1, 2)
+        Air-relative velocity on each leg (length per time unit): eq. 10's optimal
+        control with the wind at the leg's midpoint.
+    cost : float
+        The refined estimate: eq. 10 summed over the legs (time units for time, length
+        units for fuel); ``inf`` if unreachable.
+    graph_cost : float
+        The roadmap's estimate ``D[start_node, target_node]`` for the same pair.
+    status : RefineStatus
+    reason : RefineReason or None
+        Why a fallback happened (``None`` when refined or unreachable).
+    seed_cost : float
+        Eq. 10 chain cost of the graph path with the exact ends (what a fallback costs).
+    seed : SeedKind or None
+        Which seed the refined path grew from (``None`` for a fallback).
+    segments : int
+        Legs of the finest chain optimised (0 for a fallback).
+    method : str
+        A human-readable account of what produced the path.
+    seconds : float
+        Wall time of the refinement (s).
+    """
+
+    times: NDArray[np.float64]
+    positions: NDArray[np.float64]
+    controls: NDArray[np.float64]
+    cost: float
+    graph_cost: float
+    status: RefineStatus
+    reason: RefineReason | None = None
+    seed_cost: float = math.inf
+    seed: SeedKind | None = None
+    segments: int = 0
+    method: str = ""
+    seconds: float = 0.0
+
+    @property
+    def duration(self) -> float:
+        """Flight time (time units); ``inf`` if unreachable."""
+        return float(self.times[-1]) if math.isfinite(self.cost) else math.inf
+
+    def reference(self) -> Reference:
+        """The path as a flight reference: waypoints = :attr:`positions`, no holds."""
+        from ..online.reference import Reference  # the flight helper's module
+
+        return Reference(waypoints=self.positions, hold_until=None)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-safe record (``inf`` costs as ``None``)."""
+
+        def num(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        return {
+            "status": self.status.value,
+            "reason": None if self.reason is None else self.reason.value,
+            "cost": num(self.cost),
+            "graph_cost": num(self.graph_cost),
+            "seed_cost": num(self.seed_cost),
+            "seed": None if self.seed is None else self.seed.value,
+            "segments": int(self.segments),
+            "method": self.method,
+            "seconds": float(self.seconds),
+            "times": self.times.tolist(),
+            "positions": self.positions.tolist(),
+            "controls": self.controls.tolist(),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class RefinedPairs:
+    """Refined costs of (UAV, target) pairs (:func:`~windgraph.refine.refine_pairs`).
+
+    Attributes
+    ----------
+    cost_matrix : ndarray, shape (M, T)
+        Refined cost of UAV ``i`` to target ``k``; ``inf`` where unreachable or not
+        refined (a pair left out of ``pairs``).
+    graph_cost_matrix : ndarray, shape (M, T)
+        The roadmap's ``D[start_node_i, target_node_k]``.
+    paths : dict
+        ``(i, k) -> RefinedPath`` for every refined pair.
+    seconds : float
+        Wall time of all the refinements (s).
+    """
+
+    cost_matrix: NDArray[np.float64]
+    graph_cost_matrix: NDArray[np.float64]
+    paths: dict[tuple[int, int], RefinedPath] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe: the matrices (``inf`` as ``None``) and the paths by ``"i,k"``."""
+
+        def mat(a: NDArray[np.float64]) -> list:
+            return [[float(x) if math.isfinite(x) else None for x in row] for row in a]
+
+        return {"cost_matrix": mat(self.cost_matrix),
+                "graph_cost_matrix": mat(self.graph_cost_matrix),
+                "paths": {f"{i},{k}": p.to_dict() for (i, k), p in sorted(self.paths.items())},
+                "seconds": float(self.seconds)}
