@@ -76,6 +76,17 @@ def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
                        seconds=time.perf_counter() - t0)
 
 
+def _backend(options: RefineOptions) -> str:
+    """The NLP solver: ``"casadi"`` (IPOPT) or ``"slsqp"``."""
+    if options.method == "casadi":
+        return "casadi"
+    if options.method == "auto":
+        from .collocation import casadi_available
+
+        return "casadi" if casadi_available() else "slsqp"
+    return "slsqp"
+
+
 def refine_path(
     problem: Problem,
     roadmap: Roadmap,
@@ -157,10 +168,11 @@ def refine_path(
     if use_drift:
         seeds += [(SeedKind.DRIFT, simplify(problem, path, SIMPLIFY_RTOL * extent))
                   for path in drift_seeds(problem, start, target, options.drift_samples)]
+    backend = _backend(options)
     results: list[tuple[SeedKind, ChainResult]] = []
     failures: list[RefineReason] = []
     for kind, chain in seeds:
-        result = optimise_chain(problem, pieces, chain, options)
+        result = optimise_chain(problem, pieces, chain, options, backend)
         if result.reason is not None:
             failures.append(result.reason)
         else:
@@ -169,17 +181,11 @@ def refine_path(
         return fallback(failures[0], "the chain's NLP solve did not converge "
                                      f"({failures[0].value})")
     kind, best = min(results, key=lambda item: item[1].cost)
-    method = (f"elastic chain of eq. 10 legs, {len(best.vertices) - 1} legs, seed: "
+    solver = "IPOPT (CasADi)" if backend == "casadi" else "SLSQP"
+    method = (f"elastic chain of eq. 10 legs ({solver}), {len(best.vertices) - 1} legs, seed: "
               f"{kind.value}; levels (legs, cost): "
               + ", ".join(f"({n}, {c:.6g})" for n, c in best.levels))
     x = best.vertices
-    if options.method == "casadi":
-        from .collocation import collocate_casadi
-
-        outcome = collocate_casadi(problem, pieces, x, options)
-        if outcome.reason is not None:
-            return fallback(outcome.reason, outcome.message)
-        x, method = outcome.positions, outcome.message
     violation = path_violation(x, bounds, problem.barriers)
     if violation > FEASIBILITY_RTOL * extent:
         return fallback(RefineReason.CONSTRAINT_VIOLATION,

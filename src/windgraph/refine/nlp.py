@@ -108,10 +108,10 @@ class ChainNLP:
     def _spread(self, g_d: NDArray, g_m: NDArray) -> NDArray:
         """Vertex gradient (2 (n - 1),) in scaled units from per-leg ``dF/dd`` and
         ``dF/dm`` (n, 2); arrays (R, n, 2) give (R, 2 (n - 1)) row by row."""
-        g = np.zeros(g_d.shape[:-2] + (self.legs + 1, 2))
+        g = np.zeros((*g_d.shape[:-2], self.legs + 1, 2))
         g[..., :-1, :] += 0.5 * g_m - g_d
         g[..., 1:, :] += 0.5 * g_m + g_d
-        return self.extent * g[..., 1:-1, :].reshape(g_d.shape[:-2] + (-1,))
+        return self.extent * g[..., 1:-1, :].reshape((*g_d.shape[:-2], -1))
 
     def objective(self, z: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
         """Objective and its gradient in ``z``."""

@@ -24,8 +24,8 @@ except ImportError:  # pragma: no cover - optional
     threadpool_limits = None
 
 from ..model.barriers import any_segment_hits
-from ..model.problem import Problem
 from ..model.edge_costs import solve_segments
+from ..model.problem import Problem
 from .chain import INFEASIBLE_COST, chain_cost
 from .constraints import ConvexPiece, separating_normals
 from .nlp import ChainNLP
@@ -42,6 +42,9 @@ RELINEARISE_RTOL = 1e-9
 #: SLSQP statuses that mean "converged as far as the precision allows" (0: success;
 #: 8: positive directional derivative in the line search, at the optimum's noise floor).
 _CONVERGED = (0, 8)
+#: Clearance (fraction of the extent) the IPOPT rows keep from the barriers: IPOPT meets
+#: its constraints only to a tolerance, and a leg must not dip into an open barrier.
+IPOPT_CLEARANCE_RTOL = 1e-8
 #: SLSQP's tolerance on the (scaled, O(1)) objective.
 SLSQP_FTOL = 1e-10
 #: Fuel smoothing ``eps`` of :class:`ChainNLP`, as a fraction of the cost per leg.
@@ -142,7 +145,8 @@ def _rows(pieces: list[ConvexPiece], x: NDArray[np.float64], prune: float):
 
 
 def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
-                 options: RefineOptions, extent: float, center: NDArray[np.float64]):
+                 options: RefineOptions, extent: float, center: NDArray[np.float64],
+                 backend: str):
     """Optimise the chain ``x`` at a fixed number of legs (:class:`ChainNLP`, SLSQP).
 
     Returns ``(x, cost, outcome, reason, iterations)``; the cost is the eq. 10 chain cost.
@@ -174,23 +178,20 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
 
         accepted = False
         for attempt in range(2):  # pruned rows first; every row if that crosses
-            rows = _rows(pieces, x, PRUNE_RTOL * extent if attempt == 0 else np.inf)
-            side = list(cons)
-            if rows is not None:
-                a, b = rows
-                a_s = np.zeros((len(b), nlp.n_vars))
-                a_s[:, : nlp.n_vertex_vars] = a * extent
-                b_s = b - a @ np.tile(center, legs - 1)
-                side.append({"type": "ineq", "fun": lambda z, a_s=a_s, b_s=b_s: a_s @ z - b_s,
-                             "jac": lambda z, a_s=a_s: a_s})
-            res = minimize(fun, z0, jac=True, method="SLSQP", bounds=box, constraints=side,
-                           options={"maxiter": options.max_iterations, "ftol": SLSQP_FTOL})
-            iterations += int(res.nit)
-            if res.status not in _CONVERGED:
-                reason = (RefineReason.ITERATION_LIMIT if res.status == _ITERATION_LIMIT
-                          else RefineReason.SOLVER_FAILED)
-                return x, value, _Outcome.FAILED, reason, iterations
-            candidate = nlp.vertices(np.clip(res.x, lower, upper))
+            if backend == "casadi":
+                prune = PRUNE_RTOL * extent if attempt == 0 else np.inf
+                solved = _casadi_solve(problem, pieces, x, nlp, z0, lower, upper, options,
+                                       extent, center, prune)
+                rows = None if not pieces else True
+            else:
+                rows = _rows(pieces, x, PRUNE_RTOL * extent if attempt == 0 else np.inf)
+                solved = _slsqp_solve(nlp, fun, z0, box, cons, rows, options, extent,
+                                      center)
+            z, status, nit = solved
+            iterations += nit
+            if status is not None:
+                return x, value, _Outcome.FAILED, status, iterations
+            candidate = nlp.vertices(np.clip(z, lower, upper))
             new_value = chain_cost(candidate, wind, control, cost)
             if _clear(problem, candidate) and new_value < INFEASIBLE_COST:
                 accepted = True
@@ -206,6 +207,55 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
     return x, value, _Outcome.OK, None, iterations
 
 
+def _slsqp_solve(nlp: ChainNLP, fun, z0, box, cons, rows, options: RefineOptions,
+                 extent: float, center):
+    """One SLSQP solve; returns ``(z, failure reason or None, iterations)``."""
+    side = list(cons)
+    if rows is not None:
+        a, b = rows
+        a_s = np.zeros((len(b), nlp.n_vars))
+        a_s[:, : nlp.n_vertex_vars] = a * extent
+        b_s = b - a @ np.tile(center, nlp.legs - 1)
+        side.append({"type": "ineq", "fun": lambda z: a_s @ z - b_s, "jac": lambda z: a_s})
+    res = minimize(fun, z0, jac=True, method="SLSQP", bounds=box, constraints=side,
+                   options={"maxiter": options.max_iterations, "ftol": SLSQP_FTOL})
+    if res.status not in _CONVERGED:
+        reason = (RefineReason.ITERATION_LIMIT if res.status == _ITERATION_LIMIT
+                  else RefineReason.SOLVER_FAILED)
+        return res.x, reason, int(res.nit)
+    return res.x, None, int(res.nit)
+
+
+def _casadi_solve(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0,
+                  lower, upper, options: RefineOptions, extent: float, center, prune: float):
+    """One IPOPT solve (:mod:`windgraph.refine.collocation`); rows of pieces farther than
+    ``prune`` from a leg are neutralised (zero normal, negative offset)."""
+    from .collocation import solve_casadi
+
+    legs = nlp.legs
+    if pieces:
+        normals, offsets, margins = separating_normals(pieces, x)  # (P, n, 2), (P, n)
+        far = margins >= prune
+        normals[far] = 0.0
+        offsets = np.where(far, -extent, offsets + IPOPT_CLEARANCE_RTOL * extent)
+        # per piece: the row of each interior vertex for its earlier, then its later leg
+        row_n = np.stack([normals[:, :-1], normals[:, 1:]], axis=1).reshape(-1, 2)
+        row_h = np.stack([offsets[:, :-1], offsets[:, 1:]], axis=1).ravel()
+    else:
+        row_n, row_h = np.zeros((0, 2)), np.zeros(0)
+    params = {"start": x[0], "target": x[-1], "center": center, "extent": extent,
+              "t_scale": nlp.t_scale, "eps": nlp.eps, "normals": row_n, "offsets": row_h}
+    out = solve_casadi(problem, legs, len(pieces), z0, params, lower, upper,
+                       options.max_iterations)
+    if out is None:
+        return z0, RefineReason.UNSUPPORTED, 0
+    if out.iteration_limit:
+        return out.z, RefineReason.ITERATION_LIMIT, out.iterations
+    if not out.converged:
+        return out.z, RefineReason.SOLVER_FAILED, out.iterations
+    return out.z, None, out.iterations
+
+
 def _durations(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
     """Eq. 10 durations of the chain's legs (n,); a leg with none gets its length over
     the largest airspeed (an infeasible start the NLP repairs)."""
@@ -217,20 +267,20 @@ def _durations(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np.float64],
-                   options: RefineOptions) -> ChainResult:
+                   options: RefineOptions, backend: str = "slsqp") -> ChainResult:
     """Coarse-to-fine chain optimisation from the polyline ``seed`` (K, 2).
 
     ``seed`` must stay clear (see :func:`_clear`); its ends are kept exactly. BLAS runs
     on one thread meanwhile (``threadpoolctl``, when installed).
     """
     if threadpool_limits is None:  # pragma: no cover - optional
-        return _optimise_chain(problem, pieces, seed, options)
+        return _optimise_chain(problem, pieces, seed, options, backend)
     with threadpool_limits(limits=1, user_api="blas"):
-        return _optimise_chain(problem, pieces, seed, options)
+        return _optimise_chain(problem, pieces, seed, options, backend)
 
 
 def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np.float64],
-                    options: RefineOptions) -> ChainResult:
+                    options: RefineOptions, backend: str) -> ChainResult:
     bounds = problem.grid.bounds
     extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
     center = bounds.mean(axis=1)
@@ -239,9 +289,15 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
     iterations = 0
     previous = np.inf
     while True:
-        x, value, outcome, reason, nit = _solve_level(problem, pieces, x, options, extent,
-                                                      center)
+        x_level = x
+        x, value, outcome, reason, nit = _solve_level(problem, pieces, x_level, options,
+                                                      extent, center, backend)
         iterations += nit
+        if outcome is _Outcome.FAILED and backend == "casadi":
+            # IPOPT failed (or cannot express the wind): SLSQP redoes the level
+            x, value, outcome, reason, nit = _solve_level(problem, pieces, x_level, options,
+                                                          extent, center, "slsqp")
+            iterations += nit
         if outcome is _Outcome.FAILED:
             return ChainResult(seed, chain_cost(seed, problem.wind, problem.control,
                                                 problem.cost), reason, tuple(levels),

@@ -15,8 +15,8 @@ from ..errors import WindgraphError
 if TYPE_CHECKING:  # the flight helper's module; imported lazily by RefinedPath.reference
     from ..online.reference import Reference
 
-RefineMethod = Literal["chain", "casadi"]
-REFINE_METHODS: tuple[str, ...] = ("chain", "casadi")
+RefineMethod = Literal["auto", "chain", "casadi"]
+REFINE_METHODS: tuple[str, ...] = ("auto", "chain", "casadi")
 
 
 class RefineStatus(enum.Enum):
@@ -65,10 +65,14 @@ class RefineOptions:
 
     Attributes
     ----------
-    method : {"chain", "casadi"}
-        ``"chain"`` (default, needs scipy only): the elastic chain of eq. 10 legs,
-        coarse to fine. ``"casadi"``: direct collocation of ``p' = w(p) + u`` with
-        CasADi + IPOPT (the ``refine`` extra), started from the refined chain's shape.
+    method : {"auto", "chain", "casadi"}
+        The solver of the chain's NLP (the same transcription either way: waypoints and
+        leg durations, eq. 10's constraints explicit; see :mod:`windgraph.refine.nlp`).
+        ``"chain"``: scipy's SLSQP (dense quasi-Newton; no extra dependency).
+        ``"casadi"``: IPOPT through CasADi (sparse, exact second derivatives; the
+        ``refine`` extra), about 5-10x faster; a wind CasADi cannot express (a Python
+        callable) falls back to SLSQP, a level IPOPT fails is redone by SLSQP.
+        ``"auto"`` (default): ``"casadi"`` when CasADi is installed, else ``"chain"``.
     initial_segments : int
         Legs of the first (coarsest) chain, ``>= 2``.
     max_segments : int
@@ -90,10 +94,10 @@ class RefineOptions:
         Collocation intervals of ``method="casadi"``, ``>= 2``.
     """
 
-    method: RefineMethod = "chain"
+    method: RefineMethod = "auto"
     initial_segments: int = 16
-    max_segments: int = 256
-    rtol: float = 2e-5
+    max_segments: int = 64
+    rtol: float = 2e-4
     max_iterations: int = 500
     drift_seeds: bool | None = None
     drift_samples: int = 64

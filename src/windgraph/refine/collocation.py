@@ -1,0 +1,176 @@
+"""The chain's NLP solved by IPOPT through CasADi (``RefineOptions(method="casadi")``).
+
+The NLP of :mod:`windgraph.refine.nlp` is a direct collocation of ``p' = w(p) + u``
+with a piecewise-constant control, the implicit midpoint rule and free step lengths
+(free final time): ``p_{k+1} - p_k = T_k (w((p_k + p_{k+1}) / 2) + u_k)``, ``u_k in
+Omega_u``, with ``u_k T_k = v_k`` eliminated. CasADi builds it symbolically (exact
+sparse first and second derivatives) and IPOPT solves it; the solver is built once per
+problem and number of legs, with the ends and the no-crossing rows as parameters (a row
+of a far piece gets a zero normal and a negative offset: it never binds).
+
+The wind must be expressible in CasADi: :class:`~windgraph.model.wind.RotationWind`,
+:class:`~windgraph.model.wind.UniformWind` or :class:`~windgraph.model.wind.ExpressionWind`
+(its formula evaluated on CasADi symbols); another wind is reported as unsupported.
+Needs the ``refine`` extra (``pip install windgraph[refine]``).
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import WindgraphError
+from ..model.controls import BoxControl
+from ..model.costs import TimeCost
+from ..model.problem import Problem
+from ..model.wind import (
+    EXPRESSION_CONSTANTS,
+    ExpressionWind,
+    RotationWind,
+    UniformWind,
+    WindField,
+)
+
+#: IPOPT return statuses that count as converged.
+_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: IPOPT's convergence tolerance (on the scaled NLP).
+IPOPT_TOL = 1e-9
+
+_SOLVERS: weakref.WeakKeyDictionary[Problem, dict[tuple[int, int, int], Any]] = (
+    weakref.WeakKeyDictionary())
+
+
+def casadi_available() -> bool:
+    """Whether CasADi (the ``refine`` extra) can be imported."""
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _import_casadi():
+    try:
+        import casadi
+    except ImportError:
+        raise WindgraphError("refine option method: 'casadi' needs CasADi; install the "
+                             "refine extra (pip install 'windgraph[refine]')") from None
+    return casadi
+
+
+def casadi_wind(wind: WindField, m):
+    """The wind at the CasADi points ``m`` (an (E, 2) symbol), as (E, 2); or ``None``."""
+    ca = _import_casadi()
+    if isinstance(wind, UniformWind):
+        c = np.asarray(wind.velocity, dtype=float)
+        return ca.repmat(ca.DM(c).T, m.shape[0], 1)
+    if isinstance(wind, RotationWind):
+        return ca.horzcat(wind.omega * m[:, 1], -wind.omega * m[:, 0])
+    if isinstance(wind, ExpressionWind):
+        functions = {
+            "sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "arcsin": ca.asin, "arccos": ca.acos,
+            "arctan": ca.atan, "arctan2": ca.atan2, "sinh": ca.sinh, "cosh": ca.cosh,
+            "tanh": ca.tanh, "exp": ca.exp, "log": ca.log, "log10": ca.log10,
+            "sqrt": ca.sqrt, "abs": ca.fabs, "hypot": lambda a, b: ca.sqrt(a * a + b * b),
+            "minimum": ca.fmin, "maximum": ca.fmax, "sign": ca.sign, "floor": ca.floor,
+            "ceil": ca.ceil,
+        }  # fmt: skip
+        env: dict[str, Any] = {"__builtins__": {}, **functions, **EXPRESSION_CONSTANTS,
+                               "x1": m[:, 0], "x2": m[:, 1]}
+        cols = []
+        for code in wind._code:
+            value = eval(code, env)
+            cols.append(value if not isinstance(value, float) else
+                        ca.DM.ones(m.shape[0], 1) * value)
+        return ca.horzcat(*cols)
+    return None
+
+
+def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
+    """The IPOPT solver of the chain NLP with ``legs`` legs and ``n_pieces`` pieces."""
+    ca = _import_casadi()
+    n_inner = legs - 1
+    z = ca.SX.sym("z", 2 * n_inner + legs)
+    # parameters: start, target (2 each), centre (2), extent, t_scale, eps,
+    # row normals (n_inner * 2 * P, 2) and offsets (n_inner * 2 * P)
+    n_rows = n_inner * 2 * n_pieces
+    par = ca.SX.sym("p", 9 + 3 * n_rows)
+    start, target, center = par[0:2].T, par[2:4].T, par[4:6].T
+    extent, t_scale, eps = par[6], par[7], par[8]
+    inner = ca.reshape(z[: 2 * n_inner], 2, n_inner).T * extent + ca.repmat(center, n_inner, 1)
+    x = ca.vertcat(start, inner, target)  # (legs + 1, 2)
+    t = z[2 * n_inner:] * t_scale
+    d = x[1:, :] - x[:-1, :]
+    m = 0.5 * (x[1:, :] + x[:-1, :])
+    w = casadi_wind(problem.wind, m)
+    if w is None:
+        return None
+    v = d - w * ca.repmat(t, 1, 2)
+    if isinstance(problem.cost, TimeCost):
+        f = ca.sum1(t)
+    else:
+        f = ca.sum1(ca.sqrt(ca.sum2(v * v) + eps**2) - eps)
+    control = problem.control
+    if isinstance(control, BoxControl):
+        ut = ca.horzcat(control.umax[0] * t, control.umax[1] * t)
+        g_control = ca.vec(ca.horzcat(ut - v, ut + v)) / extent
+    else:
+        g_control = (control.speed**2 * t * t - ca.sum2(v * v)) / extent**2
+    g = [g_control]
+    if n_rows:
+        normals = ca.reshape(par[9: 9 + 2 * n_rows], 2, n_rows).T
+        offsets = par[9 + 2 * n_rows: 9 + 3 * n_rows]
+        vert = ca.repmat(inner, 2 * n_pieces, 1)  # rows ordered (copy, vertex)
+        g.append((ca.sum2(normals * vert) - offsets) / extent)
+    # an unbounded-above row of a far piece: normal 0, offset -1 -> 1 / extent >= 0
+    nlp = {"x": z, "p": par, "f": f, "g": ca.vertcat(*g)}
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.tol": IPOPT_TOL, "ipopt.max_iter": int(max_iterations),
+            "ipopt.bound_relax_factor": 0.0, "ipopt.mu_strategy": "adaptive",
+            "ipopt.constr_viol_tol": 1e-10}
+    return ca.nlpsol("refine_chain", "ipopt", nlp, opts), g_control.shape[0], n_rows
+
+
+@dataclass(frozen=True)
+class CasadiSolve:
+    """One IPOPT solve: the scaled unknowns, whether it converged, IPOPT's status."""
+
+    z: NDArray[np.float64]
+    converged: bool
+    iteration_limit: bool
+    iterations: int
+    status: str
+
+
+def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.float64],
+                 params: dict[str, Any], lower: NDArray[np.float64],
+                 upper: NDArray[np.float64], max_iterations: int) -> CasadiSolve | None:
+    """Solve the chain NLP with IPOPT from ``z0``; ``None`` if the wind is not expressible.
+
+    ``params`` holds ``start``, ``target``, ``center`` (2,), ``extent``, ``t_scale``,
+    ``eps`` and ``normals`` (R, 2), ``offsets`` (R,) of the no-crossing rows, ordered as
+    (copy 0 of vertex 1 .. n - 1, piece 0), ..., the copies being each vertex's earlier
+    and later leg.
+    """
+    per_problem = _SOLVERS.setdefault(problem, {})
+    key = (legs, n_pieces, max_iterations)
+    if key not in per_problem:
+        per_problem[key] = _build(problem, legs, n_pieces, max_iterations)
+    built = per_problem[key]
+    if built is None:
+        return None
+    solver, n_control, n_rows = built
+    p = np.concatenate([params["start"], params["target"], params["center"],
+                        [params["extent"], params["t_scale"], params["eps"]],
+                        params["normals"].ravel(), params["offsets"]])
+    lbg = np.zeros(n_control + n_rows)
+    out = solver(x0=z0, p=p, lbx=lower, ubx=upper, lbg=lbg, ubg=np.inf)
+    stats = solver.stats()
+    status = str(stats.get("return_status", ""))
+    return CasadiSolve(np.asarray(out["x"]).ravel(), status in _CONVERGED,
+                       status == "Maximum_Iterations_Exceeded",
+                       int(stats.get("iter_count", 0)), status)
