@@ -110,29 +110,48 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     if w is None:
         return None
     v = d - w * ca.repmat(t, 1, 2)
+    split = []
+    along = cross = None
     if isinstance(problem.cost, TimeCost):
         f = ca.sum1(t)
+        z_all = z
     else:
-        f = ca.sum1(ca.sqrt(ca.sum2(v * v) + eps**2) - eps)
+        # fuel: ||v|| in the wind's frame, v = a w^ + c w^_perp, costed as |a| + |c| with
+        # a = a+ - a-, c = c+ - c- (non-negative unknowns): smooth, and exact where the
+        # duration is free (a = 0: the drift time) or the leg is a pure drift (c = 0)
+        speed = ca.sqrt(ca.sum2(w * w) + (1e-12 * extent) ** 2)
+        along = (v[:, 0] * w[:, 0] + v[:, 1] * w[:, 1]) / speed / extent
+        cross = (v[:, 0] * w[:, 1] - v[:, 1] * w[:, 0]) / speed / extent
+        parts = ca.SX.sym("s", 4 * legs)
+        ap, am = parts[0:legs], parts[legs:2 * legs]
+        cp, cm = parts[2 * legs:3 * legs], parts[3 * legs:4 * legs]
+        f = ca.sum1(parts)
+        split = [along - ap + am, cross - cp + cm]
+        z_all = ca.vertcat(z, parts)
+        del eps
     control = problem.control
     if isinstance(control, BoxControl):
         ut = ca.horzcat(control.umax[0] * t, control.umax[1] * t)
         g_control = ca.vec(ca.horzcat(ut - v, ut + v)) / extent
     else:
         g_control = (control.speed**2 * t * t - ca.sum2(v * v)) / extent**2
-    g = [g_control]
+    g = [g_control, *split]
     if n_rows:
         normals = ca.reshape(par[9: 9 + 2 * n_rows], 2, n_rows).T
         offsets = par[9 + 2 * n_rows: 9 + 3 * n_rows]
         vert = ca.repmat(inner, 2 * n_pieces, 1)  # rows ordered (copy, vertex)
         g.append((ca.sum2(normals * vert) - offsets) / extent)
     # an unbounded-above row of a far piece: normal 0, offset -1 -> 1 / extent >= 0
-    nlp = {"x": z, "p": par, "f": f, "g": ca.vertcat(*g)}
+    nlp = {"x": z_all, "p": par, "f": f, "g": ca.vertcat(*g)}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.tol": IPOPT_TOL, "ipopt.max_iter": int(max_iterations),
             "ipopt.bound_relax_factor": 0.0, "ipopt.mu_strategy": "adaptive",
             "ipopt.constr_viol_tol": 1e-10}
-    return ca.nlpsol("refine_chain", "ipopt", nlp, opts), g_control.shape[0], n_rows
+    n_split = 2 * legs if split else 0
+    parts_at = (ca.Function("parts_at", [z, par], [ca.vertcat(along, cross)]) if split
+                else None)
+    return (ca.nlpsol("refine_chain", "ipopt", nlp, opts), g_control.shape[0], n_split,
+            n_rows, parts_at)
 
 
 @dataclass(frozen=True)
@@ -163,14 +182,27 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
     built = per_problem[key]
     if built is None:
         return None
-    solver, n_control, n_rows = built
+    solver, n_control, n_split, n_rows, parts_at = built
     p = np.concatenate([params["start"], params["target"], params["center"],
                         [params["extent"], params["t_scale"], params["eps"]],
                         params["normals"].ravel(), params["offsets"]])
-    lbg = np.zeros(n_control + n_rows)
-    out = solver(x0=z0, p=p, lbx=lower, ubx=upper, lbg=lbg, ubg=np.inf)
+    lbg = np.concatenate([np.zeros(n_control), np.zeros(n_split), np.zeros(n_rows)])
+    ubg = np.concatenate([np.full(n_control, np.inf), np.zeros(n_split),
+                          np.full(n_rows, np.inf)])
+    if parts_at is not None:  # the split parts of the fuel NLP start at |a|, |c|
+        ac = np.asarray(parts_at(z0, p)).ravel()  # a, then c, per leg
+        legs_ = len(ac) // 2
+        a, c = ac[:legs_], ac[legs_:]
+        z0 = np.concatenate([z0, np.maximum(a, 0), np.maximum(-a, 0), np.maximum(c, 0),
+                             np.maximum(-c, 0)])
+        lower = np.concatenate([lower, np.zeros(4 * legs_)])
+        upper = np.concatenate([upper, np.full(4 * legs_, np.inf)])
+    out = solver(x0=z0, p=p, lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
     stats = solver.stats()
     status = str(stats.get("return_status", ""))
-    return CasadiSolve(np.asarray(out["x"]).ravel(), status in _CONVERGED,
+    z_out = np.asarray(out["x"]).ravel()
+    if parts_at is not None:
+        z_out = z_out[: len(z_out) - 4 * legs]
+    return CasadiSolve(z_out, status in _CONVERGED,
                        status == "Maximum_Iterations_Exceeded",
                        int(stats.get("iter_count", 0)), status)

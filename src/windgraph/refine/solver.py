@@ -48,7 +48,7 @@ IPOPT_CLEARANCE_RTOL = 1e-8
 #: SLSQP's tolerance on the (scaled, O(1)) objective.
 SLSQP_FTOL = 1e-10
 #: Fuel smoothing ``eps`` of :class:`ChainNLP`, as a fraction of the cost per leg.
-FUEL_SMOOTHING_RTOL = 1e-4
+FUEL_SMOOTHING_RTOL = 1e-2
 #: Least leg duration, as a fraction of the mean duration (keeps ``T > 0``).
 MIN_DURATION_RTOL = 1e-9
 _ITERATION_LIMIT = 9
