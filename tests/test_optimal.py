@@ -35,7 +35,13 @@ from windgraph import (
 )
 from windgraph.errors import OutsideDomainError, WindgraphError
 from windgraph.optimal import (
+    ClosedForm,
+    Method,
+    MethodKind,
     OptimalPath,
+    Passing,
+    Seed,
+    Side,
     collocate,
     fuel_optimal_rotating,
     gate_lower_bound,
@@ -152,7 +158,7 @@ def test_rotated_box_support_is_vectorised():
 
 def test_scalar_and_vectorised_support_agree():
     """The inner search's plain-float kernel against the array kernel (same formula)."""
-    from windgraph.optimal import _box_support_scalar
+    from windgraph.optimal.closed_forms import _box_support_scalar
 
     rng = np.random.default_rng(7)
     phi = np.concatenate([rng.uniform(-7, 7, 200), np.pi / 2 * np.arange(-8, 9)])
@@ -408,6 +414,10 @@ def test_paper_wedge_time_optimum_is_certified(start, target):
     assert path_violation(free.positions, BOUNDS, (WEDGE,)) > 1.0  # it crosses the wedge
     path = optimal_path(problem, start, target)
     assert path.feasible and path.method.startswith("closed form via the point (0, 60)")
+    how = path.found_by  # the same outcome as data
+    assert how.kind is MethodKind.VIA_POINT and how.via_barrier == 0
+    assert how.closed_form is ClosedForm.ROTATING_BOX
+    np.testing.assert_allclose(how.via_point, (0.0, 60.0), atol=1e-6)
     assert path_violation(path.positions, BOUNDS, (WEDGE,)) == 0.0
     assert path.cost >= free.cost
     np.testing.assert_allclose(path.positions[-1], target, atol=ENDPOINT_RTOL * 200)
@@ -446,6 +456,7 @@ def test_fuel_round_a_blocking_circle_by_dynamic_programming():
     problem = paper_problem(cost=FuelCost(), barriers=(Circle((0.0, -65.0), 10.0),))
     path = optimal_path(problem, (60, 0), (70, 0))
     assert path.feasible and "dynamic programming" in path.method
+    assert path.found_by.kind is MethodKind.RADIAL_PROFILE and path.found_by.size == 1440
     assert 20.0 - 1e-9 <= path.cost <= 22.5
     assert path_violation(path.positions, BOUNDS, problem.barriers) <= 1e-7 * 200
     np.testing.assert_allclose(path.positions[-1], (70, 0), atol=1e-9)
@@ -493,3 +504,36 @@ def test_plot_returns_the_line():
     path = time_optimal_rotating((-80, -10), (40, -70), OMEGA, BOX, samples=11)
     line = path.plot()
     assert len(line.get_xdata()) == len(path.positions)
+
+
+def test_methods_render_the_prose_of_their_fields():
+    """The words are rendered from the data (hand-written expected texts)."""
+    cases = [
+        (Method(MethodKind.CLOSED_FORM, closed_form=ClosedForm.START_IS_TARGET),
+         "closed form: start is the target"),
+        (Method(MethodKind.CLOSED_FORM, closed_form=ClosedForm.RADIAL_THRUST,
+                window=(0.25, 0.5)),
+         "closed form: radial thrust, radius changing over [0.25, 0.5] of t_f"),
+        (Method(MethodKind.CLOSED_FORM, closed_form=ClosedForm.ROTATING_DISK, lower_bound=True),
+         "closed form: rotating-frame support function (disk) (crosses a barrier or leaves "
+         "the domain; no numerical path stays clear: a lower bound)"),
+        (Method(MethodKind.VIA_POINT, closed_form=ClosedForm.STRAIGHT_UNIFORM,
+                via_point=(1.5, -2.0), via_barrier=3),
+         "closed form via the point (1.5, -2) of barrier 3: two legs (straight line (eq. 10, "
+         "uniform wind))"),
+        (Method(MethodKind.RADIAL_PROFILE, size=1440, radii=1603, margin=0.125, angle=3.5),
+         "radial thrust, radius profile by dynamic programming round the barriers (1440 "
+         "steps, 1603 radii, 0.125 clear, turning 3.5 rad)"),
+        (Method(MethodKind.EXACT_FLOW, size=60),
+         "direct transcription, exact flow (M=60 piecewise-constant controls, SLSQP)"),
+        (Method(MethodKind.COLLOCATION, size=31, seed=Seed.INITIAL_GUESS,
+                homotopy=(Passing(0, Side.LEFT), Passing(2, Side.RIGHT))),
+         "direct collocation (N=31 trapezoidal, SLSQP; seed: initial guess; homotopy: left "
+         "of barrier 0, right of barrier 2)"),
+        (Method(MethodKind.EXACT_FLOW, size=8, seed=Seed.STRAIGHT_LINE, homotopy=()),
+         "direct transcription, exact flow (M=8 piecewise-constant controls, SLSQP; seed: "
+         "straight line; homotopy: clear of every barrier)"),
+        (Method(MethodKind.NOT_FOUND), "numerical transcription found no path that stays clear"),
+    ]
+    for method, text in cases:
+        assert method.describe() == text

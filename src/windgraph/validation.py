@@ -25,3 +25,11 @@ def as_points(value: ArrayLike, name: str) -> NDArray[np.float64]:
     if not np.all(np.isfinite(a)):
         raise WindgraphError(f"{name} must be finite")
     return a
+
+
+def as_point(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``value`` as one finite point, a float array of shape (2,), or an error naming it."""
+    p = as_points(value, name)
+    if p.shape != (2,):
+        raise WindgraphError(f"{name} must have shape (2,), got {p.shape}")
+    return p

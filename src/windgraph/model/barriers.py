@@ -18,6 +18,8 @@ Each barrier is a frozen object with two vectorised predicates:
   the open set;
 * ``depth(points (..., 2)) -> (...) float``: the distance from a point inside to the
   barrier's boundary (how deep a UAV has strayed in), 0 outside;
+* ``clearance(points (M, 2)) -> (M,) float``: a lower bound of the distance to the
+  barrier, ``<= 0`` inside;
 
 and ``as_polygon(bounds)``, a shapely polygon of the barrier clipped to a box (for figures
 and for exact geometry in the optimal-path module); ``bounding_box(bounds, pad)``, a box
@@ -48,6 +50,11 @@ class Barrier(Protocol):
     def segment_hits(self, p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.bool_]: ...
 
     def depth(self, points: NDArray[np.float64]) -> NDArray[np.float64]: ...
+
+    def clearance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        """A lower bound of each point's (M, 2) distance to the barrier, (M,); ``<= 0``
+        inside (minus a depth)."""
+        ...
 
     def as_polygon(self, bounds: NDArray[np.float64]) -> shapely.Polygon: ...
 
@@ -131,6 +138,12 @@ class HalfPlanes:
         g = (p @ self.a.T - self.b) / np.hypot(self.a[:, 0], self.a[:, 1])
         return np.maximum(g.min(axis=-1), 0.0)
 
+    def clearance(self, points):
+        p = np.asarray(points, dtype=float)
+        norms = np.hypot(self.a[:, 0], self.a[:, 1])
+        # inside: the depth; outside: min_k of the signed margins, at most the distance
+        return -np.min((p @ self.a.T - self.b) / norms, axis=-1)
+
     def as_polygon(self, bounds):
         box = _box(bounds, pad=1.0)
         big = 1e3 * (1 + np.abs(np.asarray(bounds)).max())
@@ -197,6 +210,10 @@ class Circle:
     def depth(self, points):
         p = np.asarray(points, dtype=float) - np.asarray(self.center)
         return np.maximum(self.radius - np.hypot(p[..., 0], p[..., 1]), 0.0)
+
+    def clearance(self, points):
+        p = np.asarray(points, dtype=float)
+        return np.hypot(*(p - np.asarray(self.center)).T) - self.radius
 
     def as_polygon(self, bounds):
         return shapely.Point(self.center).buffer(self.radius, quad_segs=64)
@@ -280,6 +297,11 @@ class Polygon:
         if inside.any():
             out[inside] = shapely.distance(shapely.points(flat[inside]), self._shape.boundary)
         return out.reshape(p.shape[:-1])
+
+    def clearance(self, points):
+        p = np.asarray(points, dtype=float)
+        d = shapely.distance(self._shape.boundary, shapely.points(p))
+        return np.where(self.contains(p), -d, d)
 
     def as_polygon(self, bounds):
         return self._shape
