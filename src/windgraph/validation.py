@@ -1,12 +1,17 @@
-"""Shared checks for array arguments of the public functions.
+"""The one validation layer of the Python API, as scipy.sparse.csgraph's ``_validation``.
 
-Scenario files are validated in :mod:`windgraph.io.scenario`; this module serves the Python
-API, so that a function called with a wrongly shaped or non-finite array raises a
+Scenario files are validated in :mod:`windgraph.io.scenario`; this module serves the
+public functions, so that a call with a wrongly shaped or non-finite array, an unknown
+option, a number out of range or a node number outside the grid raises a
 :class:`~windgraph.errors.WindgraphError` naming the argument, not a numpy error from deep
-inside a kernel.
+inside a kernel. Every entry point uses these checks; inner kernels trust their inputs.
+It also fixes the default worker count once (:func:`cpu_count`, :func:`worker_count`).
 """
 
 from __future__ import annotations
+
+import os
+from collections.abc import Iterable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,3 +38,67 @@ def as_point(value: ArrayLike, name: str) -> NDArray[np.float64]:
     if p.shape != (2,):
         raise WindgraphError(f"{name} must have shape (2,), got {p.shape}")
     return p
+
+
+def check_choice(value: object, choices: Iterable[str], name: str) -> None:
+    """Refuse ``value`` unless it is one of ``choices``, listing them."""
+    options = tuple(choices)
+    if value not in options:
+        raise WindgraphError(f"{name} must be one of {', '.join(options)}, got {value!r}")
+
+
+def positive_number(value: float, name: str) -> float:
+    """``value`` if it is a finite number ``> 0``, else an error naming it."""
+    if not np.isfinite(value) or not value > 0:
+        raise WindgraphError(f"{name} must be a finite number > 0, got {value!r}")
+    return value
+
+
+def at_least(value: int, minimum: int, name: str) -> int:
+    """``value`` if it is ``>= minimum``, else an error naming it."""
+    if not value >= minimum:
+        raise WindgraphError(f"{name} must be >= {minimum}, got {value!r}")
+    return value
+
+
+def node_numbers(nodes: ArrayLike, n_nodes: int, name: str) -> NDArray[np.intp]:
+    """Node numbers as intp, checked to be whole numbers in ``0..n_nodes-1`` (never wrapped).
+
+    Whole numbers given as floats are accepted; anything else (fractions, positions,
+    non-finite values) is refused with a hint.
+    """
+    i = np.asarray(nodes)
+    if i.size and not np.issubdtype(i.dtype, np.integer):
+        whole = np.issubdtype(i.dtype, np.number) and bool(np.all(np.isfinite(i))) and bool(
+            np.all(np.mod(i, 1) == 0))
+        if not whole:
+            raise WindgraphError(f"{name} must be integer node numbers, got "
+                                 f"{i.ravel()[:4].tolist()} (positions? use grid.nearest_node)")
+    i = i.astype(np.intp)
+    bad = (i < 0) | (i >= n_nodes)
+    if np.any(bad):
+        raise WindgraphError(
+            f"{name} must be node numbers in [0, {n_nodes}), got {int(i[bad].flat[0])}")
+    return i
+
+
+def cpu_count() -> int:
+    """CPUs this process may run on (its affinity where the platform tells), at least 1."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1  # pragma: no cover - platforms without affinity
+
+
+def worker_count(workers: int | None, n_tasks: int) -> int:
+    """``workers`` (default :func:`cpu_count`), at least 1 and at most ``n_tasks``."""
+    if workers is None:
+        workers = cpu_count()
+    return max(1, min(int(workers), max(1, n_tasks)))
+
+
+def check_fields_out(out: tuple[NDArray, NDArray], n_roots: int, n_nodes: int) -> None:
+    """``out`` must be (cost, int32 hop) arrays of shape (n_roots, n_nodes)."""
+    cost, hop = out
+    if cost.shape != (n_roots, n_nodes) or hop.shape != cost.shape or hop.dtype != np.int32:
+        raise WindgraphError(
+            f"out must be (cost, int32 hop) arrays of shape ({n_roots}, {n_nodes})")

@@ -25,10 +25,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._compiled import MissingDependencyError
-from ..errors import WindgraphError
 from ..model.problem import Problem
 from ..offline.graph import Graph, build_graph
 from ..offline.roadmap import Roadmap
+from ..validation import at_least, check_choice, cpu_count, node_numbers
 from .store import FieldStore
 
 if TYPE_CHECKING:
@@ -118,14 +118,10 @@ def dask_roadmap(
         Memory-mapping the store.
     """
     distributed = _require_distributed()
-    if method not in ("dijkstra", "implicit"):
-        raise WindgraphError(f"method must be 'dijkstra' or 'implicit', got {method!r}")
-    if chunk < 1:
-        raise WindgraphError(f"chunk must be >= 1, got {chunk}")
+    check_choice(method, ("dijkstra", "implicit"), "method")
+    at_least(chunk, 1, "chunk")
     n = problem.grid.n_nodes
-    roots = np.arange(n) if targets is None else np.unique(np.asarray(targets, np.intp))
-    if roots.size and (roots[0] < 0 or roots[-1] >= n):
-        raise WindgraphError(f"targets must be node numbers in [0, {n})")
+    roots = np.arange(n) if targets is None else np.unique(node_numbers(targets, n, "targets"))
     fields = FieldStore.create(store, roots, n, dtype=dtype)
     path = os.fspath(fields.path)
     info: dict = {"nodes": n, "dtype": np.dtype(dtype).name, "backend": "dask"}
@@ -147,7 +143,7 @@ def dask_roadmap(
         if scheduler is not None:
             client = own = distributed.Client(scheduler)
         else:
-            workers = n_workers or os.cpu_count() or 1
+            workers = n_workers or cpu_count()
             cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
                                                processes=True, dashboard_address=None)
             client = own = distributed.Client(cluster)

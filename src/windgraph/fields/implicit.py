@@ -29,6 +29,7 @@ from .._compiled.pack import pack_model, unsupported
 from ..errors import WindgraphError
 from ..model.problem import Problem
 from ..offline.graph import _Plan
+from ..validation import check_fields_out, node_numbers, worker_count
 
 Progress = Callable[[int, int], None]
 
@@ -184,23 +185,19 @@ def implicit_fields(
     next_hop : ndarray of int32, shape (K, N)
     """
     graph = problem if isinstance(problem, ImplicitGraph) else ImplicitGraph(problem)
-    roots = np.asarray(targets, dtype=np.int64).reshape(-1)
     n = graph.n_nodes
-    if np.any((roots < 0) | (roots >= n)):
-        raise WindgraphError(f"targets must be node numbers in [0, {n}), got {roots.tolist()}")
+    roots = node_numbers(targets, n, "targets").reshape(-1)
     cost: NDArray[np.floating]
     hop: NDArray[np.int32]
     if out is None:
         cost = np.empty((len(roots), n), dtype=dtype)
         hop = np.empty((len(roots), n), dtype=np.int32)
     else:
+        check_fields_out(out, len(roots), n)
         cost, hop = out
-        if hop.dtype != np.int32 or cost.shape != (len(roots), n) or hop.shape != cost.shape:
-            raise WindgraphError(f"out must be (cost, int32 hop) arrays of shape "
-                                 f"({len(roots)}, {n})")
     if len(roots) == 0:
         return cost, hop
-    workers = _default_workers(workers, len(roots))
+    workers = worker_count(workers, len(roots))
     direct = cost.dtype == np.float64
 
     def one(k: int) -> int:
@@ -211,14 +208,6 @@ def implicit_fields(
 
     _run(one, len(roots), workers, progress)
     return cost, hop
-
-
-def _default_workers(workers: int | None, n_tasks: int) -> int:
-    import os
-
-    if workers is None:
-        workers = os.cpu_count() or 1
-    return max(1, min(int(workers), n_tasks))
 
 
 def _run(fn: Callable[[int], int], n_tasks: int, workers: int, progress: Progress | None):

@@ -20,7 +20,6 @@ equal-cost paths). Results are written into ``out`` arrays, which may be memory-
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from multiprocessing import shared_memory
@@ -31,14 +30,12 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from scipy.sparse.csgraph import dijkstra
 
-from ..errors import WindgraphError
+from ..validation import check_choice, check_fields_out, node_numbers, worker_count
+from .shortest_paths import _to_next_hop
 
 Backend = Literal["auto", "numba", "scipy"]
 BACKENDS: tuple[str, ...] = ("auto", "numba", "scipy")
 Progress = Callable[[int, int], None]
-
-_SCIPY_NO_PREDECESSOR = -9999
-
 
 def numba_available() -> bool:
     try:
@@ -46,14 +43,6 @@ def numba_available() -> bool:
     except ImportError:  # pragma: no cover - depends on the environment
         return False
     return True
-
-
-def default_workers(workers: int | None, n_tasks: int) -> int:
-    """``workers`` or the CPU count, at least 1 and at most ``n_tasks``."""
-    if workers is None:
-        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
-            os.cpu_count() or 1)
-    return max(1, min(int(workers), max(1, n_tasks)))
 
 
 def parallel_fields(
@@ -92,20 +81,16 @@ def parallel_fields(
     cost_to_go : ndarray, shape (K, N)
     next_hop : ndarray of int32, shape (K, N)
     """
-    if backend not in BACKENDS:
-        raise WindgraphError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    roots = np.asarray(roots, dtype=np.int64).reshape(-1)
+    check_choice(backend, BACKENDS, "backend")
     n = reverse.shape[0]
-    if np.any((roots < 0) | (roots >= n)):
-        raise WindgraphError(f"roots must be node numbers in [0, {n})")
+    roots = node_numbers(roots, n, "roots").reshape(-1)
     if out is None:
         out = (np.empty((len(roots), n), dtype=dtype), np.empty((len(roots), n), np.int32))
+    check_fields_out(out, len(roots), n)
     cost, hop = out
-    if cost.shape != (len(roots), n) or hop.shape != cost.shape or hop.dtype != np.int32:
-        raise WindgraphError(f"out must be (cost, int32 hop) arrays of shape ({len(roots)}, {n})")
     if len(roots) == 0:
         return cost, hop
-    workers = default_workers(workers, len(roots))
+    workers = worker_count(workers, len(roots))
     if backend == "auto":
         backend = "numba" if numba_available() else "scipy"
     if backend == "numba":
@@ -174,9 +159,7 @@ def _worker_task(start: int, roots: NDArray[np.int64], dtype: str):
     dist, pred = dijkstra(_WORKER["graph"], directed=True, indices=roots,
                           return_predecessors=True)
     dist = np.atleast_2d(dist)
-    pred = np.atleast_2d(pred).astype(np.int32, copy=False)
-    pred[pred == _SCIPY_NO_PREDECESSOR] = -1
-    pred[np.arange(len(roots)), roots] = roots
+    pred = _to_next_hop(np.atleast_2d(pred), roots)
     return start, dist.astype(np.dtype(dtype), copy=False), pred
 
 

@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 from scipy.sparse.csgraph import dijkstra, floyd_warshall
 
 from ..errors import MemoryLimitError, WindgraphError
+from ..validation import check_choice
 
 if TYPE_CHECKING:
     from .parallel import Backend
@@ -53,6 +54,7 @@ Progress = Callable[[int, int], None]
 #: Default ceiling of the memory a shortest-path computation may allocate (bytes).
 DEFAULT_MEMORY_LIMIT = 4 * 2**30
 
+#: scipy.sparse.csgraph's "no predecessor" (its ``NULL_IDX``), written -1 here.
 _SCIPY_NO_PREDECESSOR = -9999
 
 
@@ -180,6 +182,10 @@ def shortest_path_fields(
     cost_to_go : ndarray, shape (K, N)
     next_hop : ndarray of int32, shape (K, N)
     """
+    check_choice(method, METHODS, "method")
+    if method == "implicit":
+        raise WindgraphError("method 'implicit' needs the problem: use Roadmap.build or "
+                             "windgraph.fields.implicit.implicit_fields")
     n = reverse.shape[0]
     cost: NDArray[np.floating]
     hop: NDArray[np.int32]
@@ -195,12 +201,7 @@ def shortest_path_fields(
             out[1][...] = hop
             cost, hop = out
         return roots, cost, hop
-    if method == "dijkstra":
-        roots = np.arange(n) if targets is None else np.unique(np.asarray(targets, np.intp))
-        cost, hop = dijkstra_fields(reverse, roots, memory_limit=memory_limit, dtype=dtype,
-                                    workers=workers, progress=progress, out=out)
-        return roots, cost, hop
-    if method == "implicit":
-        raise WindgraphError("method 'implicit' needs the problem: use Roadmap.build or "
-                             "windgraph.fields.implicit.implicit_fields")
-    raise WindgraphError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    roots = np.arange(n) if targets is None else np.unique(np.asarray(targets, np.intp))
+    cost, hop = dijkstra_fields(reverse, roots, memory_limit=memory_limit, dtype=dtype,
+                                workers=workers, progress=progress, out=out)
+    return roots, cost, hop

@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._compiled.pack import BarrierCode, KernelParams
 from ..errors import WindgraphError
+from ..validation import positive_number
 
 #: Relative tolerance of "strictly inside" (see the module docstring).
 BOUNDARY_TOL = 1e-9
@@ -185,8 +186,7 @@ class Circle:
         c = np.asarray(self.center, dtype=float)
         if c.shape != (2,) or not np.all(np.isfinite(c)):
             raise WindgraphError(f"center must be two finite numbers, got {self.center!r}")
-        if not np.isfinite(self.radius) or not self.radius > 0:
-            raise WindgraphError(f"radius must be a finite number > 0, got {self.radius!r}")
+        positive_number(self.radius, "radius")
 
     def _inside_radius(self) -> float:
         return self.radius * (1 - BOUNDARY_TOL)

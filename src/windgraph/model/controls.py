@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from .._compiled.pack import ControlCode, KernelParams
 from ..errors import WindgraphError
+from ..validation import positive_number
 
 
 class ControlSet(Protocol):
@@ -168,8 +169,7 @@ class DiskControl:
     speed: float
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.speed) or not self.speed > 0:
-            raise WindgraphError(f"speed must be a finite number > 0, got {self.speed!r}")
+        positive_number(self.speed, "speed")
 
     def rate_interval(self, d, w):
         d = np.asarray(d, dtype=float)

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import WindgraphError
+from ..validation import positive_number
 from .barriers import Barrier, any_contains
 from .controls import ControlSet
 from .costs import RunningCost
@@ -55,8 +56,7 @@ class Problem:
     barriers: tuple[Barrier, ...] = ()
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.radius) or not self.radius > 0:
-            raise WindgraphError(f"radius must be a finite number > 0, got {self.radius!r}")
+        positive_number(self.radius, "radius")
         if len(self.grid.stencil(self.radius)) == 0:
             raise WindgraphError(
                 f"radius {self.radius:g} is smaller than the grid spacing "

@@ -39,6 +39,7 @@ from ..fields.store import FieldStore, is_store, npz_memmap
 from ..io.files import atomic_write
 from ..model.grid import Grid
 from ..model.problem import Problem
+from ..validation import check_choice, cpu_count, node_numbers
 from .graph import Graph, build_graph
 
 #: Below this many roots, ``workers=None`` runs the searches serially (no start-up cost).
@@ -116,23 +117,12 @@ class Roadmap:
             Write the fields into a directory field store there (replacing it) and return
             a roadmap that memory-maps it.
         """
-        if method not in METHODS:
-            raise WindgraphError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        check_choice(method, METHODS, "method")
         n = problem.grid.n_nodes
-        if targets is not None:
-            given = np.asarray(targets)
-            if given.dtype.kind not in "iu" and given.size:
-                as_int = given.astype(np.intp) if np.all(np.isfinite(given)) else None
-                if as_int is None or not np.array_equal(as_int, given):
-                    raise WindgraphError(
-                        f"targets must be integer node numbers, got {given.ravel()[:4].tolist()}"
-                        " (positions? use grid.nearest_node)")
         roots = (np.arange(n) if targets is None
-                 else np.unique(np.asarray(targets).astype(np.intp)))
-        if roots.size and (roots[0] < 0 or roots[-1] >= n):
-            raise WindgraphError(f"targets must be node numbers in [0, {n})")
+                 else np.unique(node_numbers(targets, n, "targets")))
         if workers is None:
-            workers = 1 if len(roots) < PARALLEL_MIN_ROOTS else os.cpu_count() or 1
+            workers = 1 if len(roots) < PARALLEL_MIN_ROOTS else cpu_count()
         fields = None
         if store is not None:
             fields = FieldStore.create(store, roots, n, dtype=dtype)
@@ -178,17 +168,7 @@ class Roadmap:
 
     def _nodes(self, nodes: ArrayLike, what: str) -> NDArray[np.intp]:
         """Node numbers as intp, checked to lie in ``0..N-1`` (never wrapped)."""
-        i = np.asarray(nodes)
-        if i.size and not np.issubdtype(i.dtype, np.integer):
-            if not np.all(np.mod(i, 1) == 0):
-                raise WindgraphError(f"{what} must be integer node numbers")
-        i = i.astype(np.intp)
-        bad = (i < 0) | (i >= self.n_nodes)
-        if np.any(bad):
-            raise WindgraphError(
-                f"{what} must be node numbers in [0, {self.n_nodes}), got {int(i[bad].flat[0])}"
-            )
-        return i
+        return node_numbers(nodes, self.n_nodes, what)
 
     def root_index(self, targets: ArrayLike) -> NDArray[np.intp]:
         """Row of each target node in the fields; error if a node is not a root."""

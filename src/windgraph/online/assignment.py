@@ -32,6 +32,7 @@ from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from ..errors import AssignmentError, WindgraphError
 from ..model.problem import ASSIGNMENT_METHODS, AssignmentMethod
+from ..validation import check_choice
 
 #: Largest number of candidate assignments ``T! / (T - M)!`` that "permutations" enumerates.
 MAX_PERMUTATIONS = 9 * 362_880  # 9 UAVs on 9 targets is 362,880; allow a little more
@@ -172,8 +173,5 @@ def assign(costs: ArrayLike, method: AssignmentMethod = "hungarian") -> Assignme
         Estimated costs, ``inf`` where a UAV cannot reach a target.
     method : {"permutations", "hungarian", "bottleneck"}
     """
-    if method not in _METHODS:
-        raise WindgraphError(
-            f"assignment must be one of {', '.join(ASSIGNMENT_METHODS)}, got {method!r}"
-        )
+    check_choice(method, ASSIGNMENT_METHODS, "assignment")
     return _METHODS[method](costs)

@@ -45,11 +45,11 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import WindgraphError
 from ..model.barriers import any_segment_hits
 from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
+from ..validation import check_choice
 from .stops import StopReason
 
 
@@ -129,8 +129,7 @@ class FleetGuidance:
         mode: GuidanceMode = "waypoint",
         final_radius: float | None = None,
     ) -> None:
-        if mode not in GUIDANCE_MODES:
-            raise WindgraphError(f"mode must be one of {', '.join(GUIDANCE_MODES)}, got {mode!r}")
+        check_choice(mode, GUIDANCE_MODES, "mode")
         grid = roadmap.grid
         self.problem = problem
         self.roadmap = roadmap

@@ -22,7 +22,7 @@ from ..model.controls import ControlSet
 from ..model.costs import FuelCost, RunningCost, TimeCost
 from ..model.edge_costs import solve_segments
 from ..model.wind import WindField
-from ..validation import as_point
+from ..validation import as_point, at_least
 from .result import ClosedForm, OptimalPath, _at_start, _straight, _unreachable, closed_form
 
 #: Default number of trajectory samples returned by the closed forms.
@@ -452,8 +452,7 @@ def time_optimal_rotating(
     target = as_point(target, "target")
     omega = _omega(omega)
     _box_or_disk(control)
-    if samples < 2:
-        raise WindgraphError(f"samples must be >= 2, got {samples!r}")
+    at_least(samples, 2, "samples")
     if not np.any(target != start):
         return _at_start(start)
     umax = control.axis_limits()
@@ -529,10 +528,8 @@ def fuel_optimal_rotating(
     a, b = (float(v) for v in window)
     if not 0.0 <= a < b <= 1.0:
         raise WindgraphError(f"window must satisfy 0 <= a < b <= 1, got {window!r}")
-    if extra_laps < 0:
-        raise WindgraphError(f"extra_laps must be >= 0, got {extra_laps!r}")
-    if samples < 2:
-        raise WindgraphError(f"samples must be >= 2, got {samples!r}")
+    at_least(extra_laps, 0, "extra_laps")
+    at_least(samples, 2, "samples")
     if omega == 0.0:
         seg = solve_segments((target - start)[None, :], np.zeros((1, 2)), control, TimeCost())
         duration = float(seg.duration[0]) if np.any(target != start) else 0.0

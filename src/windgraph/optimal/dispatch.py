@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import OutsideDomainError, WindgraphError
 from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
-from ..validation import as_point, as_points
+from ..validation import as_point, as_points, at_least, check_choice
 from .checks import FEASIBILITY_RTOL, _extent, path_violation
 from .closed_forms import (
     WindFamily,
@@ -100,10 +100,8 @@ def optimal_path(
     if not isinstance(problem.cost, TimeCost | FuelCost):
         raise TypeError(f"problem.cost must be a TimeCost or a FuelCost, got "
                         f"{type(problem.cost).__name__}")
-    if nodes < 3:
-        raise WindgraphError(f"nodes must be >= 3, got {nodes!r}")
-    if numeric not in ("fallback", "always"):
-        raise WindgraphError(f"numeric must be one of 'fallback', 'always', got {numeric!r}")
+    at_least(nodes, 3, "nodes")
+    check_choice(numeric, ("fallback", "always"), "numeric")
     guess = None if initial_guess is None else as_points(initial_guess, "initial_guess")
     bounds, barriers = problem.grid.bounds, problem.barriers
     tol = FEASIBILITY_RTOL * _extent(bounds)

@@ -19,7 +19,7 @@ from ..model.barriers import Barrier, Circle, HalfPlanes
 from ..model.costs import TimeCost
 from ..model.problem import Problem
 from ..model.wind import WindField
-from ..validation import as_point, as_points
+from ..validation import as_point, as_points, at_least, positive_number
 from .checks import FEASIBILITY_RTOL, _extent, path_violation
 from .closed_forms import _arc_factor, _rotate
 from .result import Method, MethodKind, Objective, OptimalPath
@@ -465,10 +465,8 @@ def collocate(
     path = as_points(guess, "guess")
     if path.ndim != 2 or len(path) < 2:
         raise WindgraphError(f"guess must have shape (K, 2) with K >= 2, got {path.shape}")
-    if nodes < 3:
-        raise WindgraphError(f"nodes must be >= 3, got {nodes!r}")
-    if not (np.isfinite(final_time) and final_time > 0):
-        raise WindgraphError(f"final_time must be a finite number > 0, got {final_time!r}")
+    at_least(nodes, 3, "nodes")
+    positive_number(final_time, "final_time")
     n = nodes
     objective: Objective = "time" if isinstance(problem.cost, TimeCost) else "fuel"
     bounds = problem.grid.bounds

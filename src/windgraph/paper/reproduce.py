@@ -29,6 +29,7 @@ from ..io.export import write_json, write_text
 from ..io.scenario import scenario_from_dict
 from ..optimal import optimal_path
 from ..planner import fly, plan_fleet
+from ..validation import cpu_count
 from .data import (
     PAPER_ASSIGNMENT,
     PAPER_COST,
@@ -197,7 +198,7 @@ def reproduce(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    workers = workers or min(4, os.cpu_count() or 1)
+    workers = workers or min(4, cpu_count())
     cases: dict[tuple[ProblemName, str], CaseResult] = {}
     optima: dict[tuple[ProblemName, int, int], dict[str, Any]] = {}
     conv: list[dict[str, Any]] = []

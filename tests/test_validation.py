@@ -1,0 +1,57 @@
+"""The shared validation layer (windgraph.validation)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from windgraph.errors import WindgraphError
+from windgraph.validation import (
+    as_point,
+    at_least,
+    check_choice,
+    check_fields_out,
+    cpu_count,
+    node_numbers,
+    positive_number,
+    worker_count,
+)
+
+
+def test_node_numbers_are_whole_and_in_range_never_wrapped():
+    np.testing.assert_array_equal(node_numbers([3, 0, 8], 9, "targets"), [3, 0, 8])
+    np.testing.assert_array_equal(node_numbers(np.array([2.0, 5.0]), 9, "t"), [2, 5])
+    assert node_numbers(np.zeros(0), 9, "t").dtype == np.intp
+    for bad, match in (([1.5], "targets must be integer node numbers"),
+                       ([np.nan], "integer node numbers"), ([-1], r"in \[0, 9\), got -1"),
+                       ([2, 9], "got 9")):
+        with pytest.raises(WindgraphError, match=match):
+            node_numbers(bad, 9, "targets")
+
+
+def test_numbers_and_choices_name_the_argument():
+    assert positive_number(0.5, "dt") == 0.5
+    for bad in (0.0, -1.0, float("inf"), float("nan")):
+        with pytest.raises(WindgraphError, match="dt must be a finite number > 0"):
+            positive_number(bad, "dt")
+    assert at_least(3, 3, "nodes") == 3
+    with pytest.raises(WindgraphError, match="nodes must be >= 3, got 2"):
+        at_least(2, 3, "nodes")
+    check_choice("b", ("a", "b"), "mode")
+    with pytest.raises(WindgraphError, match="mode must be one of a, b, got 'c'"):
+        check_choice("c", ("a", "b"), "mode")
+    with pytest.raises(WindgraphError, match=r"shape \(2,\)"):
+        as_point([[1.0, 2.0]], "start")
+
+
+def test_worker_count_is_between_one_and_the_tasks():
+    assert worker_count(None, 1000) == min(cpu_count(), 1000) >= 1
+    assert worker_count(8, 3) == 3 and worker_count(0, 5) == 1 and worker_count(4, 0) == 1
+
+
+def test_fields_out_must_match_the_roots_and_nodes():
+    check_fields_out((np.zeros((2, 5)), np.zeros((2, 5), np.int32)), 2, 5)
+    for out in ((np.zeros((2, 5)), np.zeros((2, 5), np.int64)),
+                (np.zeros((3, 5)), np.zeros((3, 5), np.int32))):
+        with pytest.raises(WindgraphError, match="out must be"):
+            check_fields_out(out, 2, 5)
