@@ -18,7 +18,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-MODULES = ("scale", "online")
+MODULES = ("scale", "online", "startup")
 
 
 def main(argv: list[str] | None = None) -> int:

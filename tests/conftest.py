@@ -7,6 +7,7 @@ failure reproduces; each test module names its own tolerances.
 from __future__ import annotations
 
 import copy
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,36 @@ from windgraph import (
 # deadline (the first call of a numpy kernel can be slow on a cold machine).
 settings.register_profile("windgraph", database=None, deadline=None)
 settings.load_profile("windgraph")
+
+#: Optional extras the tests may need: marker -> (module it needs, extra that installs it).
+#: A test marked ``@pytest.mark.needs_numba`` (etc.) is skipped cleanly when its module is
+#: not installed, so that ``pip install windgraph[test]`` alone gives a green suite;
+#: ``make test`` installs every extra, so nothing is skipped there (python-control's
+#: conftest does the same for slycot).
+OPTIONAL_EXTRAS = {
+    "needs_numba": ("numba", "fast"),
+    "needs_dask": ("distributed", "distributed"),
+    "needs_matplotlib": ("matplotlib", "plot"),
+}
+
+
+def has_module(name: str) -> bool:
+    """Whether ``name`` can be imported (without importing it)."""
+    try:
+        return importlib.util.find_spec(name) is not None
+    except (ImportError, ValueError):  # pragma: no cover - a broken installation
+        return False
+
+
+def pytest_collection_modifyitems(config, items):
+    missing = {marker: (module, extra) for marker, (module, extra) in OPTIONAL_EXTRAS.items()
+               if not has_module(module)}
+    for item in items:
+        for marker, (module, extra) in missing.items():
+            if marker in item.keywords:
+                item.add_marker(pytest.mark.skip(
+                    reason=f"needs {module} (pip install 'windgraph[{extra}]')"))
+
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = REPO / "examples"

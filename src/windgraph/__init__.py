@@ -48,33 +48,107 @@ optimal_path         the true optimum of a start-target pair (closed forms, cert
 See docs/numerics.md for the methods and docs/scenario.md for the file format.
 """
 
-from .errors import (
-    AssignmentError,
-    MemoryLimitError,
-    OutsideDomainError,
-    RoadmapMismatchError,
-    ScenarioError,
-    WindgraphError,
-)
-from .io.scenario import Scenario, load_scenario, scenario_from_dict
-from .model.barriers import Circle, HalfPlanes, Polygon
-from .model.controls import BoxControl, DiskControl
-from .model.costs import CustomCost, FuelCost, TimeCost
-from .model.edge_costs import edge_costs, solve_segments
-from .model.grid import Grid
-from .model.problem import Fleet, Problem
-from .model.wind import CallableWind, ExpressionWind, RotationWind, UniformWind
-from .offline.graph import Graph, build_graph
-from .offline.roadmap import Roadmap
-from .online.assignment import Assignment, assign
-from .online.guidance import FleetGuidance, GuidanceStatus
-from .online.reference import Reference
-from .online.simulation import Flight, SimulationResult, simulate
-from .online.stops import StopReason
-from .optimal import OptimalPath, optimal_path
-from .planner import FleetPlan, fly, plan_fleet, scenario_roadmap
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+#: Where each public name lives: imported on first use (PEP 562), so that
+#: ``import windgraph`` (and the command line's start-up) loads no more than it needs.
+_EXPORTS: dict[str, str] = {
+    "Assignment": ".online.assignment",
+    "AssignmentError": ".errors",
+    "BoxControl": ".model.controls",
+    "CallableWind": ".model.wind",
+    "Circle": ".model.barriers",
+    "CustomCost": ".model.costs",
+    "DiskControl": ".model.controls",
+    "ExpressionWind": ".model.wind",
+    "Fleet": ".model.problem",
+    "FleetGuidance": ".online.guidance",
+    "FleetPlan": ".planner",
+    "Flight": ".online.simulation",
+    "FuelCost": ".model.costs",
+    "Graph": ".offline.graph",
+    "Grid": ".model.grid",
+    "GuidanceStatus": ".online.guidance",
+    "HalfPlanes": ".model.barriers",
+    "MemoryLimitError": ".errors",
+    "OptimalPath": ".optimal",
+    "OutsideDomainError": ".errors",
+    "Polygon": ".model.barriers",
+    "Problem": ".model.problem",
+    "Reference": ".online.reference",
+    "Roadmap": ".offline.roadmap",
+    "RoadmapMismatchError": ".errors",
+    "RotationWind": ".model.wind",
+    "Scenario": ".io.scenario",
+    "ScenarioError": ".errors",
+    "StopReason": ".online.stops",
+    "SimulationResult": ".online.simulation",
+    "TimeCost": ".model.costs",
+    "UniformWind": ".model.wind",
+    "WindgraphError": ".errors",
+    "assign": ".online.assignment",
+    "build_graph": ".offline.graph",
+    "edge_costs": ".model.edge_costs",
+    "fly": ".planner",
+    "load_scenario": ".io.scenario",
+    "optimal_path": ".optimal",
+    "plan_fleet": ".planner",
+    "scenario_from_dict": ".io.scenario",
+    "scenario_roadmap": ".planner",
+    "simulate": ".online.simulation",
+    "solve_segments": ".model.edge_costs",
+}
+
+if TYPE_CHECKING:  # pragma: no cover - what the lazy names are, for type checkers
+    from .errors import (
+        AssignmentError,
+        MemoryLimitError,
+        OutsideDomainError,
+        RoadmapMismatchError,
+        ScenarioError,
+        WindgraphError,
+    )
+    from .io.scenario import Scenario, load_scenario, scenario_from_dict
+    from .model.barriers import Circle, HalfPlanes, Polygon
+    from .model.controls import BoxControl, DiskControl
+    from .model.costs import CustomCost, FuelCost, TimeCost
+    from .model.edge_costs import edge_costs, solve_segments
+    from .model.grid import Grid
+    from .model.problem import Fleet, Problem
+    from .model.wind import CallableWind, ExpressionWind, RotationWind, UniformWind
+    from .offline.graph import Graph, build_graph
+    from .offline.roadmap import Roadmap
+    from .online.assignment import Assignment, assign
+    from .online.guidance import FleetGuidance, GuidanceStatus
+    from .online.reference import Reference
+    from .online.simulation import Flight, SimulationResult, simulate
+    from .online.stops import StopReason
+    from .optimal import OptimalPath, optimal_path
+    from .planner import FleetPlan, fly, plan_fleet, scenario_roadmap
+
+
+#: Subpackages and modules reachable as attributes (``windgraph.optimal``) without import.
+_SUBMODULES = ("fields", "io", "model", "offline", "online", "optimal", "paper", "planner",
+               "validation", "options", "errors", "cli")
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None and name in _SUBMODULES:
+        return importlib.import_module(f".{name}", __name__)
+    if module is None:
+        raise AttributeError(f"module 'windgraph' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value  # the next access is a plain lookup
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
 
 __all__ = [
     "Assignment",

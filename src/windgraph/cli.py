@@ -19,21 +19,25 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from . import __version__
 from .errors import WindgraphError
-from .fields.shortest_paths import DEFAULT_MEMORY_LIMIT, METHODS
-from .io.scenario import Scenario, load_scenario
-from .online.assignment import ASSIGNMENT_METHODS
-from .online.guidance import GUIDANCE_MODES
-from .planner import FleetPlan, fly, plan_fleet, scenario_roadmap
+from .options import ASSIGNMENT_METHODS, DEFAULT_MEMORY_LIMIT, GUIDANCE_MODES
+from .options import SHORTEST_PATH_METHODS as METHODS
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .io.scenario import Scenario
+    from .planner import FleetPlan
+
+# Each command imports what it needs when it runs (numpy, scipy, shapely, the planner):
+# ``windgraph --help`` loads none of them, and no command loads optimal/ or paper/
+# unless it uses them.
 
 EXIT_USAGE = 2
 
@@ -48,7 +52,7 @@ def _positive_float(text: str) -> float:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (np.isfinite(value) and value > 0):
+    if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
     return value
 
@@ -123,6 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) -> FleetPlan:
+    from .planner import plan_fleet, scenario_roadmap
+
     def notify(msg: str) -> None:
         print(f"windgraph: {msg}", file=sys.stderr)
 
@@ -134,7 +140,7 @@ def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) ->
 
 
 def _fmt(x: float, width: int = 10) -> str:
-    return f"{x:{width}.4f}" if np.isfinite(x) else f"{'unreach.':>{width}}"
+    return f"{x:{width}.4f}" if math.isfinite(x) else f"{'unreach.':>{width}}"
 
 
 def _point(p) -> str:
@@ -142,6 +148,8 @@ def _point(p) -> str:
 
 
 def cmd_costs(args: argparse.Namespace) -> int:
+    from .io.scenario import load_scenario
+
     scenario = load_scenario(args.scenario)
     plan = _plan(args, scenario, assign_targets=False)
     if args.json:
@@ -161,6 +169,8 @@ def cmd_costs(args: argparse.Namespace) -> int:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    from .io.scenario import load_scenario
+
     scenario = load_scenario(args.scenario)
     plan = _plan(args, scenario, assign_targets=True)
     record = plan.plan_dict()
@@ -177,6 +187,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from .io.scenario import load_scenario
+    from .planner import fly
+
     if args.trajectories:
         from .io.export import check_trajectory_path
 
@@ -207,6 +220,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _target_nodes(args: argparse.Namespace, scenario: Scenario):
+    import numpy as np
+
     grid = scenario.problem.grid
     if args.targets == "all":
         return None
@@ -252,6 +267,9 @@ class _ProgressBar:
 
 
 def cmd_roadmap(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .io.scenario import load_scenario
     from .offline.roadmap import Roadmap
 
     scenario = load_scenario(args.scenario)

@@ -152,6 +152,24 @@ def plan_fleet(
         A roadmap already built for this scenario (see :func:`scenario_roadmap`).
     assign_targets : bool
         ``False`` stops after the cost matrix (``windgraph costs``).
+
+    Examples
+    --------
+    Two UAVs on a 5 x 5 grid in a tail wind of 1 with airspeed 2: along the wind the
+    ground speed is 3, so 4 length units take 4/3.
+
+    >>> from windgraph import (DiskControl, Fleet, Grid, Problem, Scenario, TimeCost,
+    ...                        UniformWind, plan_fleet)
+    >>> grid = Grid.from_bounds([[0.0, 4.0], [0.0, 4.0]], (5, 5))
+    >>> problem = Problem(grid, 1.5, UniformWind((1.0, 0.0)), DiskControl(2.0), TimeCost())
+    >>> fleet = Fleet(starts=np.array([[0.0, 0.0], [0.0, 4.0]]),
+    ...               targets=np.array([[4.0, 0.0], [4.0, 4.0]]))
+    >>> plan = plan_fleet(Scenario(problem, fleet))
+    >>> plan.cost_matrix.round(4)
+    array([[1.3333, 2.1943],
+           [2.1943, 1.3333]])
+    >>> plan.assignment.targets
+    array([0, 1])
     """
     fleet = scenario.require_fleet()
     grid = scenario.problem.grid
@@ -173,6 +191,17 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
 
     The scenario's ``[simulation]`` settings are the defaults; the plan's
     :attr:`~FleetPlan.references` (if any) are followed unless ``references`` is given.
+
+    Examples
+    --------
+    >>> from windgraph import (DiskControl, Fleet, Grid, Problem, Scenario, TimeCost,
+    ...                        UniformWind, fly, plan_fleet)
+    >>> grid = Grid.from_bounds([[0.0, 4.0], [0.0, 4.0]], (5, 5))
+    >>> problem = Problem(grid, 1.5, UniformWind((1.0, 0.0)), DiskControl(2.0), TimeCost())
+    >>> fleet = Fleet(starts=np.array([[0.0, 0.0]]), targets=np.array([[4.0, 0.0]]))
+    >>> result = fly(plan_fleet(Scenario(problem, fleet)), dt=0.01, engine="numpy")
+    >>> result.all_arrived, round(result.flights[0].time, 3)
+    (True, 1.333)
     """
     a = plan._require_assignment()
     fleet = plan.scenario.require_fleet()

@@ -23,18 +23,16 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from multiprocessing import shared_memory
-from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from scipy.sparse.csgraph import dijkstra
 
+from ..options import BACKENDS, Backend
 from ..validation import check_choice, check_fields_out, node_numbers, worker_count
 from .shortest_paths import _to_next_hop
 
-Backend = Literal["auto", "numba", "scipy"]
-BACKENDS: tuple[str, ...] = ("auto", "numba", "scipy")
 Progress = Callable[[int, int], None]
 
 def numba_available() -> bool:

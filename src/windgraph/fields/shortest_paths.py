@@ -34,7 +34,7 @@ costs are the same bit for bit, next hops may differ between equal-cost paths.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -42,17 +42,16 @@ from numpy.typing import NDArray
 from scipy.sparse.csgraph import dijkstra, floyd_warshall
 
 from ..errors import MemoryLimitError, WindgraphError
+from ..options import DEFAULT_MEMORY_LIMIT, SHORTEST_PATH_METHODS, ShortestPathMethod
 from ..validation import check_choice
 
 if TYPE_CHECKING:
     from .parallel import Backend
 
-Method = Literal["dijkstra", "floyd-warshall", "implicit"]
-METHODS: tuple[str, ...] = ("dijkstra", "floyd-warshall", "implicit")
+Method = ShortestPathMethod
+METHODS = SHORTEST_PATH_METHODS
 Progress = Callable[[int, int], None]
 
-#: Default ceiling of the memory a shortest-path computation may allocate (bytes).
-DEFAULT_MEMORY_LIMIT = 4 * 2**30
 
 #: scipy.sparse.csgraph's "no predecessor" (its ``NULL_IDX``), written -1 here.
 _SCIPY_NO_PREDECESSOR = -9999

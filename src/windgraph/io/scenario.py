@@ -289,6 +289,35 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
     ------
     ScenarioError
         For an unreadable file, invalid TOML or any invalid key, naming it.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from windgraph import load_scenario
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = pathlib.Path(folder.name) / "breeze.toml"
+    >>> _ = path.write_text('''
+    ... [domain]
+    ... bounds = [[0.0, 4.0], [0.0, 4.0]]
+    ... [grid]
+    ... nodes = [5, 5]
+    ... radius = 1.5
+    ... [wind]
+    ... kind = "uniform"
+    ... velocity = [1.0, 0.0]
+    ... [control]
+    ... kind = "disk"
+    ... speed = 2.0
+    ... [cost]
+    ... kind = "time"
+    ... [fleet]
+    ... starts = [[0.0, 0.0], [0.0, 4.0]]
+    ... targets = [[4.0, 0.0], [4.0, 4.0]]
+    ... ''')
+    >>> scenario = load_scenario(path)
+    >>> scenario.problem.grid.n_nodes, scenario.require_fleet().n_uavs
+    (25, 2)
+    >>> folder.cleanup()
     """
     p = Path(path)
     try:

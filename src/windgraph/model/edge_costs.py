@@ -26,7 +26,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize_scalar
 
 from .controls import ControlSet
 from .costs import CustomCost, FuelCost, RunningCost, TimeCost
@@ -136,6 +135,7 @@ def _closed_form_cost_xy(d0, d1, w0, w1, dt, cost: TimeCost | FuelCost):
 
 def _numeric_duration(d, w, m, tau_lo, tau_hi, cost: CustomCost):
     """Bounded Brent search of ``L(m, d tau - w) / tau`` over each rate interval."""
+    from scipy.optimize import minimize_scalar  # only custom costs need scipy.optimize
 
     def edge_cost(tau, k):
         u = d[k] * tau - w[k]
@@ -166,6 +166,16 @@ def solve_segments(
     """Solve eq. 10 for E segments: cost, optimal duration and optimal control.
 
     Arguments as for :func:`optimal_duration`.
+
+    Examples
+    --------
+    Three length units downwind (wind 1, disk of airspeed 2): the least fuel is a drift.
+
+    >>> from windgraph import DiskControl, FuelCost, solve_segments
+    >>> s = solve_segments(np.array([[3.0, 0.0]]), np.array([[1.0, 0.0]]), DiskControl(2.0),
+    ...                    FuelCost())
+    >>> s.cost, s.duration, s.control
+    (array([0.]), array([3.]), array([[0., 0.]]))
     """
     d = np.asarray(d, dtype=float)
     w = np.asarray(w, dtype=float)
@@ -186,6 +196,15 @@ def edge_costs(
     """Eq. 10 edge weights, shape (E,): ``min L * dt``, ``inf`` where no edge exists.
 
     Same arguments as :func:`optimal_duration`; skips the controls (graph building).
+
+    Examples
+    --------
+    Least time over 3 length units with and against a wind of 1, airspeed 2:
+
+    >>> from windgraph import DiskControl, TimeCost, edge_costs
+    >>> edge_costs(np.array([[3.0, 0.0], [-3.0, 0.0]]), np.array([[1.0, 0.0], [1.0, 0.0]]),
+    ...            DiskControl(2.0), TimeCost())
+    array([1., 3.])
     """
     d = np.asarray(d, dtype=float)
     w = np.asarray(w, dtype=float)

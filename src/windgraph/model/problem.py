@@ -12,12 +12,12 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import WindgraphError
+from ..options import ASSIGNMENT_METHODS, AssignmentMethod
 from ..validation import positive_number
 from .barriers import Barrier, any_contains
 from .controls import ControlSet
@@ -25,8 +25,7 @@ from .costs import RunningCost
 from .grid import Grid
 from .wind import WindField
 
-AssignmentMethod = Literal["permutations", "hungarian", "bottleneck"]
-ASSIGNMENT_METHODS: tuple[str, ...] = ("permutations", "hungarian", "bottleneck")
+__all__ = ["ASSIGNMENT_METHODS", "GRAPH_FORMAT", "AssignmentMethod", "Fleet", "Problem"]
 
 #: Version of the graph definition; bump it when edge weights change meaning, so that
 #: roadmaps saved by an older windgraph are not reused.

@@ -135,6 +135,17 @@ def build_graph(
     Returns
     -------
     Graph
+
+    Examples
+    --------
+    >>> from windgraph import DiskControl, Grid, Problem, TimeCost, UniformWind, build_graph
+    >>> grid = Grid.from_bounds([[0.0, 4.0], [0.0, 4.0]], (5, 5))
+    >>> problem = Problem(grid, 1.5, UniformWind((1.0, 0.0)), DiskControl(2.0), TimeCost())
+    >>> graph = build_graph(problem)  # 8-neighbourhood (r = 1.5, spacing 1)
+    >>> graph.n_nodes, graph.n_edges
+    (25, 144)
+    >>> float(graph.matrix[0, 5]), float(graph.matrix[5, 0])  # with and against the wind
+    (0.3333333333333333, 1.0)
     """
     grid = problem.grid
     n1, n2 = grid.shape

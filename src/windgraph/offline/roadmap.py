@@ -116,6 +116,17 @@ class Roadmap:
         store : path, optional
             Write the fields into a directory field store there (replacing it) and return
             a roadmap that memory-maps it.
+
+        Examples
+        --------
+        >>> from windgraph import DiskControl, Grid, Problem, Roadmap, TimeCost, UniformWind
+        >>> grid = Grid.from_bounds([[0.0, 4.0], [0.0, 4.0]], (5, 5))
+        >>> problem = Problem(grid, 1.5, UniformWind((1.0, 0.0)), DiskControl(2.0), TimeCost())
+        >>> roadmap = Roadmap.build(problem, [20])  # the field toward node 20, at (4, 0)
+        >>> float(roadmap.cost(0, 20))  # from (0, 0): 4 length units at ground speed 3
+        1.3333333333333333
+        >>> roadmap.path(0, 20)  # node k1 * 5 + k2 sits at (k1, k2)
+        array([ 0,  5, 10, 15, 20])
         """
         check_choice(method, METHODS, "method")
         n = problem.grid.n_nodes

@@ -27,15 +27,16 @@ from typing import Literal
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import linear_sum_assignment
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from ..errors import AssignmentError, WindgraphError
 from ..model.problem import ASSIGNMENT_METHODS, AssignmentMethod
 from ..validation import check_choice
 
-#: Largest number of candidate assignments ``T! / (T - M)!`` that "permutations" enumerates.
-MAX_PERMUTATIONS = 9 * 362_880  # 9 UAVs on 9 targets is 362,880; allow a little more
+#: Largest number of candidate assignments ``T! / (T - M)!`` that "permutations" enumerates:
+#: 3,265,920 = 9 x 9!. It admits every fleet of up to 9 targets (9 UAVs on 9 targets is
+#: 9! = 362,880 candidates) and 8 UAVs on 10 targets (1,814,400), not 9 on 10 (3,628,800).
+MAX_PERMUTATIONS = 9 * 362_880
 
 
 @dataclass(frozen=True)
@@ -127,6 +128,8 @@ def assign_permutations(costs: ArrayLike) -> Assignment:
 
 def assign_hungarian(costs: ArrayLike) -> Assignment:
     """Exact minimum-sum assignment (scipy's ``linear_sum_assignment``), M <= T."""
+    from scipy.optimize import linear_sum_assignment  # loaded only by the methods using it
+
     c = _validate(costs)
     _raise_unserved(c)
     rows, cols = linear_sum_assignment(c)
@@ -137,6 +140,8 @@ def assign_hungarian(costs: ArrayLike) -> Assignment:
 
 def assign_bottleneck(costs: ArrayLike) -> Assignment:
     """Minimise the largest assigned cost; among those, the smallest sum. Exact."""
+    from scipy.optimize import linear_sum_assignment
+
     c = _validate(costs)
     m, _ = c.shape
     _raise_unserved(c)
@@ -172,6 +177,13 @@ def assign(costs: ArrayLike, method: AssignmentMethod = "hungarian") -> Assignme
     costs : array_like, shape (M, T)
         Estimated costs, ``inf`` where a UAV cannot reach a target.
     method : {"permutations", "hungarian", "bottleneck"}
+
+    Examples
+    --------
+    >>> from windgraph import assign
+    >>> a = assign([[3.0, 1.0], [2.0, 5.0]], "hungarian")
+    >>> a.targets, a.costs, a.total_cost
+    (array([1, 0]), array([1., 2.]), 3.0)
     """
     check_choice(method, ASSIGNMENT_METHODS, "assignment")
     return _METHODS[method](costs)

@@ -40,7 +40,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -49,6 +48,7 @@ from ..model.barriers import any_segment_hits
 from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
+from ..options import GUIDANCE_MODES, GuidanceMode
 from ..validation import check_choice
 from .stops import StopReason
 
@@ -70,9 +70,6 @@ class GuidanceStatus(IntEnum):
 _UNREACHABLE = int(GuidanceStatus.UNREACHABLE)
 _NO_CONTROL = int(GuidanceStatus.NO_CONTROL)
 _OUTSIDE = int(GuidanceStatus.OUTSIDE)
-
-GuidanceMode = Literal["waypoint", "nearest"]
-GUIDANCE_MODES: tuple[str, ...] = ("waypoint", "nearest")
 
 # corners of a grid cell, as index offsets from its lower-left node
 _CORNERS = np.array([[0, 0], [0, 1], [1, 0], [1, 1]], dtype=np.intp)
@@ -119,6 +116,17 @@ class FleetGuidance:
         See the module docstring.
     final_radius : float, optional
         Distance within which a UAV flies straight to its target; default the mesh size.
+
+    Examples
+    --------
+    >>> from windgraph import (DiskControl, FleetGuidance, Grid, Problem, Roadmap, TimeCost,
+    ...                        UniformWind)
+    >>> grid = Grid.from_bounds([[0.0, 4.0], [0.0, 4.0]], (5, 5))
+    >>> problem = Problem(grid, 1.5, UniformWind((1.0, 0.0)), DiskControl(2.0), TimeCost())
+    >>> guide = FleetGuidance(problem, Roadmap.build(problem, [20]), [[4.0, 0.0]])
+    >>> command = guide(np.array([[0.0, 0.0]]))  # one UAV at (0, 0)
+    >>> command.velocity, command.waypoint  # full airspeed toward node 5, at (1, 0)
+    (array([[2., 0.]]), array([5]))
     """
 
     def __init__(

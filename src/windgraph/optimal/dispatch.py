@@ -87,6 +87,19 @@ def optimal_path(
         If ``start`` or ``target`` is outside the domain.
     WindgraphError
         If ``start`` or ``target`` is inside a barrier, or an argument is malformed.
+
+    Examples
+    --------
+    In a uniform wind the straight line is optimal (closed form):
+
+    >>> from windgraph import DiskControl, Grid, Problem, TimeCost, UniformWind, optimal_path
+    >>> grid = Grid.from_bounds([[0.0, 4.0], [0.0, 4.0]], (5, 5))
+    >>> problem = Problem(grid, 1.5, UniformWind((1.0, 0.0)), DiskControl(2.0), TimeCost())
+    >>> path = optimal_path(problem, (0.0, 0.0), (4.0, 0.0))
+    >>> path.cost, path.found_by.kind.name
+    (1.3333333333333333, 'CLOSED_FORM')
+    >>> path.method
+    'closed form: straight line (eq. 10, uniform wind)'
     """
     start = as_point(start, "start")
     target = as_point(target, "target")
