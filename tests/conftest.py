@@ -54,6 +54,10 @@ def has_module(name: str) -> bool:
         return False
 
 
+#: The simulation engines, the compiled one marked as needing numba.
+ENGINES = ("numpy", pytest.param("numba", marks=pytest.mark.needs_numba))
+
+
 def pytest_collection_modifyitems(config, items):
     missing = {marker: (module, extra) for marker, (module, extra) in OPTIONAL_EXTRAS.items()
                if not has_module(module)}

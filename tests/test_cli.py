@@ -433,7 +433,8 @@ def test_roadmap_command_bad_targets(capsys, tmp_path, targets, fragment):
     assert not (tmp_path / "x.npz").exists()
 
 
-@pytest.mark.parametrize("method", ["floyd-warshall", "implicit"])
+@pytest.mark.parametrize("method", [
+    "floyd-warshall", pytest.param("implicit", marks=pytest.mark.needs_numba)])
 def test_every_method_gives_the_same_costs(capsys, method):
     reference = json.loads(run(["costs", str(S4), "--json"], capsys)[1])
     code, out, _ = run(["costs", str(S4), "--json", "--method", method], capsys)

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-import distributed  # the "distributed" extra; `make test` installs it
 import numpy as np
 import pytest
 from conftest import EXAMPLES
 
 from windgraph import Roadmap, load_scenario
 from windgraph.fields.distributed import dask_roadmap
+
+distributed = pytest.importorskip("distributed", reason="needs dask.distributed (pip install "
+                                  "'windgraph[distributed]')")
+pytestmark = pytest.mark.needs_dask
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +23,8 @@ def client():
     cluster.close()
 
 
-@pytest.mark.parametrize("method", ["dijkstra", "implicit"])
+@pytest.mark.parametrize("method", [
+    "dijkstra", pytest.param("implicit", marks=pytest.mark.needs_numba)])
 def test_dask_store_matches_local_roadmap(client, tmp_path, method):
     problem = load_scenario(EXAMPLES / "fuel_s4.toml").problem
     targets = np.random.default_rng(5).choice(problem.grid.n_nodes, 37, replace=False)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import ENGINES
 
 from windgraph import (
     BoxControl,
@@ -137,7 +138,8 @@ def straight():
     return problem, roadmap
 
 
-@pytest.mark.parametrize(("engine", "dt"), [("numba", 1e-3), ("numpy", 1e-2)])
+@pytest.mark.parametrize(("engine", "dt"), [
+    pytest.param("numba", 1e-3, marks=pytest.mark.needs_numba), ("numpy", 1e-2)])
 def test_straight_flight_time_is_the_closed_form(straight, engine, dt):
     problem, roadmap = straight
     starts, targets = LINES[:, 0], LINES[:, 1]
@@ -210,7 +212,7 @@ def test_unreachable_status(walled):
     assert np.all(np.isfinite(cmd.velocity[2]))
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_unreachable_target_ends_the_flight_at_once(walled, engine):
     problem, roadmap = walled
     starts = [[2.0, 5.0], [7.0, 7.0], [1.2, 8.9]]
@@ -227,13 +229,13 @@ def test_unreachable_target_ends_the_flight_at_once(walled, engine):
     assert result.steps <= np.ceil(free.time / result.dt) + 1
 
 
-def test_unreachable_alone_takes_no_steps(walled):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_unreachable_alone_takes_no_steps(walled, engine):
     problem, roadmap = walled
-    for engine in ("numpy", "numba"):
-        result = simulate(problem, roadmap, [[2.0, 5.0]], [[8.0, 5.0]], engine=engine,
-                          max_time=1e6)
-        assert result.steps == 0
-        assert not result.all_arrived
+    result = simulate(problem, roadmap, [[2.0, 5.0]], [[8.0, 5.0]], engine=engine,
+                      max_time=1e6)
+    assert result.steps == 0
+    assert not result.all_arrived
 
 
 def test_outside_status(roadmaps):
@@ -268,7 +270,8 @@ def test_final_approach_within_s(roadmaps):
     np.testing.assert_array_equal(wide.status, GuidanceStatus.FINAL_APPROACH)
 
 
-def test_no_control_against_a_strong_wind():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_no_control_against_a_strong_wind(engine):
     grid = Grid.from_bounds(BOUNDS, (11, 11))
     problem = Problem(grid, 1.5, UniformWind((5.0, 0.0)), DiskControl(1.0), TimeCost())
     roadmap = Roadmap.build(problem, grid.nearest_node([[5.0, 5.0]]))
@@ -278,9 +281,8 @@ def test_no_control_against_a_strong_wind():
     np.testing.assert_array_equal(cmd.status, [GuidanceStatus.NO_CONTROL,
                                                GuidanceStatus.FINAL_APPROACH])
     assert np.all(np.isnan(cmd.velocity[0]))
-    for engine in ("numpy", "numba"):
-        f = simulate(problem, roadmap, p[:1], [[5.0, 5.0]], engine=engine).flights[0]
-        assert not f.arrived and f.reason == REASONS[GuidanceStatus.NO_CONTROL]
+    f = simulate(problem, roadmap, p[:1], [[5.0, 5.0]], engine=engine).flights[0]
+    assert not f.arrived and f.reason == REASONS[GuidanceStatus.NO_CONTROL]
 
 
 def test_unknown_mode_lists_the_valid_ones(roadmaps):

@@ -24,6 +24,8 @@ from windgraph import (
 )
 from windgraph.fields.implicit import ImplicitGraph, implicit_fields, implicit_support
 
+pytestmark = pytest.mark.needs_numba  # the implicit graph is a compiled kernel
+
 #: Different equal-cost paths sum in another order.
 COST_RTOL = 1e-12
 

@@ -190,7 +190,10 @@ def test_all_pairs_every_method_against_every_other(seed):
     np.testing.assert_array_equal(np.isinf(f32.D), np.isinf(fw.D))
 
 
-def test_parallel_backends_agree_with_scipy():
+@pytest.mark.parametrize(("backend", "workers"), [
+    ("scipy", 1), ("scipy", 2), pytest.param("numba", 1, marks=pytest.mark.needs_numba),
+    pytest.param("numba", 2, marks=pytest.mark.needs_numba)])
+def test_parallel_backends_agree_with_scipy(backend, workers):
     problem = load_scenario(EXAMPLES / "fuel_s4.toml").problem
     reverse = build_graph(problem, orientation="reverse").reverse()
     roots = np.random.default_rng(3).choice(problem.grid.n_nodes, 40, replace=False)
@@ -199,13 +202,11 @@ def test_parallel_backends_agree_with_scipy():
     from windgraph.fields.parallel import parallel_fields
 
     seen = []
-    for backend, workers in (("scipy", 1), ("scipy", 2), ("numba", 1), ("numba", 2)):
-        cost, hop = parallel_fields(reverse, roots, backend=backend, workers=workers,
-                                    progress=lambda done, total: seen.append((done, total)))
-        np.testing.assert_array_equal(cost, ref_cost)  # same sums along the same paths
-        _check_hops(W, cost, hop, roots)
-        assert seen[-1] == (40, 40)
-        seen.clear()
+    cost, hop = parallel_fields(reverse, roots, backend=backend, workers=workers,
+                                progress=lambda done, total: seen.append((done, total)))
+    np.testing.assert_array_equal(cost, ref_cost)  # same sums along the same paths
+    _check_hops(W, cost, hop, roots)
+    assert seen[-1] == (40, 40)
 
 
 def _check_hops(W, cost, hop, roots):

@@ -11,6 +11,7 @@ import re
 
 import numpy as np
 import pytest
+from conftest import ENGINES
 
 from windgraph import (
     BoxControl,
@@ -195,6 +196,7 @@ def compare_engines(a, b):
                                        err_msg=f"UAV {fa.uav}: {name}")
 
 
+@pytest.mark.needs_numba
 @pytest.mark.parametrize("case", CASES)
 def test_engines_agree(case):
     problem, mode = CASES[case]
@@ -209,7 +211,7 @@ def test_engines_agree(case):
         assert f.max_intrusion >= 0.0
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_circle_depth_is_the_exact_distance_to_the_circle(engine):
     """Intrusion into a Circle is ``radius - |x - center|``, not the depth in a polygon
     approximation of it (which differs by up to ~1e-4 r and splits the engines)."""
@@ -224,6 +226,7 @@ def test_circle_depth_is_the_exact_distance_to_the_circle(engine):
     np.testing.assert_allclose(f.max_intrusion, depth, rtol=1e-9)
 
 
+@pytest.mark.needs_numba
 def test_engines_agree_on_the_paper_time_example(paper):
     p = paper[0]("time", "s2")
     runs = [fly(p, dt=1e-2, engine=engine) for engine in ("numpy", "numba")]
@@ -231,6 +234,7 @@ def test_engines_agree_on_the_paper_time_example(paper):
     assert runs[0].all_arrived
 
 
+@pytest.mark.needs_numba
 def test_auto_engine_is_compiled_when_supported():
     problem, _ = CASES["disk-uniform-time"]
     roadmap = Roadmap.build(problem, GRID.nearest_node(TARGETS))
@@ -265,7 +269,7 @@ def uniform_roadmap():
     return Roadmap.build(UNIFORM, UNIFORM.grid.nearest_node(LINE[1]))
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_fuel_of_a_constant_control_is_speed_times_time(uniform_roadmap, engine):
     """Disk control, time cost, uniform wind: |u*| = 3 throughout, so fuel = 3 t."""
     f = simulate(UNIFORM, uniform_roadmap, LINE[0], LINE[1], dt=1e-2, engine=engine).flights[0]
@@ -276,7 +280,7 @@ def test_fuel_of_a_constant_control_is_speed_times_time(uniform_roadmap, engine)
     np.testing.assert_allclose(f.time, 8.0 / (1.0 + np.sqrt(8.75)), rtol=1e-4)
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_fuel_and_length_resum_from_the_trajectory(engine):
     """Recorded at every step: fuel = sum |u_k| dt_k and length = sum |p_k+1 - p_k|."""
     problem, _ = CASES["box-rotation-circle-time"]
@@ -298,7 +302,7 @@ def test_fuel_and_length_resum_from_the_trajectory(engine):
 
 
 # --- how flights end --------------------------------------------------------------------
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_time_limit_is_reported(uniform_roadmap, engine):
     result = simulate(UNIFORM, uniform_roadmap, LINE[0], LINE[1], dt=1e-2, max_time=0.5,
                       engine=engine)
@@ -310,7 +314,7 @@ def test_time_limit_is_reported(uniform_roadmap, engine):
     np.testing.assert_allclose(f.final_position, [1.0 + 0.5 * speed, 1.0], rtol=1e-9)
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_trajectory_ends_where_the_flight_ended(uniform_roadmap, engine):
     """Also at the time limit: the thinned record keeps the final sample (for plots and
     exports), not only the last multiple of the record interval."""
@@ -322,7 +326,7 @@ def test_trajectory_ends_where_the_flight_ended(uniform_roadmap, engine):
     np.testing.assert_array_equal(f.trajectory.positions[-1], f.final_position)
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_start_on_target_arrives_at_time_zero(uniform_roadmap, engine):
     starts = np.array([[9.0, 1.0], [1.0, 1.0]])
     targets = np.array([[9.0, 1.0], [9.0, 1.0]])
@@ -336,7 +340,7 @@ def test_start_on_target_arrives_at_time_zero(uniform_roadmap, engine):
     assert flying.arrived and flying.time > 0
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_no_intrusion_in_an_open_domain(uniform_roadmap, engine):
     f = simulate(UNIFORM, uniform_roadmap, LINE[0], LINE[1], dt=1e-2,
                  engine=engine).flights[0]
@@ -344,7 +348,7 @@ def test_no_intrusion_in_an_open_domain(uniform_roadmap, engine):
     assert "max_intrusion" in f.to_dict()
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_start_outside_the_domain_is_an_input_error(uniform_roadmap, engine):
     # as for a scenario file and Grid.nearest_node: a position outside is bad input
     start = np.array([[-2.0 * UNIFORM.grid.mesh_size, 1.0]])
@@ -414,7 +418,7 @@ def edge_case():
     return problem, Roadmap.build(problem, grid.nearest_node(target)), start, target
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_a_route_along_the_edge_may_bulge_past_it(edge_case, engine):
     problem, roadmap, start, target = edge_case
     f = simulate(problem, roadmap, start, target, dt=1e-2, engine=engine).flights[0]
@@ -423,7 +427,7 @@ def test_a_route_along_the_edge_may_bulge_past_it(edge_case, engine):
     assert f.barrier_depth == 0.0
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_straying_past_the_domain_tolerance_ends_the_flight(edge_case, engine):
     problem, roadmap, start, target = edge_case
     f = simulate(problem, roadmap, start, target, dt=1e-2, engine=engine,

@@ -17,6 +17,13 @@ COST_TIME, COST_FUEL = int(CostCode.TIME), int(CostCode.FUEL)
 
 # --- indexed binary heap on (key[node]) ----------------------------------------------
 @njit(cache=True, inline="always")
+def _place(heap, pos, node, i):
+    """Put ``node`` at heap slot ``i``."""
+    heap[i] = node
+    pos[node] = i
+
+
+@njit(cache=True, inline="always")
 def _sift_up(heap, pos, key, i):
     node = heap[i]
     k = key[node]
@@ -25,32 +32,26 @@ def _sift_up(heap, pos, key, i):
         pn = heap[parent]
         if key[pn] <= k:
             break
-        heap[i] = pn
-        pos[pn] = i
+        _place(heap, pos, pn, i)
         i = parent
-    heap[i] = node
-    pos[node] = i
+    _place(heap, pos, node, i)
 
 
 @njit(cache=True, inline="always")
 def _sift_down(heap, pos, key, i, size):
     node = heap[i]
     k = key[node]
-    while True:
-        child = 2 * i + 1
-        if child >= size:
-            break
-        right = child + 1
-        if right < size and key[heap[right]] < key[heap[child]]:
-            child = right
+    child = 2 * i + 1
+    while child < size:
+        if child + 1 < size and key[heap[child + 1]] < key[heap[child]]:
+            child += 1  # the smaller child
         cn = heap[child]
         if key[cn] >= k:
             break
-        heap[i] = cn
-        pos[cn] = i
+        _place(heap, pos, cn, i)
         i = child
-    heap[i] = node
-    pos[node] = i
+        child = 2 * i + 1
+    _place(heap, pos, node, i)
 
 
 @njit(cache=True, inline="always")
@@ -77,6 +78,21 @@ def _pop(heap, pos, key, size):
     return top, size
 
 
+@njit(cache=True, inline="always")
+def _start(n, root, dist, hop):
+    """A search from ``root`` over ``n`` nodes: fields reset, the heap holding the root.
+
+    Returns the heap's position index (-1 unseen, -2 settled), the heap and its size.
+    """
+    pos = np.full(n, -1, np.int32)
+    heap = np.empty(n, np.int32)
+    dist[:] = np.inf
+    hop[:] = -1
+    dist[root] = 0.0
+    hop[root] = root
+    return pos, heap, _push_or_decrease(heap, pos, dist, root, 0)
+
+
 # --- Dijkstra on a CSR graph -------------------------------------------------------------
 @njit(cache=True, nogil=True)
 def csr_dijkstra(indptr, indices, data, root, dist, hop):
@@ -87,13 +103,7 @@ def csr_dijkstra(indptr, indices, data, root, dist, hop):
     unreachable.
     """
     n = len(indptr) - 1
-    pos = np.full(n, -1, np.int32)
-    heap = np.empty(n, np.int32)
-    dist[:] = np.inf
-    hop[:] = -1
-    dist[root] = 0.0
-    hop[root] = root
-    size = _push_or_decrease(heap, pos, dist, root, 0)
+    pos, heap, size = _start(n, root, dist, hop)
     while size > 0:
         u, size = _pop(heap, pos, dist, size)
         du = dist[u]
@@ -221,13 +231,7 @@ def implicit_dijkstra(n1, n2, offsets, steps, disp, lower, spacing, wind_kind, w
     """
     n = n1 * n2
     n_off = offsets.shape[0]
-    pos = np.full(n, -1, np.int32)
-    heap = np.empty(n, np.int32)
-    dist[:] = np.inf
-    hop[:] = -1
-    dist[root] = 0.0
-    hop[root] = root
-    size = _push_or_decrease(heap, pos, dist, root, 0)
+    pos, heap, size = _start(n, root, dist, hop)
     lo0 = lower[0]
     lo1 = lower[1]
     s0 = spacing[0]

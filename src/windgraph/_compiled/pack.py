@@ -49,25 +49,12 @@ class WindCode(IntEnum):
     ROTATION = 1
 
 
-class ControlCode(IntEnum):
-    """Control sets the kernels' scalar eq. 10 handles (``kernels.segment_duration``)."""
-
-    BOX = 0
-    DISK = 1
-
-
-class CostCode(IntEnum):
-    """Running costs with a closed-form eq. 10 (``kernels.segment_duration``)."""
-
-    TIME = 0
-    FUEL = 1
-
-
-class BarrierCode(IntEnum):
-    """Barriers the compiled flight tests exactly (``flight._segment_blocked``)."""
-
-    HALFPLANES = 0
-    CIRCLE = 1
+#: Control sets the kernels' scalar eq. 10 handles (``kernels.segment_duration``).
+ControlCode = IntEnum("ControlCode", {"BOX": 0, "DISK": 1})
+#: Running costs with a closed-form eq. 10 (``kernels.segment_duration``).
+CostCode = IntEnum("CostCode", {"TIME": 0, "FUEL": 1})
+#: Barriers the compiled flight tests exactly (``flight._segment_blocked``).
+BarrierCode = IntEnum("BarrierCode", {"HALFPLANES": 0, "CIRCLE": 1})
 
 
 #: How a flight ended: the one enum of stop reasons, shared by both bindings of the loop.

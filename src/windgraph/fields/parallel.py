@@ -166,18 +166,22 @@ def _scipy_fields(reverse, roots, cost, hop, workers, progress, chunk) -> None:
     if chunk is None:
         chunk = max(1, min(32, -(-n_roots // (4 * workers))))
     starts = range(0, n_roots, chunk)
+    done = 0
+    for s, dist, pred in _scipy_chunks(reverse, roots, starts, chunk, cost.dtype.str, workers):
+        cost[s : s + len(dist)] = dist
+        hop[s : s + len(dist)] = pred
+        done += len(dist)
+        if progress is not None:
+            progress(done, n_roots)
+
+
+def _scipy_chunks(reverse, roots, starts, chunk, dtype: str, workers: int) -> Iterator:
+    """``(start, cost rows, next-hop rows)`` of each chunk of roots, as they complete."""
     if workers == 1:
-        g = reverse.astype(np.float64, copy=False)
-        _WORKER["graph"] = g
+        _WORKER["graph"] = reverse.astype(np.float64, copy=False)
         try:
-            done = 0
             for s in starts:
-                _, dist, pred = _worker_task(s, roots[s : s + chunk], cost.dtype.str)
-                cost[s : s + len(dist)] = dist
-                hop[s : s + len(dist)] = pred
-                done += len(dist)
-                if progress is not None:
-                    progress(done, n_roots)
+                yield _worker_task(s, roots[s : s + chunk], dtype)
         finally:
             _WORKER.pop("graph", None)
         return
@@ -186,16 +190,9 @@ def _scipy_fields(reverse, roots, cost, hop, workers, progress, chunk) -> None:
     try:
         with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
                                  initargs=(spec, reverse.shape)) as pool:
-            futures = [pool.submit(_worker_task, s, roots[s : s + chunk], cost.dtype.str)
-                       for s in starts]
-            done = 0
+            futures = [pool.submit(_worker_task, s, roots[s : s + chunk], dtype) for s in starts]
             for fut in _as_completed(futures):
-                s, dist, pred = fut.result()
-                cost[s : s + len(dist)] = dist
-                hop[s : s + len(dist)] = pred
-                done += len(dist)
-                if progress is not None:
-                    progress(done, n_roots)
+                yield fut.result()
     finally:
         for shm in blocks:
             shm.close()

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,41 +21,41 @@ from numpy.typing import NDArray
 from .._compiled.pack import CostCode, KernelParams
 
 
+class _ClosedFormCost:
+    """What the closed-form costs share: eq. 10 in closed form, compiled by its ``code``."""
+
+    closed_form = True
+    code: ClassVar[CostCode]
+    kind: str
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind}
+
+    def kernel_params(self) -> KernelParams:
+        return KernelParams.of(self.code)
+
+
 @dataclass(frozen=True)
-class TimeCost:
+class TimeCost(_ClosedFormCost):
     """``L(p, u) = 1``: the cost of a flight is its duration."""
 
     kind: Literal["time"] = "time"
+    code: ClassVar[CostCode] = CostCode.TIME
 
     def __call__(self, p: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.ones(np.shape(u)[:-1])
 
-    def to_dict(self) -> dict:
-        return {"kind": "time"}
-
-    closed_form = True
-
-    def kernel_params(self) -> KernelParams:
-        return KernelParams.of(CostCode.TIME)
-
 
 @dataclass(frozen=True)
-class FuelCost:
+class FuelCost(_ClosedFormCost):
     """``L(p, u) = ||u||_2``: the cost of a flight is the integral of the airspeed."""
 
     kind: Literal["fuel"] = "fuel"
+    code: ClassVar[CostCode] = CostCode.FUEL
 
     def __call__(self, p: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
         u = np.asarray(u, dtype=float)
         return np.hypot(u[..., 0], u[..., 1])
-
-    def to_dict(self) -> dict:
-        return {"kind": "fuel"}
-
-    closed_form = True
-
-    def kernel_params(self) -> KernelParams:
-        return KernelParams.of(CostCode.FUEL)
 
 
 @dataclass(frozen=True)

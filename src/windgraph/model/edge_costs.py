@@ -30,6 +30,9 @@ from numpy.typing import NDArray
 from .controls import ControlSet
 from .costs import CustomCost, FuelCost, RunningCost, TimeCost
 
+#: Arrays of 2-vectors, shape (E, 2): displacements, winds, midpoints.
+Vectors = NDArray[np.float64]
+
 
 @dataclass(frozen=True)
 class SegmentSolution:
@@ -54,13 +57,8 @@ class SegmentSolution:
         return np.isfinite(self.cost)
 
 
-def optimal_duration(
-    d: NDArray[np.float64],
-    w: NDArray[np.float64],
-    control: ControlSet,
-    cost: RunningCost,
-    midpoints: NDArray[np.float64] | None = None,
-) -> NDArray[np.float64]:
+def optimal_duration(d: Vectors, w: Vectors, control: ControlSet, cost: RunningCost,
+                     midpoints: Vectors | None = None) -> NDArray[np.float64]:
     """Optimal ``dt`` of eq. 10 for each segment, ``inf`` where infeasible.
 
     Parameters
@@ -156,13 +154,15 @@ def _numeric_duration(d, w, m, tau_lo, tau_hi, cost: CustomCost):
     return out
 
 
-def solve_segments(
-    d: NDArray[np.float64],
-    w: NDArray[np.float64],
-    control: ControlSet,
-    cost: RunningCost,
-    midpoints: NDArray[np.float64] | None = None,
-) -> SegmentSolution:
+def _durations(d, w, control: ControlSet, cost: RunningCost, midpoints):
+    """``d`` and ``w`` as float arrays and :func:`optimal_duration` of them."""
+    d = np.asarray(d, dtype=float)
+    w = np.asarray(w, dtype=float)
+    return d, w, optimal_duration(d, w, control, cost, midpoints)
+
+
+def solve_segments(d: Vectors, w: Vectors, control: ControlSet, cost: RunningCost,
+                   midpoints: Vectors | None = None) -> SegmentSolution:
     """Solve eq. 10 for E segments: cost, optimal duration and optimal control.
 
     Arguments as for :func:`optimal_duration`.
@@ -177,22 +177,15 @@ def solve_segments(
     >>> s.cost, s.duration, s.control
     (array([0.]), array([3.]), array([[0., 0.]]))
     """
-    d = np.asarray(d, dtype=float)
-    w = np.asarray(w, dtype=float)
-    dt = optimal_duration(d, w, control, cost, midpoints)
+    d, w, dt = _durations(d, w, control, cost, midpoints)
     with np.errstate(divide="ignore", invalid="ignore"):
         u = d / dt[..., None] - w  # -w where infeasible (dt = inf): masked below
     u[~np.isfinite(dt)] = np.nan
     return SegmentSolution(cost=_cost_of(d, w, dt, u, cost, midpoints), duration=dt, control=u)
 
 
-def edge_costs(
-    d: NDArray[np.float64],
-    w: NDArray[np.float64],
-    control: ControlSet,
-    cost: RunningCost,
-    midpoints: NDArray[np.float64] | None = None,
-) -> NDArray[np.float64]:
+def edge_costs(d: Vectors, w: Vectors, control: ControlSet, cost: RunningCost,
+               midpoints: Vectors | None = None) -> NDArray[np.float64]:
     """Eq. 10 edge weights, shape (E,): ``min L * dt``, ``inf`` where no edge exists.
 
     Same arguments as :func:`optimal_duration`; skips the controls (graph building).
@@ -206,9 +199,7 @@ def edge_costs(
     ...            DiskControl(2.0), TimeCost())
     array([1., 3.])
     """
-    d = np.asarray(d, dtype=float)
-    w = np.asarray(w, dtype=float)
-    dt = optimal_duration(d, w, control, cost, midpoints)
+    d, w, dt = _durations(d, w, control, cost, midpoints)
     if isinstance(cost, CustomCost):
         with np.errstate(divide="ignore", invalid="ignore"):
             u = d / dt[..., None] - w

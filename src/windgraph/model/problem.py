@@ -36,6 +36,9 @@ GRAPH_FORMAT = 1
 class Problem:
     """The off-line problem (paper Section 3.1-3.2).
 
+    Everything that determines the graph and its edge weights; :attr:`fingerprint`
+    identifies it, and a saved roadmap is reused only for the problem it was built for.
+
     Attributes
     ----------
     grid : Grid
