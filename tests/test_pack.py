@@ -86,9 +86,9 @@ def test_barriers_are_packed_exactly_and_polygons_refused():
     assert empty is not None and empty.hp_a.shape == (0, 1, 2) and empty.circles.shape == (0, 3)
     assert pack_barriers((disk, Polygon.create([[0, 0], [1, 0], [0, 1]]))) is None
     flight = pack_flight(problem(barriers=(wedge, disk)))
-    assert flight is not None and set(flight) == {
-        "wind_kind", "wind_params", "control", "umax0", "umax1", "speed", "cost",
-        "hp_a", "hp_b", "hp_n", "circles"}
+    assert flight is not None
+    assert flight.model.wind_kind == WindCode.ROTATION and flight.barriers.hp_n.tolist() == [2]
+    assert flight.barriers.circles.tolist() == [[0.5, 1.0, 0.25]]
 
 
 def test_compiled_wind_equals_the_numpy_wind_bit_for_bit():

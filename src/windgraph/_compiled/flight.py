@@ -2,7 +2,7 @@
 
 The loop itself is :func:`windgraph.online.closed_loop.make_fly`, written once; this
 module supplies the physics it needs as numba functions over a problem packed into
-arrays (:class:`windgraph.online.simulation.PackedProblem`: rotation/uniform wind,
+arrays (:class:`windgraph._compiled.pack.FlightProblem`: rotation/uniform wind,
 box/disk control, time/fuel cost, half-plane/circle barriers) and compiles it. The scalar eq. 10
 (``segment_duration``) and wind are the ones the implicit-graph Dijkstra uses.
 
@@ -91,43 +91,45 @@ def _depth(hp_a, hp_b, hp_n, circles, x0, x1):
 
 @njit(cache=True, inline="always")
 def _wind(phys, x0, x1):
-    return wind_at(phys.wind_kind, phys.wind_params, x0, x1)
+    return wind_at(phys.model.wind_kind, phys.model.wind_params, x0, x1)
 
 
 @njit(cache=True, error_model="numpy")
 def _duration(phys, d0, d1, w0, w1, m0, m1):
-    return segment_duration(d0, d1, w0, w1, phys.control, phys.umax0, phys.umax1,
-                            phys.speed, phys.cost)
+    m = phys.model
+    return segment_duration(d0, d1, w0, w1, m.control, m.umax0, m.umax1, m.speed, m.cost)
 
 
 @njit(cache=True)
 def _barrier_depth(phys, x0, x1):
-    return _depth(phys.hp_a, phys.hp_b, phys.hp_n, phys.circles, x0, x1)
+    b = phys.barriers
+    return _depth(b.hp_a, b.hp_b, b.hp_n, b.circles, x0, x1)
 
 
 @njit(cache=True)
 def _blocked(phys, p0, p1, q0, q1):
-    return _segment_blocked(phys.hp_a, phys.hp_b, phys.hp_n, phys.circles, p0, p1, q0, q1)
+    b = phys.barriers
+    return _segment_blocked(b.hp_a, b.hp_b, b.hp_n, b.circles, p0, p1, q0, q1)
 
 
 @njit(cache=True)
 def _hover_ok(phys, w0, w1):
-    if phys.control == CONTROL_BOX:
-        return (abs(w0) <= phys.umax0 * (1 + HOVER_RTOL)
-                and abs(w1) <= phys.umax1 * (1 + HOVER_RTOL))
-    return math.hypot(w0, w1) <= phys.speed * (1 + HOVER_RTOL)
+    m = phys.model
+    if m.control == CONTROL_BOX:
+        return abs(w0) <= m.umax0 * (1 + HOVER_RTOL) and abs(w1) <= m.umax1 * (1 + HOVER_RTOL)
+    return math.hypot(w0, w1) <= m.speed * (1 + HOVER_RTOL)
 
 
 @njit(cache=True)
 def _running(phys, x0, x1, u0, u1):
-    if phys.cost == COST_FUEL:
+    if phys.model.cost == COST_FUEL:
         return math.hypot(u0, u1)
     return 1.0
 
 
 @njit(cache=True)
 def _has_barriers(phys):
-    return len(phys.hp_n) + len(phys.circles) > 0
+    return len(phys.barriers.hp_n) + len(phys.barriers.circles) > 0
 
 
 #: The closed loop, compiled: ``fly(packed, guide, fleet, stepping, outcome)``.

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -82,8 +82,7 @@ class Compilable(Protocol):
         ...
 
 
-@dataclass(frozen=True, eq=False)
-class KernelModel:
+class KernelModel(NamedTuple):
     """Wind, control set and running cost as the kernels take them.
 
     Attributes
@@ -108,8 +107,7 @@ class KernelModel:
     cost: int
 
 
-@dataclass(frozen=True, eq=False)
-class KernelBarriers:
+class KernelBarriers(NamedTuple):
     """Barriers as the compiled flight takes them.
 
     Attributes
@@ -128,6 +126,13 @@ class KernelBarriers:
     hp_b: NDArray[np.float64]
     hp_n: NDArray[np.int64]
     circles: NDArray[np.float64]
+
+
+class FlightProblem(NamedTuple):
+    """What the compiled flight takes of a problem (``phys`` of ``flight.fly``)."""
+
+    model: KernelModel
+    barriers: KernelBarriers
 
 
 def unsupported(problem: Problem, engine: str = "the compiled kernels") -> str | None:
@@ -176,15 +181,15 @@ def pack_barriers(barriers: tuple[Compilable, ...]) -> KernelBarriers | None:
                           circles=np.array(circles, dtype=float).reshape(-1, 3))
 
 
-def pack_flight(problem: Problem) -> dict[str, Any] | None:
-    """Every problem argument of the compiled flight by name; ``None`` if unsupported."""
+def pack_flight(problem: Problem) -> FlightProblem | None:
+    """The problem for the compiled flight; ``None`` if a part has no compiled form."""
     model = pack_model(problem)
     barriers = pack_barriers(problem.barriers)
     if model is None or barriers is None:
         return None
-    return {**vars(model), **vars(barriers)}
+    return FlightProblem(model, barriers)
 
 
-__all__ = ["BarrierCode", "Compilable", "ControlCode", "CostCode", "EndCode", "KernelBarriers",
-           "KernelModel", "KernelParams", "WindCode", "pack_barriers", "pack_flight",
-           "pack_model", "unsupported"]
+__all__ = ["BarrierCode", "Compilable", "ControlCode", "CostCode", "EndCode", "FlightProblem",
+           "KernelBarriers", "KernelModel", "KernelParams", "WindCode", "pack_barriers",
+           "pack_flight", "pack_model", "unsupported"]

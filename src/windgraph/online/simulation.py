@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,6 +45,9 @@ from .closed_loop import FleetArrays, Outcome, ProblemPhysics, Stepping, fly_pyt
 from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
 from .reference import Reference, pack_references
 from .stops import StopReason
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .._compiled.pack import FlightProblem
 
 Engine = Literal["auto", "numpy", "numba"]
 
@@ -370,28 +373,9 @@ def _load_kernel(required: bool):
     return _flight_kernel
 
 
-class PackedProblem(NamedTuple):
-    """A problem as the compiled physics takes it: the fields of
-    :class:`~windgraph._compiled.pack.KernelModel` and
-    :class:`~windgraph._compiled.pack.KernelBarriers`, as one tuple for numba."""
-
-    wind_kind: int
-    wind_params: NDArray[np.float64]
-    control: int
-    umax0: float
-    umax1: float
-    speed: float
-    cost: int
-    hp_a: NDArray[np.float64]
-    hp_b: NDArray[np.float64]
-    hp_n: NDArray[np.int64]
-    circles: NDArray[np.float64]
-
-
-def _pack_for_kernel(problem: Problem) -> PackedProblem | None:
+def _pack_for_kernel(problem: Problem) -> FlightProblem | None:
     """The problem for the compiled physics (:func:`~windgraph._compiled.pack.pack_flight`),
     or None if unsupported."""
     from .._compiled.pack import pack_flight
 
-    packed = pack_flight(problem)
-    return None if packed is None else PackedProblem(**packed)
+    return pack_flight(problem)
