@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterable
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -20,7 +21,7 @@ from ..validation import as_points
 from .chain import chain_cost
 from .constraints import convex_pieces
 from .seeds import SIMPLIFY_RTOL, drift_seeds, graph_seed, simplify
-from .solver import ChainResult, _clear, optimise_chain
+from .solver import ChainResult, _clear, optimise_chain, self_converged
 from .types import (
     RefinedPairs,
     RefinedPath,
@@ -29,6 +30,14 @@ from .types import (
     RefineStatus,
     SeedKind,
 )
+
+#: Seeds whose chain costs more than this fraction above the cheapest seed's are dropped.
+SEED_RTOL = 0.05
+#: Screening of refine_pairs: a pair is refined to the full resolution when some
+#: assignment using it costs (on the coarse refined costs) within this fraction of the best.
+SCREEN_RTOL = 0.005
+#: Screening needs one assignment solve per pair; above this many pairs it is skipped.
+SCREEN_MAX_PAIRS = 400
 
 
 def _point(value: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -68,12 +77,63 @@ def _trajectory(problem: Problem, x: NDArray[np.float64]):
 
 def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
           status: RefineStatus, reason: RefineReason | None, seed: SeedKind | None,
-          segments: int, method: str, t0: float) -> RefinedPath:
+          segments: int, method: str, t0: float,
+          levels: tuple[tuple[int, float], ...] = ()) -> RefinedPath:
     x, times, controls, cost = _trajectory(problem, x)
     return RefinedPath(times=times, positions=x, controls=controls, cost=cost,
                        graph_cost=graph_cost, status=status, reason=reason,
                        seed_cost=seed_cost, seed=seed, segments=segments, method=method,
-                       seconds=time.perf_counter() - t0)
+                       seconds=time.perf_counter() - t0, levels=levels)
+
+
+def _grow(problem: Problem, pieces, seed: NDArray[np.float64], start, target,
+          options: RefineOptions, backend: str, extent: float
+          ) -> tuple[SeedKind, ChainResult] | RefineReason:
+    """Optimise the seeds coarse to fine: the graph path's and (fuel) the drift paths'.
+
+    Every seed within :data:`SEED_RTOL` of the cheapest gets the coarsest level; the best
+    result goes on to the finer ones. Returns the seed's kind and the chain, or the
+    reason of the first failure when every seed's NLP failed.
+    """
+    def coarse(path: NDArray[np.float64]) -> NDArray[np.float64]:
+        # few enough legs for the coarsest level (the tolerance doubles until they fit)
+        tol = SIMPLIFY_RTOL * extent
+        out = simplify(problem, path, tol)
+        for _ in range(8):
+            if len(out) - 1 <= options.initial_segments:
+                break
+            tol *= 2.0
+            out = simplify(problem, path, tol)
+        return out
+
+    seeds: list[tuple[SeedKind, NDArray[np.float64]]] = [(SeedKind.GRAPH, coarse(seed))]
+    use_drift = (isinstance(problem.cost, FuelCost) if options.drift_seeds is None
+                 else options.drift_seeds)
+    if use_drift:
+        seeds += [(SeedKind.DRIFT, coarse(path))
+                  for path in drift_seeds(problem, start, target, options.drift_samples)]
+    if len(seeds) > 1:  # only seeds near the cheapest are worth an NLP
+        costs = [chain_cost(chain, problem.wind, problem.control, problem.cost)
+                 for _, chain in seeds]
+        cheapest = min(costs)
+        seeds = [seed_ for seed_, c in zip(seeds, costs, strict=True)
+                 if c <= cheapest * (1.0 + SEED_RTOL)]
+    results: list[tuple[SeedKind, ChainResult]] = []
+    failures: list[RefineReason] = []
+    for kind, chain in seeds:  # the coarsest level of every seed
+        result = optimise_chain(problem, pieces, chain, options, backend,
+                                max_levels=1 if len(seeds) > 1 else None)
+        if result.reason is not None:
+            failures.append(result.reason)
+        else:
+            results.append((kind, result))
+    if not results:
+        return failures[0]
+    kind, best = min(results, key=lambda item: item[1].cost)
+    if len(seeds) > 1 and not self_converged(np.inf, best.cost, len(best.vertices) - 1,
+                                             options):  # the best seed, coarse to fine
+        best = optimise_chain(problem, pieces, best.vertices, options, backend, resume=best)
+    return kind, best
 
 
 def _backend(options: RefineOptions) -> str:
@@ -94,6 +154,7 @@ def refine_path(
     target: ArrayLike,
     *,
     options: RefineOptions | None = None,
+    _resume: RefinedPath | None = None,
 ) -> RefinedPath:
     """Refine the graph's path from ``start`` to ``target`` into a near-optimal trajectory.
 
@@ -161,26 +222,21 @@ def refine_path(
     bounds = grid.bounds
     extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
     pieces = convex_pieces(problem)
-    seeds: list[tuple[SeedKind, NDArray[np.float64]]] = [
-        (SeedKind.GRAPH, simplify(problem, seed, SIMPLIFY_RTOL * extent))]
-    use_drift = (isinstance(problem.cost, FuelCost) if options.drift_seeds is None
-                 else options.drift_seeds)
-    if use_drift:
-        seeds += [(SeedKind.DRIFT, simplify(problem, path, SIMPLIFY_RTOL * extent))
-                  for path in drift_seeds(problem, start, target, options.drift_samples)]
     backend = _backend(options)
-    results: list[tuple[SeedKind, ChainResult]] = []
-    failures: list[RefineReason] = []
-    for kind, chain in seeds:
-        result = optimise_chain(problem, pieces, chain, options, backend)
-        if result.reason is not None:
-            failures.append(result.reason)
-        else:
-            results.append((kind, result))
-    if not results:
-        return fallback(failures[0], "the chain's NLP solve did not converge "
-                                     f"({failures[0].value})")
-    kind, best = min(results, key=lambda item: item[1].cost)
+    if _resume is not None and _resume.status is RefineStatus.REFINED and _resume.seed:
+        # go on from a coarser refinement of this pair (refine_pairs' screening)
+        kind = _resume.seed
+        prior = ChainResult(_resume.positions, _resume.cost, None, _resume.levels, 0)
+        best = optimise_chain(problem, pieces, prior.vertices, options, backend,
+                              resume=prior)
+    else:
+        grown = _grow(problem, pieces, seed, start, target, options, backend, extent)
+        if isinstance(grown, RefineReason):
+            return fallback(grown, f"the chain's NLP solve did not converge ({grown.value})")
+        kind, best = grown
+    if best.reason is not None:
+        return fallback(best.reason, "the chain's NLP solve did not converge "
+                                     f"({best.reason.value})")
     solver = "IPOPT (CasADi)" if backend == "casadi" else "SLSQP"
     method = (f"elastic chain of eq. 10 legs ({solver}), {len(best.vertices) - 1} legs, seed: "
               f"{kind.value}; levels (legs, cost): "
@@ -193,7 +249,7 @@ def refine_path(
                         f"{violation:.3g}")
     refined = _path(problem, x, graph_cost=graph_cost, seed_cost=seed_cost,
                     status=RefineStatus.REFINED, reason=None, seed=kind,
-                    segments=len(x) - 1, method=method, t0=t0)
+                    segments=len(x) - 1, method=method, t0=t0, levels=best.levels)
     if not refined.cost <= seed_cost:
         return fallback(RefineReason.NOT_BETTER,
                         f"the refined path costs {refined.cost:.6g} > {seed_cost:.6g}")
@@ -208,8 +264,17 @@ def refine_pairs(
     *,
     pairs: Iterable[tuple[int, int]] | None = None,
     options: RefineOptions | None = None,
+    screen: bool = True,
 ) -> RefinedPairs:
     """Refine (UAV, target) pairs and return the refined cost matrix.
+
+    With ``screen`` (default), every pair is first refined at the coarsest level only
+    (``initial_segments`` legs); then the pairs that some assignment within
+    :data:`SCREEN_RTOL` of the best (by the summed coarse costs) uses are refined to the
+    full resolution. The coarse level is within a few 0.1 % of the finest, so a pair left
+    coarse cannot be in the optimal assignment; its entry is its coarse refined cost
+    (its :attr:`RefinedPath.segments` says so). Screening needs one assignment solve per
+    pair and is skipped above :data:`SCREEN_MAX_PAIRS` pairs.
 
     Parameters
     ----------
@@ -222,6 +287,8 @@ def refine_pairs(
         ``(i, k)``: UAV ``i`` to target ``k``; default every pair whose graph cost is
         finite (the assignment may use any of them).
     options : RefineOptions, optional
+    screen : bool
+        Refine only the pairs the assignment could use to the full resolution.
 
     Returns
     -------
@@ -230,8 +297,11 @@ def refine_pairs(
         assigning on it finds the assignment that is optimal for the refined costs.
     """
     t0 = time.perf_counter()
+    options = RefineOptions() if options is None else options
     s = as_points(starts, "starts")
     t = as_points(targets, "targets")
+    if s.ndim != 2 or t.ndim != 2:
+        raise WindgraphError("starts and targets must have shapes (M, 2) and (T, 2)")
     grid = problem.grid
     graph = np.asarray(roadmap.cost(grid.nearest_node(s)[:, None],
                                     grid.nearest_node(t)[None, :]), dtype=float)
@@ -248,8 +318,45 @@ def refine_pairs(
             chosen.append((i, k))
     costs = np.full(graph.shape, np.inf)
     paths: dict[tuple[int, int], RefinedPath] = {}
+    screened = screen and 1 < len(chosen) <= SCREEN_MAX_PAIRS and (
+        options.max_segments > options.initial_segments)
+    first = (replace(options, max_segments=options.initial_segments) if screened
+             else options)
     for i, k in chosen:  # one NLP per pair
-        path = refine_path(problem, roadmap, s[i], t[k], options=options)
+        path = refine_path(problem, roadmap, s[i], t[k], options=first)
         paths[(i, k)] = path
         costs[i, k] = path.cost
+    if screened:
+        for i, k in _plausible_pairs(costs, chosen):
+            path = refine_path(problem, roadmap, s[i], t[k], options=options,
+                               _resume=paths[(i, k)])
+            paths[(i, k)] = path
+            costs[i, k] = path.cost
     return RefinedPairs(costs, graph, paths, time.perf_counter() - t0)
+
+
+def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]]
+                     ) -> list[tuple[int, int]]:
+    """Pairs used by some assignment whose summed cost is within :data:`SCREEN_RTOL` of
+    the least (``costs`` (M, T), ``inf`` where absent; one UAV per target)."""
+    from scipy.optimize import linear_sum_assignment
+
+    big = 1e3 * (1.0 + float(np.max(costs[np.isfinite(costs)], initial=1.0))) * max(
+        costs.shape)
+    finite = np.where(np.isfinite(costs), costs, big)
+
+    def best(matrix: NDArray[np.float64]) -> float:
+        if matrix.shape[0] == 0:
+            return 0.0
+        rows, cols = linear_sum_assignment(matrix)
+        return float(matrix[rows, cols].sum())
+
+    least = best(finite)
+    out = []
+    for i, k in chosen:
+        if not np.isfinite(costs[i, k]):
+            continue
+        rest = np.delete(np.delete(finite, i, axis=0), k, axis=1)
+        if costs[i, k] + best(rest) <= least * (1.0 + SCREEN_RTOL):
+            out.append((i, k))
+    return out

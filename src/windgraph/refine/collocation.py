@@ -38,7 +38,7 @@ from ..model.wind import (
 #: IPOPT return statuses that count as converged.
 _CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: IPOPT's convergence tolerance (on the scaled NLP).
-IPOPT_TOL = 1e-9
+IPOPT_TOL = 1e-8
 
 _SOLVERS: weakref.WeakKeyDictionary[Problem, dict[tuple[int, int, int], Any]] = (
     weakref.WeakKeyDictionary())
@@ -98,9 +98,9 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     # parameters: start, target (2 each), centre (2), extent, t_scale, eps,
     # row normals (n_inner * 2 * P, 2) and offsets (n_inner * 2 * P)
     n_rows = n_inner * 2 * n_pieces
-    par = ca.SX.sym("p", 9 + 3 * n_rows)
+    par = ca.SX.sym("p", 10 + 4 * n_rows)
     start, target, center = par[0:2].T, par[2:4].T, par[4:6].T
-    extent, t_scale, eps = par[6], par[7], par[8]
+    extent, t_scale, eps, max_leg = par[6], par[7], par[8], par[9]
     inner = ca.reshape(z[: 2 * n_inner], 2, n_inner).T * extent + ca.repmat(center, n_inner, 1)
     x = ca.vertcat(start, inner, target)  # (legs + 1, 2)
     t = z[2 * n_inner:] * t_scale
@@ -135,12 +135,16 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
         g_control = ca.vec(ca.horzcat(ut - v, ut + v)) / extent
     else:
         g_control = (control.speed**2 * t * t - ca.sum2(v * v)) / extent**2
-    g = [g_control, *split]
+    g_legs = (max_leg**2 - ca.sum2(d * d)) / extent**2  # legs no longer than max_leg
+    g = [g_control, g_legs, *split]
     if n_rows:
-        normals = ca.reshape(par[9: 9 + 2 * n_rows], 2, n_rows).T
-        offsets = par[9 + 2 * n_rows: 9 + 3 * n_rows]
-        vert = ca.repmat(inner, 2 * n_pieces, 1)  # rows ordered (copy, vertex)
-        g.append((ca.sum2(normals * vert) - offsets) / extent)
+        normals = ca.reshape(par[10: 10 + 2 * n_rows], 2, n_rows).T
+        offsets = par[10 + 2 * n_rows: 10 + 3 * n_rows]
+        bows = par[10 + 3 * n_rows: 10 + 4 * n_rows]
+        vert = ca.repmat(inner, 2 * n_pieces, 1)  # rows ordered (piece, copy, vertex)
+        dd = ca.sum2(d * d)  # (legs, 1)
+        leg_sq = ca.repmat(ca.vertcat(dd[0:n_inner], dd[1:legs]), n_pieces, 1)
+        g.append((ca.sum2(normals * vert) - offsets - bows * leg_sq) / extent)
     # an unbounded-above row of a far piece: normal 0, offset -1 -> 1 / extent >= 0
     nlp = {"x": z_all, "p": par, "f": f, "g": ca.vertcat(*g)}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
@@ -148,9 +152,10 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
             "ipopt.bound_relax_factor": 0.0, "ipopt.mu_strategy": "adaptive",
             "ipopt.constr_viol_tol": 1e-10}
     n_split = 2 * legs if split else 0
+    n_control = g_control.shape[0] + legs  # the control set's rows and the legs' rows
     parts_at = (ca.Function("parts_at", [z, par], [ca.vertcat(along, cross)]) if split
                 else None)
-    return (ca.nlpsol("refine_chain", "ipopt", nlp, opts), g_control.shape[0], n_split,
+    return (ca.nlpsol("refine_chain", "ipopt", nlp, opts), n_control, n_split,
             n_rows, parts_at)
 
 
@@ -171,7 +176,8 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
     """Solve the chain NLP with IPOPT from ``z0``; ``None`` if the wind is not expressible.
 
     ``params`` holds ``start``, ``target``, ``center`` (2,), ``extent``, ``t_scale``,
-    ``eps`` and ``normals`` (R, 2), ``offsets`` (R,) of the no-crossing rows, ordered as
+    ``eps``, ``max_leg`` and ``normals`` (R, 2), ``offsets`` (R,), ``bows`` (R,) of the
+    no-crossing rows (:class:`~windgraph.refine.nlp.SideRows`), ordered as
     (copy 0 of vertex 1 .. n - 1, piece 0), ..., the copies being each vertex's earlier
     and later leg.
     """
@@ -184,8 +190,9 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
         return None
     solver, n_control, n_split, n_rows, parts_at = built
     p = np.concatenate([params["start"], params["target"], params["center"],
-                        [params["extent"], params["t_scale"], params["eps"]],
-                        params["normals"].ravel(), params["offsets"]])
+                        [params["extent"], params["t_scale"], params["eps"],
+                         params["max_leg"]],
+                        params["normals"].ravel(), params["offsets"], params["bows"]])
     lbg = np.concatenate([np.zeros(n_control), np.zeros(n_split), np.zeros(n_rows)])
     ubg = np.concatenate([np.full(n_control, np.inf), np.zeros(n_split),
                           np.full(n_rows, np.inf)])

@@ -23,6 +23,8 @@ Unknowns are scaled: ``z = ((x_1 .. x_{K-2}) - centre) / extent`` then ``T / t_s
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -30,6 +32,51 @@ from ..model.controls import BoxControl, DiskControl
 from ..model.costs import TimeCost
 from ..model.problem import Problem
 from .chain import wind_jacobian
+
+
+@dataclass(frozen=True)
+class SideRows:
+    """No-crossing rows ``n . x_j >= h + bow |d_k|^2`` (see :mod:`~windgraph.refine.constraints`).
+
+    Attributes
+    ----------
+    vertex : ndarray of intp, shape (R,)
+        Vertex ``j`` of the chain (1 .. n - 1: free vertices only).
+    leg : ndarray of intp, shape (R,)
+        The leg ``k`` (``j - 1`` or ``j``) whose separating line the row keeps.
+    normals : ndarray, shape (R, 2)
+    offsets : ndarray, shape (R,)
+        Support values ``h`` (length units).
+    bow : ndarray, shape (R,)
+        ``kappa / 8`` (per length unit), ``kappa`` the curvature of the wind's streamline
+        at the leg: ``bow |d_k|^2`` is the sagitta of the streamline arc through the leg's
+        ends, by which the piece is inflated, so that a drift between the two waypoints
+        (which the midpoint rule prices like the chord) stays clear too.
+    """
+
+    vertex: NDArray[np.intp]
+    leg: NDArray[np.intp]
+    normals: NDArray[np.float64]
+    offsets: NDArray[np.float64]
+    bow: NDArray[np.float64]
+
+
+def streamline_bow(wind_at: NDArray[np.float64], jacobian: NDArray[np.float64],
+                   legs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``kappa / 8`` per leg, capped so that the sagitta is at most half the leg, (n,).
+
+    ``kappa = |w x (J w)| / |w|^3`` is the curvature of the streamline through the leg's
+    midpoint (``w`` (n, 2) the wind there, ``J`` (n, 2, 2) its Jacobian, ``legs`` (n, 2)
+    the displacements).
+    """
+    accel = np.einsum("eij,ej->ei", jacobian, wind_at)
+    cross = np.abs(wind_at[:, 0] * accel[:, 1] - wind_at[:, 1] * accel[:, 0])
+    speed = np.hypot(wind_at[:, 0], wind_at[:, 1])
+    length = np.hypot(legs[:, 0], legs[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kappa = np.where(speed > 0, cross / speed**3, np.inf)
+        cap = np.where(length > 0, 4.0 / length, 0.0)
+    return np.minimum(kappa, cap) / 8.0
 
 
 class ChainNLP:
@@ -50,10 +97,15 @@ class ChainNLP:
         Time scale of the durations.
     eps : float
         Fuel smoothing (length units); unused for time.
+    max_leg : float
+        Longest leg allowed (length units): the rows ``max_leg^2 - |d_k|^2 >= 0`` keep
+        the midpoint rule's error bounded, so that the optimiser cannot exploit it with
+        a few long legs (a long chord of a drift costs nothing at its midpoint wind).
     """
 
     def __init__(self, problem: Problem, start, target, legs: int, extent: float,
-                 center: NDArray[np.float64], t_scale: float, eps: float) -> None:
+                 center: NDArray[np.float64], t_scale: float, eps: float,
+                 max_leg: float = np.inf) -> None:
         self.problem = problem
         self.start = np.asarray(start, dtype=float)
         self.target = np.asarray(target, dtype=float)
@@ -64,6 +116,7 @@ class ChainNLP:
         self.center = center
         self.t_scale = t_scale
         self.eps = eps
+        self.max_leg = max_leg
         self.is_time = isinstance(problem.cost, TimeCost)
         control = problem.control
         if isinstance(control, BoxControl):
@@ -137,6 +190,45 @@ class ChainNLP:
             rows = np.stack([ut - v, ut + v], axis=1)  # (n, 2, 2): sign, axis
             return (rows / self.extent).ravel()
         return (self.speed**2 * t**2 - np.einsum("ij,ij->i", v, v)) / self.extent**2
+
+    def side_rows(self, z: NDArray[np.float64], rows: SideRows) -> NDArray[np.float64]:
+        """No-crossing rows ``(n . x_j - h - bow |d_k|^2) / extent`` (>= 0), shape (R,)."""
+        self._evaluate(z)
+        x, d = self._x, self._d
+        reach = np.einsum("ij,ij->i", rows.normals, x[rows.vertex]) - rows.offsets
+        dk = d[rows.leg]
+        return (reach - rows.bow * np.einsum("ij,ij->i", dk, dk)) / self.extent
+
+    def side_jacobian(self, z: NDArray[np.float64], rows: SideRows) -> NDArray[np.float64]:
+        """``d side_rows / dz``, shape (R, n_vars)."""
+        self._evaluate(z)
+        r = len(rows.offsets)
+        g = np.zeros((r, self.legs + 1, 2))
+        idx = np.arange(r)
+        g[idx, rows.vertex] += rows.normals
+        dk = self._d[rows.leg]
+        g[idx, rows.leg + 1] -= 2.0 * rows.bow[:, None] * dk
+        g[idx, rows.leg] += 2.0 * rows.bow[:, None] * dk
+        out = np.zeros((r, self.n_vars))
+        out[:, : self.n_vertex_vars] = g[:, 1:-1].reshape(r, -1)  # (extent * g) / extent
+        return out
+
+    def leg_rows(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``(max_leg^2 - |d_k|^2) / extent^2`` (>= 0 when short enough), shape (n,)."""
+        self._evaluate(z)
+        d = self._d
+        return (self.max_leg**2 - np.einsum("ij,ij->i", d, d)) / self.extent**2
+
+    def leg_jacobian(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``d leg_rows / dz``, shape (n, n_vars)."""
+        self._evaluate(z)
+        n = self.legs
+        legs = np.arange(n)
+        full_d = np.zeros((n, n, 2))
+        full_d[legs, legs, :] = -2.0 * self._d
+        out = np.zeros((n, self.n_vars))
+        out[:, : self.n_vertex_vars] = self._spread(full_d, np.zeros_like(full_d))
+        return out / self.extent**2
 
     def control_jacobian(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
         """``d control_rows / dz``, shape (rows_per_leg * n, n_vars)."""

@@ -16,6 +16,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
@@ -77,6 +79,14 @@ def simplify(problem: Problem, x: NDArray[np.float64], tol: float) -> NDArray[np
     return x[keep]
 
 
+@lru_cache(maxsize=128)
+def _streamline_cached(problem: Problem, point: tuple[float, float], horizon: float,
+                       samples: int, direction: float) -> NDArray[np.float64]:
+    out = _streamline(problem, np.asarray(point), horizon, samples, direction)
+    out.setflags(write=False)
+    return out
+
+
 def _streamline(problem: Problem, point: NDArray[np.float64], horizon: float,
                 samples: int, direction: float) -> NDArray[np.float64]:
     """Samples (S, 2) of the wind's streamline from ``point`` (``direction = -1``: back in
@@ -87,8 +97,9 @@ def _streamline(problem: Problem, point: NDArray[np.float64], horizon: float,
         return direction * wind(y[None, :])[0]
 
     times = np.linspace(0.0, horizon, samples)
-    sol = solve_ivp(rhs, (0.0, horizon), point, t_eval=times, rtol=1e-8, atol=1e-9)
-    y = sol.y.T
+    scale = float(np.max(np.abs(problem.grid.bounds))) or 1.0
+    sol = solve_ivp(rhs, (0.0, horizon), point, t_eval=times, rtol=1e-7, atol=1e-9 * scale)
+    y = sol.y.T.copy()
     if len(y) == 0:
         return point[None, :]
     inside = problem.grid.contains(y)
@@ -119,8 +130,10 @@ def drift_seeds(problem: Problem, start: NDArray[np.float64], target: NDArray[np
     if not speed > 0:
         return []
     horizon = DRIFT_HORIZON * extent / speed
-    a = _streamline(problem, start, horizon, samples, 1.0)
-    b = _streamline(problem, target, horizon, samples, -1.0)
+    # a start (target) serves every target (start) of a fleet: its streamline is cached
+    a = _streamline_cached(problem, (float(start[0]), float(start[1])), horizon, samples, 1.0)
+    b = _streamline_cached(problem, (float(target[0]), float(target[1])), horizon, samples,
+                           -1.0)
     wind, control, cost = problem.wind, problem.control, problem.cost
 
     def cumulative(y, forward: bool):
@@ -151,7 +164,7 @@ def drift_seeds(problem: Problem, start: NDArray[np.float64], target: NDArray[np
         if problem.barriers and moving[flat] and any_segment_hits(
                 problem.barriers, pa[flat][None], pb[flat][None])[0]:
             continue
-        path = np.concatenate([a[: i + 1], b[: j + 1][::-1]])
+        path = np.concatenate([a[: i + 1], b[: j + 1][::-1]])  # a copy
         keep = np.ones(len(path), dtype=bool)
         keep[1:] = np.any(np.diff(path, axis=0) != 0, axis=1)
         path = path[keep]

@@ -26,9 +26,9 @@ except ImportError:  # pragma: no cover - optional
 from ..model.barriers import any_segment_hits
 from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
-from .chain import INFEASIBLE_COST, chain_cost
+from .chain import INFEASIBLE_COST, chain_cost, wind_jacobian
 from .constraints import ConvexPiece, separating_normals
-from .nlp import ChainNLP
+from .nlp import ChainNLP, SideRows, streamline_bow
 from .types import RefineOptions, RefineReason
 
 #: Legs farther than this fraction of the domain's extent from a barrier piece get no
@@ -36,12 +36,17 @@ from .types import RefineOptions, RefineReason
 #: redone with every row.
 PRUNE_RTOL = 0.1
 #: Re-linearisations of the no-crossing rows per level, at most.
-MAX_RELINEARISATIONS = 6
+MAX_RELINEARISATIONS = 4
 #: A re-linearisation that lowers the cost by less than this fraction ends the level.
-RELINEARISE_RTOL = 1e-9
+RELINEARISE_RTOL = 1e-6
+#: A row whose margin at the solution exceeds this fraction of the extent did not bind;
+#: when none binds, the level needs no re-linearisation.
+ACTIVE_RTOL = 1e-6
 #: SLSQP statuses that mean "converged as far as the precision allows" (0: success;
 #: 8: positive directional derivative in the line search, at the optimum's noise floor).
 _CONVERGED = (0, 8)
+#: Longest leg of a level, in multiples of the chain's mean leg at the level's start.
+MAX_LEG_FACTOR = 3.0
 #: Clearance (fraction of the extent) the IPOPT rows keep from the barriers: IPOPT meets
 #: its constraints only to a tolerance, and a leg must not dip into an open barrier.
 IPOPT_CLEARANCE_RTOL = 1e-8
@@ -85,21 +90,36 @@ class ChainResult:
 
 
 def subdivide(x: NDArray[np.float64], legs: int) -> NDArray[np.float64]:
-    """The polyline ``x`` (K, 2) with its legs split evenly into about ``legs`` legs.
+    """The polyline ``x`` (K, 2) with its legs split evenly into ``max(legs, K - 1)`` legs.
 
-    Each leg gets ``max(1, round(legs * length / total))`` pieces, so the new vertices lie
-    on the old legs (a chain clear of the barriers stays clear). Shape (K', 2).
+    Each leg gets pieces in proportion to its length (at least one; largest remainders
+    first, so the total is exact: the NLP of a given size is built once), so the new
+    vertices lie on the old legs (a chain clear of the barriers stays clear). Shape
+    (K', 2).
     """
     d = np.diff(x, axis=0)
     length = np.hypot(d[:, 0], d[:, 1])
     total = float(length.sum())
-    pieces = np.maximum(1, np.rint(legs * length / total).astype(int)) if total > 0 else (
-        np.ones(len(d), dtype=int))
+    n = len(d)
+    pieces = np.ones(n, dtype=int)
+    if legs > n and total > 0:
+        share = (legs - n) * length / total  # the legs beyond one per coarse leg
+        pieces += np.floor(share).astype(int)
+        rest = legs - int(pieces.sum())
+        pieces[np.argsort(-(share - np.floor(share)))[:rest]] += 1
     out = [x[:1]]
-    for k in range(len(d)):  # a short loop over the coarse legs
+    for k in range(n):  # a short loop over the coarse legs
         lam = np.arange(1, pieces[k] + 1)[:, None] / pieces[k]
         out.append(x[k] + lam * d[k])
     return np.concatenate(out)
+
+
+def self_converged(previous: float, value: float, legs: int, options: RefineOptions) -> bool:
+    """Whether refining stops after a level of ``legs`` legs that went from ``previous``
+    to ``value``: the doubling gained less than ``rtol``, or the next would exceed
+    ``max_segments``."""
+    return bool(abs(previous - value) < options.rtol * value
+                or 2 * legs > options.max_segments)
 
 
 def split(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -117,31 +137,31 @@ def _clear(problem: Problem, x: NDArray[np.float64]) -> bool:
     return not problem.barriers or not np.any(any_segment_hits(problem.barriers, x[:-1], x[1:]))
 
 
-def _rows(pieces: list[ConvexPiece], x: NDArray[np.float64], prune: float):
-    """No-crossing rows ``A z >= b`` over the interior vertices (see constraints)."""
-    k_vert = len(x)
+def _rows(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
+          prune: float, extent: float) -> SideRows | None:
+    """No-crossing rows at the chain ``x`` for the (leg, piece) pairs nearer than
+    ``prune``: one per free end of each leg (see :class:`SideRows`)."""
     if not pieces:
         return None
     normals, offsets, margins = separating_normals(pieces, x)
-    near = margins < prune  # (P, E)
-    piece_idx, leg_idx = np.nonzero(near)
+    piece_idx, leg_idx = np.nonzero(margins < prune)
     if len(leg_idx) == 0:
         return None
-    a_rows, b_rows = [], []
+    d = np.diff(x, axis=0)
+    mid = 0.5 * (x[:-1] + x[1:])
+    bow = streamline_bow(problem.wind(mid), wind_jacobian(problem.wind, mid, extent), d)
+    out = []
     for end in (0, 1):  # each leg's first and second vertex
         vert = leg_idx + end
-        interior = (vert >= 1) & (vert <= k_vert - 2)
-        n = normals[piece_idx[interior], leg_idx[interior]]
-        a = np.zeros((int(interior.sum()), 2 * (k_vert - 2)))
-        cols = 2 * (vert[interior] - 1)
-        rows = np.arange(len(cols))
-        a[rows, cols] = n[:, 0]
-        a[rows, cols + 1] = n[:, 1]
-        a_rows.append(a)
-        b_rows.append(offsets[piece_idx[interior], leg_idx[interior]])
-    a = np.concatenate(a_rows)
-    b = np.concatenate(b_rows)
-    return (a, b) if len(b) else None
+        free = (vert >= 1) & (vert <= len(x) - 2)
+        out.append((vert[free], leg_idx[free], normals[piece_idx[free], leg_idx[free]],
+                    offsets[piece_idx[free], leg_idx[free]]))
+    vertex = np.concatenate([o[0] for o in out])
+    if len(vertex) == 0:
+        return None
+    leg = np.concatenate([o[1] for o in out])
+    return SideRows(vertex, leg, np.concatenate([o[2] for o in out]),
+                    np.concatenate([o[3] for o in out]), bow[leg])
 
 
 def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
@@ -160,8 +180,10 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
     for _ in range(MAX_RELINEARISATIONS):
         durations = _durations(problem, x)
         t_scale = float(np.mean(durations))
+        length = float(np.sum(np.hypot(*np.diff(x, axis=0).T)))
         nlp = ChainNLP(problem, start, target, legs, extent, center, t_scale,
-                       eps=FUEL_SMOOTHING_RTOL * max(value, 1e-12 * extent) / legs)
+                       eps=FUEL_SMOOTHING_RTOL * max(value, 1e-12 * extent) / legs,
+                       max_leg=MAX_LEG_FACTOR * length / legs)
         z0 = nlp.pack(x, durations)
         f_scale = max(nlp.objective(z0)[0], 1e-12 * extent)
         lower = np.concatenate([np.tile((bounds[:, 0] - center) / extent, legs - 1),
@@ -170,7 +192,8 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
                                 np.full(legs, np.inf)])
         box = list(zip(lower, upper, strict=True))
         cons: list[dict] = [{"type": "ineq", "fun": nlp.control_rows,
-                             "jac": nlp.control_jacobian}]
+                             "jac": nlp.control_jacobian},
+                            {"type": "ineq", "fun": nlp.leg_rows, "jac": nlp.leg_jacobian}]
 
         def fun(z, nlp=nlp, f_scale=f_scale):
             f, g = nlp.objective(z)
@@ -184,7 +207,8 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
                                        extent, center, prune)
                 rows = None if not pieces else True
             else:
-                rows = _rows(pieces, x, PRUNE_RTOL * extent if attempt == 0 else np.inf)
+                rows = _rows(problem, pieces, x,
+                             PRUNE_RTOL * extent if attempt == 0 else np.inf, extent)
                 solved = _slsqp_solve(nlp, fun, z0, box, cons, rows, options, extent,
                                       center)
             z, status, nit = solved
@@ -202,7 +226,9 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
             break
         gain = value - new_value
         x, value = candidate, new_value
-        if gain <= RELINEARISE_RTOL * value:
+        if gain <= RELINEARISE_RTOL * value or not pieces:
+            break
+        if np.min(separating_normals(pieces, x)[2]) > ACTIVE_RTOL * extent:
             break
     return x, value, _Outcome.OK, None, iterations
 
@@ -212,11 +238,8 @@ def _slsqp_solve(nlp: ChainNLP, fun, z0, box, cons, rows, options: RefineOptions
     """One SLSQP solve; returns ``(z, failure reason or None, iterations)``."""
     side = list(cons)
     if rows is not None:
-        a, b = rows
-        a_s = np.zeros((len(b), nlp.n_vars))
-        a_s[:, : nlp.n_vertex_vars] = a * extent
-        b_s = b - a @ np.tile(center, nlp.legs - 1)
-        side.append({"type": "ineq", "fun": lambda z: a_s @ z - b_s, "jac": lambda z: a_s})
+        side.append({"type": "ineq", "fun": lambda z: nlp.side_rows(z, rows),
+                     "jac": lambda z: nlp.side_jacobian(z, rows)})
     res = minimize(fun, z0, jac=True, method="SLSQP", bounds=box, constraints=side,
                    options={"maxiter": options.max_iterations, "ftol": SLSQP_FTOL})
     if res.status not in _CONVERGED:
@@ -238,13 +261,19 @@ def _casadi_solve(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP,
         far = margins >= prune
         normals[far] = 0.0
         offsets = np.where(far, -extent, offsets + IPOPT_CLEARANCE_RTOL * extent)
+        d = np.diff(x, axis=0)
+        mid = 0.5 * (x[:-1] + x[1:])
+        bow = streamline_bow(problem.wind(mid), wind_jacobian(problem.wind, mid, extent), d)
+        bow = np.where(far, 0.0, bow[None, :])  # (P, n)
         # per piece: the row of each interior vertex for its earlier, then its later leg
         row_n = np.stack([normals[:, :-1], normals[:, 1:]], axis=1).reshape(-1, 2)
         row_h = np.stack([offsets[:, :-1], offsets[:, 1:]], axis=1).ravel()
+        row_b = np.stack([bow[:, :-1], bow[:, 1:]], axis=1).ravel()
     else:
-        row_n, row_h = np.zeros((0, 2)), np.zeros(0)
+        row_n, row_h, row_b = np.zeros((0, 2)), np.zeros(0), np.zeros(0)
     params = {"start": x[0], "target": x[-1], "center": center, "extent": extent,
-              "t_scale": nlp.t_scale, "eps": nlp.eps, "normals": row_n, "offsets": row_h}
+              "t_scale": nlp.t_scale, "eps": nlp.eps, "max_leg": nlp.max_leg,
+              "normals": row_n, "offsets": row_h, "bows": row_b}
     out = solve_casadi(problem, legs, len(pieces), z0, params, lower, upper,
                        options.max_iterations)
     if out is None:
@@ -267,27 +296,44 @@ def _durations(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np.float64],
-                   options: RefineOptions, backend: str = "slsqp") -> ChainResult:
+                   options: RefineOptions, backend: str = "slsqp", *,
+                   resume: ChainResult | None = None,
+                   max_levels: int | None = None) -> ChainResult:
     """Coarse-to-fine chain optimisation from the polyline ``seed`` (K, 2).
 
     ``seed`` must stay clear (see :func:`_clear`); its ends are kept exactly. BLAS runs
     on one thread meanwhile (``threadpoolctl``, when installed).
+
+    ``resume``: a result of this function (for the same seed) to go on from, at twice its
+    legs; ``max_levels``: stop after that many levels (``None``: as the options say).
     """
     if threadpool_limits is None:  # pragma: no cover - optional
-        return _optimise_chain(problem, pieces, seed, options, backend)
+        return _optimise_chain(problem, pieces, seed, options, backend, resume, max_levels)
     with threadpool_limits(limits=1, user_api="blas"):
-        return _optimise_chain(problem, pieces, seed, options, backend)
+        return _optimise_chain(problem, pieces, seed, options, backend, resume, max_levels)
 
 
 def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np.float64],
-                    options: RefineOptions, backend: str) -> ChainResult:
+                    options: RefineOptions, backend: str, resume: ChainResult | None,
+                    max_levels: int | None) -> ChainResult:
     bounds = problem.grid.bounds
     extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
     center = bounds.mean(axis=1)
-    x = subdivide(seed, options.initial_segments)
-    levels: list[tuple[int, float]] = []
-    iterations = 0
-    previous = np.inf
+    if resume is None:
+        legs = options.initial_segments
+        while legs < len(seed) - 1:  # sizes n_0 2^l only: one NLP build per size
+            legs *= 2
+        x = subdivide(seed, legs)
+        levels: list[tuple[int, float]] = []
+        iterations = 0
+        previous = np.inf
+    else:
+        levels = list(resume.levels)
+        iterations = resume.iterations
+        x, previous = split(resume.vertices), resume.cost
+        if 2 * (len(resume.vertices) - 1) > options.max_segments:
+            return resume
+    limit = np.inf if max_levels is None else max_levels + len(levels)
     while True:
         x_level = x
         x, value, outcome, reason, nit = _solve_level(problem, pieces, x_level, options,
@@ -304,7 +350,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
                                iterations)
         legs = len(x) - 1
         levels.append((legs, value))
-        if abs(previous - value) < options.rtol * value or 2 * legs > options.max_segments:
+        if self_converged(previous, value, legs, options) or len(levels) >= limit:
             break
         previous = value
         x = split(x)

@@ -169,6 +169,8 @@ class RefinedPath:
         A human-readable account of what produced the path.
     seconds : float
         Wall time of the refinement (s).
+    levels : tuple of (int, float)
+        ``(legs, cost)`` after each coarse-to-fine level (empty for a fallback).
     """
 
     times: NDArray[np.float64]
@@ -183,6 +185,7 @@ class RefinedPath:
     segments: int = 0
     method: str = ""
     seconds: float = 0.0
+    levels: tuple[tuple[int, float], ...] = ()
 
     @property
     def duration(self) -> float:
@@ -211,6 +214,7 @@ class RefinedPath:
             "segments": int(self.segments),
             "method": self.method,
             "seconds": float(self.seconds),
+            "levels": [[int(n), float(c)] for n, c in self.levels],
             "times": self.times.tolist(),
             "positions": self.positions.tolist(),
             "controls": self.controls.tolist(),

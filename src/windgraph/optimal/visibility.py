@@ -1,0 +1,120 @@
+"""Exact optima in a uniform wind round polygonal barriers: the visibility graph.
+
+In a uniform wind ``w`` the eq. 10 cost of a straight leg depends only on its
+displacement: ``c(d) = min L dt`` s.t. ``d - w dt in dt Omega_u``, a convex, positively
+homogeneous (possibly asymmetric, possibly infinite) function of ``d`` for the time and
+the fuel costs alike. A straight leg is then optimal between any two points it joins
+(:func:`~windgraph.optimal.straight_line_optimal`), and the least-cost path round open
+polygonal barriers inside a convex domain is a polyline that bends only at barrier
+vertices: the shortest path, with eq. 10 weights, on the directed visibility graph of
+the start, the target and the vertices (the same argument as for the Euclidean case, for
+any norm-like convex homogeneous cost). This module builds that graph (shapely for the
+geometry, the barriers' own ``segment_hits`` for "the open leg misses every barrier",
+:func:`scipy.sparse.csgraph.dijkstra` for the search); it is the test oracle of
+:mod:`windgraph.refine`.
+
+A circle is not polygonal: :func:`circle_bracket` gives the polygons inscribed in it
+(a path clear of the circle is clear of them: a lower bound) and circumscribed about it
+(clear of them, clear of the circle: an upper bound).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import coo_array
+from scipy.sparse.csgraph import dijkstra
+
+from ..errors import WindgraphError
+from ..model.barriers import Barrier, Circle, HalfPlanes, Polygon, any_segment_hits
+from ..model.edge_costs import edge_costs
+from ..model.problem import Problem
+from ..model.wind import UniformWind
+
+
+@dataclass(frozen=True)
+class VisibilityPath:
+    """Least-cost path on the visibility graph.
+
+    Attributes
+    ----------
+    cost : float
+        Time or fuel units; ``inf`` if no path.
+    positions : ndarray, shape (K, 2)
+        Start, the barrier vertices it bends at, target (length units).
+    """
+
+    cost: float
+    positions: NDArray[np.float64]
+
+
+def _vertices(barrier: Barrier, bounds) -> NDArray[np.float64]:
+    if isinstance(barrier, Polygon):
+        return np.asarray(barrier.vertices, dtype=float)
+    if isinstance(barrier, HalfPlanes):
+        return np.asarray(barrier.as_polygon(bounds).exterior.coords)[:-1]
+    raise WindgraphError(f"visibility graph: barrier {barrier.to_dict()['kind']!r} is not "
+                         "polygonal (see circle_bracket)")
+
+
+def visibility_optimum(problem: Problem, start: ArrayLike, target: ArrayLike
+                       ) -> VisibilityPath:
+    """The exact least-cost path of a uniform-wind problem with polygonal barriers.
+
+    Parameters
+    ----------
+    problem : Problem
+        :class:`~windgraph.model.wind.UniformWind`, time or fuel cost, any control set,
+        polygon or half-plane barriers (their vertices inside the domain count).
+    start, target : array_like, shape (2,)
+
+    Returns
+    -------
+    VisibilityPath
+    """
+    if not isinstance(problem.wind, UniformWind):
+        raise WindgraphError("visibility graph: needs a uniform wind")
+    bounds = problem.grid.bounds
+    start = np.asarray(start, dtype=float)
+    target = np.asarray(target, dtype=float)
+    verts = [start[None], target[None]]
+    for barrier in problem.barriers:
+        v = _vertices(barrier, bounds)
+        verts.append(v[problem.grid.contains(v)])
+    points = np.concatenate(verts)
+    n = len(points)
+    i, j = np.nonzero(~np.eye(n, dtype=bool))
+    p, q = points[i], points[j]
+    clear = ~any_segment_hits(problem.barriers, p, q) if problem.barriers else np.ones(
+        len(i), dtype=bool)
+    d = q - p
+    w = np.broadcast_to(np.asarray(problem.wind.velocity, dtype=float), d.shape)
+    cost = np.full(len(i), np.inf)
+    cost[clear] = edge_costs(d[clear], w[clear], problem.control, problem.cost)
+    ok = np.isfinite(cost)
+    # explicit zeros are edges (a free drift along the wind); nudge them to stay stored
+    weights = np.maximum(cost[ok], np.finfo(float).tiny)
+    graph = coo_array((weights, (i[ok], j[ok])), shape=(n, n)).tocsr()
+    dist, pred = dijkstra(graph, directed=True, indices=0, return_predecessors=True)
+    if not np.isfinite(dist[1]):
+        return VisibilityPath(float("inf"), start[None].copy())
+    order = [1]
+    while order[-1] != 0:
+        order.append(int(pred[order[-1]]))
+    return VisibilityPath(float(dist[1]), points[order[::-1]])
+
+
+def circle_bracket(circle: Circle, sides: int = 256) -> tuple[Polygon, Polygon]:
+    """Polygons inscribed in and circumscribed about ``circle`` (``sides`` vertices).
+
+    Replacing the circle by the inscribed polygon can only lower the optimum (a lower
+    bound); by the circumscribed one, only raise it (an upper bound).
+    """
+    angle = 2 * np.pi * (np.arange(sides) + 0.5) / sides
+    ring = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+    c = np.asarray(circle.center, dtype=float)
+    inner = Polygon.create(c + circle.radius * ring)
+    outer = Polygon.create(c + circle.radius / np.cos(np.pi / sides) * ring)
+    return inner, outer
