@@ -109,8 +109,9 @@ def subdivide(x: NDArray[np.float64], legs: int) -> NDArray[np.float64]:
         pieces[np.argsort(-(share - np.floor(share)))[:rest]] += 1
     out = [x[:1]]
     for k in range(n):  # a short loop over the coarse legs
-        lam = np.arange(1, pieces[k] + 1)[:, None] / pieces[k]
+        lam = np.arange(1, pieces[k])[:, None] / pieces[k]
         out.append(x[k] + lam * d[k])
+        out.append(x[k + 1: k + 2])  # the old vertex itself, not a rounded copy
     return np.concatenate(out)
 
 

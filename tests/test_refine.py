@@ -1,0 +1,327 @@
+"""Refinement (windgraph.refine): the elastic chain against closed forms and oracles.
+
+Tolerances: the issue's 0.1 % for every comparison with a true optimum; gradients to
+1e-6 relative; clearance to the dense check of :func:`windgraph.optimal.path_violation`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from windgraph import (
+    BoxControl,
+    CallableWind,
+    Circle,
+    DiskControl,
+    ExpressionWind,
+    FuelCost,
+    Grid,
+    HalfPlanes,
+    Polygon,
+    Problem,
+    RotationWind,
+    TimeCost,
+    UniformWind,
+)
+from windgraph.errors import WindgraphError
+from windgraph.offline.roadmap import Roadmap
+from windgraph.optimal import FEASIBILITY_RTOL, path_violation, time_optimal_rotating
+from windgraph.optimal.visibility import circle_bracket, visibility_optimum
+from windgraph.refine import (
+    RefinedPath,
+    RefineOptions,
+    RefineReason,
+    RefineStatus,
+    refine_pairs,
+    refine_path,
+)
+from windgraph.refine.chain import chain_cost, chain_objective
+from windgraph.refine.collocation import casadi_available
+from windgraph.refine.nlp import ChainNLP, SideRows
+
+OPTIMUM_RTOL = 1e-3  # the issue's 0.1 %
+GRADIENT_RTOL = 1e-6
+METHODS = ["chain", *(["casadi"] if casadi_available() else [])]
+
+
+def _roadmap(problem: Problem, target) -> Roadmap:
+    return Roadmap.build(problem, problem.grid.nearest_node(np.asarray([target])))
+
+
+def _clear(problem: Problem, path: RefinedPath) -> bool:
+    extent = float(np.max(np.diff(problem.grid.bounds, axis=1)))
+    return path_violation(path.positions, problem.grid.bounds,
+                          problem.barriers) <= FEASIBILITY_RTOL * extent
+
+
+# --- the uniform-wind oracle: a U-shaped polygon and a circle --------------------------------
+U_SHAPE = [[-20, -25], [10, -25], [10, 15], [0, 15], [0, -15], [-20, -15]]  # non-convex
+CIRCLE = Circle((25.0, 5.0), 9.0)
+START, TARGET = np.array([-40.0, -35.0]), np.array([42.0, 22.0])
+
+
+def _oracle_problem(cost, spacing: float = 5.0) -> Problem:
+    grid = Grid.from_spacing([[-50, 50], [-50, 50]], spacing)
+    return Problem(grid, 2.9 * spacing, UniformWind((3.0, -1.5)), DiskControl(8.0), cost,
+                   (Polygon.create(U_SHAPE), CIRCLE))
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("cost", [TimeCost(), FuelCost()], ids=["time", "fuel"])
+def test_uniform_wind_matches_the_visibility_graph(cost, method):
+    problem = _oracle_problem(cost)
+    inner, outer = circle_bracket(CIRCLE)
+    polygon = problem.barriers[0]
+    low = visibility_optimum(dataclasses.replace(problem, barriers=(polygon, inner)),
+                             START, TARGET).cost
+    high = visibility_optimum(dataclasses.replace(problem, barriers=(polygon, outer)),
+                              START, TARGET).cost
+    refined = refine_path(problem, _roadmap(problem, TARGET), START, TARGET,
+                          options=RefineOptions(method=method))
+    assert refined.status is RefineStatus.REFINED
+    assert low * (1 - OPTIMUM_RTOL) <= refined.cost <= high * (1 + OPTIMUM_RTOL)
+    assert refined.cost <= refined.seed_cost
+    assert _clear(problem, refined)
+    # the record is consistent: ends exact, times from 0, one control per leg
+    np.testing.assert_array_equal(refined.positions[0], START)
+    np.testing.assert_array_equal(refined.positions[-1], TARGET)
+    assert refined.times[0] == 0 and np.all(np.diff(refined.times) >= 0)
+    assert refined.controls.shape == (len(refined.positions) - 1, 2)
+    assert np.all(problem.control.contains(refined.controls))
+
+
+def test_visibility_oracle_is_the_straight_line_without_barriers():
+    problem = dataclasses.replace(_oracle_problem(TimeCost()), barriers=())
+    path = visibility_optimum(problem, START, TARGET)
+    assert len(path.positions) == 2
+    direct = chain_cost(np.stack([START, TARGET]), problem.wind, problem.control,
+                        problem.cost)
+    assert path.cost == pytest.approx(direct, rel=1e-12)
+
+
+# --- closed forms in the rotating wind ---------------------------------------------------------
+def _rotation_problem(wind, cost=TimeCost(), control=BoxControl((10.0, 10.0)), nodes=21,
+                      barriers=()) -> Problem:
+    grid = Grid.from_bounds([[-100, 100], [-100, 100]], (nodes, nodes))
+    return Problem(grid, 1.5 * 200 / (nodes - 1), wind, control, cost, barriers)
+
+
+ROT = RotationWind(0.08)
+ROT_AS_EXPRESSION = ExpressionWind("0.08*x2", "-0.08*x1")
+ROT_AS_CALLABLE = CallableWind(lambda p: 0.08 * np.stack([p[..., 1], -p[..., 0]], axis=-1),
+                               name="rotation")
+
+
+@pytest.mark.parametrize("wind", [ROT, ROT_AS_EXPRESSION, ROT_AS_CALLABLE],
+                         ids=["rotation", "expression", "callable"])
+@pytest.mark.parametrize("control", [BoxControl((10.0, 10.0)), DiskControl(12.0)],
+                         ids=["box", "disk"])
+def test_time_in_the_rotating_wind_matches_the_closed_form(wind, control):
+    problem = _rotation_problem(wind, control=control)
+    start, target = np.array([-100.0, -10.0]), np.array([50.0, -80.0])
+    best = time_optimal_rotating(start, target, 0.08, control).cost
+    refined = refine_path(problem, _roadmap(problem, target), start, target)
+    assert refined.status is RefineStatus.REFINED
+    assert refined.cost == pytest.approx(best, rel=OPTIMUM_RTOL)
+    assert refined.cost < refined.graph_cost
+
+
+def test_fuel_in_the_rotating_wind_drifts_to_the_radius_bound():
+    # no barrier: the least fuel is | |T| - |I| | (optimal.fuel_optimal_rotating)
+    problem = _rotation_problem(ROT, cost=FuelCost())
+    start, target = np.array([60.0, 0.0]), np.array([-60.0, 20.0])
+    refined = refine_path(problem, _roadmap(problem, target), start, target)
+    bound = abs(np.hypot(*target) - np.hypot(*start))
+    assert refined.status is RefineStatus.REFINED
+    assert refined.cost == pytest.approx(bound, rel=OPTIMUM_RTOL)
+
+
+def test_converges_as_the_resolution_grows():
+    problem = _rotation_problem(ROT)
+    start, target = np.array([-80.0, -10.0]), np.array([40.0, -70.0])
+    best = time_optimal_rotating(start, target, 0.08, problem.control).cost
+    roadmap = _roadmap(problem, target)
+    errors = []
+    for legs in (4, 8, 16, 32):
+        options = RefineOptions(method="chain", initial_segments=legs, max_segments=legs)
+        errors.append(refine_path(problem, roadmap, start, target, options=options).cost
+                      / best - 1)
+    assert all(e > -1e-9 for e in errors)  # the chain converges from above here
+    assert all(b < a for a, b in zip(errors, errors[1:], strict=False))
+    assert errors[-1] < OPTIMUM_RTOL
+
+
+# --- the no-crossing constraints -----------------------------------------------------------------
+WEDGE = HalfPlanes.create([[-8.0, 1.0], [8.0, 1.0]], [60.0, 60.0])
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_wraps_the_wedge_apex_like_the_via_point_optimum(method):
+    problem = _rotation_problem(ROT, barriers=(WEDGE,))
+    start, target = np.array([-100.0, 10.0]), np.array([90.0, 50.0])
+    refined = refine_path(problem, _roadmap(problem, target), start, target,
+                          options=RefineOptions(method=method, max_segments=32))
+    # optimal.optimal_path: two closed-form legs via the apex (0, 60) (certified there)
+    via = (time_optimal_rotating(start, [0.0, 60.0], 0.08, problem.control).cost
+           + time_optimal_rotating([0.0, 60.0], target, 0.08, problem.control).cost)
+    assert refined.cost == pytest.approx(via, rel=OPTIMUM_RTOL)
+    assert _clear(problem, refined)
+
+
+@settings(max_examples=12)
+@given(seed=st.integers(0, 10_000), fuel=st.booleans(), disk=st.booleans())
+def test_never_crosses_a_barrier_nor_worse_than_the_graph(seed, fuel, disk):
+    rng = np.random.default_rng(seed)
+    center = rng.uniform(-20, 20, 2)
+    barriers = (Circle(tuple(center), float(rng.uniform(5, 15))),
+                Polygon.create(rng.uniform(-5, 5, 2) + np.array(
+                    [[-30, 25], [-10, 25], [-10, 40], [-30, 40]]) + rng.uniform(-3, 3, (4, 2))))
+    grid = Grid.from_bounds([[-50, 50], [-50, 50]], (11, 11))
+    wind = UniformWind(tuple(rng.uniform(-3, 3, 2))) if seed % 2 else RotationWind(0.05)
+    control = DiskControl(8.0) if disk else BoxControl((6.0, 6.0))
+    problem = Problem(grid, 15.0, wind, control, FuelCost() if fuel else TimeCost(), barriers)
+    ends = rng.uniform(-45, 45, (40, 2))
+    free = ends[~problem.blocked(ends)]
+    start, target = free[0], free[-1]
+    roadmap = _roadmap(problem, target)
+    refined = refine_path(problem, roadmap, start, target,
+                          options=RefineOptions(method="chain", max_segments=16))
+    if refined.status is RefineStatus.UNREACHABLE:
+        return
+    assert _clear(problem, refined)
+    assert refined.cost <= refined.seed_cost * (1 + 1e-12)
+    assert refined.positions[0].tolist() == start.tolist()
+    assert refined.positions[-1].tolist() == target.tolist()
+
+
+# --- fallbacks and errors ----------------------------------------------------------------------------
+@pytest.mark.parametrize("method", METHODS)
+def test_falls_back_at_the_iteration_limit(method):
+    problem = _rotation_problem(ROT, barriers=(WEDGE,))
+    start, target = np.array([-100.0, 10.0]), np.array([90.0, 50.0])
+    refined = refine_path(problem, _roadmap(problem, target), start, target,
+                          options=RefineOptions(method=method, max_iterations=1))
+    assert refined.status is RefineStatus.FALLBACK
+    assert refined.reason is RefineReason.ITERATION_LIMIT
+    assert refined.cost == pytest.approx(refined.seed_cost, rel=1e-12)
+    assert "iteration_limit" in refined.method
+    assert _clear(problem, refined)
+
+
+def test_unreachable_pair():
+    grid = Grid.from_bounds([[0, 100], [0, 100]], (11, 11))
+    problem = Problem(grid, 15.0, UniformWind((12.0, 0.0)), DiskControl(5.0), TimeCost())
+    start, target = np.array([90.0, 50.0]), np.array([10.0, 50.0])  # upwind: impossible
+    refined = refine_path(problem, _roadmap(problem, target), start, target)
+    assert refined.status is RefineStatus.UNREACHABLE and math.isinf(refined.cost)
+    assert refined.to_dict()["cost"] is None
+
+
+@pytest.mark.parametrize(("kwargs", "name"), [
+    ({"method": "newton"}, "method"),
+    ({"initial_segments": 1}, "initial_segments"),
+    ({"max_segments": 8, "initial_segments": 16}, "max_segments"),
+    ({"rtol": 0.0}, "rtol"),
+    ({"rtol": float("nan")}, "rtol"),
+    ({"max_iterations": -1}, "max_iterations"),
+    ({"max_iterations": 2.5}, "max_iterations"),
+    ({"drift_seeds": "yes"}, "drift_seeds"),
+])
+def test_bad_options_name_the_option(kwargs, name):
+    with pytest.raises(WindgraphError, match=f"refine option {name}"):
+        RefineOptions(**kwargs)
+
+
+def test_options_from_a_mapping():
+    assert RefineOptions.from_dict({"max_segments": 64}).max_segments == 64
+    with pytest.raises(WindgraphError, match="refine option segments: unknown"):
+        RefineOptions.from_dict({"segments": 3})
+
+
+def test_bad_ends_are_errors():
+    problem = _rotation_problem(ROT, barriers=(WEDGE,))
+    roadmap = _roadmap(problem, [90.0, 50.0])
+    with pytest.raises(WindgraphError, match="start .* inside a barrier"):
+        refine_path(problem, roadmap, [0.0, 90.0], [90.0, 50.0])
+    with pytest.raises(WindgraphError, match="outside the domain"):
+        refine_path(problem, roadmap, [0.0, 190.0], [90.0, 50.0])
+    with pytest.raises(WindgraphError, match="not a root"):
+        refine_path(problem, roadmap, [0.0, 0.0], [-90.0, 50.0])
+
+
+# --- pairs, records -------------------------------------------------------------------------------
+def test_refine_pairs_screening_keeps_the_assignment():
+    problem = _rotation_problem(ROT, barriers=(WEDGE,))
+    starts = np.array([[-100.0, -10.0], [-100.0, 10.0], [-80.0, -10.0]])
+    targets = np.array([[90.0, 50.0], [40.0, -70.0], [50.0, -80.0]])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    screened = refine_pairs(problem, roadmap, starts, targets)
+    full = refine_pairs(problem, roadmap, starts, targets, screen=False)
+    from scipy.optimize import linear_sum_assignment
+
+    assert screened.cost_matrix.shape == (3, 3) == screened.graph_cost_matrix.shape
+    rows_s, cols_s = linear_sum_assignment(screened.cost_matrix)
+    rows_f, cols_f = linear_sum_assignment(full.cost_matrix)
+    assert cols_s.tolist() == cols_f.tolist()
+    # the pairs of the assignment were refined to the full resolution
+    for i, k in zip(rows_s, cols_s, strict=True):
+        assert screened.cost_matrix[i, k] == pytest.approx(full.cost_matrix[i, k], rel=1e-6)
+    assert np.all(screened.cost_matrix <= screened.graph_cost_matrix * 1.02)
+    json.dumps(screened.to_dict())
+    with pytest.raises(WindgraphError, match="pairs"):
+        refine_pairs(problem, roadmap, starts, targets, pairs=[(5, 0)])
+
+
+def test_reference_and_record():
+    problem = _oracle_problem(TimeCost())
+    refined = refine_path(problem, _roadmap(problem, TARGET), START, TARGET)
+    reference = refined.reference()
+    np.testing.assert_array_equal(reference.waypoints, refined.positions)
+    assert reference.hold_until is None
+    record = json.loads(json.dumps(refined.to_dict()))
+    assert record["status"] == "refined" and record["reason"] is None
+    assert record["cost"] == pytest.approx(refined.cost)
+    assert len(record["controls"]) == len(record["positions"]) - 1
+
+
+# --- gradients ----------------------------------------------------------------------------------------
+@pytest.mark.parametrize("wind", [ROT, UniformWind((3.0, -2.0)),
+                                  ExpressionWind("2*sin(x2/20)", "1.5*cos(x1/15)")],
+                         ids=["rotation", "uniform", "expression"])
+@pytest.mark.parametrize("control", [BoxControl((10.0, 10.0)), DiskControl(12.0)],
+                         ids=["box", "disk"])
+@pytest.mark.parametrize("cost", [TimeCost(), FuelCost()], ids=["time", "fuel"])
+def test_analytic_gradients_match_differences(wind, control, cost):
+    rng = np.random.default_rng(3)
+    start, target = np.array([-50.0, -20.0]), np.array([60.0, 40.0])
+    x = np.linspace(start, target, 9)
+    x[1:-1] += rng.normal(0, 5, (7, 2))
+
+    def central(f, z, h=1e-6):
+        return np.array([(f(z + h * e) - f(z - h * e)) / (2 * h) for e in np.eye(len(z))])
+
+    z = x[1:-1].ravel()
+    value, grad = chain_objective(z, start, target, wind, control, cost, 200.0)
+    numeric = central(lambda v: chain_objective(v, start, target, wind, control, cost,
+                                                200.0)[0], z)
+    np.testing.assert_allclose(grad, numeric, atol=GRADIENT_RTOL * (1 + abs(value)))
+    problem = Problem(Grid.from_bounds([[-100, 100], [-100, 100]], (11, 11)), 30.0, wind,
+                      control, cost)
+    nlp = ChainNLP(problem, start, target, 8, 200.0, np.zeros(2), 2.0, 0.1, max_leg=40.0)
+    zz = nlp.pack(x, rng.uniform(1, 3, 8))
+    rows = SideRows(np.array([1, 3, 7]), np.array([0, 3, 7]), rng.normal(size=(3, 2)),
+                    rng.normal(size=3), rng.uniform(0, 0.01, 3))
+    for f, jac in ((lambda v: nlp.objective(v)[0], lambda v: nlp.objective(v)[1]),
+                   (nlp.control_rows, nlp.control_jacobian), (nlp.leg_rows, nlp.leg_jacobian),
+                   (lambda v: nlp.side_rows(v, rows), lambda v: nlp.side_jacobian(v, rows))):
+        numeric = central(f, zz)
+        analytic = jac(zz)
+        np.testing.assert_allclose(analytic, numeric.T if numeric.ndim == 2 else numeric,
+                                   atol=1e-6 * (1 + np.abs(numeric).max()))
