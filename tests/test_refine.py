@@ -7,6 +7,7 @@ Tolerances: the issue's 0.1 % for every comparison with a true optimum; gradient
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 
@@ -61,7 +62,7 @@ def _clear(problem: Problem, path: RefinedPath) -> bool:
                           problem.barriers) <= FEASIBILITY_RTOL * extent
 
 
-# --- the uniform-wind oracle: a U-shaped polygon and a circle --------------------------------
+# --- the uniform-wind oracle: a U-shaped polygon and a circle ------------------------------
 U_SHAPE = [[-20, -25], [10, -25], [10, 15], [0, 15], [0, -15], [-20, -15]]  # non-convex
 CIRCLE = Circle((25.0, 5.0), 9.0)
 START, TARGET = np.array([-40.0, -35.0]), np.array([42.0, 22.0])
@@ -106,9 +107,10 @@ def test_visibility_oracle_is_the_straight_line_without_barriers():
     assert path.cost == pytest.approx(direct, rel=1e-12)
 
 
-# --- closed forms in the rotating wind ---------------------------------------------------------
-def _rotation_problem(wind, cost=TimeCost(), control=BoxControl((10.0, 10.0)), nodes=21,
-                      barriers=()) -> Problem:
+# --- closed forms in the rotating wind -----------------------------------------------------
+def _rotation_problem(wind, cost=None, control=None, nodes=21, barriers=()) -> Problem:
+    cost = TimeCost() if cost is None else cost
+    control = BoxControl((10.0, 10.0)) if control is None else control
     grid = Grid.from_bounds([[-100, 100], [-100, 100]], (nodes, nodes))
     return Problem(grid, 1.5 * 200 / (nodes - 1), wind, control, cost, barriers)
 
@@ -154,11 +156,11 @@ def test_converges_as_the_resolution_grows():
         errors.append(refine_path(problem, roadmap, start, target, options=options).cost
                       / best - 1)
     assert all(e > -1e-9 for e in errors)  # the chain converges from above here
-    assert all(b < a for a, b in zip(errors, errors[1:], strict=False))
+    assert all(b < a for a, b in itertools.pairwise(errors))
     assert errors[-1] < OPTIMUM_RTOL
 
 
-# --- the no-crossing constraints -----------------------------------------------------------------
+# --- the no-crossing constraints -----------------------------------------------------------
 WEDGE = HalfPlanes.create([[-8.0, 1.0], [8.0, 1.0]], [60.0, 60.0])
 
 
@@ -181,8 +183,8 @@ def test_never_crosses_a_barrier_nor_worse_than_the_graph(seed, fuel, disk):
     rng = np.random.default_rng(seed)
     center = rng.uniform(-20, 20, 2)
     barriers = (Circle(tuple(center), float(rng.uniform(5, 15))),
-                Polygon.create(rng.uniform(-5, 5, 2) + np.array(
-                    [[-30, 25], [-10, 25], [-10, 40], [-30, 40]]) + rng.uniform(-3, 3, (4, 2))))
+                Polygon.create(rng.uniform(-5, 5, 2) + rng.uniform(-3, 3, (4, 2))
+                               + np.array([[-30, 25], [-10, 25], [-10, 40], [-30, 40]])))
     grid = Grid.from_bounds([[-50, 50], [-50, 50]], (11, 11))
     wind = UniformWind(tuple(rng.uniform(-3, 3, 2))) if seed % 2 else RotationWind(0.05)
     control = DiskControl(8.0) if disk else BoxControl((6.0, 6.0))
@@ -201,7 +203,7 @@ def test_never_crosses_a_barrier_nor_worse_than_the_graph(seed, fuel, disk):
     assert refined.positions[-1].tolist() == target.tolist()
 
 
-# --- fallbacks and errors ----------------------------------------------------------------------------
+# --- fallbacks and errors ------------------------------------------------------------------
 @pytest.mark.parametrize("method", METHODS)
 def test_falls_back_at_the_iteration_limit(method):
     problem = _rotation_problem(ROT, barriers=(WEDGE,))
@@ -248,7 +250,7 @@ def test_options_from_a_mapping():
 def test_bad_ends_are_errors():
     problem = _rotation_problem(ROT, barriers=(WEDGE,))
     roadmap = _roadmap(problem, [90.0, 50.0])
-    with pytest.raises(WindgraphError, match="start .* inside a barrier"):
+    with pytest.raises(WindgraphError, match=r"start .* inside a barrier"):
         refine_path(problem, roadmap, [0.0, 90.0], [90.0, 50.0])
     with pytest.raises(WindgraphError, match="outside the domain"):
         refine_path(problem, roadmap, [0.0, 190.0], [90.0, 50.0])
@@ -256,7 +258,7 @@ def test_bad_ends_are_errors():
         refine_path(problem, roadmap, [0.0, 0.0], [-90.0, 50.0])
 
 
-# --- pairs, records -------------------------------------------------------------------------------
+# --- pairs, records ------------------------------------------------------------------------
 def test_refine_pairs_screening_keeps_the_assignment():
     problem = _rotation_problem(ROT, barriers=(WEDGE,))
     starts = np.array([[-100.0, -10.0], [-100.0, 10.0], [-80.0, -10.0]])
@@ -268,7 +270,7 @@ def test_refine_pairs_screening_keeps_the_assignment():
 
     assert screened.cost_matrix.shape == (3, 3) == screened.graph_cost_matrix.shape
     rows_s, cols_s = linear_sum_assignment(screened.cost_matrix)
-    rows_f, cols_f = linear_sum_assignment(full.cost_matrix)
+    _, cols_f = linear_sum_assignment(full.cost_matrix)
     assert cols_s.tolist() == cols_f.tolist()
     # the pairs of the assignment were refined to the full resolution
     for i, k in zip(rows_s, cols_s, strict=True):
@@ -291,7 +293,7 @@ def test_reference_and_record():
     assert len(record["controls"]) == len(record["positions"]) - 1
 
 
-# --- gradients ----------------------------------------------------------------------------------------
+# --- gradients -----------------------------------------------------------------------------
 @pytest.mark.parametrize("wind", [ROT, UniformWind((3.0, -2.0)),
                                   ExpressionWind("2*sin(x2/20)", "1.5*cos(x1/15)")],
                          ids=["rotation", "uniform", "expression"])
@@ -319,7 +321,8 @@ def test_analytic_gradients_match_differences(wind, control, cost):
     rows = SideRows(np.array([1, 3, 7]), np.array([0, 3, 7]), rng.normal(size=(3, 2)),
                     rng.normal(size=3), rng.uniform(0, 0.01, 3))
     for f, jac in ((lambda v: nlp.objective(v)[0], lambda v: nlp.objective(v)[1]),
-                   (nlp.control_rows, nlp.control_jacobian), (nlp.leg_rows, nlp.leg_jacobian),
+                   (nlp.control_rows, nlp.control_jacobian),
+                   (nlp.leg_rows, nlp.leg_jacobian),
                    (lambda v: nlp.side_rows(v, rows), lambda v: nlp.side_jacobian(v, rows))):
         numeric = central(f, zz)
         analytic = jac(zz)
