@@ -4,14 +4,19 @@
 
     windgraph costs     SCENARIO.toml [--method dijkstra|floyd-warshall] [--json]
     windgraph plan      SCENARIO.toml [--assignment permutations|hungarian|bottleneck] [--json]
+                                      [--refine]
     windgraph simulate  SCENARIO.toml [--dt 0.001] [--mode waypoint|nearest] [--json]
-                                      [--trajectories FILE.csv|FILE.npz]
+                                      [--trajectories FILE.csv|FILE.npz] [--refine]
     windgraph roadmap   SCENARIO.toml --out FILE [--targets fleet|all|POSITIONS.csv|.npy]
                                       [--format npz|dir] [--dtype float32] [--workers N]
     windgraph reproduce [--out DIR]
 
 ``costs``, ``plan`` and ``simulate`` take ``--roadmap FILE`` to reuse (or create) a saved
-roadmap, so the off-line part is paid once. Errors in the input are reported on one line
+roadmap, so the off-line part is paid once. ``plan`` and ``simulate`` take ``--refine``:
+every (UAV, target) pair is refined from the graph's route toward the true optimum, the
+targets are assigned on the refined costs and the UAVs fly their refined trajectories
+(JSON records add ``graph_cost``, ``refine_status`` and ``refine_reason``;
+``estimated_cost`` is then the refined estimate). Errors in the input are reported on one line
 with exit status 2, never a traceback.
 """
 
@@ -79,12 +84,16 @@ def build_parser() -> argparse.ArgumentParser:
         return p
 
     scenario_command("costs", "estimated cost from every start to every target")
+    refine_help = ("refine every (UAV, target) pair toward the true optimum, assign on the "
+                   "refined costs and fly the refined trajectories")
     p = scenario_command("plan", "assign targets to UAVs")
     p.add_argument("--assignment", choices=ASSIGNMENT_METHODS,
                    help="assignment rule (default: the scenario's fleet.assignment)")
+    p.add_argument("--refine", action="store_true", help=refine_help)
     p = scenario_command("simulate", "plan, then fly the fleet under the guidance law")
     p.add_argument("--assignment", choices=ASSIGNMENT_METHODS,
                    help="assignment rule (default: the scenario's fleet.assignment)")
+    p.add_argument("--refine", action="store_true", help=refine_help)
     p.add_argument("--dt", type=_positive_float, help="time step (default: scenario or 0.001)")
     p.add_argument("--mode", choices=GUIDANCE_MODES, default="waypoint",
                    help="guidance law (default: waypoint; 'nearest' is eq. 11 literally)")
@@ -130,7 +139,8 @@ def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) ->
                                memory_limit=int(args.memory_limit * 2**30),
                                path=args.roadmap, notify=notify)
     return plan_fleet(scenario, roadmap=roadmap, assign_targets=assign_targets,
-                      assignment=getattr(args, "assignment", None))
+                      assignment=getattr(args, "assignment", None),
+                      refine=getattr(args, "refine", False))
 
 
 def _fmt(x: float, width: int = 10) -> str:
@@ -167,13 +177,22 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(record))
         return 0
-    print(f"assignment: {record['method']} (objective: {record['objective']})")
-    print(f"{'uav':>4} {'start':>18} {'target':>18} {'estimated cost':>15}")
+    refined = plan.refined is not None
+    print(f"assignment: {record['method']} (objective: {record['objective']})"
+          + (", on refined costs" if refined else ""))
+    print(f"{'uav':>4} {'start':>18} {'target':>18} {'estimated cost':>15}"
+          + (f" {'graph cost':>11} refinement" if refined else ""))
     for row in record["assignment"]:
         print(f"{row['uav']:>4} {_point(row['start']):>18} {_point(row['target']):>18} "
-              f"{row['estimated_cost']:>15.4f}")
+              f"{row['estimated_cost']:>15.4f}" + (_refine_text(row) if refined else ""))
     print(f"total {record['total_cost']:.4f}, largest {record['makespan']:.4f}")
     return 0
+
+
+def _refine_text(row: dict[str, Any]) -> str:
+    graph = row["graph_cost"]
+    why = f" ({row['refine_reason']})" if row["refine_reason"] else ""
+    return f" {_fmt(np.inf if graph is None else graph, 11)} {row['refine_status']}{why}"
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -193,16 +212,22 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         write_trajectories(result, args.trajectories)
     record = result.to_dict()
     record["mode"] = args.mode
+    for row in record["uavs"]:
+        row.update(plan.refine_record(row["uav"]))
     if args.json:
         print(json.dumps(record))
     else:
-        print(f"dt = {result.dt:g}, guidance: {args.mode}, objective: {result.objective}")
+        refined = plan.refined is not None
+        guidance = "refined trajectories (references)" if refined else args.mode
+        print(f"dt = {result.dt:g}, guidance: {guidance}, objective: {result.objective}")
         print(f"{'uav':>4} {'target':>16} {'arrived':>8} {'time':>9} {'fuel':>9} "
-              f"{'length':>9} {'realised':>9} {'estimated':>9}")
-        for f in result.flights:
+              f"{'length':>9} {'realised':>9} {'estimated':>9}"
+              + (f" {'graph cost':>11} refinement" if refined else ""))
+        for f, row in zip(result.flights, record["uavs"], strict=True):
             print(f"{f.uav:>4} {_point(f.target):>16} {'yes' if f.arrived else 'NO':>8} "
                   f"{f.time:9.3f} {f.fuel:9.3f} {f.path_length:9.3f} {f.realised_cost:9.4f} "
-                  f"{f.estimated_cost:9.4f}" + ("" if f.arrived else f"  ({f.reason})"))
+                  f"{f.estimated_cost:9.4f}" + (_refine_text(row) if refined else "")
+                  + ("" if f.arrived else f"  ({f.reason})"))
     return 0 if result.all_arrived else 1
 
 

@@ -5,6 +5,12 @@ This is what the command line runs, and the shortest way to use windgraph from P
     scenario = windgraph.load_scenario("examples/time_s1.toml")
     plan = windgraph.plan_fleet(scenario)            # off-line part + assignment
     result = windgraph.fly(plan)                     # closed-loop simulation
+
+With ``plan_fleet(scenario, refine=True)`` a refinement stage (:mod:`windgraph.refine`)
+sits between the roadmap and the flight: every (UAV, target) pair the assignment could
+use is refined from the graph's route to a near-optimal trajectory, the targets are
+assigned on the refined costs, and :func:`fly` follows each UAV's refined trajectory
+(as a :class:`~windgraph.online.reference.Reference`) instead of the roadmap's next hops.
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,6 +33,9 @@ from .online.assignment import Assignment, assign
 from .online.reference import Reference
 from .online.simulation import SimulationResult, simulate
 
+if TYPE_CHECKING:  # the refinement stage is imported only when asked for
+    from .refine import RefinedPath, RefineOptions
+
 
 @dataclass(frozen=True, eq=False)
 class FleetPlan:
@@ -39,12 +48,19 @@ class FleetPlan:
     start_nodes : ndarray of intp, shape (M,)
     target_nodes : ndarray of intp, shape (T,)
     cost_matrix : ndarray, shape (M, T)
-        ``D[start_node_i, target_node_k]``; ``inf`` where unreachable.
+        The costs the assignment was made on: ``D[start_node_i, target_node_k]``, or the
+        refined costs of a refined plan; ``inf`` where unreachable.
     assignment : Assignment or None
         ``None`` when the plan was made for costs only.
     references : tuple of Reference or None, shape (M,), optional
         A route per UAV (its assigned target's) for :func:`fly` to follow instead of the
         roadmap's next hops; ``None`` (for the fleet or a UAV): the roadmap guidance.
+    graph_cost_matrix : ndarray, shape (M, T), optional
+        A refined plan's roadmap costs ``D[start_node_i, target_node_k]`` (``None``
+        otherwise: they are :attr:`cost_matrix`).
+    refined : tuple of RefinedPath, shape (M,), optional
+        A refined plan's trajectory of each UAV to its assigned target
+        (:class:`windgraph.refine.RefinedPath`: times, positions, controls, cost, status).
     """
 
     scenario: Scenario
@@ -54,6 +70,13 @@ class FleetPlan:
     cost_matrix: NDArray[np.float64]
     assignment: Assignment | None
     references: tuple[Reference | None, ...] | None = None
+    graph_cost_matrix: NDArray[np.float64] | None = None
+    refined: tuple[RefinedPath, ...] | None = None
+
+    @property
+    def graph_costs(self) -> NDArray[np.float64]:
+        """The roadmap's cost matrix ``D[start_node_i, target_node_k]``, shape (M, T)."""
+        return self.cost_matrix if self.graph_cost_matrix is None else self.graph_cost_matrix
 
     def costs_dict(self) -> dict[str, Any]:
         """The ``windgraph costs --json`` record."""
@@ -82,10 +105,22 @@ class FleetPlan:
                     "target_index": int(k),
                     "target": fleet.targets[k].tolist(),
                     "estimated_cost": float(a.costs[i]),
+                    **self.refine_record(i),
                 }
                 for i, k in enumerate(a.targets)
             ],
         }
+
+    def refine_record(self, uav: int) -> dict[str, Any]:
+        """What a refined plan adds to UAV ``uav``'s JSON record (nothing for a plain one):
+        ``graph_cost`` (the roadmap's estimate of the same pair), ``refine_status`` and
+        ``refine_reason`` (:class:`windgraph.refine.RefineStatus`/``RefineReason`` values)."""
+        if self.refined is None:
+            return {}
+        path = self.refined[uav]
+        return {"graph_cost": _finite_or_none(path.graph_cost),
+                "refine_status": path.status.value,
+                "refine_reason": None if path.reason is None else path.reason.value}
 
     def _require_assignment(self) -> Assignment:
         if self.assignment is None:
@@ -137,6 +172,8 @@ def plan_fleet(
     roadmap: Roadmap | None = None,
     memory_limit: int = DEFAULT_MEMORY_LIMIT,
     assign_targets: bool = True,
+    refine: bool = False,
+    refine_options: RefineOptions | None = None,
 ) -> FleetPlan:
     """Run the off-line part for a scenario and assign its targets.
 
@@ -152,6 +189,16 @@ def plan_fleet(
         A roadmap already built for this scenario (see :func:`scenario_roadmap`).
     assign_targets : bool
         ``False`` stops after the cost matrix (``windgraph costs``).
+    refine : bool
+        Refine every (UAV, target) pair with a finite roadmap cost
+        (:func:`windgraph.refine.refine_pairs`), assign on the refined costs, and keep
+        each UAV's refined trajectory (:attr:`FleetPlan.refined`) and its flight
+        reference (:attr:`FleetPlan.references`). The assignment's costs (``estimated
+        cost``) are then the refined estimates; :attr:`FleetPlan.graph_costs` keeps the
+        roadmap's.
+    refine_options : RefineOptions, optional
+        Settings of the refinement; default the scenario's ``[refine]`` table
+        (:meth:`Scenario.refine_options`).
     """
     fleet = scenario.require_fleet()
     grid = scenario.problem.grid
@@ -160,10 +207,25 @@ def plan_fleet(
     start_nodes = grid.nearest_node(fleet.starts)
     target_nodes = grid.nearest_node(fleet.targets)
     cost_matrix = roadmap.cost(start_nodes[:, None], target_nodes[None, :])
-    chosen = None
-    if assign_targets:
-        chosen = assign(cost_matrix, assignment or fleet.assignment)
-    return FleetPlan(scenario, roadmap, start_nodes, target_nodes, cost_matrix, chosen)
+    if not refine:
+        if refine_options is not None:
+            raise WindgraphError("refine_options needs refine=True")
+        chosen = None
+        if assign_targets:
+            chosen = assign(cost_matrix, assignment or fleet.assignment)
+        return FleetPlan(scenario, roadmap, start_nodes, target_nodes, cost_matrix, chosen)
+    from .refine import refine_pairs
+
+    pairs = refine_pairs(scenario.problem, roadmap, fleet.starts, fleet.targets,
+                         options=refine_options or scenario.refine_options())
+    if not assign_targets:
+        return FleetPlan(scenario, roadmap, start_nodes, target_nodes, pairs.cost_matrix, None,
+                         graph_cost_matrix=cost_matrix)
+    chosen = assign(pairs.cost_matrix, assignment or fleet.assignment)
+    paths = tuple(pairs.paths[(i, int(k))] for i, k in enumerate(chosen.targets))
+    references = tuple(path.reference() if np.isfinite(path.cost) else None for path in paths)
+    return FleetPlan(scenario, roadmap, start_nodes, target_nodes, pairs.cost_matrix, chosen,
+                     references=references, graph_cost_matrix=cost_matrix, refined=paths)
 
 
 def fly(plan: FleetPlan, **options: Any) -> SimulationResult:

@@ -12,6 +12,7 @@ key path (``grid.radius: must be > 0, got -1``). The format (see ``docs/scenario
     [[barrier]] kind = "halfplanes" (a, b) | "polygon" (vertices) | "circle" (center, radius)
     [fleet]    starts, targets, assignment = "permutations" | "hungarian" | "bottleneck"
     [simulation]  dt, arrival_tolerance, max_time     (all optional)
+    [refine]   options of the refinement stage (windgraph.refine.RefineOptions; optional)
 """
 
 from __future__ import annotations
@@ -65,6 +66,13 @@ class Scenario:
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     source: str = "<mapping>"
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
+
+    def refine_options(self):
+        """The ``[refine]`` table as :class:`windgraph.refine.RefineOptions` (defaults if
+        absent); used by ``plan_fleet(..., refine=True)``."""
+        from ..refine import RefineOptions
+
+        return RefineOptions.from_dict(dict(self.raw.get("refine", {})))
 
     def require_fleet(self) -> Fleet:
         if self.fleet is None:
@@ -266,7 +274,21 @@ def _simulation(raw: Mapping) -> SimulationSettings:
 
 
 SECTIONS_REQUIRED = ("domain", "grid", "wind", "control", "cost")
-SECTIONS_OPTIONAL = ("barrier", "fleet", "simulation")
+SECTIONS_OPTIONAL = ("barrier", "fleet", "simulation", "refine")
+
+
+def _refine(raw: Mapping) -> None:
+    """Check the ``[refine]`` table (imports the refinement stage only when it is there)."""
+    if "refine" not in raw:
+        return
+    if not isinstance(raw["refine"], Mapping):
+        raise ScenarioError("refine", "must be a table of refinement options")
+    from ..refine import RefineOptions
+
+    try:
+        RefineOptions.from_dict(dict(raw["refine"]))
+    except (WindgraphError, TypeError) as exc:
+        raise ScenarioError("refine", str(exc)) from None
 
 
 def scenario_from_dict(raw: Mapping[str, Any], source: str = "<mapping>") -> Scenario:
@@ -279,6 +301,7 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "<mapping>") -> Sce
     barriers = _barriers(raw)
     problem = _wrap("grid", Problem, grid, radius, wind, control, cost, barriers)
     fleet = _fleet(raw, problem)
+    _refine(raw)
     return Scenario(problem, fleet, _simulation(raw), source, raw)
 
 

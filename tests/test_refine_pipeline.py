@@ -1,0 +1,183 @@
+"""The refinement in the pipeline: plan_fleet(refine=True), fly, the CLI's --refine."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from windgraph import WindgraphError, scenario_from_dict
+from windgraph.cli import main
+from windgraph.io.scenario import ScenarioError
+from windgraph.model.edge_costs import solve_segments
+from windgraph.planner import fly, plan_fleet
+from windgraph.refine import RefinedPath, RefineOptions, RefineStatus
+
+#: A flight along a refined trajectory against its refined estimate (eq. 10 legs with
+#: the midpoint wind): each waypoint switch happens within one step of the waypoint
+#: (a fraction of a step's cost per leg), and on a leg the feedback meets the true wind
+#: where the estimate used the midpoint's (O(h^2) relative). Relative.
+FLIGHT_RTOL = 2e-3
+#: The same in a uniform wind, where eq. 10 is exact on every leg: switches only.
+UNIFORM_STEPS = 3
+
+#: Small options: the pipeline is under test here, not the refinement's resolution.
+FAST = {"initial_segments": 4, "max_segments": 16}
+
+SCENARIO = {
+    "domain": {"bounds": [[0.0, 20.0], [0.0, 20.0]]},
+    "grid": {"nodes": [11, 11], "radius": 4.5},
+    "wind": {"kind": "uniform", "velocity": [0.8, -0.3]},
+    "control": {"kind": "disk", "speed": 3.0},
+    "cost": {"kind": "time"},
+    "barrier": [{"kind": "circle", "center": [10.0, 10.0], "radius": 3.0}],
+    "fleet": {"starts": [[1.0, 9.0], [3.0, 18.0]], "targets": [[19.0, 11.0], [17.0, 2.0]],
+              "assignment": "permutations"},
+    "refine": FAST,
+}
+
+
+def scenario(**changes):
+    raw = copy.deepcopy(SCENARIO)
+    raw.update(changes)
+    return scenario_from_dict(raw)
+
+
+@pytest.fixture(scope="module")
+def plans():
+    sc = scenario()
+    return plan_fleet(sc), plan_fleet(sc, refine=True)
+
+
+def test_refined_plan_assigns_on_refined_costs(plans):
+    plain, refined = plans
+    fleet = refined.scenario.require_fleet()
+    np.testing.assert_array_equal(refined.graph_costs, plain.cost_matrix)
+    assert refined.cost_matrix.shape == plain.cost_matrix.shape
+    # refining never makes a pair worse than its graph path (eq. 10 on the node path)
+    assert np.all(refined.cost_matrix <= plain.cost_matrix * (1 + 1e-9))
+    a = refined.assignment
+    best = min(itertools.permutations(range(2)),
+               key=lambda ks: sum(refined.cost_matrix[i, k] for i, k in enumerate(ks)))
+    assert list(a.targets) == list(best)
+    assert refined.refined is not None and refined.references is not None
+    for i, (k, path) in enumerate(zip(a.targets, refined.refined, strict=True)):
+        assert isinstance(path, RefinedPath)
+        assert a.costs[i] == path.cost == refined.cost_matrix[i, k]
+        np.testing.assert_array_equal(path.positions[0], fleet.starts[i])
+        np.testing.assert_array_equal(path.positions[-1], fleet.targets[k])
+        np.testing.assert_array_equal(refined.references[i].waypoints, path.positions)
+        assert path.times.shape == (len(path.positions),)
+        assert path.controls.shape == (len(path.positions) - 1, 2)
+
+
+def test_flying_a_refined_plan_realises_its_estimates(plans):
+    _, refined = plans
+    result = fly(refined, dt=1e-3)
+    assert result.all_arrived
+    for f, path in zip(result.flights, refined.refined, strict=True):
+        assert f.estimated_cost == path.cost
+        np.testing.assert_allclose(f.realised_cost, path.cost, rtol=FLIGHT_RTOL)
+        assert f.barrier_depth <= 0.05 * refined.scenario.problem.grid.mesh_size
+
+
+def test_a_fallback_path_is_flown_as_its_polyline():
+    """A hand-built FALLBACK RefinedPath (the graph's node path) in a uniform wind: eq. 10
+    is exact on each straight leg, so the flight costs the legs' sum up to a few steps."""
+    sc = scenario(barrier=[])
+    plan = plan_fleet(sc)
+    problem, roadmap = sc.problem, plan.roadmap
+    fleet = sc.require_fleet()
+    paths = []
+    for i, k in enumerate(plan.assignment.targets):
+        nodes = roadmap.path(int(plan.start_nodes[i]), int(plan.target_nodes[k]))
+        x = np.vstack([fleet.starts[i], problem.grid.coordinates(nodes[1:-1]),
+                       fleet.targets[k]])
+        sol = solve_segments(np.diff(x, axis=0), problem.wind(x[:-1]), problem.control,
+                             problem.cost)
+        paths.append(RefinedPath(np.concatenate([[0.0], np.cumsum(sol.duration)]), x,
+                                 sol.control, float(sol.cost.sum()),
+                                 float(plan.cost_matrix[i, k]), RefineStatus.FALLBACK))
+    plan = dataclasses.replace(plan, references=tuple(p.reference() for p in paths),
+                               refined=tuple(paths))
+    dt = 1e-3
+    result = fly(plan, dt=dt)
+    for f, path in zip(result.flights, paths, strict=True):
+        assert f.arrived
+        assert abs(f.realised_cost - path.cost) <= UNIFORM_STEPS * dt * (len(path.times) - 1)
+
+
+def test_plain_plan_is_unchanged(plans):
+    plain, _ = plans
+    assert plain.references is None and plain.refined is None
+    assert plain.graph_cost_matrix is None
+    record = plain.plan_dict()
+    assert set(record["assignment"][0]) == {"uav", "start", "target_index", "target",
+                                            "estimated_cost"}
+
+
+def test_refine_options_need_refine():
+    with pytest.raises(WindgraphError, match="refine=True"):
+        plan_fleet(scenario(), refine_options=RefineOptions())
+
+
+@pytest.mark.parametrize(("table", "match"), [({"max_segments": 1}, "refine: refine option"),
+                                              ({"nonsense": 1}, "unknown"),
+                                              (3, "table")])
+def test_bad_refine_table_is_a_scenario_error(table, match):
+    with pytest.raises(ScenarioError, match=match):
+        scenario(refine=table)
+
+
+def write(tmp_path, raw):
+    lines = []
+    for key, table in raw.items():
+        if key == "barrier":
+            for b in table:
+                lines.append("[[barrier]]")
+                lines += [f"{k} = {json.dumps(v)}" for k, v in b.items()]
+            continue
+        lines.append(f"[{key}]")
+        lines += [f"{k} = {json.dumps(v)}" for k, v in table.items()]
+    path = tmp_path / "scenario.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_cli_refine_flag(tmp_path, capsys, plans):
+    path = write(tmp_path, SCENARIO)
+    _, refined = plans
+    code, out, _ = run(["plan", path, "--json"], capsys)
+    assert code == 0
+    plain_rows = json.loads(out)["assignment"]
+    code, out, _ = run(["plan", path, "--json", "--refine"], capsys)
+    assert code == 0
+    rows = json.loads(out)["assignment"]
+    for i, row in enumerate(rows):
+        assert set(row) == set(plain_rows[i]) | {"graph_cost", "refine_status", "refine_reason"}
+        path_i = refined.refined[i]
+        assert row["estimated_cost"] == path_i.cost
+        assert row["graph_cost"] == path_i.graph_cost
+        assert row["refine_status"] == path_i.status.value
+    code, out, _ = run(["simulate", path, "--json"], capsys)
+    plain_sim = json.loads(out)
+    code, out, _ = run(["simulate", path, "--json", "--refine"], capsys)
+    assert code == 0
+    sim = json.loads(out)
+    for row, plain_row in zip(sim["uavs"], plain_sim["uavs"], strict=True):
+        assert set(row) == set(plain_row) | {"graph_cost", "refine_status", "refine_reason"}
+        assert row["arrived"]
+        np.testing.assert_allclose(row["realised_cost"], row["estimated_cost"],
+                                   rtol=FLIGHT_RTOL)
+    code, out, _ = run(["simulate", path, "--refine"], capsys)
+    assert code == 0 and "refinement" in out and "graph cost" in out
