@@ -166,3 +166,14 @@ def test_bad_references_are_refused():
         Reference(ROUTE, [0.0, 1.0])
     with pytest.raises(WindgraphError, match="waypoints"):
         Reference(np.zeros((3, 3)))
+
+
+def test_stop_reasons_are_one_enum_with_prose():
+    from windgraph._compiled.pack import EndCode
+    from windgraph.online.guidance import GuidanceStatus
+
+    assert EndCode is StopReason
+    for status in (GuidanceStatus.UNREACHABLE, GuidanceStatus.NO_CONTROL, GuidanceStatus.OUTSIDE):
+        assert StopReason[status.name] == int(status)
+    assert all(isinstance(r.prose, str) and r.prose for r in StopReason)
+    assert [int(r) for r in StopReason] == list(range(len(StopReason)))

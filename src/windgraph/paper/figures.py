@@ -20,6 +20,7 @@ PAPER_SERIES = "paper"
 
 SIMULATED_COLOR = "#d62728"  # red, as the paper's simulated-cost boxes
 OPTIMAL_COLOR = "#1f4e9c"  # blue, as the paper's analytical-cost boxes
+REFINED_COLOR = "#2ca02c"  # green: the refinement stage's paths and curves
 
 
 def _pyplot():
@@ -118,8 +119,10 @@ def _cost_label(ax, path: np.ndarray, text: str, color: str, where: float = 0.5,
 def plot_case_panel(ax, problem: Problem, simulated: Sequence[np.ndarray],
                     optimal: Sequence[np.ndarray | None], simulated_costs: Sequence[float],
                     optimal_costs: Sequence[float], starts: np.ndarray, targets: np.ndarray,
-                    title: str) -> dict[str, Any]:
-    """One panel of Figures 2-3: wind, barrier, simulated (red) and optimal (blue) paths.
+                    title: str, refined: Sequence[np.ndarray] | None = None,
+                    refined_costs: Sequence[float] | None = None) -> dict[str, Any]:
+    """One panel of Figures 2-3: wind, barrier, simulated (red), optimal (blue) paths, and
+    the refined paths (green) when given.
 
     Parameters
     ----------
@@ -128,9 +131,18 @@ def plot_case_panel(ax, problem: Problem, simulated: Sequence[np.ndarray],
     simulated_costs, optimal_costs : sequences of float
         Written in red and blue boxes beside each path.
     starts, targets : ndarray (M, 2)
+    refined : sequence of ndarray (K_i, 2), optional
+        The refined trajectory of each UAV (drawn dotted, green; the cost
+        ``refined_costs[i]`` written at its end).
     """
     handles = plot_problem(problem, ax)
-    handles["simulated"], handles["optimal"] = [], []
+    handles["simulated"], handles["optimal"], handles["refined"] = [], [], []
+    for i, path in enumerate(refined or []):
+        (h,) = ax.plot(path[:, 0], path[:, 1], color=REFINED_COLOR, lw=1.2, ls=":", zorder=3)
+        handles["refined"].append(h)
+        if refined_costs is not None:
+            _cost_label(ax, path, f"{i + 1}: {refined_costs[i]:.2f}", REFINED_COLOR,
+                        where=0.9, side=1.0)
     m = len(simulated)
     for i, path in enumerate(simulated):
         # stagger the labels of neighbouring paths along their length
@@ -158,7 +170,8 @@ def plot_convergence(records: Sequence[dict], axes=None) -> dict[str, Any]:
 
     ``records``: dicts with keys ``problem``, ``s``, ``ratio`` (r/s, as a label; the label
     :data:`PAPER_SERIES` draws the paper's own parameter sets in black), ``r_over_s``,
-    ``estimated_error``, ``simulated_error`` (relative, >= 0).
+    ``estimated_error``, ``simulated_error`` (relative, >= 0); optionally
+    ``refined_estimated_error`` and ``refined_simulated_error`` (drawn green).
     """
     plt = _pyplot()
     problems = sorted({r["problem"] for r in records}, key=["time", "fuel"].index)
@@ -183,6 +196,14 @@ def plot_convergence(records: Sequence[dict], axes=None) -> dict[str, Any]:
                              color=color, label=f"estimated, {name}")
             lines += ax.plot(s, [100 * r["simulated_error"] for r in rows], "--s", ms=3,
                              color=color, alpha=0.75, label=f"simulated, {name}")
+            refined = [r for r in rows if "refined_estimated_error" in r]
+            if refined:
+                rs = [r["s"] for r in refined]
+                lines += ax.plot(rs, [100 * r["refined_estimated_error"] for r in refined],
+                                 "-^", ms=4, color=REFINED_COLOR, label=f"refined, {name}")
+                lines += ax.plot(rs, [100 * r["refined_simulated_error"] for r in refined],
+                                 "--v", ms=3, color=REFINED_COLOR, alpha=0.75,
+                                 label=f"refined, simulated, {name}")
         from matplotlib.ticker import FuncFormatter, NullFormatter
 
         ax.set_xscale("log")

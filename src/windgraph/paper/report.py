@@ -103,6 +103,7 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
             L.append(f"| {prob} | {ps.label} | {100 * np.mean(np.abs(est - opt) / opt):.2f} % | "
                      f"{100 * np.mean(np.abs(sim - opt) / opt):.2f} % | "
                      f"{(est - opt).min():+.3f} … {(est - opt).max():+.3f} |")
+    L += _refined_section(cases, optima)
     L += ["", "Method of each optimum:", ""]
     for (prob, i, k), o in sorted(optima.items()):
         flag = "" if o["feasible"] else " — **not verified feasible**"
@@ -158,6 +159,13 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
                 L.append(f"| {prob} | {label} | " + " | ".join(cells) + " |")
                 ordered = [rows[x]["estimated_error"] for x in sizes if x in rows]
                 trend[(prob, label)] = ordered[-1] / ordered[0] if ordered[0] > 0 else 1.0
+        for prob in PROBLEMS:
+            rows = {r["s"]: r for r in conv if r["problem"] == prob
+                    and "refined_estimated_error" in r}
+            if rows:
+                cells = [f"{100 * rows[x]['refined_estimated_error']:.3f} %" if x in rows
+                         else "" for x in sizes]
+                L.append(f"| {prob} | paper, refined | " + " | ".join(cells) + " |")
         fixed = [v for (p, lab), v in trend.items() if lab != PAPER_SERIES]
         along_paper = [v for (p, lab), v in trend.items() if lab == PAPER_SERIES]
         L += ["", f"From the coarsest to the finest s, the error changes by a factor between "
@@ -174,6 +182,45 @@ def render_report(cases, optima, conv, elapsed: float, dt: float) -> str:
 
     L += _causes(cases, optima)
     return "\n".join(L) + "\n"
+
+
+def _refined_section(cases, optima) -> list[str]:
+    """The refinement stage against the optimum (each case planned with refine=True)."""
+    rows = [c for c in cases.values() if c.refined is not None]
+    if not rows:
+        return []
+    from ..refine import RefineStatus
+
+    out = ["", "### The refined paths against the optimum", "",
+           "Each case planned again with the refinement stage (`plan_fleet(..., "
+           "refine=True)`, `windgraph simulate SCEN --refine`): every (UAV, target) pair "
+           "refined from the graph's route, the targets assigned on the refined costs, and "
+           "the UAVs flown along their refined trajectories. Relative errors against the "
+           "optimum of the pair each UAV flies:", "",
+           "| problem | parameter set | refined estimate vs optimum (mean, max) | "
+           "refined flight vs optimum (mean, max) | arrived | fallbacks | graph's estimate "
+           "(mean) |", "|---|---|---|---|---|---|---|"]
+    worst = 0.0
+    for c in rows:
+        r = c.refined
+        opt = np.array([optima[(c.problem, i, k)]["cost"] for i, k in enumerate(r.assignment)])
+        est, sim = np.asarray(r.estimated), np.asarray(r.simulated)
+        e_err, s_err = np.abs(est - opt) / opt, np.abs(sim - opt) / opt
+        g_opt = np.array([optima[(c.problem, i, k)]["cost"] for i, k in enumerate(c.assignment)])
+        g_err = np.abs(np.asarray(c.estimated) - g_opt) / g_opt
+        worst = max(worst, float(s_err.max()))
+        n_fallback = sum(st is not RefineStatus.REFINED for st in r.status)
+        out.append(f"| {c.problem} | {c.params.label} | {100 * e_err.mean():.3f} %, "
+                   f"{100 * e_err.max():.3f} % | {100 * s_err.mean():.3f} %, "
+                   f"{100 * s_err.max():.3f} % | {sum(r.arrived)}/{len(r.arrived)} | "
+                   f"{n_fallback} | {100 * g_err.mean():.2f} % |")
+    deepest = max(max(c.refined.barrier_depth) for c in rows)
+    farthest = max(max(c.refined.domain_excursion) for c in rows)
+    out += ["", f"The largest gap between a refined flight's realised cost and the optimum is "
+            f"{100 * worst:.3f} %; the deepest a refined flight went into the wedge is "
+            f"{deepest:.2e} and the farthest past the domain's edge {farthest:.2e} (length "
+            "units)."]
+    return out
 
 
 def _estimate_detail(cases) -> list[str]:

@@ -7,6 +7,11 @@ optimal cost of every assigned pair (:mod:`windgraph.optimal`). A convergence st
 answers the paper's question about "the influence of the parameters": the error of the
 estimated and simulated costs against the optimum as ``s`` shrinks, for several ``r/s``.
 
+Beside the graph's results, every case is also planned with the refinement stage
+(``plan_fleet(..., refine=True)``: every pair refined toward the optimum, the assignment
+on the refined costs) and flown along the refined trajectories; the tables, Figures 2-3,
+the convergence study (the paper's parameter sets) and the report show both.
+
 Outputs (all written atomically into ``out``): ``tables.md``, ``results.json``,
 ``figure2.png``, ``figure3.png``, ``convergence.png``, ``report.md``.
 """
@@ -21,7 +26,7 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +45,9 @@ from .data import (
     paper_scenario_dict,
 )
 from .figures import PAPER_SERIES
+
+if TYPE_CHECKING:  # imported where the refinement runs
+    from ..refine import RefineReason, RefineStatus
 
 #: r/s ratios and mesh sizes of the convergence study.
 CONVERGENCE_RATIOS: tuple[tuple[str, float], ...] = (
@@ -76,6 +84,26 @@ class CaseResult:
     simulated_nearest: list[float] = field(default_factory=list)
     arrived_nearest: list[bool] = field(default_factory=list)
     seconds: dict[str, float] = field(default_factory=dict)
+    #: the refined plan (``plan_fleet(refine=True)``) and its flight along the references
+    refined: RefinedCase | None = None
+
+
+@dataclass
+class RefinedCase:
+    """A case planned with the refinement stage and flown along the refined paths."""
+
+    assignment: list[int]
+    estimated: list[float]
+    graph_estimated: list[float]
+    simulated: list[float]
+    arrived: list[bool]
+    reasons: list[str]
+    status: list[RefineStatus]
+    reason: list[RefineReason | None]
+    barrier_depth: list[float]
+    domain_excursion: list[float]
+    #: the refined trajectories (planned, not flown), per UAV
+    paths: list[np.ndarray]
 
 
 def _run_case(problem: ProblemName, params: ParameterSet, dt: float) -> CaseResult:
@@ -88,6 +116,9 @@ def _run_case(problem: ProblemName, params: ParameterSet, dt: float) -> CaseResu
     a = plan.assignment
     assert a is not None
     literal = fly(plan, dt=dt, mode="nearest")
+    t3 = time.perf_counter()
+    refined = _run_refined(scenario, plan, dt)
+    t4 = time.perf_counter()
     no_barrier = _pair_estimates(problem, params, a.targets, barrier=False)
     wide = _pair_estimates(problem, params, a.targets, wider=True)
     return CaseResult(
@@ -104,7 +135,28 @@ def _run_case(problem: ProblemName, params: ParameterSet, dt: float) -> CaseResu
         estimated_no_barrier=no_barrier, estimated_wide_domain=wide,
         simulated_nearest=[f.realised_cost for f in literal.flights],
         arrived_nearest=[f.arrived for f in literal.flights],
-        seconds={"offline": t1 - t0, "simulation": t2 - t1},
+        seconds={"offline": t1 - t0, "simulation": t2 - t1, "refinement": t4 - t3},
+        refined=refined,
+    )
+
+
+def _run_refined(scenario, plan, dt: float) -> RefinedCase:
+    """The case with the refinement stage, on the same roadmap, flown along the paths."""
+    rplan = plan_fleet(scenario, assignment="permutations", roadmap=plan.roadmap, refine=True)
+    result = fly(rplan, dt=dt)
+    a = rplan.assignment
+    assert a is not None and rplan.refined is not None
+    return RefinedCase(
+        assignment=[int(k) for k in a.targets], estimated=[float(c) for c in a.costs],
+        graph_estimated=[float(p.graph_cost) for p in rplan.refined],
+        simulated=[f.realised_cost for f in result.flights],
+        arrived=[f.arrived for f in result.flights],
+        reasons=[f.reason for f in result.flights],
+        status=[p.status for p in rplan.refined],
+        reason=[p.reason for p in rplan.refined],
+        barrier_depth=[f.barrier_depth for f in result.flights],
+        domain_excursion=[f.domain_excursion for f in result.flights],
+        paths=[p.positions for p in rplan.refined],
     )
 
 
@@ -143,7 +195,7 @@ def _run_optimal(problem: ProblemName, start: int, target: int,
 
 
 def _run_convergence(problem: ProblemName, s: float, label: str, ratio: float,
-                     optimal: list[float]) -> dict[str, Any]:
+                     optimal: list[float], refine: bool = False) -> dict[str, Any]:
     raw = paper_scenario_dict(problem, PARAMETER_SETS[0])
     n = round(200.0 / s) + 1
     raw["grid"] = {"nodes": [n, n], "radius": ratio * s}
@@ -161,13 +213,31 @@ def _run_convergence(problem: ProblemName, s: float, label: str, ratio: float,
     sim = fly(plan, dt=CONVERGENCE_DT, mode="waypoint")
     simulated = np.array([f.realised_cost if f.arrived else np.inf for f in sim.flights])
     opt = np.asarray(optimal)
-    return {
+    record = {
         "problem": problem, "s": s, "ratio": label, "r_over_s": ratio, "r": ratio * s,
         "nodes": int(plan.roadmap.info["nodes"]), "edges": int(plan.roadmap.info["edges"]),
         "estimated": est.tolist(), "simulated": simulated.tolist(), "optimal": opt.tolist(),
         "estimated_error": float(np.mean(np.abs(est - opt) / opt)),
         "simulated_error": float(np.mean(np.abs(simulated - opt) / opt)),
     }
+    if refine:  # the same fixed pairs, refined and flown along the refined paths
+        from ..refine import refine_pairs
+
+        fleet = scenario.require_fleet()
+        pairs = refine_pairs(scenario.problem, plan.roadmap, fleet.starts, fleet.targets,
+                             pairs=[(i, i) for i in range(m)])
+        paths = [pairs.paths[(i, i)] for i in range(m)]
+        ref_est = np.array([p.cost for p in paths])
+        rplan = dataclasses.replace(plan, references=tuple(p.reference() for p in paths),
+                                    assignment=Assignment(np.arange(m), ref_est, "fixed", "sum"))
+        rsim = fly(rplan, dt=CONVERGENCE_DT)
+        ref_sim = np.array([f.realised_cost if f.arrived else np.inf for f in rsim.flights])
+        record.update({
+            "refined_estimated": ref_est.tolist(), "refined_simulated": ref_sim.tolist(),
+            "refined_estimated_error": float(np.mean(np.abs(ref_est - opt) / opt)),
+            "refined_simulated_error": float(np.mean(np.abs(ref_sim - opt) / opt)),
+        })
+    return record
 
 
 def reproduce(
@@ -214,6 +284,8 @@ def reproduce(
         # convergence study's pairs); seeded with the finest grid's flown path of the pair
         pairs = sorted({(c.problem, i, k) for c in cases.values()
                         for i, k in enumerate(c.assignment)}
+                       | {(c.problem, i, k) for c in cases.values() if c.refined is not None
+                          for i, k in enumerate(c.refined.assignment)}
                        | {(prob, i, i) for prob in PROBLEMS for i in range(4)})
         guesses = {}
         for ps in PARAMETER_SETS:  # finest last, so it wins
@@ -238,7 +310,7 @@ def reproduce(
                         conv_jobs.append(pool.submit(_run_convergence, prob, s, label, ratio, ref))
                 for ps in PARAMETER_SETS:
                     conv_jobs.append(pool.submit(_run_convergence, prob, ps.s, PAPER_SERIES,
-                                                 ps.r / ps.s, ref))
+                                                 ps.r / ps.s, ref, True))
             for j, conv_fut in enumerate(conv_jobs, 1):
                 rec = conv_fut.result()
                 conv.append(rec)
@@ -285,8 +357,28 @@ def _records(cases, optima) -> list[dict[str, Any]]:
                 "paper_target": scenario_fleet.targets[paper_k].tolist(),
                 "paper_cost": PAPER_COST[prob][tag][i],
                 "same_target_as_paper": k == paper_k,
+                **_refined_record(c, optima, i),
             })
     return rows
+
+
+def _refined_record(c: CaseResult, optima, i: int) -> dict[str, Any]:
+    """The refined plan's fields of UAV ``i``'s row of results.json."""
+    r = c.refined
+    if r is None:
+        return {}
+    k = r.assignment[i]
+    reason = r.reason[i]
+    return {
+        "refined_target_index": k, "refined_estimated_cost": r.estimated[i],
+        "refined_graph_cost": r.graph_estimated[i],
+        "refined_simulated_cost": r.simulated[i], "refined_arrived": r.arrived[i],
+        "refined_optimal_cost": optima[(c.problem, i, k)]["cost"],
+        "refine_status": r.status[i].value,
+        "refine_reason": None if reason is None else reason.value,
+        "refined_barrier_depth": r.barrier_depth[i],
+        "refined_domain_excursion": r.domain_excursion[i],
+    }
 
 
 def _pt(p) -> str:
@@ -321,15 +413,35 @@ def _tables(cases, optima) -> str:
                        else f"did not arrive ({c.reasons[i]})")
                 paper = f"{_pt(fleet.targets[pk])} {PAPER_COST[prob][ps.tag][i]:.2f}"
                 cells.append(f"{tgt}<br>est {c.estimated[i]:.2f} · sim {sim} · opt {opt:.2f}"
-                             f"<br>paper: {paper}")
+                             f"{_refined_cell(c, optima, prob, i, fleet)}<br>paper: {paper}")
             lines.append(f"| {i + 1} | {_pt(fleet.starts[i])} | " + " | ".join(cells) + " |")
         totals = []
         for ps in PARAMETER_SETS:
             c = cases[(prob, ps.tag)]
+            refined = ("" if c.refined is None else
+                       f"<br>refined: est {sum(c.refined.estimated):.2f} · sim "
+                       f"{sum(c.refined.simulated):.2f}")
             totals.append(f"est {sum(c.estimated):.2f} · sim {sum(c.simulated):.2f}"
-                          f"<br>paper {sum(PAPER_COST[prob][ps.tag]):.2f}")
+                          f"{refined}<br>paper {sum(PAPER_COST[prob][ps.tag]):.2f}")
         lines += ["| sum | | " + " | ".join(totals) + " |", ""]
     return "\n".join(lines) + "\n"
+
+
+def _refined_cell(c: CaseResult, optima, prob: ProblemName, i: int, fleet) -> str:
+    """The refined plan's line in a table cell (target shown where it differs)."""
+    from ..refine import RefineStatus
+
+    r = c.refined
+    if r is None:
+        return ""
+    k = r.assignment[i]
+    tgt = "" if k == c.assignment[i] else f"**{_pt(fleet.targets[k])}** "
+    sim = f"{r.simulated[i]:.2f}" if r.arrived[i] else f"did not arrive ({r.reasons[i]})"
+    reason = r.reason[i]
+    why = "" if reason is None else f": {reason.value}"
+    fallback = "" if r.status[i] is RefineStatus.REFINED else f" ({r.status[i].value}{why})"
+    return (f"<br>refined: {tgt}est {r.estimated[i]:.2f} · sim {sim} · opt "
+            f"{optima[(prob, i, k)]['cost']:.2f}{fallback}")
 
 
 def _figures(out: Path, cases, optima) -> None:
@@ -346,10 +458,14 @@ def _figures(out: Path, cases, optima) -> None:
             scenario = paper_scenario(prob, ps)
             fleet = scenario.require_fleet()
             opts = [optima[(prob, i, k)] for i, k in enumerate(c.assignment)]
+            refined = c.refined
             plot_case_panel(
                 ax, scenario.problem, c.paths, [o["positions"] for o in opts], c.simulated,
                 [o["cost"] for o in opts], fleet.starts, fleet.targets[c.assignment],
-                f"{ps.label}   (red: simulated, blue: optimal)",
+                f"{ps.label}   (red: simulated, blue: optimal"
+                + (", green: refined)" if refined is not None else ")"),
+                refined=None if refined is None else refined.paths,
+                refined_costs=None if refined is None else refined.simulated,
             )
         fig.suptitle(title, fontsize=13)
         _save_figure(fig, out / name)
@@ -363,7 +479,8 @@ def _convergence_figure(path: Path, records) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), constrained_layout=True)
     plot_convergence(records, axes=axes)
     fig.suptitle("Error of the estimated (solid) and simulated (dashed) cost against the "
-                 "optimum, mean over the four UAVs", fontsize=11)
+                 "optimum, mean over the four UAVs (green: refined, paper's (s, r))",
+                 fontsize=11)
     _save_figure(fig, path)
     plt.close(fig)
 
