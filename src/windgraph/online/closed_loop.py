@@ -252,6 +252,17 @@ def make_fly(wind: Callable, duration: Callable, depth: Callable, blocked: Calla
         return n_rec + 1, stride
 
     @jit
+    def settle(fleet, i, k, p0, p1, t, tol2):
+        """From reference waypoint ``k``: skip the waypoints the UAV is already at (within
+        the tolerance), stopping at one it may not leave before ``t``: (k, holding)."""
+        while k < fleet.ref_count[i] - 1 and ((fleet.ref_points[i, k, 0] - p0) ** 2
+                                              + (fleet.ref_points[i, k, 1] - p1) ** 2 <= tol2):
+            if t < fleet.ref_hold[i, k]:
+                return k, True
+            k += 1
+        return k, False
+
+    @jit
     def fly_one(phys, g, fleet, st, out, i, barriers):
         dt, tol = st.dt, st.tol
         p0, p1 = fleet.starts[i, 0], fleet.starts[i, 1]
@@ -269,15 +280,7 @@ def make_fly(wind: Callable, duration: Callable, depth: Callable, blocked: Calla
         u0 = 0.0
         u1 = 0.0
         # reference state: aim at waypoint k; ``holding`` once reached before its hold ends
-        k = 0
-        holding = False
-        if n_ref > 0:
-            while k < n_ref - 1 and ((fleet.ref_points[i, k, 0] - p0) ** 2
-                                     + (fleet.ref_points[i, k, 1] - p1) ** 2 <= tol * tol):
-                if fleet.ref_hold[i, k] > 0.0:
-                    holding = True
-                    break
-                k += 1
+        k, holding = settle(fleet, i, 0, p0, p1, 0.0, tol * tol)
         if (t0 - p0) ** 2 + (t1 - p1) ** 2 <= tol * tol and (n_ref == 0 or k == n_ref - 1):
             out.code[i] = _ARRIVED
             step = st.max_steps  # skip the loop
@@ -294,8 +297,7 @@ def make_fly(wind: Callable, duration: Callable, depth: Callable, blocked: Calla
                         end = _NO_CONTROL
             else:
                 if holding and step * dt >= fleet.ref_hold[i, k]:
-                    holding = False
-                    k += 1
+                    k, holding = settle(fleet, i, k + 1, p0, p1, step * dt, tol * tol)
                 if outside_domain(g, p0, p1):
                     end = _OUTSIDE
                 elif holding:
