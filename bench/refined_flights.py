@@ -51,15 +51,15 @@ def check(path: Path, optima_cache: dict) -> dict:
     best = min(itertools.permutations(range(t), m),
                key=lambda ks: sum(opt[i, k] for i, k in enumerate(ks)))
     uavs = []
-    for f, path in zip(result.flights, plan.refined, strict=True):
+    for f, refined in zip(result.flights, plan.refined, strict=True):
         o = float(opt[f.uav, f.target_index])
         uavs.append({
             "uav": f.uav, "target_index": f.target_index, "arrived": f.arrived,
             "realised_cost": f.realised_cost, "estimated_cost": f.estimated_cost,
-            "graph_cost": path.graph_cost, "optimal_cost": o,
-            "realised_vs_optimal": f.realised_cost / o - 1.0,
-            "refine_status": path.status.value,
-            "refine_reason": None if path.reason is None else path.reason.value,
+            "graph_cost": float(refined.graph_cost), "optimal_cost": o,
+            "realised_vs_optimal": float(f.realised_cost / o - 1.0),
+            "refine_status": refined.status.value,
+            "refine_reason": None if refined.reason is None else refined.reason.value,
             "barrier_depth": f.barrier_depth, "domain_excursion": f.domain_excursion,
         })
     return {
@@ -67,11 +67,13 @@ def check(path: Path, optima_cache: dict) -> dict:
         "all_arrived": result.all_arrived,
         "max_realised_vs_optimal": max(abs(u["realised_vs_optimal"]) for u in uavs),
         "assignment": [int(k) for k in a.targets],
-        "assignment_minimises_optimal_sum": sum(opt[i, k] for i, k in enumerate(a.targets))
-        <= sum(opt[i, k] for i, k in enumerate(best)) * (1 + 1e-9),
-        "barrier_tolerance": 0.05 * grid.mesh_size, "domain_tolerance": 0.5 * grid.mesh_size,
-        "max_barrier_depth": max(u["barrier_depth"] for u in uavs),
-        "max_domain_excursion": max(u["domain_excursion"] for u in uavs),
+        "assignment_minimises_optimal_sum": bool(
+            sum(opt[i, k] for i, k in enumerate(a.targets))
+            <= sum(opt[i, k] for i, k in enumerate(best)) * (1 + 1e-9)),
+        "barrier_tolerance": float(0.05 * grid.mesh_size),
+        "domain_tolerance": float(0.5 * grid.mesh_size),
+        "max_barrier_depth": float(max(u["barrier_depth"] for u in uavs)),
+        "max_domain_excursion": float(max(u["domain_excursion"] for u in uavs)),
         "seconds_plan_with_refinement": t1 - t0, "seconds_flight": t2 - t1,
         "uavs": uavs,
     }
@@ -81,7 +83,7 @@ def main(argv: list[str]) -> int:
     paths = [Path(a).resolve() for a in argv] or DEFAULT
     cache: dict = {}
     for path in paths:
-        print(json.dumps(check(path, cache)), flush=True)
+        print(json.dumps(check(path, cache), default=float), flush=True)
     return 0
 
 
