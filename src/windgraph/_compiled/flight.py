@@ -1,6 +1,6 @@
 """The compiled (numba) binding of the closed loop.
 
-The loop itself is :func:`windgraph.online.closed_loop.make_fly`, written once; this
+The loop itself is :mod:`windgraph.online.closed_loop`, written once; this
 module supplies the physics it needs as numba functions over a problem packed into
 arrays (:class:`windgraph.online.simulation.PackedProblem`: rotation/uniform wind,
 box/disk control, time/fuel cost, half-plane/circle barriers) and compiles it. The scalar eq. 10
@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from ..model.barriers import BOUNDARY_TOL
-from ..online.closed_loop import make_fly
+from ..online.closed_loop import bind
 from .kernels import CONTROL_BOX, COST_FUEL, segment_duration, wind_at
 
 HOVER_RTOL = 1e-9  # = the control sets' ``contains`` tolerance
@@ -131,5 +131,6 @@ def _has_barriers(phys):
 
 
 #: The closed loop, compiled: ``fly(packed, guide, fleet, stepping, outcome)``.
-fly = make_fly(_wind, _duration, _barrier_depth, _blocked, _hover_ok, _running,
-               _has_barriers, jit=njit(cache=True, error_model="numpy"))
+fly = bind({"phys_wind": _wind, "phys_duration": _duration, "phys_depth": _barrier_depth,
+            "phys_blocked": _blocked, "phys_hover_ok": _hover_ok, "phys_running": _running,
+            "phys_has_barriers": _has_barriers}, jit=njit(cache=True, error_model="numpy"))

@@ -1,14 +1,15 @@
 """The closed loop, written once: one guidance step and one integration step per ``dt``.
 
-:func:`make_fly` builds the flight loop from five scalar *physics* functions (the wind,
-eq. 10's optimal duration, a barrier's depth, whether a segment is blocked, whether a
-hold is admissible) and a ``jit`` decorator. It is bound twice:
+The loop's functions below call a few scalar *physics* functions (``phys_wind``, eq. 10's
+``phys_duration``, ``phys_depth``, ``phys_blocked``, ``phys_hover_ok``, ``phys_running``,
+``phys_has_barriers``) by global name. They are bound twice:
 
-* compiled (:mod:`windgraph._compiled.flight`): ``numba.njit`` and physics read from a
-  problem packed into arrays (built-in wind, control, cost and barrier kinds);
-* plain Python (:data:`fly_python` here): the identity decorator and physics that call
-  the :class:`~windgraph.model.problem.Problem`'s own objects, so any wind, control set,
-  cost or barrier the library accepts flies the same algorithm.
+* plain Python (:data:`fly_python`, this module's own functions): physics that call the
+  :class:`~windgraph.model.problem.Problem`'s own objects, so any wind, control set, cost
+  or barrier the library accepts flies the algorithm;
+* compiled (:mod:`windgraph._compiled.flight`, through :func:`bind`): copies of the same
+  functions compiled by numba, with physics read from a problem packed into arrays
+  (built-in wind, control, cost and barrier kinds).
 
 The algorithm (see :mod:`windgraph.online.simulation` for the integration scheme and
 :mod:`windgraph.online.guidance` for the law) is, for each UAV and each step:
@@ -29,6 +30,7 @@ their callers share one signature.
 from __future__ import annotations
 
 import math
+import types
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -124,261 +126,269 @@ class Outcome(NamedTuple):
                    np.zeros(m, dtype=np.int64), np.zeros((m, cap, RECORD_WIDTH)))
 
 
-def _identity(f):
-    return f
+#: Names of the loop's functions, in the order they are bound (callees first).
+LOOP_FUNCTIONS = ("corner", "roadmap_aim", "outside_domain", "control_toward", "chord_of",
+                  "closest", "record", "settle", "fly_one", "fly")
+#: Names of the physics functions a binding supplies (see :func:`bind`).
+PHYSICS_FUNCTIONS = ("phys_wind", "phys_duration", "phys_depth", "phys_blocked",
+                     "phys_hover_ok", "phys_running", "phys_has_barriers")
 
 
-def make_fly(wind: Callable, duration: Callable, depth: Callable, blocked: Callable,
-             hover_ok: Callable, running: Callable, has_barriers: Callable,
-             jit: Callable = _identity) -> Callable:
-    """The flight loop ``fly(phys, guide, fleet, stepping, out)`` for one physics binding.
+def corner(next_hop, row, f0, f1, top0, top1, n2, s0, s1):
+    """Nearest corner of the UAV's grid cell with a path to the target, or -1."""
+    b0 = min(max(math.floor(f0), 0.0), top0 - 1.0)
+    b1 = min(max(math.floor(f1), 0.0), top1 - 1.0)
+    best = -1
+    best_d = np.inf
+    for c0 in range(2):
+        for c1 in range(2):
+            k0 = int(b0) + c0
+            k1 = int(b1) + c1
+            node = k0 * n2 + k1
+            if next_hop[row, node] >= 0:
+                d = math.hypot((k0 - f0) * s0, (k1 - f1) * s1)
+                if d < best_d:
+                    best_d = d
+                    best = node
+    return best
 
-    Physics functions, each taking the physics data ``phys`` first:
-    ``wind(phys, x0, x1) -> (w0, w1)``; ``duration(phys, d0, d1, w0, w1, m0, m1) -> dt``
-    (eq. 10's optimal duration of the segment ``d`` with wind ``w`` at midpoint ``m``,
-    ``inf`` if infeasible); ``depth(phys, x0, x1)`` (into the barriers, 0 outside);
-    ``blocked(phys, p0, p1, q0, q1) -> bool``; ``hover_ok(phys, w0, w1) -> bool``
-    (``-w`` admissible); ``running(phys, x0, x1, u0, u1)`` (the running cost ``L``);
-    ``has_barriers(phys) -> bool``.
-    """
+def roadmap_aim(phys, g, row, p0, p1, t0, t1, wp, first, barriers):
+    """Aim point of the roadmap guidance: (a0, a1, waypoint, code or -1)."""
+    f0 = (p0 - g.lo0) / g.s0
+    f1 = (p1 - g.lo1) / g.s1
+    outside = f0 < -0.5 or f0 > g.top0 + 0.5 or f1 < -0.5 or f1 > g.top1 + 0.5
+    k0 = min(max(np.rint(f0), 0.0), g.top0)
+    k1 = min(max(np.rint(f1), 0.0), g.top1)
+    node = int(k0) * g.n2 + int(k1)
+    hop = g.next_hop[row, node]
+    if g.waypoint_mode and not first:
+        w_0 = (wp if wp > 0 else 0) // g.n2
+        w_1 = (wp if wp > 0 else 0) % g.n2
+        reach2 = (f0 - w_0) ** 2 + (f1 - w_1) ** 2
+        keep = wp >= 0 and wp != node and reach2 <= g.hold2
+        if (barriers and not keep and wp >= 0 and hop >= 0 and hop != wp
+                and reach2 > g.switch2):
+            keep = phys_blocked(phys, p0, p1, g.lo0 + (hop // g.n2) * g.s0,
+                           g.lo1 + (hop % g.n2) * g.s1)
+        if keep:
+            hop = wp
+    is_final = (t0 - p0) ** 2 + (t1 - p1) ** 2 <= g.final_radius * g.final_radius
+    lost = hop < 0 and not is_final
+    if lost:
+        hop = corner(g.next_hop, row, f0, f1, g.top0, g.top1, g.n2, g.s0, g.s1)
+        lost = hop < 0
+    h = hop if hop > 0 else 0
+    a0 = g.lo0 + (h // g.n2) * g.s0
+    a1 = g.lo1 + (h % g.n2) * g.s1
+    if is_final:
+        a0, a1 = t0, t1
+    code = -1
+    if lost:
+        code = _UNREACHABLE
+    if outside:
+        code = _OUTSIDE
+    return a0, a1, (-1 if is_final else hop), code
 
-    @jit
-    def corner(next_hop, row, f0, f1, top0, top1, n2, s0, s1):
-        """Nearest corner of the UAV's grid cell with a path to the target, or -1."""
-        b0 = min(max(math.floor(f0), 0.0), top0 - 1.0)
-        b1 = min(max(math.floor(f1), 0.0), top1 - 1.0)
-        best = -1
-        best_d = np.inf
-        for c0 in range(2):
-            for c1 in range(2):
-                k0 = int(b0) + c0
-                k1 = int(b1) + c1
-                node = k0 * n2 + k1
-                if next_hop[row, node] >= 0:
-                    d = math.hypot((k0 - f0) * s0, (k1 - f1) * s1)
-                    if d < best_d:
-                        best_d = d
-                        best = node
-        return best
+def outside_domain(g, p0, p1):
+    f0 = (p0 - g.lo0) / g.s0
+    f1 = (p1 - g.lo1) / g.s1
+    return f0 < -0.5 or f0 > g.top0 + 0.5 or f1 < -0.5 or f1 > g.top1 + 0.5
 
-    @jit
-    def roadmap_aim(phys, g, row, p0, p1, t0, t1, wp, first, barriers):
-        """Aim point of the roadmap guidance: (a0, a1, waypoint, code or -1)."""
-        f0 = (p0 - g.lo0) / g.s0
-        f1 = (p1 - g.lo1) / g.s1
-        outside = f0 < -0.5 or f0 > g.top0 + 0.5 or f1 < -0.5 or f1 > g.top1 + 0.5
-        k0 = min(max(np.rint(f0), 0.0), g.top0)
-        k1 = min(max(np.rint(f1), 0.0), g.top1)
-        node = int(k0) * g.n2 + int(k1)
-        hop = g.next_hop[row, node]
-        if g.waypoint_mode and not first:
-            w_0 = (wp if wp > 0 else 0) // g.n2
-            w_1 = (wp if wp > 0 else 0) % g.n2
-            reach2 = (f0 - w_0) ** 2 + (f1 - w_1) ** 2
-            keep = wp >= 0 and wp != node and reach2 <= g.hold2
-            if (barriers and not keep and wp >= 0 and hop >= 0 and hop != wp
-                    and reach2 > g.switch2):
-                keep = blocked(phys, p0, p1, g.lo0 + (hop // g.n2) * g.s0,
-                               g.lo1 + (hop % g.n2) * g.s1)
-            if keep:
-                hop = wp
-        is_final = (t0 - p0) ** 2 + (t1 - p1) ** 2 <= g.final_radius * g.final_radius
-        lost = hop < 0 and not is_final
-        if lost:
-            hop = corner(g.next_hop, row, f0, f1, g.top0, g.top1, g.n2, g.s0, g.s1)
-            lost = hop < 0
-        h = hop if hop > 0 else 0
-        a0 = g.lo0 + (h // g.n2) * g.s0
-        a1 = g.lo1 + (h % g.n2) * g.s1
-        if is_final:
-            a0, a1 = t0, t1
-        code = -1
-        if lost:
-            code = _UNREACHABLE
-        if outside:
-            code = _OUTSIDE
-        return a0, a1, (-1 if is_final else hop), code
+def control_toward(phys, p0, p1, a0, a1):
+    """Eq. 10 control from (p0, p1) to the aim (a0, a1), midpoint wind; nan if none."""
+    d0, d1 = a0 - p0, a1 - p1
+    m0, m1 = 0.5 * (p0 + a0), 0.5 * (p1 + a1)
+    wm0, wm1 = phys_wind(phys, m0, m1)
+    dur = phys_duration(phys, d0, d1, wm0, wm1, m0, m1)
+    if not math.isfinite(dur):
+        return np.nan, np.nan
+    return d0 / dur - wm0, d1 / dur - wm1
 
-    @jit
-    def outside_domain(g, p0, p1):
-        f0 = (p0 - g.lo0) / g.s0
-        f1 = (p1 - g.lo1) / g.s1
-        return f0 < -0.5 or f0 > g.top0 + 0.5 or f1 < -0.5 or f1 > g.top1 + 0.5
+def chord_of(phys, p0, p1, u0, u1, dt):
+    """RK2 step with the control held: the displacement (c0, c1)."""
+    w0, w1 = phys_wind(phys, p0, p1)
+    x0 = p0 + (0.5 * dt) * (w0 + u0)
+    x1 = p1 + (0.5 * dt) * (w1 + u1)
+    w0, w1 = phys_wind(phys, x0, x1)
+    return dt * (w0 + u0), dt * (w1 + u1)
 
-    @jit
-    def control_toward(phys, p0, p1, a0, a1):
-        """Eq. 10 control from (p0, p1) to the aim (a0, a1), midpoint wind; nan if none."""
-        d0, d1 = a0 - p0, a1 - p1
-        m0, m1 = 0.5 * (p0 + a0), 0.5 * (p1 + a1)
-        wm0, wm1 = wind(phys, m0, m1)
-        dur = duration(phys, d0, d1, wm0, wm1, m0, m1)
-        if not math.isfinite(dur):
-            return np.nan, np.nan
-        return d0 / dur - wm0, d1 / dur - wm1
+def closest(p0, p1, c0, c1, q0, q1):
+    """Fraction of the chord closest to q, and the squared miss distance."""
+    r0, r1 = q0 - p0, q1 - p1
+    c2 = c0 * c0 + c1 * c1
+    lam = min(max((r0 * c0 + r1 * c1) / (c2 if c2 > 0.0 else 1.0), 0.0), 1.0)
+    m0, m1 = r0 - lam * c0, r1 - lam * c1
+    return lam, m0 * m0 + m1 * m1
 
-    @jit
-    def chord_of(phys, p0, p1, u0, u1, dt):
-        """RK2 step with the control held: the displacement (c0, c1)."""
-        w0, w1 = wind(phys, p0, p1)
-        x0 = p0 + (0.5 * dt) * (w0 + u0)
-        x1 = p1 + (0.5 * dt) * (w1 + u1)
-        w0, w1 = wind(phys, x0, x1)
-        return dt * (w0 + u0), dt * (w1 + u1)
+def record(out, i, n_rec, stride, t, p0, p1, u0, u1):
+    """Append a trajectory sample, thinning by half when full: (n_rec, stride)."""
+    cap = out.records.shape[1]
+    if n_rec == cap:  # full: keep every other sample, halve the rate
+        half = (cap + 1) // 2
+        for j in range(half):
+            out.records[i, j, :] = out.records[i, 2 * j, :]
+        n_rec = half
+        stride *= 2
+    out.records[i, n_rec, 0] = t
+    out.records[i, n_rec, 1] = p0
+    out.records[i, n_rec, 2] = p1
+    out.records[i, n_rec, 3] = u0
+    out.records[i, n_rec, 4] = u1
+    return n_rec + 1, stride
 
-    @jit
-    def closest(p0, p1, c0, c1, q0, q1):
-        """Fraction of the chord closest to q, and the squared miss distance."""
-        r0, r1 = q0 - p0, q1 - p1
-        c2 = c0 * c0 + c1 * c1
-        lam = min(max((r0 * c0 + r1 * c1) / (c2 if c2 > 0.0 else 1.0), 0.0), 1.0)
-        m0, m1 = r0 - lam * c0, r1 - lam * c1
-        return lam, m0 * m0 + m1 * m1
+def settle(fleet, i, k, p0, p1, t, tol2):
+    """From reference waypoint ``k``: skip the waypoints the UAV is already at (within
+    the tolerance), stopping at one it may not leave before ``t``: (k, holding)."""
+    while k < fleet.ref_count[i] - 1 and ((fleet.ref_points[i, k, 0] - p0) ** 2
+                                          + (fleet.ref_points[i, k, 1] - p1) ** 2 <= tol2):
+        if t < fleet.ref_hold[i, k]:
+            return k, True
+        k += 1
+    return k, False
 
-    @jit
-    def record(out, i, n_rec, stride, t, p0, p1, u0, u1):
-        """Append a trajectory sample, thinning by half when full: (n_rec, stride)."""
-        cap = out.records.shape[1]
-        if n_rec == cap:  # full: keep every other sample, halve the rate
-            half = (cap + 1) // 2
-            for j in range(half):
-                out.records[i, j, :] = out.records[i, 2 * j, :]
-            n_rec = half
-            stride *= 2
-        out.records[i, n_rec, 0] = t
-        out.records[i, n_rec, 1] = p0
-        out.records[i, n_rec, 2] = p1
-        out.records[i, n_rec, 3] = u0
-        out.records[i, n_rec, 4] = u1
-        return n_rec + 1, stride
-
-    @jit
-    def settle(fleet, i, k, p0, p1, t, tol2):
-        """From reference waypoint ``k``: skip the waypoints the UAV is already at (within
-        the tolerance), stopping at one it may not leave before ``t``: (k, holding)."""
-        while k < fleet.ref_count[i] - 1 and ((fleet.ref_points[i, k, 0] - p0) ** 2
-                                              + (fleet.ref_points[i, k, 1] - p1) ** 2 <= tol2):
-            if t < fleet.ref_hold[i, k]:
-                return k, True
-            k += 1
-        return k, False
-
-    @jit
-    def fly_one(phys, g, fleet, st, out, i, barriers):
-        dt, tol = st.dt, st.tol
-        p0, p1 = fleet.starts[i, 0], fleet.starts[i, 1]
-        t0, t1 = fleet.targets[i, 0], fleet.targets[i, 1]
-        row = fleet.rows[i]
-        n_ref = fleet.ref_count[i]
-        out.records[i, 0, 0] = 0.0
-        out.records[i, 0, 1] = p0
-        out.records[i, 0, 2] = p1
-        n_rec = 1
-        stride = st.every
-        wp = -1
-        first = True
-        step = 0
-        u0 = 0.0
-        u1 = 0.0
-        # reference state: aim at waypoint k; ``holding`` once reached before its hold ends
-        k, holding = settle(fleet, i, 0, p0, p1, 0.0, tol * tol)
-        if (t0 - p0) ** 2 + (t1 - p1) ** 2 <= tol * tol and (n_ref == 0 or k == n_ref - 1):
-            out.code[i] = _ARRIVED
-            step = st.max_steps  # skip the loop
-        while step < st.max_steps:
-            # --- guidance ---
-            end = -1
-            if n_ref == 0:
-                a0, a1, wp, end = roadmap_aim(phys, g, row, p0, p1, t0, t1, wp, first,
-                                              barriers)
-                first = False
-                if end < 0:
-                    u0, u1 = control_toward(phys, p0, p1, a0, a1)
-                    if not math.isfinite(u0):
-                        end = _NO_CONTROL
-            else:
-                if holding and step * dt >= fleet.ref_hold[i, k]:
-                    k, holding = settle(fleet, i, k + 1, p0, p1, step * dt, tol * tol)
-                if outside_domain(g, p0, p1):
-                    end = _OUTSIDE
-                elif holding:
-                    w0, w1 = wind(phys, p0, p1)
-                    if hover_ok(phys, w0, w1):
-                        u0, u1 = -w0, -w1
-                    else:
-                        end = _HOLD_NOT_ADMISSIBLE
+def fly_one(phys, g, fleet, st, out, i, barriers):
+    dt, tol = st.dt, st.tol
+    p0, p1 = fleet.starts[i, 0], fleet.starts[i, 1]
+    t0, t1 = fleet.targets[i, 0], fleet.targets[i, 1]
+    row = fleet.rows[i]
+    n_ref = fleet.ref_count[i]
+    out.records[i, 0, 0] = 0.0
+    out.records[i, 0, 1] = p0
+    out.records[i, 0, 2] = p1
+    n_rec = 1
+    stride = st.every
+    wp = -1
+    first = True
+    step = 0
+    u0 = 0.0
+    u1 = 0.0
+    # reference state: aim at waypoint k; ``holding`` once reached before its hold ends
+    k, holding = settle(fleet, i, 0, p0, p1, 0.0, tol * tol)
+    if (t0 - p0) ** 2 + (t1 - p1) ** 2 <= tol * tol and (n_ref == 0 or k == n_ref - 1):
+        out.code[i] = _ARRIVED
+        step = st.max_steps  # skip the loop
+    while step < st.max_steps:
+        # --- guidance ---
+        end = -1
+        if n_ref == 0:
+            a0, a1, wp, end = roadmap_aim(phys, g, row, p0, p1, t0, t1, wp, first,
+                                          barriers)
+            first = False
+            if end < 0:
+                u0, u1 = control_toward(phys, p0, p1, a0, a1)
+                if not math.isfinite(u0):
+                    end = _NO_CONTROL
+        else:
+            if holding and step * dt >= fleet.ref_hold[i, k]:
+                k, holding = settle(fleet, i, k + 1, p0, p1, step * dt, tol * tol)
+            if outside_domain(g, p0, p1):
+                end = _OUTSIDE
+            elif holding:
+                w0, w1 = phys_wind(phys, p0, p1)
+                if phys_hover_ok(phys, w0, w1):
+                    u0, u1 = -w0, -w1
                 else:
-                    a0, a1 = fleet.ref_points[i, k, 0], fleet.ref_points[i, k, 1]
-                    if k == n_ref - 1:
-                        a0, a1 = t0, t1
-                    u0, u1 = control_toward(phys, p0, p1, a0, a1)
-                    if not math.isfinite(u0):
-                        end = _NO_CONTROL
-            if end >= 0:
-                out.code[i] = end
-                out.t_end[i] = step * dt
-                break
-            # --- RK2 with the control held ---
-            c0, c1 = chord_of(phys, p0, p1, u0, u1, dt)
-            lam, miss2 = closest(p0, p1, c0, c1, t0, t1)
-            hit = miss2 <= tol * tol and (n_ref == 0 or k == n_ref - 1)
-            frac = lam if hit else 1.0
-            out.custom[i] += running(phys, p0, p1, u0, u1) * (frac * dt)
-            out.fuel[i] += math.hypot(u0, u1) * (frac * dt)
-            out.length[i] += math.hypot(c0, c1) * frac
-            q0 = p0
-            q1 = p1
-            p0 += frac * c0
-            p1 += frac * c1
-            step += 1
-            if n_ref > 0 and not hit:  # waypoints passed on this step's chord
-                while not holding and k < n_ref - 1:
-                    lam_k, miss_k = closest(q0, q1, c0, c1, fleet.ref_points[i, k, 0],
-                                            fleet.ref_points[i, k, 1])
-                    if miss_k > tol * tol:
-                        break
-                    if (step - 1 + lam_k) * dt < fleet.ref_hold[i, k]:
-                        holding = True
-                    else:
-                        k += 1
-            excursion = max(max(g.lo0 - p0, p0 - st.hi0), max(g.lo1 - p1, p1 - st.hi1))
-            dep = depth(phys, p0, p1) if barriers else 0.0
-            out.deepest[i] = max(out.deepest[i], dep)
-            out.farthest[i] = max(out.farthest[i], excursion)
-            ended = True
-            if hit:
-                out.code[i] = _ARRIVED
-                out.t_end[i] = (step - 1 + lam) * dt
-            elif excursion > st.edge_tol:
-                out.code[i] = _LEFT_DOMAIN if dep <= st.depth_tol else _BARRIER
-                out.t_end[i] = step * dt
-            elif dep > st.depth_tol:
-                out.code[i] = _BARRIER
-                out.t_end[i] = step * dt
+                    end = _HOLD_NOT_ADMISSIBLE
             else:
-                ended = False
-            if ended or step % stride == 0:
-                t_rec = out.t_end[i] if ended else step * dt
-                n_rec, stride = record(out, i, n_rec, stride, t_rec, p0, p1, u0, u1)
-            if ended:
-                break
-        if out.code[i] == _TIME_LIMIT:
+                a0, a1 = fleet.ref_points[i, k, 0], fleet.ref_points[i, k, 1]
+                if k == n_ref - 1:
+                    a0, a1 = t0, t1
+                u0, u1 = control_toward(phys, p0, p1, a0, a1)
+                if not math.isfinite(u0):
+                    end = _NO_CONTROL
+        if end >= 0:
+            out.code[i] = end
             out.t_end[i] = step * dt
-            if step > 0 and out.records[i, n_rec - 1, 0] < out.t_end[i]:  # end where it ended
-                if n_rec == out.records.shape[1]:
-                    n_rec -= 1
-                n_rec, stride = record(out, i, n_rec, stride, out.t_end[i], p0, p1, u0, u1)
-        out.final[i, 0] = p0
-        out.final[i, 1] = p1
-        out.n_records[i] = n_rec
+            break
+        # --- RK2 with the control held ---
+        c0, c1 = chord_of(phys, p0, p1, u0, u1, dt)
+        lam, miss2 = closest(p0, p1, c0, c1, t0, t1)
+        hit = miss2 <= tol * tol and (n_ref == 0 or k == n_ref - 1)
+        frac = lam if hit else 1.0
+        out.custom[i] += phys_running(phys, p0, p1, u0, u1) * (frac * dt)
+        out.fuel[i] += math.hypot(u0, u1) * (frac * dt)
+        out.length[i] += math.hypot(c0, c1) * frac
+        q0 = p0
+        q1 = p1
+        p0 += frac * c0
+        p1 += frac * c1
+        step += 1
+        if n_ref > 0 and not hit:  # waypoints passed on this step's chord
+            while not holding and k < n_ref - 1:
+                lam_k, miss_k = closest(q0, q1, c0, c1, fleet.ref_points[i, k, 0],
+                                        fleet.ref_points[i, k, 1])
+                if miss_k > tol * tol:
+                    break
+                if (step - 1 + lam_k) * dt < fleet.ref_hold[i, k]:
+                    holding = True
+                else:
+                    k += 1
+        excursion = max(max(g.lo0 - p0, p0 - st.hi0), max(g.lo1 - p1, p1 - st.hi1))
+        dep = phys_depth(phys, p0, p1) if barriers else 0.0
+        out.deepest[i] = max(out.deepest[i], dep)
+        out.farthest[i] = max(out.farthest[i], excursion)
+        ended = True
+        if hit:
+            out.code[i] = _ARRIVED
+            out.t_end[i] = (step - 1 + lam) * dt
+        elif excursion > st.edge_tol:
+            out.code[i] = _LEFT_DOMAIN if dep <= st.depth_tol else _BARRIER
+            out.t_end[i] = step * dt
+        elif dep > st.depth_tol:
+            out.code[i] = _BARRIER
+            out.t_end[i] = step * dt
+        else:
+            ended = False
+        if ended or step % stride == 0:
+            t_rec = out.t_end[i] if ended else step * dt
+            n_rec, stride = record(out, i, n_rec, stride, t_rec, p0, p1, u0, u1)
+        if ended:
+            break
+    if out.code[i] == _TIME_LIMIT:
+        out.t_end[i] = step * dt
+        if step > 0 and out.records[i, n_rec - 1, 0] < out.t_end[i]:  # end where it ended
+            if n_rec == out.records.shape[1]:
+                n_rec -= 1
+            n_rec, stride = record(out, i, n_rec, stride, out.t_end[i], p0, p1, u0, u1)
+    out.final[i, 0] = p0
+    out.final[i, 1] = p1
+    out.n_records[i] = n_rec
 
-    @jit
-    def fly(phys, g, fleet, st, out):
-        """Fly every UAV of ``fleet``; fills ``out`` (see :class:`Outcome`)."""
-        barriers = has_barriers(phys)
-        for i in range(len(fleet.starts)):
-            fly_one(phys, g, fleet, st, out, i, barriers)
+def fly(phys, g, fleet, st, out):
+    """Fly every UAV of ``fleet``; fills ``out`` (see :class:`Outcome`)."""
+    barriers = phys_has_barriers(phys)
+    for i in range(len(fleet.starts)):
+        fly_one(phys, g, fleet, st, out, i, barriers)
 
-    return fly
+
+def bind(physics: dict[str, Callable], jit: Callable) -> Callable:
+    """The loop ``fly(phys, guide, fleet, stepping, out)`` with other physics, compiled.
+
+    Each loop function of this module is copied with its global names
+    :data:`PHYSICS_FUNCTIONS` bound to ``physics`` and the other loop functions to their
+    compiled copies, then passed to ``jit`` (``numba.njit``). The copies have this module's
+    code and no closure, so numba's on-disk cache keeps them between processes. Physics
+    functions take the physics data ``phys`` first: ``phys_wind(phys, x0, x1) -> (w0, w1)``;
+    ``phys_duration(phys, d0, d1, w0, w1, m0, m1) -> dt`` (eq. 10's optimal duration of
+    the segment ``d`` with wind ``w`` at midpoint ``m``, ``inf`` if infeasible);
+    ``phys_depth(phys, x0, x1)`` (into the barriers, 0 outside);
+    ``phys_blocked(phys, p0, p1, q0, q1) -> bool``; ``phys_hover_ok(phys, w0, w1) -> bool``
+    (``-w`` admissible); ``phys_running(phys, x0, x1, u0, u1)`` (the running cost ``L``);
+    ``phys_has_barriers(phys) -> bool``.
+    """
+    missing = sorted(set(PHYSICS_FUNCTIONS) - set(physics))
+    if missing:
+        raise TypeError(f"bind: physics functions missing: {', '.join(missing)}")
+    namespace = dict(globals())
+    namespace.update(physics)
+    for name in LOOP_FUNCTIONS:
+        f = globals()[name]
+        copy = types.FunctionType(f.__code__, namespace, f.__name__, f.__defaults__)
+        copy.__qualname__ = f.__qualname__
+        copy.__doc__ = f.__doc__
+        copy.__module__ = f.__module__
+        namespace[name] = jit(copy)
+    return namespace["fly"]
 
 
 # --- the plain-Python binding: physics from the Problem's own objects --------------------
@@ -444,6 +454,15 @@ def _py_has_barriers(phys: ProblemPhysics):
     return len(phys.barriers) > 0
 
 
-#: The closed loop in plain Python, for any problem (physics: :class:`ProblemPhysics`).
-fly_python = make_fly(_py_wind, _py_duration, _py_depth, _py_blocked, _py_hover_ok,
-                      _py_running, _py_has_barriers)
+# This module's own loop functions are the plain-Python binding: their physics names
+# refer to these (any problem the library accepts, one point at a time).
+phys_wind = _py_wind
+phys_duration = _py_duration
+phys_depth = _py_depth
+phys_blocked = _py_blocked
+phys_hover_ok = _py_hover_ok
+phys_running = _py_running
+phys_has_barriers = _py_has_barriers
+
+#: The closed loop in plain Python, for any problem (physics data: :class:`ProblemPhysics`).
+fly_python = fly

@@ -279,7 +279,8 @@ def reproduce(
             cases[jobs[case_fut]] = case
             say(f"[plan {j}/{len(jobs)}] {case.problem}-optimal, {case.params.label}: "
                 f"{case.nodes} nodes, {case.edges} edges, off-line "
-                f"{case.seconds['offline']:.2f} s, flight {case.seconds['simulation']:.2f} s")
+                f"{case.seconds['offline']:.2f} s, flight {case.seconds['simulation']:.2f} s, "
+                f"refinement {case.seconds['refinement']:.2f} s")
         # the true optimum of every pair assigned anywhere, and of UAV i -> target i (the
         # convergence study's pairs); seeded with the finest grid's flown path of the pair
         pairs = sorted({(c.problem, i, k) for c in cases.values()
