@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
+from conftest import ENGINES
 
 from windgraph import (
     DiskControl,
@@ -49,7 +50,8 @@ def leg_time(d: np.ndarray) -> float:
     return length / (we + np.sqrt(SPEED**2 - WIND @ WIND + we**2))
 
 
-@pytest.mark.parametrize(("engine", "dt"), [("numba", 1e-3), ("numpy", 1e-2)])
+@pytest.mark.parametrize(("engine", "dt"), [
+    pytest.param("numba", 1e-3, marks=pytest.mark.needs_numba), ("numpy", 1e-2)])
 def test_arrival_time_is_the_sum_of_closed_form_leg_times(engine, dt):
     rm = roadmap(TIME, ROUTE[-1:])
     f = simulate(TIME, rm, ROUTE[:1], ROUTE[-1:], dt=dt, engine=engine,
@@ -95,6 +97,7 @@ def test_a_hold_at_an_intermediate_waypoint():
     assert np.ptp(during, axis=0).max() == 0.0  # u = -w: the hold does not move at all
 
 
+@pytest.mark.needs_numba
 @pytest.mark.parametrize("problem", [TIME, FUEL], ids=["time", "fuel"])
 def test_engines_agree_on_references(problem):
     starts = np.array([ROUTE[0], [9.0, 1.0], [5.0, 5.0]])
@@ -116,7 +119,9 @@ def test_engines_agree_on_references(problem):
     assert plain.flights[1].fuel == b.flights[1].fuel
 
 
-def test_a_reference_round_a_barrier_corner_stays_out():
+@pytest.mark.parametrize(("engine", "dt"), [
+    pytest.param("numba", 1e-3, marks=pytest.mark.needs_numba), ("numpy", 1e-2)])
+def test_a_reference_round_a_barrier_corner_stays_out(engine, dt):
     """Legs that touch the corners of a square barrier (an open set) stay outside it."""
     square = HalfPlanes.create([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]],
                                [3.0, -7.0, 3.0, -7.0])  # 3 < x1, x2 < 7
@@ -124,24 +129,23 @@ def test_a_reference_round_a_barrier_corner_stays_out():
                       (square,))
     route = np.array([[1.0, 5.0], [3.0, 3.0], [7.0, 3.0], [9.0, 5.0]])  # under the square
     rm = roadmap(problem, route[-1:])
-    for engine, dt in (("numba", 1e-3), ("numpy", 1e-2)):
-        f = simulate(problem, rm, route[:1], route[-1:], dt=dt, engine=engine,
-                     references=[Reference(route)]).flights[0]
-        assert f.arrived
-        assert f.barrier_depth <= 1e-9
-        expected = sum(leg_time(b - a) for a, b in itertools.pairwise(route))
-        assert abs(f.time - expected) <= LEG_STEPS * dt
+    f = simulate(problem, rm, route[:1], route[-1:], dt=dt, engine=engine,
+                 references=[Reference(route)]).flights[0]
+    assert f.arrived
+    assert f.barrier_depth <= 1e-9
+    expected = sum(leg_time(b - a) for a, b in itertools.pairwise(route))
+    assert abs(f.time - expected) <= LEG_STEPS * dt
 
 
-def test_a_hold_the_wind_does_not_allow_is_reported():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_hold_the_wind_does_not_allow_is_reported(engine):
     strong = Problem(GRID, 1.2, UniformWind((2.5, 0.0)), DiskControl(SPEED), TimeCost())
     rm = roadmap(strong, [[9.0, 5.0]])
-    for engine in ("numba", "numpy"):
-        f = simulate(strong, rm, [[1.0, 5.0]], [[9.0, 5.0]], dt=1e-2, engine=engine,
-                     references=[Reference.polyline([[1.0, 5.0], [9.0, 5.0]], departure=1.0)]
-                     ).flights[0]
-        assert not f.arrived and f.stop is StopReason.HOLD_NOT_ADMISSIBLE
-        assert f.time == 0.0 and "hold" in f.reason
+    f = simulate(strong, rm, [[1.0, 5.0]], [[9.0, 5.0]], dt=1e-2, engine=engine,
+                 references=[Reference.polyline([[1.0, 5.0], [9.0, 5.0]], departure=1.0)]
+                 ).flights[0]
+    assert not f.arrived and f.stop is StopReason.HOLD_NOT_ADMISSIBLE
+    assert f.time == 0.0 and "hold" in f.reason
 
 
 def test_sample_shapes_and_ends():
