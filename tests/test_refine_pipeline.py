@@ -181,3 +181,5 @@ def test_cli_refine_flag(tmp_path, capsys, plans):
                                    rtol=FLIGHT_RTOL)
     code, out, _ = run(["simulate", path, "--refine"], capsys)
     assert code == 0 and "refinement" in out and "graph cost" in out
+    code, out, _ = run(["plan", path, "--refine"], capsys)  # the table, graph cost beside
+    assert code == 0 and "on refined costs" in out and rows[0]["refine_status"] in out

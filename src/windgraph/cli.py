@@ -202,7 +202,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def _refine_text(row: dict[str, Any]) -> str:
     graph = row["graph_cost"]
     why = f" ({row['refine_reason']})" if row["refine_reason"] else ""
-    return f" {_fmt(np.inf if graph is None else graph, 11)} {row['refine_status']}{why}"
+    return f" {_fmt(math.inf if graph is None else graph, 11)} {row['refine_status']}{why}"
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
