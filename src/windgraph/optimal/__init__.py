@@ -77,6 +77,7 @@ transcription   the :class:`~windgraph.optimal.transcription.Transcription` inte
 seeds           homotopy-class seeds of the transcription
 checks          :func:`path_violation` and the feasibility tolerance
 dispatch        :func:`optimal_path`, which tries them in the order above
+visibility      a visibility-graph oracle of the least cost in a uniform wind
 
 Conventions are those of :mod:`windgraph` (units, open barriers, ``inf`` for
 unreachable).
