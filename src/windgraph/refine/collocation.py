@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import WindgraphError
-from ..model.controls import BoxControl
+from ..model.controls import BoxControl, DiskControl
 from ..model.costs import TimeCost
 from ..model.problem import Problem
 from ..model.wind import (
@@ -134,7 +134,8 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
         ut = ca.horzcat(control.umax[0] * t, control.umax[1] * t)
         g_control = ca.vec(ca.horzcat(ut - v, ut + v)) / extent
     else:
-        g_control = (control.speed**2 * t * t - ca.sum2(v * v)) / extent**2
+        speed = cast(DiskControl, control).speed  # refine_path admits box and disk only
+        g_control = (speed**2 * t * t - ca.sum2(v * v)) / extent**2
     g_legs = (max_leg**2 - ca.sum2(d * d)) / extent**2  # legs no longer than max_leg
     g = [g_control, g_legs, *split]
     if n_rows:

@@ -241,15 +241,15 @@ class ChainNLP:
             # d/dd = -s e_j, d/dm = s T_k J[j, :], d/dT = umax_j + s w_kj
             sign = np.array([1.0, -1.0])
             r = 4
-            g_d = np.zeros((n, 2, 2, 2))  # (leg, sign, axis, component)
-            g_m = np.zeros((n, 2, 2, 2))
+            g_d4 = np.zeros((n, 2, 2, 2))  # (leg, sign, axis, component)
+            g_m4 = np.zeros((n, 2, 2, 2))
             for s_idx, s in enumerate(sign):
                 for j in (0, 1):
-                    g_d[:, s_idx, j, j] = -s
-                    g_m[:, s_idx, j, :] = s * t[:, None] * jac_w[:, j, :]
+                    g_d4[:, s_idx, j, j] = -s
+                    g_m4[:, s_idx, j, :] = s * t[:, None] * jac_w[:, j, :]
             g_t = self.umax[None, None, :] + sign[None, :, None] * w[:, None, :]  # (n, 2, 2)
-            g_d = g_d.reshape(n, r, 2)
-            g_m = g_m.reshape(n, r, 2)
+            g_d = g_d4.reshape(n, r, 2)
+            g_m = g_m4.reshape(n, r, 2)
             g_t = g_t.reshape(n, r)
             scale = 1.0 / self.extent
         else:

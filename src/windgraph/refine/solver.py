@@ -201,17 +201,19 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
             return f / f_scale, g / f_scale
 
         accepted = False
+        rows: SideRows | None = None
         for attempt in range(2):  # pruned rows first; every row if that crosses
             if backend == "casadi":
                 prune = PRUNE_RTOL * extent if attempt == 0 else np.inf
                 solved = _casadi_solve(problem, pieces, x, nlp, z0, lower, upper, options,
                                        extent, center, prune)
-                rows = None if not pieces else True
+                break_after = not pieces  # every row is in; retrying cannot help
             else:
                 rows = _rows(problem, pieces, x,
                              PRUNE_RTOL * extent if attempt == 0 else np.inf, extent)
                 solved = _slsqp_solve(nlp, fun, z0, box, cons, rows, options, extent,
                                       center)
+                break_after = rows is None
             z, status, nit = solved
             iterations += nit
             if status is not None:
@@ -221,7 +223,7 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
             if _clear(problem, candidate) and new_value < INFEASIBLE_COST:
                 accepted = True
                 break
-            if rows is None:
+            if break_after:
                 break
         if not accepted or new_value > value:
             break

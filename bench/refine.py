@@ -1,0 +1,219 @@
+"""Refinement benchmark (issue 8): accuracy against true optima, and speed.
+
+Workloads:
+
+* ``examples``: ``examples/{time,fuel}_s{4,2,4-3,1}.toml``: the roadmap (as ``plan_fleet``
+  builds it), then :func:`~windgraph.refine.refine_pairs` on all 16 (UAV, target) pairs
+  and the least-sum assignment on the refined costs; compared with
+  :func:`~windgraph.optimal.optimal_path` for all 16 pairs (the reproduction's
+  "optimal" column): the error of every assigned pair, and whether the assignment on the
+  refined costs is the one on the optimal costs.
+* ``speed_s1``: the s = 1 fleets (time and fuel): ``refine_pairs`` + assignment, wall
+  and CPU seconds (the machine is shared: CPU seconds are the process's own), for the
+  IPOPT (CasADi) and the SLSQP solvers, with and without the screening; per pair.
+* ``fine_grid``: for comparison, the graph alone at s = 1, r = 8 s (build time and the
+  estimates' error against the optimum).
+* ``custom``: scenarios with provable optima: uniform wind + disk control + a
+  non-convex polygon + a circle (visibility-graph oracle, circle bracketed by inscribed
+  and circumscribed polygons), time and fuel; fuel with three barriers; the rotation
+  written as an expression wind and as a Python callable (closed-form least time).
+
+Run: ``PYTHONPATH=src python bench/refine.py [--quick]`` (``--quick``: s = 4 and s = 1
+only). Prints one JSON document.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import sys
+import time
+
+import numpy as np
+
+from windgraph import (
+    CallableWind,
+    Circle,
+    DiskControl,
+    ExpressionWind,
+    FuelCost,
+    Grid,
+    Polygon,
+    Problem,
+    TimeCost,
+    UniformWind,
+)
+from windgraph.io.scenario import load_scenario, scenario_from_dict
+from windgraph.offline.roadmap import Roadmap
+from windgraph.optimal import optimal_path, time_optimal_rotating
+from windgraph.optimal.visibility import circle_bracket, visibility_optimum
+from windgraph.paper.data import PARAMETER_SETS, paper_scenario_dict
+from windgraph.planner import plan_fleet
+from windgraph.refine import RefineOptions, refine_pairs, refine_path
+
+EXAMPLES = ("s4", "s2", "s4-3", "s1")
+
+
+def _least_sum(costs: np.ndarray) -> tuple[int, ...]:
+    m, t = costs.shape
+    return min(itertools.permutations(range(t), m),
+               key=lambda p: float(sum(costs[i, p[i]] for i in range(m))))
+
+
+def _optima(kind: str) -> tuple[np.ndarray, dict]:
+    scenario = load_scenario(f"examples/{kind}_s4.toml")
+    fleet = scenario.require_fleet()
+    m, t = len(fleet.starts), len(fleet.targets)
+    out = np.zeros((m, t))
+    methods = {}
+    t0 = time.perf_counter()
+    for i in range(m):
+        for k in range(t):
+            sol = optimal_path(scenario.problem, fleet.starts[i], fleet.targets[k])
+            out[i, k] = sol.cost
+            methods[f"{i},{k}"] = sol.method
+    return out, {"seconds": round(time.perf_counter() - t0, 2), "methods": methods}
+
+
+def _timed(fn):
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, round(time.perf_counter() - t0, 3), round(time.process_time() - c0, 3)
+
+
+def _example(kind: str, label: str, optimum: np.ndarray, options: RefineOptions) -> dict:
+    scenario = load_scenario(f"examples/{kind}_{label}.toml")
+    fleet = scenario.require_fleet()
+    plan = plan_fleet(scenario)
+    problem = scenario.problem
+
+    def run():
+        pairs = refine_pairs(problem, plan.roadmap, fleet.starts, fleet.targets,
+                             options=options)
+        return pairs, _least_sum(pairs.cost_matrix)
+
+    (pairs, chosen), wall, cpu = _timed(run)
+    best = _least_sum(optimum)
+    errors = [100 * (pairs.cost_matrix[i, k] / optimum[i, k] - 1) for i, k in enumerate(chosen)]
+    below = [[i, k] for i in range(optimum.shape[0]) for k in range(optimum.shape[1])
+             if pairs.cost_matrix[i, k] < optimum[i, k] * (1 - 1e-3)]
+    return {
+        "example": f"{kind}_{label}",
+        "assignment_refined": list(chosen),
+        "assignment_optimal": list(best),
+        "assignment_graph": [int(k) for k in plan.assignment.targets],
+        "same_assignment": list(chosen) == list(best),
+        "assigned_refined_cost": [round(float(pairs.cost_matrix[i, k]), 5)
+                                  for i, k in enumerate(chosen)],
+        "assigned_optimal_cost": [round(float(optimum[i, k]), 5) for i, k in enumerate(chosen)],
+        "assigned_graph_cost": [round(float(pairs.graph_cost_matrix[i, k]), 5)
+                                for i, k in enumerate(chosen)],
+        "assigned_error_pct": [round(e, 4) for e in errors],
+        "max_assigned_error_pct": round(max(abs(e) for e in errors), 4),
+        "statuses": sorted({p.status.value for p in pairs.paths.values()}),
+        "pairs_below_optimal_path": below,
+        "refine_seconds_wall": wall,
+        "refine_seconds_cpu": cpu,
+    }
+
+
+def _speed(kind: str, method: str, screen: bool) -> dict:
+    scenario = load_scenario(f"examples/{kind}_s1.toml")
+    fleet = scenario.require_fleet()
+    plan = plan_fleet(scenario)
+    options = RefineOptions(method=method)
+
+    def run():
+        pairs = refine_pairs(scenario.problem, plan.roadmap, fleet.starts, fleet.targets,
+                             options=options, screen=screen)
+        return _least_sum(pairs.cost_matrix)
+
+    run()  # warm: CasADi builds its NLPs once per problem and size
+    _, wall, cpu = _timed(run)
+    n = len(fleet.starts) * len(fleet.targets)
+    return {"problem": kind, "method": method, "screen": screen, "pairs": n,
+            "seconds_wall": wall, "seconds_cpu": cpu,
+            "ms_per_pair_wall": round(1000 * wall / n, 1),
+            "ms_per_pair_cpu": round(1000 * cpu / n, 1)}
+
+
+def _fine_grid(kind: str, optimum: np.ndarray) -> dict:
+    raw = paper_scenario_dict(kind, PARAMETER_SETS[-1])
+    raw["grid"]["radius"] = 8.0
+    scenario = scenario_from_dict(raw)
+    plan, wall, cpu = _timed(lambda: plan_fleet(scenario))
+    chosen = [int(k) for k in plan.assignment.targets]
+    errors = [100 * (plan.cost_matrix[i, k] / optimum[i, k] - 1) for i, k in enumerate(chosen)]
+    return {"problem": kind, "s": 1.0, "r": 8.0, "build_seconds_wall": wall,
+            "build_seconds_cpu": cpu, "assignment": chosen,
+            "assigned_error_pct": [round(e, 3) for e in errors]}
+
+
+U_SHAPE = [[-20, -25], [10, -25], [10, 15], [0, 15], [0, -15], [-20, -15]]
+
+
+def _oracle(cost, barriers, start, target, name: str) -> dict:
+    grid = Grid.from_spacing([[-50, 50], [-50, 50]], 5.0)
+    problem = Problem(grid, 14.5, UniformWind((3.0, -1.5)), DiskControl(8.0), cost, barriers)
+    low = [b if not isinstance(b, Circle) else circle_bracket(b)[0] for b in barriers]
+    high = [b if not isinstance(b, Circle) else circle_bracket(b)[1] for b in barriers]
+    lo = visibility_optimum(dataclasses.replace(problem, barriers=tuple(low)), start, target)
+    hi = visibility_optimum(dataclasses.replace(problem, barriers=tuple(high)), start, target)
+    roadmap = Roadmap.build(problem, grid.nearest_node(np.asarray([target])))
+    refined, wall, cpu = _timed(lambda: refine_path(problem, roadmap, start, target))
+    return {"scenario": name, "cost": cost.kind, "graph_cost": round(refined.graph_cost, 5),
+            "refined_cost": round(refined.cost, 6), "oracle_low": round(lo.cost, 6),
+            "oracle_high": round(hi.cost, 6),
+            "error_pct_vs_high": round(100 * (refined.cost / hi.cost - 1), 4),
+            "status": refined.status.value, "seconds_wall": wall}
+
+
+def _rotation_as(wind, name: str) -> dict:
+    grid = Grid.from_bounds([[-100, 100], [-100, 100]], (21, 21))
+    from windgraph import BoxControl
+
+    problem = Problem(grid, 15.0, wind, BoxControl((10.0, 10.0)), TimeCost())
+    start, target = np.array([-100.0, -10.0]), np.array([50.0, -80.0])
+    best = time_optimal_rotating(start, target, 0.08, problem.control).cost
+    roadmap = Roadmap.build(problem, grid.nearest_node(target[None]))
+    refined, wall, _ = _timed(lambda: refine_path(problem, roadmap, start, target))
+    return {"scenario": f"rotation as {name} wind (closed-form least time)",
+            "refined_cost": round(refined.cost, 6), "optimal_cost": round(best, 6),
+            "graph_cost": round(refined.graph_cost, 5),
+            "error_pct": round(100 * (refined.cost / best - 1), 4),
+            "method": refined.method[:60], "seconds_wall": wall}
+
+
+def main() -> None:
+    quick = "--quick" in sys.argv
+    labels = ("s4", "s1") if quick else EXAMPLES
+    record: dict = {"workload": "issue 8 refinement", "options": dataclasses.asdict(
+        RefineOptions())}
+    optima = {}
+    for kind in ("time", "fuel"):
+        optima[kind], info = _optima(kind)
+        record[f"optimal_path_{kind}"] = {"matrix": np.round(optima[kind], 5).tolist(),
+                                          "seconds": info["seconds"]}
+    record["examples"] = [_example(kind, label, optima[kind], RefineOptions())
+                          for kind in ("time", "fuel") for label in labels]
+    record["speed_s1"] = [_speed(kind, method, screen) for kind in ("time", "fuel")
+                          for method in ("casadi", "chain") for screen in (True, False)]
+    record["fine_grid"] = [_fine_grid(kind, optima[kind]) for kind in ("time", "fuel")]
+    second = Polygon.create([[-45, 20], [-30, 20], [-30, 28], [-45, 28]])
+    record["custom"] = [
+        _oracle(TimeCost(), (Polygon.create(U_SHAPE), Circle((25.0, 5.0), 9.0)),
+                (-40.0, -35.0), (42.0, 22.0), "uniform wind, disk, U polygon + circle"),
+        _oracle(FuelCost(), (Polygon.create(U_SHAPE), Circle((25.0, 5.0), 9.0)),
+                (-40.0, -35.0), (42.0, 22.0), "uniform wind, disk, U polygon + circle"),
+        _oracle(FuelCost(), (Polygon.create(U_SHAPE), Circle((-30.0, -10.0), 8.0), second),
+                (-40.0, -35.0), (42.0, 22.0), "fuel, three barriers"),
+        _rotation_as(ExpressionWind("0.08*x2", "-0.08*x1"), "expression"),
+        _rotation_as(CallableWind(lambda p: 0.08 * np.stack([p[..., 1], -p[..., 0]], -1),
+                                  name="rotation"), "callable"),
+    ]
+    print(json.dumps(record, indent=1))
+
+
+if __name__ == "__main__":
+    main()
