@@ -104,6 +104,14 @@ def _example(kind: str, label: str, optimum: np.ndarray, options: RefineOptions)
         "assignment_optimal": list(best),
         "assignment_graph": [int(k) for k in plan.assignment.targets],
         "same_assignment": list(chosen) == list(best),
+        # the refined assignment's summed optimal cost against the least: equal also when
+        # two assignments tie in the optimum (time s = 4: the starts are symmetric)
+        "optimal_sum_of_refined_assignment": round(
+            float(sum(optimum[i, k] for i, k in enumerate(chosen))), 6),
+        "optimal_sum": round(float(sum(optimum[i, k] for i, k in enumerate(best))), 6),
+        "assignment_optimal_within_1e-6": bool(
+            sum(optimum[i, k] for i, k in enumerate(chosen))
+            <= sum(optimum[i, k] for i, k in enumerate(best)) * (1 + 1e-6)),
         "assigned_refined_cost": [round(float(pairs.cost_matrix[i, k]), 5)
                                   for i, k in enumerate(chosen)],
         "assigned_optimal_cost": [round(float(optimum[i, k]), 5) for i, k in enumerate(chosen)],

@@ -36,9 +36,9 @@ from .types import RefineOptions, RefineReason
 #: redone with every row.
 PRUNE_RTOL = 0.1
 #: Re-linearisations of the no-crossing rows per level, at most.
-MAX_RELINEARISATIONS = 4
+MAX_RELINEARISATIONS = 3
 #: A re-linearisation that lowers the cost by less than this fraction ends the level.
-RELINEARISE_RTOL = 1e-6
+RELINEARISE_RTOL = 1e-5
 #: A row whose margin at the solution exceeds this fraction of the extent did not bind;
 #: when none binds, the level needs no re-linearisation.
 ACTIVE_RTOL = 1e-6
