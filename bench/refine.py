@@ -169,7 +169,7 @@ def _oracle(cost, barriers, start, target, name: str) -> dict:
     lo = visibility_optimum(dataclasses.replace(problem, barriers=tuple(low)), start, target)
     hi = visibility_optimum(dataclasses.replace(problem, barriers=tuple(high)), start, target)
     roadmap = Roadmap.build(problem, grid.nearest_node(np.asarray([target])))
-    refined, wall, cpu = _timed(lambda: refine_path(problem, roadmap, start, target))
+    refined, wall, _ = _timed(lambda: refine_path(problem, roadmap, start, target))
     return {"scenario": name, "cost": cost.kind, "graph_cost": round(refined.graph_cost, 5),
             "refined_cost": round(refined.cost, 6), "oracle_low": round(lo.cost, 6),
             "oracle_high": round(hi.cost, 6),
