@@ -435,3 +435,26 @@ def test_straying_past_the_domain_tolerance_ends_the_flight(edge_case, engine):
     assert not f.arrived
     assert f.reason == REASONS[GuidanceStatus.OUTSIDE]
     assert 0.05 < f.max_intrusion <= 0.05 + 0.01  # ended on the first step past it
+
+
+# --- the one loop against the vectorised engine it replaced ----------------------------
+@pytest.mark.parametrize("case", CASES)
+def test_one_loop_equals_the_vectorised_reference(case):
+    """The plain-Python binding of the loop and the numpy engine windgraph had before
+    (tests/reference_engine.py, every UAV advanced together) give the same flights, bit
+    for bit: the same operations on the same numbers, once per UAV instead of per fleet."""
+    from reference_engine import fly_vectorised
+
+    problem, mode = CASES[case]
+    roadmap = Roadmap.build(problem, GRID.nearest_node(TARGETS))
+    max_time = MAX_TIME.get(case, 30.0)
+    ref = fly_vectorised(problem, roadmap, STARTS, TARGETS, dt=1e-2, mode=mode,
+                         max_time=max_time)
+    one = simulate(problem, roadmap, STARTS, TARGETS, dt=1e-2, mode=mode, engine="numpy",
+                   max_time=max_time)
+    assert [int(f.stop) for f in one.flights] == ref["stop"].tolist()
+    for name, attr in (("time", "time"), ("fuel", "fuel"), ("length", "path_length"),
+                       ("deepest", "barrier_depth"), ("farthest", "domain_excursion")):
+        np.testing.assert_array_equal([getattr(f, attr) for f in one.flights], ref[name],
+                                      err_msg=name)
+    np.testing.assert_array_equal([f.final_position for f in one.flights], ref["final"])
