@@ -63,7 +63,7 @@ def plain_graph(problem: Problem, orientation: str = "forward") -> sp.csr_array:
     i, e = np.nonzero(valid)
     j = nb[i, e, 0] * grid.shape[1] + nb[i, e, 1]
     here = grid.lower + k[i] * grid.spacing
-    there = here + offsets[e] * grid.spacing
+    there = xy[j]  # the neighbour node's own coordinates
     mid = 0.5 * (here + there)
     sign = 1.0 if orientation == "forward" else -1.0
     d = sign * offsets[e] * grid.spacing

@@ -146,14 +146,18 @@ def wind_at(kind, params, x0, x1):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _box_axis(dk, wk, uk):
-    """Rates ``tau`` with ``|dk tau - wk| <= uk`` (see BoxControl.rate_interval_xy)."""
+    """Rates ``tau`` with ``|dk tau - wk| <= uk`` (the twin of controls._box_axis)."""
+    if not math.isfinite(wk):
+        return np.inf, -np.inf
+    if dk == 0.0:  # either sign of zero: decided without dividing
+        if abs(wk) <= uk:
+            return -np.inf, np.inf
+        return np.inf, -np.inf
     a = (wk - uk) / dk
     b = (wk + uk) / dk
-    if math.isnan(a):
-        a = -np.inf
-    if math.isnan(b):
-        b = np.inf
-    return min(a, b), max(a, b)
+    if dk > 0.0:
+        return a, b
+    return b, a
 
 
 @njit(cache=True, error_model="numpy")
@@ -171,7 +175,7 @@ def segment_duration(d0, d1, w0, w1, control, umax0, umax1, speed, cost):
         hi = min(hi0, hi1)
     else:
         qa = d0 * d0 + d1 * d1
-        qb = d0 * w0 + d1 * w1
+        qb = (d0 * w0 + d1 * w1) + 0.0
         qc = w0 * w0 + w1 * w1 - speed * speed
         disc = qb * qb - qa * qc
         if disc >= 0.0:
@@ -184,7 +188,7 @@ def segment_duration(d0, d1, w0, w1, control, umax0, umax1, speed, cost):
             lo = np.inf
             hi = -np.inf
     lo = max(lo, 0.0)
-    if hi < lo or hi <= 0.0:
+    if not (hi >= lo) or not (hi > 0.0) or lo == np.inf:
         return np.inf
     t_min = 1.0 / hi
     if cost == COST_TIME:
@@ -204,14 +208,14 @@ def _edge_cost(d0, d1, w0, w1, control, umax0, umax1, speed, cost):
 
 
 @njit(cache=True, nogil=True)
-def stencil_costs(k1, k2, lower, spacing, steps, disp, wind_kind, wind_params,
+def stencil_costs(k1, k2, lower, spacing, offsets, disp, wind_kind, wind_params,
                   control, umax0, umax1, speed, cost, out):
     """Weights of every stencil entry at row node ``(k1, k2)`` (testing aid); inf if none."""
     here1 = lower[0] + k1 * spacing[0]
     here2 = lower[1] + k2 * spacing[1]
-    for e in range(steps.shape[0]):
-        m1 = 0.5 * (here1 + (here1 + steps[e, 0]))
-        m2 = 0.5 * (here2 + (here2 + steps[e, 1]))
+    for e in range(offsets.shape[0]):
+        m1 = 0.5 * (here1 + (lower[0] + (k1 + offsets[e, 0]) * spacing[0]))
+        m2 = 0.5 * (here2 + (lower[1] + (k2 + offsets[e, 1]) * spacing[1]))
         w0, w1 = wind_at(wind_kind, wind_params, m1, m2)
         out[e] = _edge_cost(disp[e, 0], disp[e, 1], w0, w1, control, umax0, umax1, speed,
                             cost)
@@ -253,8 +257,8 @@ def implicit_dijkstra(n1, n2, offsets, steps, disp, lower, spacing, wind_kind, w
                 continue
             if n_bytes > 0 and (blocked_bits[u * n_bytes + (e >> 3)] >> (e & 7)) & 1:
                 continue
-            m1 = 0.5 * (here1 + (here1 + steps[e, 0]))
-            m2 = 0.5 * (here2 + (here2 + steps[e, 1]))
+            m1 = 0.5 * (here1 + (lo0 + j1 * s0))  # midpoint of the two nodes' coordinates
+            m2 = 0.5 * (here2 + (lo1 + j2 * s1))
             w0, w1 = wind_at(wind_kind, wind_params, m1, m2)
             c = _edge_cost(disp[e, 0], disp[e, 1], w0, w1, control, umax0, umax1, speed,
                            cost)

@@ -61,10 +61,14 @@ def blocked_bits(problem: Problem) -> tuple[NDArray[np.uint8], int]:
         k2 = np.arange(max(0, -o2), min(n2, n2 - o2))
         here1 = grid.lower[0] + k1 * grid.spacing[0]
         here2 = grid.lower[1] + k2 * grid.spacing[1]
-        there1 = here1 + plan.steps[e, 0]
-        there2 = here2 + plan.steps[e, 1]
+        there1 = grid.lower[0] + (k1 + o1) * grid.spacing[0]  # node coordinates, exactly
+        there2 = grid.lower[1] + (k2 + o2) * grid.spacing[1]
+        canonical = (int(o1), int(o2)) > (0, 0)  # test each pair in one orientation
         for barrier, box in plan.barrier_boxes:
-            i1, i2, hit = _hits(barrier, box, here1, here2, there1, there2)
+            if canonical:
+                i1, i2, hit = _hits(barrier, box, here1, here2, there1, there2)
+            else:
+                i1, i2, hit = _hits(barrier, box, there1, there2, here1, here2)
             if hit is None:
                 continue
             sub = bits[k1[i1][:, None], k2[i2][None, :], e >> 3]
@@ -109,7 +113,9 @@ class ImplicitGraph:
         self.shape = grid.shape
         self.offsets = grid.stencil(problem.radius).astype(np.int64)
         self.steps = self.offsets * grid.spacing
-        self.disp = -1.0 * self.offsets * grid.spacing  # reversed edges: tail -> head
+        # reversed edges, tail -> head; the integer offsets are negated before the product,
+        # so a zero component is +0.0 exactly as in the forward build (graph._Plan)
+        self.disp = (-self.offsets) * grid.spacing
         self.lower = np.ascontiguousarray(grid.lower, dtype=float)
         self.spacing = np.ascontiguousarray(grid.spacing, dtype=float)
         self.wind_kind = model.wind_kind
@@ -146,7 +152,7 @@ class ImplicitGraph:
         """Weights of the reversed edges at ``node`` per stencil entry (testing aid), (K,)."""
         k1, k2 = divmod(int(node), self.shape[1])
         out = np.empty(len(self.offsets))
-        self._k.stencil_costs(k1, k2, self.lower, self.spacing, self.steps, self.disp,
+        self._k.stencil_costs(k1, k2, self.lower, self.spacing, self.offsets, self.disp,
                               self.wind_kind, self.wind_params, self.control, self.umax[0],
                               self.umax[1], self.speed, self.cost, out)
         return out

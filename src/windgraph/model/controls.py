@@ -94,10 +94,40 @@ class ControlSet(Protocol):
 
 
 def _finish(lo: NDArray[np.float64], hi: NDArray[np.float64]):
-    """Clip to ``tau >= 0`` and write empty intervals as ``(inf, -inf)``."""
+    """Clip to ``tau >= 0`` and write empty intervals as ``(inf, -inf)``.
+
+    An interval with a NaN bound (from a non-finite wind) is empty, and so is one whose
+    lower bound is ``+inf`` (no finite rate, so no finite duration, flies it).
+    """
     lo = np.maximum(lo, 0.0)
-    empty = (hi < lo) | (hi <= 0.0)
+    empty = ~(hi >= lo) | ~(hi > 0.0) | (lo == np.inf)
     return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
+
+
+def _box_axis(dk: NDArray[np.float64], wk: NDArray[np.float64], uk: float):
+    """Rates ``tau`` with ``|dk tau - wk| <= uk`` on one axis: ``(lo, hi)``, broadcast.
+
+    Exact at the boundaries: ``dk = +-0`` is decided by comparing ``|wk|`` with ``uk``
+    (no division, so the sign of the zero cannot matter); elsewhere the two bounds are
+    ``(wk -+ uk) / dk``, ordered by the sign of ``dk``. A non-finite ``wk`` gives an
+    empty interval ``(inf, -inf)``. The numba twin is
+    :func:`windgraph._compiled.kernels._box_axis`.
+    """
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        a = np.true_divide(np.subtract(wk, uk), dk)
+        b = np.true_divide(np.add(wk, uk), dk)
+    lo = np.where(dk > 0.0, a, b)
+    hi = np.where(dk > 0.0, b, a)
+    on_axis = dk == 0.0
+    if np.any(on_axis):
+        inside = np.abs(wk) <= uk
+        lo = np.where(on_axis, np.where(inside, -np.inf, np.inf), lo)
+        hi = np.where(on_axis, np.where(inside, np.inf, -np.inf), hi)
+    bad = ~np.isfinite(wk)
+    if np.any(bad):
+        lo = np.where(bad, np.inf, lo)
+        hi = np.where(bad, -np.inf, hi)
+    return lo, hi
 
 
 @dataclass(frozen=True)
@@ -117,18 +147,14 @@ class BoxControl:
         return self.rate_interval_xy(d[..., 0], d[..., 1], w[..., 0], w[..., 1])
 
     def rate_interval_xy(self, d0, d1, w0, w1):
-        # Per axis |d_k tau - w_k| <= umax_k  <=>  tau between (w_k -+ umax_k) / d_k.
-        # For d_k = 0 the divisions give -inf/+inf (admissible for every tau), both +inf
-        # or both -inf (never admissible); 0/0 (|w_k| = umax_k exactly) is admissible.
+        # Per axis |d_k tau - w_k| <= umax_k  <=>  w_k - umax_k <= d_k tau <= w_k + umax_k.
+        # d_k = 0 (of either sign) is decided exactly, without dividing: every tau is
+        # admissible when |w_k| <= umax_k (the wind exactly at the bound included), none
+        # otherwise. A non-finite wind admits no control.
         bounds = []
         for dk, wk, uk in ((d0, w0, float(self.umax[0])), (d1, w1, float(self.umax[1]))):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                a = np.true_divide(np.subtract(wk, uk), dk)
-                b = np.true_divide(np.add(wk, uk), dk)
-            if not np.all(dk):
-                a = np.where(np.isnan(a), -np.inf, a)
-                b = np.where(np.isnan(b), np.inf, b)
-            bounds.append((np.minimum(a, b), np.maximum(a, b)))
+            bounds.append(_box_axis(np.asarray(dk, dtype=float), np.asarray(wk, dtype=float),
+                                    uk))
         (lo0, hi0), (lo1, hi1) = bounds
         return _finish(np.maximum(lo0, lo1), np.minimum(hi0, hi1))
 
@@ -179,12 +205,12 @@ class DiskControl:
     def rate_interval_xy(self, d0, d1, w0, w1):
         # ||d tau - w||^2 <= V^2  <=>  a tau^2 - 2 b tau + c <= 0
         a = d0 * d0 + d1 * d1
-        b = d0 * w0 + d1 * w1
+        b = (d0 * w0 + d1 * w1) + 0.0  # + 0.0: a -0.0 becomes +0.0 (same roots either way)
         c = (w0 * w0 + w1 * w1) - self.speed**2
         disc = b * b - a * c
         with np.errstate(invalid="ignore"):
             root = np.sqrt(np.maximum(disc, 0.0))
-        ok = disc >= 0.0
+        ok = disc >= 0.0  # False for a NaN (non-finite wind): no control
         # Stable roots: q = b + sign(b) root; tau = q / a and c / q.
         q = b + np.copysign(root, b)
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -234,7 +234,9 @@ class _Plan:
             problem=problem,
             offsets=offsets,
             steps=offsets * grid.spacing,
-            displacements=sign * offsets * grid.spacing,
+            # integer offsets negated before the product: a zero component is +0.0 in
+            # both orientations, so an edge's displacement is bit-identical in both builds
+            displacements=(int(sign) * offsets) * grid.spacing,
             separable_wind=problem.wind.separable_by_axis,
             closed_form=problem.cost.closed_form,
             barrier_boxes=tuple(boxes),
@@ -290,14 +292,18 @@ def _build_block(plan: _Plan, block: tuple[int, int], n2: int, col_base, dtype) 
         k2 = np.arange(a2, b2)
         here1 = grid.lower[0] + k1 * grid.spacing[0]
         here2 = grid.lower[1] + k2 * grid.spacing[1]
-        there1 = here1 + plan.steps[e, 0]
-        there2 = here2 + plan.steps[e, 1]
+        # the neighbour's coordinates by the node formula (not here + step), so that the
+        # midpoint 0.5 * (x_i + x_j) of a pair is the same float in both orientations
+        there1 = grid.lower[0] + (k1 + o1) * grid.spacing[0]
+        there2 = grid.lower[1] + (k2 + o2) * grid.spacing[1]
         w = _offset_weights(plan, plan.displacements[e], here1, here2, there1, there2)
         infeasible = ~np.isfinite(w)
         n_infeasible += int(np.count_nonzero(infeasible))
+        # each unordered pair is tested for barriers in one orientation (lower node first)
+        ends = ((here1, here2, there1, there2) if (int(o1), int(o2)) > (0, 0)
+                else (there1, there2, here1, here2))
         for barrier, box in plan.barrier_boxes:
-            n_blocked += _block_barrier(barrier, box, w, infeasible, here1, here2, there1,
-                                        there2)
+            n_blocked += _block_barrier(barrier, box, w, infeasible, *ends)
         weights[a1 - k1a : b1 - k1a, a2:b2, e] = w
     by_node = weights.reshape(n_rows * n2, n_off)
     keep = np.isfinite(by_node)
