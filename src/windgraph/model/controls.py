@@ -93,6 +93,25 @@ class ControlSet(Protocol):
         ...
 
 
+def _speeds(value, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """A control bound as floats of ``shape`` in ``[MIN_MAGNITUDE, MAX_MAGNITUDE]``."""
+    from ..resources import MAX_MAGNITUDE, MIN_MAGNITUDE
+
+    what = "two numbers" if shape else "a number"
+    if isinstance(value, str | bytes) or (np.ndim(value) == 0 and isinstance(value, bool)):
+        raise WindgraphError(f"{name} must be {what} > 0, got {value!r}")
+    try:
+        u = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise WindgraphError(f"{name} must be {what} > 0, got {value!r}") from None
+    if u.shape != shape or not np.all(np.isfinite(u)) or not np.all(u > 0):
+        raise WindgraphError(f"{name} must be {what}, finite and > 0, got {value!r}")
+    if np.any(u < MIN_MAGNITUDE) or np.any(u > MAX_MAGNITUDE):
+        raise WindgraphError(f"{name} must lie in [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}], "
+                             f"got {value!r}")
+    return u
+
+
 def _finish(lo: NDArray[np.float64], hi: NDArray[np.float64]):
     """Clip to ``tau >= 0`` and write empty intervals as ``(inf, -inf)``.
 
@@ -137,9 +156,8 @@ class BoxControl:
     umax: tuple[float, float]
 
     def __post_init__(self) -> None:
-        u = np.asarray(self.umax, dtype=float)
-        if u.shape != (2,) or not np.all(np.isfinite(u)) or not np.all(u > 0):
-            raise WindgraphError(f"umax must be two finite numbers > 0, got {self.umax!r}")
+        u = _speeds(self.umax, "umax", (2,))
+        object.__setattr__(self, "umax", (float(u[0]), float(u[1])))
 
     def rate_interval(self, d, w):
         d = np.asarray(d, dtype=float)
@@ -195,7 +213,7 @@ class DiskControl:
     speed: float
 
     def __post_init__(self) -> None:
-        positive_number(self.speed, "speed")
+        object.__setattr__(self, "speed", float(_speeds(self.speed, "speed", ())))
 
     def rate_interval(self, d, w):
         d = np.asarray(d, dtype=float)

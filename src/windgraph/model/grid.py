@@ -14,6 +14,7 @@ Conventions (see also the package docstring):
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -21,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import OutsideDomainError, WindgraphError
+from ..resources import MAX_MAGNITUDE, MAX_NODES, MIN_MAGNITUDE, MIN_RELATIVE_SPACING
 
 #: Relative tolerance of the adjacency test ``||v_i - v_j|| <= r``, so that for example
 #: ``s = 4, r = 4 * sqrt(2)`` is exactly the 8-neighbourhood despite rounding of ``r``.
@@ -54,20 +56,49 @@ class Grid:
             raise WindgraphError("bounds must be finite numbers")
         if not np.all(b[:, 1] > b[:, 0]):
             raise WindgraphError("bounds must satisfy min < max on each axis (empty domain)")
-        n = np.asarray(shape)
-        if n.shape != (2,) or not np.issubdtype(n.dtype, np.integer):
+        if np.max(np.abs(b)) > MAX_MAGNITUDE:
+            raise WindgraphError(f"bounds must lie within +-{MAX_MAGNITUDE:g}, got {b.tolist()}")
+        try:
+            items = [operator.index(k) for k in shape]  # ints only: no float, no bool
+        except TypeError:
+            raise WindgraphError(f"shape must be two integers (N1, N2), got {shape!r}") from None
+        if len(items) != 2 or any(isinstance(k, bool | np.bool_) for k in shape):
             raise WindgraphError(f"shape must be two integers (N1, N2), got {shape!r}")
-        if np.any(n < 2):
-            raise WindgraphError(f"shape must have N_k >= 2 on each axis, got {tuple(n)}")
+        n1, n2 = items
+        if min(n1, n2) < 2:
+            raise WindgraphError(f"shape must have N_k >= 2 on each axis, got {(n1, n2)}")
+        if n1 * n2 > MAX_NODES:  # Python ints: no overflow
+            raise WindgraphError(f"shape {(n1, n2)} has {n1 * n2} nodes, more than "
+                                 f"{MAX_NODES} (node numbers are int32); use fewer nodes")
+        spacing = (b[:, 1] - b[:, 0]) / (np.array([n1, n2], dtype=float) - 1)
+        scale = np.max(np.abs(b), axis=1)
+        if np.any(spacing < MIN_MAGNITUDE) or np.any(spacing < MIN_RELATIVE_SPACING * scale):
+            k = int(np.argmin(spacing / np.maximum(scale, MIN_MAGNITUDE)))
+            raise WindgraphError(
+                f"grid spacing {spacing[k]:g} on axis {k + 1} is too fine for coordinates of "
+                f"magnitude {scale[k]:g}: float64 could not tell the nodes apart (need spacing "
+                f">= {MIN_RELATIVE_SPACING:.2g} x the coordinates' magnitude and >= "
+                f"{MIN_MAGNITUDE:g}); use fewer nodes or shift the domain toward 0")
         b.setflags(write=False)
-        return cls(bounds=b, shape=(int(n[0]), int(n[1])))
+        return cls(bounds=b, shape=(int(n1), int(n2)))
 
     @classmethod
     def from_spacing(cls, bounds: ArrayLike, spacing: float) -> Grid:
         """Grid with spacing as close as possible to ``spacing`` (exact when it divides)."""
         b = np.asarray(bounds, dtype=float)
-        n = np.rint((b[:, 1] - b[:, 0]) / spacing).astype(int) + 1
-        return cls.from_bounds(b, tuple(n))
+        if b.shape != (2, 2):
+            raise WindgraphError(f"bounds must have shape (2, 2), got {b.shape}")
+        try:
+            step = float(spacing)
+        except (TypeError, ValueError):
+            raise WindgraphError(f"spacing must be a number, got {spacing!r}") from None
+        if not (np.isfinite(step) and step > 0):
+            raise WindgraphError(f"spacing must be a finite number > 0, got {spacing!r}")
+        with np.errstate(all="ignore"):
+            count = np.rint((b[:, 1] - b[:, 0]) / step) + 1
+        if not np.all(np.isfinite(count)) or np.any(count > MAX_NODES):
+            raise WindgraphError(f"spacing {step:g} gives more than {MAX_NODES} nodes")
+        return cls.from_bounds(b, tuple(int(k) for k in count))
 
     # --- geometry -------------------------------------------------------------------
     @property

@@ -18,18 +18,23 @@ from numpy.typing import NDArray
 
 from ..errors import WindgraphError
 from ..options import ASSIGNMENT_METHODS, AssignmentMethod
-from ..validation import positive_number
+from ..resources import MAX_MAGNITUDE, stencil_counts
 from .barriers import Barrier, any_contains
 from .controls import ControlSet
 from .costs import RunningCost
 from .grid import Grid
-from .wind import WindField
+from .wind import WindField, check_wind_finite
 
 __all__ = ["ASSIGNMENT_METHODS", "GRAPH_FORMAT", "AssignmentMethod", "Fleet", "Problem"]
 
+def _require_type(value, cls, name: str) -> None:
+    if not isinstance(value, cls):
+        raise WindgraphError(f"{name} must be a {cls.__name__}, got {type(value).__name__}")
+
+
 #: Version of the graph definition; bump it when edge weights change meaning, so that
 #: roadmaps saved by an older windgraph are not reused.
-GRAPH_FORMAT = 1
+GRAPH_FORMAT = 2  # 2: eq. 10 exact at its boundaries (signed zeros, wind at the bound)
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,8 +63,27 @@ class Problem:
     barriers: tuple[Barrier, ...] = ()
 
     def __post_init__(self) -> None:
-        positive_number(self.radius, "radius")
-        if len(self.grid.stencil(self.radius)) == 0:
+        _require_type(self.grid, Grid, "grid")
+        for name, proto in (("wind", "__call__"), ("control", "rate_interval"),
+                            ("cost", "__call__")):
+            if not hasattr(getattr(self, name), proto):
+                raise WindgraphError(f"{name} must be a windgraph {name} object, got "
+                                     f"{type(getattr(self, name)).__name__}")
+        if not isinstance(self.barriers, tuple | list):
+            raise WindgraphError(f"barriers must be a tuple of barriers, got "
+                                 f"{type(self.barriers).__name__}")
+        object.__setattr__(self, "barriers", tuple(self.barriers))
+        for i, b in enumerate(self.barriers):
+            if not hasattr(b, "segment_hits"):
+                raise WindgraphError(f"barriers[{i}] must be a barrier, got {type(b).__name__}")
+        if (isinstance(self.radius, bool)
+                or not isinstance(self.radius, int | float | np.integer | np.floating)):
+            raise WindgraphError(f"radius must be a number, got {type(self.radius).__name__}")
+        if not np.isfinite(self.radius) or not self.radius > 0:
+            raise WindgraphError(f"radius must be a finite number > 0, got {self.radius!r}")
+        if self.radius > MAX_MAGNITUDE:
+            raise WindgraphError(f"radius must be at most {MAX_MAGNITUDE:g}, got {self.radius!r}")
+        if stencil_counts(self.grid.spacing, self.grid.shape, float(self.radius))[0] == 0:
             raise WindgraphError(
                 f"radius {self.radius:g} is smaller than the grid spacing "
                 f"{self.grid.spacing.min():g}: no two nodes are adjacent, the graph has no edges"
@@ -85,6 +109,16 @@ class Problem:
             return ""
         blob = json.dumps(d, sort_keys=True, separators=(",", ":")).encode()
         return hashlib.sha256(blob).hexdigest()
+
+    def require_finite_wind(self) -> None:
+        """Check once that the wind is finite over the domain (see :func:`check_wind_finite`).
+
+        The result is remembered: the first call evaluates the wind on the half-spacing
+        lattice of the grid, later calls return at once.
+        """
+        if not self.__dict__.get("_wind_checked", False):
+            check_wind_finite(self.wind, self.grid)
+            object.__setattr__(self, "_wind_checked", True)
 
     def blocked(self, positions: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Whether positions (..., 2) are strictly inside a barrier."""

@@ -134,83 +134,172 @@ EXPRESSION_FUNCTIONS: dict[str, Callable[..., Any]] = {
         "sign", "floor", "ceil",
     )
 }  # fmt: skip
+#: Number of arguments of each function (exactly that many, all positional: a numpy
+#: ufunc takes a further positional argument as its ``out`` array, which a formula must
+#: never reach).
+EXPRESSION_ARITY: dict[str, int] = {
+    name: 2 if name in ("arctan2", "hypot", "minimum", "maximum") else 1
+    for name in EXPRESSION_FUNCTIONS
+}
 #: Constants an expression wind may use.
 EXPRESSION_CONSTANTS: dict[str, float] = {"pi": float(np.pi), "e": float(np.e)}
 #: Variables of an expression wind.
 EXPRESSION_VARIABLES = ("x1", "x2")
+#: Longest formula accepted (characters) and most syntax-tree nodes: a formula is a
+#: small thing; these bound the parser's time and memory on hostile input.
+MAX_FORMULA_LENGTH = 10_000
+MAX_FORMULA_NODES = 5_000
 
-_ALLOWED_BINOPS = (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.Mod)
-_ALLOWED_UNARY = (ast.UAdd, ast.USub)
+_BINOPS: dict[type, Callable[..., Any]] = {
+    ast.Add: np.add, ast.Sub: np.subtract, ast.Mult: np.multiply, ast.Div: np.true_divide,
+    ast.Pow: np.power, ast.Mod: np.mod,
+}
+_UNARY: dict[type, Callable[..., Any]] = {ast.UAdd: np.positive, ast.USub: np.negative}
+
+
+# One instruction of a compiled formula: (kind, payload). Kinds: "const" (a float),
+# "var" (0 or 1: x1 or x2), "call" (function, number of operands).
+_Instruction = tuple[str, Any]
 
 
 def parse_expression(source: str, *, name: str = "expression") -> ast.Expression:
     """Parse a wind formula and check that it uses only the allowed syntax.
 
     Allowed: numbers, ``x1``, ``x2``, ``pi``, ``e``, ``+ - * / ** %``, parentheses and
-    calls of the functions in :data:`EXPRESSION_FUNCTIONS` with positional arguments.
-    Anything else (attribute access, subscripts, keywords, lambdas, strings, other names)
-    is rejected, so no arbitrary Python can run.
+    calls of the functions in :data:`EXPRESSION_FUNCTIONS` with exactly their number of
+    positional arguments (:data:`EXPRESSION_ARITY`). Anything else (attribute access,
+    subscripts, keywords, lambdas, strings, other names) is rejected, so no arbitrary
+    Python can run. The checks walk the tree iteratively: a formula nested deeper than
+    Python's recursion limit is checked like any other, and one longer than
+    :data:`MAX_FORMULA_LENGTH` characters or :data:`MAX_FORMULA_NODES` nodes is refused.
 
     Raises
     ------
     WindgraphError
         Naming ``name`` and what is not allowed.
     """
+    _compile(source, name)  # the checks
+    return ast.parse(source.strip(), mode="eval")
+
+
+def _compile(source: str, name: str) -> tuple[_Instruction, ...]:
+    """Check a formula and translate it to a postfix program (see :func:`_evaluate`)."""
     if not isinstance(source, str):
         raise WindgraphError(f"{name}: expected a formula string, got {type(source).__name__}")
+    if len(source) > MAX_FORMULA_LENGTH:
+        raise WindgraphError(f"{name}: formula of {len(source)} characters is too long "
+                             f"(at most {MAX_FORMULA_LENGTH})")
     try:
         tree = ast.parse(source.strip(), mode="eval")
     except SyntaxError as exc:
-        raise WindgraphError(f"{name}: cannot parse {source!r}: {exc.msg}") from None
-
-    def check(node: ast.AST) -> None:
-        if isinstance(node, ast.Expression):
-            check(node.body)
-        elif isinstance(node, ast.Constant):
+        raise WindgraphError(f"{name}: cannot parse {source[:80]!r}: {exc.msg}") from None
+    except (RecursionError, MemoryError, ValueError) as exc:  # too nested; a NUL byte
+        raise WindgraphError(f"{name}: cannot parse the formula: "
+                             f"{type(exc).__name__}: {exc}") from None
+    functions = ", ".join(sorted(EXPRESSION_FUNCTIONS))
+    program: list[_Instruction] = []
+    # Iterative post-order walk: (node, expanded?) pairs on an explicit stack.
+    stack: list[tuple[ast.AST, bool]] = [(tree.body, False)]
+    n_nodes = 0
+    while stack:
+        node, expanded = stack.pop()
+        if expanded:
+            if isinstance(node, ast.BinOp):
+                program.append(("call", (_BINOPS[type(node.op)], 2)))
+            elif isinstance(node, ast.UnaryOp):
+                program.append(("call", (_UNARY[type(node.op)], 1)))
+            else:
+                assert isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                program.append(("call", (EXPRESSION_FUNCTIONS[node.func.id],
+                                         len(node.args))))
+            continue
+        n_nodes += 1
+        if n_nodes > MAX_FORMULA_NODES:
+            raise WindgraphError(f"{name}: formula has more than {MAX_FORMULA_NODES} terms")
+        if isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, int | float):
                 raise WindgraphError(f"{name}: only numeric constants are allowed, got "
-                                     f"{node.value!r}")
+                                     f"{node.value!r}"[:200])
+            # Integer constants become floats, so that a power such as 9**9**9 overflows
+            # at once instead of computing a huge Python integer.
+            try:
+                value = float(node.value)
+            except OverflowError:  # an integer literal beyond the float range
+                value = float("inf")
+            program.append(("const", value))
         elif isinstance(node, ast.Name):
-            allowed = (*EXPRESSION_VARIABLES, *EXPRESSION_CONSTANTS)
-            if node.id not in allowed:
+            if node.id in EXPRESSION_VARIABLES:
+                program.append(("var", EXPRESSION_VARIABLES.index(node.id)))
+            elif node.id in EXPRESSION_CONSTANTS:
+                program.append(("const", EXPRESSION_CONSTANTS[node.id]))
+            else:
                 hint = " (it is a function: call it)" if node.id in EXPRESSION_FUNCTIONS else ""
                 raise WindgraphError(
-                    f"{name}: name {node.id!r} is not allowed{hint}; use x1, x2, pi, e and "
-                    f"the functions {', '.join(sorted(EXPRESSION_FUNCTIONS))}"
+                    f"{name}: name {node.id[:40]!r} is not allowed{hint}; use x1, x2, pi, e "
+                    f"and the functions {functions}"
                 )
         elif isinstance(node, ast.BinOp):
-            if not isinstance(node.op, _ALLOWED_BINOPS):
+            if type(node.op) not in _BINOPS:
                 raise WindgraphError(f"{name}: operator {type(node.op).__name__} is not allowed")
-            check(node.left)
-            check(node.right)
+            stack.append((node, True))
+            stack.append((node.right, False))  # popped after the left operand
+            stack.append((node.left, False))
         elif isinstance(node, ast.UnaryOp):
-            if not isinstance(node.op, _ALLOWED_UNARY):
+            if type(node.op) not in _UNARY:
                 raise WindgraphError(f"{name}: operator {type(node.op).__name__} is not allowed")
-            check(node.operand)
+            stack.append((node, True))
+            stack.append((node.operand, False))
         elif isinstance(node, ast.Call):
             if not isinstance(node.func, ast.Name) or node.func.id not in EXPRESSION_FUNCTIONS:
-                what = node.func.id if isinstance(node.func, ast.Name) else ast.unparse(node.func)
+                what = node.func.id if isinstance(node.func, ast.Name) else (
+                    f"a {type(node.func).__name__} expression")
                 raise WindgraphError(
-                    f"{name}: call of {what!r} is not allowed; allowed functions: "
-                    f"{', '.join(sorted(EXPRESSION_FUNCTIONS))}"
+                    f"{name}: call of {what[:40]!r} is not allowed; allowed functions: "
+                    f"{functions}"
                 )
             if node.keywords:
                 raise WindgraphError(f"{name}: keyword arguments are not allowed")
-            for arg in node.args:
-                check(arg)
+            want = EXPRESSION_ARITY[node.func.id]
+            if len(node.args) != want:
+                raise WindgraphError(
+                    f"{name}: {node.func.id} takes exactly {want} argument"
+                    f"{'s' if want > 1 else ''}, got {len(node.args)}")
+            stack.append((node, True))
+            for arg in reversed(node.args):
+                stack.append((arg, False))
         else:
             raise WindgraphError(
                 f"{name}: {type(node).__name__} is not allowed in a wind formula "
                 f"(only numbers, x1, x2, pi, e, + - * / ** %, and function calls)"
             )
+    return tuple(program)
 
-    check(tree)
-    # Integer constants become floats, so that a power such as 9**9**9 overflows at once
-    # instead of computing a huge Python integer.
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Constant) and isinstance(node.value, int):
-            node.value = float(node.value)
-    return tree
+
+def _evaluate(program: tuple[_Instruction, ...], x1: NDArray[np.float64],
+              x2: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Run a postfix program on float64 arrays; a fresh float64 array of x1's shape.
+
+    Every operation is a numpy ufunc called with its inputs only (never an ``out``), on
+    float64 operands, so no input is written and no result is complex (a negative base
+    to a fractional power is ``nan``, as for numpy floats, not a Python complex).
+    """
+    variables = (x1, x2)
+    stack: list[Any] = []
+    for kind, payload in program:
+        if kind == "const":
+            stack.append(np.float64(payload))
+        elif kind == "var":
+            stack.append(variables[payload])
+        else:
+            fn, n_args = payload
+            args = stack[len(stack) - n_args:]
+            del stack[len(stack) - n_args:]
+            stack.append(fn(*args))
+    value = np.asarray(stack.pop())
+    if value.dtype.kind != "f":
+        raise WindgraphError(f"the formula gave values of type {value.dtype}, not real "
+                             "numbers")
+    return np.broadcast_to(value.astype(np.float64, copy=False), x1.shape)
 
 
 @dataclass(frozen=True)
@@ -218,7 +307,11 @@ class ExpressionWind:
     """Wind given by two formulas in ``x1`` and ``x2``, evaluated vectorised with numpy.
 
     Example: ``ExpressionWind("2*sin(x2/20)", "1.5*cos(x1/15)")``. See
-    :func:`parse_expression` for what a formula may contain.
+    :func:`parse_expression` for what a formula may contain. The formulas are never
+    handed to Python's ``eval``: they are checked and translated to a small postfix
+    program of numpy ufunc calls (:func:`_evaluate`). A formula may give ``nan`` or
+    ``inf`` somewhere (``log(x1)`` for ``x1 < 0``); a problem checks its wind finite over
+    its domain before use (:func:`check_wind_finite`).
     """
 
     w1: str
@@ -226,29 +319,28 @@ class ExpressionWind:
     _code: tuple[Any, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        codes = tuple(
-            compile(parse_expression(src, name=f"wind.{key}"), f"<wind.{key}>", "eval")
-            for key, src in (("w1", self.w1), ("w2", self.w2))
-        )
+        codes = tuple(_compile(src, f"wind.{key}") for key, src in (("w1", self.w1),
+                                                                    ("w2", self.w2)))
         object.__setattr__(self, "_code", codes)
         # Evaluate once on a probe so that a formula that fails numerically fails early.
         probe = np.array([[0.5, 0.25], [1.0, -1.0]])
-        with np.errstate(all="ignore"):
-            self(probe)
+        self(probe)
 
     def __call__(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         p = np.asarray(points, dtype=float)
-        env: dict[str, Any] = {"__builtins__": {}}
-        env.update(EXPRESSION_FUNCTIONS)
-        env.update(EXPRESSION_CONSTANTS)
-        env["x1"], env["x2"] = p[..., 0], p[..., 1]
-        out = np.empty_like(p)
-        for k, code in enumerate(self._code):
+        if p.shape[-1:] != (2,):
+            raise WindgraphError(f"wind points must have shape (..., 2), got {p.shape}")
+        x1 = np.array(p[..., 0])  # fresh copies: the caller's array is never exposed
+        x2 = np.array(p[..., 1])
+        out = np.empty(p.shape, dtype=float)
+        for k, program in enumerate(self._code):
             try:
-                value = eval(code, env)
-            except Exception as exc:  # a formula such as x1 % 0 or arctan2(x1)
+                with np.errstate(all="ignore"):
+                    out[..., k] = _evaluate(program, x1, x2)
+            except WindgraphError as exc:
+                raise WindgraphError(f"wind.w{k + 1}: {exc}") from None
+            except (ArithmeticError, TypeError, ValueError) as exc:  # pragma: no cover
                 raise WindgraphError(f"wind.w{k + 1}: cannot evaluate: {exc}") from None
-            out[..., k] = value
         return out
 
     def to_dict(self) -> dict:
@@ -289,3 +381,45 @@ class CallableWind:
 
     def rigid_motion(self) -> None:
         return None
+
+
+#: Lattice points whose wind is evaluated per block by :func:`check_wind_finite`.
+_CHECK_BLOCK = 1 << 18
+
+
+def check_wind_finite(wind: WindField, grid: Any) -> None:
+    """Raise unless ``wind`` is finite (and at most ``MAX_MAGNITUDE``) over ``grid``'s domain.
+
+    Evaluated on the lattice of half grid spacings, ``x_min + (j / 2) s`` for
+    ``j = 0 .. 2 (N - 1)`` on each axis: every node, and every midpoint of two nodes,
+    which is where the graph's edges (eq. 10) read the wind. The lattice is walked in
+    blocks of rows, so the check holds O(block) memory whatever the grid.
+
+    Raises
+    ------
+    WindgraphError
+        Naming a point where the wind is not finite (or too large) and the value there.
+    """
+    from ..resources import MAX_MAGNITUDE
+
+    n1, n2 = (2 * k - 1 for k in grid.shape)
+    lo = np.asarray(grid.lower, dtype=float)
+    half = 0.5 * np.asarray(grid.spacing, dtype=float)
+    col = lo[1] + np.arange(n2) * half[1]
+    rows_per_block = max(1, _CHECK_BLOCK // n2)
+    for a in range(0, n1, rows_per_block):
+        row = lo[0] + np.arange(a, min(n1, a + rows_per_block)) * half[0]
+        pts = np.empty((len(row), n2, 2))
+        pts[..., 0] = row[:, None]
+        pts[..., 1] = col[None, :]
+        with np.errstate(all="ignore"):
+            w = np.asarray(wind(pts.reshape(-1, 2)), dtype=float).reshape(pts.shape)
+            bad = ~(np.abs(w) <= MAX_MAGNITUDE).all(axis=-1)  # NaN compares False
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            x, v = pts[i, j], w[i, j]
+            what = "not finite" if not np.all(np.isfinite(v)) else (
+                f"larger than {MAX_MAGNITUDE:g}")
+            raise WindgraphError(
+                f"wind: {what} at ({x[0]:g}, {x[1]:g}) (w = ({v[0]:g}, {v[1]:g})); the wind "
+                "must be finite over the whole domain (checked at every node and midpoint)")
