@@ -270,12 +270,22 @@ def test_roadmap_without_the_targets_is_rebuilt(capsys, tmp_path):
 
 
 def test_unreadable_roadmap_is_rebuilt(capsys, tmp_path):
-    path = tmp_path / "garbage.npz"
-    path.write_bytes(b"not a roadmap")
+    # a windgraph roadmap cut short (an interrupted copy): recognised, rebuilt over
+    path = tmp_path / "cut.npz"
+    assert run(["costs", S4, "--json", "--roadmap", path], capsys)[0] == 0
+    path.write_bytes(path.read_bytes()[:4000])
     code, out, err = run(["costs", S4, "--json", "--roadmap", path], capsys)
     assert code == 0 and "not reusing roadmap" in err
     assert json.loads(out)["nodes"] == 2601
     Roadmap.load(path).check_matches(load_scenario(S4).problem)
+
+
+def test_a_file_that_is_not_a_roadmap_is_never_overwritten(capsys, tmp_path):
+    path = tmp_path / "garbage.npz"
+    path.write_bytes(b"not a roadmap")
+    assert_one_line_error(*run(["costs", S4, "--json", "--roadmap", path], capsys),
+                          "not a windgraph roadmap")
+    assert path.read_bytes() == b"not a roadmap"
 
 
 # --- bad input ----------------------------------------------------------------------------
@@ -349,12 +359,12 @@ class _FailingRename:
 
 def test_failing_csv_write_keeps_the_old_file(capsys, tmp_path, monkeypatch):
     target = tmp_path / "paths.csv"
-    target.write_text("old contents\n")
+    target.write_text("uav,t,x1,x2,u1,u2\nold contents\n")  # an earlier windgraph output
     writer_globals = windgraph.io.export.atomic_write.__globals__
     monkeypatch.setitem(writer_globals, "os", _FailingRename())
     code, out, err = run(["simulate", S4, "--dt", "0.01", "--trajectories", target], capsys)
     assert_one_line_error(code, out, err, "cross-device")
-    assert target.read_text() == "old contents\n"  # the old file, whole
+    assert target.read_text() == "uav,t,x1,x2,u1,u2\nold contents\n"  # the old file, whole
     assert list(tmp_path.iterdir()) == [target]  # and no temporary file
 
 

@@ -102,7 +102,7 @@ def test_unknown_extension_writes_nothing(result, tmp_path, name):
 
 def test_overwrite_replaces_the_file(result, tmp_path):
     path = tmp_path / "paths.csv"
-    path.write_text("stale\n")
+    path.write_text("uav,t,x1,x2,u1,u2\nstale\n")  # an earlier windgraph output
     write_trajectories(result, path)
     text = path.read_text()
     assert text.startswith("uav,t,x1,x2,u1,u2\n") and "stale" not in text

@@ -23,7 +23,6 @@ with exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -62,6 +61,59 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _gib(text: str) -> float:
+    """A memory limit in GiB: a finite number > 0, at most MAX_MEMORY_LIMIT."""
+    value = _positive_float(text)
+    from .resources import MAX_MEMORY_LIMIT  # light: numpy only when the flag is given
+
+    if value * 2**30 > MAX_MEMORY_LIMIT:
+        raise argparse.ArgumentTypeError(
+            f"must be at most {MAX_MEMORY_LIMIT / 2**30:g} GiB, got {text!r}")
+    return value
+
+
+def _workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def json_dumps(record: Any) -> str:
+    """Strictly valid JSON of a record (see :func:`windgraph.io.export.json_dumps`)."""
+    from .io.export import json_dumps as strict
+
+    return strict(record)
+
+
+def _say(text: str, stream: str = "stdout") -> None:
+    """Print to stdout (results) or stderr (messages); a closed stream raises OSError."""
+    f = sys.stdout if stream == "stdout" else sys.stderr
+    if f is None:  # the descriptor was closed when Python started
+        if stream == "stdout":
+            raise OSError(9, "standard output is closed")
+        return
+    if stream == "stdout":
+        print(text, file=f)
+        return
+    try:  # a message that cannot be shown is not a reason to stop
+        print(text, file=f, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
+def _error(message: str) -> None:
+    """The one-line error on stderr; silent when stderr is closed or gone."""
+    try:
+        if sys.stderr is not None:
+            print(f"windgraph: error: {message}", file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="windgraph",
@@ -79,9 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("scenario", help="scenario file (TOML)")
         p.add_argument("--method", choices=METHODS, default="dijkstra",
                        help="shortest-path method (default: dijkstra to the targets)")
-        p.add_argument("--memory-limit", type=_positive_float, metavar="GIB",
+        p.add_argument("--memory-limit", type=_gib, metavar="GIB",
                        default=DEFAULT_MEMORY_LIMIT / 2**30,
-                       help="refuse shortest-path work needing more memory (default: %(default)g)")
+                       help="refuse work estimated to need more memory (default: %(default)g)")
         p.add_argument("--roadmap", metavar="FILE",
                        help="reuse this saved roadmap when it matches; else build and save it")
         p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -120,9 +172,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "targets; memory-mapped when read)")
     p.add_argument("--dtype", choices=("float64", "float32"), default="float64",
                    help="of the stored costs (float32 halves them, relative error 6e-8)")
-    p.add_argument("--workers", type=int, metavar="N", help="cores to use (default: all)")
-    p.add_argument("--memory-limit", type=_positive_float, metavar="GIB",
-                   default=DEFAULT_MEMORY_LIMIT / 2**30)
+    p.add_argument("--workers", type=_workers, metavar="N", help="cores to use (default: all)")
+    p.add_argument("--memory-limit", type=_gib, metavar="GIB",
+                   default=DEFAULT_MEMORY_LIMIT / 2**30,
+                   help="refuse work estimated to need more memory (default: %(default)g)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = sub.add_parser("reproduce", help="reproduce the paper's Section 4 (tables, figures)",
@@ -139,7 +192,7 @@ def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) ->
     from .planner import plan_fleet, scenario_roadmap
 
     def notify(msg: str) -> None:
-        print(f"windgraph: {msg}", file=sys.stderr)
+        _say(f"windgraph: {msg}", "stderr")
 
     roadmap = scenario_roadmap(scenario, method=args.method,
                                memory_limit=int(args.memory_limit * 2**30),
@@ -163,18 +216,18 @@ def cmd_costs(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     plan = _plan(args, scenario, assign_targets=False)
     if args.json:
-        print(json.dumps(plan.costs_dict()))
+        _say(json_dumps(plan.costs_dict()))
         return 0
     fleet = scenario.require_fleet()
     info = plan.roadmap.info
     edges = info.get("edges")
     edges_text = "implicit (unstored)" if edges is None else str(edges)
-    print(f"{info.get('nodes')} nodes, {edges_text} edges; estimated cost "
+    _say(f"{info.get('nodes')} nodes, {edges_text} edges; estimated cost "
           f"({scenario.problem.cost.kind}) from each start (row) to each target (column)")
     header = "".join(f"{_point(t):>16}" for t in fleet.targets)
-    print(f"{'start':>18}{header}")
+    _say(f"{'start':>18}{header}")
     for i, row in enumerate(plan.cost_matrix):
-        print(f"{_point(fleet.starts[i]):>18}" + "".join(f"{_fmt(c, 16)}" for c in row))
+        _say(f"{_point(fleet.starts[i]):>18}" + "".join(f"{_fmt(c, 16)}" for c in row))
     return 0
 
 
@@ -185,24 +238,24 @@ def cmd_plan(args: argparse.Namespace) -> int:
     plan = _plan(args, scenario, assign_targets=True)
     record = plan.plan_dict()
     if args.json:
-        print(json.dumps(record))
+        _say(json_dumps(record))
         return 0
     refined = plan.refined is not None
-    print(f"assignment: {record['method']} (objective: {record['objective']})"
+    _say(f"assignment: {record['method']} (objective: {record['objective']})"
           + (", on refined costs" if refined else ""))
-    print(f"{'uav':>4} {'start':>18} {'target':>18} {'estimated cost':>15}"
+    _say(f"{'uav':>4} {'start':>18} {'target':>18} {'estimated cost':>15}"
           + (f" {'graph cost':>11} refinement" if refined else ""))
     for row in record["assignment"]:
-        print(f"{row['uav']:>4} {_point(row['start']):>18} {_point(row['target']):>18} "
+        _say(f"{row['uav']:>4} {_point(row['start']):>18} {_point(row['target']):>18} "
               f"{row['estimated_cost']:>15.4f}" + (_refine_text(row) if refined else ""))
-    print(f"total {record['total_cost']:.4f}, largest {record['makespan']:.4f}")
+    _say(f"total {record['total_cost']:.4f}, largest {record['makespan']:.4f}")
     return 0
 
 
 def _refine_text(row: dict[str, Any]) -> str:
     graph = row["graph_cost"]
     why = f" ({row['refine_reason']})" if row["refine_reason"] else ""
-    return f" {_fmt(np.inf if graph is None else graph, 11)} {row['refine_status']}{why}"
+    return f" {_fmt(math.inf if graph is None else graph, 11)} {row['refine_status']}{why}"
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -228,16 +281,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     for row in record["uavs"]:
         row.update(plan.refine_record(row["uav"]))
     if args.json:
-        print(json.dumps(record))
+        _say(json_dumps(record))
     else:
         refined = plan.refined is not None
         guidance = "refined trajectories (references)" if refined else args.mode
-        print(f"dt = {result.dt:g}, guidance: {guidance}, objective: {result.objective}")
-        print(f"{'uav':>4} {'target':>16} {'arrived':>8} {'time':>9} {'fuel':>9} "
+        _say(f"dt = {result.dt:g}, guidance: {guidance}, objective: {result.objective}")
+        _say(f"{'uav':>4} {'target':>16} {'arrived':>8} {'time':>9} {'fuel':>9} "
               f"{'length':>9} {'realised':>9} {'estimated':>9}"
               + (f" {'graph cost':>11} refinement" if refined else ""))
         for f, row in zip(result.flights, record["uavs"], strict=True):
-            print(f"{f.uav:>4} {_point(f.target):>16} {'yes' if f.arrived else 'NO':>8} "
+            _say(f"{f.uav:>4} {_point(f.target):>16} {'yes' if f.arrived else 'NO':>8} "
                   f"{f.time:9.3f} {f.fuel:9.3f} {f.path_length:9.3f} {f.realised_cost:9.4f} "
                   f"{f.estimated_cost:9.4f}" + (_refine_text(row) if refined else "")
                   + ("" if f.arrived else f"  ({f.reason})"))
@@ -275,10 +328,12 @@ class _ProgressBar:
 
     def __init__(self, label: str) -> None:
         self.label = label
-        self.tty = sys.stderr.isatty()
+        self.tty = sys.stderr is not None and sys.stderr.isatty()
         self.shown = -1
 
     def __call__(self, done: int, total: int) -> None:
+        if sys.stderr is None:
+            return
         frac = done / total if total else 1.0
         if self.tty:
             bar = "#" * int(30 * frac)
@@ -299,10 +354,12 @@ def cmd_roadmap(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     targets = _target_nodes(args, scenario)
-    if args.workers is not None and args.workers < 1:
-        raise WindgraphError(f"--workers must be >= 1, got {args.workers}")
     progress = None if args.quiet else _ProgressBar("target fields")
     store = args.out if args.format == "dir" else None
+    if store is None:  # refuse a foreign file before the work, not after it
+        from .io.files import check_overwrite
+
+        check_overwrite(args.out, "roadmap-npz")
     roadmap = Roadmap.build(
         scenario.problem, targets, method=args.method,
         memory_limit=int(args.memory_limit * 2**30), dtype=np.dtype(args.dtype).type,
@@ -312,7 +369,7 @@ def cmd_roadmap(args: argparse.Namespace) -> int:
         roadmap.save(args.out, format="npz")
     info = roadmap.info
     edges = info.get("edges")
-    print(f"wrote {args.out}: {len(roadmap.roots)} target fields over {roadmap.n_nodes} nodes "
+    _say(f"wrote {args.out}: {len(roadmap.roots)} target fields over {roadmap.n_nodes} nodes "
           f"({'implicit' if edges is None else edges} edges), "
           f"graph {info.get('seconds_graph', 0):.2f} s, "
           f"shortest paths {info.get('seconds_shortest_paths', 0):.2f} s")
@@ -323,11 +380,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from .paper.reproduce import reproduce
 
     def progress(message: str) -> None:
-        if not args.quiet:
+        if not args.quiet and sys.stderr is not None:
             print(message, file=sys.stderr, flush=True)
 
     summary = reproduce(args.out, dt=args.dt, progress=progress)
-    print(summary)
+    _say(summary)
     return 0
 
 
@@ -339,24 +396,57 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return COMMANDS[args.command](args)
+        code = COMMANDS[args.command](args)
+        if sys.stdout is not None:
+            sys.stdout.flush()  # a write error surfaces here, not at exit
+        return code
     except WindgraphError as exc:
-        print(f"windgraph: error: {exc}", file=sys.stderr)
+        _error(str(exc))
         return EXIT_USAGE
     except BrokenPipeError:  # the reader went away (`windgraph ... | head`): stop quietly
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
         return 1
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"windgraph: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        _error(f"{where}{exc.strerror or exc}")
+        _silence_stdout()
         return EXIT_USAGE
     except ImportError as exc:  # an optional extra is missing
-        print(f"windgraph: error: {exc}", file=sys.stderr)
+        _error(str(exc))
+        return EXIT_USAGE
+    except RecursionError:
+        _error("the input is nested too deeply to process")
+        return EXIT_USAGE
+    except MemoryError:
+        _error("out of memory; lower the problem's size (fewer nodes, targets or a smaller "
+               "radius), use --method implicit, or set a --memory-limit")
+        return EXIT_USAGE
+    except Exception as exc:  # GEOS (shapely) refusing a geometry: one line, like the rest
+        if type(exc).__name__ != "GEOSException":
+            raise
+        _error(f"geometry error in the barriers: {exc}")
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print("windgraph: interrupted", file=sys.stderr)
+        try:
+            if sys.stderr is not None:
+                print("windgraph: interrupted", file=sys.stderr)
+        except (OSError, ValueError):
+            pass
         return 130
+
+
+def _silence_stdout() -> None:
+    """After a failed write to stdout, point it at /dev/null so exit's flush is quiet."""
+    try:
+        if sys.stdout is not None:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

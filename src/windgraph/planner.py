@@ -150,18 +150,33 @@ def scenario_roadmap(
     fleet = scenario.require_fleet()
     target_nodes = problem.grid.nearest_node(fleet.targets)
     roots = None if method == "floyd-warshall" else target_nodes
-    if path is not None and Path(path).exists():
+    if path is not None and (Path(path).exists() or Path(path).is_symlink()):
+        if not _is_windgraph_roadmap(path):
+            raise WindgraphError(
+                f"--roadmap {os.fspath(path)!r} exists and is not a windgraph roadmap; "
+                "refusing to overwrite it (choose another path)")
         try:
-            roadmap = Roadmap.load(path, mmap=True)  # fields read lazily, as queried
+            roadmap = Roadmap.load(path, mmap=True)  # fields checked, then read lazily
             roadmap.check_matches(problem, target_nodes)
             return roadmap
-        except WindgraphError as exc:  # a mismatch, or an unreadable file
+        except WindgraphError as exc:  # a mismatch, or a damaged windgraph roadmap
             if notify:
                 notify(f"not reusing roadmap {os.fspath(path)!r} ({exc}); rebuilding it")
     roadmap = Roadmap.build(problem, roots, method=method, memory_limit=memory_limit)
     if path is not None:
         roadmap.save(path)
     return roadmap
+
+
+def _is_windgraph_roadmap(path: str | os.PathLike) -> bool:
+    """A roadmap file or store windgraph wrote (possibly damaged), or an empty file."""
+    from .fields.store import looks_like_store
+    from .io.files import is_output_of_kind
+
+    p = Path(path)
+    if p.is_dir():
+        return looks_like_store(p)
+    return p.is_file() and is_output_of_kind(p, "roadmap-npz")
 
 
 def plan_fleet(

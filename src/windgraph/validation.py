@@ -102,3 +102,60 @@ def check_fields_out(out: tuple[NDArray, NDArray], n_roots: int, n_nodes: int) -
     if cost.shape != (n_roots, n_nodes) or hop.shape != cost.shape or hop.dtype != np.int32:
         raise WindgraphError(
             f"out must be (cost, int32 hop) arrays of shape ({n_roots}, {n_nodes})")
+
+
+def check_count(value: object, name: str, *, minimum: int = 1) -> int:
+    """``value`` as an ``int >= minimum`` (a bool, float or string is refused)."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise WindgraphError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise WindgraphError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+#: Float types of stored costs and graph weights.
+FLOAT_DTYPES = (np.float32, np.float64)
+
+
+def check_float_dtype(dtype: object, name: str = "dtype") -> type:
+    """``dtype`` as ``np.float32`` or ``np.float64`` (anything else is refused: an integer
+    type would truncate costs)."""
+    try:
+        dt = np.dtype(dtype)  # type: ignore[call-overload]
+    except TypeError:
+        raise WindgraphError(f"{name} must be float32 or float64, got {dtype!r}") from None
+    if dtype is None or dt.type not in FLOAT_DTYPES:
+        raise WindgraphError(f"{name} must be float32 or float64, got {dtype!r}")
+    return dt.type
+
+
+def as_node_indices(value: ArrayLike, name: str, n_nodes: int) -> NDArray[np.intp]:
+    """Node numbers as an intp array, each an integer in ``[0, n_nodes)``.
+
+    Integers and integral floats are accepted; a fraction (``120.5``), a bool, a string,
+    ``nan`` or a number out of range is refused naming ``name`` (never truncated or
+    wrapped).
+    """
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError):
+        raise WindgraphError(f"{name} must be integer node numbers") from None
+    if a.dtype.kind == "O":
+        try:
+            a = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise WindgraphError(f"{name} must be integer node numbers") from None
+    if a.dtype.kind not in "iuf" or a.dtype.kind == "b":
+        raise WindgraphError(f"{name} must be integer node numbers, got {a.dtype} values")
+    if a.dtype.kind == "f":
+        if a.size and not (np.all(np.isfinite(a)) and np.all(np.mod(a, 1) == 0)):
+            bad = a[~(np.isfinite(a) & (np.mod(np.where(np.isfinite(a), a, 0), 1) == 0))]
+            raise WindgraphError(f"{name} must be integer node numbers, got "
+                                 f"{bad.ravel()[:1].tolist()[0]!r}")
+    if a.size:
+        low, high = a.min(), a.max()
+        if low < 0 or high >= n_nodes:
+            first = a[(a < 0) | (a >= n_nodes)].ravel()[0]
+            raise WindgraphError(f"{name} must be node numbers in [0, {n_nodes}), got "
+                                 f"{first.item()!r}")
+    return a.astype(np.intp)

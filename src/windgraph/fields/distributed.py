@@ -169,5 +169,4 @@ def dask_roadmap(
                 cluster.close()
     roadmap = Roadmap(problem.grid, roots, fields.cost_to_go, fields.next_hop, method,
                       problem.fingerprint, info)
-    fields.finalize(roadmap._meta())
-    return Roadmap.load(path, mmap=True)
+    return Roadmap.load(fields.finalize(roadmap._meta()), mmap=True)

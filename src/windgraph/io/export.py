@@ -12,9 +12,10 @@ import numpy as np
 
 from ..errors import WindgraphError
 from ..online.simulation import SimulationResult
-from .files import atomic_write
+from .files import OutputKind, atomic_write, check_overwrite
 
 TRAJECTORY_FORMATS = (".csv", ".npz")
+_KINDS: dict[str, OutputKind] = {".csv": "trajectories-csv", ".npz": "trajectories-npz"}
 
 
 def trajectory_table(result: SimulationResult) -> np.ndarray:
@@ -37,6 +38,7 @@ def check_trajectory_path(path: str | os.PathLike) -> Path:
             f"trajectories file {os.fspath(path)!r}: unknown extension {suffix or '(none)'!r} "
             f"(expected one of {', '.join(TRAJECTORY_FORMATS)})"
         )
+    check_overwrite(path, _KINDS[suffix])
     return path
 
 
@@ -53,12 +55,12 @@ def write_trajectories(result: SimulationResult, path: str | os.PathLike) -> Pat
         buf.write("uav,t,x1,x2,u1,u2\n")
         np.savetxt(buf, table, fmt=["%d", "%.6f", "%.9g", "%.9g", "%.9g", "%.9g"], delimiter=",")
         data = buf.getvalue().encode()
-        atomic_write(path, lambda f: f.write(data))
+        atomic_write(path, lambda f: f.write(data), kind="trajectories-csv")
     else:
         arrays: dict[str, Any] = {"uav": table[:, 0].astype(np.int32), "t": table[:, 1],
                                   "position": table[:, 2:4], "control": table[:, 4:6],
-                                  "summary": np.array(json.dumps(result.to_dict()))}
-        atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
+                                  "summary": np.array(json_dumps(result.to_dict()))}
+        atomic_write(path, lambda f: np.savez_compressed(f, **arrays), kind="trajectories-npz")
     return path
 
 
@@ -71,7 +73,55 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
 
 def write_json(path: str | os.PathLike, obj: Any) -> Path:
     """Write JSON atomically (inf/nan written as null)."""
-    return write_text(path, json.dumps(_clean(obj), indent=2) + "\n")
+    return write_text(path, json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
+
+
+def json_safe(record: Any) -> Any:
+    """``record`` with every non-finite float replaced by ``None``, the reason recorded.
+
+    Each dict that held such a value gains ``"null_reasons": {key: "inf" | "-inf" |
+    "nan"}`` (for a list, one reason per item, comma-separated, empty for the finite
+    ones), so a reader knows why a number is missing. numpy scalars become Python numbers. The result passes
+    ``json.dumps(..., allow_nan=False)``.
+    """
+    def walk(obj: Any) -> tuple[Any, str | None]:
+        if isinstance(obj, np.generic):
+            obj = obj.item()
+        if isinstance(obj, float):
+            if np.isfinite(obj):
+                return obj, None
+            return None, "nan" if np.isnan(obj) else ("inf" if obj > 0 else "-inf")
+        if isinstance(obj, dict):
+            out: dict[str, Any] = {}
+            reasons: dict[str, str] = dict(obj.get("null_reasons") or {})
+            for k, v in obj.items():
+                if k == "null_reasons":
+                    continue
+                value, why = walk(v)
+                out[k] = value
+                if why is not None:
+                    reasons[str(k)] = why
+            if reasons:
+                out["null_reasons"] = reasons
+            return out, None
+        if isinstance(obj, list | tuple):
+            items, whys = [], []
+            for v in obj:
+                value, why = walk(v)
+                items.append(value)
+                whys.append(why)
+            if any(w is not None for w in whys):
+                return items, ",".join("" if w is None else w for w in whys)
+            return items, None
+        return obj, None
+
+    return walk(record)[0]
+
+
+def json_dumps(record: Any, **kwargs: Any) -> str:
+    """Strictly valid JSON (no ``NaN``/``Infinity`` tokens): :func:`json_safe`, then
+    ``json.dumps(..., allow_nan=False)``."""
+    return json.dumps(json_safe(record), allow_nan=False, **kwargs)
 
 
 def _clean(obj: Any) -> Any:

@@ -35,6 +35,7 @@ from typing import Any, Protocol
 
 import numpy as np
 import shapely
+import shapely.errors
 from numpy.typing import ArrayLike, NDArray
 
 from .._compiled.pack import BarrierCode, KernelParams
@@ -72,6 +73,23 @@ class Barrier(Protocol):
         ...
 
 
+def _floats(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    """A float copy of ``value``, or a WindgraphError naming it (no bare numpy error)."""
+    if isinstance(value, str | bytes):
+        raise WindgraphError(f"{name} must be numbers, got {value!r}")
+    try:
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise WindgraphError(f"{name} must be numbers, got {value!r}") from None
+
+
+def _check_magnitude(value: NDArray[np.float64], name: str) -> None:
+    from ..resources import MAX_MAGNITUDE
+
+    if value.size and np.max(np.abs(value)) > MAX_MAGNITUDE:
+        raise WindgraphError(f"{name} must lie within +-{MAX_MAGNITUDE:g}")
+
+
 @dataclass(frozen=True, eq=False)
 class HalfPlanes:
     """The open convex set ``{x : a_k . x > b_k for every k}``.
@@ -92,14 +110,16 @@ class HalfPlanes:
 
     @classmethod
     def create(cls, a: ArrayLike, b: ArrayLike) -> HalfPlanes:
-        a_ = np.array(a, dtype=float)  # copies: the caller's arrays stay writeable
-        b_ = np.array(b, dtype=float)
+        a_ = _floats(a, "a")  # copies: the caller's arrays stay writeable
+        b_ = _floats(b, "b")
         if a_.ndim != 2 or a_.shape[1] != 2 or len(a_) == 0:
             raise WindgraphError(f"a must have shape (K, 2) with K >= 1, got {a_.shape}")
         if b_.shape != (len(a_),):
             raise WindgraphError(f"b must have shape ({len(a_)},) to match a, got {b_.shape}")
         if not (np.all(np.isfinite(a_)) and np.all(np.isfinite(b_))):
             raise WindgraphError("a and b must be finite")
+        _check_magnitude(a_, "a")
+        _check_magnitude(b_, "b")
         if np.any(np.hypot(a_[:, 0], a_[:, 1]) == 0):
             raise WindgraphError("every row of a must be a non-zero normal")
         a_.setflags(write=False)
@@ -183,10 +203,14 @@ class Circle:
     radius: float
 
     def __post_init__(self) -> None:
-        c = np.asarray(self.center, dtype=float)
+        c = _floats(self.center, "center")
         if c.shape != (2,) or not np.all(np.isfinite(c)):
             raise WindgraphError(f"center must be two finite numbers, got {self.center!r}")
-        positive_number(self.radius, "radius")
+        r = _floats(self.radius, "radius")
+        if r.shape != () or not np.isfinite(r) or not r > 0:
+            raise WindgraphError(f"radius must be a finite number > 0, got {self.radius!r}")
+        _check_magnitude(c, "center")
+        _check_magnitude(r, "radius")
 
     def _inside_radius(self) -> float:
         return self.radius * (1 - BOUNDARY_TOL)
@@ -239,16 +263,21 @@ class Polygon:
 
     @classmethod
     def create(cls, vertices: ArrayLike) -> Polygon:
-        v = np.array(vertices, dtype=float)  # a copy: the caller's array stays writeable
+        v = _floats(vertices, "vertices")  # a copy: the caller's array stays writeable
         if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
             raise WindgraphError(f"vertices must have shape (V, 2) with V >= 3, got {v.shape}")
         if not np.all(np.isfinite(v)):
             raise WindgraphError("vertices must be finite")
+        _check_magnitude(v, "vertices")
         v.setflags(write=False)
         return cls(v)
 
     def __post_init__(self) -> None:
-        poly = shapely.Polygon(self.vertices)
+        _check_magnitude(np.asarray(self.vertices, dtype=float), "vertices")
+        try:
+            poly = shapely.Polygon(self.vertices)
+        except (shapely.errors.GEOSException, ValueError, TypeError) as exc:
+            raise WindgraphError(f"vertices do not form a polygon ({exc})") from None
         if not poly.is_valid:
             reason = shapely.is_valid_reason(poly)
             raise WindgraphError(f"vertices do not form a simple polygon ({reason})")

@@ -36,17 +36,23 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal, cast
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from ..errors import WindgraphError
 from ..model.barriers import Barrier
 from ..model.costs import FuelCost, TimeCost
 from ..model.edge_costs import edge_costs, edge_costs_xy
 from ..model.problem import Problem
+from ..resources import check_memory, check_memory_limit, graph_build_bytes
+from ..validation import check_count, check_float_dtype
+
+#: Default memory limit of a build (bytes); the same as the shortest-path step's.
+DEFAULT_MEMORY_LIMIT = 4 * 2**30
 
 Orientation = Literal["forward", "reverse"]
 
@@ -74,6 +80,8 @@ class Graph:
         Pairs dropped because their segment meets a barrier.
     n_infeasible : int
         Pairs dropped because no admissible control flies them (wind too strong).
+    problem : Problem or None
+        The problem it was built for (:meth:`belongs_to` compares it).
     """
 
     matrix: sp.csr_array
@@ -81,10 +89,21 @@ class Graph:
     n_candidates: int
     n_blocked: int
     n_infeasible: int
+    problem: Problem | None = field(default=None, repr=False)
 
     @property
     def n_nodes(self) -> int:
         return self.matrix.shape[0]
+
+    def belongs_to(self, problem: Problem) -> bool:
+        """Whether this graph was built for ``problem`` (the same object, or the same
+        fingerprint when both have one)."""
+        mine = self.problem
+        if mine is None:
+            return False
+        if mine is problem:
+            return True
+        return bool(mine.fingerprint) and mine.fingerprint == problem.fingerprint
 
     @property
     def n_edges(self) -> int:
@@ -106,6 +125,7 @@ def build_graph(
     dtype: type = np.float64,
     block_edges: int = DEFAULT_BLOCK_EDGES,
     threads: int | None = None,
+    memory_limit: int = DEFAULT_MEMORY_LIMIT,
 ) -> Graph:
     """Build the directed r-disc graph with eq. 10 weights.
 
@@ -132,6 +152,11 @@ def build_graph(
         Blocks built concurrently (numpy releases the GIL in its array loops). Default:
         up to 2 when the graph has several blocks, else 1.
 
+    memory_limit : int
+        Bytes the build may allocate (estimated from the sizes before anything is
+        allocated, :func:`windgraph.resources.graph_build_bytes`); above it the build is
+        refused with :class:`~windgraph.errors.MemoryLimitError` naming the alternatives.
+
     Returns
     -------
     Graph
@@ -147,7 +172,23 @@ def build_graph(
     >>> float(graph.matrix[0, 5]), float(graph.matrix[5, 0])  # with and against the wind
     (0.3333333333333333, 1.0)
     """
+    if not isinstance(problem, Problem):
+        raise WindgraphError(f"problem must be a Problem, got {type(problem).__name__}")
+    if orientation not in ("forward", "reverse"):
+        raise WindgraphError(f"orientation must be 'forward' or 'reverse', got {orientation!r}")
+    dtype = check_float_dtype(dtype)
+    block_edges = check_count(block_edges, "block_edges")
+    if threads is not None:
+        threads = check_count(threads, "threads")
+    memory_limit = check_memory_limit(memory_limit)
     grid = problem.grid
+    check_memory(
+        graph_build_bytes(grid.spacing, grid.shape, problem.radius, np.dtype(dtype).itemsize,
+                          block_edges, threads or 2),
+        memory_limit, f"the graph of {grid.n_nodes} nodes (radius {problem.radius:g})",
+        "use method='implicit' (CLI: --method implicit; no stored graph), fewer nodes or a "
+        "smaller radius")
+    problem.require_finite_wind()
     n1, n2 = grid.shape
     offsets = grid.stencil(problem.radius)  # (K, 2), symmetric, sorted
     n_off = len(offsets)
@@ -205,6 +246,7 @@ def build_graph(
         n_candidates=n_candidates,
         n_blocked=n_blocked,
         n_infeasible=n_infeasible,
+        problem=problem,
     )
 
 

@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 import time
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numpy.lib import format as npy_format
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import RoadmapMismatchError, WindgraphError
@@ -35,11 +36,25 @@ from ..fields.shortest_paths import (
     Progress,
     shortest_path_fields,
 )
-from ..fields.store import FieldStore, is_store, npz_memmap
+from ..fields.store import (
+    MAX_META_BYTES,
+    FieldStore,
+    check_field_headers,
+    looks_like_store,
+    npz_memmap,
+    parse_npy_header,
+)
 from ..io.files import atomic_write
 from ..model.grid import Grid
 from ..model.problem import Problem
-from ..validation import check_choice, cpu_count, node_numbers
+from ..resources import (
+    check_disk,
+    check_memory,
+    check_memory_limit,
+    fields_bytes,
+    stencil_counts,
+)
+from ..validation import as_node_indices, check_count, check_float_dtype, cpu_count
 from .graph import Graph, build_graph
 
 #: Below this many roots, ``workers=None`` runs the searches serially (no start-up cost).
@@ -128,21 +143,63 @@ class Roadmap:
         >>> roadmap.path(0, 20)  # node k1 * 5 + k2 sits at (k1, k2)
         array([ 0,  5, 10, 15, 20])
         """
-        check_choice(method, METHODS, "method")
+        if not isinstance(problem, Problem):
+            raise WindgraphError(f"problem must be a Problem, got {type(problem).__name__}")
+        if not isinstance(method, str) or method not in METHODS:
+            raise WindgraphError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
         n = problem.grid.n_nodes
-        roots = (np.arange(n) if targets is None
-                 else np.unique(node_numbers(targets, n, "targets")))
+        dtype = check_float_dtype(dtype)
+        memory_limit = check_memory_limit(memory_limit)
+        if workers is not None:
+            workers = check_count(workers, "workers")
+        if progress is not None and not callable(progress):
+            raise WindgraphError(f"progress must be callable, got {type(progress).__name__}")
+        if graph is not None:
+            if not isinstance(graph, Graph):
+                raise WindgraphError(f"graph must be a Graph, got {type(graph).__name__}")
+            if graph.n_nodes != n or not graph.belongs_to(problem):
+                raise WindgraphError("graph was not built for this problem (build it with "
+                                     "build_graph(problem) or leave graph out)")
+            if method == "implicit":
+                raise WindgraphError("method 'implicit' builds no graph; leave graph out")
+        if targets is not None:
+            if isinstance(targets, str | bytes):
+                raise WindgraphError("targets must be integer node numbers")
+            given = np.asarray(targets) if not isinstance(targets, np.ndarray) else targets
+            if given.dtype.kind == "f" and given.size and np.all(np.isfinite(given)) and not \
+                    np.all(np.mod(given, 1) == 0):
+                raise WindgraphError(
+                    f"targets must be integer node numbers, got {given.ravel()[:4].tolist()}"
+                    " (positions? use grid.nearest_node)")
+            roots = np.unique(as_node_indices(targets, "targets", n).reshape(-1))
+        else:
+            roots = np.arange(n)
         if workers is None:
             workers = 1 if len(roots) < PARALLEL_MIN_ROOTS else cpu_count()
+        _check_build_resources(problem, method, len(roots), dtype, workers, memory_limit,
+                               store, graph)
         fields = None
         if store is not None:
             fields = FieldStore.create(store, roots, n, dtype=dtype)
+        try:
+            return cls._build(problem, targets, roots, method, memory_limit, graph, dtype,
+                              workers, progress, fields)
+        except BaseException:
+            if fields is not None:
+                fields.abort()
+            raise
+
+    @classmethod
+    def _build(cls, problem, targets, roots, method, memory_limit, graph, dtype, workers,
+               progress, fields) -> Roadmap:
+        n = problem.grid.n_nodes
         out = None if fields is None else fields.out
         t0 = time.perf_counter()
         info: dict = {}
         if method == "implicit":
             from ..fields.implicit import ImplicitGraph, implicit_fields
 
+            problem.require_finite_wind()
             implicit = ImplicitGraph(problem)
             t1 = time.perf_counter()
             cost, hop = implicit_fields(implicit, roots, dtype=dtype, workers=workers,
@@ -150,7 +207,7 @@ class Roadmap:
             info.update(nodes=n, edges=None)
         else:
             if graph is None:
-                graph = build_graph(problem, orientation="reverse")
+                graph = build_graph(problem, orientation="reverse", memory_limit=memory_limit)
             t1 = time.perf_counter()
             roots, cost, hop = shortest_path_fields(
                 graph.reverse(), None if targets is None else roots, method,
@@ -164,8 +221,8 @@ class Roadmap:
                     dtype=np.dtype(dtype).name, workers=workers)
         roadmap = cls(problem.grid, roots, cost, hop, method, problem.fingerprint, info)
         if fields is not None:
-            fields.finalize(roadmap._meta())
-            return cls.load(fields.path, mmap=True)
+            final = fields.finalize(roadmap._meta())
+            return cls.load(final, mmap=True)
         return roadmap
 
     # --- queries ----------------------------------------------------------------------
@@ -178,14 +235,14 @@ class Roadmap:
         return len(self.roots) == self.n_nodes
 
     def _nodes(self, nodes: ArrayLike, what: str) -> NDArray[np.intp]:
-        """Node numbers as intp, checked to lie in ``0..N-1`` (never wrapped)."""
-        return node_numbers(nodes, self.n_nodes, what)
+        """Node numbers as intp, checked to lie in ``0..N-1`` (never wrapped or truncated)."""
+        return as_node_indices(nodes, what, self.n_nodes)
 
     def root_index(self, targets: ArrayLike) -> NDArray[np.intp]:
         """Row of each target node in the fields; error if a node is not a root."""
+        t = self._nodes(targets, "targets")
         if self.is_all_pairs:
-            return self._nodes(targets, "targets")
-        t = np.asarray(targets).astype(np.intp)
+            return t
         if len(self.roots) == 0:
             if t.size:
                 raise WindgraphError(f"node {int(t.flat[0])} is not a root of this roadmap "
@@ -204,17 +261,20 @@ class Roadmap:
 
     def cost(self, sources: ArrayLike, targets: ArrayLike) -> NDArray[np.float64]:
         """Estimated least cost ``D[source, target]`` for broadcastable node arrays."""
-        s, t = np.broadcast_arrays(self._nodes(sources, "sources"), np.asarray(targets))
+        s, t = _broadcast(self._nodes(sources, "sources"), self._nodes(targets, "targets"))
         return np.asarray(self.cost_to_go[self.root_index(t), s], dtype=np.float64)
 
     def next_node(self, sources: ArrayLike, targets: ArrayLike) -> NDArray[np.int32]:
         """``P[source, target]``: the next node toward ``target``; ``-1`` if unreachable."""
-        s, t = np.broadcast_arrays(self._nodes(sources, "sources"), np.asarray(targets))
+        s, t = _broadcast(self._nodes(sources, "sources"), self._nodes(targets, "targets"))
         return np.asarray(self.next_hop[self.root_index(t), s])
 
     def path(self, source: int, target: int) -> NDArray[np.intp]:
         """Node sequence of a shortest path ``source -> target`` (empty if unreachable)."""
+        if np.ndim(target) or np.ndim(source):
+            raise WindgraphError("path takes one source and one target node")
         k = int(self.root_index(np.asarray([target]))[0])
+        target = int(self._nodes(target, "target"))
         source = int(self._nodes(source, "source"))
         hops = self.next_hop[k]
         if hops[source] < 0:
@@ -257,73 +317,87 @@ class Roadmap:
     def save(self, path: str | os.PathLike, *, format: str | None = None) -> Path:
         """Write to ``path`` atomically: the file (or directory) is whole or absent.
 
+        An existing ``path`` is replaced only when it is a windgraph roadmap (an ``.npz``
+        roadmap file, or a field store); anything else is refused, never overwritten.
+
         Parameters
         ----------
         path : path
         format : {"npz", "dir"}, optional
             ``"npz"``: one uncompressed ``.npz`` file (memory-mappable by
-            :meth:`load`); ``"dir"``: a directory field store (:mod:`windgraph.fields.store`).
+            :meth:`load`); ``"dir"``: a directory field store (:mod:`windgraph.fields.store`),
+            built beside the old one and swapped in when complete.
             Default: ``"dir"`` when ``path`` is an existing field store, else ``"npz"``.
         """
         path = Path(path)
         if format is None:
-            format = "dir" if is_store(path) else "npz"
+            format = "dir" if looks_like_store(path) else "npz"
         if format not in ("npz", "dir"):
             raise WindgraphError(f"format must be 'npz' or 'dir', got {format!r}")
         if format == "dir":
-            tmp = Path(tempfile.mkdtemp(dir=path.parent if path.parent.exists() else None,
-                                        prefix=f".{path.name}."))
+            fields = FieldStore.create(path, self.roots, self.n_nodes,
+                                       dtype=self.cost_to_go.dtype)
             try:
-                fields = FieldStore.create(tmp / "store", self.roots, self.n_nodes,
-                                           dtype=self.cost_to_go.dtype)
                 fields.cost_to_go[...] = self.cost_to_go
                 fields.next_hop[...] = self.next_hop
-                fields.finalize(self._meta())
-                del fields
-                _replace_dir(tmp / "store", path)
-            finally:
-                shutil.rmtree(tmp, ignore_errors=True)
-            return path
+                return fields.finalize(self._meta())
+            except BaseException:
+                fields.abort()
+                raise
         arrays = {
             "roots": self.roots,
             "cost_to_go": np.asarray(self.cost_to_go),
             "next_hop": np.asarray(self.next_hop),
-            "meta": np.array(json.dumps(self._meta())),
+            "meta": np.array(json.dumps(self._meta(), allow_nan=False)),
         }
+        check_disk(sum(a.nbytes for a in arrays.values()), path, f"roadmap {os.fspath(path)!r}")
         # numpy's stubs let **arrays fill savez's bool allow_pickle: a stub limitation
-        atomic_write(path, lambda f: np.savez(f, **arrays))  # type: ignore[arg-type]
+        atomic_write(path, lambda f: np.savez(f, **arrays),  # type: ignore[arg-type]
+                     kind="roadmap-npz")
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike, *, mmap: bool = False) -> Roadmap:
+    def load(cls, path: str | os.PathLike, *, mmap: bool = False,
+             memory_limit: int = DEFAULT_MEMORY_LIMIT) -> Roadmap:
         """Read a roadmap written by :meth:`save` (an ``.npz`` file or a field store).
 
-        With ``mmap=True`` the cost and next-hop fields are memory-mapped read-only
-        (nothing is read until queried); otherwise they are read into memory.
+        With ``mmap=True`` the cost and next-hop fields are memory-mapped read-only;
+        otherwise they are read into memory (refused above ``memory_limit`` bytes).
+
+        The file is untrusted input: sizes come from the zip directory and the ``.npy``
+        headers and are checked against each other, the file's length and the limit
+        before anything is read; the metadata must describe a valid grid; the fields must
+        have the layout of that grid (``(K, N)``, float costs, int32 hops) and valid
+        values (checked row block by row block, in bounded memory: costs ``>= 0`` or
+        ``inf`` and 0 at the roots, hops in ``[-1, N)`` with ``-1`` exactly where the
+        cost is ``inf``). Anything else raises :class:`WindgraphError`; no kernel ever
+        sees an unchecked field.
         """
+        where = os.fspath(path)
+        memory_limit = check_memory_limit(memory_limit)
         try:
-            if is_store(path):
+            if Path(path).is_dir():
+                if not looks_like_store(path):
+                    raise WindgraphError(f"{where!r} is a directory but not a field store")
                 fields = FieldStore.open(path, mode="r")
                 meta = fields.meta
                 roots, cost, hop = fields.roots, fields.cost_to_go, fields.next_hop
                 if not mmap:
+                    check_memory(cost.nbytes + hop.nbytes, memory_limit,
+                                 f"reading roadmap {where!r}", "load it with mmap=True")
                     cost, hop = np.array(cost), np.array(hop)
             else:
-                with np.load(path, allow_pickle=False) as z:
-                    meta = json.loads(str(z["meta"]))
-                    roots = z["roots"]
-                    if not mmap:
-                        cost, hop = z["cost_to_go"], z["next_hop"]
-                if mmap:
-                    cost = npz_memmap(path, "cost_to_go")
-                    hop = npz_memmap(path, "next_hop")
-        except (OSError, KeyError, ValueError) as exc:
-            raise WindgraphError(f"cannot read roadmap {os.fspath(path)!r}: {exc}") from None
-        if meta.get("version") != ROADMAP_FILE_VERSION:
-            raise WindgraphError(f"roadmap {os.fspath(path)!r} has an unsupported version")
-        grid = Grid.from_bounds(meta["grid"]["bounds"], tuple(meta["grid"]["shape"]))
-        return cls(grid, roots.astype(np.intp), cost, hop, meta["method"],
-                   meta["fingerprint"], meta["info"])
+                meta, roots, cost, hop = _read_npz(path, mmap, memory_limit)
+        except WindgraphError as exc:
+            raise WindgraphError(f"cannot read roadmap {where!r}: "
+                                 f"{str(exc).replace(repr(where), 'it')}") from None
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile,
+                NotImplementedError, RuntimeError, zlib.error) as exc:
+            raise WindgraphError(f"cannot read roadmap {where!r}: "
+                                 f"{type(exc).__name__}: {exc}") from None
+        grid, method, fingerprint, info = _check_meta(meta, where)
+        _check_fields(grid, roots, cost, hop, where)
+        return cls(grid, roots.astype(np.intp), cost, hop, method, fingerprint, info)
 
     def check_matches(self, problem: Problem, targets: ArrayLike | None = None) -> None:
         """Raise :class:`RoadmapMismatchError` unless built for ``problem`` and ``targets``."""
@@ -336,17 +410,159 @@ class Roadmap:
             self.root_index(np.asarray(targets))
 
 
-def _replace_dir(src: Path, dst: Path) -> None:
-    """Move directory ``src`` to ``dst``, replacing ``dst`` (a file or a store)."""
-    dst = Path(dst)
-    if dst.exists():
-        old = dst.with_name(f".{dst.name}.old")
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(dst, old)
-        os.replace(src, dst)
-        if old.is_dir():
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            old.unlink(missing_ok=True)
+def _broadcast(a: NDArray[np.intp], b: NDArray[np.intp]):
+    try:
+        return np.broadcast_arrays(a, b)
+    except ValueError:
+        raise WindgraphError(f"sources of shape {a.shape} and targets of shape {b.shape} do "
+                             "not broadcast") from None
+
+
+def _check_build_resources(problem: Problem, method: str, n_roots: int, dtype: type,
+                           workers: int, memory_limit: int, store, graph) -> None:
+    """Refuse a build whose estimated memory (or disk, for a store) exceeds the limits.
+
+    Graph (explicit methods, unless given), the fields in memory (unless a store holds
+    them, then on disk), the per-worker working set of the implicit searches, and
+    Floyd-Warshall's N x N matrices.
+    """
+    grid = problem.grid
+    n = grid.n_nodes
+    item = np.dtype(dtype).itemsize
+    fields = fields_bytes(n, n_roots, item)
+    parts: dict[str, float] = {}
+    if store is None:
+        parts["fields"] = fields
     else:
-        os.replace(src, dst)
+        check_disk(fields, store, f"the field store of {n_roots} targets x {n} nodes")
+    if method == "implicit":
+        n_off, _ = stencil_counts(grid.spacing, grid.shape, problem.radius)
+        parts["searches"] = 20.0 * n * max(1, min(workers, n_roots))
+        parts["barrier bits"] = float(n) * ((n_off + 7) // 8) if problem.barriers else 0.0
+        alternative = ("use fewer nodes or targets, or write the fields to a store "
+                       "(CLI: roadmap --format dir)")
+    else:
+        if graph is None:
+            n_off, pairs = stencil_counts(grid.spacing, grid.shape, problem.radius)
+            parts["graph"] = pairs * 12.0 + (n + 1) * 12.0
+        if method == "floyd-warshall":
+            parts["floyd-warshall"] = 12.0 * n * n
+        alternative = ("use method='implicit' (CLI: --method implicit; no stored graph), "
+                       "fewer nodes or targets, or a store (CLI: roadmap --format dir)")
+    total = sum(parts.values())
+    detail = ", ".join(f"{k} {v / 2**30:.3g} GiB" for k, v in parts.items() if v)
+    check_memory(total, memory_limit,
+                 f"the roadmap of {n_roots} targets on {n} nodes ({method}: {detail})",
+                 alternative)
+
+
+def _read_npz(path, mmap: bool, memory_limit: int):
+    """The members of a roadmap ``.npz``, every size checked before it is read."""
+    where = os.fspath(path)
+    with zipfile.ZipFile(path) as zf:
+        infos = {i.filename: i for i in zf.infolist()}
+        if set(infos) != NPZ_MEMBERS:
+            raise WindgraphError(f"{where!r} is not a windgraph roadmap (members: "
+                                 f"{sorted(infos)[:6]})")
+        meta_info = infos["meta.npy"]
+        if meta_info.file_size > 4 * MAX_META_BYTES + 1024:
+            raise WindgraphError(f"{where!r}: metadata of {meta_info.file_size} bytes is too "
+                                 "large for a windgraph roadmap")
+        headers = {}
+        for name in NPZ_MEMBERS:
+            with zf.open(name) as f:
+                h = parse_npy_header(f, f"{where}:{name}")
+                consumed = f.tell() if f.seekable() else None
+            if consumed is not None and consumed + h.nbytes != infos[name].file_size:
+                raise WindgraphError(f"member {name} declares {h.nbytes} bytes of data, the "
+                                     f"archive holds {infos[name].file_size - consumed}")
+            headers[name] = h
+        meta_h = headers["meta.npy"]
+        if meta_h.shape != () or meta_h.dtype.kind != "U":
+            raise WindgraphError("meta must be a text scalar")
+        check_field_headers(headers["roots.npy"], headers["cost_to_go.npy"],
+                            headers["next_hop.npy"], where)
+        big = headers["cost_to_go.npy"].nbytes + headers["next_hop.npy"].nbytes
+        check_memory(headers["roots.npy"].nbytes + (0 if mmap else big), memory_limit,
+                     f"reading roadmap {where!r}", "load it with mmap=True")
+        meta_text = str(_read_member(zf, "meta.npy"))
+        roots = _read_member(zf, "roots.npy")
+        if not mmap:
+            cost = _read_member(zf, "cost_to_go.npy")
+            hop = _read_member(zf, "next_hop.npy")
+    if mmap:
+        cost = npz_memmap(path, "cost_to_go")
+        hop = npz_memmap(path, "next_hop")
+    try:
+        meta = json.loads(meta_text)
+    except (ValueError, RecursionError):
+        raise WindgraphError("its metadata is not valid JSON") from None
+    return meta, roots, cost, hop
+
+
+def _read_member(zf: zipfile.ZipFile, name: str) -> np.ndarray:
+    with zf.open(name) as f:
+        return npy_format.read_array(f, allow_pickle=False, max_header_size=10_000)
+
+
+def _check_meta(meta, where: str):
+    """Grid, method, fingerprint and info of a roadmap's metadata, each validated."""
+    if not isinstance(meta, dict):
+        raise WindgraphError(f"roadmap {where!r}: metadata is not a JSON object")
+    if meta.get("version") != ROADMAP_FILE_VERSION:
+        raise WindgraphError(f"roadmap {where!r} has an unsupported version")
+    g = meta.get("grid")
+    if not isinstance(g, dict) or not isinstance(g.get("shape"), list) or \
+            not isinstance(g.get("bounds"), list):
+        raise WindgraphError(f"roadmap {where!r}: metadata has no valid grid")
+    try:
+        grid = Grid.from_bounds(g["bounds"], tuple(g["shape"]))
+    except (WindgraphError, TypeError, ValueError) as exc:
+        raise WindgraphError(f"roadmap {where!r}: invalid grid in the metadata ({exc})") from None
+    method, fingerprint, info = meta.get("method"), meta.get("fingerprint"), meta.get("info")
+    if method not in METHODS:
+        raise WindgraphError(f"roadmap {where!r}: unknown method {str(method)[:40]!r}")
+    if not isinstance(fingerprint, str) or len(fingerprint) > 128:
+        raise WindgraphError(f"roadmap {where!r}: invalid fingerprint")
+    if not isinstance(info, dict):
+        raise WindgraphError(f"roadmap {where!r}: invalid info")
+    return grid, method, fingerprint, info
+
+
+#: Entries per block when checking a roadmap's field values (bounded memory).
+_CHECK_ENTRIES = 1 << 22
+
+
+def _check_fields(grid: Grid, roots, cost, hop, where: str) -> None:
+    """The fields have the grid's layout and values a roadmap can hold (see :meth:`load`)."""
+    n = grid.n_nodes
+    k = len(roots)
+    if cost.shape != (k, n) or hop.shape != (k, n):
+        raise WindgraphError(f"roadmap {where!r}: fields of shape {cost.shape} do not match "
+                             f"its {k} roots x {n} nodes")
+    if k > n or (k and (roots[0] < 0 or roots[-1] >= n or np.any(np.diff(roots) <= 0))):
+        raise WindgraphError(f"roadmap {where!r}: roots must be sorted unique node numbers in "
+                             f"[0, {n})")
+    rows = max(1, _CHECK_ENTRIES // max(1, n))
+    for a in range(0, k, rows):
+        b = min(k, a + rows)
+        c = np.asarray(cost[a:b])
+        h = np.asarray(hop[a:b])
+        if not np.all(c >= 0):  # False for NaN as for negatives
+            raise WindgraphError(f"roadmap {where!r}: costs must be >= 0 or inf (found nan or "
+                                 "a negative cost)")
+        if not np.all((h >= -1) & (h < n)):
+            raise WindgraphError(f"roadmap {where!r}: next hops must be node numbers in "
+                                 f"[-1, {n})")
+        if not np.array_equal(h >= 0, np.isfinite(c)):
+            raise WindgraphError(f"roadmap {where!r}: next hops and costs disagree on which "
+                                 "nodes reach a root")
+        r = np.asarray(roots[a:b], dtype=np.intp)
+        at = np.arange(b - a)
+        if not (np.all(c[at, r] == 0) and np.all(h[at, r] == r)):
+            raise WindgraphError(f"roadmap {where!r}: a root's own cost must be 0 and its next "
+                                 "hop itself")
+
+
+#: Members of a roadmap ``.npz`` file.
+NPZ_MEMBERS = frozenset(("roots.npy", "cost_to_go.npy", "next_hop.npy", "meta.npy"))

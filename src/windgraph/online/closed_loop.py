@@ -302,6 +302,10 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
             break
         # --- RK2 with the control held ---
         c0, c1 = chord_of(phys, p0, p1, u0, u1, dt)
+        if not (math.isfinite(c0) and math.isfinite(c1)):  # a non-finite wind out there
+            out.code[i] = _NO_CONTROL
+            out.t_end[i] = step * dt
+            break
         lam, miss2 = closest(p0, p1, c0, c1, t0, t1)
         hit = miss2 <= tol * tol and (n_ref == 0 or k == n_ref - 1)
         frac = lam if hit else 1.0

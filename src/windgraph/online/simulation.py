@@ -40,6 +40,7 @@ from ..errors import WindgraphError
 from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
+from ..resources import flight_steps
 from ..validation import as_points
 from .closed_loop import FleetArrays, Outcome, ProblemPhysics, Stepping, fly_python
 from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
@@ -60,6 +61,16 @@ REASONS = {
 }
 ENTERED_BARRIER = StopReason.ENTERED_BARRIER.prose
 TIME_LIMIT = StopReason.TIME_LIMIT.prose
+
+
+def _positive_number(value, name: str) -> float:
+    """A finite float > 0 (a bool, string or array is refused)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise WindgraphError(f"{name} must be a finite number > 0, got {value!r}")
+    x = float(value)
+    if not (np.isfinite(x) and x > 0):
+        raise WindgraphError(f"{name} must be a finite number > 0, got {value!r}")
+    return x
 
 
 @dataclass(frozen=True)
@@ -264,8 +275,10 @@ def simulate(
     m = len(p)
     if tgt.shape != p.shape:
         raise WindgraphError(f"targets must have the shape of starts {p.shape}, got {tgt.shape}")
-    if not (np.isfinite(dt) and dt > 0):
-        raise WindgraphError(f"dt must be a finite number > 0, got {dt!r}")
+    dt = _positive_number(dt, "dt")
+    if max_time is not None:
+        max_time = _positive_number(max_time, "max_time")
+    problem.require_finite_wind()
     grid = roadmap.grid
     for name, points in (("starts", p), ("targets", tgt)):
         outside = ~grid.contains(points)
@@ -303,7 +316,7 @@ def simulate(
         finite_holds = ref_hold[np.isfinite(ref_hold)]
         if len(finite_holds):  # the time limit counts from the last hold's end
             max_time += max(0.0, float(finite_holds.max()))
-    max_steps = int(np.ceil(max_time / dt))
+    max_steps = flight_steps(max_time, dt)  # refused beyond MAX_FLIGHT_STEPS
     every = max(1, round((record_interval or max(dt, 0.01)) / dt))
 
     fly: Any = fly_python
