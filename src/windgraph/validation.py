@@ -21,6 +21,8 @@ from .errors import WindgraphError
 
 def as_points(value: ArrayLike, name: str) -> NDArray[np.float64]:
     """``value`` as a float array of shape (..., 2) of finite numbers, or an error naming it."""
+    if isinstance(value, str | bytes):
+        raise WindgraphError(f"{name} must be an array of numbers of shape (..., 2)")
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError):

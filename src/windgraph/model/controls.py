@@ -98,7 +98,7 @@ def _speeds(value, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
     from ..resources import MAX_MAGNITUDE, MIN_MAGNITUDE
 
     what = "two numbers" if shape else "a number"
-    if isinstance(value, str | bytes) or (np.ndim(value) == 0 and isinstance(value, bool)):
+    if isinstance(value, str | bytes | bool | np.bool_):
         raise WindgraphError(f"{name} must be {what} > 0, got {value!r}")
     try:
         u = np.asarray(value, dtype=float)

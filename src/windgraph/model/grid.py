@@ -31,6 +31,16 @@ RADIUS_RTOL = 1e-9
 DOMAIN_RTOL = 1e-9
 
 
+def _float_array(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    """A float copy of ``value`` or a WindgraphError naming it (never a bare numpy error)."""
+    if isinstance(value, str | bytes):
+        raise WindgraphError(f"{name} must be numbers, got {value!r}")
+    try:
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise WindgraphError(f"{name} must be an array of numbers, got {value!r}"[:200]) from None
+
+
 @dataclass(frozen=True, eq=False)
 class Grid:
     """A regular mesh of the rectangle ``[x1_min, x1_max] x [x2_min, x2_max]``.
@@ -49,7 +59,7 @@ class Grid:
     @classmethod
     def from_bounds(cls, bounds: ArrayLike, shape: tuple[int, int] | ArrayLike) -> Grid:
         """Build and validate a grid; raise :class:`WindgraphError` naming the bad argument."""
-        b = np.array(bounds, dtype=float)  # a copy: the caller's array stays writeable
+        b = _float_array(bounds, "bounds")  # a copy: the caller's array stays writeable
         if b.shape != (2, 2):
             raise WindgraphError(f"bounds must have shape (2, 2), got {b.shape}")
         if not np.all(np.isfinite(b)):
@@ -85,7 +95,7 @@ class Grid:
     @classmethod
     def from_spacing(cls, bounds: ArrayLike, spacing: float) -> Grid:
         """Grid with spacing as close as possible to ``spacing`` (exact when it divides)."""
-        b = np.asarray(bounds, dtype=float)
+        b = _float_array(bounds, "bounds")
         if b.shape != (2, 2):
             raise WindgraphError(f"bounds must have shape (2, 2), got {b.shape}")
         try:
@@ -144,7 +154,7 @@ class Grid:
 
     def contains(self, positions: ArrayLike) -> NDArray[np.bool_]:
         """Whether positions, shape (..., 2), lie in the closed domain (tolerance 1e-9)."""
-        p = np.asarray(positions, dtype=float)
+        p = _float_array(positions, "positions")
         tol = DOMAIN_RTOL * (self.bounds[:, 1] - self.bounds[:, 0])
         return np.all((p >= self.bounds[:, 0] - tol) & (p <= self.bounds[:, 1] + tol), axis=-1)
 
@@ -165,7 +175,7 @@ class Grid:
         OutsideDomainError
             If any position is outside the domain or not finite.
         """
-        p = np.asarray(positions, dtype=float)
+        p = _float_array(positions, "positions")
         if p.shape[-1:] != (2,):
             raise WindgraphError(f"positions must have shape (..., 2), got {p.shape}")
         inside = self.contains(p)

@@ -165,7 +165,10 @@ class Roadmap:
         if targets is not None:
             if isinstance(targets, str | bytes):
                 raise WindgraphError("targets must be integer node numbers")
-            given = np.asarray(targets) if not isinstance(targets, np.ndarray) else targets
+            try:
+                given = np.asarray(targets)
+            except (TypeError, ValueError):
+                raise WindgraphError("targets must be integer node numbers") from None
             if given.dtype.kind == "f" and given.size and np.all(np.isfinite(given)) and not \
                     np.all(np.mod(given, 1) == 0):
                 raise WindgraphError(
@@ -271,11 +274,12 @@ class Roadmap:
 
     def path(self, source: int, target: int) -> NDArray[np.intp]:
         """Node sequence of a shortest path ``source -> target`` (empty if unreachable)."""
-        if np.ndim(target) or np.ndim(source):
+        target_ = self._nodes(target, "target")
+        source_ = self._nodes(source, "source")
+        if target_.ndim or source_.ndim:
             raise WindgraphError("path takes one source and one target node")
-        k = int(self.root_index(np.asarray([target]))[0])
-        target = int(self._nodes(target, "target"))
-        source = int(self._nodes(source, "source"))
+        k = int(self.root_index(target_.reshape(1))[0])
+        target, source = int(target_), int(source_)
         hops = self.next_hop[k]
         if hops[source] < 0:
             return np.zeros(0, dtype=np.intp)
@@ -388,15 +392,15 @@ class Roadmap:
                     cost, hop = np.array(cost), np.array(hop)
             else:
                 meta, roots, cost, hop = _read_npz(path, mmap, memory_limit)
+            grid, method, fingerprint, info = _check_meta(meta, where)
+            _check_fields(grid, roots, cost, hop, where)
         except WindgraphError as exc:
-            raise WindgraphError(f"cannot read roadmap {where!r}: "
-                                 f"{str(exc).replace(repr(where), 'it')}") from None
+            text = str(exc).replace(f"roadmap {where!r}: ", "").replace(repr(where), "it")
+            raise WindgraphError(f"cannot read roadmap {where!r}: {text}") from None
         except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile,
                 NotImplementedError, RuntimeError, zlib.error) as exc:
             raise WindgraphError(f"cannot read roadmap {where!r}: "
                                  f"{type(exc).__name__}: {exc}") from None
-        grid, method, fingerprint, info = _check_meta(meta, where)
-        _check_fields(grid, roots, cost, hop, where)
         return cls(grid, roots.astype(np.intp), cost, hop, method, fingerprint, info)
 
     def check_matches(self, problem: Problem, targets: ArrayLike | None = None) -> None:

@@ -1,0 +1,529 @@
+"""Hostile and degenerate input (issue 12): every example of the issue, as a test.
+
+Each one now ends in a right answer or in one clean error line; none loses data, none
+allocates without an estimate first, none reaches a kernel unchecked.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import EXAMPLES, grid3, problem3
+from scenario_toml import small_scenario, to_toml
+
+from windgraph import (
+    BoxControl,
+    DiskControl,
+    ExpressionWind,
+    Grid,
+    MemoryLimitError,
+    Problem,
+    Roadmap,
+    TimeCost,
+    UniformWind,
+    WindgraphError,
+    build_graph,
+    edge_costs,
+    plan_fleet,
+    scenario_from_dict,
+    simulate,
+)
+from windgraph.cli import main
+from windgraph.io.scenario import load_scenario
+from windgraph.model.controls import _box_axis
+from windgraph.model.costs import FuelCost
+
+S4 = EXAMPLES / "time_s4.toml"
+#: The wind-at-the-bound example: the x1 component of the control exactly cancels the
+#: wind, the x2 component flies 20 at 5 per time unit.
+BOUND_TIME = 4.0
+#: The path's edge costs (0.4 or 0.8 each) summed: a few ulps.
+SUM_RTOL = 1e-14
+
+
+def run(argv, capsys):
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line_error(code, out, err, *fragments):
+    assert code == 2, (code, out, err)
+    assert out == ""
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("windgraph: error: "), err
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, err)
+
+
+def write(tmp_path, scenario, name="s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(to_toml(scenario))
+    return path
+
+
+# --- wrong answers, silently ----------------------------------------------------------------
+def bound_scenario(control=None):
+    return small_scenario(wind={"kind": "uniform", "velocity": [5.0, 0.0]},
+                          control=control or {"kind": "box", "umax": [5.0, 5.0]})
+
+
+@pytest.mark.parametrize("method", ["dijkstra", "floyd-warshall", "implicit"])
+def test_wind_equal_to_the_bound_is_reachable_by_every_method(method):
+    plan = plan_fleet(scenario_from_dict(bound_scenario()), method=method)
+    assert plan.cost_matrix[0, 0] == pytest.approx(BOUND_TIME, rel=SUM_RTOL)
+
+
+def test_signed_zero_directions_give_the_same_cost():
+    c = BoxControl((5.0, 5.0))
+    d = np.array([[0.0, 2.0], [-0.0, 2.0], [2.0, 0.0], [2.0, -0.0]])
+    w = np.array([[5.0, 0.0], [5.0, 0.0], [0.0, -5.0], [0.0, -5.0]])
+    for cost in (TimeCost(), FuelCost()):
+        out = edge_costs(d, w, c, cost)
+        assert out[0] == out[1] and out[2] == out[3]
+    np.testing.assert_array_equal(edge_costs(d, w, c, TimeCost()), [0.4, 0.4, 0.4, 0.4])
+
+
+@pytest.mark.parametrize("wk", [-5.0, 5.0, 4.999, -5.001, 5.001])
+@pytest.mark.parametrize("dk", [0.0, -0.0])
+def test_box_axis_on_an_axis_is_decided_exactly(dk, wk):
+    lo, hi = _box_axis(np.asarray(dk), np.asarray(wk), 5.0)
+    if abs(wk) <= 5.0:  # every rate admissible, the bound included
+        assert (lo, hi) == (-np.inf, np.inf)
+    else:
+        assert (lo, hi) == (np.inf, -np.inf)
+
+
+@pytest.mark.parametrize("control", [{"kind": "box", "umax": [5.0, 5.0]},
+                                     {"kind": "disk", "speed": 5.0}])
+@pytest.mark.parametrize("velocity", [[5.0, 0.0], [0.0, -5.0], [-5.0, 0.0], [0.0, 0.0],
+                                      [5.0, 5.0]])
+def test_forward_and_reverse_graphs_are_identical(control, velocity):
+    sc = scenario_from_dict(small_scenario(wind={"kind": "uniform", "velocity": velocity},
+                                           control=control))
+    f = build_graph(sc.problem)
+    r = build_graph(sc.problem, orientation="reverse")
+    a, b = f.forward(), r.forward()
+    a.sort_indices()
+    b.sort_indices()
+    np.testing.assert_array_equal(a.indptr, b.indptr)
+    np.testing.assert_array_equal(a.indices, b.indices)
+    np.testing.assert_array_equal(a.data, b.data)  # bit for bit
+
+
+def test_forward_reverse_and_numba_agree_on_the_bound_example():
+    from windgraph.fields.implicit import ImplicitGraph
+
+    sc = scenario_from_dict(bound_scenario())
+    rev = build_graph(sc.problem, orientation="reverse").reverse().toarray()
+    implicit = ImplicitGraph(sc.problem)
+    rev[rev == 0] = np.inf  # no zero-cost edges in this time problem
+    for node in range(sc.problem.grid.n_nodes):
+        k1, k2 = divmod(node, 11)
+        w = implicit.edge_weights(node)
+        for e, (o1, o2) in enumerate(implicit.offsets):
+            j1, j2 = k1 + o1, k2 + o2
+            if 0 <= j1 < 11 and 0 <= j2 < 11:
+                assert w[e] == rev[node, j1 * 11 + j2]
+
+
+@pytest.mark.parametrize("formula", ["x1/0", "1e309", "log(x1 - 10)", "(-8)**(1/3)",
+                                     "sqrt(x2 - 19)", "1e80"])
+def test_non_finite_wind_in_the_domain_is_refused(tmp_path, capsys, formula):
+    path = write(tmp_path, small_scenario(wind={"kind": "expression", "w1": formula,
+                                                "w2": "0"}))
+    for command in ("costs", "plan", "simulate"):
+        assert_one_line_error(*run([command, path, "--json"], capsys), "wind")
+
+
+def test_non_finite_wind_outside_the_domain_ends_the_flight_with_a_reason(capsys, tmp_path):
+    # finite on the domain [0, 20]^2, nan beyond x1 < -0.5: a flight along the x1 = 0 edge
+    # pushed outward by the wind stops with its reason, and the JSON is strict
+    path = write(tmp_path, small_scenario(
+        wind={"kind": "expression", "w1": "-4 + 0*sqrt(x1 + 0.5)", "w2": "0"},
+        control={"kind": "box", "umax": [5.0, 5.0]}))
+    code, out, err = run(["simulate", path, "--json", "--dt", "0.01"], capsys)
+    assert code in (0, 1), err
+    record = json.loads(out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert record["uavs"][0]["reason"]
+
+
+def test_simulate_json_is_strict_when_costs_are_infinite(capsys, tmp_path):
+    # a target nobody can reach: estimated cost inf becomes null with its reason
+    path = write(tmp_path, small_scenario(wind={"kind": "uniform", "velocity": [0.0, -6.0]},
+                                          fleet={"starts": [[0.0, 0.0]],
+                                                 "targets": [[0.0, 20.0]]}))
+    code, out, err = run(["simulate", path, "--json"], capsys)
+    if code == 2:  # the assignment refuses an unreachable pair: one clean line
+        assert_one_line_error(code, out, err)
+        return
+    record = json.loads(out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert record["uavs"][0]["estimated_cost"] is None
+    assert record["uavs"][0]["null_reasons"]["estimated_cost"] == "inf"
+
+
+def test_json_safe_records_reasons():
+    from windgraph.io.export import json_dumps
+
+    text = json_dumps({"a": float("inf"), "b": [1.0, float("nan")], "c": {"d": -np.inf}})
+    assert json.loads(text) == {"a": None, "b": [1.0, None], "c": {"d": None,
+                                "null_reasons": {"d": "-inf"}},
+                                "null_reasons": {"a": "inf", "b": ",nan"}}
+
+
+def test_a_formula_cannot_write_into_the_positions():
+    with pytest.raises(WindgraphError, match="exactly 1 argument"):
+        ExpressionWind("0*sin(x1, x2)", "0")
+    w = ExpressionWind("sin(x1) + x2", "x1 * x2")
+    p = np.array([[1.0, 2.0], [3.0, 4.0]])
+    before = p.copy()
+    w(p)
+    np.testing.assert_array_equal(p, before)
+
+
+def test_far_offsets_with_a_fine_spacing_are_refused(tmp_path, capsys):
+    path = write(tmp_path, small_scenario(domain={"bounds": [[1e17, 1e17 + 20],
+                                                             [1e17, 1e17 + 20]]},
+                                          fleet=None))
+    assert_one_line_error(*run(["roadmap", path, "--out", tmp_path / "r.npz", "--targets",
+                                "all"], capsys), "too fine")
+
+
+# --- lost data ----------------------------------------------------------------------------
+def test_plan_never_replaces_the_scenario_with_a_roadmap(tmp_path, capsys):
+    victim = write(tmp_path, small_scenario(), "victim.toml")
+    before = victim.read_bytes()
+    assert_one_line_error(*run(["plan", victim, "--roadmap", victim], capsys),
+                          "not a windgraph roadmap")
+    assert victim.read_bytes() == before
+
+
+def test_roadmap_dir_never_deletes_a_users_folder(tmp_path, capsys):
+    folder = tmp_path / "D"
+    (folder / "sub").mkdir(parents=True)
+    np.save(folder / "roots.npy", np.arange(3))
+    (folder / "notes.txt").write_text("mine")
+    (folder / "sub" / "data.csv").write_text("1,2\n")
+    path = write(tmp_path, small_scenario())
+    assert_one_line_error(*run(["roadmap", path, "--format", "dir", "--out", folder], capsys),
+                          "not a field store")
+    assert sorted(p.name for p in folder.rglob("*")) == ["data.csv", "notes.txt",
+                                                          "roots.npy", "sub"]
+
+
+def test_an_interrupted_store_rebuild_keeps_the_old_store(tmp_path):
+    problem = scenario_from_dict(small_scenario()).problem
+    store = tmp_path / "store"
+    old = Roadmap.build(problem, [0, 5, 7], store=store)
+    before = np.array(old.cost_to_go)
+
+    def interrupt(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        Roadmap.build(problem, [1, 2, 3], store=store, progress=interrupt, workers=1)
+    again = Roadmap.load(store)
+    np.testing.assert_array_equal(again.cost_to_go, before)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["store"]  # no temporary left
+    # a rebuild that completes replaces it whole
+    new = Roadmap.build(problem, [1, 2, 3], store=store)
+    np.testing.assert_array_equal(new.roots, [1, 2, 3])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["store"]
+
+
+def test_save_refuses_to_overwrite_foreign_files(tmp_path):
+    rm = Roadmap.build(problem3(BoxControl((2.0, 2.0)), TimeCost()), [0])
+    foreign = tmp_path / "data.npz"
+    np.savez(foreign, x=np.arange(3))
+    with pytest.raises(WindgraphError, match="not a windgraph roadmap"):
+        rm.save(foreign)
+    with pytest.raises(WindgraphError, match="not a field store"):
+        rm.save(foreign, format="dir")
+    assert np.load(foreign)["x"].tolist() == [0, 1, 2]
+    mine = tmp_path / "mine.npz"
+    rm.save(mine)
+    rm.save(mine)  # its own output: replaced
+    rm.save(mine, format="dir")  # a store may replace a roadmap file
+    assert Roadmap.load(mine).roots.tolist() == [0]
+
+
+# --- memory and size ------------------------------------------------------------------------
+@pytest.mark.parametrize(("nodes", "radius", "methods", "fragment"), [
+    ([100000, 100000], 3.0, ("dijkstra", "floyd-warshall", "implicit"), "int32"),
+    ([20000, 20000], 3.0, ("dijkstra", "floyd-warshall", "implicit"), "memory limit"),
+    # the implicit graph stores no edges: these two fit in 1 GiB that way (a result)
+    ([3, 100000], 3.0, ("dijkstra", "floyd-warshall"), "memory limit"),
+    ([201, 201], 1e6, ("dijkstra", "floyd-warshall"), "memory limit"),
+])
+def test_large_problems_are_refused_before_allocating(tmp_path, capsys, nodes, radius,
+                                                      methods, fragment):
+    path = write(tmp_path, small_scenario(grid={"nodes": nodes, "radius": radius}))
+    for method in methods:
+        assert_one_line_error(*run(["costs", path, "--method", method, "--memory-limit", "1"],
+                                   capsys), fragment)
+
+
+def test_the_memory_error_names_the_alternative(tmp_path, capsys):
+    path = write(tmp_path, small_scenario(grid={"nodes": [4001, 4001], "radius": 0.05}))
+    code, out, err = run(["costs", path, "--memory-limit", "1"], capsys)
+    assert_one_line_error(code, out, err, "--method implicit")
+
+
+def test_implicit_honours_the_memory_limit(tmp_path, capsys):
+    path = write(tmp_path, small_scenario(grid={"nodes": [40001, 40001], "radius": 0.001},
+                                          fleet={"starts": [[0.0, 0.0]],
+                                                 "targets": [[1.0, 1.0]]}))
+    assert_one_line_error(*run(["costs", path, "--method", "implicit", "--memory-limit",
+                                "2"], capsys), "memory limit")
+
+
+@pytest.mark.parametrize(("change", "fragment"), [
+    ({"simulation": {"max_time": 1e30, "dt": 0.01}}, "integration steps"),
+    ({"control": {"kind": "box", "umax": [1e-300, 1e-300]}}, "umax"),
+    ({"domain": {"bounds": [[0.0, 1e154], [0.0, 1e154]]}}, "bounds"),
+    ({"domain": {"bounds": [[0.0, 1e-310], [0.0, 1e-310]]}}, "too fine"),
+    ({"barrier": [{"kind": "polygon",
+                   "vertices": [[1e308, 0.0], [0.0, 1e308], [-1e308, 0.0]]}]}, "vertices"),
+    ({"grid": {"nodes": [2**40, 2**40], "radius": 3.0}}, "nodes"),
+    ({"wind": {"kind": "expression", "w1": "+".join(["x1"] * 6000), "w2": "0"}}, "too long"),
+    ({"wind": {"kind": "expression", "w1": "+".join(["1"] * 2600), "w2": "0"}}, "terms"),
+    ({"wind": {"kind": "expression", "w1": "-" * 9000 + "x1", "w2": "0"}}, "w1"),
+])
+def test_numbers_that_meet_integers_are_range_checked(tmp_path, capsys, change, fragment):
+    path = write(tmp_path, small_scenario(**change))
+    assert_one_line_error(*run(["simulate", path], capsys), fragment)
+
+
+def test_tiny_dt_is_refused(capsys):
+    assert_one_line_error(*run(["simulate", S4, "--dt", "1e-300"], capsys), "steps")
+
+
+def test_huge_memory_limit_is_refused(capsys):
+    assert_one_line_error(*run(["costs", S4, "--memory-limit", "1e300"], capsys),
+                          "memory-limit")
+
+
+def test_a_thousand_term_sum_evaluates():
+    w = ExpressionWind("+".join(["x1"] * 1000), "0")
+    np.testing.assert_allclose(w(np.array([[0.5, 0.0]]))[0, 0], 500.0, rtol=1e-12)
+
+
+# --- roadmap files --------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    sc = scenario_from_dict(small_scenario())
+    rm = Roadmap.build(sc.problem, sc.problem.grid.nearest_node(sc.fleet.targets))
+    path = tmp_path_factory.mktemp("rm") / "good.npz"
+    rm.save(path)
+    return sc, rm, path
+
+
+def _npz(path, **arrays):
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, a in arrays.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asarray(a), allow_pickle=False)
+            zf.writestr(f"{name}.npy", buf.getvalue())
+
+
+def _members(rm, **changes):
+    arrays = {"roots": rm.roots, "cost_to_go": np.asarray(rm.cost_to_go),
+              "next_hop": np.asarray(rm.next_hop), "meta": np.array(json.dumps(rm._meta()))}
+    arrays.update(changes)
+    return arrays
+
+
+def hostile_files(rm, good: Path):
+    n = rm.n_nodes
+    raw = good.read_bytes()
+    yield "empty", b""
+    yield "truncated", raw[: len(raw) // 2]
+    yield "garbage tail", raw[:-30] + b"\0" * 30
+    cases = {
+        "wrong shape": _members(rm, next_hop=np.zeros((1, n - 1), np.int32)),
+        "wrong dtype": _members(rm, next_hop=np.asarray(rm.next_hop, np.int64)),
+        "int costs": _members(rm, cost_to_go=np.zeros((1, n), np.int64)),
+        "out of range": _members(rm, next_hop=np.full((1, n), n + 5, np.int32)),
+        "negative hop": _members(rm, next_hop=np.full((1, n), -7, np.int32)),
+        "nan costs": _members(rm, cost_to_go=np.full((1, n), np.nan)),
+        "negative costs": _members(rm, cost_to_go=-np.asarray(rm.cost_to_go) - 1),
+        "roots out of range": _members(rm, roots=np.array([n + 3])),
+        "missing member": {k: v for k, v in _members(rm).items() if k != "next_hop"},
+        "meta not json": _members(rm, meta=np.array("{not json")),
+        "meta bad grid": _members(rm, meta=np.array(json.dumps(
+            {**rm._meta(), "grid": {"bounds": [[0, 1], [0, 1]], "shape": [1e9, "x"]}}))),
+        "meta nested": _members(rm, meta=np.array("[" * 100000 + "]" * 100000)),
+        "object dtype": None,
+    }
+    for name, members in cases.items():
+        buf = io.BytesIO()
+        if members is None:  # a pickled object array: never unpickled
+            with zipfile.ZipFile(buf, "w") as zf:
+                inner = io.BytesIO()
+                np.lib.format.write_array(inner, np.array([object()], dtype=object),
+                                          allow_pickle=True)
+                for m in ("roots", "cost_to_go", "next_hop", "meta"):
+                    zf.writestr(f"{m}.npy", inner.getvalue())
+        else:
+            _npz(buf, **members)
+        yield name, buf.getvalue()
+
+
+def test_hostile_roadmap_files_are_refused(saved, tmp_path):
+    sc, rm, good = saved
+    for name, blob in hostile_files(rm, good):
+        path = tmp_path / f"{name}.npz"
+        path.write_bytes(blob)
+        for mmap in (False, True):
+            with pytest.raises(WindgraphError, match="cannot read roadmap"):
+                Roadmap.load(path, mmap=mmap)
+
+
+def test_hostile_roadmaps_through_the_cli_are_rebuilt_or_refused(saved, tmp_path, capsys):
+    sc, rm, good = saved
+    scenario = write(tmp_path, small_scenario())
+    for name, blob in hostile_files(rm, good):
+        path = tmp_path / f"{name}.npz"
+        path.write_bytes(blob)
+        code, out, err = run(["costs", scenario, "--json", "--roadmap", path], capsys)
+        if code == 0:  # recognised as a (damaged) windgraph roadmap: rebuilt over
+            assert "not reusing roadmap" in err
+            Roadmap.load(path).check_matches(sc.problem)
+        else:
+            assert_one_line_error(code, out, err, "not a windgraph roadmap")
+            assert path.read_bytes() == blob
+
+
+def test_an_inflating_member_is_refused_from_its_header(saved, tmp_path):
+    _, rm, _ = saved
+    n = rm.n_nodes
+    k = 50_000_000 // (12 * n)  # about 50 MB of zeros, a few hundred kB compressed
+    path = tmp_path / "bomb.npz"
+    members = _members(rm, roots=np.arange(k) % n, cost_to_go=np.zeros((k, n)),
+                       next_hop=np.zeros((k, n), np.int32))
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, a in members.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asarray(a), allow_pickle=False)
+            zf.writestr(f"{name}.npy", buf.getvalue())
+    assert path.stat().st_size < 2_000_000
+    with pytest.raises(WindgraphError, match="memory limit"):
+        Roadmap.load(path, memory_limit=10_000_000)
+    with pytest.raises(WindgraphError, match="compressed"):
+        Roadmap.load(path, mmap=True)
+
+
+def test_a_store_with_a_bad_field_is_refused(saved, tmp_path):
+    _, rm, _ = saved
+    store = tmp_path / "store"
+    rm.save(store, format="dir")
+    np.save(store / "next_hop.npy", np.zeros((1, 5), np.int32))
+    with pytest.raises(WindgraphError, match="cannot read roadmap"):
+        Roadmap.load(store, mmap=True)
+
+
+# --- tracebacks -----------------------------------------------------------------------------
+def test_closed_stderr_and_stdout(tmp_path):
+    bad = write(tmp_path, small_scenario(grid={"nodes": [1, 11], "radius": 3.0}))
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+    for redirect in ("2>&-", ">&-", ">&- 2>&-"):
+        proc = subprocess.run(f"'{sys.executable}' -m windgraph.cli costs '{bad}' {redirect}",
+                              shell=True, capture_output=True, text=True, env=env, timeout=120)
+        assert proc.returncode == 2, (redirect, proc.stderr)
+        assert "Traceback" not in proc.stderr
+    # a good command whose output cannot be written: an error, not a traceback
+    proc = subprocess.run(f"'{sys.executable}' -m windgraph.cli costs '{S4}' >&-", shell=True,
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith("windgraph: error:")
+
+
+# --- Python API -----------------------------------------------------------------------------
+def test_roadmap_build_argument_checks():
+    problem = problem3(BoxControl((2.0, 2.0)), TimeCost())
+    other = problem3(BoxControl((3.0, 3.0)), TimeCost())
+    with pytest.raises(WindgraphError, match="dtype"):
+        Roadmap.build(problem, [0], dtype=np.int32)
+    with pytest.raises(WindgraphError, match="workers"):
+        Roadmap.build(problem, [0], workers=0)
+    with pytest.raises(WindgraphError, match="graph"):
+        Roadmap.build(problem, [0], graph=build_graph(other))
+    Roadmap.build(problem, [0], graph=build_graph(problem))  # its own graph: fine
+    rm = Roadmap.build(problem, [0, 8])
+    with pytest.raises(WindgraphError, match="integer"):
+        rm.cost(0, 120.5)
+    with pytest.raises(WindgraphError, match="integer"):
+        rm.cost(0.5, 8)
+    assert rm.cost(0, 8.0) == rm.cost(0, 8)
+
+
+def bad_calls():
+    """(label, callable) pairs: each must raise WindgraphError, never a bare numpy error."""
+    problem = problem3(BoxControl((2.0, 2.0)), TimeCost())
+    rm = Roadmap.build(problem, [0, 8])
+    grid = grid3()
+    values = [None, "x", b"x", object(), [1, "a"], {"a": 1}, np.nan, np.inf, -1, 0, 1.5,
+              True, [[1, 2], [3]], 1e300, -1e300, complex(1, 1), np.array(["a"]), ()]
+    calls = []
+    for v in values:
+        calls += [
+            ("Grid.from_bounds bounds", lambda v=v: Grid.from_bounds(v, (3, 3))),
+            ("Grid.from_bounds shape", lambda v=v: Grid.from_bounds([[0, 1], [0, 1]], v)),
+            ("Grid.from_spacing", lambda v=v: Grid.from_spacing([[0, 1], [0, 1]], v)),
+            ("BoxControl", lambda v=v: BoxControl(v)),
+            ("DiskControl", lambda v=v: DiskControl(v)),
+            ("Problem radius", lambda v=v: Problem(grid, v, UniformWind((1, 0)),
+                                                    BoxControl((2, 2)), TimeCost())),
+            ("Problem grid", lambda v=v: Problem(v, 1.0, UniformWind((1, 0)),
+                                                  BoxControl((2, 2)), TimeCost())),
+            ("Roadmap.build targets", lambda v=v: Roadmap.build(problem, v)),
+            ("Roadmap.build method", lambda v=v: Roadmap.build(problem, [0], method=v)),
+            ("Roadmap.build dtype", lambda v=v: Roadmap.build(problem, [0], dtype=v)),
+            ("Roadmap.build workers", lambda v=v: Roadmap.build(problem, [0], workers=v)),
+            ("Roadmap.build memory_limit",
+             lambda v=v: Roadmap.build(problem, [0], memory_limit=v)),
+            ("Roadmap.build graph", lambda v=v: Roadmap.build(problem, [0], graph=v)),
+            ("Roadmap.build problem", lambda v=v: Roadmap.build(v, [0])),
+            ("rm.cost source", lambda v=v: rm.cost(v, 0)),
+            ("rm.cost target", lambda v=v: rm.cost(0, v)),
+            ("rm.next_node", lambda v=v: rm.next_node(v, 8)),
+            ("rm.path", lambda v=v: rm.path(v, 8)),
+            ("rm.root_index", lambda v=v: rm.root_index(v)),
+            ("build_graph", lambda v=v: build_graph(v)),
+            ("build_graph block_edges", lambda v=v: build_graph(problem, block_edges=v)),
+            ("simulate starts", lambda v=v: simulate(problem, rm, v, [[2, 2]])),
+            ("simulate dt", lambda v=v: simulate(problem, rm, [[0, 0]], [[2, 2]], dt=v)),
+            ("simulate max_time",
+             lambda v=v: simulate(problem, rm, [[0, 0]], [[2, 2]], max_time=v)),
+            ("ExpressionWind", lambda v=v: ExpressionWind(v, "0")),
+            ("grid.nearest_node", lambda v=v: grid.nearest_node(v)),
+        ]
+    return calls
+
+
+#: Calls with these values are valid for these entries (they return a result).
+def test_wrong_typed_api_calls_raise_windgraph_errors():
+    failures = []
+    n_raised = 0
+    for label, call in bad_calls():
+        try:
+            with np.errstate(all="ignore"):
+                call()
+        except WindgraphError:
+            n_raised += 1
+        except Exception as exc:  # noqa: BLE001 - the point of the test
+            failures.append(f"{label}: {type(exc).__name__}: {exc}"[:160])
+    assert not failures, "\n".join(failures)
+    assert n_raised > 300
