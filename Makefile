@@ -6,7 +6,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= paper-results
 
-.PHONY: demo test lint bench bench-quick clean
+.PHONY: demo test lint bench bench-quick fuzz clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,13 @@ lint: $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[dev]"
 	$(BIN)/ruff check src tests bench
 	$(BIN)/mypy
+
+# The clean-outcome fuzzer, long run (tests/test_fuzz.py runs it briefly in the suite):
+#   make fuzz [FUZZ_EXAMPLES=2000]   prints JSON: inputs tried, outcomes, violations found
+FUZZ_EXAMPLES ?= 1000
+fuzz: $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[test,fast]"
+	$(BIN)/python bench/fuzz.py --examples $(FUZZ_EXAMPLES)
 
 bench: $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed]"
