@@ -527,3 +527,43 @@ def test_wrong_typed_api_calls_raise_windgraph_errors():
             failures.append(f"{label}: {type(exc).__name__}: {exc}"[:160])
     assert not failures, "\n".join(failures)
     assert n_raised > 300
+
+
+# --- eq. 10 at its boundaries: numpy and the numba twin agree on every edge case -----------
+EDGE_D = [(0.0, 2.0), (-0.0, 2.0), (0.0, -2.0), (-0.0, -2.0), (2.0, 0.0), (2.0, -0.0),
+          (-2.0, 0.0), (1.5, -1.5), (1e-300, 2.0)]
+EDGE_W = [(5.0, 0.0), (-5.0, 0.0), (0.0, 5.0), (0.0, -5.0), (5.0, 5.0), (-5.0, 5.0),
+          (0.0, 0.0), (-0.0, -0.0), (4.999, 0.0), (5.001, 0.0), (np.inf, 0.0),
+          (np.nan, 0.0), (0.0, -np.inf)]
+
+
+@pytest.mark.parametrize("control", [BoxControl((5.0, 5.0)), DiskControl(5.0)])
+@pytest.mark.parametrize("cost", [TimeCost(), FuelCost()])
+def test_numpy_and_numba_agree_on_every_boundary_case(control, cost):
+    from windgraph import _compiled
+    from windgraph.model.edge_costs import edge_costs_xy
+
+    k = _compiled.load()
+    box = isinstance(control, BoxControl)
+    code = k.CONTROL_BOX if box else k.CONTROL_DISK
+    umax = control.umax if box else (0.0, 0.0)
+    speed = 0.0 if box else control.speed
+    cost_code = k.COST_TIME if isinstance(cost, TimeCost) else k.COST_FUEL
+    for d in EDGE_D:
+        for w in EDGE_W:
+            with np.errstate(all="ignore"):
+                mine = float(edge_costs_xy(np.float64(d[0]), np.float64(d[1]),
+                                           np.float64(w[0]), np.float64(w[1]), control, cost))
+            theirs = k._edge_cost(d[0], d[1], w[0], w[1], code, umax[0], umax[1], speed,
+                                  cost_code)
+            assert mine == theirs or (np.isnan(mine) and np.isnan(theirs)), (d, w, mine,
+                                                                             theirs)
+            assert not np.isnan(mine)  # infeasible is inf, never nan
+            if not np.all(np.isfinite(w)):
+                assert mine == np.inf  # a non-finite wind admits no control
+            # the sign of a zero never matters
+            flipped = tuple(-0.0 if x == 0 else x for x in d)
+            with np.errstate(all="ignore"):
+                again = float(edge_costs_xy(np.float64(flipped[0]), np.float64(flipped[1]),
+                                            np.float64(w[0]), np.float64(w[1]), control, cost))
+            assert again == mine, (d, w)

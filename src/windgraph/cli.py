@@ -310,12 +310,29 @@ def _target_nodes(args: argparse.Namespace, scenario: Scenario):
     if suffix not in (".npy", ".csv"):
         raise WindgraphError(f"--targets {args.targets!r}: expected 'fleet', 'all', or a "
                              ".csv or .npy file of positions")
+    limit = int(args.memory_limit * 2**30)
     try:
-        if suffix == ".npy":
+        if suffix == ".npy":  # untrusted: the header's shape is checked before reading
+            from .fields.store import read_npy_header
+            from .resources import check_memory
+
+            header = read_npy_header(path)
+            if len(header.shape) != 2 or header.shape[1:] != (2,) or \
+                    header.dtype.kind not in "iuf":
+                raise WindgraphError(f"--targets {args.targets!r}: expected numbers of shape "
+                                     f"(K, 2), got {header.dtype} of shape {header.shape}")
+            check_memory(header.nbytes, limit, f"--targets {args.targets!r}",
+                         "give fewer target positions")
             positions = np.load(path, allow_pickle=False)
         else:
+            from .resources import check_memory
+
+            check_memory(8 * path.stat().st_size, limit, f"--targets {args.targets!r}",
+                         "give fewer target positions")
             positions = np.loadtxt(path, delimiter=",", ndmin=2)
     except ValueError as exc:
+        if isinstance(exc, WindgraphError):
+            raise
         raise WindgraphError(f"--targets {args.targets!r}: cannot read positions: {exc}") from None
     if positions.ndim != 2 or positions.shape[1] != 2 or not np.all(np.isfinite(positions)):
         raise WindgraphError(f"--targets {args.targets!r}: expected finite positions of shape "

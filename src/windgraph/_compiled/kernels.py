@@ -187,7 +187,7 @@ def segment_duration(d0, d1, w0, w1, control, umax0, umax1, speed, cost):
         else:
             lo = np.inf
             hi = -np.inf
-    lo = max(lo, 0.0)
+    lo = max(lo, 0.0) + 0.0  # never -0.0, as in controls._finish
     if not (hi >= lo) or not (hi > 0.0) or lo == np.inf:
         return np.inf
     t_min = 1.0 / hi

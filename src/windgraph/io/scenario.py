@@ -273,6 +273,9 @@ def _simulation(raw: Mapping) -> SimulationSettings:
     return SimulationSettings(**kw)
 
 
+#: Largest scenario file read (bytes); a scenario is a few kB.
+MAX_SCENARIO_BYTES = 16 * 2**20
+
 SECTIONS_REQUIRED = ("domain", "grid", "wind", "control", "cost")
 SECTIONS_OPTIONAL = ("barrier", "fleet", "simulation", "refine")
 
@@ -344,6 +347,9 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
     """
     p = Path(path)
     try:
+        if p.is_file() and p.stat().st_size > MAX_SCENARIO_BYTES:
+            raise ScenarioError("", f"scenario file {os.fspath(path)!r} is larger than "
+                                    f"{MAX_SCENARIO_BYTES // 2**20} MiB: not a scenario")
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
@@ -353,4 +359,6 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("", f"{os.fspath(path)}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError("", f"{os.fspath(path)}: invalid TOML: nested too deeply") from None
     return scenario_from_dict(raw, os.fspath(path))

@@ -118,7 +118,7 @@ def _finish(lo: NDArray[np.float64], hi: NDArray[np.float64]):
     An interval with a NaN bound (from a non-finite wind) is empty, and so is one whose
     lower bound is ``+inf`` (no finite rate, so no finite duration, flies it).
     """
-    lo = np.maximum(lo, 0.0)
+    lo = np.maximum(lo, 0.0) + 0.0  # + 0.0: never -0.0 (1 / lo is then +inf, not -inf)
     empty = ~(hi >= lo) | ~(hi > 0.0) | (lo == np.inf)
     return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
 

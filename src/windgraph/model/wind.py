@@ -422,4 +422,5 @@ def check_wind_finite(wind: WindField, grid: Any) -> None:
                 f"larger than {MAX_MAGNITUDE:g}")
             raise WindgraphError(
                 f"wind: {what} at ({x[0]:g}, {x[1]:g}) (w = ({v[0]:g}, {v[1]:g})); the wind "
-                "must be finite over the whole domain (checked at every node and midpoint)")
+                f"must be finite and at most {MAX_MAGNITUDE:g} over the whole domain "
+                "(checked at every node and midpoint)")
