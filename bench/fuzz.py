@@ -75,7 +75,7 @@ def main() -> int:
         except WindgraphError:
             outcomes["formula refused"] += 1
             return
-        except Exception as exc:  # noqa: BLE001 - what the contract forbids
+        except Exception as exc:
             found.append({"target": "formula", "w1": w1, "w2": w2,
                           "problem": f"{type(exc).__name__}: {exc}"[:300]})
             return

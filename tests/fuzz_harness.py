@@ -190,7 +190,7 @@ def run_cli(argv: list[str]) -> Outcome:
                 code = main(argv)
             except SystemExit as exc:  # argparse's usage errors
                 code = exc.code if isinstance(exc.code, int) else 2
-    except Exception as exc:  # noqa: BLE001 - what the contract forbids
+    except Exception as exc:
         exception = exc
     finally:
         _, peak = tracemalloc.get_traced_memory()
@@ -296,7 +296,7 @@ def check_roadmap_bytes(scenario: Path, blob: bytes) -> str | None:
                 np.asarray(rm.cost_to_go[:, :1])
         except WindgraphError:
             pass
-        except Exception as exc:  # noqa: BLE001 - what the contract forbids
+        except Exception as exc:
             return f"Roadmap.load raised {type(exc).__name__}: {exc}"[:300]
         outcome = run_cli(["costs", str(scenario), "--json", "--roadmap", str(path),
                            "--memory-limit", str(FUZZ_MEMORY_GIB)])

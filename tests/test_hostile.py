@@ -24,7 +24,6 @@ from windgraph import (
     DiskControl,
     ExpressionWind,
     Grid,
-    MemoryLimitError,
     Problem,
     Roadmap,
     TimeCost,
@@ -37,7 +36,6 @@ from windgraph import (
     simulate,
 )
 from windgraph.cli import main
-from windgraph.io.scenario import load_scenario
 from windgraph.model.controls import _box_axis
 from windgraph.model.costs import FuelCost
 
@@ -382,7 +380,7 @@ def hostile_files(rm, good: Path):
 
 
 def test_hostile_roadmap_files_are_refused(saved, tmp_path):
-    sc, rm, good = saved
+    _sc, rm, good = saved
     for name, blob in hostile_files(rm, good):
         path = tmp_path / f"{name}.npz"
         path.write_bytes(blob)
@@ -523,7 +521,7 @@ def test_wrong_typed_api_calls_raise_windgraph_errors():
                 call()
         except WindgraphError:
             n_raised += 1
-        except Exception as exc:  # noqa: BLE001 - the point of the test
+        except Exception as exc:
             failures.append(f"{label}: {type(exc).__name__}: {exc}"[:160])
     assert not failures, "\n".join(failures)
     assert n_raised > 300

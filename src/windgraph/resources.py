@@ -150,7 +150,7 @@ def flight_steps(max_time: float, dt: float, what: str = "the flight") -> int:
             f"more than {MAX_FLIGHT_STEPS:.0e}; raise dt or lower max_time "
             f"(scenario [simulation] dt, max_time; CLI --dt)"
         )
-    return int(math.ceil(steps))
+    return math.ceil(steps)
 
 
 __all__ = ["MAX_FLIGHT_STEPS", "MAX_MAGNITUDE", "MAX_MEMORY_LIMIT", "MAX_NODES",

@@ -156,7 +156,8 @@ class FieldStore:
     def abort(self) -> None:
         """Remove an unfinished new store (nothing else is touched)."""
         if self.final_path is not None:
-            self.cost_to_go = self.next_hop = np.zeros((0, 0))  # drop the maps
+            self.cost_to_go = np.zeros((0, 0))  # drop the maps
+            self.next_hop = np.zeros((0, 0), np.int32)
             _remove_store_dir(self.path)
 
 

@@ -81,8 +81,8 @@ def json_safe(record: Any) -> Any:
 
     Each dict that held such a value gains ``"null_reasons": {key: "inf" | "-inf" |
     "nan"}`` (for a list, one reason per item, comma-separated, empty for the finite
-    ones), so a reader knows why a number is missing. numpy scalars become Python numbers. The result passes
-    ``json.dumps(..., allow_nan=False)``.
+    ones), so a reader knows why a number is missing. numpy scalars become Python
+    numbers. The result passes ``json.dumps(..., allow_nan=False)``.
     """
     def walk(obj: Any) -> tuple[Any, str | None]:
         if isinstance(obj, np.generic):

@@ -35,6 +35,7 @@ from ..model.costs import FuelCost, TimeCost
 from ..model.grid import Grid
 from ..model.problem import ASSIGNMENT_METHODS, Fleet, Problem
 from ..model.wind import ExpressionWind, RotationWind, UniformWind
+from ..resources import flight_steps
 
 
 @dataclass(frozen=True)
@@ -270,6 +271,11 @@ def _simulation(raw: Mapping) -> SimulationSettings:
         return SimulationSettings()
     t = _check_keys(raw["simulation"], "simulation", (), ("dt", "arrival_tolerance", "max_time"))
     kw = {k: _number(t[k], f"simulation.{k}", positive=True) for k in t}
+    if "max_time" in kw:  # the step count, where the two numbers meet an integer
+        try:
+            flight_steps(kw["max_time"], kw.get("dt", SimulationSettings.dt), "simulation")
+        except WindgraphError as exc:
+            raise ScenarioError("simulation.max_time", str(exc).partition(": ")[2]) from None
     return SimulationSettings(**kw)
 
 

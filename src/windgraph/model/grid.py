@@ -17,6 +17,7 @@ from __future__ import annotations
 import operator
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -68,11 +69,12 @@ class Grid:
             raise WindgraphError("bounds must satisfy min < max on each axis (empty domain)")
         if np.max(np.abs(b)) > MAX_MAGNITUDE:
             raise WindgraphError(f"bounds must lie within +-{MAX_MAGNITUDE:g}, got {b.tolist()}")
+        given: Any = shape
         try:
-            items = [operator.index(k) for k in shape]  # ints only: no float, no bool
+            items = [operator.index(k) for k in given]  # ints only: no float, no bool
         except TypeError:
             raise WindgraphError(f"shape must be two integers (N1, N2), got {shape!r}") from None
-        if len(items) != 2 or any(isinstance(k, bool | np.bool_) for k in shape):
+        if len(items) != 2 or any(isinstance(k, bool | np.bool_) for k in given):
             raise WindgraphError(f"shape must be two integers (N1, N2), got {shape!r}")
         n1, n2 = items
         if min(n1, n2) < 2:
