@@ -35,14 +35,14 @@ from fuzz_harness import (  # noqa: E402
     reference_roadmap,
     scenarios,
 )
-from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
+from hypothesis import HealthCheck, Phase, given, seed, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--examples", type=int, default=500, help="inputs per target")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="hypothesis seed (reproducible)")
     args = parser.parse_args()
     found: list[dict] = []
     tried: collections.Counter = collections.Counter()
@@ -52,6 +52,7 @@ def main() -> int:
                    suppress_health_check=list(HealthCheck))
     t0 = time.perf_counter()
 
+    @seed(args.seed)
     @cfg
     @given(scenario=scenarios(), command=command_lines())
     def fuzz_scenarios(scenario, command):
@@ -62,6 +63,7 @@ def main() -> int:
             found.append({"target": "scenario", "command": command, "scenario": repr(scenario),
                           "problem": problem})
 
+    @seed(args.seed)
     @cfg
     @given(w1=formulas, w2=formulas)
     def fuzz_formulas(w1, w2):
@@ -90,6 +92,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         scenario_path, original = reference_roadmap(Path(tmp))
 
+        @seed(args.seed)
         @cfg
         @given(data=st.data())
         def fuzz_roadmaps(data):

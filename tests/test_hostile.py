@@ -21,6 +21,11 @@ from scenario_toml import small_scenario, to_toml
 
 from windgraph import (
     BoxControl,
+    Circle,
+    HalfPlanes,
+    Polygon,
+    RotationWind,
+    assign,
     DiskControl,
     ExpressionWind,
     Grid,
@@ -507,6 +512,14 @@ def bad_calls():
              lambda v=v: simulate(problem, rm, [[0, 0]], [[2, 2]], max_time=v)),
             ("ExpressionWind", lambda v=v: ExpressionWind(v, "0")),
             ("grid.nearest_node", lambda v=v: grid.nearest_node(v)),
+            ("UniformWind", lambda v=v: UniformWind(v)),
+            ("RotationWind", lambda v=v: RotationWind(v)),
+            ("assign costs", lambda v=v: assign(v)),
+            ("assign method", lambda v=v: assign([[1.0]], v)),
+            ("Circle", lambda v=v: Circle(v, 1.0)),
+            ("Circle radius", lambda v=v: Circle((0.0, 0.0), v)),
+            ("Polygon", lambda v=v: Polygon.create(v)),
+            ("HalfPlanes", lambda v=v: HalfPlanes.create(v, [1.0])),
         ]
     return calls
 

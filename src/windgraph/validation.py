@@ -45,7 +45,7 @@ def as_point(value: ArrayLike, name: str) -> NDArray[np.float64]:
 def check_choice(value: object, choices: Iterable[str], name: str) -> None:
     """Refuse ``value`` unless it is one of ``choices``, listing them."""
     options = tuple(choices)
-    if value not in options:
+    if not isinstance(value, str) or value not in options:  # an array never compares
         raise WindgraphError(f"{name} must be one of {', '.join(options)}, got {value!r}")
 
 

@@ -76,11 +76,29 @@ class WindField(Protocol):
         ...
 
 
+def _finite_floats(value: Any, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """A wind parameter as finite floats of ``shape``, or a WindgraphError naming it."""
+    if isinstance(value, str | bytes | bool | np.bool_):
+        raise WindgraphError(f"{name} must be finite numbers of shape {shape}, got {value!r}")
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise WindgraphError(f"{name} must be finite numbers of shape {shape}, got "
+                             f"{value!r}") from None
+    if v.shape != shape or not np.all(np.isfinite(v)):
+        raise WindgraphError(f"{name} must be finite numbers of shape {shape}, got {value!r}")
+    return v
+
+
 @dataclass(frozen=True)
 class UniformWind:
     """The same wind ``velocity`` (shape (2,)) everywhere."""
 
     velocity: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        v = _finite_floats(self.velocity, "velocity", (2,))
+        object.__setattr__(self, "velocity", (float(v[0]), float(v[1])))
 
     def __call__(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.broadcast_to(np.asarray(self.velocity, dtype=float), np.shape(points)).copy()
@@ -105,6 +123,9 @@ class RotationWind:
     """
 
     omega: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "omega", float(_finite_floats(self.omega, "omega", ())))
 
     def __call__(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         p = np.asarray(points, dtype=float)

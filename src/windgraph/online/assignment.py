@@ -68,7 +68,10 @@ class Assignment:
 
 
 def _validate(costs: ArrayLike) -> NDArray[np.float64]:
-    c = np.asarray(costs, dtype=float)
+    try:
+        c = np.asarray(costs, dtype=float)
+    except (TypeError, ValueError):
+        raise WindgraphError("costs must be a matrix of numbers of shape (M, T)") from None
     if c.ndim != 2:
         raise WindgraphError(f"costs must be a matrix of shape (M, T), got shape {c.shape}")
     m, t = c.shape
