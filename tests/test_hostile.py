@@ -578,3 +578,18 @@ def test_numpy_and_numba_agree_on_every_boundary_case(control, cost):
                 again = float(edge_costs_xy(np.float64(flipped[0]), np.float64(flipped[1]),
                                             np.float64(w[0]), np.float64(w[1]), control, cost))
             assert again == mine, (d, w)
+
+
+def test_a_hand_made_roadmap_is_checked_before_a_kernel_reads_it():
+    problem = problem3(BoxControl((2.0, 2.0)), TimeCost())
+    rm = Roadmap.build(problem, [8])
+    with pytest.raises(WindgraphError, match="next_hop"):
+        Roadmap(rm.grid, rm.roots, rm.cost_to_go, rm.next_hop[:, :5], "dijkstra")
+    with pytest.raises(WindgraphError, match="next_hop"):
+        Roadmap(rm.grid, rm.roots, rm.cost_to_go, rm.next_hop.astype(np.int64), "dijkstra")
+    bad = rm.next_hop.copy()
+    bad[0, 3] = 10**6
+    forged = Roadmap(rm.grid, rm.roots, rm.cost_to_go, bad, "dijkstra")
+    for engine in ("numpy", "numba"):
+        with pytest.raises(WindgraphError, match="next hops"):
+            simulate(problem, forged, [[0.0, 1.0]], [[2.0, 2.0]], engine=engine)

@@ -92,6 +92,36 @@ class Roadmap:
     fingerprint: str = ""
     info: dict = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        """The layout every query and kernel relies on (shapes and types; values are
+        checked by :meth:`load` and, for the rows a flight uses, by :meth:`check_rows`)."""
+        if not isinstance(self.grid, Grid):
+            raise WindgraphError(f"grid must be a Grid, got {type(self.grid).__name__}")
+        n = self.grid.n_nodes
+        roots, cost, hop = self.roots, self.cost_to_go, self.next_hop
+        if not all(isinstance(a, np.ndarray) for a in (roots, cost, hop)):
+            raise WindgraphError("roots, cost_to_go and next_hop must be numpy arrays")
+        k = roots.shape[0] if roots.ndim == 1 else -1
+        if roots.dtype.kind not in "iu" or k < 0 or k > n:
+            raise WindgraphError(f"roots must be at most {n} integer node numbers, shape (K,)")
+        if cost.shape != (k, n) or cost.dtype.type not in (np.float32, np.float64):
+            raise WindgraphError(f"cost_to_go must be float32/float64 of shape ({k}, {n}), got "
+                                 f"{cost.dtype} {cost.shape}")
+        if hop.shape != (k, n) or hop.dtype != np.int32:
+            raise WindgraphError(f"next_hop must be int32 of shape ({k}, {n}), got "
+                                 f"{hop.dtype} {hop.shape}")
+
+    def check_rows(self, rows: ArrayLike) -> None:
+        """Raise unless the next hops of field rows ``rows`` are node numbers or -1.
+
+        What a compiled flight reads, checked before it reads it (O(rows x N)).
+        """
+        n = self.n_nodes
+        for r in np.unique(np.asarray(rows, dtype=np.intp)):
+            h = np.asarray(self.next_hop[r])
+            if not np.all((h >= -1) & (h < n)):
+                raise WindgraphError(f"roadmap field {int(r)} has next hops outside [-1, {n})")
+
     # --- construction -----------------------------------------------------------------
     @classmethod
     def build(

@@ -293,6 +293,7 @@ def simulate(
             raise WindgraphError(f"references[{j}]: the last waypoint {end.tolist()} must be "
                                  f"the target {tgt[j].tolist()}")
     guide = FleetGuidance(problem, roadmap, tgt, mode=mode)
+    roadmap.check_rows(guide.rows)  # what the flight loop reads, checked first
     if estimated_costs is None:
         estimated_costs = roadmap.cost(grid.nearest_node(p), guide.target_nodes)
     est = np.asarray(estimated_costs, dtype=float).reshape(m)
