@@ -111,7 +111,10 @@ def main() -> int:
                     "pairs, mutated roadmap files)",
         "inputs_tried": dict(tried), "total_inputs": sum(tried.values()),
         "outcomes": dict(sorted(outcomes.items())),
-        "violations": len(found), "found": found[:50],
+        "violations": len(found),
+        "violation_kinds": dict(collections.Counter(
+            f"{f['target']}: {f['problem'][:70]}" for f in found).most_common(30)),
+        "found": found[:50],
         "seconds": round(time.perf_counter() - t0, 1),
     }, indent=1))
     return 1 if found else 0

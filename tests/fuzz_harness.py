@@ -291,7 +291,7 @@ def check_roadmap_bytes(scenario: Path, blob: bytes) -> str | None:
         path = Path(tmp) / "rm.npz"
         path.write_bytes(blob)
         try:
-            rm = Roadmap.load(path, mmap=random.random() < 0.5, memory_limit=2**26)
+            rm = Roadmap.load(path, mmap=random.random() < 0.5)
             if rm.n_nodes:
                 np.asarray(rm.cost_to_go[:, :1])
         except WindgraphError:

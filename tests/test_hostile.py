@@ -593,3 +593,22 @@ def test_a_hand_made_roadmap_is_checked_before_a_kernel_reads_it():
     for engine in ("numpy", "numba"):
         with pytest.raises(WindgraphError, match="next hops"):
             simulate(problem, forged, [[0.0, 1.0]], [[2.0, 2.0]], engine=engine)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_stencil_counts_match_the_stencil(seed):
+    from windgraph.offline.graph import n_candidate_pairs
+    from windgraph.resources import graph_build_bytes, stencil_counts
+
+    rng = np.random.default_rng(seed)
+    shape = (int(rng.integers(2, 30)), int(rng.integers(2, 30)))
+    grid = Grid.from_bounds([[0.0, rng.uniform(1, 50)], [0.0, rng.uniform(1, 50)]], shape)
+    radius = float(rng.uniform(grid.spacing.min(), 3 * grid.spacing.max() + 1))
+    problem = Problem(grid, radius, UniformWind((0.0, 0.0)), BoxControl((1.0, 1.0)),
+                      TimeCost())
+    k, e = stencil_counts(grid.spacing, grid.shape, radius)
+    assert k == len(grid.stencil(radius))
+    assert e == n_candidate_pairs(problem)
+    g = build_graph(problem)
+    assert graph_build_bytes(grid.spacing, grid.shape, radius) >= (
+        g.matrix.data.nbytes + g.matrix.indices.nbytes + g.matrix.indptr.nbytes)
