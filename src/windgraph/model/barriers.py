@@ -40,7 +40,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._compiled.pack import BarrierCode, KernelParams
 from ..errors import WindgraphError
-from ..validation import positive_number
 
 #: Relative tolerance of "strictly inside" (see the module docstring).
 BOUNDARY_TOL = 1e-9

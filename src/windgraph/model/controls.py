@@ -23,7 +23,6 @@ from numpy.typing import NDArray
 
 from .._compiled.pack import ControlCode, KernelParams
 from ..errors import WindgraphError
-from ..validation import positive_number
 
 
 class ControlSet(Protocol):
