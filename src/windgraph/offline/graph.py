@@ -48,11 +48,9 @@ from ..model.barriers import Barrier
 from ..model.costs import FuelCost, TimeCost
 from ..model.edge_costs import edge_costs, edge_costs_xy
 from ..model.problem import Problem
+from ..options import DEFAULT_MEMORY_LIMIT
 from ..resources import check_memory, check_memory_limit, graph_build_bytes
 from ..validation import check_count, check_float_dtype
-
-#: Default memory limit of a build (bytes); the same as the shortest-path step's.
-DEFAULT_MEMORY_LIMIT = 4 * 2**30
 
 Orientation = Literal["forward", "reverse"]
 
