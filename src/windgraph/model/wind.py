@@ -28,7 +28,8 @@ A new wind kind is one class answering these plus its scenario parser
 from __future__ import annotations
 
 import ast
-from collections.abc import Callable
+import operator
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -171,15 +172,25 @@ EXPRESSION_VARIABLES = ("x1", "x2")
 MAX_FORMULA_LENGTH = 10_000
 MAX_FORMULA_NODES = 5_000
 
-_BINOPS: dict[type, Callable[..., Any]] = {
-    ast.Add: np.add, ast.Sub: np.subtract, ast.Mult: np.multiply, ast.Div: np.true_divide,
-    ast.Pow: np.power, ast.Mod: np.mod,
+#: Operators of a formula, by the name its compiled program uses.
+_BINOPS: dict[type, str] = {ast.Add: "add", ast.Sub: "sub", ast.Mult: "mul", ast.Div: "div",
+                            ast.Pow: "pow", ast.Mod: "mod"}
+_UNARY: dict[type, str] = {ast.UAdd: "pos", ast.USub: "neg"}
+#: The numpy implementation of every operation (ufuncs, called with their inputs only).
+_NUMPY_OPS: dict[str, Callable[..., Any]] = {
+    "add": np.add, "sub": np.subtract, "mul": np.multiply, "div": np.true_divide,
+    "pow": np.power, "mod": np.mod, "pos": np.positive, "neg": np.negative,
+    **EXPRESSION_FUNCTIONS,
 }
-_UNARY: dict[type, Callable[..., Any]] = {ast.UAdd: np.positive, ast.USub: np.negative}
+#: Python's operators, for :meth:`ExpressionWind.evaluate_with` on other number types.
+_PYTHON_OPS: dict[str, Callable[..., Any]] = {
+    "add": operator.add, "sub": operator.sub, "mul": operator.mul, "div": operator.truediv,
+    "pow": operator.pow, "mod": operator.mod, "pos": operator.pos, "neg": operator.neg,
+}
 
 
 # One instruction of a compiled formula: (kind, payload). Kinds: "const" (a float),
-# "var" (0 or 1: x1 or x2), "call" (function, number of operands).
+# "var" (0 or 1: x1 or x2), "call" (operation name, number of operands).
 _Instruction = tuple[str, Any]
 
 
@@ -231,8 +242,7 @@ def _compile(source: str, name: str) -> tuple[_Instruction, ...]:
                 program.append(("call", (_UNARY[type(node.op)], 1)))
             else:
                 assert isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
-                program.append(("call", (EXPRESSION_FUNCTIONS[node.func.id],
-                                         len(node.args))))
+                program.append(("call", (node.func.id, len(node.args))))
             continue
         n_nodes += 1
         if n_nodes > MAX_FORMULA_NODES:
@@ -296,6 +306,24 @@ def _compile(source: str, name: str) -> tuple[_Instruction, ...]:
     return tuple(program)
 
 
+def _run(program: tuple[_Instruction, ...], x1: Any, x2: Any,
+         ops: Mapping[str, Callable[..., Any]], constant: Callable[[float], Any]) -> Any:
+    """Run a postfix program with the operations ``ops`` (by name) on ``x1``, ``x2``."""
+    variables = (x1, x2)
+    stack: list[Any] = []
+    for kind, payload in program:
+        if kind == "const":
+            stack.append(constant(payload))
+        elif kind == "var":
+            stack.append(variables[payload])
+        else:
+            name, n_args = payload
+            args = stack[len(stack) - n_args:]
+            del stack[len(stack) - n_args:]
+            stack.append(ops[name](*args))
+    return stack.pop()
+
+
 def _evaluate(program: tuple[_Instruction, ...], x1: NDArray[np.float64],
               x2: NDArray[np.float64]) -> NDArray[np.float64]:
     """Run a postfix program on float64 arrays; a fresh float64 array of x1's shape.
@@ -304,19 +332,7 @@ def _evaluate(program: tuple[_Instruction, ...], x1: NDArray[np.float64],
     float64 operands, so no input is written and no result is complex (a negative base
     to a fractional power is ``nan``, as for numpy floats, not a Python complex).
     """
-    variables = (x1, x2)
-    stack: list[Any] = []
-    for kind, payload in program:
-        if kind == "const":
-            stack.append(np.float64(payload))
-        elif kind == "var":
-            stack.append(variables[payload])
-        else:
-            fn, n_args = payload
-            args = stack[len(stack) - n_args:]
-            del stack[len(stack) - n_args:]
-            stack.append(fn(*args))
-    value = np.asarray(stack.pop())
+    value = np.asarray(_run(program, x1, x2, _NUMPY_OPS, np.float64))
     if value.dtype.kind != "f":
         raise WindgraphError(f"the formula gave values of type {value.dtype}, not real "
                              "numbers")
@@ -363,6 +379,18 @@ class ExpressionWind:
             except (ArithmeticError, TypeError, ValueError) as exc:  # pragma: no cover
                 raise WindgraphError(f"wind.w{k + 1}: cannot evaluate: {exc}") from None
         return out
+
+    def evaluate_with(self, functions: Mapping[str, Callable[..., Any]], x1: Any,
+                      x2: Any) -> tuple[Any, Any]:
+        """Both formulas on other number types (for example CasADi symbols).
+
+        ``functions`` maps every name of :data:`EXPRESSION_FUNCTIONS` to its
+        implementation for those types; the operators are Python's. Constants are
+        plain floats. Returns ``(w1, w2)``.
+        """
+        ops = {**_PYTHON_OPS, **functions}
+        w1, w2 = (_run(program, x1, x2, ops, float) for program in self._code)
+        return w1, w2
 
     def to_dict(self) -> dict:
         return {"kind": "expression", "w1": self.w1, "w2": self.w2}

@@ -28,7 +28,6 @@ from ..model.controls import BoxControl
 from ..model.costs import TimeCost
 from ..model.problem import Problem
 from ..model.wind import (
-    EXPRESSION_CONSTANTS,
     ExpressionWind,
     RotationWind,
     UniformWind,
@@ -79,11 +78,8 @@ def casadi_wind(wind: WindField, m):
             "minimum": ca.fmin, "maximum": ca.fmax, "sign": ca.sign, "floor": ca.floor,
             "ceil": ca.ceil,
         }  # fmt: skip
-        env: dict[str, Any] = {"__builtins__": {}, **functions, **EXPRESSION_CONSTANTS,
-                               "x1": m[:, 0], "x2": m[:, 1]}
         cols = []
-        for code in wind._code:
-            value = eval(code, env)
+        for value in wind.evaluate_with(functions, m[:, 0], m[:, 1]):
             cols.append(value if not isinstance(value, float) else
                         ca.DM.ones(m.shape[0], 1) * value)
         return ca.horzcat(*cols)
