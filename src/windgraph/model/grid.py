@@ -14,19 +14,32 @@ Conventions (see also the package docstring):
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import OutsideDomainError, WindgraphError
+from ..resources import MAX_MAGNITUDE, MAX_NODES, MIN_MAGNITUDE, MIN_RELATIVE_SPACING
 
 #: Relative tolerance of the adjacency test ``||v_i - v_j|| <= r``, so that for example
 #: ``s = 4, r = 4 * sqrt(2)`` is exactly the 8-neighbourhood despite rounding of ``r``.
 RADIUS_RTOL = 1e-9
 #: Relative tolerance (of the domain's extent) for a position to count as inside it.
 DOMAIN_RTOL = 1e-9
+
+
+def _float_array(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    """A float copy of ``value`` or a WindgraphError naming it (never a bare numpy error)."""
+    if isinstance(value, str | bytes):
+        raise WindgraphError(f"{name} must be numbers, got {value!r}")
+    try:
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise WindgraphError(f"{name} must be an array of numbers, got {value!r}"[:200]) from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,27 +60,57 @@ class Grid:
     @classmethod
     def from_bounds(cls, bounds: ArrayLike, shape: tuple[int, int] | ArrayLike) -> Grid:
         """Build and validate a grid; raise :class:`WindgraphError` naming the bad argument."""
-        b = np.array(bounds, dtype=float)  # a copy: the caller's array stays writeable
+        b = _float_array(bounds, "bounds")  # a copy: the caller's array stays writeable
         if b.shape != (2, 2):
             raise WindgraphError(f"bounds must have shape (2, 2), got {b.shape}")
         if not np.all(np.isfinite(b)):
             raise WindgraphError("bounds must be finite numbers")
         if not np.all(b[:, 1] > b[:, 0]):
             raise WindgraphError("bounds must satisfy min < max on each axis (empty domain)")
-        n = np.asarray(shape)
-        if n.shape != (2,) or not np.issubdtype(n.dtype, np.integer):
+        if np.max(np.abs(b)) > MAX_MAGNITUDE:
+            raise WindgraphError(f"bounds must lie within +-{MAX_MAGNITUDE:g}, got {b.tolist()}")
+        given: Any = shape
+        try:
+            items = [operator.index(k) for k in given]  # ints only: no float, no bool
+        except TypeError:
+            raise WindgraphError(f"shape must be two integers (N1, N2), got {shape!r}") from None
+        if len(items) != 2 or any(isinstance(k, bool | np.bool_) for k in given):
             raise WindgraphError(f"shape must be two integers (N1, N2), got {shape!r}")
-        if np.any(n < 2):
-            raise WindgraphError(f"shape must have N_k >= 2 on each axis, got {tuple(n)}")
+        n1, n2 = items
+        if min(n1, n2) < 2:
+            raise WindgraphError(f"shape must have N_k >= 2 on each axis, got {(n1, n2)}")
+        if n1 * n2 > MAX_NODES:  # Python ints: no overflow
+            raise WindgraphError(f"shape {(n1, n2)} has {n1 * n2} nodes, more than "
+                                 f"{MAX_NODES} (node numbers are int32); use fewer nodes")
+        spacing = (b[:, 1] - b[:, 0]) / (np.array([n1, n2], dtype=float) - 1)
+        scale = np.max(np.abs(b), axis=1)
+        if np.any(spacing < MIN_MAGNITUDE) or np.any(spacing < MIN_RELATIVE_SPACING * scale):
+            k = int(np.argmin(spacing / np.maximum(scale, MIN_MAGNITUDE)))
+            raise WindgraphError(
+                f"grid spacing {spacing[k]:g} on axis {k + 1} is too fine for coordinates of "
+                f"magnitude {scale[k]:g}: float64 could not tell the nodes apart (need spacing "
+                f">= {MIN_RELATIVE_SPACING:.2g} x the coordinates' magnitude and >= "
+                f"{MIN_MAGNITUDE:g}); use fewer nodes or shift the domain toward 0")
         b.setflags(write=False)
-        return cls(bounds=b, shape=(int(n[0]), int(n[1])))
+        return cls(bounds=b, shape=(int(n1), int(n2)))
 
     @classmethod
     def from_spacing(cls, bounds: ArrayLike, spacing: float) -> Grid:
         """Grid with spacing as close as possible to ``spacing`` (exact when it divides)."""
-        b = np.asarray(bounds, dtype=float)
-        n = np.rint((b[:, 1] - b[:, 0]) / spacing).astype(int) + 1
-        return cls.from_bounds(b, tuple(n))
+        b = _float_array(bounds, "bounds")
+        if b.shape != (2, 2):
+            raise WindgraphError(f"bounds must have shape (2, 2), got {b.shape}")
+        try:
+            step = float(spacing)
+        except (TypeError, ValueError):
+            raise WindgraphError(f"spacing must be a number, got {spacing!r}") from None
+        if not (np.isfinite(step) and step > 0):
+            raise WindgraphError(f"spacing must be a finite number > 0, got {spacing!r}")
+        with np.errstate(all="ignore"):
+            count = np.rint((b[:, 1] - b[:, 0]) / step) + 1
+        if not np.all(np.isfinite(count)) or np.any(count > MAX_NODES):
+            raise WindgraphError(f"spacing {step:g} gives more than {MAX_NODES} nodes")
+        return cls.from_bounds(b, tuple(int(k) for k in count))
 
     # --- geometry -------------------------------------------------------------------
     @property
@@ -113,7 +156,7 @@ class Grid:
 
     def contains(self, positions: ArrayLike) -> NDArray[np.bool_]:
         """Whether positions, shape (..., 2), lie in the closed domain (tolerance 1e-9)."""
-        p = np.asarray(positions, dtype=float)
+        p = _float_array(positions, "positions")
         tol = DOMAIN_RTOL * (self.bounds[:, 1] - self.bounds[:, 0])
         return np.all((p >= self.bounds[:, 0] - tol) & (p <= self.bounds[:, 1] + tol), axis=-1)
 
@@ -134,7 +177,7 @@ class Grid:
         OutsideDomainError
             If any position is outside the domain or not finite.
         """
-        p = np.asarray(positions, dtype=float)
+        p = _float_array(positions, "positions")
         if p.shape[-1:] != (2,):
             raise WindgraphError(f"positions must have shape (..., 2), got {p.shape}")
         inside = self.contains(p)
