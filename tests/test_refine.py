@@ -197,6 +197,9 @@ def test_never_crosses_a_barrier_nor_worse_than_the_graph(seed, fuel, disk):
                           options=RefineOptions(method="chain", max_segments=16))
     if refined.status is RefineStatus.UNREACHABLE:
         return
+    if refined.reason is RefineReason.SEED_INFEASIBLE:  # no node the ends can see
+        assert not refined.flyable
+        return
     assert _clear(problem, refined)
     assert refined.cost <= refined.seed_cost * (1 + 1e-12)
     assert refined.positions[0].tolist() == start.tolist()

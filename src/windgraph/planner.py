@@ -256,7 +256,9 @@ def plan_fleet(
                          graph_cost_matrix=cost_matrix)
     chosen = assign(pairs.cost_matrix, assignment or fleet.assignment)
     paths = tuple(pairs.paths[(i, int(k))] for i, k in enumerate(chosen.targets))
-    references = tuple(path.reference() if np.isfinite(path.cost) else None for path in paths)
+    # a path that could not be made clear (its graph path's exact ends cross a barrier) is
+    # not followed: that UAV flies the roadmap's guidance, which handles such corners
+    references = tuple(path.reference() if path.flyable else None for path in paths)
     return FleetPlan(scenario, roadmap, start_nodes, target_nodes, pairs.cost_matrix, chosen,
                      references=references, graph_cost_matrix=cost_matrix, refined=paths)
 

@@ -20,7 +20,7 @@ from ..optimal import FEASIBILITY_RTOL, path_violation
 from ..validation import as_points
 from .chain import chain_cost
 from .constraints import convex_pieces
-from .seeds import SIMPLIFY_RTOL, drift_seeds, graph_seed, simplify
+from .seeds import SIMPLIFY_RTOL, connected_seed, drift_seeds, graph_seed, simplify
 from .solver import ChainResult, _clear, optimise_chain, self_converged
 from .types import (
     RefinedPairs,
@@ -211,6 +211,13 @@ def refine_path(
                      status=RefineStatus.FALLBACK, reason=reason, seed=None, segments=0,
                      method=f"graph path kept: {why}", t0=t0)
 
+    if not (math.isfinite(seed_cost) and _clear(problem, seed)):
+        # an exact end's leg to its nearest node crosses a barrier: join the ends to nodes
+        # they can see instead
+        joined = connected_seed(problem, roadmap, start, target, target_node)
+        if joined is not None:
+            seed = joined
+            seed_cost = chain_cost(seed, problem.wind, problem.control, problem.cost)
     if not (math.isfinite(seed_cost) and _clear(problem, seed)):
         return fallback(RefineReason.SEED_INFEASIBLE,
                         "the graph path with the exact ends crosses a barrier or has a leg "

@@ -52,6 +52,63 @@ def graph_seed(roadmap: Roadmap, start: NDArray[np.float64], target: NDArray[np.
     return x
 
 
+def _clear_legs(problem: Problem, a: NDArray[np.float64], b: NDArray[np.float64]
+                ) -> NDArray[np.bool_]:
+    """Whether each leg ``a[i] -> b[i]`` (shape (L, 2) each) misses every barrier."""
+    if not problem.barriers:
+        return np.ones(len(a), dtype=bool)
+    return ~any_segment_hits(problem.barriers, a, b)
+
+
+def _leg_costs(problem: Problem, a: NDArray[np.float64], b: NDArray[np.float64]
+               ) -> NDArray[np.float64]:
+    """Eq. 10 cost of each leg ``a[i] -> b[i]`` (midpoint wind), shape (L,); 0 if a = b."""
+    mid = 0.5 * (a + b)
+    return edge_costs(b - a, problem.wind(mid), problem.control, problem.cost, mid)
+
+
+def connected_seed(problem: Problem, roadmap: Roadmap, start: NDArray[np.float64],
+                   target: NDArray[np.float64], target_node: int
+                   ) -> NDArray[np.float64] | None:
+    """The graph path whose exact ends join the roadmap at nodes they can see; (K, 2).
+
+    :func:`graph_seed` joins the exact start to its nearest node and the target's node to
+    the exact target; next to a barrier either leg can cross it. Here the start joins the
+    node ``v`` within the adjacent radius that minimises ``c(start, v) + D[v, target
+    node]`` over clear, flyable legs, and the node path is left at the node ``u`` that
+    minimises its cost to ``u`` plus ``c(u, target)`` over clear, flyable legs (``c``:
+    eq. 10 with the midpoint wind). ``None`` when no such connection exists.
+    """
+    grid = roadmap.grid
+    k = grid.indices(grid.nearest_node(start)) + grid.stencil(problem.radius)
+    k = np.concatenate([grid.indices(grid.nearest_node(start))[None], k])
+    k = k[np.all((k >= 0) & (k < np.asarray(grid.shape)), axis=1)]
+    nodes = k[:, 0] * grid.shape[1] + k[:, 1]
+    v = grid.coordinates(nodes)
+    near = np.hypot(*(v - start).T) <= problem.radius
+    nodes, v = nodes[near], v[near]
+    ends = np.broadcast_to(start, v.shape)
+    entry = _leg_costs(problem, ends, v) + roadmap.cost(nodes, target_node)
+    entry[~_clear_legs(problem, ends, v) | problem.blocked(v)] = np.inf
+    if not np.isfinite(entry.min()):
+        return None
+    first = int(nodes[int(np.argmin(entry))])
+    path = roadmap.path(first, target_node)
+    x = grid.coordinates(path)
+    along = float(roadmap.cost(first, target_node)) - roadmap.cost(path, target_node)
+    ends = np.broadcast_to(target, x.shape)
+    leave = along + _leg_costs(problem, x, ends)
+    leave[~_clear_legs(problem, x, ends)] = np.inf
+    if not np.isfinite(leave.min()):
+        return None
+    last = int(np.argmin(leave))
+    out = np.concatenate([start[None], x[:last + 1], target[None]])
+    keep = np.ones(len(out), dtype=bool)
+    keep[1:] = np.any(np.diff(out, axis=0) != 0, axis=1)
+    out = out[keep]
+    return out if len(out) >= 2 else np.concatenate([out, out])
+
+
 def simplify(problem: Problem, x: NDArray[np.float64], tol: float) -> NDArray[np.float64]:
     """Vertices of ``x`` (K, 2) kept so that each kept chord is within ``tol`` (length
     units) of the polyline it replaces and clear of the barriers; shape (K', 2)."""

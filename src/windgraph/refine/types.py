@@ -192,6 +192,12 @@ class RefinedPath:
         """Flight time (time units); ``inf`` if unreachable."""
         return float(self.times[-1]) if math.isfinite(self.cost) else math.inf
 
+    @property
+    def flyable(self) -> bool:
+        """Whether the path can be followed as a flight reference: finite cost and clear
+        (not a graph path kept although its exact ends cross a barrier)."""
+        return math.isfinite(self.cost) and self.reason is not RefineReason.SEED_INFEASIBLE
+
     def reference(self) -> Reference:
         """The path as a flight reference: waypoints = :attr:`positions`, no holds."""
         from ..online.reference import Reference  # the flight helper's module
