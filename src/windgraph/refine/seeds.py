@@ -67,6 +67,19 @@ def _leg_costs(problem: Problem, a: NDArray[np.float64], b: NDArray[np.float64]
     return edge_costs(b - a, problem.wind(mid), problem.control, problem.cost, mid)
 
 
+def _nodes_near(problem: Problem, grid, point: NDArray[np.float64]
+                ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """Nodes within the adjacent radius of ``point`` and outside every barrier: their
+    numbers (V,) and coordinates (V, 2)."""
+    k0 = grid.indices(grid.nearest_node(point))
+    k = np.concatenate([k0[None], k0 + grid.stencil(problem.radius)])
+    k = k[np.all((k >= 0) & (k < np.asarray(grid.shape)), axis=1)]
+    nodes = k[:, 0] * grid.shape[1] + k[:, 1]
+    v = grid.coordinates(nodes)
+    keep = (np.hypot(*(v - point).T) <= problem.radius) & ~problem.blocked(v)
+    return nodes[keep], v[keep]
+
+
 def connected_seed(problem: Problem, roadmap: Roadmap, start: NDArray[np.float64],
                    target: NDArray[np.float64], target_node: int
                    ) -> NDArray[np.float64] | None:
@@ -75,34 +88,38 @@ def connected_seed(problem: Problem, roadmap: Roadmap, start: NDArray[np.float64
     :func:`graph_seed` joins the exact start to its nearest node and the target's node to
     the exact target; next to a barrier either leg can cross it. Here the start joins the
     node ``v`` within the adjacent radius that minimises ``c(start, v) + D[v, target
-    node]`` over clear, flyable legs, and the node path is left at the node ``u`` that
-    minimises its cost to ``u`` plus ``c(u, target)`` over clear, flyable legs (``c``:
-    eq. 10 with the midpoint wind). ``None`` when no such connection exists.
+    node]`` over clear, flyable legs; the path then reaches the target either from one of
+    its own nodes ``u`` or, past the target's node, through one more node ``u'`` near the
+    target, whichever minimises the cost to ``u`` (or ``u'``) plus ``c(u, target)``, over
+    clear, flyable legs (``c``: eq. 10 with the midpoint wind). ``None`` when no such
+    connection exists.
     """
     grid = roadmap.grid
-    k = grid.indices(grid.nearest_node(start)) + grid.stencil(problem.radius)
-    k = np.concatenate([grid.indices(grid.nearest_node(start))[None], k])
-    k = k[np.all((k >= 0) & (k < np.asarray(grid.shape)), axis=1)]
-    nodes = k[:, 0] * grid.shape[1] + k[:, 1]
-    v = grid.coordinates(nodes)
-    near = np.hypot(*(v - start).T) <= problem.radius
-    nodes, v = nodes[near], v[near]
+    nodes, v = _nodes_near(problem, grid, start)
     ends = np.broadcast_to(start, v.shape)
     entry = _leg_costs(problem, ends, v) + roadmap.cost(nodes, target_node)
-    entry[~_clear_legs(problem, ends, v) | problem.blocked(v)] = np.inf
-    if not np.isfinite(entry.min()):
+    entry[~_clear_legs(problem, ends, v)] = np.inf
+    if not len(entry) or not np.isfinite(entry.min()):
         return None
     first = int(nodes[int(np.argmin(entry))])
-    path = roadmap.path(first, target_node)
-    x = grid.coordinates(path)
-    along = float(roadmap.cost(first, target_node)) - roadmap.cost(path, target_node)
+    x = grid.coordinates(roadmap.path(first, target_node))
+    along = float(roadmap.cost(first, target_node)) - roadmap.cost(
+        roadmap.path(first, target_node), target_node)
     ends = np.broadcast_to(target, x.shape)
     leave = along + _leg_costs(problem, x, ends)
     leave[~_clear_legs(problem, x, ends)] = np.inf
-    if not np.isfinite(leave.min()):
+    # one more node past the target's node, for a target round a barrier's corner
+    _, u = _nodes_near(problem, grid, target)
+    last = np.broadcast_to(x[-1], u.shape)
+    ends = np.broadcast_to(target, u.shape)
+    detour = along[-1] + _leg_costs(problem, last, u) + _leg_costs(problem, u, ends)
+    detour[~(_clear_legs(problem, last, u) & _clear_legs(problem, u, ends))] = np.inf
+    costs = np.concatenate([leave, detour])
+    if not len(costs) or not np.isfinite(costs.min()):
         return None
-    last = int(np.argmin(leave))
-    out = np.concatenate([start[None], x[:last + 1], target[None]])
+    best = int(np.argmin(costs))
+    route = x[:best + 1] if best < len(x) else np.concatenate([x, u[best - len(x)][None]])
+    out = np.concatenate([start[None], route, target[None]])
     keep = np.ones(len(out), dtype=bool)
     keep[1:] = np.any(np.diff(out, axis=0) != 0, axis=1)
     out = out[keep]
