@@ -26,6 +26,7 @@ from windgraph import (
     ExpressionWind,
     Grid,
     HalfPlanes,
+    MemoryLimitError,
     Polygon,
     Problem,
     Roadmap,
@@ -612,3 +613,21 @@ def test_stencil_counts_match_the_stencil(seed):
     g = build_graph(problem)
     assert graph_build_bytes(grid.spacing, grid.shape, radius) >= (
         g.matrix.data.nbytes + g.matrix.indices.nbytes + g.matrix.indptr.nbytes)
+
+
+def test_all_pairs_roots_are_not_allocated_before_the_estimate():
+    # 4e8 roots would be 3.2 GB of node numbers: refused from the sizes alone
+    import tracemalloc
+
+    grid = Grid.from_bounds([[0.0, 20.0], [0.0, 20.0]], (20000, 20000))
+    problem = Problem(grid, 0.002, UniformWind((1.0, 0.0)), BoxControl((5.0, 5.0)),
+                      TimeCost())
+    tracemalloc.start()
+    try:
+        for method in ("dijkstra", "floyd-warshall", "implicit"):
+            with pytest.raises(MemoryLimitError):
+                Roadmap.build(problem, None, method=method, memory_limit=2**30)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 64 * 2**20

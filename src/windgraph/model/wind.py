@@ -451,6 +451,14 @@ def check_wind_finite(wind: WindField, grid: Any) -> None:
     """
     from ..resources import MAX_MAGNITUDE
 
+    motion = wind.rigid_motion() if hasattr(wind, "rigid_motion") else None
+    if motion is not None:
+        # affine in x: each component's extremes over the box are at its corners, so the
+        # four corners decide (no lattice walk, whatever the grid's size)
+        b = np.asarray(grid.bounds, dtype=float)
+        corners = np.array([[b[0, i], b[1, j]] for i in (0, 1) for j in (0, 1)])
+        _check_points(wind, corners.reshape(2, 2, 2), MAX_MAGNITUDE)
+        return
     n1, n2 = (2 * k - 1 for k in grid.shape)
     lo = np.asarray(grid.lower, dtype=float)
     half = 0.5 * np.asarray(grid.spacing, dtype=float)
@@ -461,15 +469,20 @@ def check_wind_finite(wind: WindField, grid: Any) -> None:
         pts = np.empty((len(row), n2, 2))
         pts[..., 0] = row[:, None]
         pts[..., 1] = col[None, :]
-        with np.errstate(all="ignore"):
-            w = np.asarray(wind(pts.reshape(-1, 2)), dtype=float).reshape(pts.shape)
-            bad = ~(np.abs(w) <= MAX_MAGNITUDE).all(axis=-1)  # NaN compares False
-        if bad.any():
-            i, j = np.argwhere(bad)[0]
-            x, v = pts[i, j], w[i, j]
-            what = "not finite" if not np.all(np.isfinite(v)) else (
-                f"larger than {MAX_MAGNITUDE:g}")
-            raise WindgraphError(
-                f"wind: {what} at ({x[0]:g}, {x[1]:g}) (w = ({v[0]:g}, {v[1]:g})); the wind "
-                f"must be finite and at most {MAX_MAGNITUDE:g} over the whole domain "
-                "(checked at every node and midpoint)")
+        _check_points(wind, pts, MAX_MAGNITUDE)
+
+
+def _check_points(wind: WindField, pts: NDArray[np.float64], bound: float) -> None:
+    """Raise naming the first of ``pts`` (shape (R, C, 2)) where the wind is not finite
+    or larger than ``bound``."""
+    with np.errstate(all="ignore"):
+        w = np.asarray(wind(pts.reshape(-1, 2)), dtype=float).reshape(pts.shape)
+        bad = ~(np.abs(w) <= bound).all(axis=-1)  # NaN compares False
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        x, v = pts[i, j], w[i, j]
+        what = "not finite" if not np.all(np.isfinite(v)) else f"larger than {bound:g}"
+        raise WindgraphError(
+            f"wind: {what} at ({x[0]:g}, {x[1]:g}) (w = ({v[0]:g}, {v[1]:g})); the wind "
+            f"must be finite and at most {bound:g} over the whole domain "
+            "(checked at every node and midpoint)")

@@ -205,12 +205,13 @@ class Roadmap:
                     f"targets must be integer node numbers, got {given.ravel()[:4].tolist()}"
                     " (positions? use grid.nearest_node)")
             roots = np.unique(as_node_indices(targets, "targets", n).reshape(-1))
-        else:
-            roots = np.arange(n)
+        n_roots = n if targets is None else len(roots)
         if workers is None:
-            workers = 1 if len(roots) < PARALLEL_MIN_ROOTS else cpu_count()
-        _check_build_resources(problem, method, len(roots), dtype, workers, memory_limit,
+            workers = 1 if n_roots < PARALLEL_MIN_ROOTS else cpu_count()
+        _check_build_resources(problem, method, n_roots, dtype, workers, memory_limit,
                                store, graph)
+        if targets is None:  # all pairs: every node a root, allocated once estimated
+            roots = np.arange(n)
         fields = None
         if store is not None:
             fields = FieldStore.create(store, roots, n, dtype=dtype)
