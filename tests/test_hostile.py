@@ -631,3 +631,11 @@ def test_all_pairs_roots_are_not_allocated_before_the_estimate():
     finally:
         tracemalloc.stop()
     assert peak < 64 * 2**20
+
+
+def test_a_huge_fleet_is_refused_before_its_cost_matrix(tmp_path, capsys):
+    pts = [[float(i % 20), float(i // 20)] for i in range(400)]
+    path = write(tmp_path, small_scenario(fleet={"starts": pts, "targets": pts,
+                                                 "assignment": "hungarian"}))
+    assert_one_line_error(*run(["plan", path, "--memory-limit", "0.001"], capsys),
+                          "cost matrix")

@@ -198,6 +198,7 @@ def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) ->
                                memory_limit=int(args.memory_limit * 2**30),
                                path=args.roadmap, notify=notify)
     return plan_fleet(scenario, roadmap=roadmap, assign_targets=assign_targets,
+                      memory_limit=int(args.memory_limit * 2**30),
                       assignment=getattr(args, "assignment", None),
                       refine=getattr(args, "refine", False))
 

@@ -237,6 +237,12 @@ def plan_fleet(
     grid = scenario.problem.grid
     if roadmap is None:
         roadmap = scenario_roadmap(scenario, method=method, memory_limit=memory_limit)
+    from .resources import check_memory, check_memory_limit
+
+    check_memory(  # the M x T cost matrix and the assignment's working copies
+        32.0 * len(fleet.starts) * len(fleet.targets), check_memory_limit(memory_limit),
+        f"the cost matrix of {len(fleet.starts)} UAVs x {len(fleet.targets)} targets",
+        "plan for fewer UAVs or targets")
     start_nodes = grid.nearest_node(fleet.starts)
     target_nodes = grid.nearest_node(fleet.targets)
     cost_matrix = roadmap.cost(start_nodes[:, None], target_nodes[None, :])

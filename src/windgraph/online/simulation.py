@@ -40,7 +40,8 @@ from ..errors import WindgraphError
 from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
-from ..resources import flight_steps
+from ..options import DEFAULT_MEMORY_LIMIT
+from ..resources import check_memory, flight_steps
 from ..validation import as_points
 from .closed_loop import FleetArrays, Outcome, ProblemPhysics, Stepping, fly_python
 from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
@@ -339,6 +340,8 @@ def simulate(
     stepping = Stepping(float(dt), tol, depth_tol, edge_tol, max_steps, every,
                         road.lo0 + road.top0 * road.s0, road.lo1 + road.top1 * road.s1)
     cap = int(min(max_steps // every + 3, MAX_RECORDS))
+    check_memory(40.0 * m * cap, DEFAULT_MEMORY_LIMIT, f"the flight records of {m} UAVs",
+                 "fly fewer UAVs at once or record less often (record_interval)")
     out = Outcome.allocate(m, cap)
     fly(phys, road, fleet, stepping, out)
 
