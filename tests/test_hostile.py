@@ -26,6 +26,7 @@ from windgraph import (
     ExpressionWind,
     Grid,
     HalfPlanes,
+    MemoryLimitError,
     Polygon,
     Problem,
     Roadmap,
@@ -612,3 +613,29 @@ def test_stencil_counts_match_the_stencil(seed):
     g = build_graph(problem)
     assert graph_build_bytes(grid.spacing, grid.shape, radius) >= (
         g.matrix.data.nbytes + g.matrix.indices.nbytes + g.matrix.indptr.nbytes)
+
+
+def test_all_pairs_roots_are_not_allocated_before_the_estimate():
+    # 4e8 roots would be 3.2 GB of node numbers: refused from the sizes alone
+    import tracemalloc
+
+    grid = Grid.from_bounds([[0.0, 20.0], [0.0, 20.0]], (20000, 20000))
+    problem = Problem(grid, 0.002, UniformWind((1.0, 0.0)), BoxControl((5.0, 5.0)),
+                      TimeCost())
+    tracemalloc.start()
+    try:
+        for method in ("dijkstra", "floyd-warshall", "implicit"):
+            with pytest.raises(MemoryLimitError):
+                Roadmap.build(problem, None, method=method, memory_limit=2**30)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 64 * 2**20
+
+
+def test_a_huge_fleet_is_refused_before_its_cost_matrix(tmp_path, capsys):
+    pts = [[float(i % 20), float(i // 20)] for i in range(400)]
+    path = write(tmp_path, small_scenario(fleet={"starts": pts, "targets": pts,
+                                                 "assignment": "hungarian"}))
+    assert_one_line_error(*run(["plan", path, "--memory-limit", "0.001"], capsys),
+                          "cost matrix")
