@@ -14,15 +14,16 @@ takes the graph's path as a seed and optimises it as a continuous trajectory:
 
 * an **elastic chain** of free waypoints whose legs are costed by eq. 10's closed form
   with the midpoint wind (:mod:`~windgraph.refine.chain`), the midpoint-rule quadrature of
-  the trajectory's cost, which converges to the continuous optimum as the legs shrink
-  (``O(h^2)``);
-* minimised coarse to fine (legs doubled per level) by SLSQP with analytic gradients
-  (:mod:`~windgraph.refine.solver`), the domain as bounds and linear no-crossing rows
+  the trajectory's cost, which converges to the continuous optimum as the legs shrink;
+* as an NLP in the waypoints and the legs' durations (:mod:`~windgraph.refine.nlp`;
+  equivalently a direct collocation of ``p' = w(p) + u`` with the implicit midpoint
+  rule and free final time), smooth where the reduced eq. 10 cost has kinks;
+* minimised coarse to fine (legs doubled per level, :mod:`~windgraph.refine.solver`)
+  by IPOPT through CasADi (:mod:`~windgraph.refine.collocation`, the ``refine`` extra)
+  or by scipy's SLSQP with analytic gradients, the domain as bounds and no-crossing rows
   that keep each leg beyond a supporting line of each convex barrier piece
   (:mod:`~windgraph.refine.constraints`): the seed's homotopy class is kept;
-* for fuel, also from drift-with-the-wind seeds (:mod:`~windgraph.refine.seeds`);
-* optionally polished by direct collocation with CasADi + IPOPT
-  (``RefineOptions(method="casadi")``, :mod:`~windgraph.refine.collocation`).
+* for fuel, also from drift-with-the-wind seeds (:mod:`~windgraph.refine.seeds`).
 
 The result is checked on a dense sampling (:func:`windgraph.optimal.path_violation`);
 a refinement that fails or costs more than the graph path falls back to it, saying why.
