@@ -1,0 +1,576 @@
+"""Deconfliction: make a fleet's plans mutually separated, each close to its own optimum.
+
+Two planners over the same space-time search (:mod:`windgraph.fleet.spacetime`):
+
+``"prioritized"``
+    Prioritised planning: UAVs are planned one at a time, in priority order, each by
+    SIPP on the roadmap against the trajectories of those before it (held at their
+    targets for ever). A UAV whose unconstrained roadmap path already keeps the
+    separation takes it as is, without a search. When a UAV finds no plan it moves to
+    the front of the order and planning restarts (at most ``max_restarts`` times).
+``"pbs"``
+    Priority-based search (Ma et al., AAAI 2019), the conflict-based search (CBS) whose
+    constraints are pairwise priorities: a depth-first search over priority orders that,
+    at each node, takes the first conflict ``(a, b)`` of its plans and branches on
+    ``a`` before ``b`` / ``b`` before ``a``, replanning the lower UAV and those below it.
+
+Both plan with ``separation + margin`` (the margin absorbs the flight's tracking error
+and is shrunk to fit starts and targets that are closer than that) and the result is
+checked again with the exact continuous closest approach at ``separation`` before it is
+returned: a plan that does not keep the separation is never returned as separated; a
+:class:`SeparationError` names the UAVs that conflict and where.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import WindgraphError
+from ..model.costs import TimeCost
+from ..model.edge_costs import solve_segments
+from ..model.problem import Problem
+from ..offline.roadmap import Roadmap
+from ..validation import as_points
+from .separation import Conflict, SeparationReport, pair_closest_approach, separation_report
+from .spacetime import EdgeTable, Reservations, SpaceTimePath, plan_in_spacetime
+
+DeconflictMethod = Literal["prioritized", "pbs"]
+DECONFLICT_METHODS: tuple[str, ...] = ("prioritized", "pbs")
+
+#: Holds shorter than this (time units) are rounding, not holds.
+HOLD_EPS = 1e-9
+
+
+class SeparationError(WindgraphError):
+    """No separated plan exists within the limits; ``conflicts`` say who and where."""
+
+    def __init__(self, message: str, conflicts: Sequence[Conflict] = ()) -> None:
+        self.conflicts = tuple(conflicts)
+        super().__init__(message)
+
+
+@dataclass(frozen=True)
+class Hold:
+    """A UAV waits at waypoint ``waypoint`` (position (2,)) from ``start`` until ``end``."""
+
+    waypoint: int
+    position: NDArray[np.float64]
+    start: float
+    end: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"waypoint": self.waypoint, "position": self.position.tolist(),
+                "from": self.start, "until": self.end}
+
+
+@dataclass(frozen=True)
+class UAVSchedule:
+    """One UAV's separated plan: its waypoints and when it reaches and leaves each.
+
+    Attributes
+    ----------
+    uav : int
+    nodes : ndarray of intp, shape (K,)
+        Roadmap nodes of the route.
+    waypoints : ndarray, shape (K, 2)
+        Their positions; ``waypoints[0]`` is the start and ``waypoints[-1]`` the target
+        (exact positions, not nodes).
+    arrive, depart : ndarray, shape (K,)
+        Time (from the fleet's t = 0) the UAV reaches / leaves each waypoint;
+        ``depart[0]`` is the departure delay; after ``arrive[-1]`` it holds at its target.
+    cost : float
+        The scenario's objective along this schedule (time: the arrival time, delays
+        included; fuel: legs plus the fuel of holding in the air).
+    unconstrained_cost : float
+        The roadmap's optimum ``D[start, target]`` for the same UAV.
+    hold_cost : float
+        Part of ``cost`` spent waiting (departure delay and holds).
+    """
+
+    uav: int
+    nodes: NDArray[np.intp]
+    waypoints: NDArray[np.float64]
+    arrive: NDArray[np.float64]
+    depart: NDArray[np.float64]
+    cost: float
+    unconstrained_cost: float
+    hold_cost: float
+
+    @property
+    def departure_delay(self) -> float:
+        return float(self.depart[0])
+
+    @property
+    def holds(self) -> tuple[Hold, ...]:
+        """Waits at waypoints after departure (the departure delay excluded)."""
+        k = np.flatnonzero(self.depart[1:-1] - self.arrive[1:-1] > HOLD_EPS) + 1
+        return tuple(Hold(int(i), self.waypoints[i], float(self.arrive[i]),
+                          float(self.depart[i])) for i in k)
+
+    @property
+    def added_cost(self) -> float:
+        """``cost - unconstrained_cost``: what separation costs this UAV."""
+        return float(self.cost - self.unconstrained_cost)
+
+    @property
+    def detour_cost(self) -> float:
+        """Added cost not spent waiting: flying a longer route than the optimum."""
+        return float(self.added_cost - self.hold_cost)
+
+    def trajectory(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Planned breakpoints ``times`` (2K,), ``positions`` (2K, 2), piecewise linear."""
+        times = np.column_stack([self.arrive, self.depart]).ravel()
+        positions = np.repeat(self.waypoints, 2, axis=0)
+        times[0] = 0.0  # waiting at the start from t = 0
+        return times, positions
+
+    def reference(self) -> Any:
+        """The flight reference (:class:`windgraph.online.reference.Reference`)."""
+        from ..online.reference import Reference  # the flight engine's (CONTRACTS.md 1)
+
+        return Reference(self.waypoints.copy(), self.depart.copy())
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "uav": self.uav,
+            "departure_delay": self.departure_delay,
+            "holds": [h.to_dict() for h in self.holds],
+            "waypoints": len(self.waypoints),
+            "arrival_time": float(self.arrive[-1]),
+            "cost": self.cost,
+            "unconstrained_cost": self.unconstrained_cost,
+            "added_cost": self.added_cost,
+            "hold_cost": self.hold_cost,
+            "detour_cost": self.detour_cost,
+        }
+
+
+@dataclass(frozen=True)
+class SeparatedPlan:
+    """The deconflicted fleet: one :class:`UAVSchedule` per UAV, mutually separated.
+
+    Attributes
+    ----------
+    separation : float
+        Required least distance between any two UAVs (length units).
+    planning_separation : float
+        The distance the search kept (``separation`` plus the margin).
+    method : str
+    schedules : tuple of UAVSchedule
+    resolved_conflicts : tuple of Conflict
+        Conflicts of the unconstrained plan (every UAV on its optimal path, no delay)
+        that the deconfliction resolved.
+    planned : SeparationReport
+        Closest approaches of the planned trajectories (exact, continuous).
+    seconds : float
+        Wall time of the deconfliction.
+    searches : int
+        Space-time searches run (UAVs whose optimal path had to change, with restarts).
+    """
+
+    separation: float
+    planning_separation: float
+    method: str
+    schedules: tuple[UAVSchedule, ...]
+    resolved_conflicts: tuple[Conflict, ...]
+    planned: SeparationReport = field(repr=False)
+    seconds: float
+    searches: int
+
+    @property
+    def total_cost(self) -> float:
+        return float(sum(s.cost for s in self.schedules))
+
+    @property
+    def unconstrained_total(self) -> float:
+        return float(sum(s.unconstrained_cost for s in self.schedules))
+
+    @property
+    def added_fraction(self) -> float:
+        """Summed cost over the sum of unconstrained optima, minus one."""
+        base = self.unconstrained_total
+        return float(self.total_cost / base - 1.0) if base > 0 else 0.0
+
+    def references(self) -> list[Any]:
+        return [s.reference() for s in self.schedules]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "separation": self.separation,
+            "planning_separation": self.planning_separation,
+            "method": self.method,
+            "planned_min_separation": (self.planned.fleet if np.isfinite(self.planned.fleet)
+                                       else None),
+            "total_cost": self.total_cost,
+            "unconstrained_total_cost": self.unconstrained_total,
+            "added_cost_fraction": self.added_fraction,
+            "resolved_conflicts": [c.to_dict() for c in self.resolved_conflicts],
+            "seconds": self.seconds,
+            "searches": self.searches,
+            "uavs": [s.to_dict() for s in self.schedules],
+        }
+
+    def plot(self, ax=None, **kwargs):
+        """Draw the routes, holds and resolved conflicts on ``ax``; returns the axes."""
+        from .plotting import plot_separated_plan
+
+        return plot_separated_plan(self, ax=ax, **kwargs)
+
+
+# --- the pieces shared by both planners ---------------------------------------------
+@dataclass
+class _Context:
+    problem: Problem
+    roadmap: Roadmap
+    edges: EdgeTable
+    starts: NDArray[np.float64]
+    targets: NDArray[np.float64]
+    start_nodes: NDArray[np.intp]
+    target_nodes: NDArray[np.intp]
+    rows: NDArray[np.intp]
+    separation: float
+    quantum: float
+    horizon: float
+    max_expansions: int
+    weight: float = 2.0
+    searches: int = 0
+
+    def field(self, i: int) -> NDArray[np.floating]:
+        return np.asarray(self.roadmap.cost_to_go[self.rows[i]])
+
+
+def _leg_durations(problem: Problem, waypoints: NDArray[np.float64]):
+    """Eq. 10 optimal durations and costs (K-1,) of the legs between waypoints (K, 2)."""
+    if len(waypoints) < 2:
+        return np.zeros(0), np.zeros(0)
+    d = np.diff(waypoints, axis=0)
+    mid = 0.5 * (waypoints[1:] + waypoints[:-1])
+    moving = np.hypot(d[:, 0], d[:, 1]) > 0
+    dur = np.zeros(len(d))
+    cost = np.zeros(len(d))
+    if moving.any():
+        sol = solve_segments(d[moving], problem.wind(mid[moving]), problem.control,
+                             problem.cost, mid[moving])
+        dur[moving] = sol.duration
+        cost[moving] = sol.cost
+    return dur, cost
+
+
+def _unconstrained_path(ctx: _Context, i: int) -> SpaceTimePath | None:
+    nodes = ctx.roadmap.path(int(ctx.start_nodes[i]), int(ctx.target_nodes[i]))
+    if len(nodes) == 0:
+        return None
+    dur, _ = _leg_durations(ctx.problem, ctx.roadmap.grid.coordinates(nodes))
+    arrive = np.concatenate([[0.0], np.cumsum(dur)])
+    return SpaceTimePath(nodes, arrive, arrive.copy(), 0)
+
+
+def _node_trajectory(ctx: _Context, path: SpaceTimePath):
+    pos = ctx.roadmap.grid.coordinates(path.nodes)
+    times = np.column_stack([path.arrive, path.depart]).ravel()
+    return times, np.repeat(pos, 2, axis=0)
+
+
+def _keeps_clear(traj, others: Sequence[tuple[NDArray, NDArray]], separation: float) -> bool:
+    t, p = traj
+    lo, hi = p.min(axis=0) - separation, p.max(axis=0) + separation
+    for tb, pb in others:
+        if np.any(pb.max(axis=0) < lo) or np.any(pb.min(axis=0) > hi):
+            continue
+        if pair_closest_approach(t, p, tb, pb)[0] < separation:
+            return False
+    return True
+
+
+def _plan_one(ctx: _Context, i: int, higher: Sequence[int],
+              trajs: dict[int, tuple[NDArray, NDArray]],
+              paths: dict[int, SpaceTimePath]) -> SpaceTimePath | None:
+    """UAV ``i``'s path keeping clear of the (already planned) UAVs ``higher``."""
+    free = _unconstrained_path(ctx, i)
+    if free is None:
+        return None
+    others = [trajs[j] for j in higher]
+    if _keeps_clear(_node_trajectory(ctx, free), others, ctx.separation):
+        return free
+    res = Reservations(cell_size=ctx.separation + ctx.problem.radius)
+    for j in higher:
+        res.add(j, *trajs[j])
+    ctx.searches += 1
+    return plan_in_spacetime(
+        ctx.edges, ctx.field(i), int(ctx.start_nodes[i]), int(ctx.target_nodes[i]), res,
+        ctx.separation, quantum=ctx.quantum, horizon=ctx.horizon,
+        max_expansions=ctx.max_expansions, weight=ctx.weight)
+
+
+def _prioritized(ctx: _Context, order: list[int], max_restarts: int):
+    failed_last = None
+    for _attempt in range(max_restarts + 1):
+        trajs: dict[int, tuple[NDArray, NDArray]] = {}
+        paths: dict[int, SpaceTimePath] = {}
+        failed = None
+        for rank, i in enumerate(order):
+            path = _plan_one(ctx, i, order[:rank], trajs, paths)
+            if path is None:
+                failed = (i, order[:rank])
+                break
+            paths[i] = path
+            trajs[i] = _node_trajectory(ctx, path)
+        if failed is None:
+            return paths, None
+        failed_last = failed
+        if order[0] == failed[0]:
+            break
+        order = [failed[0]] + [j for j in order if j != failed[0]]
+    return None, failed_last
+
+
+def _pbs(ctx: _Context, order: list[int], max_nodes: int):
+    m = len(order)
+    root_paths = {}
+    for i in order:
+        p = _unconstrained_path(ctx, i)
+        if p is None:
+            return None, (i, [])
+        root_paths[i] = p
+    # a node: (priority pairs (hi, lo), paths)
+    stack: list[tuple[frozenset, dict[int, SpaceTimePath]]] = [(frozenset(), root_paths)]
+    last_fail = None
+    nodes = 0
+
+    def ancestors(prio: frozenset, i: int) -> set[int]:
+        out: set[int] = set()
+        todo = [i]
+        while todo:
+            x = todo.pop()
+            for hi, lo in prio:
+                if lo == x and hi not in out:
+                    out.add(hi)
+                    todo.append(hi)
+        return out
+
+    def descendants(prio: frozenset, i: int) -> set[int]:
+        out: set[int] = set()
+        todo = [i]
+        while todo:
+            x = todo.pop()
+            for hi, lo in prio:
+                if hi == x and lo not in out:
+                    out.add(lo)
+                    todo.append(lo)
+        return out
+
+    while stack and nodes < max_nodes:
+        prio, paths = stack.pop()
+        nodes += 1
+        trajs = {i: _node_trajectory(ctx, paths[i]) for i in range(m)}
+        conflict = _first_conflict(trajs, ctx.separation)
+        if conflict is None:
+            return paths, None
+        a, b = conflict
+        children = []
+        for hi, lo in ((a, b), (b, a)):
+            if lo in ancestors(prio, hi) or hi == lo:
+                continue
+            new_prio = prio | {(hi, lo)}
+            new_paths = dict(paths)
+            new_trajs = dict(trajs)
+            todo = [lo, *sorted(descendants(new_prio, lo) - {lo})]
+            ok = True
+            # replan in an order consistent with the priorities (ancestors first)
+            todo.sort(key=lambda x: len(ancestors(new_prio, x)))
+            for x in todo:
+                up = sorted(ancestors(new_prio, x))
+                if _keeps_clear(new_trajs[x], [new_trajs[j] for j in up], ctx.separation):
+                    continue
+                p = _plan_one(ctx, x, up, new_trajs, new_paths)
+                if p is None:
+                    ok = False
+                    last_fail = (x, up)
+                    break
+                new_paths[x] = p
+                new_trajs[x] = _node_trajectory(ctx, p)
+            if ok:
+                total = sum(float(new_paths[i].arrive[-1]) for i in range(m))
+                children.append((total, new_prio, new_paths))
+        children.sort(key=lambda c: -c[0])  # best pushed last, explored first
+        stack.extend((c[1], c[2]) for c in children)
+    return None, last_fail
+
+
+def _first_conflict(trajs: dict[int, tuple[NDArray, NDArray]], separation: float):
+    keys = sorted(trajs)
+    best = None
+    for ai, a in enumerate(keys):
+        for b in keys[ai + 1:]:
+            if not _keeps_clear(trajs[a], [trajs[b]], separation):
+                d, t, _, _ = pair_closest_approach(*trajs[a], *trajs[b])
+                if best is None or t < best[0]:
+                    best = (t, a, b)
+    return None if best is None else (best[1], best[2])
+
+
+def _schedule(ctx: _Context, i: int, path: SpaceTimePath) -> UAVSchedule:
+    """The flyable schedule: exact start/target, legs of eq. 10 duration, holds absolute."""
+    problem = ctx.problem
+    waypoints = ctx.roadmap.grid.coordinates(path.nodes).astype(float)
+    waypoints[0] = ctx.starts[i]
+    waypoints[-1] = ctx.targets[i]
+    dur, leg_cost = _leg_durations(problem, waypoints)
+    arrive = np.zeros(len(waypoints))
+    depart = np.zeros(len(waypoints))
+    depart[0] = path.depart[0]
+    for k in range(1, len(waypoints)):
+        arrive[k] = depart[k - 1] + dur[k - 1]
+        depart[k] = max(arrive[k], path.depart[k]) if k < len(waypoints) - 1 else arrive[k]
+    wait = depart - arrive
+    wait[0] = depart[0]
+    if isinstance(problem.cost, TimeCost):
+        cost = float(arrive[-1])
+        hold_cost = float(wait.sum())
+    else:
+        rate = problem.cost(waypoints, -problem.wind(waypoints))
+        air_wait = wait.copy()
+        air_wait[0] = 0.0  # before departure the UAV is on the ground
+        hold_cost = float((rate * air_wait).sum())
+        cost = float(leg_cost.sum()) + hold_cost
+    base = float(ctx.roadmap.cost(ctx.start_nodes[i], ctx.target_nodes[i]))
+    return UAVSchedule(i, path.nodes, waypoints, arrive, depart, cost, base, hold_cost)
+
+
+def _describe_failure(ctx: _Context, failed, unconstrained: SeparationReport) -> SeparationError:
+    i, higher = failed
+    conflicts = [c for c in unconstrained.conflicts(ctx.separation) if i in c.uavs]
+    if higher:
+        conflicts = [c for c in conflicts if set(c.uavs) & set(higher)] or conflicts
+    where = "; ".join(c.describe() for c in conflicts[:3])
+    msg = (f"no separated plan within the limits (separation {ctx.separation:g}, horizon "
+           f"{ctx.horizon:g}, {ctx.max_expansions} expansions per search): UAV {i} cannot "
+           f"keep clear of UAV(s) {sorted(higher) if higher else '[]'}")
+    if where:
+        msg += f"; unconstrained, {where}"
+    return SeparationError(msg, conflicts)
+
+
+def check_start_spacing(points: NDArray[np.float64], separation: float, name: str) -> None:
+    """Raise unless every two of ``points`` (M, 2) are at least ``separation`` apart."""
+    if len(points) < 2:
+        return
+    gap = np.hypot(*(points[:, None, :] - points[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(gap, np.inf)
+    if gap.min() < separation:
+        a, b = np.unravel_index(int(np.argmin(gap)), gap.shape)
+        a, b = sorted((int(a), int(b)))
+        raise WindgraphError(
+            f"{name}[{a}] {points[a].tolist()} and {name}[{b}] {points[b].tolist()} are "
+            f"{gap[a, b]:.6g} apart, closer than the separation {separation:g}")
+
+
+def deconflict(
+    problem: Problem,
+    roadmap: Roadmap,
+    starts: ArrayLike,
+    targets: ArrayLike,
+    separation: float,
+    *,
+    method: DeconflictMethod = "prioritized",
+    margin: float | None = None,
+    max_expansions: int = 20_000,
+    max_restarts: int | None = None,
+    horizon: float | None = None,
+) -> SeparatedPlan:
+    """Separated plans for UAVs flying ``starts[i] -> targets[i]`` on ``roadmap``.
+
+    Parameters
+    ----------
+    problem : Problem
+    roadmap : Roadmap
+        Fields rooted at every target's node (as :func:`~windgraph.planner.plan_fleet`
+        builds them); implicit roadmaps work too.
+    starts, targets : array_like, shape (M, 2)
+        Each UAV's start and (assigned) target (length units).
+    separation : float
+        Least distance between any two UAVs at any time (length units), > 0.
+    method : {"prioritized", "pbs"}
+        See the module docstring.
+    margin : float, optional
+        Added to ``separation`` while planning (default ``0.1 * separation``), shrunk to
+        fit starts or targets closer than that.
+    max_expansions : int
+        Expansions per space-time search.
+    max_restarts : int, optional
+        Prioritised planning restarts (default M); for "pbs", the search-tree nodes / 4.
+    horizon : float, optional
+        Latest arrival time considered (default ``3 x`` the longest unconstrained flight
+        plus 20 separations at full speed).
+
+    Raises
+    ------
+    SeparationError
+        When no separated plan is found within the limits; names the UAVs and where.
+    WindgraphError
+        For bad arguments, or starts or targets closer than ``separation``.
+    """
+    if method not in DECONFLICT_METHODS:
+        raise WindgraphError(f"method must be one of {', '.join(DECONFLICT_METHODS)}, "
+                             f"got {method!r}")
+    if not (np.isfinite(separation) and separation > 0):
+        raise WindgraphError(f"separation must be a finite number > 0, got {separation!r}")
+    t_start = time.perf_counter()
+    s = as_points(starts, "starts").reshape(-1, 2)
+    g = as_points(targets, "targets").reshape(-1, 2)
+    if s.shape != g.shape:
+        raise WindgraphError(f"targets must have the shape of starts {s.shape}, got {g.shape}")
+    check_start_spacing(s, separation, "starts")
+    check_start_spacing(g, separation, "targets")
+    m = len(s)
+    grid = roadmap.grid
+    start_nodes = grid.nearest_node(s)
+    target_nodes = grid.nearest_node(g)
+    rows = roadmap.root_index(target_nodes)
+    margin = 0.1 * separation if margin is None else float(margin)
+    if not (np.isfinite(margin) and margin >= 0):
+        raise WindgraphError(f"margin must be a finite number >= 0, got {margin!r}")
+    plan_sep = separation + margin
+    for pts in (grid.coordinates(start_nodes), grid.coordinates(target_nodes)):
+        if m > 1:
+            gap = np.hypot(*(pts[:, None] - pts[None]).transpose(2, 0, 1))
+            np.fill_diagonal(gap, np.inf)
+            plan_sep = min(plan_sep, float(gap.min()) * (1 - 1e-9))
+    plan_sep = max(plan_sep, separation)
+    ctx = _Context(problem, roadmap, EdgeTable(problem, roadmap), s, g, start_nodes,
+                   target_nodes, rows, plan_sep, quantum=0.0, horizon=0.0,
+                   max_expansions=int(max_expansions))
+    free = [_unconstrained_path(ctx, i) for i in range(m)]
+    unreachable = [i for i, p in enumerate(free) if p is None]
+    if unreachable:
+        raise SeparationError(f"UAV(s) {unreachable} cannot reach their targets on the roadmap")
+    speed = problem.control.max_speed
+    longest = max((float(p.arrive[-1]) for p in free if p is not None), default=0.0)
+    ctx.quantum = plan_sep / (4.0 * speed)
+    ctx.horizon = (3.0 * longest + 20.0 * plan_sep / speed) if horizon is None else float(horizon)
+    free_trajs = [_node_trajectory(ctx, p) for p in free if p is not None]
+    unconstrained = separation_report(free_trajs)
+    # longest flights first: they have the fewest ways around the others
+    order = sorted(range(m), key=lambda i: -float(free[i].arrive[-1]))  # type: ignore[union-attr]
+    if method == "prioritized":
+        paths, failed = _prioritized(ctx, order, m if max_restarts is None else max_restarts)
+    else:
+        paths, failed = _pbs(ctx, order, 4 * (m if max_restarts is None else max_restarts) + 4)
+    if paths is None:
+        raise _describe_failure(ctx, failed, unconstrained)
+    schedules = tuple(_schedule(ctx, i, paths[i]) for i in range(m))
+    planned = separation_report([sch.trajectory() for sch in schedules])
+    still = planned.conflicts(separation)
+    if still:
+        raise SeparationError(
+            "the planned trajectories do not keep the separation after placing the exact "
+            f"starts and targets: {'; '.join(c.describe() for c in still[:3])}", still)
+    return SeparatedPlan(separation, plan_sep, method, schedules,
+                         unconstrained.conflicts(separation), planned,
+                         time.perf_counter() - t_start, ctx.searches)
