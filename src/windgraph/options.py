@@ -15,8 +15,8 @@ ShortestPathMethod = Literal["dijkstra", "floyd-warshall", "implicit"]
 SHORTEST_PATH_METHODS: tuple[str, ...] = ("dijkstra", "floyd-warshall", "implicit")
 
 #: Target-assignment rules (``[fleet] assignment``, ``--assignment``).
-AssignmentMethod = Literal["permutations", "hungarian", "bottleneck"]
-ASSIGNMENT_METHODS: tuple[str, ...] = ("permutations", "hungarian", "bottleneck")
+AssignmentMethod = Literal["permutations", "hungarian", "bottleneck", "fixed"]
+ASSIGNMENT_METHODS: tuple[str, ...] = ("permutations", "hungarian", "bottleneck", "fixed")
 
 #: Guidance laws of :class:`windgraph.FleetGuidance` (``--mode``).
 GuidanceMode = Literal["waypoint", "nearest"]

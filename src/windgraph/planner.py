@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from .errors import WindgraphError
 from .fields.shortest_paths import DEFAULT_MEMORY_LIMIT, Method
+from .fleet.deconfliction import DeconflictMethod, SeparatedPlan, deconflict
 from .io.scenario import Scenario
 from .model.problem import AssignmentMethod
 from .offline.roadmap import Roadmap
@@ -61,6 +62,9 @@ class FleetPlan:
     refined : tuple of RefinedPath, shape (M,), optional
         A refined plan's trajectory of each UAV to its assigned target
         (:class:`windgraph.refine.RefinedPath`: times, positions, controls, cost, status).
+    separated : SeparatedPlan or None
+        The deconflicted schedules when the scenario sets ``[fleet] separation``;
+        ``None`` otherwise (every UAV planned as if alone).
     """
 
     scenario: Scenario
@@ -77,6 +81,7 @@ class FleetPlan:
     def graph_costs(self) -> NDArray[np.float64]:
         """The roadmap's cost matrix ``D[start_node_i, target_node_k]``, shape (M, T)."""
         return self.cost_matrix if self.graph_cost_matrix is None else self.graph_cost_matrix
+    separated: SeparatedPlan | None = None
 
     def costs_dict(self) -> dict[str, Any]:
         """The ``windgraph costs --json`` record."""
@@ -93,7 +98,7 @@ class FleetPlan:
         """The ``windgraph plan --json`` record."""
         a = self._require_assignment()
         fleet = self.scenario.require_fleet()
-        return {
+        record: dict[str, Any] = {
             "objective": a.objective,
             "method": a.method,
             "total_cost": a.total_cost,
@@ -110,6 +115,12 @@ class FleetPlan:
                 for i, k in enumerate(a.targets)
             ],
         }
+        if self.separated is not None:
+            sep = self.separated.to_dict()
+            for row, schedule in zip(record["assignment"], sep.pop("uavs"), strict=True):
+                row.update({k: v for k, v in schedule.items() if k != "uav"})
+            record["separation"] = sep
+        return record
 
     def refine_record(self, uav: int) -> dict[str, Any]:
         """What a refined plan adds to UAV ``uav``'s JSON record (nothing for a plain one):
@@ -189,6 +200,7 @@ def plan_fleet(
     assign_targets: bool = True,
     refine: bool = False,
     refine_options: RefineOptions | None = None,
+    deconfliction: DeconflictMethod = "prioritized",
 ) -> FleetPlan:
     """Run the off-line part for a scenario and assign its targets.
 
@@ -214,6 +226,16 @@ def plan_fleet(
     refine_options : RefineOptions, optional
         Settings of the refinement; default the scenario's ``[refine]`` table
         (:meth:`Scenario.refine_options`).
+
+    deconfliction : {"prioritized", "pbs"}
+        How a scenario with ``[fleet] separation`` is deconflicted (see
+        :func:`windgraph.fleet.deconflict`); ignored without one.
+
+    Raises
+    ------
+    SeparationError
+        When the scenario sets a separation that no plan found keeps; it names the UAVs
+        that conflict and where.
 
     Examples
     --------
@@ -244,9 +266,20 @@ def plan_fleet(
         if refine_options is not None:
             raise WindgraphError("refine_options needs refine=True")
         chosen = None
+        separated = None
         if assign_targets:
             chosen = assign(cost_matrix, assignment or fleet.assignment)
-        return FleetPlan(scenario, roadmap, start_nodes, target_nodes, cost_matrix, chosen)
+            if fleet.separation is not None:
+                separated = deconflict(scenario.problem, roadmap, fleet.starts,
+                                       fleet.targets[chosen.targets], fleet.separation,
+                                       method=deconfliction)
+        references = None if separated is None else tuple(separated.references())
+        return FleetPlan(scenario, roadmap, start_nodes, target_nodes, cost_matrix, chosen,
+                         references=references, separated=separated)
+    if fleet.separation is not None:
+        raise WindgraphError(
+            "fleet.separation: refined trajectories are not deconflicted; a separated "
+            "plan follows the roadmap's space-time routes (plan without refine)")
     from .refine import refine_pairs
 
     pairs = refine_pairs(scenario.problem, roadmap, fleet.starts, fleet.targets,
@@ -268,6 +301,7 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
 
     The scenario's ``[simulation]`` settings are the defaults; the plan's
     :attr:`~FleetPlan.references` (if any) are followed unless ``references`` is given.
+    A separated plan's references are recorded at every step.
 
     Examples
     --------
@@ -288,6 +322,11 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
     options.setdefault("max_time", settings.max_time)
     if plan.references is not None:
         options.setdefault("references", plan.references)
+    if plan.separated is not None:
+        options.setdefault("record_interval", options["dt"])
+        if options["max_time"] is None:  # holds included: the last planned arrival, with room
+            options["max_time"] = max(100.0, 3.0 * max(
+                s.arrive[-1] for s in plan.separated.schedules))
     return simulate(
         plan.scenario.problem,
         plan.roadmap,

@@ -131,10 +131,19 @@ class UAVSchedule:
         return times, positions
 
     def reference(self) -> Any:
-        """The flight reference (:class:`windgraph.online.reference.Reference`)."""
+        """The flight reference (:class:`windgraph.online.reference.Reference`).
+
+        ``hold_until`` is the planned departure at the start and at every planned hold,
+        ``-inf`` elsewhere: a UAV that reaches a waypoint a little early or late flies on,
+        so it never needs to hover where the plan does not.
+        """
         from ..online.reference import Reference  # the flight engine's (CONTRACTS.md 1)
 
-        return Reference(self.waypoints.copy(), self.depart.copy())
+        hold = np.full(len(self.waypoints), -np.inf)
+        hold[0] = self.depart[0]
+        for h in self.holds:
+            hold[h.waypoint] = h.end
+        return Reference(self.waypoints.copy(), hold)
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -42,14 +42,23 @@ def check_trajectory_path(path: str | os.PathLike) -> Path:
     return path
 
 
-def write_trajectories(result: SimulationResult, path: str | os.PathLike) -> Path:
+def write_trajectories(result: SimulationResult, path: str | os.PathLike, *,
+                       common_times: bool = False) -> Path:
     """Write every UAV's trajectory to ``path``: CSV (``uav,t,x1,x2,u1,u2``) or ``.npz``.
 
-    The format follows the extension; the file is written whole or not at all.
+    The format follows the extension; the file is written whole or not at all. With
+    ``common_times`` every UAV is sampled at the same times (the union of all recorded
+    times; a UAV whose flight ended holds its last position), as a separated fleet's
+    record is written (:func:`windgraph.fleet.flown.common_time_table`).
     """
     path = check_trajectory_path(path)
     suffix = path.suffix.lower()
-    table = trajectory_table(result)
+    if common_times:
+        from ..fleet.flown import common_time_table
+
+        table = common_time_table(result)
+    else:
+        table = trajectory_table(result)
     if suffix == ".csv":
         buf = io.StringIO()
         buf.write("uav,t,x1,x2,u1,u2\n")

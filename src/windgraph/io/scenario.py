@@ -11,6 +11,7 @@ key path (``grid.radius: must be > 0, got -1``). The format (see ``docs/scenario
     [cost]     kind = "time" | "fuel"
     [[barrier]] kind = "halfplanes" (a, b) | "polygon" (vertices) | "circle" (center, radius)
     [fleet]    starts, targets, assignment = "permutations" | "hungarian" | "bottleneck"
+               | "fixed", separation = D      (optional; > 0)
     [simulation]  dt, arrival_tolerance, max_time     (all optional)
     [refine]   options of the refinement stage (windgraph.refine.RefineOptions; optional)
 """
@@ -243,7 +244,7 @@ def _barriers(raw: Mapping) -> tuple:
 def _fleet(raw: Mapping, problem: Problem) -> Fleet | None:
     if "fleet" not in raw:
         return None
-    t = _check_keys(raw["fleet"], "fleet", ("starts", "targets"), ("assignment",))
+    t = _check_keys(raw["fleet"], "fleet", ("starts", "targets"), ("assignment", "separation"))
     starts = _array(t["starts"], "fleet.starts", (None, 2))
     targets = _array(t["targets"], "fleet.targets", (None, 2))
     assignment = t.get("assignment", "permutations")
@@ -263,7 +264,29 @@ def _fleet(raw: Mapping, problem: Problem) -> Fleet | None:
     if len(targets) < len(starts):
         raise ScenarioError("fleet.targets", f"{len(targets)} targets for {len(starts)} UAVs: "
                                              "each UAV needs its own target")
-    return Fleet(starts, targets, assignment)
+    if assignment == "fixed" and len(targets) != len(starts):
+        raise ScenarioError("fleet.targets", f"assignment 'fixed' sends UAV i to target i: "
+                                             f"needs as many targets as UAVs, got "
+                                             f"{len(targets)} for {len(starts)}")
+    separation = None
+    if "separation" in t:
+        separation = _number(t["separation"], "fleet.separation", positive=True)
+        for name, pts in (("starts", starts), ("targets", targets)):
+            _check_spacing(pts, separation, name)
+    return Fleet(starts, targets, assignment, separation=separation)
+
+
+def _check_spacing(points: NDArray[np.float64], separation: float, name: str) -> None:
+    """Reject two of ``points`` (K, 2) closer than ``separation`` (no plan could separate them)."""
+    if len(points) < 2:
+        return
+    gap = np.hypot(*(points[:, None, :] - points[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(gap, np.inf)
+    if gap.min() < separation:
+        a, b = sorted(int(k) for k in np.unravel_index(int(np.argmin(gap)), gap.shape))
+        raise ScenarioError(f"fleet.{name}[{b}]", f"{points[b].tolist()} is {gap[a, b]:.6g} "
+                                                  f"from fleet.{name}[{a}] {points[a].tolist()}, "
+                                                  f"closer than fleet.separation = {separation:g}")
 
 
 def _simulation(raw: Mapping) -> SimulationSettings:

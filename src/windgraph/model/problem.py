@@ -135,13 +135,18 @@ class Fleet:
         Initial positions ``I_i`` (length units).
     targets : ndarray, shape (T, 2)
         Target positions, ``T >= M``.
-    assignment : {"permutations", "hungarian", "bottleneck"}
+    assignment : {"permutations", "hungarian", "bottleneck", "fixed"}
+        ``"fixed"``: UAV ``i`` goes to target ``i``.
+    separation : float or None
+        Least distance between any two UAVs at any time (length units); ``None``: no
+        separation constraint (each UAV planned as if alone).
     """
 
     starts: NDArray[np.float64]
     targets: NDArray[np.float64]
     assignment: AssignmentMethod = "permutations"
     arrival_tolerance: float | None = field(default=None)
+    separation: float | None = None
 
     @property
     def n_uavs(self) -> int:

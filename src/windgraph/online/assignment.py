@@ -13,6 +13,10 @@ Given the estimated cost matrix ``C[i, k] = D[node(I_i), node(T_k)]`` of shape (
     the smallest sum: a threshold search with maximum bipartite matchings, then a
     Hungarian solve restricted to the optimal threshold. Exact.
 
+``"fixed"``
+    UAV ``i`` goes to target ``i`` (needs as many targets as UAVs); the classic
+    benchmarks where the pairing is part of the problem (a swap, a formation).
+
 Unreachable pairs (``inf``) are never assigned. When no assignment serves every UAV an
 :class:`~windgraph.errors.AssignmentError` names the UAVs that cannot be served.
 """
@@ -165,7 +169,23 @@ def assign_bottleneck(costs: ArrayLike) -> Assignment:
     return Assignment(targets, c[np.arange(m), targets], "bottleneck", "bottleneck")
 
 
+def assign_fixed(costs: ArrayLike) -> Assignment:
+    """UAV ``i`` to target ``i``: needs a square cost matrix, every diagonal entry finite."""
+    c = _validate(costs)
+    m, t = c.shape
+    if m != t:
+        raise AssignmentError(f"assignment 'fixed' sends UAV i to target i: needs as many "
+                              f"targets as UAVs, got {t} targets for {m} UAVs")
+    diag = np.diagonal(c).copy()
+    stranded = tuple(int(i) for i in np.flatnonzero(~np.isfinite(diag)))
+    if stranded:
+        raise AssignmentError(f"assignment 'fixed': UAV(s) {list(stranded)} cannot reach "
+                              "their own target", unserved=stranded)
+    return Assignment(np.arange(m, dtype=np.intp), diag, "fixed", "sum")
+
+
 _METHODS = {
+    "fixed": assign_fixed,
     "permutations": assign_permutations,
     "hungarian": assign_hungarian,
     "bottleneck": assign_bottleneck,
@@ -179,7 +199,7 @@ def assign(costs: ArrayLike, method: AssignmentMethod = "hungarian") -> Assignme
     ----------
     costs : array_like, shape (M, T)
         Estimated costs, ``inf`` where a UAV cannot reach a target.
-    method : {"permutations", "hungarian", "bottleneck"}
+    method : {"permutations", "hungarian", "bottleneck", "fixed"}
 
     Examples
     --------
