@@ -3,8 +3,8 @@
 ::
 
     windgraph costs     SCENARIO.toml [--method dijkstra|floyd-warshall] [--json]
-    windgraph plan      SCENARIO.toml [--assignment permutations|hungarian|bottleneck] [--json]
-                                      [--refine]
+    windgraph plan      SCENARIO.toml [--assignment permutations|hungarian|bottleneck|fixed]
+                                      [--json] [--refine]
     windgraph simulate  SCENARIO.toml [--dt 0.001] [--mode waypoint|nearest] [--json]
                                       [--trajectories FILE.csv|FILE.npz] [--refine]
     windgraph roadmap   SCENARIO.toml --out FILE [--targets fleet|all|POSITIONS.csv|.npy]
@@ -243,6 +243,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     refined = plan.refined is not None
     _say(f"assignment: {record['method']} (objective: {record['objective']})"
           + (", on refined costs" if refined else ""))
+    if plan.separated is not None:
+        _print_separated(record)
+        return 0
     _say(f"{'uav':>4} {'start':>18} {'target':>18} {'estimated cost':>15}"
           + (f" {'graph cost':>11} refinement" if refined else ""))
     for row in record["assignment"]:
@@ -256,6 +259,30 @@ def _refine_text(row: dict[str, Any]) -> str:
     graph = row["graph_cost"]
     why = f" ({row['refine_reason']})" if row["refine_reason"] else ""
     return f" {_fmt(math.inf if graph is None else graph, 11)} {row['refine_status']}{why}"
+
+
+def _distance(x: float | None) -> str:
+    return "none (a single UAV)" if x is None else f"{x:.4f}"
+
+
+def _print_separated(record: dict[str, Any]) -> None:
+    sep = record["separation"]
+    _say(f"separation {sep['separation']:g} ({sep['method']}, planned with "
+          f"{sep['planning_separation']:g}); {len(sep['resolved_conflicts'])} conflict(s) of "
+          f"the unconstrained plan resolved")
+    _say(f"{'uav':>4} {'start':>18} {'target':>18} {'optimum':>9} {'planned':>9} "
+          f"{'delay':>8} {'holds':>6} {'hold cost':>9} {'detour':>9}")
+    for row in record["assignment"]:
+        _say(f"{row['uav']:>4} {_point(row['start']):>18} {_point(row['target']):>18} "
+              f"{row['unconstrained_cost']:9.4f} {row['cost']:9.4f} "
+              f"{row['departure_delay']:8.3f} {len(row['holds']):>6} {row['hold_cost']:9.4f} "
+              f"{row['detour_cost']:9.4f}")
+        for h in row["holds"]:
+            _say(f"{'':>6}hold at {_point(h['position'])} from t = {h['from']:.3f} "
+                  f"until {h['until']:.3f}")
+    _say(f"total {sep['total_cost']:.4f} (unconstrained {sep['unconstrained_total_cost']:.4f}, "
+          f"+{100 * sep['added_cost_fraction']:.2f} %), planned min separation "
+          f"{_distance(sep['planned_min_separation'])}")
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -275,11 +302,24 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.trajectories:
         from .io.export import write_trajectories
 
-        write_trajectories(result, args.trajectories)
+        write_trajectories(result, args.trajectories,
+                           common_times=plan.separated is not None)
     record = result.to_dict()
     record["mode"] = args.mode
     for row in record["uavs"]:
         row.update(plan.refine_record(row["uav"]))
+    kept = True
+    if plan.separated is not None:
+        from .fleet.flown import flown_separation
+
+        flown = flown_separation(result)
+        separation = plan.separated.separation
+        kept = flown.fleet >= separation
+        for row, d in zip(record["uavs"], flown.per_uav, strict=True):
+            row["min_separation"] = float(d) if np.isfinite(d) else None
+        record["min_separation"] = flown.fleet if np.isfinite(flown.fleet) else None
+        record["separation"] = separation
+        record["separation_kept"] = bool(kept)
     if args.json:
         _say(json_dumps(record))
     else:
@@ -294,7 +334,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                   f"{f.time:9.3f} {f.fuel:9.3f} {f.path_length:9.3f} {f.realised_cost:9.4f} "
                   f"{f.estimated_cost:9.4f}" + (_refine_text(row) if refined else "")
                   + ("" if f.arrived else f"  ({f.reason})"))
-    return 0 if result.all_arrived else 1
+        if plan.separated is not None:
+            print(f"flown min separation {_distance(record['min_separation'])} (required "
+                  f"{record['separation']:g}): {'kept' if kept else 'VIOLATED'}")
+    return 0 if result.all_arrived and kept else 1
 
 
 def _target_nodes(args: argparse.Namespace, scenario: Scenario):

@@ -51,6 +51,7 @@ class SeparationError(WindgraphError):
     """No separated plan exists within the limits; ``conflicts`` say who and where."""
 
     def __init__(self, message: str, conflicts: Sequence[Conflict] = ()) -> None:
+        #: the conflicts named in the message: who, when and where
         self.conflicts = tuple(conflicts)
         super().__init__(message)
 
@@ -181,6 +182,8 @@ class SeparatedPlan:
         Wall time of the deconfliction.
     searches : int
         Space-time searches run (UAVs whose optimal path had to change, with restarts).
+    unconstrained_routes : tuple of ndarray, shape (K_i, 2)
+        Each UAV's unconstrained roadmap route (node positions), for comparison.
     """
 
     separation: float
@@ -191,6 +194,7 @@ class SeparatedPlan:
     planned: SeparationReport = field(repr=False)
     seconds: float
     searches: int
+    unconstrained_routes: tuple[NDArray[np.float64], ...] = field(default=(), repr=False)
 
     @property
     def total_cost(self) -> float:
@@ -382,6 +386,8 @@ def _pbs(ctx: _Context, order: list[int], max_nodes: int):
         if conflict is None:
             return paths, None
         a, b = conflict
+        if last_fail is None:
+            last_fail = (b, [a])
         children = []
         for hi, lo in ((a, b), (b, a)):
             if lo in ancestors(prio, hi) or hi == lo:
@@ -580,6 +586,7 @@ def deconflict(
         raise SeparationError(
             "the planned trajectories do not keep the separation after placing the exact "
             f"starts and targets: {'; '.join(c.describe() for c in still[:3])}", still)
+    routes = tuple(grid.coordinates(p.nodes) for p in free if p is not None)
     return SeparatedPlan(separation, plan_sep, method, schedules,
                          unconstrained.conflicts(separation), planned,
-                         time.perf_counter() - t_start, ctx.searches)
+                         time.perf_counter() - t_start, ctx.searches, routes)

@@ -1,0 +1,283 @@
+"""Fleet separation: the closed-form closest approach, the space-time planners, the
+scenario keys and the plan/CLI outputs.
+
+Tolerances, each for one quantity:
+* ``DIST_TOL`` closed-form vs brute-force distances (the brute force samples 20,001
+  points per segment, so its own error is below ``|dv| T / 2e4``);
+* separations are asserted ``>= D`` exactly (the planner keeps ``D + margin``).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from windgraph.cli import main
+from windgraph.errors import AssignmentError, ScenarioError, WindgraphError
+from windgraph.fleet import (
+    SeparationError,
+    common_samples,
+    deconflict,
+    pair_closest_approach,
+    sampled_separation_report,
+    segment_closest_approach,
+    separation_report,
+)
+from windgraph.fleet.spacetime import Reservations
+from windgraph.io.scenario import scenario_from_dict
+from windgraph.online.assignment import assign
+from windgraph.planner import plan_fleet, scenario_roadmap
+
+DIST_TOL = 1e-3
+RNG_SEED = 20261215
+
+finite = st.floats(-50, 50, allow_nan=False, allow_infinity=False)
+
+
+# --- the closed form -----------------------------------------------------------------
+@given(finite, finite, finite, finite, st.floats(0, 20))
+def test_segment_closest_approach_matches_brute_force(x, y, vx, vy, T):
+    d, t = segment_closest_approach([x, y], [vx, vy], T)
+    s = np.linspace(0.0, T, 20_001)
+    brute = np.hypot(x + vx * s, y + vy * s)
+    assert d <= brute.min() + 1e-9  # never larger than any sample
+    assert d >= brute.min() - (np.hypot(vx, vy) * T / 2e4 + 1e-9)
+    assert 0.0 <= t <= T
+    assert np.hypot(x + vx * t, y + vy * t) == pytest.approx(d, abs=1e-9)
+
+
+def test_segment_closest_approach_hand_solved():
+    # head-on at relative speed 2 from 10 apart, offset 3 sideways: 3 at t = 5
+    d, t = segment_closest_approach([-10.0, 3.0], [2.0, 0.0], 100.0)
+    assert (d, t) == (pytest.approx(3.0), pytest.approx(5.0))
+    # the same pass cut short at t = 2: still 6 away along x
+    d, t = segment_closest_approach([-10.0, 3.0], [2.0, 0.0], 2.0)
+    assert (d, t) == (pytest.approx(np.hypot(6.0, 3.0)), pytest.approx(2.0))
+    # no relative motion: the initial distance
+    d, t = segment_closest_approach([3.0, 4.0], [0.0, 0.0], 5.0)
+    assert (d, t) == (pytest.approx(5.0), 0.0)
+
+
+def _random_trajectory(rng, k, t_end):
+    times = np.sort(np.concatenate([[0.0], rng.uniform(0, t_end, k - 1)]))
+    return times, rng.uniform(-10, 10, (k, 2))
+
+
+def _brute_pair(ta, pa, tb, pb, t_end):
+    s = np.linspace(0.0, t_end, 200_001)
+    a = np.column_stack([np.interp(s, ta, pa[:, 0]), np.interp(s, ta, pa[:, 1])])
+    b = np.column_stack([np.interp(s, tb, pb[:, 0]), np.interp(s, tb, pb[:, 1])])
+    return np.hypot(*(a - b).T).min()
+
+
+def test_pair_closest_approach_matches_sampling_and_holds_at_the_end():
+    rng = np.random.default_rng(RNG_SEED)
+    for _ in range(20):
+        ta, pa = _random_trajectory(rng, 6, 5.0)
+        tb, pb = _random_trajectory(rng, 4, 8.0)  # a ends at <= 5 and then holds
+        d, t, xa, xb = pair_closest_approach(ta, pa, tb, pb)
+        assert d == pytest.approx(_brute_pair(ta, pa, tb, pb, 9.0), abs=DIST_TOL)
+        assert np.hypot(*(xa - xb)) == pytest.approx(d, abs=1e-9)
+
+
+def test_sampled_report_equals_the_exact_report():
+    rng = np.random.default_rng(RNG_SEED + 1)
+    trajs = [_random_trajectory(rng, 5, 4.0) for _ in range(5)]
+    exact = separation_report(trajs)
+    times, positions = common_samples(trajs)
+    sampled = sampled_separation_report(times, positions, chunk=3)
+    np.testing.assert_allclose(sampled.pair_distance, exact.pair_distance, atol=1e-9)
+    np.testing.assert_allclose(sampled.per_uav, exact.pair_distance.min(axis=1), atol=1e-9)
+    assert sampled.fleet == pytest.approx(exact.fleet, abs=1e-9)
+
+
+def test_reservation_intervals_and_motions_are_the_closed_form():
+    res = Reservations(cell_size=2.0)
+    # a UAV crossing x = 0..10 along x2 = 0 at speed 1, then holding at (10, 0)
+    res.add(0, np.array([0.0, 10.0]), np.array([[0.0, 0.0], [10.0, 0.0]]))
+    x = np.array([5.0, 3.0])
+    idx = res.near(x, 5.0)
+    iv = res.unsafe_intervals(x, 5.0, idx)  # |(t - 5, -3)| < 5  <=>  1 < t < 9
+    np.testing.assert_allclose(iv, [[1.0, 9.0]])
+    # a UAV standing at the target (10, 0) from t = 10 on: unsafe for ever near it
+    iv = res.unsafe_intervals(np.array([10.0, 1.0]), 2.0, res.near(np.array([10.0, 1.0]), 2.0))
+    assert iv[-1, 1] == np.inf
+    # a motion flying down x1 = 5 from x2 = 3 at speed 1, leaving at t = 0: relative
+    # position (5 - t, 3 - t), closest sqrt 2 at t = 4; leaving at t = 20: 5 from the hold
+    vel = np.array([[0.0, -1.0], [0.0, -1.0]])
+    depart, duration = np.array([0.0, 20.0]), np.array([6.0, 6.0])
+    near = res.near(x, 10.0)
+    assert res.motion_conflicts(x, vel, depart, duration, 1.5, near).tolist() == [True, False]
+    assert res.motion_conflicts(x, vel, depart, duration, 1.4, near).tolist() == [False, False]
+
+
+# --- scenarios -----------------------------------------------------------------------
+def _scenario(starts, targets, separation=None, assignment="fixed", barriers=(),
+              bounds=((-10.0, 10.0), (-10.0, 10.0)), nodes=(21, 21), radius=1.5):
+    fleet = {"starts": [list(map(float, s)) for s in starts],
+             "targets": [list(map(float, t)) for t in targets], "assignment": assignment}
+    if separation is not None:
+        fleet["separation"] = separation
+    raw = {"domain": {"bounds": [list(b) for b in bounds]},
+           "grid": {"nodes": list(nodes), "radius": radius},
+           "wind": {"kind": "uniform", "velocity": [1.0, 0.5]},
+           "control": {"kind": "box", "umax": [5.0, 5.0]}, "cost": {"kind": "time"},
+           "fleet": fleet, "simulation": {"dt": 0.001}}
+    if barriers:
+        raw["barrier"] = list(barriers)
+    return scenario_from_dict(raw)
+
+
+PLUS = [(8, 0), (0, 8), (-8, 0), (0, -8)]
+ANTIPODES = [(-8, 0), (0, -8), (8, 0), (0, 8)]
+
+
+@pytest.fixture(scope="module")
+def swap():
+    return _scenario(PLUS, ANTIPODES, separation=3.0)
+
+
+def test_scenario_reads_separation_and_fixed(swap):
+    assert swap.fleet.separation == 3.0
+    assert swap.fleet.assignment == "fixed"
+    assert _scenario(PLUS, ANTIPODES).fleet.separation is None
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, "3", True])
+def test_scenario_rejects_a_bad_separation(value):
+    with pytest.raises(ScenarioError, match="fleet.separation"):
+        _scenario(PLUS, ANTIPODES, separation=value)
+
+
+def test_scenario_rejects_starts_or_targets_closer_than_the_separation():
+    with pytest.raises(ScenarioError, match=r"fleet.starts\[1\].*closer than fleet.separation"):
+        _scenario([(0, 0), (2, 0)], [(5, 5), (-5, -5)], separation=3.0)
+    with pytest.raises(ScenarioError, match=r"fleet.targets\[1\].*closer than"):
+        _scenario([(0, 0), (5, 0)], [(5, 5), (5, 6)], separation=3.0)
+
+
+def test_fixed_assignment_needs_as_many_targets_as_uavs():
+    with pytest.raises(ScenarioError, match="fleet.targets: assignment 'fixed'"):
+        _scenario(PLUS[:2], ANTIPODES[:3])
+    a = assign(np.array([[1.0, 0.5], [0.2, 3.0]]), "fixed")
+    assert a.targets.tolist() == [0, 1] and a.costs.tolist() == [1.0, 3.0]
+    with pytest.raises(AssignmentError, match=r"UAV\(s\) \[1\] cannot reach"):
+        assign(np.array([[1.0, 0.5], [0.2, np.inf]]), "fixed")
+
+
+# --- planning ------------------------------------------------------------------------
+@pytest.mark.parametrize("method", ["prioritized", "pbs"])
+def test_swap_plans_are_separated_and_close_to_optimal(swap, method):
+    plan = plan_fleet(swap, deconfliction=method)
+    sep = plan.separated
+    assert sep is not None and sep.method == method
+    assert len(sep.resolved_conflicts) > 0  # the unconstrained plan collides at the centre
+    # re-checked independently: exact closest approach of the planned trajectories
+    report = separation_report([s.trajectory() for s in sep.schedules])
+    assert report.fleet >= 3.0
+    for s in sep.schedules:
+        assert s.cost >= s.unconstrained_cost - 1e-9
+        assert s.arrive[-1] == pytest.approx(s.cost)  # time objective: the arrival
+        assert s.added_cost == pytest.approx(s.hold_cost + s.detour_cost)
+        np.testing.assert_array_equal(s.waypoints[0], swap.fleet.starts[s.uav])
+        np.testing.assert_array_equal(s.waypoints[-1], swap.fleet.targets[s.uav])
+    assert sep.added_fraction < 0.5
+
+
+def test_unconstrained_paths_are_taken_when_nothing_conflicts():
+    sc = _scenario([(-8, -8), (8, 8)], [(-8, 8), (8, -8)], separation=2.0)
+    plan = plan_fleet(sc)
+    assert plan.separated.resolved_conflicts == () and plan.separated.searches == 0
+    for i, s in enumerate(plan.separated.schedules):
+        path = plan.roadmap.path(int(plan.start_nodes[i]), int(plan.target_nodes[i]))
+        np.testing.assert_array_equal(s.nodes, path)
+        assert s.departure_delay == 0.0 and s.holds == ()
+        assert s.cost == pytest.approx(s.unconstrained_cost, rel=1e-12)
+
+
+def test_no_separation_leaves_the_plan_as_it_was(swap):
+    plain = _scenario(PLUS, ANTIPODES)
+    plan = plan_fleet(plain)
+    assert plan.separated is None
+    record = plan.plan_dict()
+    assert set(record) == {"objective", "method", "total_cost", "makespan", "assignment"}
+    assert set(record["assignment"][0]) == {"uav", "start", "target_index", "target",
+                                            "estimated_cost"}
+
+
+def test_an_impossible_swap_names_the_uavs_and_where():
+    # a corridor one node wide: two UAVs cannot pass each other 3 apart
+    corridor = [{"kind": "halfplanes", "a": [[0.0, 1.0]], "b": [2.5]},
+                {"kind": "halfplanes", "a": [[0.0, -1.0]], "b": [-1.5]}]
+    sc = _scenario([(2, 2), (18, 2)], [(18, 2), (2, 2)], separation=3.0, barriers=corridor,
+                   bounds=((0.0, 20.0), (0.0, 4.0)), nodes=(21, 5))
+    with pytest.raises(SeparationError, match=r"UAV \d cannot keep clear of UAV\(s\) \[\d\]") as exc:
+        plan_fleet(sc)
+    assert exc.value.conflicts and set(exc.value.conflicts[0].uavs) == {0, 1}
+    assert "near (" in str(exc.value)
+
+
+def test_deconflict_validates_its_arguments(swap):
+    roadmap = scenario_roadmap(swap)
+    s, t = swap.fleet.starts, swap.fleet.targets
+    with pytest.raises(WindgraphError, match="separation must be"):
+        deconflict(swap.problem, roadmap, s, t, 0.0)
+    with pytest.raises(WindgraphError, match="method must be one of"):
+        deconflict(swap.problem, roadmap, s, t, 1.0, method="orca")  # type: ignore[arg-type]
+    with pytest.raises(WindgraphError, match=r"starts\[0\].*closer than the separation"):
+        deconflict(swap.problem, roadmap, s, t, 20.0)
+
+
+# --- command line --------------------------------------------------------------------
+def _write(tmp_path, scenario_text):
+    path = tmp_path / "sc.toml"
+    path.write_text(scenario_text)
+    return path
+
+
+SWAP_TOML = """
+[domain]
+bounds = [[-10.0, 10.0], [-10.0, 10.0]]
+[grid]
+nodes = [21, 21]
+radius = 1.5
+[wind]
+kind = "uniform"
+velocity = [1.0, 0.5]
+[control]
+kind = "box"
+umax = [5.0, 5.0]
+[cost]
+kind = "time"
+[fleet]
+starts = [[8.0, 0.0], [0.0, 8.0], [-8.0, 0.0], [0.0, -8.0]]
+targets = [[-8.0, 0.0], [0.0, -8.0], [8.0, 0.0], [0.0, 8.0]]
+assignment = "fixed"
+separation = SEP
+"""
+
+
+def test_cli_plan_json_reports_delays_holds_and_added_cost(tmp_path, capsys):
+    path = _write(tmp_path, SWAP_TOML.replace("SEP", "3.0"))
+    assert main(["plan", str(path), "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    sep = record["separation"]
+    assert sep["separation"] == 3.0 and sep["planned_min_separation"] >= 3.0
+    assert sep["resolved_conflicts"] and {"uavs", "position", "time"} <= set(
+        sep["resolved_conflicts"][0])
+    for row in record["assignment"]:
+        assert {"departure_delay", "holds", "cost", "unconstrained_cost", "added_cost",
+                "hold_cost", "detour_cost"} <= set(row)
+    assert sep["total_cost"] == pytest.approx(sum(r["cost"] for r in record["assignment"]))
+
+
+def test_cli_rejects_close_starts_with_one_line(tmp_path, capsys):
+    path = _write(tmp_path, SWAP_TOML.replace("SEP", "20.0"))
+    assert main(["plan", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("windgraph: error: fleet.starts[") and "closer than" in err
+    assert err.count("\n") == 1
