@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 from _measure import machine, peak_rss_mib
 
+from windgraph.fleet import SeparationError
 from windgraph.fleet.flown import flown_separation
 from windgraph.fleet.reactive import fly_reactive
 from windgraph.io.scenario import load_scenario, scenario_from_dict
@@ -102,8 +103,15 @@ def scenario_run(path: Path, methods: tuple[str, ...], reactive: bool = True) ->
                     "separation": scenario.require_fleet().separation}
     plan = None
     for method in methods:
-        plan = plan_fleet(scenario, roadmap=roadmap, deconfliction=method)
-        record[method] = {**_planned(plan, roadmap_seconds), **_flown(plan)}
+        t0 = time.perf_counter()
+        try:
+            found = plan_fleet(scenario, roadmap=roadmap, deconfliction=method)
+        except SeparationError as exc:  # a measured outcome: this planner found none
+            record[method] = {"failed": str(exc),
+                              "deconflict_seconds": round(time.perf_counter() - t0, 3)}
+            continue
+        plan = plan or found
+        record[method] = {**_planned(found, roadmap_seconds), **_flown(found)}
     if reactive and plan is not None:
         record["orca"] = _reactive(scenario, roadmap, plan)
     return record

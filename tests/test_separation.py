@@ -281,3 +281,48 @@ def test_cli_rejects_close_starts_with_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("windgraph: error: fleet.starts[") and "closer than" in err
     assert err.count("\n") == 1
+
+
+# --- flown -----------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def flown_swap(swap):
+    from windgraph.planner import fly
+
+    plan = plan_fleet(swap)
+    return plan, fly(plan)
+
+
+def test_flown_swap_keeps_the_separation_pairwise(flown_swap):
+    plan, result = flown_swap
+    assert result.dt == 0.001 and result.all_arrived
+    # independently of the module under test: every pair on a dense common time grid
+    t_end = max(f.time for f in result.flights)
+    times = np.linspace(0.0, t_end + 1.0, 40_001)
+    positions = result.sample(times)  # (n, M, 2), each held at its target after arrival
+    for a in range(4):
+        for b in range(a + 1, 4):
+            gap = np.hypot(*(positions[:, a] - positions[:, b]).T)
+            assert gap.min() >= 3.0, (a, b, gap.min())
+    from windgraph.fleet.flown import flown_separation
+
+    flown = flown_separation(result)
+    dense = min(np.hypot(*(positions[:, a] - positions[:, b]).T).min()
+                for a in range(4) for b in range(a + 1, 4))
+    assert 3.0 <= flown.fleet <= dense + 1e-9  # the exact minimum is below any sample's
+    # flown as planned: arrival times within a few steps of the schedule
+    for f, s in zip(result.flights, plan.separated.schedules, strict=True):
+        assert f.time == pytest.approx(s.arrive[-1], abs=0.01)
+
+
+def test_cli_simulate_json_adds_min_separation_and_common_time_csv(tmp_path, capsys):
+    path = _write(tmp_path, SWAP_TOML.replace("SEP", "3.0"))
+    csv = tmp_path / "t.csv"
+    assert main(["simulate", str(path), "--json", "--trajectories", str(csv)]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["separation_kept"] and record["min_separation"] >= 3.0
+    assert min(u["min_separation"] for u in record["uavs"]) == pytest.approx(
+        record["min_separation"])
+    table = np.loadtxt(csv, delimiter=",", skiprows=1)
+    times = [table[table[:, 0] == k, 1] for k in range(4)]
+    for t in times[1:]:
+        np.testing.assert_array_equal(t, times[0])  # every UAV at the same times

@@ -251,7 +251,8 @@ class _Context:
     quantum: float
     horizon: float
     max_expansions: int
-    weight: float = 2.0
+    weight: float = 1.3
+    required: float = 0.0
     searches: int = 0
 
     def field(self, i: int) -> NDArray[np.floating]:
@@ -460,13 +461,13 @@ def _schedule(ctx: _Context, i: int, path: SpaceTimePath) -> UAVSchedule:
 
 def _describe_failure(ctx: _Context, failed, unconstrained: SeparationReport) -> SeparationError:
     i, higher = failed
-    conflicts = [c for c in unconstrained.conflicts(ctx.separation) if i in c.uavs]
+    conflicts = [c for c in unconstrained.conflicts(ctx.required) if i in c.uavs]
     if higher:
         conflicts = [c for c in conflicts if set(c.uavs) & set(higher)] or conflicts
     where = "; ".join(c.describe() for c in conflicts[:3])
-    msg = (f"no separated plan within the limits (separation {ctx.separation:g}, horizon "
-           f"{ctx.horizon:g}, {ctx.max_expansions} expansions per search): UAV {i} cannot "
-           f"keep clear of UAV(s) {sorted(higher) if higher else '[]'}")
+    msg = (f"no separated plan within the limits (separation {ctx.required:g}, planned with "
+           f"{ctx.separation:g}; horizon {ctx.horizon:g}, {ctx.max_expansions} expansions per "
+           f"search): UAV {i} cannot keep clear of UAV(s) {sorted(higher) if higher else '[]'}")
     if where:
         msg += f"; unconstrained, {where}"
     return SeparationError(msg, conflicts)
@@ -498,6 +499,7 @@ def deconflict(
     max_expansions: int = 20_000,
     max_restarts: int | None = None,
     horizon: float | None = None,
+    weight: float = 1.3,
 ) -> SeparatedPlan:
     """Separated plans for UAVs flying ``starts[i] -> targets[i]`` on ``roadmap``.
 
@@ -519,10 +521,14 @@ def deconflict(
     max_expansions : int
         Expansions per space-time search.
     max_restarts : int, optional
-        Prioritised planning restarts (default M); for "pbs", the search-tree nodes / 4.
+        Prioritised planning restarts (default M); for "pbs", the search-tree nodes / 8.
     horizon : float, optional
         Latest arrival time considered (default ``3 x`` the longest unconstrained flight
         plus 20 separations at full speed).
+    weight : float
+        Heuristic weight of each space-time search (weighted A*, ``>= 1``): each UAV's
+        plan costs at most ``weight`` times its best among the others' reservations;
+        larger is faster.
 
     Raises
     ------
@@ -536,6 +542,8 @@ def deconflict(
                              f"got {method!r}")
     if not (np.isfinite(separation) and separation > 0):
         raise WindgraphError(f"separation must be a finite number > 0, got {separation!r}")
+    if not (np.isfinite(weight) and weight >= 1):
+        raise WindgraphError(f"weight must be a finite number >= 1, got {weight!r}")
     t_start = time.perf_counter()
     s = as_points(starts, "starts").reshape(-1, 2)
     g = as_points(targets, "targets").reshape(-1, 2)
@@ -560,7 +568,8 @@ def deconflict(
     plan_sep = max(plan_sep, separation)
     ctx = _Context(problem, roadmap, EdgeTable(problem, roadmap), s, g, start_nodes,
                    target_nodes, rows, plan_sep, quantum=0.0, horizon=0.0,
-                   max_expansions=int(max_expansions))
+                   max_expansions=int(max_expansions), weight=float(weight),
+                   required=float(separation))
     free = [_unconstrained_path(ctx, i) for i in range(m)]
     unreachable = [i for i, p in enumerate(free) if p is None]
     if unreachable:
@@ -576,7 +585,7 @@ def deconflict(
     if method == "prioritized":
         paths, failed = _prioritized(ctx, order, m if max_restarts is None else max_restarts)
     else:
-        paths, failed = _pbs(ctx, order, 4 * (m if max_restarts is None else max_restarts) + 4)
+        paths, failed = _pbs(ctx, order, 8 * (m if max_restarts is None else max_restarts) + 8)
     if paths is None:
         raise _describe_failure(ctx, failed, unconstrained)
     schedules = tuple(_schedule(ctx, i, paths[i]) for i in range(m))

@@ -154,15 +154,15 @@ class Reservations:
         hit &= end > start
         if not hit.any():
             return np.zeros((0, 2))
-        iv = np.column_stack([start[hit], end[hit]])
-        iv = iv[np.argsort(iv[:, 0])]
-        merged = [iv[0].copy()]
-        for s, e in iv[1:]:
-            if s <= merged[-1][1]:
-                merged[-1][1] = max(merged[-1][1], e)
-            else:
-                merged.append(np.array([s, e]))
-        return np.asarray(merged)
+        order = np.argsort(start[hit], kind="stable")
+        st_, en = start[hit][order], end[hit][order]
+        reach = np.maximum.accumulate(en)
+        new = np.ones(len(st_), dtype=bool)
+        new[1:] = st_[1:] > reach[:-1]  # a gap before this one: a new merged interval
+        group = np.cumsum(new) - 1
+        merged_end = np.full(group[-1] + 1, -np.inf)
+        np.maximum.at(merged_end, group, en)
+        return np.column_stack([st_[new], merged_end])
 
     def motion_conflicts(self, x0: NDArray[np.float64], vel: NDArray[np.float64],
                          t_dep: NDArray[np.float64], duration: NDArray[np.float64],
@@ -278,28 +278,36 @@ def _safe_intervals(unsafe: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.column_stack([starts[keep], ends[keep]])
 
 
+def _pad_intervals(intervals: list[NDArray[np.float64]]):
+    """Safe intervals of E nodes as padded arrays ``(E, I)`` of starts and ends (``inf`` pads)."""
+    width = max(len(iv) for iv in intervals)
+    starts = np.full((len(intervals), width), np.inf)
+    ends = np.full((len(intervals), width), np.inf)
+    for e, iv in enumerate(intervals):
+        starts[e, :len(iv)] = iv[:, 0]
+        ends[e, :len(iv)] = iv[:, 1]
+    return starts, ends
+
+
 def _departures(arrival: float, latest: float, hi: float, dur: NDArray[np.float64],
-                intervals: list[NDArray[np.float64]], quantum: float,
+                opens: NDArray[np.float64], quantum: float,
                 may_wait: bool) -> NDArray[np.float64]:
     """Departure times (E, C) worth trying toward each neighbour; ``nan`` pads.
 
     SIPP's candidates: leave at once; and, for each later safe interval of the
-    neighbour, leave so as to arrive when it opens (plus a few quanta, in case the
-    edge itself is still blocked then), and a few quanta after arriving.
+    neighbour (``opens`` (E, I - 1): when they open, ``inf`` pads), leave so as to
+    arrive when it opens (plus a few quanta, in case the edge itself is still blocked
+    then), and a few quanta after arriving; the last safe moment to leave too.
     """
     n = len(dur)
     if not may_wait:
         return np.full((n, 1), arrival)
-    extra = max((len(iv) - 1 for iv in intervals), default=0)
-    out = np.full((n, len(WAIT_STEPS) + len(OPENING_STEPS) * extra + 1), np.nan)
-    out[:, :len(WAIT_STEPS)] = arrival + quantum * WAIT_STEPS
-    if hi < np.inf:
-        out[:, -1] = hi - 1e-9  # the last safe moment to leave
-    for e, iv in enumerate(intervals):
-        for k, opens in enumerate(iv[1:, 0]):
-            c0 = len(WAIT_STEPS) + len(OPENING_STEPS) * k
-            out[e, c0:c0 + len(OPENING_STEPS)] = opens - dur[e] + quantum * OPENING_STEPS
-    out[(out < arrival) | (out > latest)] = np.nan
+    waits = np.broadcast_to(arrival + quantum * WAIT_STEPS, (n, len(WAIT_STEPS)))
+    timed = (opens[:, :, None] - dur[:, None, None]
+             + quantum * OPENING_STEPS[None, None, :]).reshape(n, -1)
+    last = np.full((n, 1), hi - 1e-9 if hi < np.inf else np.nan)
+    out = np.concatenate([waits, timed, last], axis=1)
+    out[~((out >= arrival) & (out <= latest))] = np.nan
     return out
 
 
@@ -399,40 +407,36 @@ def plan_in_spacetime(
         latest = min(hi, horizon) if may_wait else arrival
         pool = reservations.near(x, max_len + separation)
         idx = pool[reservations.t1[pool] >= arrival] if len(pool) else pool
-        ivs = [intervals(int(u), pool) for u in nbrs]
-        t_dep = _departures(arrival, latest, hi, dur, ivs, quantum,
+        starts, ends = _pad_intervals([intervals(int(u), pool) for u in nbrs])
+        t_dep = _departures(arrival, latest, hi, dur, starts[:, 1:], quantum,
                             may_wait and len(idx) > 0)
-        ok = np.isfinite(t_dep)
-        e_try, c_try = np.nonzero(ok)
-        ok[e_try, c_try] = ~reservations.motion_conflicts(
-            x, vel[e_try], t_dep[e_try, c_try], dur[e_try], separation, idx)
+        e_try, c_try = np.nonzero(np.isfinite(t_dep))
+        dep = t_dep[e_try, c_try]
+        free = ~reservations.motion_conflicts(x, vel[e_try], dep, dur[e_try], separation, idx)
+        e_try, dep = e_try[free], dep[free]
+        arr = dep + dur[e_try]
+        which = (starts[e_try] - 1e-9 <= arr[:, None]).sum(axis=1) - 1  # interval of arrival
+        valid = (which >= 0) & (arr <= horizon)
+        valid[valid] &= arr[valid] < ends[e_try[valid], which[valid]]
+        e_try, dep, arr, which = e_try[valid], dep[valid], arr[valid], which[valid]
+        order = np.lexsort((dep, which, e_try))  # earliest departure per (edge, interval)
+        e_try, dep, arr, which = e_try[order], dep[order], arr[order], which[order]
+        first = np.ones(len(e_try), dtype=bool)
+        first[1:] = (e_try[1:] != e_try[:-1]) | (which[1:] != which[:-1])
         hold_rate = (edges.hold_cost_rate(v) if (may_wait and not time_objective) else 0.0)
-        for e in np.flatnonzero(ok.any(axis=1)):
+        for e, w, d_e, a_u in zip(e_try[first].tolist(), which[first].tolist(),
+                                  dep[first].tolist(), arr[first].tolist(), strict=True):
             u = int(nbrs[e])
-            iv_u = ivs[e]
-            picks = np.flatnonzero(ok[e])
-            picks = picks[np.argsort(t_dep[e, picks], kind="stable")]
-            arr = t_dep[e, picks] + dur[e]
-            which = np.searchsorted(iv_u[:, 0] - 1e-9, arr, side="right") - 1
-            which, at = np.unique(which, return_index=True)  # earliest per interval
-            for j, w in zip(picks[at].tolist(), which.tolist(), strict=True):
-                dep = float(t_dep[e, j])
-                a_u = dep + float(dur[e])
-                if w < 0 or a_u >= iv_u[w, 1] or a_u > horizon:
-                    continue
-                nkey = (u, w)
-                if nkey in closed:
-                    continue
-                if time_objective:
-                    c = a_u
-                else:
-                    c = g_cost + float(ecost[e]) + hold_rate * (dep - arrival)
-                old = best.get(nkey)
-                if old is None or (c, a_u) < (old[1], old[0]):
-                    best[nkey] = (a_u, c, key, dep)
-                    # ties on f go to the UAV nearer its target, then to the later arrival
-                    heapq.heappush(heap, (max(c + weight * float(h[e]), opening),
-                                          float(h[e]), -a_u, next(counter), u, w))
+            nkey = (u, w)
+            if nkey in closed:
+                continue
+            c = a_u if time_objective else g_cost + float(ecost[e]) + hold_rate * (d_e - arrival)
+            old = best.get(nkey)
+            if old is None or (c, a_u) < (old[1], old[0]):
+                best[nkey] = (a_u, c, key, d_e)
+                # ties on f go to the UAV nearer its target, then to the later arrival
+                heapq.heappush(heap, (max(c + weight * float(h[e]), opening),
+                                      float(h[e]), -a_u, next(counter), u, w))
     if goal is None:
         return None
     nodes, arrive, depart = [], [], []
