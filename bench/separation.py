@@ -21,7 +21,8 @@ before), ``planned_min_separation``, ``flown_min_separation``, ``all_arrived``,
 ``added_cost_percent`` (summed planned cost over the sum of the roadmap's unconstrained
 optima, minus one) and ``flown_cost_percent`` (the same with the flown costs).
 Run: ``python bench/separation.py [--quick]`` (``--quick``: the 8-UAV swaps and the
-time example only).
+time example only); ``python bench/separation.py --figure docs/figures/separation_swap.png``
+draws the resolved 8-UAV swap (uniform wind, box control) and its flown trajectories.
 """
 
 from __future__ import annotations
@@ -150,7 +151,41 @@ def random_run(n: int, separation: float, fly_it: bool, seed: int = 7) -> dict:
     return record
 
 
+def figure(path: str) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenario = load_scenario(EXAMPLES / "swap8_uniform_box.toml")
+    plan = plan_fleet(scenario)
+    result = fly(plan)
+    flown = flown_separation(result)
+    fig, axes = plt.subplots(1, 2, figsize=(12.0, 6.0))
+    plan.separated.plot(ax=axes[0])
+    colors = plt.get_cmap("tab10")
+    for k, f in enumerate(result.flights):
+        p = f.trajectory.positions
+        axes[1].plot(p[:, 0], p[:, 1], color=colors(k), lw=1.2)
+        axes[1].plot(*p[0], "o", color=colors(k), ms=5)
+    (a, b) = np.unravel_index(np.argmin(flown.pair_distance), flown.pair_distance.shape)
+    x, y = flown.pair_position[a, b]
+    axes[1].add_patch(plt.Circle((x, y), flown.fleet / 2, fill=False, color="k", ls="--"))
+    axes[1].set_aspect("equal")
+    axes[1].set_title(f"flown at dt = {result.dt:g}: min separation {flown.fleet:.3f} "
+                      f"(UAVs {a}, {b}; required {plan.separated.separation:g})")
+    fig.suptitle("Antipodal swap, uniform wind (2, 1), box control |u_k| <= 10: planned "
+                 "(left; dotted: unconstrained routes) and flown (right)")
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.96))
+    fig.savefig(path, dpi=110)
+    return {"figure": path, "flown_min_separation": flown.fleet,
+            "added_cost_percent": 100 * plan.separated.added_fraction}
+
+
 def main(argv: list[str]) -> None:
+    if "--figure" in argv:
+        print(json.dumps(figure(argv[argv.index("--figure") + 1])))
+        return
     quick = "--quick" in argv
     out: dict = {"machine": machine(), "swaps": [], "time_example": None, "random": []}
     for n in (8,) if quick else (8, 24):

@@ -79,7 +79,7 @@ def test_pair_closest_approach_matches_sampling_and_holds_at_the_end():
     for _ in range(20):
         ta, pa = _random_trajectory(rng, 6, 5.0)
         tb, pb = _random_trajectory(rng, 4, 8.0)  # a ends at <= 5 and then holds
-        d, t, xa, xb = pair_closest_approach(ta, pa, tb, pb)
+        d, _, xa, xb = pair_closest_approach(ta, pa, tb, pb)
         assert d == pytest.approx(_brute_pair(ta, pa, tb, pb, 9.0), abs=DIST_TOL)
         assert np.hypot(*(xa - xb)) == pytest.approx(d, abs=1e-9)
 
@@ -149,7 +149,7 @@ def test_scenario_reads_separation_and_fixed(swap):
 
 @pytest.mark.parametrize("value", [0.0, -1.0, "3", True])
 def test_scenario_rejects_a_bad_separation(value):
-    with pytest.raises(ScenarioError, match="fleet.separation"):
+    with pytest.raises(ScenarioError, match=r"fleet\.separation"):
         _scenario(PLUS, ANTIPODES, separation=value)
 
 
@@ -161,7 +161,7 @@ def test_scenario_rejects_starts_or_targets_closer_than_the_separation():
 
 
 def test_fixed_assignment_needs_as_many_targets_as_uavs():
-    with pytest.raises(ScenarioError, match="fleet.targets: assignment 'fixed'"):
+    with pytest.raises(ScenarioError, match=r"fleet\.targets: assignment 'fixed'"):
         _scenario(PLUS[:2], ANTIPODES[:3])
     a = assign(np.array([[1.0, 0.5], [0.2, 3.0]]), "fixed")
     assert a.targets.tolist() == [0, 1] and a.costs.tolist() == [1.0, 3.0]
@@ -215,7 +215,8 @@ def test_an_impossible_swap_names_the_uavs_and_where():
                 {"kind": "halfplanes", "a": [[0.0, -1.0]], "b": [-1.5]}]
     sc = _scenario([(2, 2), (18, 2)], [(18, 2), (2, 2)], separation=3.0, barriers=corridor,
                    bounds=((0.0, 20.0), (0.0, 4.0)), nodes=(21, 5))
-    with pytest.raises(SeparationError, match=r"UAV \d cannot keep clear of UAV\(s\) \[\d\]") as exc:
+    pattern = r"UAV \d cannot keep clear of UAV\(s\) \[\d\]"
+    with pytest.raises(SeparationError, match=pattern) as exc:
         plan_fleet(sc)
     assert exc.value.conflicts and set(exc.value.conflicts[0].uavs) == {0, 1}
     assert "near (" in str(exc.value)

@@ -26,6 +26,10 @@ Barriers
 Units
     Positions in length units (m in the paper), time in time units (s), velocities in
     length per time; fuel is the integral of ``||u||_2``, in length units.
+Separation
+    Trajectories are piecewise linear in time between breakpoints, a UAV held at its
+    last position after its last time (an arrived UAV holds at its target); the closest
+    approach of two of them is exact (the closed form for constant velocities).
 Errors
     Bad input raises a subclass of :class:`~windgraph.errors.WindgraphError`
     (a ``ValueError``) naming the field. Unreachable is a result (``inf``, ``-1``,
@@ -44,6 +48,8 @@ FleetGuidance        the guidance law, vectorised over a fleet
 simulate             fly any starts to any targets on a roadmap (or along references)
 Reference            a route of waypoints with holds for one UAV to follow
 optimal_path         the true optimum of a start-target pair (closed forms, certificates)
+deconflict           separated plans for a fleet: no two UAVs closer than a distance
+separation_report    exact continuous closest approaches of a fleet's trajectories
 
 See docs/numerics.md for the methods and docs/scenario.md for the file format.
 """
@@ -84,6 +90,8 @@ _EXPORTS: dict[str, str] = {
     "RotationWind": ".model.wind",
     "Scenario": ".io.scenario",
     "ScenarioError": ".errors",
+    "SeparatedPlan": ".fleet",
+    "SeparationError": ".fleet",
     "StopReason": ".online.stops",
     "SimulationResult": ".online.simulation",
     "TimeCost": ".model.costs",
@@ -91,6 +99,7 @@ _EXPORTS: dict[str, str] = {
     "WindgraphError": ".errors",
     "assign": ".online.assignment",
     "build_graph": ".offline.graph",
+    "deconflict": ".fleet",
     "edge_costs": ".model.edge_costs",
     "fly": ".planner",
     "load_scenario": ".io.scenario",
@@ -98,6 +107,7 @@ _EXPORTS: dict[str, str] = {
     "plan_fleet": ".planner",
     "scenario_from_dict": ".io.scenario",
     "scenario_roadmap": ".planner",
+    "separation_report": ".fleet",
     "simulate": ".online.simulation",
     "solve_segments": ".model.edge_costs",
 }
@@ -111,6 +121,7 @@ if TYPE_CHECKING:  # pragma: no cover - what the lazy names are, for type checke
         ScenarioError,
         WindgraphError,
     )
+    from .fleet import SeparatedPlan, SeparationError, deconflict, separation_report
     from .io.scenario import Scenario, load_scenario, scenario_from_dict
     from .model.barriers import Circle, HalfPlanes, Polygon
     from .model.controls import BoxControl, DiskControl
@@ -131,7 +142,7 @@ if TYPE_CHECKING:  # pragma: no cover - what the lazy names are, for type checke
 
 
 #: Subpackages and modules reachable as attributes (``windgraph.optimal``) without import.
-_SUBMODULES = ("fields", "io", "model", "offline", "online", "optimal", "paper", "planner",
+_SUBMODULES = ("fields", "fleet", "io", "model", "offline", "online", "optimal", "paper", "planner",
                "validation", "options", "errors", "cli")
 
 
@@ -179,6 +190,8 @@ __all__ = [
     "RotationWind",
     "Scenario",
     "ScenarioError",
+    "SeparatedPlan",
+    "SeparationError",
     "SimulationResult",
     "StopReason",
     "TimeCost",
@@ -186,6 +199,7 @@ __all__ = [
     "WindgraphError",
     "assign",
     "build_graph",
+    "deconflict",
     "edge_costs",
     "fly",
     "load_scenario",
@@ -193,6 +207,7 @@ __all__ = [
     "plan_fleet",
     "scenario_from_dict",
     "scenario_roadmap",
+    "separation_report",
     "simulate",
     "solve_segments",
 ]

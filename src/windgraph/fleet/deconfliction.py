@@ -425,7 +425,7 @@ def _first_conflict(trajs: dict[int, tuple[NDArray, NDArray]], separation: float
     for ai, a in enumerate(keys):
         for b in keys[ai + 1:]:
             if not _keeps_clear(trajs[a], [trajs[b]], separation):
-                d, t, _, _ = pair_closest_approach(*trajs[a], *trajs[b])
+                t = pair_closest_approach(*trajs[a], *trajs[b])[1]
                 if best is None or t < best[0]:
                     best = (t, a, b)
     return None if best is None else (best[1], best[2])
@@ -480,8 +480,7 @@ def check_start_spacing(points: NDArray[np.float64], separation: float, name: st
     gap = np.hypot(*(points[:, None, :] - points[None, :, :]).transpose(2, 0, 1))
     np.fill_diagonal(gap, np.inf)
     if gap.min() < separation:
-        a, b = np.unravel_index(int(np.argmin(gap)), gap.shape)
-        a, b = sorted((int(a), int(b)))
+        a, b = sorted(int(k) for k in np.unravel_index(int(np.argmin(gap)), gap.shape))
         raise WindgraphError(
             f"{name}[{a}] {points[a].tolist()} and {name}[{b}] {points[b].tolist()} are "
             f"{gap[a, b]:.6g} apart, closer than the separation {separation:g}")

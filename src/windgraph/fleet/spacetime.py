@@ -108,7 +108,7 @@ class Reservations:
 
     def near(self, center: NDArray[np.float64], reach: float, t_from: float = 0.0,
              t_to: float = np.inf):
-        """Indices of segments whose box comes within ``reach`` of ``center`` in ``[t_from, t_to]``."""
+        """Segments whose box comes within ``reach`` of ``center`` during ``[t_from, t_to]``."""
         self._pack()
         if len(self.t0) == 0:
             return np.zeros(0, dtype=np.intp)
@@ -134,7 +134,7 @@ class Reservations:
 
     def unsafe_intervals(self, x: NDArray[np.float64], separation: float,
                          idx: NDArray[np.intp]) -> NDArray[np.float64]:
-        """Merged open time intervals (U, 2) when a reserved UAV is closer than ``separation`` to ``x``."""
+        """Merged open time intervals (U, 2) when a reserved UAV is nearer than ``separation``."""
         if len(idx) == 0:
             return np.zeros((0, 2))
         t0, t1, p0, v = self.t0[idx], self.t1[idx], self.p0[idx], self.v[idx]
@@ -389,7 +389,7 @@ def plan_in_spacetime(
             continue
         closed.add(key)
         arrival, g_cost, _, _ = best[key]
-        lo, hi = intervals(v)[iid]
+        hi = intervals(v)[iid, 1]
         if v == target and hi == np.inf:
             goal = key
             break
@@ -440,14 +440,14 @@ def plan_in_spacetime(
     if goal is None:
         return None
     nodes, arrive, depart = [], [], []
-    key: tuple[int, int] | None = goal
+    back: tuple[int, int] | None = goal
     dep_next = best[goal][0]
-    while key is not None:
-        a, _, parent, dep_here = best[key]
-        nodes.append(key[0])
+    while back is not None:
+        a, _, parent, dep_here = best[back]
+        nodes.append(back[0])
         arrive.append(a)
         depart.append(dep_next)
         dep_next = dep_here
-        key = parent
+        back = parent
     return SpaceTimePath(np.asarray(nodes[::-1], dtype=np.intp), np.asarray(arrive[::-1]),
                          np.asarray(depart[::-1]), expansions)
