@@ -45,6 +45,10 @@ DECONFLICT_METHODS: tuple[str, ...] = ("prioritized", "pbs")
 
 #: Holds shorter than this (time units) are rounding, not holds.
 HOLD_EPS = 1e-9
+#: Between planned trajectories, closer than ``(1 - SEPARATION_RTOL) x`` the planning
+#: separation is a conflict: the search leaves exactly at the moments where the distance
+#: reaches it, and the recomputed closest approach rounds either way.
+SEPARATION_RTOL = 1e-9
 
 
 class SeparationError(WindgraphError):
@@ -297,7 +301,7 @@ def _keeps_clear(traj, others: Sequence[tuple[NDArray, NDArray]], separation: fl
     for tb, pb in others:
         if np.any(pb.max(axis=0) < lo) or np.any(pb.min(axis=0) > hi):
             continue
-        if pair_closest_approach(t, p, tb, pb)[0] < separation:
+        if pair_closest_approach(t, p, tb, pb)[0] < separation * (1 - SEPARATION_RTOL):
             return False
     return True
 
