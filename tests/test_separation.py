@@ -327,3 +327,48 @@ def test_cli_simulate_json_adds_min_separation_and_common_time_csv(tmp_path, cap
     times = [table[table[:, 0] == k, 1] for k in range(4)]
     for t in times[1:]:
         np.testing.assert_array_equal(t, times[0])  # every UAV at the same times
+
+
+def test_cli_plan_text_lists_holds_and_totals(tmp_path, capsys):
+    path = _write(tmp_path, SWAP_TOML.replace("SEP", "3.0"))
+    assert main(["plan", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "separation 3 (prioritized" in out and "conflict(s) of the unconstrained plan" in out
+    assert out.count("\n") >= 7 and "planned min separation" in out
+
+
+def test_cli_reports_an_impossible_separation_on_one_line(tmp_path, capsys):
+    corridor = """
+[domain]
+bounds = [[0.0, 20.0], [0.0, 4.0]]
+[grid]
+nodes = [21, 5]
+radius = 1.5
+[wind]
+kind = "uniform"
+velocity = [0.5, 0.0]
+[control]
+kind = "disk"
+speed = 5.0
+[cost]
+kind = "time"
+[[barrier]]
+kind = "halfplanes"
+a = [[0.0, 1.0]]
+b = [2.5]
+[[barrier]]
+kind = "halfplanes"
+a = [[0.0, -1.0]]
+b = [-1.5]
+[fleet]
+starts = [[2.0, 2.0], [18.0, 2.0]]
+targets = [[18.0, 2.0], [2.0, 2.0]]
+assignment = "fixed"
+separation = 3.0
+"""
+    path = _write(tmp_path, corridor)
+    assert main(["simulate", str(path), "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("windgraph: error: no separated plan within the limits")
+    assert "UAVs 0 and 1 come within" in captured.err and captured.err.count("\n") == 1
