@@ -372,3 +372,18 @@ separation = 3.0
     assert captured.out == ""
     assert captured.err.startswith("windgraph: error: no separated plan within the limits")
     assert "UAVs 0 and 1 come within" in captured.err and captured.err.count("\n") == 1
+
+
+def test_separation_examples_load_and_swap_antipodes():
+    from conftest import EXAMPLES
+
+    from windgraph.io.scenario import load_scenario
+
+    files = sorted((EXAMPLES / "separation").glob("*.toml"))
+    assert len(files) == 9
+    for path in files:
+        sc = load_scenario(path)
+        assert sc.fleet.separation is not None
+        if path.name.startswith("swap"):
+            assert sc.fleet.assignment == "fixed"
+            np.testing.assert_array_equal(sc.fleet.targets, -sc.fleet.starts)

@@ -6,6 +6,11 @@
   intervals (SIPP) for one UAV among reserved trajectories.
 * :mod:`~windgraph.fleet.deconfliction`: prioritised planning and priority-based search
   over that search; :func:`deconflict` returns a :class:`SeparatedPlan`.
+* :mod:`~windgraph.fleet.flown`: the separation of a simulated fleet (per UAV and for the
+  fleet) and its trajectories sampled at common times.
+* :mod:`~windgraph.fleet.reactive`: the baseline, ORCA in flight on top of eq. 11.
+* :mod:`~windgraph.fleet.plotting`: a separated plan's routes, holds and resolved
+  conflicts.
 """
 
 from .deconfliction import (

@@ -307,8 +307,7 @@ def _keeps_clear(traj, others: Sequence[tuple[NDArray, NDArray]], separation: fl
 
 
 def _plan_one(ctx: _Context, i: int, higher: Sequence[int],
-              trajs: dict[int, tuple[NDArray, NDArray]],
-              paths: dict[int, SpaceTimePath]) -> SpaceTimePath | None:
+              trajs: dict[int, tuple[NDArray, NDArray]]) -> SpaceTimePath | None:
     """UAV ``i``'s path keeping clear of the (already planned) UAVs ``higher``."""
     free = _unconstrained_path(ctx, i)
     if free is None:
@@ -333,7 +332,7 @@ def _prioritized(ctx: _Context, order: list[int], max_restarts: int):
         paths: dict[int, SpaceTimePath] = {}
         failed = None
         for rank, i in enumerate(order):
-            path = _plan_one(ctx, i, order[:rank], trajs, paths)
+            path = _plan_one(ctx, i, order[:rank], trajs)
             if path is None:
                 failed = (i, order[:rank])
                 break
@@ -408,7 +407,7 @@ def _pbs(ctx: _Context, order: list[int], max_nodes: int):
                 up = sorted(ancestors(new_prio, x))
                 if _keeps_clear(new_trajs[x], [new_trajs[j] for j in up], ctx.separation):
                     continue
-                p = _plan_one(ctx, x, up, new_trajs, new_paths)
+                p = _plan_one(ctx, x, up, new_trajs)
                 if p is None:
                     ok = False
                     last_fail = (x, up)
