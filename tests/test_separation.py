@@ -387,3 +387,24 @@ def test_separation_examples_load_and_swap_antipodes():
         if path.name.startswith("swap"):
             assert sc.fleet.assignment == "fixed"
             np.testing.assert_array_equal(sc.fleet.targets, -sc.fleet.starts)
+
+
+def test_cli_plot_writes_the_resolved_conflicts(tmp_path, capsys):
+    path = _write(tmp_path, SWAP_TOML.replace("SEP", "3.0"))
+    out = tmp_path / "plan.png"
+    assert main(["plot", str(path), "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "resolved conflicts" in capsys.readouterr().out
+    plain = _write(tmp_path, SWAP_TOML.replace("separation = SEP", ""))
+    assert main(["plot", str(plain), "--out", str(out)]) == 0
+    assert main(["plot", str(plain), "--out", str(tmp_path / "x.svg")]) == 2
+
+
+def test_plan_plot_marks_every_resolved_conflict(swap):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    plan = plan_fleet(swap)
+    ax = plan.plot()
+    crosses = [ln for ln in ax.lines if ln.get_marker() == "x"]
+    assert len(crosses) == len(plan.separated.resolved_conflicts) > 0

@@ -9,6 +9,8 @@
                                       [--trajectories FILE.csv|FILE.npz] [--refine]
     windgraph roadmap   SCENARIO.toml --out FILE [--targets fleet|all|POSITIONS.csv|.npy]
                                       [--format npz|dir] [--dtype float32] [--workers N]
+    windgraph plot      SCENARIO.toml --out FILE.png   (routes; a separated plan's holds and
+                                      resolved conflicts)
     windgraph reproduce [--out DIR]
 
 ``costs``, ``plan`` and ``simulate`` take ``--roadmap FILE`` to reuse (or create) a saved
@@ -155,6 +157,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="guidance law (default: waypoint; 'nearest' is eq. 11 literally)")
     p.add_argument("--trajectories", metavar="FILE",
                    help="write every trajectory to FILE (.csv: uav,t,x1,x2,u1,u2; or .npz)")
+
+    p = scenario_command("plot", "draw the plan: routes, and for a separated fleet its holds "
+                                 "and the conflicts it resolved")
+    p.add_argument("--out", required=True, metavar="FILE.png", help="image to write (.png)")
 
     p = sub.add_parser("roadmap", help="build the off-line part once and save it",
                        description="Build a roadmap (target fields) and save it; plan and "
@@ -340,6 +346,30 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if result.all_arrived and kept else 1
 
 
+def cmd_plot(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if out.suffix.lower() != ".png":
+        raise WindgraphError(f"--out {args.out!r}: expected a .png file")
+    scenario = load_scenario(args.scenario)
+    plan = _plan(args, scenario, assign_targets=True)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .io.files import atomic_write
+
+    ax = plan.plot()
+    atomic_write(out, lambda f: ax.figure.savefig(f, format="png", dpi=110))
+    plt.close(ax.figure)
+    if plan.separated is not None:
+        print(f"wrote {args.out}: {len(plan.separated.schedules)} separated routes, "
+              f"{len(plan.separated.resolved_conflicts)} resolved conflicts")
+    else:
+        print(f"wrote {args.out}: {len(plan.start_nodes)} routes")
+    return 0
+
+
 def _target_nodes(args: argparse.Namespace, scenario: Scenario):
     import numpy as np
 
@@ -448,7 +478,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"costs": cmd_costs, "plan": cmd_plan, "simulate": cmd_simulate,
+COMMANDS = {"costs": cmd_costs, "plan": cmd_plan, "simulate": cmd_simulate, "plot": cmd_plot,
             "roadmap": cmd_roadmap, "reproduce": cmd_reproduce}
 
 

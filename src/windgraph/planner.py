@@ -133,6 +133,28 @@ class FleetPlan:
                 "refine_status": path.status.value,
                 "refine_reason": None if path.reason is None else path.reason.value}
 
+    def plot(self, ax=None, **kwargs):
+        """Draw the plan on ``ax`` (new axes if None); returns the axes.
+
+        A separated plan draws its routes, holds and the conflicts it resolved
+        (:meth:`SeparatedPlan.plot`); otherwise each UAV's route to its target (its reference's waypoints, or its
+        roadmap path).
+        """
+        fleet = self.scenario.require_fleet()
+        bounds = self.scenario.problem.grid.bounds
+        barriers = self.scenario.problem.barriers
+        if self.separated is not None:
+            return self.separated.plot(ax=ax, barriers=barriers, bounds=bounds, **kwargs)
+        from .fleet.plotting import plot_routes
+
+        a = self._require_assignment()
+        refs = self.references or (None,) * len(a.targets)
+        routes = [np.asarray(ref.waypoints) if ref is not None else self.roadmap.grid.coordinates(
+            self.roadmap.path(int(self.start_nodes[i]), int(self.target_nodes[k])))
+            for i, (k, ref) in enumerate(zip(a.targets, refs, strict=True))]
+        return plot_routes(routes, fleet.starts, fleet.targets[a.targets], ax=ax,
+                           barriers=barriers, bounds=bounds, **kwargs)
+
     def _require_assignment(self) -> Assignment:
         if self.assignment is None:
             raise WindgraphError("this plan has no assignment (made with assign=False)")

@@ -7,6 +7,38 @@ from typing import Any
 import numpy as np
 
 
+def plot_routes(routes, starts, targets, ax=None, *, barriers: tuple = (), bounds=None,
+                title: str | None = None):
+    """Draw UAV routes (each (K_i, 2)) from ``starts`` (M, 2) to ``targets`` (M, 2)."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.4, 6.4))
+    _draw_barriers(ax, barriers, bounds)
+    colors = plt.get_cmap("tab20" if len(routes) > 10 else "tab10")
+    for k, route in enumerate(routes):
+        c = colors(k % colors.N)
+        if len(route):
+            ax.plot(route[:, 0], route[:, 1], "-", color=c, lw=1.6)
+        ax.plot(*starts[k], "o", color=c, ms=5)
+        ax.plot(*targets[k], "*", color=c, ms=9)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x1")
+    ax.set_ylabel("x2")
+    ax.set_title(title or f"{len(routes)} UAVs, roadmap routes (no separation asked)")
+    return ax
+
+
+def _draw_barriers(ax, barriers, bounds) -> None:
+    if bounds is None or not barriers:
+        return
+    from shapely.plotting import plot_polygon
+
+    for b in barriers:
+        plot_polygon(b.as_polygon(np.asarray(bounds)), ax=ax, add_points=False,
+                     color="0.75", alpha=0.6)
+
+
 def plot_separated_plan(plan: Any, ax=None, *, show_unconstrained: bool = True,
                         barriers: tuple = (), bounds=None, title: str | None = None):
     """Draw a :class:`~windgraph.fleet.deconfliction.SeparatedPlan` on ``ax``.
@@ -22,12 +54,7 @@ def plot_separated_plan(plan: Any, ax=None, *, show_unconstrained: bool = True,
 
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 6.4))
-    if bounds is not None:
-        from shapely.plotting import plot_polygon
-
-        for b in barriers:
-            plot_polygon(b.as_polygon(np.asarray(bounds)), ax=ax, add_points=False,
-                         color="0.75", alpha=0.6)
+    _draw_barriers(ax, barriers, bounds)
     colors = plt.get_cmap("tab20" if len(plan.schedules) > 10 else "tab10")
     for k, sch in enumerate(plan.schedules):
         c = colors(k % colors.N)
