@@ -348,21 +348,28 @@ def plan_in_spacetime(
         times the best in the search space; larger is faster.
     """
     grid = edges.grid
-    coords = grid.coordinates
+    lower0, lower1 = (float(c) for c in grid.lower)
+    step0, step1 = (float(c) for c in grid.spacing)
+    n2 = int(grid.shape[1])
+
+    def coords(node: int) -> NDArray[np.float64]:
+        k1, k2 = divmod(node, n2)
+        return np.array([lower0 + k1 * step0, lower1 + k2 * step1])
     time_objective = isinstance(edges.problem.cost, TimeCost)
     max_len = float(np.hypot(*(edges.stencil * grid.spacing).T).max())
     interval_cache: dict[int, NDArray[np.float64]] = {}
 
-    def intervals(node: int, pool: NDArray[np.intp] | None = None) -> NDArray[np.float64]:
-        """Safe intervals of ``node``; ``pool``: a superset of the segments near it."""
+    def intervals(node: int, pool=None) -> NDArray[np.float64]:
+        """Safe intervals of ``node``; ``pool``: (indices, low corners, high corners) of a
+        superset of the segments near it."""
         iv = interval_cache.get(node)
         if iv is None:
-            x = coords(np.asarray(node))
+            x = coords(node)
             if pool is None:
                 idx = reservations.near(x, separation)
             else:
-                lo, hi = reservations.lo[pool], reservations.hi[pool]
-                idx = pool[((lo - separation <= x) & (hi + separation >= x)).all(axis=1)]
+                near_idx, lo, hi = pool
+                idx = near_idx[((lo - separation <= x) & (hi + separation >= x)).all(axis=1)]
             iv = _safe_intervals(reservations.unsafe_intervals(x, separation, idx))
             interval_cache[node] = iv
         return iv
@@ -402,12 +409,13 @@ def plan_in_spacetime(
         nbrs, dur, ecost, vel, h = nbrs[usable], dur[usable], ecost[usable], vel[usable], h[usable]
         if len(nbrs) == 0:
             continue
-        x = coords(np.asarray(v))
+        x = coords(v)
         may_wait = v == start or edges.can_hover(v)
         latest = min(hi, horizon) if may_wait else arrival
         pool = reservations.near(x, max_len + separation)
         idx = pool[reservations.t1[pool] >= arrival] if len(pool) else pool
-        starts, ends = _pad_intervals([intervals(int(u), pool) for u in nbrs])
+        box = (pool, reservations.lo[pool], reservations.hi[pool])
+        starts, ends = _pad_intervals([intervals(u, box) for u in nbrs.tolist()])
         t_dep = _departures(arrival, latest, hi, dur, starts[:, 1:], quantum,
                             may_wait and len(idx) > 0)
         e_try, c_try = np.nonzero(np.isfinite(t_dep))
