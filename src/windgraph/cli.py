@@ -322,8 +322,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         separation = plan.separated.separation
         kept = flown.fleet >= separation
         for row, d in zip(record["uavs"], flown.per_uav, strict=True):
-            row["min_separation"] = float(d) if np.isfinite(d) else None
-        record["min_separation"] = flown.fleet if np.isfinite(flown.fleet) else None
+            row["min_separation"] = float(d) if math.isfinite(d) else None
+        record["min_separation"] = flown.fleet if math.isfinite(flown.fleet) else None
         record["separation"] = separation
         record["separation_kept"] = bool(kept)
     if args.json:
@@ -347,6 +347,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from .io.scenario import load_scenario
+
     out = Path(args.out)
     if out.suffix.lower() != ".png":
         raise WindgraphError(f"--out {args.out!r}: expected a .png file")

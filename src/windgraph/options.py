@@ -18,6 +18,10 @@ SHORTEST_PATH_METHODS: tuple[str, ...] = ("dijkstra", "floyd-warshall", "implici
 AssignmentMethod = Literal["permutations", "hungarian", "bottleneck", "fixed"]
 ASSIGNMENT_METHODS: tuple[str, ...] = ("permutations", "hungarian", "bottleneck", "fixed")
 
+#: Deconfliction methods of :func:`windgraph.deconflict` (``plan_fleet(deconfliction=)``).
+DeconflictMethod = Literal["prioritized", "pbs"]
+DECONFLICT_METHODS: tuple[str, ...] = ("prioritized", "pbs")
+
 #: Guidance laws of :class:`windgraph.FleetGuidance` (``--mode``).
 GuidanceMode = Literal["waypoint", "nearest"]
 GUIDANCE_MODES: tuple[str, ...] = ("waypoint", "nearest")

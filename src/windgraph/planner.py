@@ -26,15 +26,16 @@ from numpy.typing import NDArray
 
 from .errors import WindgraphError
 from .fields.shortest_paths import DEFAULT_MEMORY_LIMIT, Method
-from .fleet.deconfliction import DeconflictMethod, SeparatedPlan, deconflict
 from .io.scenario import Scenario
 from .model.problem import AssignmentMethod
 from .offline.roadmap import Roadmap
 from .online.assignment import Assignment, assign
 from .online.reference import Reference
 from .online.simulation import SimulationResult, simulate
+from .options import DeconflictMethod
 
-if TYPE_CHECKING:  # the refinement stage is imported only when asked for
+if TYPE_CHECKING:  # the refinement and separation stages are imported only when asked for
+    from .fleet.deconfliction import SeparatedPlan
     from .refine import RefinedPath, RefineOptions
 
 
@@ -137,8 +138,8 @@ class FleetPlan:
         """Draw the plan on ``ax`` (new axes if None); returns the axes.
 
         A separated plan draws its routes, holds and the conflicts it resolved
-        (:meth:`SeparatedPlan.plot`); otherwise each UAV's route to its target (its reference's waypoints, or its
-        roadmap path).
+        (:meth:`SeparatedPlan.plot`); otherwise each UAV's route to its target (its
+        reference's waypoints, or its roadmap path).
         """
         fleet = self.scenario.require_fleet()
         bounds = self.scenario.problem.grid.bounds
@@ -149,7 +150,8 @@ class FleetPlan:
 
         a = self._require_assignment()
         refs = self.references or (None,) * len(a.targets)
-        routes = [np.asarray(ref.waypoints) if ref is not None else self.roadmap.grid.coordinates(
+        grid = self.roadmap.grid
+        routes = [np.asarray(ref.waypoints) if ref is not None else grid.coordinates(
             self.roadmap.path(int(self.start_nodes[i]), int(self.target_nodes[k])))
             for i, (k, ref) in enumerate(zip(a.targets, refs, strict=True))]
         return plot_routes(routes, fleet.starts, fleet.targets[a.targets], ax=ax,
@@ -292,6 +294,8 @@ def plan_fleet(
         if assign_targets:
             chosen = assign(cost_matrix, assignment or fleet.assignment)
             if fleet.separation is not None:
+                from .fleet.deconfliction import deconflict
+
                 separated = deconflict(scenario.problem, roadmap, fleet.starts,
                                        fleet.targets[chosen.targets], fleet.separation,
                                        method=deconfliction)

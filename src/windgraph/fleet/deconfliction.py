@@ -26,7 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -36,12 +36,10 @@ from ..model.costs import TimeCost
 from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
+from ..options import DECONFLICT_METHODS, DeconflictMethod
 from ..validation import as_points
 from .separation import Conflict, SeparationReport, pair_closest_approach, separation_report
 from .spacetime import EdgeTable, Reservations, SpaceTimePath, plan_in_spacetime
-
-DeconflictMethod = Literal["prioritized", "pbs"]
-DECONFLICT_METHODS: tuple[str, ...] = ("prioritized", "pbs")
 
 #: Holds shorter than this (time units) are rounding, not holds.
 HOLD_EPS = 1e-9
