@@ -408,3 +408,8 @@ def test_plan_plot_marks_every_resolved_conflict(swap):
     ax = plan.plot()
     crosses = [ln for ln in ax.lines if ln.get_marker() == "x"]
     assert len(crosses) == len(plan.separated.resolved_conflicts) > 0
+
+
+def test_refined_plans_refuse_a_separation(swap):
+    with pytest.raises(WindgraphError, match=r"fleet\.separation: refined trajectories"):
+        plan_fleet(swap, refine=True)
