@@ -1,7 +1,8 @@
 """Fleet separation benchmarks: planners against each other and against a reactive layer.
 
 Workloads (every one flown at dt = 0.001 and checked on the flown trajectories, each
-UAV recorded at every step and held at its target after arrival; the closest approach
+UAV recorded at every step (the compiled engine keeps every other sample of a flight
+longer than 20,000 steps) and held at its target after arrival; the closest approach
 between samples is the exact closed form for straight motion between them):
 
 * ``swaps``: 8 and 24 UAVs on a circle of radius 40 swapping to the antipodal points
