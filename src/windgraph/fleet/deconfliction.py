@@ -72,6 +72,11 @@ class Hold:
                 "from": self.start, "until": self.end}
 
 
+def _rounded(x: float, scale: float) -> float:
+    """``x``, or 0 where it is only the rounding of sums of the size of ``scale``."""
+    return 0.0 if abs(x) <= 1e-9 * max(1.0, abs(scale)) else float(x)
+
+
 @dataclass(frozen=True)
 class UAVSchedule:
     """One UAV's separated plan: its waypoints and when it reaches and leaves each.
@@ -118,13 +123,13 @@ class UAVSchedule:
 
     @property
     def added_cost(self) -> float:
-        """``cost - unconstrained_cost``: what separation costs this UAV."""
-        return float(self.cost - self.unconstrained_cost)
+        """``cost - unconstrained_cost``: what separation costs this UAV (rounding to 0)."""
+        return _rounded(self.cost - self.unconstrained_cost, self.cost)
 
     @property
     def detour_cost(self) -> float:
         """Added cost not spent waiting: flying a longer route than the optimum."""
-        return float(self.added_cost - self.hold_cost)
+        return _rounded(self.cost - self.unconstrained_cost - self.hold_cost, self.cost)
 
     def trajectory(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Planned breakpoints ``times`` (2K,), ``positions`` (2K, 2), piecewise linear."""
