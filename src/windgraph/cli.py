@@ -341,8 +341,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                   f"{f.estimated_cost:9.4f}" + (_refine_text(row) if refined else "")
                   + ("" if f.arrived else f"  ({f.reason})"))
         if plan.separated is not None:
-            print(f"flown min separation {_distance(record['min_separation'])} (required "
-                  f"{record['separation']:g}): {'kept' if kept else 'VIOLATED'}")
+            _say(f"flown min separation {_distance(record['min_separation'])} (required "
+                 f"{record['separation']:g}): {'kept' if kept else 'VIOLATED'}")
     return 0 if result.all_arrived and kept else 1
 
 
@@ -365,10 +365,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
     atomic_write(out, lambda f: ax.figure.savefig(f, format="png", dpi=110))
     plt.close(ax.figure)
     if plan.separated is not None:
-        print(f"wrote {args.out}: {len(plan.separated.schedules)} separated routes, "
+        _say(f"wrote {args.out}: {len(plan.separated.schedules)} separated routes, "
               f"{len(plan.separated.resolved_conflicts)} resolved conflicts")
     else:
-        print(f"wrote {args.out}: {len(plan.start_nodes)} routes")
+        _say(f"wrote {args.out}: {len(plan.start_nodes)} routes")
     return 0
 
 
