@@ -231,6 +231,14 @@ def test_deconflict_validates_its_arguments(swap):
         deconflict(swap.problem, roadmap, s, t, 1.0, method="orca")  # type: ignore[arg-type]
     with pytest.raises(WindgraphError, match=r"starts\[0\].*closer than the separation"):
         deconflict(swap.problem, roadmap, s, t, 20.0)
+    with pytest.raises(WindgraphError, match="max_expansions must be an integer >= 1"):
+        deconflict(swap.problem, roadmap, s, t, 1.0, max_expansions=0)
+    with pytest.raises(WindgraphError, match="horizon must be a finite number > 0"):
+        deconflict(swap.problem, roadmap, s, t, 1.0, horizon=-1.0)
+    with pytest.raises(WindgraphError, match="weight must be a finite number >= 1"):
+        deconflict(swap.problem, roadmap, s, t, 1.0, weight=0.5)
+    with pytest.raises(WindgraphError, match=r"targets must have the shape of starts"):
+        deconflict(swap.problem, roadmap, s, t[:2], 1.0)
 
 
 # --- command line --------------------------------------------------------------------

@@ -37,7 +37,7 @@ from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..options import DECONFLICT_METHODS, DeconflictMethod
-from ..validation import as_points
+from ..validation import as_points, check_choice, check_count, positive_number
 from .separation import Conflict, SeparationReport, pair_closest_approach, separation_report
 from .spacetime import EdgeTable, Reservations, SpaceTimePath, plan_in_spacetime
 
@@ -542,11 +542,13 @@ def deconflict(
     WindgraphError
         For bad arguments, or starts or targets closer than ``separation``.
     """
-    if method not in DECONFLICT_METHODS:
-        raise WindgraphError(f"method must be one of {', '.join(DECONFLICT_METHODS)}, "
-                             f"got {method!r}")
-    if not (np.isfinite(separation) and separation > 0):
-        raise WindgraphError(f"separation must be a finite number > 0, got {separation!r}")
+    check_choice(method, DECONFLICT_METHODS, "method")
+    separation = positive_number(separation, "separation")
+    max_expansions = check_count(max_expansions, "max_expansions")
+    if max_restarts is not None:
+        max_restarts = check_count(max_restarts, "max_restarts", minimum=0)
+    if horizon is not None:
+        horizon = positive_number(horizon, "horizon")
     if not (np.isfinite(weight) and weight >= 1):
         raise WindgraphError(f"weight must be a finite number >= 1, got {weight!r}")
     t_start = time.perf_counter()
