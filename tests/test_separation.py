@@ -421,3 +421,49 @@ def test_plan_plot_marks_every_resolved_conflict(swap):
 def test_refined_plans_refuse_a_separation(swap):
     with pytest.raises(WindgraphError, match=r"fleet\.separation: refined trajectories"):
         plan_fleet(swap, refine=True)
+
+
+# --- the reactive baseline ---------------------------------------------------------------
+def test_orca_velocity_keeps_the_preferred_one_when_nothing_is_near():
+    from windgraph.fleet.reactive import orca_velocity
+
+    v = orca_velocity(np.zeros(2), np.zeros(2), np.array([3.0, 4.0]), np.zeros((0, 2)),
+                      np.zeros((0, 2)), np.zeros(0, dtype=bool), 1.0, 2.0, 0.01,
+                      np.zeros(2), 10.0)
+    np.testing.assert_allclose(v, [3.0, 4.0])
+    # a preferred velocity beyond the speed disk is cut to its edge
+    v = orca_velocity(np.zeros(2), np.zeros(2), np.array([30.0, 40.0]), np.zeros((0, 2)),
+                      np.zeros((0, 2)), np.zeros(0, dtype=bool), 1.0, 2.0, 0.01,
+                      np.zeros(2), 10.0)
+    np.testing.assert_allclose(v, [6.0, 8.0])
+
+
+def test_orca_head_on_pair_turns_aside_and_shares_the_avoidance():
+    from windgraph.fleet.reactive import orca_velocity
+
+    # A at the origin heading +x at 1, B 4 ahead heading -x at 1: they would meet at t = 2
+    args = (np.array([[4.0, 0.0]]), np.array([[-1.0, 0.0]]), np.array([True]), 1.0, 3.0,
+            0.01, np.zeros(2), 5.0)
+    va = orca_velocity(np.zeros(2), np.array([1.0, 0.0]), np.array([1.0, 0.0]), *args)
+    assert abs(va[1]) > 1e-3 and np.hypot(*va) <= 5.0 + 1e-9  # aside, within the disk
+    # B, mirrored, turns the other way; together they pass at least 1 apart within 3 s
+    vb = orca_velocity(np.array([4.0, 0.0]), np.array([-1.0, 0.0]), np.array([-1.0, 0.0]),
+                       np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]]), np.array([True]), 1.0,
+                       3.0, 0.01, np.zeros(2), 5.0)
+    d, _ = segment_closest_approach(np.array([4.0, 0.0]), vb - va, 3.0)
+    assert d >= 1.0 - 1e-6
+
+
+def test_reactive_flight_of_a_head_on_pair_arrives_and_keeps_apart():
+    from windgraph.fleet.reactive import fly_reactive
+
+    pair = _scenario([(8, 0), (-8, 0)], [(-8, 0), (8, 0)], separation=3.0)
+    roadmap = scenario_roadmap(pair)
+    flight = fly_reactive(pair.problem, roadmap, pair.fleet.starts, pair.fleet.targets, 3.0,
+                          max_time=60.0)
+    assert flight.arrived.all()
+    assert flight.separation().fleet >= 3.0 * (1 - 1e-3)  # ORCA keeps D to its numerics
+    grid = pair.problem.grid
+    optimum = roadmap.cost(grid.nearest_node(pair.fleet.starts),
+                           grid.nearest_node(pair.fleet.targets))
+    assert np.all(flight.cost > optimum)  # the way around costs time
