@@ -16,8 +16,9 @@ Motions:
   than ``dt*`` is planned as ``dt*`` plus a hold at its end, which reaches the same node
   at the same time.
 * **hold** at a node, only where the wind lets the UAV hover: ``-w(v)`` in ``Omega_u``,
-  which is exactly ``t_max = inf`` for every edge out of ``v`` (``tau_lo = 0``). At its
-  start a UAV may always wait (its departure delay).
+  which is exactly ``t_max = inf`` for every edge out of ``v`` (``tau_lo = 0``). The
+  departure delay is such a hold at the start (the flight engine holds it with
+  ``u = -w``, so it is no more allowed where the wind forbids hovering).
 
 Every candidate motion is checked against the reserved segments with the closed-form
 closest approach of two constant-velocity motions
@@ -410,7 +411,7 @@ def plan_in_spacetime(
         if len(nbrs) == 0:
             continue
         x = coords(v)
-        may_wait = v == start or edges.can_hover(v)
+        may_wait = edges.can_hover(v)  # the departure delay too: the flight holds at its start
         latest = min(hi, horizon) if may_wait else arrival
         pool = reservations.near(x, max_len + separation)
         idx = pool[reservations.t1[pool] >= arrival] if len(pool) else pool
