@@ -17,7 +17,7 @@ demo: $(BIN)/python
 	$(BIN)/windgraph reproduce --out $(OUT)
 
 test: $(BIN)/python
-	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed]"
+	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed,refine,geo]"
 	$(BIN)/python -m pytest -q
 
 lint: $(BIN)/python
@@ -33,11 +33,11 @@ fuzz: $(BIN)/python
 	$(BIN)/python bench/fuzz.py --examples $(FUZZ_EXAMPLES)
 
 bench: $(BIN)/python
-	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed]"
+	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed,geo]"
 	$(BIN)/python bench/run.py
 
 bench-quick: $(BIN)/python
-	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed]"
+	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed,geo]"
 	$(BIN)/python bench/run.py --quick
 
 clean:

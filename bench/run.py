@@ -2,7 +2,8 @@
 
 Prints one JSON record per workload (one line each). Every module of ``bench/`` that
 exposes ``workloads(quick: bool) -> list[dict]`` is included: ``scale`` (the off-line
-part at scale) and ``online`` (the on-line guidance call) when present. Each record says
+part at scale), ``online`` (the on-line guidance call) and ``geo`` (gridded wind, mission
+export) when present. Each record says
 the machine it was measured on. No test asserts a time.
 """
 
@@ -18,7 +19,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-MODULES = ("scale", "online", "startup")
+MODULES = ("scale", "online", "startup", "geo")
 
 
 def main(argv: list[str] | None = None) -> int:

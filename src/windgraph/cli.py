@@ -4,9 +4,10 @@
 
     windgraph costs     SCENARIO.toml [--method dijkstra|floyd-warshall] [--json]
     windgraph plan      SCENARIO.toml [--assignment permutations|hungarian|bottleneck] [--json]
-                                      [--refine]
+                                      [--refine] [--export DIR]
     windgraph simulate  SCENARIO.toml [--dt 0.001] [--mode waypoint|nearest] [--json]
                                       [--trajectories FILE.csv|FILE.npz] [--refine]
+                                      [--export DIR]
     windgraph roadmap   SCENARIO.toml --out FILE [--targets fleet|all|POSITIONS.csv|.npy]
                                       [--format npz|dir] [--dtype float32] [--workers N]
     windgraph reproduce [--out DIR]
@@ -142,10 +143,14 @@ def build_parser() -> argparse.ArgumentParser:
     scenario_command("costs", "estimated cost from every start to every target")
     refine_help = ("refine every (UAV, target) pair toward the true optimum, assign on the "
                    "refined costs and fly the refined trajectories")
+    export_help = ("write per UAV a QGroundControl mission (uav-<i>.plan), the paths as "
+                   "GeoJSON (paths.geojson) and a map (map.png) into DIR; needs [domain] crs "
+                   "and [mission] altitude")
     p = scenario_command("plan", "assign targets to UAVs")
     p.add_argument("--assignment", choices=ASSIGNMENT_METHODS,
                    help="assignment rule (default: the scenario's fleet.assignment)")
     p.add_argument("--refine", action="store_true", help=refine_help)
+    p.add_argument("--export", metavar="DIR", help=export_help)
     p = scenario_command("simulate", "plan, then fly the fleet under the guidance law")
     p.add_argument("--assignment", choices=ASSIGNMENT_METHODS,
                    help="assignment rule (default: the scenario's fleet.assignment)")
@@ -155,6 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="guidance law (default: waypoint; 'nearest' is eq. 11 literally)")
     p.add_argument("--trajectories", metavar="FILE",
                    help="write every trajectory to FILE (.csv: uav,t,x1,x2,u1,u2; or .npz)")
+    p.add_argument("--export", metavar="DIR", help=export_help)
 
     p = sub.add_parser("roadmap", help="build the off-line part once and save it",
                        description="Build a roadmap (target fields) and save it; plan and "
@@ -210,6 +216,21 @@ def _point(p) -> str:
     return f"({p[0]:g}, {p[1]:g})"
 
 
+def _check_export(args: argparse.Namespace, scenario: Scenario) -> None:
+    if args.export:
+        from .io.mission import check_export
+
+        check_export(scenario, args.export)  # before the work, not after
+
+
+def _export(args: argparse.Namespace, plan: FleetPlan, flights=None) -> None:
+    if args.export:
+        from .io.mission import export_mission
+
+        written = export_mission(plan, args.export, flights)
+        _say(f"windgraph: wrote {len(written)} files into {args.export}", "stderr")
+
+
 def cmd_costs(args: argparse.Namespace) -> int:
     from .io.scenario import load_scenario
 
@@ -219,15 +240,16 @@ def cmd_costs(args: argparse.Namespace) -> int:
         _say(json_dumps(plan.costs_dict()))
         return 0
     fleet = scenario.require_fleet()
+    to = scenario.to_scenario_coords
     info = plan.roadmap.info
     edges = info.get("edges")
     edges_text = "implicit (unstored)" if edges is None else str(edges)
     _say(f"{info.get('nodes')} nodes, {edges_text} edges; estimated cost "
           f"({scenario.problem.cost.kind}) from each start (row) to each target (column)")
-    header = "".join(f"{_point(t):>16}" for t in fleet.targets)
+    header = "".join(f"{_point(t):>16}" for t in to(fleet.targets))
     _say(f"{'start':>18}{header}")
     for i, row in enumerate(plan.cost_matrix):
-        _say(f"{_point(fleet.starts[i]):>18}" + "".join(f"{_fmt(c, 16)}" for c in row))
+        _say(f"{_point(to(fleet.starts[i])):>18}" + "".join(f"{_fmt(c, 16)}" for c in row))
     return 0
 
 
@@ -235,8 +257,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from .io.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    _check_export(args, scenario)
     plan = _plan(args, scenario, assign_targets=True)
     record = plan.plan_dict()
+    _export(args, plan)
     if args.json:
         _say(json_dumps(record))
         return 0
@@ -260,13 +284,14 @@ def _refine_text(row: dict[str, Any]) -> str:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .io.scenario import load_scenario
-    from .planner import fly
+    from .planner import flight_record, fly
 
     if args.trajectories:
         from .io.export import check_trajectory_path
 
         check_trajectory_path(args.trajectories)  # before the flight, not after
     scenario = load_scenario(args.scenario)
+    _check_export(args, scenario)
     plan = _plan(args, scenario, assign_targets=True)
     options: dict[str, Any] = {"mode": args.mode}
     if args.dt is not None:
@@ -275,8 +300,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.trajectories:
         from .io.export import write_trajectories
 
-        write_trajectories(result, args.trajectories)
-    record = result.to_dict()
+        if scenario.frame is None:
+            write_trajectories(result, args.trajectories)
+        else:
+            names = ("lon", "lat") if scenario.frame.geographic else ("x1", "x2")
+            write_trajectories(result, args.trajectories, scenario.to_scenario_coords, names)
+    _export(args, plan, result)
+    record = flight_record(plan, result)
     record["mode"] = args.mode
     for row in record["uavs"]:
         row.update(plan.refine_record(row["uav"]))
@@ -290,7 +320,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
               f"{'length':>9} {'realised':>9} {'estimated':>9}"
               + (f" {'graph cost':>11} refinement" if refined else ""))
         for f, row in zip(result.flights, record["uavs"], strict=True):
-            _say(f"{f.uav:>4} {_point(f.target):>16} {'yes' if f.arrived else 'NO':>8} "
+            target = _point(scenario.to_scenario_coords(f.target))
+            _say(f"{f.uav:>4} {target:>16} {'yes' if f.arrived else 'NO':>8} "
                   f"{f.time:9.3f} {f.fuel:9.3f} {f.path_length:9.3f} {f.realised_cost:9.4f} "
                   f"{f.estimated_cost:9.4f}" + (_refine_text(row) if refined else "")
                   + ("" if f.arrived else f"  ({f.reason})"))

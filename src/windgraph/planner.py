@@ -93,7 +93,8 @@ class FleetPlan:
         """The ``windgraph plan --json`` record."""
         a = self._require_assignment()
         fleet = self.scenario.require_fleet()
-        return {
+        to = self.scenario.to_scenario_coords
+        record: dict[str, Any] = {
             "objective": a.objective,
             "method": a.method,
             "total_cost": a.total_cost,
@@ -101,15 +102,18 @@ class FleetPlan:
             "assignment": [
                 {
                     "uav": i,
-                    "start": fleet.starts[i].tolist(),
+                    "start": to(fleet.starts[i]).tolist(),
                     "target_index": int(k),
-                    "target": fleet.targets[k].tolist(),
+                    "target": to(fleet.targets[k]).tolist(),
                     "estimated_cost": float(a.costs[i]),
                     **self.refine_record(i),
                 }
                 for i, k in enumerate(a.targets)
             ],
         }
+        if self.scenario.frame is not None:
+            record["frame"] = self.scenario.frame.to_dict()
+        return record
 
     def refine_record(self, uav: int) -> dict[str, Any]:
         """What a refined plan adds to UAV ``uav``'s JSON record (nothing for a plain one):
@@ -259,6 +263,18 @@ def plan_fleet(
     references = tuple(path.reference() if np.isfinite(path.cost) else None for path in paths)
     return FleetPlan(scenario, roadmap, start_nodes, target_nodes, pairs.cost_matrix, chosen,
                      references=references, graph_cost_matrix=cost_matrix, refined=paths)
+
+
+def flight_record(plan: FleetPlan, result: SimulationResult) -> dict[str, Any]:
+    """``result.to_dict()`` with every position in the scenario's coordinates (the
+    ``windgraph simulate --json`` record), and the frame for a scenario in a CRS."""
+    record = result.to_dict()
+    scenario = plan.scenario
+    if scenario.frame is not None:
+        for uav in record["uavs"]:
+            uav["final_position"] = scenario.to_scenario_coords(uav["final_position"]).tolist()
+        record["frame"] = scenario.frame.to_dict()
+    return record
 
 
 def fly(plan: FleetPlan, **options: Any) -> SimulationResult:

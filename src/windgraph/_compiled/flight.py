@@ -2,9 +2,14 @@
 
 The loop itself is :mod:`windgraph.online.closed_loop`, written once; this
 module supplies the physics it needs as numba functions over a problem packed into
-arrays (:class:`windgraph._compiled.pack.FlightProblem`: rotation/uniform wind,
+arrays (:class:`windgraph._compiled.pack.FlightProblem`: rotation/uniform/grid wind,
 box/disk control, time/fuel cost, half-plane/circle barriers) and compiles it. The scalar eq. 10
 (``segment_duration``) and wind are the ones the implicit-graph Dijkstra uses.
+
+numba's on-disk cache of a module is keyed on its own file, not on the kernels it
+inlines from :mod:`.kernels` (``wind_at``, ``segment_duration``): a change of their
+packed layout must come with a change here (this note records the grid wind's, (u, v)
+interleaved).
 
 Imported only when numba is installed (see :func:`windgraph.online.simulation.simulate`).
 """

@@ -11,6 +11,7 @@ from .pack import ControlCode, CostCode, WindCode
 
 # the codes as plain integers (numba freezes module globals into the compiled code)
 WIND_UNIFORM, WIND_ROTATION = int(WindCode.UNIFORM), int(WindCode.ROTATION)
+WIND_GRID, WIND_LATTICE = int(WindCode.GRID), int(WindCode.LATTICE)
 CONTROL_BOX, CONTROL_DISK = int(ControlCode.BOX), int(ControlCode.DISK)
 COST_TIME, COST_FUEL = int(CostCode.TIME), int(CostCode.FUEL)
 
@@ -133,15 +134,91 @@ def csr_dijkstra_many(indptr, indices, data, roots, dist_out, hop_out):
 
 # --- eq. 10 for one segment: the scalar form of windgraph.model.edge_costs.edge_costs_xy ---------
 @njit(cache=True, inline="always")
+def _locate(params, start, n, uniform, x):
+    """Cell ``i`` and fraction ``t`` of ``x`` on the axis ``params[start:start + n]``
+    (strictly increasing; evenly spaced if ``uniform``), clamped to the axis' ends."""
+    first = params[start]
+    last = params[start + n - 1]
+    if x <= first:
+        return 0, 0.0
+    if x >= last:
+        return n - 2, 1.0
+    if uniform:
+        lo = min(int((x - first) * ((n - 1) / (last - first))), n - 2)
+        if params[start + lo] > x:  # rounding put x one cell too far
+            lo -= 1
+        elif params[start + lo + 1] <= x and lo < n - 2:
+            lo += 1
+    else:
+        lo = 0
+        hi = n - 1  # invariant: axis[lo] <= x < axis[hi]
+        while hi - lo > 1:
+            mid = (lo + hi) >> 1
+            if params[start + mid] <= x:
+                lo = mid
+            else:
+                hi = mid
+    a = params[start + lo]
+    return lo, (x - a) / (params[start + lo + 1] - a)
+
+
+@njit(cache=True, inline="always")
+def grid_wind_at(params, x0, x1):
+    """Bilinear wind of a packed :class:`~windgraph.model.gridded.GridWind` at (x0, x1):
+    ``params = [n1, n2, uniform1, uniform2, x1 axis (n1), x2 axis (n2), (u, v) per node]``
+    (see :mod:`windgraph._compiled.pack`)."""
+    n1 = int(params[0])
+    n2 = int(params[1])
+    i, s = _locate(params, 4, n1, params[2] != 0.0, x0)
+    j, t = _locate(params, 4 + n1, n2, params[3] != 0.0, x1)
+    a = 4 + n1 + n2 + 2 * (i * n2 + j)  # node (i, j): u at a, v at a + 1
+    b = a + 2 * n2  # node (i + 1, j)
+    w00 = (1.0 - s) * (1.0 - t)
+    w01 = (1.0 - s) * t
+    w10 = s * (1.0 - t)
+    w11 = s * t
+    u = w00 * params[a] + w01 * params[a + 2] + w10 * params[b] + w11 * params[b + 2]
+    v = (w00 * params[a + 1] + w01 * params[a + 3] + w10 * params[b + 1]
+         + w11 * params[b + 3])
+    return u, v
+
+
+@njit(cache=True, inline="always")
+def lattice_wind_at(params, x0, x1):
+    """The tabulated wind at the lattice point nearest (x0, x1):
+    ``params = [l1, l2, lower1, lower2, half1, half2, (u, v) per point]``."""
+    l1 = int(params[0])
+    l2 = int(params[1])
+    m1 = min(max(int(np.rint((x0 - params[2]) / params[4])), 0), l1 - 1)
+    m2 = min(max(int(np.rint((x1 - params[3]) / params[5])), 0), l2 - 1)
+    a = 6 + 2 * (m1 * l2 + m2)
+    return params[a], params[a + 1]
+
+
+@njit(cache=True, inline="always")
 def wind_at(kind, params, x0, x1):
     """Wind at (x0, x1) of the wind packed as ``(kind, params)`` (see :mod:`.pack`).
 
-    Rotation: ``(x1 p0, x0 p1)`` with ``p = (omega, -omega)``; uniform: ``p``. A new
-    compiled wind kind adds its branch here, selected by its :class:`~.pack.WindCode`.
+    Rotation: ``(x1 p0, x0 p1)`` with ``p = (omega, -omega)``; uniform: ``p``; grid:
+    bilinear (:func:`grid_wind_at`). A new compiled wind kind adds its branch here,
+    selected by its :class:`~.pack.WindCode`.
     """
     if kind == WIND_ROTATION:
         return x1 * params[0], x0 * params[1]
+    if kind == WIND_GRID:
+        return grid_wind_at(params, x0, x1)
+    if kind == WIND_LATTICE:
+        return lattice_wind_at(params, x0, x1)
     return params[0], params[1]
+
+
+@njit(cache=True)
+def wind_many(kind, params, points, out):
+    """:func:`wind_at` at each row of ``points`` (P, 2) into ``out`` (P, 2) (testing aid)."""
+    for p in range(points.shape[0]):
+        w0, w1 = wind_at(kind, params, points[p, 0], points[p, 1])
+        out[p, 0] = w0
+        out[p, 1] = w1
 
 
 @njit(cache=True, inline="always", error_model="numpy")

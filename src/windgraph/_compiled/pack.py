@@ -11,9 +11,15 @@ select the evaluation branch by the code.
 Codes and layouts (each defined once, here):
 
 * :class:`WindCode`: ``UNIFORM`` params ``(w1, w2)``; ``ROTATION`` params
-  ``(omega, -omega)``. A wind with array data (a grid, say) writes a header of its sizes
-  followed by the data into the same flat array, so the kernels keep one signature
-  ``wind_at(kind, params, x1, x2)``.
+  ``(omega, -omega)``; ``GRID`` (bilinear, :class:`~windgraph.model.gridded.GridWind`)
+  params ``(n1, n2, uniform1, uniform2, x1 axis (n1), x2 axis (n2), (u, v) of each node,
+  row-major)`` (``uniform_k`` 1 for an evenly spaced axis, else 0; the two components of
+  a node side by side, one cache line for both): a
+  header of its sizes followed by the data in the same flat array, so the kernels keep
+  one signature ``wind_at(kind, params, x1, x2)``. ``LATTICE``: a wind tabulated at the
+  mesh's half-spacing lattice (``WindField.on_lattice``), for the implicit graph's
+  edge midpoints only, params ``(l1, l2, lower1, lower2, half1, half2, (u, v) of each
+  lattice point)``: the value at the nearest lattice point, one lookup.
 * :class:`ControlCode`: params always ``(umax1, umax2, speed)``; ``BOX`` sets the first
   two (speed 0), ``DISK`` the last (umax 0).
 * :class:`CostCode`: ``TIME``, ``FUEL`` (no params).
@@ -47,6 +53,8 @@ class WindCode(IntEnum):
 
     UNIFORM = 0
     ROTATION = 1
+    GRID = 2
+    LATTICE = 3
 
 
 #: Control sets the kernels' scalar eq. 10 handles (``kernels.segment_duration``).

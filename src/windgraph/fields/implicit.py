@@ -13,6 +13,10 @@ and disk controls, time and fuel costs); any barriers. The weights are those of
 :func:`windgraph.offline.graph.build_graph` bit for bit, so the costs equal the explicit graph's
 (next hops may differ only between equal-cost paths). Needs numba (the ``fast`` extra).
 
+A gridded wind is read from its table on the mesh's half-spacing lattice, where every
+edge midpoint lies (``WindField.on_lattice``; about ``4 N`` points, 64 N bytes), as the
+explicit graph reads it.
+
 Cost: ``O(K (E + N log N))`` time for K targets; each worker thread holds O(N).
 """
 
@@ -25,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _compiled as _kernels
-from .._compiled.pack import pack_model, unsupported
+from .._compiled.pack import WindCode, pack_model, unsupported
 from ..errors import WindgraphError
 from ..model.problem import Problem
 from ..offline.graph import _Plan
@@ -51,7 +55,7 @@ def blocked_bits(problem: Problem) -> tuple[NDArray[np.uint8], int]:
     grid = problem.grid
     n1, n2 = grid.shape
     offsets = grid.stencil(problem.radius)
-    plan = _Plan.create(problem, offsets, -1.0)
+    plan = _Plan.create(problem, offsets, -1.0, tabulate_wind=False)  # barriers only
     if not plan.barrier_boxes:
         return np.zeros(0, np.uint8), 0
     n_bytes = (len(offsets) + 7) // 8
@@ -120,6 +124,14 @@ class ImplicitGraph:
         self.spacing = np.ascontiguousarray(grid.spacing, dtype=float)
         self.wind_kind = model.wind_kind
         self.wind_params = model.wind_params
+        n1, n2 = grid.shape
+        half = 0.5 * grid.spacing
+        table = problem.wind.on_lattice(grid.lower, half, (2 * n1 - 1, 2 * n2 - 1))
+        if table is not None:  # every edge midpoint is a lattice point: one lookup each
+            self.wind_kind = int(WindCode.LATTICE)
+            self.wind_params = np.concatenate([
+                [2.0 * n1 - 1, 2.0 * n2 - 1, *grid.lower, *half],
+                np.ascontiguousarray(table, dtype=float).ravel()])
         self.control = model.control
         self.umax = (model.umax0, model.umax1)
         self.speed = model.speed

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,14 +19,19 @@ TRAJECTORY_FORMATS = (".csv", ".npz")
 _KINDS: dict[str, OutputKind] = {".csv": "trajectories-csv", ".npz": "trajectories-npz"}
 
 
-def trajectory_table(result: SimulationResult) -> np.ndarray:
-    """All recorded samples as one array of shape (K, 6): ``uav, t, x1, x2, u1, u2``."""
+def trajectory_table(result: SimulationResult,
+                     to_coords: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+    """All recorded samples as one array of shape (K, 6): ``uav, t, x1, x2, u1, u2``.
+
+    ``to_coords`` maps the positions (K, 2) into the scenario's coordinates (for a
+    geographic scenario, longitude and latitude); controls stay in m/s of the frame.
+    """
     blocks = []
     for f in result.flights:
         tr = f.trajectory
         n = len(tr.times)
-        blocks.append(np.column_stack([np.full(n, f.uav), tr.times, tr.positions,
-                                       tr.controls[:n]]))
+        pos = tr.positions if to_coords is None else to_coords(tr.positions)
+        blocks.append(np.column_stack([np.full(n, f.uav), tr.times, pos, tr.controls[:n]]))
     return np.vstack(blocks) if blocks else np.zeros((0, 6))
 
 
@@ -42,17 +48,21 @@ def check_trajectory_path(path: str | os.PathLike) -> Path:
     return path
 
 
-def write_trajectories(result: SimulationResult, path: str | os.PathLike) -> Path:
+def write_trajectories(result: SimulationResult, path: str | os.PathLike,
+                       to_coords: Callable[[np.ndarray], np.ndarray] | None = None,
+                       position_names: tuple[str, str] = ("x1", "x2")) -> Path:
     """Write every UAV's trajectory to ``path``: CSV (``uav,t,x1,x2,u1,u2``) or ``.npz``.
 
     The format follows the extension; the file is written whole or not at all.
+    ``to_coords`` and ``position_names`` (the CSV header's, e.g. ``("lon", "lat")``) give
+    the positions in the scenario's coordinates.
     """
     path = check_trajectory_path(path)
     suffix = path.suffix.lower()
-    table = trajectory_table(result)
+    table = trajectory_table(result, to_coords)
     if suffix == ".csv":
         buf = io.StringIO()
-        buf.write("uav,t,x1,x2,u1,u2\n")
+        buf.write(f"uav,t,{position_names[0]},{position_names[1]},u1,u2\n")
         np.savetxt(buf, table, fmt=["%d", "%.6f", "%.9g", "%.9g", "%.9g", "%.9g"], delimiter=",")
         data = buf.getvalue().encode()
         atomic_write(path, lambda f: f.write(data), kind="trajectories-csv")

@@ -4,15 +4,24 @@ Every check on user input happens here, once; the kernels trust what they are gi
 Every error is a :class:`~windgraph.errors.ScenarioError` whose message starts with the
 key path (``grid.radius: must be > 0, got -1``). The format (see ``docs/scenario.md``)::
 
-    [domain]   bounds = [[x1_min, x1_max], [x2_min, x2_max]]
-    [grid]     nodes = [N1, N2]     radius = r
+    [domain]   bounds = [[x1_min, x1_max], [x2_min, x2_max]]   crs = "EPSG:4326" (optional)
+    [grid]     nodes = [N1, N2] | spacing = s     radius = r
     [wind]     kind = "rotation" (omega) | "uniform" (velocity) | "expression" (w1, w2)
+               | "grid" (file, u, v, time)
     [control]  kind = "box" (umax = [u1, u2]) | "disk" (speed)
     [cost]     kind = "time" | "fuel"
     [[barrier]] kind = "halfplanes" (a, b) | "polygon" (vertices) | "circle" (center, radius)
+               | "geojson" (file)
     [fleet]    starts, targets, assignment = "permutations" | "hungarian" | "bottleneck"
     [simulation]  dt, arrival_tolerance, max_time     (all optional)
     [refine]   options of the refinement stage (windgraph.refine.RefineOptions; optional)
+    [mission]  altitude, clearance                    (for --export)
+
+Files named in a scenario (wind data, GeoJSON) are found relative to the scenario file's
+folder. With ``[domain] crs`` every position is in that CRS ([longitude, latitude] for a
+geographic one) and the problem is solved in a local metric frame
+(:class:`~windgraph.io.geo.GeoFrame`); lengths (``radius``, ``spacing``, a circle's
+radius) are then in metres.
 """
 
 from __future__ import annotations
@@ -36,6 +45,7 @@ from ..model.grid import Grid
 from ..model.problem import ASSIGNMENT_METHODS, Fleet, Problem
 from ..model.wind import ExpressionWind, RotationWind, UniformWind
 from ..resources import flight_steps
+from .geo import GeoFrame
 
 
 @dataclass(frozen=True)
@@ -58,15 +68,46 @@ class SimulationSettings:
     max_time: float | None = None
 
 
+@dataclass(frozen=True)
+class MissionSettings:
+    """Autopilot mission settings (``[mission]``), for exported mission files.
+
+    Attributes
+    ----------
+    altitude : float
+        Flight altitude above the home position (metres), of every waypoint.
+    clearance : float
+        Every barrier is grown by this distance (length units, metres in a geographic
+        scenario) for planning, so that paths keep clear of the no-fly zones by it; the
+        exported geofences keep the zones' own outlines. 0: paths may touch the zones.
+    """
+
+    altitude: float
+    clearance: float = 0.0
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
-    """A validated scenario: the off-line problem, the fleet and simulation settings."""
+    """A validated scenario: the off-line problem, the fleet and simulation settings.
+
+    ``frame`` is the map between the scenario's coordinates and the metric frame the
+    problem (and the fleet's positions) are in; ``None`` when they are the same.
+    """
 
     problem: Problem
     fleet: Fleet | None
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     source: str = "<mapping>"
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
+    frame: GeoFrame | None = None
+    mission: MissionSettings | None = None
+    zones: tuple[Any, ...] | None = None
+
+    @property
+    def no_fly_zones(self) -> tuple[Any, ...]:
+        """The barriers as the scenario gives them (``problem.barriers`` are these grown
+        by ``[mission] clearance``)."""
+        return self.problem.barriers if self.zones is None else self.zones
 
     def refine_options(self):
         """The ``[refine]`` table as :class:`windgraph.refine.RefineOptions` (defaults if
@@ -79,6 +120,11 @@ class Scenario:
         if self.fleet is None:
             raise ScenarioError("fleet", "this command needs a [fleet] section")
         return self.fleet
+
+    def to_scenario_coords(self, positions: Any) -> NDArray[np.float64]:
+        """Problem-frame positions (..., 2) in the scenario's coordinates (..., 2)."""
+        p = np.asarray(positions, dtype=float)
+        return p if self.frame is None else self.frame.to_scenario(p)
 
 
 # --- small typed readers ---------------------------------------------------------------
@@ -145,21 +191,48 @@ def _wrap(key: str, fn, *args):
 
 
 # --- sections --------------------------------------------------------------------------
-def _grid(raw: Mapping) -> tuple[Grid, float]:
-    domain = _check_keys(raw["domain"], "domain", ("bounds",))
+def _domain(raw: Mapping) -> tuple[NDArray[np.float64], GeoFrame | None]:
+    """The bounds as written (scenario coordinates) and the frame (None: metric)."""
+    domain = _check_keys(raw["domain"], "domain", ("bounds",), ("crs",))
     bounds = _array(domain["bounds"], "domain.bounds", (2, 2))
     if not np.all(bounds[:, 1] > bounds[:, 0]):
         raise ScenarioError("domain.bounds", f"each axis needs min < max (empty domain), got "
                                              f"{bounds.tolist()}")
-    grid_t = _check_keys(raw["grid"], "grid", ("nodes", "radius"))
-    nodes = grid_t["nodes"]
-    if (not isinstance(nodes, list) or len(nodes) != 2
-            or not all(isinstance(n, int) and not isinstance(n, bool) for n in nodes)):
-        raise ScenarioError("grid.nodes", f"expected two integers [N1, N2], got {nodes!r}")
-    if min(nodes) < 2:
-        raise ScenarioError("grid.nodes", f"need N_k >= 2 on each axis, got {nodes}")
+    if "crs" not in domain:
+        return bounds, None
+    crs = domain["crs"]
+    if not isinstance(crs, str):
+        raise ScenarioError("domain.crs", f"expected a CRS name such as \"EPSG:4326\", got "
+                                          f"{crs!r}")
+    return bounds, _wrap("domain.crs", GeoFrame.create, crs, bounds)
+
+
+def _grid(raw: Mapping, bounds: NDArray[np.float64]) -> tuple[Grid, float]:
+    """The mesh of the metric domain ``bounds``."""
+    grid_t = _check_keys(raw["grid"], "grid", ("radius",), ("nodes", "spacing"))
+    if "nodes" not in grid_t and "spacing" not in grid_t:
+        raise ScenarioError("grid.nodes", "missing required key (or give spacing = s)")
+    if "nodes" in grid_t and "spacing" in grid_t:
+        raise ScenarioError("grid.spacing", "give either nodes = [N1, N2] or spacing, not both")
+    if "spacing" in grid_t:
+        spacing = _number(grid_t["spacing"], "grid.spacing", positive=True)
+        extent = bounds[:, 1] - bounds[:, 0]
+        if np.any(spacing > extent):
+            raise ScenarioError("grid.spacing", f"{spacing:g} is larger than the domain "
+                                                f"{extent.tolist()}")
+        if np.any(extent / spacing > 1e5):
+            raise ScenarioError("grid.spacing", f"{spacing:g} gives more than 100,000 nodes "
+                                                "on an axis")
+        grid = Grid.from_spacing(bounds, spacing)
+    else:
+        nodes = grid_t["nodes"]
+        if (not isinstance(nodes, list) or len(nodes) != 2
+                or not all(isinstance(n, int) and not isinstance(n, bool) for n in nodes)):
+            raise ScenarioError("grid.nodes", f"expected two integers [N1, N2], got {nodes!r}")
+        if min(nodes) < 2:
+            raise ScenarioError("grid.nodes", f"need N_k >= 2 on each axis, got {nodes}")
+        grid = Grid.from_bounds(bounds, tuple(nodes))
     radius = _number(grid_t["radius"], "grid.radius", positive=True)
-    grid = Grid.from_bounds(bounds, tuple(nodes))
     if radius < grid.spacing.min() * (1 - 1e-9):
         raise ScenarioError(
             "grid.radius", f"{radius:g} is smaller than the grid spacing "
@@ -168,10 +241,19 @@ def _grid(raw: Mapping) -> tuple[Grid, float]:
     return grid, radius
 
 
-def _wind(raw: Mapping):
+def _wind(raw: Mapping, base_dir: Path, frame: GeoFrame | None, domain: NDArray[np.float64]):
     t = raw["wind"]
-    _check_keys(t, "wind", ("kind",), ("omega", "velocity", "w1", "w2"))
-    kind = _kind(t, "wind", ("rotation", "uniform", "expression"))
+    _check_keys(t, "wind", ("kind",), ("omega", "velocity", "w1", "w2", "file", "u", "v",
+                                       "time"))
+    kind = _kind(t, "wind", ("rotation", "uniform", "expression", "grid"))
+    if kind == "grid":
+        _check_keys(t, "wind", ("kind", "file"), ("u", "v", "time"))
+        for k in ("file", "u", "v", "time"):
+            if k in t and not isinstance(t[k], str):
+                raise ScenarioError(f"wind.{k}", f"expected a string, got {t[k]!r}")
+        from .wind_data import read_grid_wind
+
+        return read_grid_wind(t, base_dir, frame, domain)
     if kind == "rotation":
         _check_keys(t, "wind", ("kind", "omega"))
         return RotationWind(_number(t["omega"], "wind.omega"))
@@ -210,19 +292,35 @@ def _cost(raw: Mapping):
     return TimeCost() if kind == "time" else FuelCost()
 
 
-def _barriers(raw: Mapping) -> tuple:
+def _barriers(raw: Mapping, base_dir: Path, frame: GeoFrame | None,
+              bounds: NDArray[np.float64]) -> tuple:
     items = raw.get("barrier", [])
     if isinstance(items, Mapping):
         items = [items]
     if not isinstance(items, list):
         raise ScenarioError("barrier", "expected an array of tables ([[barrier]])")
-    out = []
+
+    def metric(points: NDArray[np.float64]) -> NDArray[np.float64]:
+        return points if frame is None else frame.to_metric(points)
+
+    out: list = []
     for i, t in enumerate(items):
         key = f"barrier[{i}]"
-        _check_keys(t, key, ("kind",), ("a", "b", "vertices", "center", "radius"))
-        kind = _kind(t, key, ("halfplanes", "polygon", "circle"))
-        if kind == "halfplanes":
+        _check_keys(t, key, ("kind",), ("a", "b", "vertices", "center", "radius", "file"))
+        kind = _kind(t, key, ("halfplanes", "polygon", "circle", "geojson"))
+        if kind == "geojson":
+            _check_keys(t, key, ("kind", "file"))
+            if not isinstance(t["file"], str):
+                raise ScenarioError(f"{key}.file", f"expected a file name, got {t['file']!r}")
+            from .geojson import read_zones
+
+            out.extend(read_zones(base_dir / t["file"], frame, bounds, f"{key}.file"))
+        elif kind == "halfplanes":
             _check_keys(t, key, ("kind", "a", "b"))
+            if frame is not None and frame.geographic:
+                raise ScenarioError(f"{key}.kind", "half-planes are not defined in "
+                                                   "longitude/latitude; use a polygon or "
+                                                   "geojson barrier")
             a = _array(t["a"], f"{key}.a", (None, 2))
             b = _array(t["b"], f"{key}.b", (len(a),))
             out.append(_wrap(key, HalfPlanes.create, a, b))
@@ -231,21 +329,25 @@ def _barriers(raw: Mapping) -> tuple:
             v = _array(t["vertices"], f"{key}.vertices", (None, 2))
             if len(v) < 3:
                 raise ScenarioError(f"{key}.vertices", f"need at least 3 vertices, got {len(v)}")
-            out.append(_wrap(f"{key}.vertices", Polygon.create, v))
+            out.append(_wrap(f"{key}.vertices", Polygon.create, metric(v)))
         else:
             _check_keys(t, key, ("kind", "center", "radius"))
-            c = _array(t["center"], f"{key}.center", (2,))
+            c = metric(_array(t["center"], f"{key}.center", (2,)))
             r = _number(t["radius"], f"{key}.radius", positive=True)
             out.append(Circle(tuple(c.tolist()), r))
     return tuple(out)
 
 
-def _fleet(raw: Mapping, problem: Problem) -> Fleet | None:
+def _fleet(raw: Mapping, problem: Problem, frame: GeoFrame | None) -> Fleet | None:
     if "fleet" not in raw:
         return None
     t = _check_keys(raw["fleet"], "fleet", ("starts", "targets"), ("assignment",))
-    starts = _array(t["starts"], "fleet.starts", (None, 2))
-    targets = _array(t["targets"], "fleet.targets", (None, 2))
+    written = {name: _array(t[name], f"fleet.{name}", (None, 2)) for name in ("starts",
+                                                                                "targets")}
+    if frame is None:
+        starts, targets = written["starts"], written["targets"]
+    else:
+        starts, targets = (frame.to_metric(written[n]) for n in ("starts", "targets"))
     assignment = t.get("assignment", "permutations")
     if assignment not in ASSIGNMENT_METHODS:
         raise ScenarioError("fleet.assignment", f"unknown method {assignment!r} (expected one "
@@ -254,12 +356,18 @@ def _fleet(raw: Mapping, problem: Problem) -> Fleet | None:
         inside = problem.grid.contains(pts)
         if not np.all(inside):
             i = int(np.flatnonzero(~inside)[0])
-            raise ScenarioError(f"fleet.{name}[{i}]", f"{pts[i].tolist()} is outside the domain "
-                                                      f"{problem.grid.bounds.tolist()}")
+            where = "" if frame is None else " (projected)"
+            raise ScenarioError(f"fleet.{name}[{i}]",
+                                f"{written[name][i].tolist()} is outside the domain "
+                                f"{problem.grid.bounds.tolist()}{where}")
         blocked = problem.blocked(pts)
         if np.any(blocked):
             i = int(np.flatnonzero(blocked)[0])
-            raise ScenarioError(f"fleet.{name}[{i}]", f"{pts[i].tolist()} is inside a barrier")
+            j = next(k for k, b in enumerate(problem.barriers) if b.contains(pts[i]))
+            grown = ("" if "mission" not in raw or "clearance" not in raw["mission"] else
+                     f", grown by mission.clearance = {raw['mission']['clearance']!r}")
+            raise ScenarioError(f"fleet.{name}[{i}]", f"{written[name][i].tolist()} is inside "
+                                                      f"a barrier (barrier {j}{grown})")
     if len(targets) < len(starts):
         raise ScenarioError("fleet.targets", f"{len(targets)} targets for {len(starts)} UAVs: "
                                              "each UAV needs its own target")
@@ -281,9 +389,18 @@ def _simulation(raw: Mapping) -> SimulationSettings:
 
 #: Largest scenario file read (bytes); a scenario is a few kB.
 MAX_SCENARIO_BYTES = 16 * 2**20
+def _mission(raw: Mapping) -> MissionSettings | None:
+    if "mission" not in raw:
+        return None
+    t = _check_keys(raw["mission"], "mission", ("altitude",), ("clearance",))
+    clearance = _number(t.get("clearance", 0.0), "mission.clearance")
+    if clearance < 0:
+        raise ScenarioError("mission.clearance", f"must be >= 0, got {clearance:g}")
+    return MissionSettings(_number(t["altitude"], "mission.altitude", positive=True), clearance)
+
 
 SECTIONS_REQUIRED = ("domain", "grid", "wind", "control", "cost")
-SECTIONS_OPTIONAL = ("barrier", "fleet", "simulation", "refine")
+SECTIONS_OPTIONAL = ("barrier", "fleet", "simulation", "refine", "mission")
 
 
 def _refine(raw: Mapping) -> None:
@@ -300,18 +417,32 @@ def _refine(raw: Mapping) -> None:
         raise ScenarioError("refine", str(exc)) from None
 
 
-def scenario_from_dict(raw: Mapping[str, Any], source: str = "<mapping>") -> Scenario:
-    """Validate a scenario given as a mapping (the parsed TOML) and build it."""
+def scenario_from_dict(raw: Mapping[str, Any], source: str = "<mapping>", *,
+                       base_dir: str | os.PathLike | None = None) -> Scenario:
+    """Validate a scenario given as a mapping (the parsed TOML) and build it.
+
+    ``base_dir`` is the folder that files named in the scenario are relative to (the
+    scenario file's folder; default: the current directory).
+    """
     _check_keys(raw, "", SECTIONS_REQUIRED, SECTIONS_OPTIONAL)
-    grid, radius = _grid(raw)
-    wind = _wind(raw)
+    folder = Path(base_dir) if base_dir is not None else Path.cwd()
+    written_bounds, frame = _domain(raw)
+    bounds = written_bounds if frame is None else frame.metric_bounds(written_bounds)
+    grid, radius = _grid(raw, bounds)
+    wind = _wind(raw, folder, frame, grid.bounds)
     control = _control(raw)
     cost = _cost(raw)
-    barriers = _barriers(raw)
+    zones = _barriers(raw, folder, frame, written_bounds)
+    mission = _mission(raw)
+    barriers = zones
+    if mission is not None and mission.clearance > 0:
+        barriers = tuple(_wrap(f"barrier[{i}]", b.grown, mission.clearance)
+                         for i, b in enumerate(zones))
     problem = _wrap("grid", Problem, grid, radius, wind, control, cost, barriers)
-    fleet = _fleet(raw, problem)
+    fleet = _fleet(raw, problem, frame)
     _refine(raw)
-    return Scenario(problem, fleet, _simulation(raw), source, raw)
+    return Scenario(problem, fleet, _simulation(raw), source, raw, frame, mission,
+                    zones if barriers is not zones else None)
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:
@@ -367,4 +498,4 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         raise ScenarioError("", f"{os.fspath(path)}: invalid TOML: {exc}") from None
     except RecursionError:
         raise ScenarioError("", f"{os.fspath(path)}: invalid TOML: nested too deeply") from None
-    return scenario_from_dict(raw, os.fspath(path))
+    return scenario_from_dict(raw, os.fspath(path), base_dir=p.resolve().parent)

@@ -71,6 +71,10 @@ class Barrier(Protocol):
         """The compiled form (a :class:`~windgraph._compiled.pack.BarrierCode`), or ``None``."""
         ...
 
+    def grown(self, margin: float) -> Barrier:
+        """A barrier holding every point within ``margin`` (> 0, length units) of this one."""
+        ...
+
 
 def _floats(value: ArrayLike, name: str) -> NDArray[np.float64]:
     """A float copy of ``value``, or a WindgraphError naming it (no bare numpy error)."""
@@ -193,6 +197,11 @@ class HalfPlanes:
     def kernel_params(self) -> KernelParams:
         return KernelParams.of(BarrierCode.HALFPLANES, np.concatenate([self.a.ravel(), self.b]))
 
+    def grown(self, margin: float) -> HalfPlanes:
+        """Each line moved out by ``margin`` (a superset of the margin's neighbourhood:
+        corners stay sharp)."""
+        return HalfPlanes.create(self.a, self.b - margin * np.hypot(self.a[:, 0], self.a[:, 1]))
+
 
 @dataclass(frozen=True, eq=False)
 class Circle:
@@ -251,30 +260,40 @@ class Circle:
     def kernel_params(self) -> KernelParams:
         return KernelParams.of(BarrierCode.CIRCLE, (*self.center, self.radius))
 
+    def grown(self, margin: float) -> Circle:
+        return Circle(self.center, self.radius + margin)
+
 
 @dataclass(frozen=True, eq=False)
 class Polygon:
-    """The interior of a simple polygon (convex or not), given by its vertices (V, 2)."""
+    """The interior of a simple polygon (convex or not), given by its vertices (V, 2),
+    less its holes (each an array (H_k, 2) of vertices; a hole's points are outside)."""
 
     vertices: NDArray[np.float64]
+    holes: tuple[NDArray[np.float64], ...] = ()
     _shape: Any = field(init=False, repr=False)
     _core: Any = field(init=False, repr=False)
 
     @classmethod
-    def create(cls, vertices: ArrayLike) -> Polygon:
-        v = _floats(vertices, "vertices")  # a copy: the caller's array stays writeable
-        if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
-            raise WindgraphError(f"vertices must have shape (V, 2) with V >= 3, got {v.shape}")
-        if not np.all(np.isfinite(v)):
-            raise WindgraphError("vertices must be finite")
-        _check_magnitude(v, "vertices")
-        v.setflags(write=False)
-        return cls(v)
+    def create(cls, vertices: ArrayLike, holes: tuple[ArrayLike, ...] = ()) -> Polygon:
+        rings = []
+        for name, ring in (("vertices", vertices),
+                           *((f"holes[{k}]", h) for k, h in enumerate(holes))):
+            v = _floats(ring, name)  # a copy: the caller's array stays writeable
+            if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
+                raise WindgraphError(f"{name} must have shape (V, 2) with V >= 3, got "
+                                     f"{v.shape}")
+            if not np.all(np.isfinite(v)):
+                raise WindgraphError(f"{name} must be finite")
+            _check_magnitude(v, name)
+            v.setflags(write=False)
+            rings.append(v)
+        return cls(rings[0], tuple(rings[1:]))
 
     def __post_init__(self) -> None:
         _check_magnitude(np.asarray(self.vertices, dtype=float), "vertices")
         try:
-            poly = shapely.Polygon(self.vertices)
+            poly = shapely.Polygon(self.vertices, holes=list(self.holes) or None)
         except (shapely.errors.GEOSException, ValueError, TypeError) as exc:
             raise WindgraphError(f"vertices do not form a polygon ({exc})") from None
         if not poly.is_valid:
@@ -335,7 +354,10 @@ class Polygon:
         return self._shape
 
     def to_dict(self) -> dict:
-        return {"kind": "polygon", "vertices": self.vertices.tolist()}
+        d: dict[str, Any] = {"kind": "polygon", "vertices": self.vertices.tolist()}
+        if self.holes:
+            d["holes"] = [h.tolist() for h in self.holes]
+        return d
 
     def bounding_box(self, bounds, pad):
         v = self.vertices
@@ -343,6 +365,12 @@ class Polygon:
 
     def kernel_params(self) -> None:
         return None  # tested by shapely, in numpy
+
+    def grown(self, margin: float) -> Polygon:
+        """shapely's buffer (round corners, 4 segments a quarter circle; holes shrink)."""
+        shape = self._shape.buffer(margin, quad_segs=4)
+        return Polygon.create(np.asarray(shape.exterior.coords)[:-1],
+                              tuple(np.asarray(h.coords)[:-1] for h in shape.interiors))
 
 
 def _box(bounds, pad: float = 0.0) -> shapely.Polygon:

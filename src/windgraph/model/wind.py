@@ -76,6 +76,15 @@ class WindField(Protocol):
         """This wind as a :class:`RigidMotion` if it is one exactly, else ``None``."""
         ...
 
+    def on_lattice(self, lower: NDArray[np.float64], step: NDArray[np.float64],
+                   shape: tuple[int, int]) -> NDArray[np.float64] | None:
+        """The wind at ``lower + (m1, m2) * step`` for every ``(m1, m2)`` below ``shape``,
+        shape ``(*shape, 2)``, when the wind is costly per point and can tabulate itself
+        (a gridded wind); ``None`` otherwise. The graph builder evaluates a
+        non-separable wind at its edges' midpoints through this table: they all lie on
+        the half-spacing lattice of the mesh."""
+        ...
+
 
 def _finite_floats(value: Any, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
     """A wind parameter as finite floats of ``shape``, or a WindgraphError naming it."""
@@ -115,6 +124,9 @@ class UniformWind:
     def rigid_motion(self) -> RigidMotion:
         return RigidMotion(0.0, np.asarray(self.velocity, dtype=float))
 
+    def on_lattice(self, lower, step, shape) -> None:
+        return None  # separable: evaluated on lines
+
 
 @dataclass(frozen=True)
 class RotationWind:
@@ -145,6 +157,9 @@ class RotationWind:
 
     def rigid_motion(self) -> RigidMotion:
         return RigidMotion(self.omega, np.zeros(2))
+
+    def on_lattice(self, lower, step, shape) -> None:
+        return None  # separable: evaluated on lines
 
 
 #: Functions an expression wind may call, by the name it uses.
@@ -403,6 +418,9 @@ class ExpressionWind:
     def rigid_motion(self) -> None:
         return None
 
+    def on_lattice(self, lower, step, shape) -> None:
+        return None  # evaluated at each midpoint (bit for bit as before)
+
 
 @dataclass(frozen=True)
 class CallableWind:
@@ -431,6 +449,8 @@ class CallableWind:
     def rigid_motion(self) -> None:
         return None
 
+    def on_lattice(self, lower, step, shape) -> None:
+        return None  # evaluated at each midpoint (bit for bit as before)
 
 #: Lattice points whose wind is evaluated per block by :func:`check_wind_finite`.
 _CHECK_BLOCK = 1 << 18

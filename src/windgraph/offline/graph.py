@@ -260,9 +260,13 @@ class _Plan:
     separable_wind: bool
     closed_form: bool
     barrier_boxes: tuple[tuple[Barrier, NDArray[np.float64] | None], ...]
+    #: the wind on the mesh's half-spacing lattice (2 N1 - 1, 2 N2 - 1, 2), where every
+    #: edge midpoint lies, when the wind tabulates itself (``WindField.on_lattice``)
+    midpoint_wind: NDArray[np.float64] | None = None
 
     @classmethod
-    def create(cls, problem: Problem, offsets: NDArray[np.intp], sign: float) -> _Plan:
+    def create(cls, problem: Problem, offsets: NDArray[np.intp], sign: float,
+               tabulate_wind: bool = True) -> _Plan:
         grid = problem.grid
         boxes = []
         for barrier in problem.barriers:
@@ -270,6 +274,12 @@ class _Plan:
             if box is not None and box.size == 0:
                 continue  # the barrier does not meet the domain: it blocks nothing
             boxes.append((barrier, box))
+        separable = problem.wind.separable_by_axis
+        table = None
+        if tabulate_wind and not separable:
+            n1, n2 = grid.shape
+            table = problem.wind.on_lattice(grid.lower, 0.5 * grid.spacing,
+                                            (2 * n1 - 1, 2 * n2 - 1))
         return cls(
             problem=problem,
             offsets=offsets,
@@ -277,9 +287,10 @@ class _Plan:
             # integer offsets negated before the product: a zero component is +0.0 in
             # both orientations, so an edge's displacement is bit-identical in both builds
             displacements=(int(sign) * offsets) * grid.spacing,
-            separable_wind=problem.wind.separable_by_axis,
+            separable_wind=separable,
             closed_form=problem.cost.closed_form,
             barrier_boxes=tuple(boxes),
+            midpoint_wind=table,
         )
 
 
@@ -388,6 +399,13 @@ def _offset_weights(plan: _Plan, d, here1, here2, there1, there2) -> NDArray[np.
         line1 = np.stack([mid1, np.zeros_like(mid1)], axis=-1)
         w0 = problem.wind(line2)[:, 0][None, :]
         w1 = problem.wind(line1)[:, 1][:, None]
+    elif plan.midpoint_wind is not None:
+        # the midpoints' lattice indices 2 k + o, looked up in the wind's table
+        half = 0.5 * problem.grid.spacing
+        m1 = np.rint((mid1 - problem.grid.lower[0]) / half[0]).astype(np.intp)
+        m2 = np.rint((mid2 - problem.grid.lower[1]) / half[1]).astype(np.intp)
+        wind = plan.midpoint_wind[m1[:, None], m2[None, :]]
+        w0, w1 = wind[..., 0], wind[..., 1]
     else:
         mids = np.empty((len(mid1), len(mid2), 2))
         mids[..., 0] = mid1[:, None]

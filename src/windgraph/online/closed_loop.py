@@ -379,6 +379,10 @@ def bind(physics: dict[str, Callable], jit: Callable) -> Callable:
     ``phys_blocked(phys, p0, p1, q0, q1) -> bool``; ``phys_hover_ok(phys, w0, w1) -> bool``
     (``-w`` admissible); ``phys_running(phys, x0, x1, u0, u1)`` (the running cost ``L``);
     ``phys_has_barriers(phys) -> bool``.
+
+    numba's disk cache of the copies is keyed on this file only: a change of the physics
+    they inline (``windgraph._compiled.kernels.wind_at`` learning the grid wind, say)
+    must come with a change of this file, or a stale cache flies the old physics.
     """
     missing = sorted(set(PHYSICS_FUNCTIONS) - set(physics))
     if missing:

@@ -1,0 +1,148 @@
+"""Geographic coordinates: the local metric frame a geographic scenario is solved in.
+
+A scenario with ``[domain] crs = "EPSG:4326"`` (any geographic CRS pyproj knows) gives its
+positions as ``[longitude, latitude]`` in degrees. windgraph solves it in a local metric
+projection, an **azimuthal equidistant** projection (``+proj=aeqd``, WGS 84 ellipsoid)
+centred on the middle of the domain's bounds: distances from the centre are exact and the
+scale error over a domain of a few tens of kilometres is below 1e-5. The domain is the
+projected bounding box of the bounds (:meth:`GeoFrame.metric_bounds`). Every position
+windgraph writes is given back in the scenario's coordinates (:meth:`GeoFrame.to_scenario`).
+
+A *projected* CRS in metres (a UTM zone, ``EPSG:32632``...) is used as it is: its
+coordinates are already metric, :class:`GeoFrame` is then the identity.
+
+pyproj is imported lazily (the ``geo`` extra).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import WindgraphError
+from .optional import require
+
+
+def _pyproj():
+    return require("pyproj", "geographic coordinates ([domain] crs)")
+
+
+@dataclass(frozen=True, eq=False)
+class GeoFrame:
+    """The map between a scenario's coordinates and the metric frame it is solved in.
+
+    Attributes
+    ----------
+    crs : str
+        The scenario's CRS as written (``"EPSG:4326"``).
+    projection : str
+        The metric CRS the problem is solved in, as a PROJ string (or the scenario CRS).
+    geographic : bool
+        Whether scenario positions are (longitude, latitude) in degrees.
+    center : tuple of float
+        ``(lon, lat)`` of the projection's centre (geographic CRS only).
+    """
+
+    crs: str
+    projection: str
+    geographic: bool
+    center: tuple[float, float] = (0.0, 0.0)
+    _forward: Any = field(default=None, repr=False)
+    _inverse: Any = field(default=None, repr=False)
+
+    @classmethod
+    def create(cls, crs: str, bounds: ArrayLike) -> GeoFrame:
+        """The frame of a scenario in ``crs`` whose domain is ``bounds`` (2, 2) in it.
+
+        Raises
+        ------
+        WindgraphError
+            Unknown CRS, a projected CRS not in metres, or geographic bounds outside
+            [-180, 180] x [-90, 90].
+        """
+        pyproj = _pyproj()
+        try:
+            source = pyproj.CRS.from_user_input(crs)
+        except pyproj.exceptions.CRSError as exc:
+            raise WindgraphError(f"unknown CRS {crs!r} ({exc})") from None
+        b = np.asarray(bounds, dtype=float)
+        if source.is_geographic:
+            if not (np.all(np.abs(b[0]) <= 180.0) and np.all(np.abs(b[1]) <= 90.0)):
+                raise WindgraphError(
+                    f"bounds {b.tolist()} are not [[lon_min, lon_max], [lat_min, lat_max]] "
+                    "in degrees (longitude within [-180, 180], latitude within [-90, 90])")
+            lon0, lat0 = float(b[0].mean()), float(b[1].mean())
+            proj = (f"+proj=aeqd +lat_0={lat0:.10g} +lon_0={lon0:.10g} +x_0=0 +y_0=0 "
+                    "+ellps=WGS84 +units=m +no_defs")
+            target = pyproj.CRS.from_proj4(proj)
+            fwd = pyproj.Transformer.from_crs(source, target, always_xy=True)
+            inv = pyproj.Transformer.from_crs(target, source, always_xy=True)
+            return cls(crs, proj, True, (lon0, lat0), fwd, inv)
+        units = {ax.unit_name for ax in source.axis_info}
+        if not units <= {"metre", "meter"}:
+            raise WindgraphError(
+                f"CRS {crs!r} has axis units {sorted(units)}; windgraph needs a geographic "
+                "CRS (degrees) or a projected one in metres")
+        return cls(crs, crs, False)
+
+    # --- transforms ---------------------------------------------------------------------
+    def to_metric(self, positions: ArrayLike) -> NDArray[np.float64]:
+        """Scenario coordinates (..., 2) to the metric frame (..., 2), metres."""
+        p = np.asarray(positions, dtype=float)
+        if not self.geographic:
+            return p.copy()
+        x, y = self._forward.transform(p[..., 0], p[..., 1])
+        return np.stack([np.asarray(x, float), np.asarray(y, float)], axis=-1)
+
+    def to_scenario(self, positions: ArrayLike) -> NDArray[np.float64]:
+        """Metric positions (..., 2) back to the scenario's coordinates (..., 2)."""
+        p = np.asarray(positions, dtype=float)
+        if not self.geographic:
+            return p.copy()
+        lon, lat = self._inverse.transform(p[..., 0], p[..., 1])
+        return np.stack([np.asarray(lon, float), np.asarray(lat, float)], axis=-1)
+
+    def to_lonlat(self, positions: ArrayLike) -> NDArray[np.float64]:
+        """Metric positions (..., 2) to WGS 84 (longitude, latitude) in degrees."""
+        p = np.asarray(positions, dtype=float)
+        if self.geographic:
+            return self.to_scenario(p)
+        pyproj = _pyproj()
+        t = pyproj.Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
+        lon, lat = t.transform(p[..., 0], p[..., 1])
+        return np.stack([np.asarray(lon, float), np.asarray(lat, float)], axis=-1)
+
+    def metric_bounds(self, bounds: ArrayLike) -> NDArray[np.float64]:
+        """The metric bounding box (2, 2) of the scenario-coordinate box ``bounds`` (2, 2),
+        its edges densified (pyproj's ``transform_bounds``)."""
+        b = np.asarray(bounds, dtype=float)
+        if not self.geographic:
+            return b.copy()
+        x0, y0, x1, y1 = self._forward.transform_bounds(b[0, 0], b[1, 0], b[0, 1], b[1, 1],
+                                                        densify_pts=101)
+        return np.array([[x0, x1], [y0, y1]], dtype=float)
+
+    def unit_vectors(self, lonlat: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Metric directions of local east and north at geographic points (..., 2).
+
+        Returns ``(east, north)``, each of shape (..., 2), unit vectors in the metric
+        frame (finite differences of the projection over 1e-6 degrees); used to turn
+        (eastward, northward) wind components into the frame's (x1, x2) components.
+        """
+        q = np.asarray(lonlat, dtype=float)
+        eps = 1e-6
+        here = self.to_metric(q)
+        east = self.to_metric(q + np.array([eps, 0.0])) - here
+        north = self.to_metric(q + np.array([0.0, eps])) - here
+        east /= np.linalg.norm(east, axis=-1, keepdims=True)
+        north /= np.linalg.norm(north, axis=-1, keepdims=True)
+        return east, north
+
+    def to_dict(self) -> dict:
+        d: dict[str, Any] = {"crs": self.crs, "projection": self.projection}
+        if self.geographic:
+            d["center"] = list(self.center)
+        return d

@@ -1,0 +1,273 @@
+"""Reading gridded wind data (``[wind] kind = "grid"``): NetCDF through xarray, or ``.npz``.
+
+A file holds two wind components on a grid of nodes: variables named by the scenario
+(``u``/``v`` by default; ``u10``/``v10`` in ERA5-like files) over either
+
+* ``x`` and ``y`` in metres (the scenario's metric frame), or
+* ``longitude`` and ``latitude`` (or ``lon``/``lat``) in degrees; the scenario must then
+  be geographic (``[domain] crs``), and the components are eastward and northward.
+
+A ``time`` dimension picks the time nearest to ``[wind] time``; any other extra dimension
+must have length 1. Coordinates may run either way (a decreasing latitude is reversed)
+but must be strictly monotonic. A ``units`` attribute on a component must be one of
+:data:`SPEED_UNITS` (knots and km/h are converted to m/s); on ``x``/``y``, metres or
+kilometres. A ``.npz`` file holds arrays ``x``, ``y`` (or ``longitude``, ``latitude``) and
+the components with shape ``(len(y), len(x))``, the NetCDF order, and optionally a string
+``units`` for both components.
+
+Geographic data are resampled once onto a regular metric grid over the domain, at half
+the data's resolution or finer (bilinear in longitude/latitude, then each vector turned from
+east/north into the frame's axes), so that every engine, compiled or not, interpolates one
+regular metric grid.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ScenarioError
+from ..model.gridded import GridWind
+from .geo import GeoFrame
+from .optional import require
+
+#: Accepted ``units`` of a wind component, and the factor to m/s.
+SPEED_UNITS: dict[str, float] = {
+    **dict.fromkeys(("m/s", "m s-1", "m s^-1", "m s**-1", "m.s-1", "ms-1", "m/sec",
+                     "meter/second", "metre/second", "meters/second", "metres/second",
+                     "meter second-1", "metre second-1", "meters per second",
+                     "metres per second"), 1.0),
+    **dict.fromkeys(("knots", "knot", "kt", "kts", "kn"), 1852.0 / 3600.0),
+    **dict.fromkeys(("km/h", "km h-1", "km.h-1", "kmh", "kph", "km/hr", "kilometers per hour",
+                     "kilometres per hour"), 1000.0 / 3600.0),
+}
+#: Accepted ``units`` of metric coordinates, and the factor to metres.
+LENGTH_UNITS: dict[str, float] = {
+    **dict.fromkeys(("m", "metre", "meter", "metres", "meters"), 1.0),
+    **dict.fromkeys(("km", "kilometre", "kilometer", "kilometres", "kilometers"), 1000.0),
+}
+METRIC_AXES = ("x", "y")
+GEOGRAPHIC_AXES = (("longitude", "latitude"), ("lon", "lat"))
+#: Most nodes per axis of a resampled geographic grid.
+MAX_RESAMPLED_NODES = 2001
+
+
+def _xarray():
+    return require("xarray", "gridded wind ([wind] kind = \"grid\")")
+
+
+def open_wind_dataset(path: Path, key: str):
+    """The file as an :class:`xarray.Dataset` (NetCDF, or ``.npz`` arrays)."""
+    xr = _xarray()
+    if not path.is_file():
+        raise ScenarioError(key, f"cannot read wind data file {os.fspath(path)!r}: "
+                                 "no such file")
+    if path.suffix.lower() == ".npz":
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except (OSError, ValueError) as exc:
+            raise ScenarioError(key, f"cannot read {os.fspath(path)!r}: {exc}") from None
+        axes = next((a for a in (METRIC_AXES, *GEOGRAPHIC_AXES) if set(a) <= set(arrays)),
+                    None)
+        if axes is None:
+            raise ScenarioError(key, f"{os.fspath(path)!r} has arrays {sorted(arrays)}; "
+                                     "expected x, y (metres) or longitude, latitude")
+        xa, ya = axes
+        coords = {xa: np.asarray(arrays.pop(xa)), ya: np.asarray(arrays.pop(ya))}
+        units = arrays.pop("units", None)
+        attrs = {} if units is None else {"units": str(units)}
+        data = {}
+        for name, arr in arrays.items():
+            arr = np.asarray(arr)
+            if arr.ndim == 2:
+                data[name] = ((ya, xa), arr, attrs)
+        try:
+            return xr.Dataset(data, coords={k: (k, v) for k, v in coords.items()})
+        except ValueError as exc:
+            raise ScenarioError(key, f"{os.fspath(path)!r}: {exc}") from None
+    try:
+        return xr.open_dataset(path)
+    except (OSError, ValueError) as exc:
+        raise ScenarioError(key, f"cannot read wind data file {os.fspath(path)!r}: "
+                                 f"{exc}") from None
+
+
+def _axes_of(var, key: str, name: str) -> tuple[str, str, bool]:
+    dims = set(var.dims)
+    if set(METRIC_AXES) <= dims:
+        return "x", "y", False
+    for lon, lat in GEOGRAPHIC_AXES:
+        if {lon, lat} <= dims:
+            return lon, lat, True
+    raise ScenarioError(key, f"variable {name!r} has dimensions {list(var.dims)}; expected "
+                             "x and y (metres) or longitude and latitude (degrees)")
+
+
+def _select_time(var, time: str | None, key: str, name: str):
+    if "time" not in var.dims:
+        if time is not None:
+            raise ScenarioError(f"{key}.time", f"variable {name!r} has no time dimension")
+        return var, None
+    times = var["time"].values
+    if time is None:
+        if len(times) != 1:
+            raise ScenarioError(f"{key}.time", f"variable {name!r} has {len(times)} times "
+                                               f"({times[0]} to {times[-1]}); choose one")
+        return var.isel(time=0), times[0]
+    try:
+        wanted = np.datetime64(time)
+    except ValueError:
+        raise ScenarioError(f"{key}.time", f"cannot read {time!r} as a date and time "
+                                           "(ISO 8601, e.g. 2026-12-15T12:00)") from None
+    if not np.issubdtype(times.dtype, np.datetime64):
+        raise ScenarioError(f"{key}.time", f"the time axis of {name!r} is not a date "
+                                           f"({times.dtype})")
+    k = int(np.argmin(np.abs(times - wanted)))
+    return var.isel(time=k), times[k]
+
+
+def _factor(attrs: Mapping, table: dict[str, float], key: str, what: str) -> float:
+    units = attrs.get("units")
+    if units is None:
+        return 1.0
+    factor = table.get(str(units).strip().lower())
+    if factor is None:
+        raise ScenarioError(key, f"{what} has units {units!r}; expected one of "
+                                 f"{', '.join(sorted(set(table)))}")
+    return factor
+
+
+def _component(ds, name: str, time: str | None, key: str, var_key: str):
+    if name not in ds.data_vars:
+        raise ScenarioError(var_key, f"no variable {name!r} in the wind file (variables: "
+                                     f"{', '.join(sorted(map(str, ds.data_vars))) or 'none'})")
+    var = ds[name]
+    xa, ya, geographic = _axes_of(var, var_key, name)
+    var, when = _select_time(var, time, key, name)
+    extra = [d for d in var.dims if d not in (xa, ya)]
+    for d in extra:
+        if var.sizes[d] != 1:
+            raise ScenarioError(var_key, f"variable {name!r} has an extra dimension {d!r} of "
+                                         f"length {var.sizes[d]}; only {xa}, {ya} and time "
+                                         "may vary")
+    var = var.isel({d: 0 for d in extra})
+    factor = _factor(var.attrs, SPEED_UNITS, var_key, f"variable {name!r}")
+    x = np.asarray(var[xa].values, dtype=float)
+    y = np.asarray(var[ya].values, dtype=float)
+    values = np.asarray(var.transpose(xa, ya).values, dtype=float) * factor  # (nx, ny)
+    if not geographic:
+        x = x * _factor(var[xa].attrs, LENGTH_UNITS, var_key, "coordinate x")
+        y = y * _factor(var[ya].attrs, LENGTH_UNITS, var_key, "coordinate y")
+    for axis_name, axis in ((xa, x), (ya, y)):
+        steps = np.diff(axis)
+        if len(axis) < 2 or not (np.all(steps > 0) or np.all(steps < 0)):
+            raise ScenarioError(var_key, f"coordinate {axis_name!r} of {name!r} is not strictly "
+                                         "monotonic (each step must have the same sign)")
+    if x[1] < x[0]:
+        x, values = x[::-1], values[::-1]
+    if y[1] < y[0]:
+        y, values = y[::-1], values[:, ::-1]
+    return x, y, values, geographic, when
+
+
+def read_grid_wind(
+    table: Mapping[str, Any],
+    base_dir: Path,
+    frame: GeoFrame | None,
+    domain: NDArray[np.float64],
+    key: str = "wind",
+) -> GridWind:
+    """The gridded wind of a validated ``[wind]`` table, checked over the metric ``domain``.
+
+    Parameters
+    ----------
+    table : mapping
+        ``kind = "grid"``, ``file``, optional ``u``, ``v``, ``time``.
+    base_dir : Path
+        The scenario file's folder; ``file`` is relative to it.
+    frame : GeoFrame or None
+        The scenario's frame (geographic data need a geographic one).
+    domain : ndarray, shape (2, 2)
+        The metric domain the wind must cover without NaN.
+    """
+    path = base_dir / str(table["file"])
+    u_name, v_name = str(table.get("u", "u")), str(table.get("v", "v"))
+    time = table.get("time")
+    ds = open_wind_dataset(path, f"{key}.file")
+    try:
+        x, y, u, geo_u, when = _component(ds, u_name, time, key, f"{key}.u")
+        x2, y2, v, geo_v, _ = _component(ds, v_name, time, key, f"{key}.v")
+    finally:
+        ds.close()
+    if geo_u != geo_v or not (np.array_equal(x, x2) and np.array_equal(y, y2)):
+        raise ScenarioError(f"{key}.v", f"{u_name!r} and {v_name!r} are not on the same grid")
+    source: dict[str, Any] = {"file": str(table["file"]), "u": u_name, "v": v_name}
+    if when is not None:
+        source["time"] = str(np.datetime_as_string(when, unit="s")
+                             if np.issubdtype(np.asarray(when).dtype, np.datetime64) else when)
+    if geo_u:
+        if frame is None or not frame.geographic:
+            raise ScenarioError(f"{key}.file", "the wind grid is in longitude/latitude but the "
+                                               "scenario is not geographic (set [domain] crs)")
+        return _resample_geographic(x, y, u, v, frame, domain, source, key)
+    if frame is not None and frame.geographic:
+        raise ScenarioError(f"{key}.file", "the wind grid is in metres (x, y) but the scenario "
+                                           "is geographic: give longitude and latitude")
+    wind = GridWind.create(x, y, u, v, source)
+    _check_over_domain(wind, domain, key, frame)
+    return wind
+
+
+def _check_over_domain(wind: GridWind, domain, key: str, frame: GeoFrame | None) -> None:
+    if not wind.covers(domain):
+        raise ScenarioError(f"{key}.file", f"the wind grid {wind.bounds.tolist()} does not "
+                                           f"cover the domain {np.asarray(domain).tolist()}")
+    bad = wind.nan_inside(domain)
+    if bad is not None:
+        where = bad if frame is None else frame.to_scenario(bad)
+        raise ScenarioError(f"{key}.file", f"the wind is NaN at {where.tolist()}, inside the "
+                                           "domain")
+
+
+def _resample_geographic(lon, lat, u_east, v_north, frame: GeoFrame, domain, source, key):
+    """Resample east/north components on a lon/lat grid onto a regular metric grid."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    b = np.asarray(domain, dtype=float)
+    # the data's resolution in metres near the centre
+    lat0 = np.deg2rad(frame.center[1])
+    data_step = min(np.min(np.diff(lat)) * 111_320.0,
+                    np.min(np.diff(lon)) * 111_320.0 * max(np.cos(lat0), 1e-6))
+    # half the data's spacing keeps its cell edges (kinks of the bilinear form) within
+    # half a cell; at least 256 cells across the domain for coarse (weather model) data
+    step = min(0.5 * data_step, float((b[:, 1] - b[:, 0]).max()) / 256)
+    n = np.clip(np.ceil((b[:, 1] - b[:, 0]) / step).astype(int) + 1, 2, MAX_RESAMPLED_NODES)
+    x1 = np.linspace(b[0, 0], b[0, 1], n[0])
+    x2 = np.linspace(b[1, 0], b[1, 1], n[1])
+    nodes = np.stack(np.meshgrid(x1, x2, indexing="ij"), axis=-1)  # (n1, n2, 2)
+    geo = frame.to_scenario(nodes)
+    outside = ((geo[..., 0] < lon[0]) | (geo[..., 0] > lon[-1])
+               | (geo[..., 1] < lat[0]) | (geo[..., 1] > lat[-1]))
+    if outside.any():
+        q = geo[outside][0]
+        raise ScenarioError(f"{key}.file", f"the wind grid (longitude {lon[0]:g} to "
+                                           f"{lon[-1]:g}, latitude {lat[0]:g} to {lat[-1]:g}) "
+                                           f"does not cover the domain: no data at "
+                                           f"{q.tolist()}")
+    values = np.stack([u_east, v_north], axis=-1)  # (nlon, nlat, 2)
+    interp = RegularGridInterpolator((lon, lat), values, method="linear")
+    en = interp(geo.reshape(-1, 2)).reshape(*geo.shape[:-1], 2)
+    bad = ~np.all(np.isfinite(en), axis=-1)
+    if bad.any():
+        raise ScenarioError(f"{key}.file", f"the wind is NaN at {geo[bad][0].tolist()}, "
+                                           "inside the domain")
+    east, north = frame.unit_vectors(geo)
+    w = en[..., :1] * east + en[..., 1:] * north
+    source = {**source, "resampled": [int(n[0]), int(n[1])]}
+    return GridWind.create(x1, x2, w[..., 0], w[..., 1], source)

@@ -1,0 +1,309 @@
+"""Geographic scenarios: the local metric frame, longitude/latitude wind grids, GeoJSON
+no-fly zones, and the projected problem against the metric one."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+from conftest import EXAMPLES
+from test_gridded_wind import costs_json
+
+from windgraph import ScenarioError, load_scenario, scenario_from_dict
+from windgraph.cli import main
+from windgraph.io.geo import GeoFrame
+from windgraph.model.barriers import Polygon
+
+pyproj = pytest.importorskip("pyproj")  # the 'geo' extra
+xr = pytest.importorskip("xarray")
+
+#: The issue's bound: the projected problem's costs equal the metric problem's (they do
+#: to 1.5e-5: the projected domain is a few millimetres larger).
+PROJECTED_COST_RTOL = 5e-3
+#: Longitude/latitude given back after the round trip through the frame (degrees).
+DEGREE_ATOL = 1e-9
+#: Zurich main station: a real place for the projected problem.
+ZURICH = (8.5402, 47.3782)
+
+
+def aeqd(center):
+    """An azimuthal equidistant projection centred on ``center`` (lon, lat), made here."""
+    lon0, lat0 = center
+    crs = pyproj.CRS.from_proj4(f"+proj=aeqd +lat_0={lat0} +lon_0={lon0} +ellps=WGS84 "
+                                "+units=m")
+    return (pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True),
+            pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True))
+
+
+def lonlat_of(inverse, xy) -> np.ndarray:
+    xy = np.asarray(xy, dtype=float)
+    lon, lat = inverse.transform(xy[..., 0], xy[..., 1])
+    return np.stack([lon, lat], axis=-1)
+
+
+def test_frame_round_trip_and_metric_bounds():
+    frame = GeoFrame.create("EPSG:4326", [[8.50, 8.58], [47.36, 47.40]])
+    assert frame.geographic and frame.center == pytest.approx((8.54, 47.38))
+    assert "+proj=aeqd" in frame.projection and frame.to_dict()["crs"] == "EPSG:4326"
+    pts = np.array([[8.51, 47.37], [8.57, 47.39], [8.54, 47.38]])
+    xy = frame.to_metric(pts)
+    np.testing.assert_allclose(xy[2], [0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(frame.to_scenario(xy), pts, atol=DEGREE_ATOL)
+    # distances from the centre are exact in an azimuthal equidistant projection
+    geod = pyproj.Geod(ellps="WGS84")
+    _, _, dist = geod.inv(np.full(2, 8.54), np.full(2, 47.38), pts[:2, 0], pts[:2, 1])
+    np.testing.assert_allclose(np.hypot(xy[:2, 0], xy[:2, 1]), dist, rtol=1e-9)
+    b = frame.metric_bounds([[8.50, 8.58], [47.36, 47.40]])
+    corners = frame.to_metric([[8.50, 47.36], [8.58, 47.40], [8.50, 47.40], [8.58, 47.36]])
+    assert np.all(b[:, 0] <= corners.min(0) + 1e-6) and np.all(b[:, 1] >= corners.max(0) - 1e-6)
+    east, north = frame.unit_vectors(pts)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", east, north), 0.0, atol=1e-4)
+
+
+@pytest.mark.parametrize("crs, fragment", [
+    ("EPSG:999999", "domain.crs: unknown CRS 'EPSG:999999'"),
+    ("not a crs", "domain.crs: unknown CRS 'not a crs'"),
+])
+def test_unknown_crs_is_refused(crs, fragment, base_scenario):
+    base_scenario["domain"]["crs"] = crs
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(base_scenario)
+    assert str(exc.value).startswith(fragment)
+
+
+def test_geographic_bounds_must_be_degrees(base_scenario):
+    base_scenario["domain"] = {"crs": "EPSG:4326", "bounds": [[100.0, 300.0], [0.0, 10.0]]}
+    with pytest.raises(ScenarioError, match=r"domain.crs: bounds .* are not \[\[lon_min"):
+        scenario_from_dict(base_scenario)
+
+
+def test_halfplanes_are_refused_in_longitude_latitude(base_scenario):
+    base_scenario["domain"] = {"crs": "EPSG:4326", "bounds": [[8.53, 8.55], [47.37, 47.39]]}
+    base_scenario["grid"] = {"spacing": 50.0, "radius": 120.0}
+    base_scenario["wind"] = {"kind": "uniform", "velocity": [1.0, 0.0]}
+    base_scenario.pop("fleet")
+    with pytest.raises(ScenarioError, match=r"barrier\[0\].kind: half-planes are not defined"):
+        scenario_from_dict(base_scenario)
+
+
+# --- the projected problem against the metric one ------------------------------------------
+def geographic_time_s2(tmp_path: Path) -> Path:
+    """examples/time_s2.toml around Zurich: bounds, starts, targets and the wedge as
+    longitude/latitude, the rotation wind as a longitude/latitude NetCDF grid."""
+    metric = load_scenario(EXAMPLES / "time_s2.toml")
+    forward, inverse = aeqd(ZURICH)
+    # a hair wider than the metric domain: its edge nodes stay inside; the radius grows
+    # with the spacing (2.00004 instead of 2), so that the stencil stays the same
+    half = 100.0005
+    lon = lonlat_of(inverse, [[-half, 0.0], [half, 0.0]])[:, 0]
+    lat = lonlat_of(inverse, [[0.0, -half], [0.0, half]])[:, 1]
+    # the wind: w = omega (y, -x) in the frame, as (east, north) on a lon/lat grid
+    glon = np.linspace(lon[0] - 0.0005, lon[1] + 0.0005, 161)
+    glat = np.linspace(lat[0] - 0.0005, lat[1] + 0.0005, 121)
+    LON, LAT = np.meshgrid(glon, glat)  # (lat, lon)
+    x, y = forward.transform(LON, LAT)
+    omega = metric.problem.wind.omega
+    xr.Dataset({"u": (("latitude", "longitude"), omega * y, {"units": "m/s"}),
+                "v": (("latitude", "longitude"), -omega * x, {"units": "m/s"})},
+               coords={"longitude": glon, "latitude": glat}).to_netcdf(tmp_path / "w.nc")
+    # the paper's wedge passes exactly through grid nodes, which touch it (allowed); a
+    # projection error of a micrometre would put them strictly inside. Shrunk by 1 cm,
+    # those nodes and the segments along its sides stay outside, as in the metric problem
+    triangle = shapely.Polygon([[0.0, 60.0], [6.0, 108.0], [-6.0, 108.0]])
+    inner = triangle.buffer(-0.01, join_style="mitre")
+    wedge = lonlat_of(inverse, np.asarray(inner.exterior.coords)[:-1])
+    starts = lonlat_of(inverse, metric.fleet.starts)
+    targets = lonlat_of(inverse, metric.fleet.targets)
+
+    def arr(a):
+        return json.dumps(np.asarray(a).tolist())
+
+    text = f"""
+[domain]
+crs = "EPSG:4326"
+bounds = {arr([lon, lat])}
+[grid]
+nodes = [101, 101]
+radius = {metric.problem.radius * 1.0001!r}
+[wind]
+kind = "grid"
+file = "w.nc"
+[control]
+kind = "box"
+umax = [10.0, 10.0]
+[cost]
+kind = "time"
+[[barrier]]
+kind = "polygon"
+vertices = {arr(wedge)}
+[fleet]
+starts = {arr(starts)}
+targets = {arr(targets)}
+"""
+    path = tmp_path / "zurich.toml"
+    path.write_text(text)
+    return path
+
+
+def test_projected_problem_gives_the_metric_costs(tmp_path, capsys):
+    path = geographic_time_s2(tmp_path)
+    projected = costs_json(path, capsys)
+    metric = costs_json(EXAMPLES / "time_s2.toml", capsys)
+    assert projected["start_nodes"] == metric["start_nodes"]
+    assert projected["edges"] == metric["edges"]  # the same graph, a few mm larger
+    np.testing.assert_allclose(projected["costs"], metric["costs"], rtol=PROJECTED_COST_RTOL)
+    # outputs come back in longitude/latitude, and the frame is named
+    assert main(["plan", str(path), "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    sc = load_scenario(path)
+    assert record["frame"]["projection"] == sc.frame.projection
+    written = np.array(sc.raw["fleet"]["starts"])
+    got = np.array([row["start"] for row in record["assignment"]])
+    np.testing.assert_allclose(got, written, atol=DEGREE_ATOL)
+
+
+# --- GeoJSON no-fly zones ------------------------------------------------------------------
+SQUARE = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0], [0.0, 0.0]]
+HOLE = [[3.0, 3.0], [7.0, 3.0], [7.0, 7.0], [3.0, 7.0], [3.0, 3.0]]
+
+
+def zones_scenario(tmp_path, features, base) -> dict:
+    (tmp_path / "z.geojson").write_text(json.dumps(
+        {"type": "FeatureCollection", "features": [
+            {"type": "Feature", "properties": {}, "geometry": g} for g in features]}))
+    base["domain"]["bounds"] = [[-5.0, 25.0], [-5.0, 15.0]]
+    base["barrier"] = [{"kind": "geojson", "file": "z.geojson"}]
+    base["fleet"] = {"starts": [[-4.0, -4.0]], "targets": [[24.0, 14.0]]}
+    return base
+
+
+def test_polygons_with_holes_and_multipolygons(tmp_path, base_scenario):
+    features = [{"type": "Polygon", "coordinates": [SQUARE, HOLE]},
+                {"type": "MultiPolygon", "coordinates": [
+                    [[[12, 0], [14, 0], [14, 2], [12, 0]]],
+                    [[[16, 0], [18, 0], [18, 2], [16, 0]]]]}]
+    sc = scenario_from_dict(zones_scenario(tmp_path, features, base_scenario),
+                            base_dir=tmp_path)
+    barriers = sc.problem.barriers
+    assert len(barriers) == 3 and all(isinstance(b, Polygon) for b in barriers)
+    assert len(barriers[0].holes) == 1 and barriers[0].to_dict()["holes"]
+    inside_hole, in_ring = np.array([5.0, 5.0]), np.array([1.0, 5.0])
+    assert not sc.problem.blocked(inside_hole) and sc.problem.blocked(in_ring)
+    hits = barriers[0].segment_hits(np.array([[4.0, 4.0], [4.0, 4.0]]),
+                                    np.array([[6.0, 6.0], [9.0, 9.0]]))
+    assert hits.tolist() == [False, True]  # inside the hole; through the ring
+    assert sc.problem.blocked(np.array([13.5, 0.5])) and sc.problem.blocked([17.5, 0.5])
+
+
+@pytest.mark.parametrize("geometry, fragment", [
+    ({"type": "LineString", "coordinates": [[0, 0], [1, 1]]}, "feature 0 is a LineString"),
+    ({"type": "Point", "coordinates": [0, 0]}, "feature 0 is a Point"),
+    ({"type": "Polygon", "coordinates": [[[0, 0], [2, 2], [2, 0], [0, 2], [0, 0]]]},
+     "feature 0: vertices do not form a simple polygon"),
+])
+def test_geojson_that_is_not_polygons_is_refused(tmp_path, base_scenario, geometry, fragment):
+    raw = zones_scenario(tmp_path, [geometry], base_scenario)
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(raw, base_dir=tmp_path)
+    assert str(exc.value).startswith("barrier[0].file: ") and fragment in str(exc.value)
+
+
+def test_a_zone_containing_a_start_is_refused(tmp_path, base_scenario):
+    raw = zones_scenario(tmp_path, [{"type": "Polygon", "coordinates": [SQUARE]}],
+                         base_scenario)
+    raw["fleet"]["starts"] = [[1.0, 1.0]]
+    with pytest.raises(ScenarioError, match=r"fleet.starts\[0\]: \[1.0, 1.0\] is inside a "
+                                            r"barrier \(barrier 0\)"):
+        scenario_from_dict(raw, base_dir=tmp_path)
+
+
+def test_geographic_zone_edges_follow_rfc7946_straight_lines(tmp_path):
+    """A long zone edge is straight in longitude/latitude: the barrier follows it
+    (densified), so its midpoint is on the barrier's boundary in the frame."""
+    frame = GeoFrame.create("EPSG:4326", [[8.0, 9.0], [47.0, 48.0]])
+    ring = [[8.1, 47.1], [8.9, 47.1], [8.9, 47.9], [8.1, 47.9], [8.1, 47.1]]
+    (tmp_path / "z.geojson").write_text(json.dumps({"type": "Polygon", "coordinates": [ring]}))
+    from windgraph.io.geojson import read_zones
+
+    (zone,) = read_zones(tmp_path / "z.geojson", frame, np.array([[8.0, 9.0], [47.0, 48.0]]),
+                         "barrier[0].file")
+    mid = frame.to_metric([8.5, 47.1])  # on the southern edge, in lon/lat
+    shape = shapely.Polygon(zone.vertices)
+    assert shape.boundary.distance(shapely.Point(mid)) < 1.0  # metres, on a 60 km edge
+
+
+# --- the map's data, and a projected (UTM) scenario ----------------------------------------
+def test_mission_map_shows_the_files_wind_in_east_north_components():
+    from windgraph.io.mission import MissionMap
+
+    sc = load_scenario(EXAMPLES / "mission" / "mission.toml")
+    m = MissionMap.compute(sc, ())
+    assert m.geographic
+    lon, lat = m.lattice[..., 0], m.lattice[..., 1]
+    b = np.array(sc.raw["domain"]["bounds"])
+    assert lon.min() >= b[0, 0] - 1e-3 and lat.max() <= b[1, 1] + 1e-3
+    # the file's own components at those places, interpolated by xarray
+    ds = xr.load_dataset(EXAMPLES / "mission" / "wind.nc").sel(time="2026-12-15T12:00")
+    where = {"longitude": xr.DataArray(lon.ravel()), "latitude": xr.DataArray(lat.ravel())}
+    u = ds.u10.interp(where).values.reshape(lon.shape)
+    v = ds.v10.interp(where).values.reshape(lon.shape)
+    # resampled at half the data spacing, bilinear of bilinear: a few cm/s at most
+    np.testing.assert_allclose(m.wind[..., 0], u, atol=0.05)
+    np.testing.assert_allclose(m.wind[..., 1], v, atol=0.05)
+    assert len(m.zones) == 2 and len(m.margins) == 2 and m.starts.shape == (4, 2)
+
+
+def test_a_projected_crs_is_used_as_it_is_and_exports_latitude_longitude(tmp_path, capsys):
+    utm = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:32632", always_xy=True)
+    x0, y0 = utm.transform(*ZURICH)
+    raw = {
+        "domain": {"crs": "EPSG:32632", "bounds": [[x0 - 500, x0 + 500], [y0 - 400, y0 + 400]]},
+        "grid": {"spacing": 50.0, "radius": 120.0},
+        "wind": {"kind": "uniform", "velocity": [3.0, -1.0]},
+        "control": {"kind": "disk", "speed": 12.0},
+        "cost": {"kind": "time"},
+        "barrier": [{"kind": "circle", "center": [x0, y0], "radius": 150.0}],
+        "fleet": {"starts": [[x0 - 450, y0]], "targets": [[x0 + 450, y0 + 10]]},
+        "mission": {"altitude": 60.0},
+    }
+    sc = scenario_from_dict(raw)
+    assert not sc.frame.geographic and sc.frame.projection == "EPSG:32632"
+    np.testing.assert_array_equal(sc.fleet.starts, raw["fleet"]["starts"])  # as they are
+    path = tmp_path / "utm.toml"
+    path.write_text("\n".join(
+        f"[{k}]\n" + "\n".join(f"{kk} = {json.dumps(vv)}" for kk, vv in v.items())
+        for k, v in raw.items() if k != "barrier")
+        + '\n[[barrier]]\nkind = "circle"\n'
+        f"center = {json.dumps(raw['barrier'][0]['center'])}\nradius = 150.0\n")
+    assert main(["plan", str(path), "--export", str(tmp_path / "out")]) == 0
+    capsys.readouterr()
+    plan = json.loads((tmp_path / "out" / "uav-0.plan").read_text())
+    back = pyproj.Transformer.from_crs("EPSG:32632", "EPSG:4326", always_xy=True)
+    lon, lat = back.transform(x0 - 450, y0)
+    np.testing.assert_allclose(plan["mission"]["items"][0]["params"][4:6], [lat, lon],
+                               atol=1e-9)
+    (circle,) = plan["geoFence"]["circles"]
+    assert circle["circle"]["radius"] == 150.0 and circle["inclusion"] is False
+    np.testing.assert_allclose(circle["circle"]["center"], ZURICH[::-1], atol=1e-9)
+
+
+def test_barriers_grown_by_the_clearance(base_scenario):
+    from windgraph import Circle, HalfPlanes
+
+    wedge = HalfPlanes.create([[-8.0, 1.0], [8.0, 1.0]], [60.0, 60.0])
+    g = wedge.grown(2.0)
+    n = np.array([-8.0, 1.0]) / np.hypot(8.0, 1.0)
+    on_side = np.array([0.0, 60.0]) + 7.5 * np.array([n[1], -n[0]])  # on the left side
+    assert g.contains(on_side - 1.9 * n) and not g.contains(on_side - 2.1 * n)
+    assert Circle((1.0, 2.0), 3.0).grown(0.5).radius == 3.5
+    base_scenario["mission"] = {"altitude": 50.0, "clearance": 1.5}
+    sc = scenario_from_dict(base_scenario)
+    assert sc.problem.barriers[0].b.tolist() == pytest.approx(
+        (np.array([6.0, 6.0]) - 1.5 * np.hypot(8.0, 1.0)).tolist())
+    assert sc.no_fly_zones[0].b.tolist() == [6.0, 6.0]
+    base_scenario["mission"]["clearance"] = -1.0
+    with pytest.raises(ScenarioError, match=r"mission\.clearance: must be >= 0"):
+        scenario_from_dict(base_scenario)

@@ -1,0 +1,322 @@
+"""Gridded wind: bilinear interpolation, file reading (NetCDF, npz), errors, the compiled
+kernels (implicit graph, compiled flight) and the consistency with the analytic wind."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import EXAMPLES
+from test_simulation import compare_engines
+
+from windgraph import (
+    BoxControl,
+    CallableWind,
+    Circle,
+    DiskControl,
+    FuelCost,
+    Grid,
+    Problem,
+    Roadmap,
+    RotationWind,
+    ScenarioError,
+    TimeCost,
+    WindgraphError,
+    load_scenario,
+    simulate,
+)
+from windgraph._compiled.pack import WindCode
+from windgraph.cli import main
+from windgraph.model.gridded import GridWind
+
+xr = pytest.importorskip("xarray")  # the 'geo' extra
+
+#: Bilinear interpolation of a linear field: exact but for rounding.
+LINEAR_ATOL = 1e-12
+#: Compiled bilinear against scipy's: the same form in another order of operations.
+KERNEL_RTOL = 1e-12
+#: The issue's bound: a grid of the rotation wind gives the analytic costs within 0.1 %.
+GRID_COST_RTOL = 1e-3
+#: Implicit against explicit graph in a grid wind: wind values differ in the last ulps.
+IMPLICIT_RTOL = 1e-11
+
+
+def rotation_dataset(spacing: float = 0.5, extent: float = 100.0, omega: float = 0.08,
+                     **attrs) -> xr.Dataset:
+    """The paper's rotation wind w = omega (x2, -x1) sampled on a metric grid (y, x)."""
+    x = np.arange(-extent, extent + spacing / 2, spacing)
+    X, Y = np.meshgrid(x, x)  # (y, x), as NetCDF files are laid out
+    return xr.Dataset({"u": (("y", "x"), omega * Y, dict(attrs)),
+                       "v": (("y", "x"), -omega * X, dict(attrs))},
+                      coords={"x": ("x", x, {"units": "m"}), "y": ("y", x, {"units": "m"})})
+
+
+def grid_scenario_file(tmp_path: Path, example: str, wind_table: str, name="scenario.toml"
+                       ) -> Path:
+    """``examples/<example>.toml`` with its [wind] table replaced, written to tmp_path."""
+    text = (EXAMPLES / f"{example}.toml").read_text()
+    head, rest = text.split("[wind]", 1)
+    tail = rest[rest.index("[control]"):]
+    path = tmp_path / name
+    path.write_text(f"{head}[wind]\n{wind_table}\n\n{tail}")
+    return path
+
+
+def costs_json(path, capsys) -> dict:
+    assert main(["costs", str(path), "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+# --- interpolation ----------------------------------------------------------------------
+def bilinear_by_hand(x1, x2, u, p):
+    """The textbook bilinear form in the cell of p (p inside the grid)."""
+    i = min(np.searchsorted(x1, p[0], side="right") - 1, len(x1) - 2)
+    j = min(np.searchsorted(x2, p[1], side="right") - 1, len(x2) - 2)
+    s = (p[0] - x1[i]) / (x1[i + 1] - x1[i])
+    t = (p[1] - x2[j]) / (x2[j + 1] - x2[j])
+    return ((1 - s) * (1 - t) * u[i, j] + (1 - s) * t * u[i, j + 1]
+            + s * (1 - t) * u[i + 1, j] + s * t * u[i + 1, j + 1])
+
+
+def random_grid_wind(rng, uniform: bool = False) -> GridWind:
+    if uniform:  # evenly spaced axes: the kernels' direct cell lookup
+        x1 = np.linspace(-3.0, rng.uniform(0.0, 9.0), int(rng.integers(2, 30)))
+        x2 = np.linspace(-2.0, rng.uniform(0.0, 9.0), int(rng.integers(2, 30)))
+    else:
+        x1 = np.cumsum(rng.uniform(0.2, 2.0, int(rng.integers(2, 9)))) - 3.0
+        x2 = np.cumsum(rng.uniform(0.2, 2.0, int(rng.integers(2, 9)))) - 2.0
+    return GridWind.create(x1, x2, rng.normal(size=(len(x1), len(x2))),
+                           rng.normal(size=(len(x1), len(x2))))
+
+
+@pytest.mark.parametrize("uniform", [False, True])
+@pytest.mark.parametrize("seed", range(5))
+def test_bilinear_against_the_textbook_form(seed, uniform):
+    rng = np.random.default_rng(seed)
+    w = random_grid_wind(rng, uniform)
+    assert not uniform or w._uniform == (True, True)
+    pts = np.stack([rng.uniform(w.x1[0], w.x1[-1], 50), rng.uniform(w.x2[0], w.x2[-1], 50)], 1)
+    for evaluate in (w, w.interpolate_scipy):
+        got = evaluate(pts)
+        for p, g in zip(pts, got, strict=True):
+            np.testing.assert_allclose(g, [bilinear_by_hand(w.x1, w.x2, w.u, p),
+                                           bilinear_by_hand(w.x1, w.x2, w.v, p)], atol=1e-12)
+        # nodes are reproduced; outside, the value at the nearest edge point
+        k1, k2 = len(w.x1) - 1, 0
+        np.testing.assert_allclose(evaluate(np.array([w.x1[k1], w.x2[k2]])),
+                                   [w.u[k1, k2], w.v[k1, k2]], rtol=1e-14, atol=1e-15)
+        far = np.array([w.x1[-1] + 5.0, w.x2[0] - 5.0])
+        np.testing.assert_array_equal(evaluate(far), [w.u[-1, 0], w.v[-1, 0]])
+
+
+def test_linear_field_is_reproduced_exactly():
+    ds = rotation_dataset(spacing=2.5, extent=10.0)
+    w = GridWind.create(ds.x.values, ds.y.values, ds.u.values.T, ds.v.values.T)
+    pts = np.random.default_rng(1).uniform(-10, 10, (200, 2))
+    np.testing.assert_allclose(w(pts), RotationWind(0.08)(pts), atol=LINEAR_ATOL)
+    assert w(pts.reshape(10, 20, 2)).shape == (10, 20, 2)
+
+
+@pytest.mark.parametrize("uniform", [False, True])
+@pytest.mark.parametrize("seed", range(5))
+def test_compiled_bilinear_matches_scipy(seed, uniform):
+    pytest.importorskip("numba")  # the 'fast' extra
+    from windgraph._compiled import load
+
+    k = load()
+    rng = np.random.default_rng(seed)
+    w = random_grid_wind(rng, uniform)
+    pts = np.stack([rng.uniform(w.x1[0] - 1, w.x1[-1] + 1, 300),
+                    rng.uniform(w.x2[0] - 1, w.x2[-1] + 1, 300)], 1)
+    pts[:3] = [[w.x1[0], w.x2[0]], [w.x1[-1], w.x2[-1]], [w.x1[1], w.x2[-1]]]  # on nodes
+    out = np.empty_like(pts)
+    packed = w.kernel_params()
+    assert packed.code == WindCode.GRID
+    k.wind_many(packed.code, packed.params, pts, out)
+    np.testing.assert_allclose(out, w.interpolate_scipy(pts), rtol=KERNEL_RTOL, atol=1e-14)
+    np.testing.assert_array_equal(w(pts), out)  # with numba, the call is the kernel
+
+
+def test_grid_wind_validation():
+    with pytest.raises(WindgraphError, match="strictly increasing"):
+        GridWind.create([0.0, 2.0, 1.0], [0.0, 1.0], np.zeros((3, 2)), np.zeros((3, 2)))
+    with pytest.raises(WindgraphError, match=r"u must have shape \(2, 2\)"):
+        GridWind.create([0.0, 1.0], [0.0, 1.0], np.zeros((3, 2)), np.zeros((2, 2)))
+    w = GridWind.create([0.0, 1.0, 2.0], [0.0, 1.0], [[0, 0], [np.nan, 0], [0, 0]],
+                        np.zeros((3, 2)))
+    assert w.covers([[0.0, 2.0], [0.0, 1.0]]) and not w.covers([[-0.1, 2.0], [0.0, 1.0]])
+    np.testing.assert_array_equal(w.nan_inside([[0.0, 2.0], [0.0, 1.0]]), [1.0, 0.0])
+    np.testing.assert_array_equal(w.nan_inside([[0.0, 0.5], [0.0, 1.0]]), [1.0, 0.0])
+    w = GridWind.create([0.0, 1.0, 2.0, 3.0], [0.0, 1.0], [[0, 0], [np.nan, 0], [0, 0], [0, 0]],
+                        np.zeros((4, 2)))
+    assert w.nan_inside([[2.5, 3.0], [0.0, 1.0]]) is None  # the NaN node is not used there
+    assert not np.isnan(w([[2.5, 0.5]])).any() and np.isnan(w([[1.5, 0.5]])).any()
+
+
+# --- the compiled engines with a gridded wind ---------------------------------------------
+def swirl_grid_wind() -> GridWind:
+    """A non-linear field, so that interpolation matters: bilinear between its nodes."""
+    x = np.linspace(-10.5, 10.5, 29)
+    X1, X2 = np.meshgrid(x, x, indexing="ij")
+    u = 0.8 * np.sin(X2 / 3.0) + 0.3
+    v = 0.6 * np.cos(X1 / 4.0) * X2 / 8.0
+    return GridWind.create(x, x, u, v)
+
+
+GRID = Grid.from_bounds([[-10.0, 10.0], [-10.0, 10.0]], (21, 21))
+
+
+@pytest.mark.parametrize("control,cost", [(BoxControl((3.0, 2.5)), TimeCost()),
+                                          (DiskControl(2.5), FuelCost())])
+def test_implicit_graph_with_grid_wind_matches_explicit(control, cost):
+    pytest.importorskip("numba")  # the 'fast' extra
+    problem = Problem(GRID, 2.3, swirl_grid_wind(), control, cost, (Circle((0.5, 0.5), 3.0),))
+    targets = GRID.nearest_node([[7.0, 8.0], [-8.0, 6.0]])
+    explicit = Roadmap.build(problem, targets)
+    implicit = Roadmap.build(problem, targets, method="implicit")
+    # both read the wind's table on the half-spacing lattice: the same weights, bit for bit
+    np.testing.assert_array_equal(implicit.cost_to_go, explicit.cost_to_go)
+    from windgraph.fields.implicit import ImplicitGraph
+
+    assert ImplicitGraph(problem).wind_kind == WindCode.LATTICE
+    # and both equal evaluating the wind at every midpoint, to rounding
+    per_point = Roadmap.build(Problem(GRID, 2.3, CallableWind(problem.wind), control, cost,
+                                      problem.barriers), targets)
+    np.testing.assert_allclose(implicit.cost_to_go, per_point.cost_to_go, rtol=IMPLICIT_RTOL)
+
+
+def test_compiled_flight_with_grid_wind_matches_numpy():
+    pytest.importorskip("numba")  # the 'fast' extra
+    problem = Problem(GRID, 2.3, swirl_grid_wind(), BoxControl((3.0, 3.0)), TimeCost(),
+                      (Circle((0.5, 0.5), 3.0),))
+    starts = np.array([[-9.0, -8.0], [-8.0, 9.0], [9.0, -9.0]])
+    targets = np.array([[7.0, 8.0], [8.5, -6.2], [-8.0, 6.0]])
+    roadmap = Roadmap.build(problem, GRID.nearest_node(targets))
+    runs = [simulate(problem, roadmap, starts, targets, dt=1e-2, engine=e)
+            for e in ("numpy", "numba")]
+    compare_engines(*runs)
+    assert all(f.arrived for f in runs[0].flights)
+
+
+# --- files ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("example", ["time_s2", "time_s1"])
+def test_rotation_wind_on_a_netcdf_grid_gives_the_analytic_costs(example, tmp_path, capsys):
+    rotation_dataset(spacing=0.5, units="m s-1").to_netcdf(tmp_path / "rotation.nc")
+    path = grid_scenario_file(tmp_path, example, 'kind = "grid"\nfile = "rotation.nc"')
+    gridded = costs_json(path, capsys)
+    analytic = costs_json(EXAMPLES / f"{example}.toml", capsys)
+    assert gridded["edges"] == analytic["edges"]
+    assert gridded["start_nodes"] == analytic["start_nodes"]
+    np.testing.assert_allclose(gridded["costs"], analytic["costs"], rtol=GRID_COST_RTOL)
+
+
+def test_npz_file_time_selection_units_and_variable_names(tmp_path, capsys):
+    # an npz in knots, and a NetCDF with three times in km/h, variables u10/v10
+    ds = rotation_dataset(spacing=2.0)
+    kt = 1852.0 / 3600.0
+    np.savez(tmp_path / "w.npz", x=ds.x.values, y=ds.y.values, u=ds.u.values / kt,
+             v=ds.v.values / kt, units=np.array("knots"))
+    times = np.array(["2026-12-15T11:00", "2026-12-15T12:00", "2026-12-15T13:00"],
+                     dtype="datetime64[ns]")
+    kmh = 1000.0 / 3600.0
+    scale = np.array([3.0, 1.0, 2.0])[:, None, None]  # only 12:00 is the paper's wind
+    timed = xr.Dataset(
+        {"u10": (("time", "y", "x"), scale * ds.u.values[None] / kmh, {"units": "km/h"}),
+         "v10": (("time", "y", "x"), scale * ds.v.values[None] / kmh, {"units": "km/h"})},
+        coords={"time": times, "x": ds.x, "y": ds.y})
+    timed.to_netcdf(tmp_path / "timed.nc")
+    analytic = costs_json(EXAMPLES / "time_s4.toml", capsys)["costs"]
+    for table in ('kind = "grid"\nfile = "w.npz"',
+                  'kind = "grid"\nfile = "timed.nc"\nu = "u10"\nv = "v10"\n'
+                  'time = "2026-12-15T12:10"'):
+        path = grid_scenario_file(tmp_path, "time_s4", table)
+        np.testing.assert_allclose(costs_json(path, capsys)["costs"], analytic, rtol=1e-9)
+    sc = load_scenario(path)
+    assert sc.problem.wind.to_dict()["time"] == "2026-12-15T12:00:00"
+
+
+def test_decreasing_coordinates_are_reversed(tmp_path):
+    ds = rotation_dataset(spacing=5.0).isel(y=slice(None, None, -1))
+    ds.to_netcdf(tmp_path / "flipped.nc")
+    path = grid_scenario_file(tmp_path, "time_s4", 'kind = "grid"\nfile = "flipped.nc"')
+    w = load_scenario(path).problem.wind
+    pts = np.random.default_rng(3).uniform(-100, 100, (50, 2))
+    np.testing.assert_allclose(w(pts), RotationWind(0.08)(pts), atol=1e-12)
+
+
+def write_bad(tmp_path, mutate) -> Path:
+    ds = rotation_dataset(spacing=5.0)
+    ds = mutate(ds)
+    ds.to_netcdf(tmp_path / "bad.nc")
+    return grid_scenario_file(tmp_path, "time_s4", 'kind = "grid"\nfile = "bad.nc"')
+
+
+def with_nan(ds):
+    u = ds.u.values.copy()
+    u[20, 20] = np.nan
+    return ds.assign(u=(("y", "x"), u))
+
+
+@pytest.mark.parametrize("mutate,fragment", [
+    (with_nan, "wind.file: the wind is NaN at [0.0, 0.0], inside the domain"),
+    (lambda ds: ds.isel(x=slice(2, None)), "does not cover the domain"),
+    (lambda ds: ds.rename(u="eastward"), "wind.u: no variable 'u' in the wind file "
+                                         "(variables: eastward, v)"),
+    (lambda ds: ds.assign_coords(x=np.r_[ds.x.values[:5][::-1], ds.x.values[5:]]),
+     "wind.u: coordinate 'x' of 'u' is not strictly monotonic"),
+    (lambda ds: ds.assign(u=ds.u.assign_attrs(units="furlongs per fortnight")),
+     "wind.u: variable 'u' has units 'furlongs per fortnight'"),
+    (lambda ds: ds.assign(u=ds.u.expand_dims(time=2)), "wind.time: variable 'u' has 2 times"),
+    (lambda ds: ds.rename(x="east", y="north"), "expected x and y (metres) or longitude"),
+])
+def test_bad_wind_files_are_refused_naming_the_key(tmp_path, mutate, fragment):
+    path = write_bad(tmp_path, mutate)
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(path)
+    assert fragment in str(exc.value)
+
+
+def test_missing_file_is_found_relative_to_the_scenario(tmp_path, monkeypatch):
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    rotation_dataset(spacing=5.0).to_netcdf(sub / "w.nc")
+    path = grid_scenario_file(sub, "time_s4", 'kind = "grid"\nfile = "w.nc"')
+    monkeypatch.chdir(tmp_path)  # the data file is not in the working directory
+    assert isinstance(load_scenario(path).problem.wind, GridWind)
+    (sub / "w.nc").unlink()
+    with pytest.raises(ScenarioError, match=r"wind.file: cannot read wind data file .*w.nc.*"
+                                            "no such file"):
+        load_scenario(path)
+
+
+def test_fingerprint_follows_the_data(tmp_path):
+    rotation_dataset(spacing=5.0).to_netcdf(tmp_path / "a.nc")
+    rotation_dataset(spacing=5.0, omega=0.09).to_netcdf(tmp_path / "b.nc")
+    fa = load_scenario(grid_scenario_file(tmp_path, "time_s4", 'kind = "grid"\nfile = "a.nc"',
+                                          "a.toml")).problem.fingerprint
+    fb = load_scenario(grid_scenario_file(tmp_path, "time_s4", 'kind = "grid"\nfile = "b.nc"',
+                                          "b.toml")).problem.fingerprint
+    assert fa and fb and fa != fb
+
+
+def test_graph_reads_a_grid_wind_from_its_midpoint_lattice():
+    """The graph builder takes a grid wind at the edges' midpoints from the wind's table
+    on the half-spacing lattice; the weights equal evaluating each midpoint."""
+    from windgraph import build_graph
+
+    wind = swirl_grid_wind()
+    grid = Grid.from_bounds([[-10.0, 10.0], [-9.0, 9.5]], (17, 23))  # anisotropic
+    lattice = wind.on_lattice(grid.lower, 0.5 * grid.spacing, (33, 45))
+    np.testing.assert_array_equal(lattice[2 * 3 + 1, 2 * 5], wind(
+        grid.lower + np.array([3.5, 5.0]) * grid.spacing))
+    for cost in (TimeCost(), FuelCost()):
+        tabled = Problem(grid, 2.6, wind, DiskControl(2.5), cost, (Circle((0.5, 0.5), 3.0),))
+        per_point = Problem(grid, 2.6, CallableWind(wind), DiskControl(2.5), cost,
+                            (Circle((0.5, 0.5), 3.0),))
+        assert per_point.wind.on_lattice(grid.lower, grid.spacing, (2, 2)) is None
+        a, b = build_graph(tabled).matrix, build_graph(per_point).matrix
+        np.testing.assert_array_equal(a.indptr, b.indptr)
+        np.testing.assert_array_equal(a.indices, b.indices)
+        np.testing.assert_allclose(a.data, b.data, rtol=1e-12, atol=1e-15)

@@ -1,0 +1,461 @@
+"""Mission export: waypoint thinning (against brute force), the QGroundControl plans and
+GeoJSON of examples/mission read back with independent readers (jsonschema, pymavlink,
+shapely, pyproj), overwrite protection, and bad inputs through the command line."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+from conftest import EXAMPLES
+
+from windgraph import (
+    BoxControl,
+    Circle,
+    DiskControl,
+    FuelCost,
+    Grid,
+    Problem,
+    RotationWind,
+    TimeCost,
+    UniformWind,
+    load_scenario,
+)
+from windgraph.cli import main
+from windgraph.io.mission import THINNING_RTOL, leg_costs, path_cost, thin_path
+from windgraph.model.barriers import any_segment_hits
+
+pyproj = pytest.importorskip("pyproj")  # the 'geo' extra
+xr = pytest.importorskip("xarray")
+jsonschema = pytest.importorskip("jsonschema")
+
+MISSION = EXAMPLES / "mission"
+#: Exported coordinates are rounded to 1e-9 degree.
+DEGREE_ATOL = 2e-9
+#: A leg may touch a zone (barriers are open sets) but not enter it deeper than this (m).
+CLEARANCE_TOL = 0.01
+
+
+# --- thinning ---------------------------------------------------------------------------------
+def small_problem(wind, cost, barriers=()):
+    grid = Grid.from_bounds([[-10.0, 10.0], [-10.0, 10.0]], (21, 21))
+    return Problem(grid, 2.3, wind, DiskControl(3.0), cost, tuple(barriers))
+
+
+def brute_force_thinning(problem, pts, rtol):
+    """Fewest points (then least cost) by enumerating every subset."""
+    n = len(pts)
+    budget = path_cost(problem, pts) * (1 + rtol)
+    for size in range(2, n + 1):
+        best = None
+        for inner in itertools.combinations(range(1, n - 1), size - 2):
+            idx = [0, *inner, n - 1]
+            sub = pts[idx]
+            if problem.barriers and any_segment_hits(problem.barriers, sub[:-1], sub[1:]).any():
+                continue
+            c = path_cost(problem, sub)
+            if c <= budget * (1 + 1e-12) and (best is None or c < best[0]):
+                best = (c, idx)
+        if best is not None:
+            return best
+    raise AssertionError("the whole polyline always qualifies")  # pragma: no cover
+
+
+def test_collinear_points_in_a_uniform_wind_thin_to_the_two_ends():
+    p = small_problem(UniformWind((1.0, 0.5)), TimeCost())
+    pts = np.stack([np.linspace(-8, 8, 9), np.linspace(-4, 4, 9)], axis=1)
+    np.testing.assert_array_equal(thin_path(p, pts), [0, 8])
+    # leg costs of a straight line add up: split or whole, the same eq. 10 pieces
+    np.testing.assert_allclose(path_cost(p, pts), path_cost(p, pts[[0, 8]]), rtol=1e-12)
+
+
+def test_a_barrier_keeps_the_detour_point():
+    p = small_problem(UniformWind((0.0, 0.0)), TimeCost(), (Circle((0.0, 0.0), 2.0),))
+    pts = np.array([[-8.0, 0.0], [-4.0, 3.0], [0.0, 3.0], [4.0, 3.0], [8.0, 0.0]])
+    idx = thin_path(p, pts)
+    assert len(idx) == 3 and idx[0] == 0 and idx[-1] == 4
+    sub = pts[idx]
+    assert not any_segment_hits(p.barriers, sub[:-1], sub[1:]).any()
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_thinning_is_the_fewest_points_by_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    wind = RotationWind(float(rng.uniform(-0.1, 0.1)))
+    cost = TimeCost() if seed % 2 else FuelCost()
+    barriers = (Circle(tuple(rng.uniform(-2, 2, 2)), float(rng.uniform(1, 3))),)
+    p = small_problem(wind, cost, barriers)
+    n = int(rng.integers(3, 8))
+    # a random walk around the circle's side, points outside it
+    t = np.linspace(0, np.pi, n)
+    pts = np.stack([-8 * np.cos(t), 5 + 3 * np.sin(t)], 1) + rng.normal(0, 0.5, (n, 2))
+    rtol = float(rng.choice([THINNING_RTOL, 0.0, 0.05]))
+    idx = thin_path(p, pts, rtol)
+    cost_bf, idx_bf = brute_force_thinning(p, pts, rtol)
+    assert len(idx) == len(idx_bf)
+    np.testing.assert_allclose(path_cost(p, pts[idx]), cost_bf, rtol=1e-12)
+
+
+def test_leg_costs_split_long_legs_into_mesh_size_pieces():
+    p = small_problem(RotationWind(0.08), TimeCost())
+    a, b = np.array([[-9.0, -9.0]]), np.array([[9.0, 8.0]])
+    n = int(np.ceil(np.hypot(18, 17) / p.grid.mesh_size))
+    pts = a + np.linspace(0, 1, n + 1)[:, None] * (b - a)
+    np.testing.assert_allclose(leg_costs(p, a, b), leg_costs(p, pts[:-1], pts[1:]).sum(),
+                               rtol=1e-12)
+    assert leg_costs(Problem(p.grid, 2.3, UniformWind((5.0, 0.0)), BoxControl((1.0, 1.0)),
+                             TimeCost()), b, a)[0] == np.inf  # against a wind it cannot beat
+
+
+# --- the end-to-end example ------------------------------------------------------------------
+#: The QGroundControl plan format as its developer guide documents it ("Plan File Format":
+#: top-level keys, the mission object, SimpleItem, the geofence and rally points).
+QGC_PLAN_SCHEMA = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "type": "object",
+    "required": ["fileType", "version", "groundStation", "mission"],
+    "properties": {
+        "fileType": {"const": "Plan"},
+        "version": {"const": 1},
+        "groundStation": {"type": "string"},
+        "mission": {
+            "type": "object",
+            "required": ["version", "firmwareType", "vehicleType", "cruiseSpeed", "hoverSpeed",
+                         "items", "plannedHomePosition"],
+            "properties": {
+                "version": {"const": 2},
+                "firmwareType": {"type": "integer"},
+                "vehicleType": {"type": "integer"},
+                "globalPlanAltitudeMode": {"type": "integer"},
+                "cruiseSpeed": {"type": "number", "exclusiveMinimum": 0},
+                "hoverSpeed": {"type": "number", "exclusiveMinimum": 0},
+                "plannedHomePosition": {"$ref": "#/$defs/latlonalt"},
+                "items": {"type": "array", "minItems": 1, "items": {
+                    "type": "object",
+                    "required": ["type", "autoContinue", "command", "doJumpId", "frame",
+                                 "params"],
+                    "properties": {
+                        "type": {"const": "SimpleItem"},
+                        "autoContinue": {"type": "boolean"},
+                        "command": {"type": "integer"},
+                        "doJumpId": {"type": "integer", "minimum": 1},
+                        "frame": {"type": "integer"},
+                        "params": {"type": "array", "minItems": 7, "maxItems": 7,
+                                   "items": {"type": ["number", "null"]}},
+                    }}},
+            },
+        },
+        "geoFence": {
+            "type": "object", "required": ["version", "polygons", "circles"],
+            "properties": {
+                "version": {"const": 2},
+                "polygons": {"type": "array", "items": {
+                    "type": "object", "required": ["version", "inclusion", "polygon"],
+                    "properties": {"inclusion": {"type": "boolean"},
+                                   "polygon": {"type": "array", "minItems": 3,
+                                               "items": {"$ref": "#/$defs/latlon"}}}}},
+                "circles": {"type": "array"},
+            },
+        },
+        "rallyPoints": {
+            "type": "object", "required": ["version", "points"],
+            "properties": {"version": {"const": 2},
+                           "points": {"type": "array", "items": {"$ref": "#/$defs/latlonalt"}}},
+        },
+    },
+    "$defs": {
+        "latlon": {"type": "array", "prefixItems": [
+            {"type": "number", "minimum": -90, "maximum": 90},
+            {"type": "number", "minimum": -180, "maximum": 180}], "minItems": 2, "maxItems": 2},
+        "latlonalt": {"type": "array", "prefixItems": [
+            {"type": "number", "minimum": -90, "maximum": 90},
+            {"type": "number", "minimum": -180, "maximum": 180},
+            {"type": "number"}], "minItems": 3, "maxItems": 3},
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """``windgraph simulate examples/mission/mission.toml --export out/ --json``, once."""
+    import contextlib
+    import io
+
+    folder = tmp_path_factory.mktemp("mission")
+    out = folder / "out"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
+        code = main(["simulate", str(MISSION / "mission.toml"), "--export", str(out),
+                     "--json", "--trajectories", str(folder / "flights.csv")])
+    return code, json.loads(buf.getvalue()), out
+
+
+def metric_frame(scenario):
+    """The frame rebuilt here from its PROJ string with pyproj, not windgraph's."""
+    crs = pyproj.CRS.from_proj4(scenario.frame.projection)
+    return pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+
+
+def test_example_mission_flies_and_writes_exactly_the_mission_files(exported):
+    code, record, out = exported
+    assert code == 0 and all(u["arrived"] for u in record["uavs"])
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".windgraph-export.json", "map.png", "paths.geojson", "uav-0.plan", "uav-1.plan",
+        "uav-2.plan", "uav-3.plan"]
+    assert (out / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    manifest = json.loads((out / ".windgraph-export.json").read_text())
+    assert set(manifest["files"]) == {"map.png", "paths.geojson", "uav-0.plan", "uav-1.plan",
+                                      "uav-2.plan", "uav-3.plan"}
+
+
+def test_flight_outputs_are_in_longitude_latitude(exported):
+    _, record, out = exported
+    sc = load_scenario(MISSION / "mission.toml")
+    assert record["frame"]["crs"] == "EPSG:4326"
+    assert record["frame"]["projection"].startswith("+proj=aeqd")
+    targets = np.array(sc.raw["fleet"]["targets"])
+    for uav in record["uavs"]:  # arrived: the final position is the target, in degrees
+        np.testing.assert_allclose(uav["final_position"], targets[uav["target_index"]],
+                                   atol=1e-6)
+    table = np.loadtxt(out.parent / "flights.csv", delimiter=",", skiprows=1)
+    assert (out.parent / "flights.csv").read_text().startswith("uav,t,lon,lat,u1,u2\n")
+    starts = np.array(sc.raw["fleet"]["starts"])
+    for i in range(len(starts)):
+        first = table[table[:, 0] == i][0]
+        np.testing.assert_allclose(first[2:4], starts[i], atol=1e-7)
+
+
+def test_plans_are_valid_qgroundcontrol_plans_and_read_back_with_pymavlink(exported, tmp_path):
+    pytest.importorskip("pymavlink")  # in the 'test' extra
+    from pymavlink import mavutil, mavwp
+
+    _, record, out = exported
+    sc = load_scenario(MISSION / "mission.toml")
+    for uav in record["uavs"]:
+        plan = json.loads((out / f"uav-{uav['uav']}.plan").read_text())
+        jsonschema.validate(plan, QGC_PLAN_SCHEMA)
+        mission = plan["mission"]
+        assert mission["cruiseSpeed"] == sc.problem.control.max_speed
+        # every item through pymavlink's mission loader: MISSION_ITEM messages saved as a
+        # QGC WPL 110 file and loaded back
+        loader = mavwp.MAVWPLoader()
+        for k, item in enumerate(mission["items"]):
+            p = [np.nan if v is None else v for v in item["params"]]
+            loader.add(mavutil.mavlink.MAVLink_mission_item_message(
+                0, 0, k, item["frame"], item["command"], 0, int(item["autoContinue"]), *p))
+        loader.save(str(tmp_path / "m.waypoints"))
+        again = mavwp.MAVWPLoader()
+        assert again.load(str(tmp_path / "m.waypoints")) == len(mission["items"])
+        for k in range(again.count()):
+            w = again.wp(k)
+            assert w.command == mavutil.mavlink.MAV_CMD_NAV_WAYPOINT
+            assert w.frame == mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+            assert w.z == pytest.approx(sc.mission.altitude)
+            np.testing.assert_allclose([w.x, w.y], mission["items"][k]["params"][4:6],
+                                       atol=1e-6)  # the text format's 6 decimals
+
+
+def test_every_leg_starts_at_the_start_ends_at_the_target_and_clears_the_zones(exported):
+    _, record, out = exported
+    sc = load_scenario(MISSION / "mission.toml")
+    starts = np.array(sc.raw["fleet"]["starts"])
+    targets = np.array(sc.raw["fleet"]["targets"])
+    forward = metric_frame(sc)
+    zones_doc = json.loads((MISSION / "zones.geojson").read_text())
+    zones = []
+    for f in zones_doc["features"]:
+        ring = shapely.segmentize(shapely.from_geojson(json.dumps(f["geometry"])), 1e-5)
+        xy = np.stack(forward.transform(*np.asarray(ring.exterior.coords).T), axis=1)
+        zones.append(shapely.Polygon(xy).buffer(-CLEARANCE_TOL))
+    assert len(zones) == 2
+    for uav in record["uavs"]:
+        i, k = uav["uav"], uav["target_index"]
+        plan = json.loads((out / f"uav-{i}.plan").read_text())
+        latlon = np.array([item["params"][4:6] for item in plan["mission"]["items"]])
+        lonlat = latlon[:, ::-1]
+        np.testing.assert_allclose(lonlat[0], starts[i], atol=DEGREE_ATOL)
+        np.testing.assert_allclose(lonlat[-1], targets[k], atol=DEGREE_ATOL)
+        np.testing.assert_allclose(plan["mission"]["plannedHomePosition"][:2], latlon[0],
+                                   atol=DEGREE_ATOL)
+        xy = np.stack(forward.transform(lonlat[:, 0], lonlat[:, 1]), axis=1)
+        for a, b in itertools.pairwise(xy):
+            leg = shapely.LineString([a, b])
+            for zone in zones:
+                assert not leg.intersects(zone), (i, a, b)
+        # the geofence holds both zones as exclusion polygons, vertex for vertex
+        fence = plan["geoFence"]["polygons"]
+        assert [p["inclusion"] for p in fence] == [False, False]
+        for poly, f in zip(fence, zones_doc["features"], strict=True):
+            ring = np.array(f["geometry"]["coordinates"][0][:-1])
+            got = np.array(poly["polygon"])[:, ::-1]
+            assert len(got) == len(ring)
+            assert max(np.min(np.abs(got[:, None] - ring[None]).max(-1), axis=1)) < 1e-7
+
+
+def test_geojson_paths_match_the_plans_and_keep_the_cost_bound(exported):
+    _, record, out = exported
+    doc = json.loads((out / "paths.geojson").read_text())
+    assert doc["type"] == "FeatureCollection" and len(doc["features"]) == 4
+    for feature in doc["features"]:
+        line = shapely.from_geojson(json.dumps(feature["geometry"]))
+        assert isinstance(line, shapely.LineString)
+        props = feature["properties"]
+        plan = json.loads((out / f"uav-{props['uav']}.plan").read_text())
+        latlon = np.array([item["params"][4:6] for item in plan["mission"]["items"]])
+        np.testing.assert_allclose(np.asarray(line.coords), latlon[:, ::-1], atol=0)
+        assert props["cost"] <= props["planned_cost"] * (1 + THINNING_RTOL) + 1e-9
+        assert props["waypoints"] == len(latlon) >= 2
+        np.testing.assert_allclose(props["target"], line.coords[-1], atol=DEGREE_ATOL)
+        uav = record["uavs"][props["uav"]]
+        assert props["realised_cost"] == uav["realised_cost"]
+
+
+# --- overwrite protection and bad input ------------------------------------------------------
+def mission_copy(tmp_path: Path) -> Path:
+    for name in ("mission.toml", "wind.nc", "zones.geojson"):
+        shutil.copy(MISSION / name, tmp_path / name)
+    return tmp_path / "mission.toml"
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_export_never_overwrites_a_file_windgraph_did_not_write(tmp_path, capsys):
+    path = mission_copy(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "uav-2.plan").write_text("my own plan\n")
+    code, stdout, err = run(["plan", path, "--export", out], capsys)
+    assert code == 2 and stdout == "" and "uav-2.plan' exists and was not written" in err
+    assert sorted(p.name for p in out.iterdir()) == ["uav-2.plan"]
+    assert (out / "uav-2.plan").read_text() == "my own plan\n"
+    (out / "uav-2.plan").unlink()
+    assert run(["plan", path, "--export", out], capsys)[0] == 0
+    assert run(["plan", path, "--export", out], capsys)[0] == 0  # its own files: rewritten
+    (out / "paths.geojson").write_text("{}")  # changed since windgraph wrote it
+    code, _, err = run(["plan", path, "--export", out], capsys)
+    assert code == 2 and "paths.geojson' exists and was not written by windgraph (or was " \
+                         "changed since)" in err
+
+
+def test_export_needs_a_crs_and_an_altitude(tmp_path, capsys):
+    code, _, err = run(["plan", EXAMPLES / "time_s4.toml", "--export", tmp_path / "o"], capsys)
+    assert code == 2 and err.startswith("windgraph: error: mission.altitude: --export needs")
+    assert not (tmp_path / "o").exists()
+
+
+def _nan_wind(folder: Path) -> None:
+    ds = xr.load_dataset(folder / "wind.nc")
+    u = ds.u10.values.copy()
+    u[1, 12, 20] = np.nan  # 12:00, inside the domain
+    ds["u10"] = (ds.u10.dims, u, ds.u10.attrs)
+    ds.to_netcdf(folder / "wind.nc")
+
+
+def _edit(folder: Path, old: str, new: str) -> None:
+    p = folder / "mission.toml"
+    text = p.read_text()
+    assert old in text
+    p.write_text(text.replace(old, new))
+
+
+BAD_INPUTS = {
+    "missing data file": (lambda d: (d / "wind.nc").unlink(),
+                          "wind.file: cannot read wind data file"),
+    "NaN in the wind": (_nan_wind, "wind.file: the wind is NaN at ["),
+    "grid not covering the domain": (
+        lambda d: _edit(d, "bounds = [[9.440, 9.500]", "bounds = [[9.440, 9.520]"),
+        "wind.file: the wind grid (longitude 9.43 to 9.51, latitude 47.63 to 47.68) does not "
+        "cover the domain"),
+    "unknown CRS": (lambda d: _edit(d, 'crs = "EPSG:4326"', 'crs = "EPSG:999999"'),
+                    "domain.crs: unknown CRS 'EPSG:999999'"),
+    "GeoJSON that is not polygons": (
+        lambda d: (d / "zones.geojson").write_text(json.dumps(
+            {"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {},
+             "geometry": {"type": "LineString", "coordinates": [[9.45, 47.65],
+                                                                [9.46, 47.66]]}}]})),
+        "barrier[0].file: feature 0 is a LineString"),
+    "a no-fly zone containing a start": (
+        lambda d: _edit(d, "starts = [[9.4430, 47.6450]", "starts = [[9.4600, 47.6550]"),
+        "fleet.starts[0]: [9.46, 47.655] is inside a barrier"),
+}
+
+
+@pytest.mark.parametrize("case", BAD_INPUTS)
+def test_bad_inputs_are_one_line_errors_and_nothing_is_written(case, tmp_path, capsys):
+    path = mission_copy(tmp_path)
+    mutate, fragment = BAD_INPUTS[case]
+    mutate(tmp_path)
+    out = tmp_path / "out"
+    code, stdout, err = run(["simulate", path, "--export", out], capsys)
+    assert code == 2 and stdout == ""
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("windgraph: error: "), err
+    assert fragment in lines[0], (fragment, err)
+    assert not out.exists()
+
+
+def test_a_plans_reference_route_is_what_gets_thinned_and_exported():
+    """A plan with a Reference per UAV (a refined route) exports that route, thinned."""
+    import dataclasses
+
+    from windgraph import plan_fleet
+    from windgraph.io.mission import mission_paths
+    from windgraph.online.reference import Reference
+
+    sc = load_scenario(MISSION / "mission.toml")
+    plan = plan_fleet(sc)
+    fleet = sc.fleet
+    # UAV 0 flies south of both zones: a dog-leg through a point 300 m further south
+    k0 = int(plan.assignment.targets[0])
+    via = 0.5 * (fleet.starts[0] + fleet.targets[k0]) + np.array([0.0, -300.0])
+    route = np.vstack([fleet.starts[0], via, fleet.targets[k0]])
+    refs = (Reference(route),) + (None,) * (len(fleet.starts) - 1)
+    paths = mission_paths(dataclasses.replace(plan, references=refs))
+    np.testing.assert_allclose(paths[0].planned, route)
+    # the straight leg clears the zones and costs less than the dog-leg: thinned away
+    np.testing.assert_allclose(paths[0].waypoints, route[[0, 2]])
+    assert paths[0].cost <= paths[0].planned_cost
+    default = mission_paths(plan)
+    np.testing.assert_allclose(paths[1].waypoints, default[1].waypoints)
+
+
+def test_flying_the_exported_waypoints_keeps_clear_of_the_real_zones():
+    """The exported legs flown by the guidance (as References, in the gridded wind) arrive,
+    never enter the zones as given (the plan kept [mission] clearance from them), and
+    cost what the thinned path's legs promise."""
+    import dataclasses
+
+    from windgraph import plan_fleet, simulate
+    from windgraph.io.mission import mission_paths
+    from windgraph.online.reference import Reference
+
+    sc = load_scenario(MISSION / "mission.toml")
+    assert sc.mission.clearance == 25.0 and len(sc.no_fly_zones) == 2
+    plan = plan_fleet(sc)
+    paths = mission_paths(plan)
+    real = dataclasses.replace(sc.problem, barriers=sc.no_fly_zones)
+    a = plan.assignment
+    result = simulate(real, plan.roadmap, sc.fleet.starts, sc.fleet.targets[a.targets],
+                      dt=0.1, references=[Reference(p.waypoints) for p in paths])
+    zones = shapely.union_all([z.as_polygon(real.grid.bounds) for z in sc.no_fly_zones])
+    for flight, path in zip(result.flights, paths, strict=True):
+        assert flight.arrived and flight.barrier_depth == 0.0
+        gap = shapely.distance(shapely.points(flight.trajectory.positions), zones).min()
+        assert gap > 0.5 * sc.mission.clearance, (flight.uav, gap)
+        # the guidance's tracking in a varying wind: within 1 % of the legs' eq. 10 cost
+        np.testing.assert_allclose(flight.realised_cost, path.cost, rtol=0.01)
+    # the planning barriers are the zones grown by the clearance
+    for zone, grown in zip(sc.no_fly_zones, sc.problem.barriers, strict=True):
+        outline = shapely.Polygon(zone.vertices)
+        gaps = shapely.distance(shapely.points(grown.vertices), outline.boundary)
+        np.testing.assert_allclose(gaps, sc.mission.clearance, rtol=1e-6)
+        assert shapely.Polygon(grown.vertices).contains(outline)
