@@ -99,6 +99,7 @@ class FleetPlan:
         """The ``windgraph plan --json`` record."""
         a = self._require_assignment()
         fleet = self.scenario.require_fleet()
+        to = self.scenario.to_scenario_coords
         record: dict[str, Any] = {
             "objective": a.objective,
             "method": a.method,
@@ -107,9 +108,9 @@ class FleetPlan:
             "assignment": [
                 {
                     "uav": i,
-                    "start": fleet.starts[i].tolist(),
+                    "start": to(fleet.starts[i]).tolist(),
                     "target_index": int(k),
-                    "target": fleet.targets[k].tolist(),
+                    "target": to(fleet.targets[k]).tolist(),
                     "estimated_cost": float(a.costs[i]),
                     **self.refine_record(i),
                 }
@@ -121,6 +122,8 @@ class FleetPlan:
             for row, schedule in zip(record["assignment"], sep.pop("uavs"), strict=True):
                 row.update({k: v for k, v in schedule.items() if k != "uav"})
             record["separation"] = sep
+        if self.scenario.frame is not None:
+            record["frame"] = self.scenario.frame.to_dict()
         return record
 
     def refine_record(self, uav: int) -> dict[str, Any]:
@@ -326,6 +329,18 @@ def plan_fleet(
     references = tuple(path.reference() if path.flyable else None for path in paths)
     return FleetPlan(scenario, roadmap, start_nodes, target_nodes, pairs.cost_matrix, chosen,
                      references=references, graph_cost_matrix=cost_matrix, refined=paths)
+
+
+def flight_record(plan: FleetPlan, result: SimulationResult) -> dict[str, Any]:
+    """``result.to_dict()`` with every position in the scenario's coordinates (the
+    ``windgraph simulate --json`` record), and the frame for a scenario in a CRS."""
+    record = result.to_dict()
+    scenario = plan.scenario
+    if scenario.frame is not None:
+        for uav in record["uavs"]:
+            uav["final_position"] = scenario.to_scenario_coords(uav["final_position"]).tolist()
+        record["frame"] = scenario.frame.to_dict()
+    return record
 
 
 def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
