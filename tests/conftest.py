@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import importlib.util
+import os
 from pathlib import Path
 
 import numpy as np
@@ -30,9 +31,14 @@ from windgraph import (
 )
 
 # No example database on disk (tests must leave the checkout as they found it), no
-# deadline (the first call of a numpy kernel can be slow on a cold machine).
-settings.register_profile("windgraph", database=None, deadline=None)
-settings.load_profile("windgraph")
+# deadline (the first call of a numpy kernel can be slow on a cold machine), and the same
+# examples on every run (derandomize): the suite is a fixed, seeded check, so CI and a
+# developer see the same result. `HYPOTHESIS_PROFILE=explore` draws fresh random examples
+# (10x as many) to hunt for new counterexamples; `make fuzz` is the long hunt.
+settings.register_profile("windgraph", database=None, deadline=None, derandomize=True)
+settings.register_profile("explore", database=None, deadline=None,
+                          max_examples=10 * settings.default.max_examples)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "windgraph"))
 
 #: Optional extras the tests may need: marker -> (module it needs, extra that installs it).
 #: A test marked ``@pytest.mark.needs_numba`` (etc.) is skipped cleanly when its module is
