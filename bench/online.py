@@ -5,8 +5,10 @@ Workloads (the paper's time example, s = 1, r = 5, 40,401 nodes, four target fie
 * ``guidance_call``: one :class:`~windgraph.online.guidance.FleetGuidance` call for fleets of 4 and
   1,000 UAVs (numpy, vectorised over the fleet): microseconds per call and per UAV.
 * ``paper_flight``: the paper's four UAVs flown to arrival at dt = 0.001, time and fuel
-  examples, with the compiled engine and with numpy (the same algorithm).
-* ``fleet_flight``: 1,000 UAVs from random free positions to the four targets, to arrival.
+  examples, with the compiled engine and with the plain-Python binding of the same loop
+  (``engine="numpy"``).
+* ``fleet_flight``: 1,000 UAVs from random free positions to the four targets, to arrival
+  (the plain-Python binding flies 20 of them: it advances one UAV at a time).
 
 Each record gives the on-line seconds only (the roadmap is built before timing).
 """
@@ -93,17 +95,30 @@ def fleet_flight(quick: bool) -> list[dict]:
     starts = _random_fleet(scenario.problem, m, rng)
     targets = scenario.require_fleet().targets[np.arange(m) % 4]
     seconds = {}
+    uav_steps = {}
+    # the plain-Python binding ("numpy") advances one UAV at a time (~50 us per UAV-step):
+    # it flies the first NUMPY_UAVS of the fleet only, and the figure compared is per UAV-step
     for engine in ("numba",) if quick else ("numba", "numpy"):
+        n = m if engine == "numba" else NUMPY_UAVS
         t0 = time.perf_counter()
-        result = simulate(scenario.problem, plan.roadmap, starts, targets, engine=engine)
+        result = simulate(scenario.problem, plan.roadmap, starts[:n], targets[:n],
+                          engine=engine)
         seconds[engine] = round(time.perf_counter() - t0, 3)
-    steps = round(max(f.time for f in result.flights) / 1e-3)
+        uav_steps[engine] = sum(round(f.time / 1e-3) for f in result.flights)
+        if engine == "numba":
+            steps = round(max(f.time for f in result.flights) / 1e-3)
+            arrived = sum(f.arrived for f in result.flights)
     return [{
         "workload": "fleet_flight", "size": f"{m} UAVs, s=1, r=5, dt=0.001", "nodes": 40401,
         "uavs": m, "steps": steps, "seconds": seconds,
-        "us_per_uav_per_step": {k: round(1e6 * v / (m * steps), 4) for k, v in seconds.items()},
-        "arrived": sum(f.arrived for f in result.flights), "peak_rss_mib": peak_rss_mib(),
+        "numpy_uavs": None if quick else NUMPY_UAVS,
+        "us_per_uav_per_step": {k: round(1e6 * v / uav_steps[k], 4) for k, v in seconds.items()},
+        "arrived": arrived, "peak_rss_mib": peak_rss_mib(),
     }]
+
+
+#: UAVs of the fleet workload flown by the plain-Python binding.
+NUMPY_UAVS = 20
 
 
 def workloads(quick: bool) -> list[dict]:

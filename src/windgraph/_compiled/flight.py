@@ -99,25 +99,25 @@ def _wind(phys, x0, x1):
     return wind_at(phys.model.wind_kind, phys.model.wind_params, x0, x1)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _duration(phys, d0, d1, w0, w1, m0, m1):
     m = phys.model
     return segment_duration(d0, d1, w0, w1, m.control, m.umax0, m.umax1, m.speed, m.cost)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _barrier_depth(phys, x0, x1):
     b = phys.barriers
     return _depth(b.hp_a, b.hp_b, b.hp_n, b.circles, x0, x1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _blocked(phys, p0, p1, q0, q1):
     b = phys.barriers
     return _segment_blocked(b.hp_a, b.hp_b, b.hp_n, b.circles, p0, p1, q0, q1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _hover_ok(phys, w0, w1):
     m = phys.model
     if m.control == CONTROL_BOX:
@@ -125,14 +125,14 @@ def _hover_ok(phys, w0, w1):
     return math.hypot(w0, w1) <= m.speed * (1 + HOVER_RTOL)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _running(phys, x0, x1, u0, u1):
     if phys.model.cost == COST_FUEL:
         return math.hypot(u0, u1)
     return 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _has_barriers(phys):
     return len(phys.barriers.hp_n) + len(phys.barriers.circles) > 0
 
@@ -140,4 +140,5 @@ def _has_barriers(phys):
 #: The closed loop, compiled: ``fly(packed, guide, fleet, stepping, outcome)``.
 fly = bind({"phys_wind": _wind, "phys_duration": _duration, "phys_depth": _barrier_depth,
             "phys_blocked": _blocked, "phys_hover_ok": _hover_ok, "phys_running": _running,
-            "phys_has_barriers": _has_barriers}, jit=njit(cache=True, error_model="numpy"))
+            "phys_has_barriers": _has_barriers}, jit=njit(cache=True, error_model="numpy"),
+           jit_inline=njit(cache=True, error_model="numpy", inline="always"))

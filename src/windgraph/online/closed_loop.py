@@ -90,7 +90,8 @@ class FleetArrays(NamedTuple):
 
 class Stepping(NamedTuple):
     """Step ``dt``; tolerances (length units): arrival ``tol``, barrier ``depth_tol``,
-    domain ``edge_tol``; ``max_steps``; a record every ``every`` steps; domain box."""
+    domain ``edge_tol``; ``max_steps``; a record every ``every`` steps; domain box
+    ``hi0``, ``hi1``; ``custom``: integrate the physics' running cost (a custom cost)."""
 
     dt: float
     tol: float
@@ -100,6 +101,7 @@ class Stepping(NamedTuple):
     every: int
     hi0: float
     hi1: float
+    custom: bool
 
 
 class Outcome(NamedTuple):
@@ -264,6 +266,11 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
     u1 = 0.0
     # reference state: aim at waypoint k; ``holding`` once reached before its hold ends
     k, holding = settle(fleet, i, 0, p0, p1, 0.0, tol * tol)
+    fuel = 0.0
+    length = 0.0
+    custom = 0.0
+    deepest = 0.0
+    farthest = 0.0
     if (t0 - p0) ** 2 + (t1 - p1) ** 2 <= tol * tol and (n_ref == 0 or k == n_ref - 1):
         out.code[i] = _ARRIVED
         step = st.max_steps  # skip the loop
@@ -309,9 +316,10 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
         lam, miss2 = closest(p0, p1, c0, c1, t0, t1)
         hit = miss2 <= tol * tol and (n_ref == 0 or k == n_ref - 1)
         frac = lam if hit else 1.0
-        out.custom[i] += phys_running(phys, p0, p1, u0, u1) * (frac * dt)
-        out.fuel[i] += math.hypot(u0, u1) * (frac * dt)
-        out.length[i] += math.hypot(c0, c1) * frac
+        if st.custom:
+            custom += phys_running(phys, p0, p1, u0, u1) * (frac * dt)
+        fuel += math.hypot(u0, u1) * (frac * dt)
+        length += math.hypot(c0, c1) * frac
         q0 = p0
         q1 = p1
         p0 += frac * c0
@@ -329,8 +337,8 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
                     k += 1
         excursion = max(max(g.lo0 - p0, p0 - st.hi0), max(g.lo1 - p1, p1 - st.hi1))
         dep = phys_depth(phys, p0, p1) if barriers else 0.0
-        out.deepest[i] = max(out.deepest[i], dep)
-        out.farthest[i] = max(out.farthest[i], excursion)
+        deepest = max(deepest, dep)
+        farthest = max(farthest, excursion)
         ended = True
         if hit:
             out.code[i] = _ARRIVED
@@ -354,6 +362,11 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
             if n_rec == out.records.shape[1]:
                 n_rec -= 1
             n_rec, stride = record(out, i, n_rec, stride, out.t_end[i], p0, p1, u0, u1)
+    out.fuel[i] = fuel
+    out.length[i] = length
+    out.custom[i] = custom
+    out.deepest[i] = deepest
+    out.farthest[i] = farthest
     out.final[i, 0] = p0
     out.final[i, 1] = p1
     out.n_records[i] = n_rec
@@ -365,7 +378,8 @@ def fly(phys, g, fleet, st, out):
         fly_one(phys, g, fleet, st, out, i, barriers)
 
 
-def bind(physics: dict[str, Callable], jit: Callable) -> Callable:
+def bind(physics: dict[str, Callable], jit: Callable,
+         jit_inline: Callable | None = None) -> Callable:
     """The loop ``fly(phys, guide, fleet, stepping, out)`` with other physics, compiled.
 
     Each loop function of this module is copied with its global names
@@ -378,7 +392,9 @@ def bind(physics: dict[str, Callable], jit: Callable) -> Callable:
     ``phys_depth(phys, x0, x1)`` (into the barriers, 0 outside);
     ``phys_blocked(phys, p0, p1, q0, q1) -> bool``; ``phys_hover_ok(phys, w0, w1) -> bool``
     (``-w`` admissible); ``phys_running(phys, x0, x1, u0, u1)`` (the running cost ``L``);
-    ``phys_has_barriers(phys) -> bool``.
+    ``phys_has_barriers(phys) -> bool``. ``jit_inline`` (default ``jit``) compiles the
+    step's small functions (all but ``fly_one`` and ``fly``), e.g. ``njit(inline="always")``
+    so that numba inlines them into the loop.
 
     numba's disk cache of the copies is keyed on this file only: a change of the physics
     they inline (``windgraph._compiled.kernels.wind_at`` learning the grid wind, say)
@@ -395,7 +411,8 @@ def bind(physics: dict[str, Callable], jit: Callable) -> Callable:
         copy.__qualname__ = f.__qualname__
         copy.__doc__ = f.__doc__
         copy.__module__ = f.__module__
-        namespace[name] = jit(copy)
+        small = jit_inline is not None and name not in ("fly_one", "fly")
+        namespace[name] = (jit_inline if small else jit)(copy)
     return namespace["fly"]
 
 

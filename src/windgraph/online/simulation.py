@@ -338,7 +338,8 @@ def simulate(
     road = guide.pack()
     fleet = FleetArrays(p, tgt, guide.rows.astype(np.int64), ref_points, ref_count, ref_hold)
     stepping = Stepping(float(dt), tol, depth_tol, edge_tol, max_steps, every,
-                        road.lo0 + road.top0 * road.s0, road.lo1 + road.top1 * road.s1)
+                        road.lo0 + road.top0 * road.s0, road.lo1 + road.top1 * road.s1,
+                        not isinstance(problem.cost, TimeCost | FuelCost))
     cap = int(min(max_steps // every + 3, MAX_RECORDS))
     check_memory(40.0 * m * cap, DEFAULT_MEMORY_LIMIT, f"the flight records of {m} UAVs",
                  "fly fewer UAVs at once or record less often (record_interval)")
