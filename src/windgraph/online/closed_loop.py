@@ -411,8 +411,8 @@ def bind(physics: dict[str, Callable], jit: Callable,
         copy.__qualname__ = f.__qualname__
         copy.__doc__ = f.__doc__
         copy.__module__ = f.__module__
-        small = jit_inline is not None and name not in ("fly_one", "fly")
-        namespace[name] = (jit_inline if small else jit)(copy)
+        wrap = jit if jit_inline is None or name in ("fly_one", "fly") else jit_inline
+        namespace[name] = wrap(copy)
     return namespace["fly"]
 
 
