@@ -13,7 +13,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install -q --upgrade pip
 
 demo: $(BIN)/python
-	$(BIN)/python -m pip install -q -e ".[plot,fast]"
+	$(BIN)/python -m pip install -q -e ".[plot,fast,refine]"
 	$(BIN)/windgraph reproduce --out $(OUT)
 
 test: $(BIN)/python
