@@ -315,6 +315,74 @@ def test_time_invariants(points, omega, umax):
     assert np.hypot(*(direct.positions[-1] - target)) <= ENDPOINT_RTOL * scale + 1e-12
 
 
+#: A strong rotation in which the target enters the reachable set (t ~ 12.26), leaves it
+#: (t ~ 20.3) and enters again (t ~ 24.21): the first root is the least time. The gap
+#: search once bracketed all three crossings with a secant step and returned the last.
+STRONG = dict(start=np.array([-66.07710832476548, -77.92322940168967]),
+              middle=np.array([71.70553657505562, -41.2701715285938]),
+              target=np.array([0.8612456517059996, -77.24114407912347]),
+              omega=0.3698464871457464,
+              umax=(5.2553935974577275, 6.327882754536689))
+
+
+def _brute_gap(t, start, target, omega, umax, angles=4096):
+    """``max_phi n . (R(omega t) T - I) - h_t(n)`` over a grid of angles: a lower bound of
+    the gap, so a positive value proves the target unreachable at ``t``."""
+    phi = np.linspace(-np.pi, np.pi, angles, endpoint=False)
+    c, s = np.cos(omega * t), np.sin(omega * t)
+    d = np.array([c * target[0] - s * target[1], s * target[0] + c * target[1]]) - start
+    return float(np.max(np.cos(phi) * d[0] + np.sin(phi) * d[1]
+                        - rotated_box_support(phi, t, omega, umax)))
+
+
+def test_strong_rotation_least_time_is_the_first_entry():
+    start, middle, target = STRONG["start"], STRONG["middle"], STRONG["target"]
+    omega, control = STRONG["omega"], BoxControl(STRONG["umax"])
+    direct = time_optimal_rotating(start, target, omega, control)
+    legs = (time_optimal_rotating(start, middle, omega, control).cost,
+            time_optimal_rotating(middle, target, omega, control).cost)
+    assert legs == pytest.approx((10.09808859504082, 2.3287247936659816), rel=1e-9)
+    assert direct.cost == pytest.approx(12.264009397796, rel=1e-9)  # was 24.2134 (last entry)
+    assert direct.cost <= sum(legs)
+    # brute force: unreachable at every time of a fine grid before it (a positive
+    # grid-of-angles gap is a proof), reachable just after it
+    before = np.linspace(0.0, direct.cost * (1 - 1e-4), 300)
+    assert min(_brute_gap(t, start, target, omega, STRONG["umax"]) for t in before) > 0.0
+    assert _brute_gap(direct.cost * (1 + 1e-4), start, target, omega, STRONG["umax"],
+                      angles=65536) < 0.0
+    assert np.hypot(*(direct.positions[-1] - target)) <= ENDPOINT_RTOL * np.hypot(
+        *(target - start))
+
+
+def test_triangle_inequality_in_strong_rotations_brute_force():
+    rng = np.random.default_rng(20261215)
+    for _ in range(12):
+        start, middle, target = rng.uniform(-100, 100, (3, 2))
+        omega = rng.choice([-1.0, 1.0]) * rng.uniform(0.25, 0.5)
+        control = BoxControl(tuple(rng.uniform(5, 15, 2)))
+        direct = time_optimal_rotating(start, target, omega, control).cost
+        via = (time_optimal_rotating(start, middle, omega, control).cost
+               + time_optimal_rotating(middle, target, omega, control).cost)
+        assert direct <= via * (1 + INVARIANT_RTOL)
+        # and no earlier entry: the grid-of-angles gap is positive before the least time
+        before = np.linspace(0.0, direct * (1 - 1e-3), 60)
+        assert all(_brute_gap(t, start, target, omega, control.axis_limits()) > 0.0
+                   for t in before)
+
+
+@pytest.mark.parametrize("control", [BoxControl((5.0, 5.0)), DiskControl(5.0)])
+@pytest.mark.parametrize("offset", [0.0, 1.3773056638790265e-222, 5e-324, 1e-14])
+def test_trips_too_short_to_resolve_cost_no_time(control, offset):
+    # a target within the gap's tolerance (1e-13 of |I| + |T|) of the start is reached at
+    # t = 0; the extremal's pieces were once empty there (IndexError in _fly_pieces)
+    start, target = np.array([1.0, 0.0]), np.array([1.0, offset])
+    path = time_optimal_rotating(start, target, 0.5, control)
+    assert path.cost == 0.0
+    assert path.feasible
+    np.testing.assert_array_equal(path.positions[-1], start)
+    assert np.hypot(*(path.positions[-1] - target)) <= 1e-13
+
+
 # --- uniform wind ----------------------------------------------------------------------------
 @pytest.mark.parametrize("cost", [TimeCost(), FuelCost()])
 @pytest.mark.parametrize("control", [BOX, DISK])

@@ -299,27 +299,40 @@ def _inner_radius(control: ControlSet) -> float:
 
 def _first_root(gap: Callable[[float], float], t_hi: float, lipschitz: float,
                 gap_tol: float) -> float:
-    """First ``t`` in ``[0, t_hi]`` with ``gap(t) <= 0``, for a ``lipschitz``-Lipschitz gap.
+    """First ``t`` in ``[0, t_hi]`` with ``gap(t) <= 0``, for a gap falling at most at the
+    rate ``lipschitz``.
 
-    Steps of ``gap / lipschitz`` cannot pass a root; a secant step overshooting by 25 %
-    brackets it for Brent's method. Returns ``inf`` if there is no root up to ``t_hi``.
+    Steps of ``gap / lipschitz`` cannot pass a root: they are what proves a root first. A
+    secant step overshooting by 25 % may bracket a root sooner, and Brent's method finds
+    *a* root ``r`` of that bracket, not necessarily the first: the gap can cross zero
+    several times (in a strong rotation the target enters the reachable set, leaves it as
+    it turns away and enters again), and the bracket may hold all three crossings. So
+    ``r`` is only an upper bound: the safe steps go on from the bracket's left end and
+    return ``r`` once they reach it (to ``1e-14 t_hi``) without a root, or bracket the
+    earlier one. Returns ``inf`` if there is no root up to ``t_hi``.
     """
     t, g = 0.0, gap(0.0)
     xtol = 1e-14 * max(1.0, t_hi)
+    rtol = 4 * np.finfo(float).eps
+    root = float("inf")  # the least root found so far: the first root is at most this
     for _ in range(100_000):
         if g <= gap_tol:
-            return t
-        t_safe = min(t + g / lipschitz, t_hi)
+            # within the gap's tolerance: Brent's root if it is the same crossing
+            return root if root - t <= 1e-9 * max(1.0, t) else t
+        t_safe = t + g / lipschitz
+        if t_safe >= root - xtol:  # no root in [t, root - xtol]
+            return root
+        t_safe = min(t_safe, t_hi)
         g_safe = gap(t_safe)
-        if g_safe <= 0.0:
-            return brentq(gap, t, t_safe, xtol=xtol, rtol=4 * np.finfo(float).eps)
+        if g_safe <= 0.0:  # the root is t_safe itself, to rounding: no root before it
+            return brentq(gap, t, t_safe, xtol=xtol, rtol=rtol)
         slope = (g - g_safe) / (t_safe - t)
         if slope > 0.0:
             t_try = min(t_safe + 1.25 * g_safe / slope, t_hi)
-            if t_try > t_safe and gap(t_try) <= 0.0:
-                return brentq(gap, t_safe, t_try, xtol=xtol, rtol=4 * np.finfo(float).eps)
+            if t_safe < t_try < root and gap(t_try) <= 0.0:
+                root = brentq(gap, t_safe, t_try, xtol=xtol, rtol=rtol)
         if t_safe >= t_hi:
-            return float("inf")
+            return root
         t, g = t_safe, g_safe
     return float("inf")  # pragma: no cover - a gap that creeps to zero forever
 
@@ -445,8 +458,9 @@ def time_optimal_rotating(
 
     Notes
     -----
-    Cost: about 30 evaluations of the gap, each a 720-angle grid and three bounded Brent
-    searches; a few tens of milliseconds. See the module docstring for the method.
+    Cost: about 40 to 60 evaluations of the gap (most of them proving that no earlier
+    root exists), each a 720-angle grid and three bounded Brent searches; a few tens of
+    milliseconds. See the module docstring for the method.
     """
     start = as_point(start, "start")
     target = as_point(target, "target")
@@ -462,6 +476,10 @@ def time_optimal_rotating(
     t_star = _least_time(start, target, omega, control)
     if not np.isfinite(t_star):  # pragma: no cover - impossible for a set containing 0
         return _unreachable(start, closed_form(ClosedForm.NO_GAP_ROOT))
+    if t_star == 0.0:
+        # the target is within the gap's tolerance (1e-13 of |I| + |T|) of the start: a
+        # trip too short to resolve (a subnormal or tiny length) costs no time
+        return _at_start(start)
     times = np.linspace(0.0, t_star, samples)
     if umax is not None:
         _, phi = _box_gap(t_star, start, target, omega, umax)
