@@ -15,7 +15,8 @@ every time, as a user pays them):
 With ``--baseline SRC`` the same workloads run with ``PYTHONPATH=SRC`` too (another
 checkout's ``src``), interleaved run by run with this checkout's so that both see the
 same machine load, and the speed-ups are reported. Times are the median and the minimum
-of ``--repeat`` runs, in seconds, with bytecode caches (written by a warm-up run into a
+of ``--repeat`` runs, in seconds: wall time, and the CPU time (user + system) of the
+process, which a loaded machine disturbs less, with bytecode caches (written by a warm-up run into a
 temporary directory, not into the checkouts). No test asserts a time.
 """
 
@@ -26,6 +27,7 @@ import json
 import os
 import platform
 import re
+import resource
 import shutil
 import statistics
 import subprocess
@@ -57,11 +59,16 @@ def _env(src: Path) -> dict[str, str]:
     return {**env, "PYTHONPATH": str(src), "PYTHONPYCACHEPREFIX": _PYCACHE}
 
 
-def _wall(command: list[str], src: Path) -> float:
+def _run(command: list[str], src: Path) -> tuple[float, float]:
+    """Wall seconds and CPU seconds (user + system) of one run of ``command``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(command, env=_env(src), cwd=REPO, check=True, stdout=subprocess.DEVNULL,
                    stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
 
 
 def _import_us(src: Path) -> int:
@@ -83,18 +90,23 @@ def measure(sources: dict[str, Path], repeat: int, scenario: Path = SCENARIO) ->
     """Median and minimum wall times per source and workload (interleaved runs)."""
     commands = _commands(scenario)
     walls: dict[str, dict[str, list[float]]] = {s: {w: [] for w in commands} for s in sources}
+    cpus: dict[str, dict[str, list[float]]] = {s: {w: [] for w in commands} for s in sources}
     imports: dict[str, list[int]] = {s: [] for s in sources}
     for src in sources.values():  # warm the page cache and the bytecode caches
         for command in commands.values():
-            _wall(command, src)
+            _run(command, src)
     for _ in range(repeat):
         for name, src in sources.items():
             for workload, command in commands.items():
-                walls[name][workload].append(_wall(command, src))
+                wall, cpu = _run(command, src)
+                walls[name][workload].append(wall)
+                cpus[name][workload].append(cpu)
             imports[name].append(_import_us(src))
     out: dict = {}
     for name in sources:
-        record = {w: _summary(v) for w, v in walls[name].items()}
+        record = {w: {**_summary(v), "cpu_median_s": round(statistics.median(cpus[name][w]), 4),
+                      "cpu_min_s": round(min(cpus[name][w]), 4)}
+                  for w, v in walls[name].items()}
         record["import"] = {"median_us": int(statistics.median(imports[name])),
                             "min_us": min(imports[name])}
         out[name] = record
@@ -112,6 +124,11 @@ def record(baseline: Path | None, repeat: int, scenario: Path = SCENARIO) -> dic
     if baseline is not None:
         result["speedup_median"] = {
             w: round(result["baseline"][w]["median_s"] / result["current"][w]["median_s"], 2)
+            for w in ("help", "costs")
+        }
+        result["speedup_cpu_median"] = {
+            w: round(result["baseline"][w]["cpu_median_s"] / result["current"][w]["cpu_median_s"],
+                     2)
             for w in ("help", "costs")
         }
         result["speedup_import"] = round(

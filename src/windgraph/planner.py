@@ -30,12 +30,12 @@ from .io.scenario import Scenario
 from .model.problem import AssignmentMethod
 from .offline.roadmap import Roadmap
 from .online.assignment import Assignment, assign
-from .online.reference import Reference
-from .online.simulation import SimulationResult, simulate
 from .options import DeconflictMethod
 
-if TYPE_CHECKING:  # the refinement and separation stages are imported only when asked for
+if TYPE_CHECKING:  # the flight, refinement and separation stages are imported when they run
     from .fleet.deconfliction import SeparatedPlan
+    from .online.reference import Reference
+    from .online.simulation import SimulationResult
     from .refine import RefinedPath, RefineOptions
 
 
@@ -363,6 +363,8 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
     >>> result.all_arrived, round(result.flights[0].time, 3)
     (True, 1.333)
     """
+    from .online.simulation import simulate
+
     a = plan._require_assignment()
     fleet = plan.scenario.require_fleet()
     settings = plan.scenario.simulation
