@@ -49,6 +49,7 @@ OPTIONAL_EXTRAS = {
     "needs_numba": ("numba", "fast"),
     "needs_dask": ("distributed", "distributed"),
     "needs_matplotlib": ("matplotlib", "plot"),
+    "needs_casadi": ("casadi", "refine"),
 }
 
 

@@ -44,12 +44,12 @@ from windgraph.refine import (
     refine_path,
 )
 from windgraph.refine.chain import chain_cost, chain_objective
-from windgraph.refine.collocation import casadi_available
 from windgraph.refine.nlp import ChainNLP, SideRows
 
 OPTIMUM_RTOL = 1e-3  # the 0.1 %
 GRADIENT_RTOL = 1e-6
-METHODS = ["chain", *(["casadi"] if casadi_available() else [])]
+#: The refinement backends, CasADi (the "refine" extra) skipped cleanly without it.
+METHODS = ["chain", pytest.param("casadi", marks=pytest.mark.needs_casadi)]
 
 
 def _roadmap(problem: Problem, target) -> Roadmap:
