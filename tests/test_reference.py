@@ -183,14 +183,14 @@ def test_stop_reasons_are_one_enum_with_prose():
     assert [int(r) for r in StopReason] == list(range(len(StopReason)))
 
 
-def test_repeated_waypoints_and_holds_at_the_same_point():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_repeated_waypoints_and_holds_at_the_same_point(engine):
     """A route that holds twice at one point (waypoints A, A, B with two holds) and a
     duplicated waypoint without a hold: the UAV neither stalls nor moves while held."""
     dt = 1e-2
     a, b = ROUTE[0], ROUTE[1]
     rm = roadmap(TIME, [b])
     ref = Reference(np.array([a, a, a, b]), [1.0, 2.0, -np.inf, -np.inf])
-    for engine in ("numba", "numpy"):
-        f = simulate(TIME, rm, [a], [b], dt=dt, engine=engine, references=[ref]).flights[0]
-        assert f.arrived
-        assert abs(f.time - (2.0 + leg_time(b - a))) <= LEG_STEPS * dt
+    f = simulate(TIME, rm, [a], [b], dt=dt, engine=engine, references=[ref]).flights[0]
+    assert f.arrived
+    assert abs(f.time - (2.0 + leg_time(b - a))) <= LEG_STEPS * dt

@@ -135,6 +135,7 @@ def test_time_in_the_rotating_wind_matches_the_closed_form(wind, control):
     assert refined.cost < refined.graph_cost
 
 
+@pytest.mark.needs_casadi  # the default method; the SLSQP chain alone is within 1 %
 def test_fuel_in_the_rotating_wind_drifts_to_the_radius_bound():
     # no barrier: the least fuel is | |T| - |I| | (optimal.fuel_optimal_rotating)
     problem = _rotation_problem(ROT, cost=FuelCost())
