@@ -12,11 +12,28 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import WindgraphError
+
+
+def as_floats(value: Any, name: str, expected: str = "numbers") -> NDArray[np.float64]:
+    """A float copy of ``value``, or a WindgraphError ``"{name} must be {expected}, got ..."``.
+
+    Never a bare numpy error; strings and booleans are not numbers; the value shown in
+    the message is cut to 120 characters.
+    """
+    if not isinstance(value, str | bytes | bool | np.bool_):
+        try:
+            return np.array(value, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            pass
+    shown = repr(value)
+    shown = shown if len(shown) <= 120 else shown[:117] + "..."
+    raise WindgraphError(f"{name} must be {expected}, got {shown}") from None
 
 
 def as_points(value: ArrayLike, name: str) -> NDArray[np.float64]:

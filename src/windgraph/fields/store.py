@@ -167,31 +167,30 @@ def is_store(path: str | os.PathLike) -> bool:
     It must hold ``meta.json`` naming a ``store_version`` and the three field files,
     and nothing but the names a store holds (:data:`STORE_NAMES`).
     """
-    p = Path(path)
-    try:
-        if not p.is_dir() or p.is_symlink():
-            return False
-        names = {e.name for e in p.iterdir()}
-    except OSError:
-        return False
-    if not names <= STORE_NAMES or not {"meta.json", *_FILES} <= names:
+    names = _directory_names(path)
+    if names is None or not names <= STORE_NAMES or not {"meta.json", *_FILES} <= names:
         return False
     try:
-        return "store_version" in read_meta_json(p / "meta.json")
+        return "store_version" in read_meta_json(Path(path) / "meta.json")
     except WindgraphError:
         return False
 
 
 def looks_like_store(path: str | os.PathLike) -> bool:
     """Whether ``path`` is a directory holding only store files (complete or not)."""
+    names = _directory_names(path)
+    return names is not None and names <= STORE_NAMES and "roots.npy" in names
+
+
+def _directory_names(path: str | os.PathLike) -> set[str] | None:
+    """The entries of directory ``path``; ``None`` if it is not a readable real directory."""
     p = Path(path)
     try:
         if not p.is_dir() or p.is_symlink():
-            return False
-        names = {e.name for e in p.iterdir()}
+            return None
+        return {e.name for e in p.iterdir()}
     except OSError:
-        return False
-    return names <= STORE_NAMES and "roots.npy" in names
+        return None
 
 
 def check_store_target(path: Path) -> None:

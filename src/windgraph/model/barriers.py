@@ -40,6 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._compiled.pack import BarrierCode, KernelParams
 from ..errors import WindgraphError
+from ..validation import as_floats
 
 #: Relative tolerance of "strictly inside" (see the module docstring).
 BOUNDARY_TOL = 1e-9
@@ -76,16 +77,6 @@ class Barrier(Protocol):
         ...
 
 
-def _floats(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    """A float copy of ``value``, or a WindgraphError naming it (no bare numpy error)."""
-    if isinstance(value, str | bytes):
-        raise WindgraphError(f"{name} must be numbers, got {value!r}")
-    try:
-        return np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise WindgraphError(f"{name} must be numbers, got {value!r}") from None
-
-
 def _check_magnitude(value: NDArray[np.float64], name: str) -> None:
     from ..resources import MAX_MAGNITUDE
 
@@ -113,8 +104,8 @@ class HalfPlanes:
 
     @classmethod
     def create(cls, a: ArrayLike, b: ArrayLike) -> HalfPlanes:
-        a_ = _floats(a, "a")  # copies: the caller's arrays stay writeable
-        b_ = _floats(b, "b")
+        a_ = as_floats(a, "a")  # copies: the caller's arrays stay writeable
+        b_ = as_floats(b, "b")
         if a_.ndim != 2 or a_.shape[1] != 2 or len(a_) == 0:
             raise WindgraphError(f"a must have shape (K, 2) with K >= 1, got {a_.shape}")
         if b_.shape != (len(a_),):
@@ -211,10 +202,10 @@ class Circle:
     radius: float
 
     def __post_init__(self) -> None:
-        c = _floats(self.center, "center")
+        c = as_floats(self.center, "center")
         if c.shape != (2,) or not np.all(np.isfinite(c)):
             raise WindgraphError(f"center must be two finite numbers, got {self.center!r}")
-        r = _floats(self.radius, "radius")
+        r = as_floats(self.radius, "radius")
         if r.shape != () or not np.isfinite(r) or not r > 0:
             raise WindgraphError(f"radius must be a finite number > 0, got {self.radius!r}")
         _check_magnitude(c, "center")
@@ -279,7 +270,7 @@ class Polygon:
         rings = []
         for name, ring in (("vertices", vertices),
                            *((f"holes[{k}]", h) for k, h in enumerate(holes))):
-            v = _floats(ring, name)  # a copy: the caller's array stays writeable
+            v = as_floats(ring, name)  # a copy: the caller's array stays writeable
             if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
                 raise WindgraphError(f"{name} must have shape (V, 2) with V >= 3, got "
                                      f"{v.shape}")

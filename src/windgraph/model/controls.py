@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from .._compiled.pack import ControlCode, KernelParams
 from ..errors import WindgraphError
+from ..validation import as_floats
 
 
 class ControlSet(Protocol):
@@ -97,12 +98,7 @@ def _speeds(value, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
     from ..resources import MAX_MAGNITUDE, MIN_MAGNITUDE
 
     what = "two numbers" if shape else "a number"
-    if isinstance(value, str | bytes | bool | np.bool_):
-        raise WindgraphError(f"{name} must be {what} > 0, got {value!r}")
-    try:
-        u = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise WindgraphError(f"{name} must be {what} > 0, got {value!r}") from None
+    u = as_floats(value, name, f"{what} > 0")
     if u.shape != shape or not np.all(np.isfinite(u)) or not np.all(u > 0):
         raise WindgraphError(f"{name} must be {what}, finite and > 0, got {value!r}")
     if np.any(u < MIN_MAGNITUDE) or np.any(u > MAX_MAGNITUDE):

@@ -24,22 +24,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import OutsideDomainError, WindgraphError
 from ..resources import MAX_MAGNITUDE, MAX_NODES, MIN_MAGNITUDE, MIN_RELATIVE_SPACING
+from ..validation import as_floats
 
 #: Relative tolerance of the adjacency test ``||v_i - v_j|| <= r``, so that for example
 #: ``s = 4, r = 4 * sqrt(2)`` is exactly the 8-neighbourhood despite rounding of ``r``.
 RADIUS_RTOL = 1e-9
 #: Relative tolerance (of the domain's extent) for a position to count as inside it.
 DOMAIN_RTOL = 1e-9
-
-
-def _float_array(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    """A float copy of ``value`` or a WindgraphError naming it (never a bare numpy error)."""
-    if isinstance(value, str | bytes):
-        raise WindgraphError(f"{name} must be numbers, got {value!r}")
-    try:
-        return np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise WindgraphError(f"{name} must be an array of numbers, got {value!r}"[:200]) from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,7 +51,7 @@ class Grid:
     @classmethod
     def from_bounds(cls, bounds: ArrayLike, shape: tuple[int, int] | ArrayLike) -> Grid:
         """Build and validate a grid; raise :class:`WindgraphError` naming the bad argument."""
-        b = _float_array(bounds, "bounds")  # a copy: the caller's array stays writeable
+        b = as_floats(bounds, "bounds", "an array of numbers")  # a copy: the caller's stays intact
         if b.shape != (2, 2):
             raise WindgraphError(f"bounds must have shape (2, 2), got {b.shape}")
         if not np.all(np.isfinite(b)):
@@ -97,7 +88,7 @@ class Grid:
     @classmethod
     def from_spacing(cls, bounds: ArrayLike, spacing: float) -> Grid:
         """Grid with spacing as close as possible to ``spacing`` (exact when it divides)."""
-        b = _float_array(bounds, "bounds")
+        b = as_floats(bounds, "bounds", "an array of numbers")
         if b.shape != (2, 2):
             raise WindgraphError(f"bounds must have shape (2, 2), got {b.shape}")
         try:
@@ -156,7 +147,7 @@ class Grid:
 
     def contains(self, positions: ArrayLike) -> NDArray[np.bool_]:
         """Whether positions, shape (..., 2), lie in the closed domain (tolerance 1e-9)."""
-        p = _float_array(positions, "positions")
+        p = as_floats(positions, "positions", "an array of numbers")
         tol = DOMAIN_RTOL * (self.bounds[:, 1] - self.bounds[:, 0])
         return np.all((p >= self.bounds[:, 0] - tol) & (p <= self.bounds[:, 1] + tol), axis=-1)
 
@@ -177,7 +168,7 @@ class Grid:
         OutsideDomainError
             If any position is outside the domain or not finite.
         """
-        p = _float_array(positions, "positions")
+        p = as_floats(positions, "positions", "an array of numbers")
         if p.shape[-1:] != (2,):
             raise WindgraphError(f"positions must have shape (..., 2), got {p.shape}")
         inside = self.contains(p)

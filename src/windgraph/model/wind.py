@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._compiled.pack import KernelParams, WindCode
 from ..errors import WindgraphError
+from ..validation import as_floats
 
 
 @dataclass(frozen=True)
@@ -88,13 +89,7 @@ class WindField(Protocol):
 
 def _finite_floats(value: Any, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
     """A wind parameter as finite floats of ``shape``, or a WindgraphError naming it."""
-    if isinstance(value, str | bytes | bool | np.bool_):
-        raise WindgraphError(f"{name} must be finite numbers of shape {shape}, got {value!r}")
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise WindgraphError(f"{name} must be finite numbers of shape {shape}, got "
-                             f"{value!r}") from None
+    v = as_floats(value, name, f"finite numbers of shape {shape}")
     if v.shape != shape or not np.all(np.isfinite(v)):
         raise WindgraphError(f"{name} must be finite numbers of shape {shape}, got {value!r}")
     return v
