@@ -349,8 +349,24 @@ def _evaluate(program: tuple[_Instruction, ...], x1: NDArray[np.float64],
     return np.broadcast_to(value.astype(np.float64, copy=False), x1.shape)
 
 
+class _NumpyOnlyWind:
+    """What a wind evaluated by numpy only answers: no compiled form, no closed form, not
+    separable by axis, no lattice of its own (evaluated at each midpoint)."""
+
+    separable_by_axis = False
+
+    def kernel_params(self) -> None:
+        return None
+
+    def rigid_motion(self) -> None:
+        return None
+
+    def on_lattice(self, lower, step, shape) -> None:
+        return None
+
+
 @dataclass(frozen=True)
-class ExpressionWind:
+class ExpressionWind(_NumpyOnlyWind):
     """Wind given by two formulas in ``x1`` and ``x2``, evaluated vectorised with numpy.
 
     Example: ``ExpressionWind("2*sin(x2/20)", "1.5*cos(x1/15)")``. See
@@ -405,20 +421,9 @@ class ExpressionWind:
     def to_dict(self) -> dict:
         return {"kind": "expression", "w1": self.w1, "w2": self.w2}
 
-    separable_by_axis = False
-
-    def kernel_params(self) -> None:
-        return None  # evaluated by numpy only
-
-    def rigid_motion(self) -> None:
-        return None
-
-    def on_lattice(self, lower, step, shape) -> None:
-        return None  # evaluated at each midpoint (bit for bit as before)
-
 
 @dataclass(frozen=True)
-class CallableWind:
+class CallableWind(_NumpyOnlyWind):
     """Wrap a user function ``f(points (..., 2)) -> (..., 2)`` as a wind field."""
 
     function: Callable[[NDArray[np.float64]], ArrayLike]
@@ -435,17 +440,6 @@ class CallableWind:
 
     def to_dict(self) -> dict:
         return {"kind": "callable", "name": self.name}
-
-    separable_by_axis = False
-
-    def kernel_params(self) -> None:
-        return None  # evaluated by numpy only
-
-    def rigid_motion(self) -> None:
-        return None
-
-    def on_lattice(self, lower, step, shape) -> None:
-        return None  # evaluated at each midpoint (bit for bit as before)
 
 #: Lattice points whose wind is evaluated per block by :func:`check_wind_finite`.
 _CHECK_BLOCK = 1 << 18
