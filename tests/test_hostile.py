@@ -84,7 +84,8 @@ def bound_scenario(control=None):
                           control=control or {"kind": "box", "umax": [5.0, 5.0]})
 
 
-@pytest.mark.parametrize("method", ["dijkstra", "floyd-warshall", "implicit"])
+@pytest.mark.parametrize("method", [
+    "dijkstra", "floyd-warshall", pytest.param("implicit", marks=pytest.mark.needs_numba)])
 def test_wind_equal_to_the_bound_is_reachable_by_every_method(method):
     plan = plan_fleet(scenario_from_dict(bound_scenario()), method=method)
     assert plan.cost_matrix[0, 0] == pytest.approx(BOUND_TIME, rel=SUM_RTOL)
@@ -127,6 +128,7 @@ def test_forward_and_reverse_graphs_are_identical(control, velocity):
     np.testing.assert_array_equal(a.data, b.data)  # bit for bit
 
 
+@pytest.mark.needs_numba
 def test_forward_reverse_and_numba_agree_on_the_bound_example():
     from windgraph.fields.implicit import ImplicitGraph
 
@@ -551,6 +553,7 @@ EDGE_W = [(5.0, 0.0), (-5.0, 0.0), (0.0, 5.0), (0.0, -5.0), (5.0, 5.0), (-5.0, 5
 
 @pytest.mark.parametrize("control", [BoxControl((5.0, 5.0)), DiskControl(5.0)])
 @pytest.mark.parametrize("cost", [TimeCost(), FuelCost()])
+@pytest.mark.needs_numba
 def test_numpy_and_numba_agree_on_every_boundary_case(control, cost):
     from windgraph import _compiled
     from windgraph.model.edge_costs import edge_costs_xy
