@@ -350,7 +350,8 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
 
     The scenario's ``[simulation]`` settings are the defaults; the plan's
     :attr:`~FleetPlan.references` (if any) are followed unless ``references`` is given.
-    A separated plan's references are recorded at every step.
+    A separated plan's references are recorded at every step. A refined plan's flights split a step at
+    each waypoint they pass (``split_steps=True``, unless given).
 
     Examples
     --------
@@ -371,6 +372,8 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
     options.setdefault("max_time", settings.max_time)
     if plan.references is not None:
         options.setdefault("references", plan.references)
+    if plan.refined is not None:  # refined paths switch waypoints inside a step
+        options.setdefault("split_steps", True)
     if plan.separated is not None:
         options.setdefault("record_interval", options["dt"])
         if options["max_time"] is None:  # holds included: the last planned arrival, with room

@@ -91,7 +91,9 @@ class FleetArrays(NamedTuple):
 class Stepping(NamedTuple):
     """Step ``dt``; tolerances (length units): arrival ``tol``, barrier ``depth_tol``,
     domain ``edge_tol``; ``max_steps``; a record every ``every`` steps; domain box
-    ``hi0``, ``hi1``; ``custom``: integrate the physics' running cost (a custom cost)."""
+    ``hi0``, ``hi1``; ``custom``: integrate the physics' running cost (a custom cost);
+    ``split``: a step whose chord passes a reference waypoint is split there, the rest of
+    the step flown with the control toward the next waypoint (see :func:`fly_one`)."""
 
     dt: float
     tol: float
@@ -102,6 +104,7 @@ class Stepping(NamedTuple):
     hi0: float
     hi1: float
     custom: bool
+    split: bool = False
 
 
 class Outcome(NamedTuple):
@@ -130,7 +133,7 @@ class Outcome(NamedTuple):
 
 #: Names of the loop's functions, in the order they are bound (callees first).
 LOOP_FUNCTIONS = ("corner", "roadmap_aim", "outside_domain", "control_toward", "chord_of",
-                  "closest", "record", "settle", "fly_one", "fly")
+                  "closest", "record", "settle", "passed", "fly_one", "fly")
 #: Names of the physics functions a binding supplies (see :func:`bind`).
 PHYSICS_FUNCTIONS = ("phys_wind", "phys_duration", "phys_depth", "phys_blocked",
                      "phys_hover_ok", "phys_running", "phys_has_barriers")
@@ -248,6 +251,24 @@ def settle(fleet, i, k, p0, p1, t, tol2):
         k += 1
     return k, False
 
+def passed(fleet, i, k, holding, q0, q1, c0, c1, tol, base, scale, dt):
+    """Reference waypoints from ``k`` passed (within the tolerance) by the chord
+    ``q + lam c``, at time ``(base + lam * scale) * dt``: (k, holding, lam), ``lam`` the
+    chord fraction at the first waypoint left (-1 if none)."""
+    first = -1.0
+    while not holding and k < fleet.ref_count[i] - 1:
+        lam_k, miss_k = closest(q0, q1, c0, c1, fleet.ref_points[i, k, 0],
+                                fleet.ref_points[i, k, 1])
+        if miss_k > tol * tol:
+            break
+        if (base + lam_k * scale) * dt < fleet.ref_hold[i, k]:
+            holding = True
+        else:
+            if first < 0.0:
+                first = lam_k
+            k += 1
+    return k, holding, first
+
 def fly_one(phys, g, fleet, st, out, i, barriers):
     dt, tol = st.dt, st.tol
     p0, p1 = fleet.starts[i, 0], fleet.starts[i, 1]
@@ -326,15 +347,38 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
         p1 += frac * c1
         step += 1
         if n_ref > 0 and not hit:  # waypoints passed on this step's chord
-            while not holding and k < n_ref - 1:
-                lam_k, miss_k = closest(q0, q1, c0, c1, fleet.ref_points[i, k, 0],
-                                        fleet.ref_points[i, k, 1])
-                if miss_k > tol * tol:
-                    break
-                if (step - 1 + lam_k) * dt < fleet.ref_hold[i, k]:
-                    holding = True
-                else:
-                    k += 1
+            k, holding, first = passed(fleet, i, k, holding, q0, q1, c0, c1, tol,
+                                       step - 1, 1.0, dt)
+            if st.split and not holding and 0.0 <= first < 1.0:
+                # split the step at the first waypoint passed: the rest of it (``rest``
+                # time units) is flown from there with eq. 10 toward the new waypoint
+                rest = (1.0 - first) * dt
+                r0, r1 = q0 + first * c0, q1 + first * c1
+                a0, a1 = fleet.ref_points[i, k, 0], fleet.ref_points[i, k, 1]
+                if k == n_ref - 1:
+                    a0, a1 = t0, t1
+                v0, v1 = control_toward(phys, r0, r1, a0, a1)
+                if math.isfinite(v0):
+                    d0, d1 = chord_of(phys, r0, r1, v0, v1, rest)
+                    if math.isfinite(d0) and math.isfinite(d1):
+                        lam2, miss2 = closest(r0, r1, d0, d1, t0, t1)
+                        hit = miss2 <= tol * tol and k == n_ref - 1
+                        frac2 = lam2 if hit else 1.0
+                        if st.custom:
+                            custom += (phys_running(phys, r0, r1, v0, v1) * (frac2 * rest)
+                                       - phys_running(phys, q0, q1, u0, u1) * (rest))
+                        fuel += (math.hypot(v0, v1) * (frac2 * rest)
+                                 - math.hypot(u0, u1) * rest)
+                        length += (math.hypot(d0, d1) * frac2
+                                   - math.hypot(c0, c1) * (1.0 - first))
+                        p0 = r0 + frac2 * d0
+                        p1 = r1 + frac2 * d1
+                        u0, u1 = v0, v1
+                        if hit:
+                            lam = first + frac2 * (1.0 - first)
+                        else:
+                            k, holding, _ = passed(fleet, i, k, holding, r0, r1, d0, d1,
+                                                   tol, step - 1 + first, 1.0 - first, dt)
         excursion = max(max(g.lo0 - p0, p0 - st.hi0), max(g.lo1 - p1, p1 - st.hi1))
         dep = phys_depth(phys, p0, p1) if barriers else 0.0
         deepest = max(deepest, dep)

@@ -210,6 +210,7 @@ def simulate(
     record_interval: float | None = None,
     engine: Engine = "auto",
     references: Sequence[Reference | None] | None = None,
+    split_steps: bool = False,
 ) -> SimulationResult:
     """Fly every UAV from ``starts`` to ``targets`` under the eq. 11 guidance law.
 
@@ -264,6 +265,12 @@ def simulate(
         delay); ``None`` for the fleet or for a UAV is the roadmap guidance. The last
         waypoint must be the UAV's target. The default time limit is extended by the
         latest hold.
+    split_steps : bool
+        A step whose chord passes a reference waypoint is split there: the rest of the
+        step is flown with eq. 10 toward the next waypoint, instead of holding the old
+        control to the step's end (which costs ``O(dt)`` per switch where the control
+        jumps, e.g. a fuel path's powered burst ending in a free drift). Default
+        ``False`` (the switch on the step's end); refined flights use ``True``.
 
     Returns
     -------
@@ -339,7 +346,7 @@ def simulate(
     fleet = FleetArrays(p, tgt, guide.rows.astype(np.int64), ref_points, ref_count, ref_hold)
     stepping = Stepping(float(dt), tol, depth_tol, edge_tol, max_steps, every,
                         road.lo0 + road.top0 * road.s0, road.lo1 + road.top1 * road.s1,
-                        not isinstance(problem.cost, TimeCost | FuelCost))
+                        not isinstance(problem.cost, TimeCost | FuelCost), bool(split_steps))
     cap = int(min(max_steps // every + 3, MAX_RECORDS))
     check_memory(40.0 * m * cap, DEFAULT_MEMORY_LIMIT, f"the flight records of {m} UAVs",
                  "fly fewer UAVs at once or record less often (record_interval)")

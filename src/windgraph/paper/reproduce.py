@@ -231,7 +231,7 @@ def _run_convergence(problem: ProblemName, s: float, label: str, ratio: float,
         ref_est = np.array([p.cost for p in paths])
         rplan = dataclasses.replace(plan, references=tuple(p.reference() for p in paths),
                                     assignment=Assignment(np.arange(m), ref_est, "fixed", "sum"))
-        rsim = fly(rplan, dt=CONVERGENCE_DT)
+        rsim = fly(rplan, dt=CONVERGENCE_DT, split_steps=True)
         ref_sim = np.array([f.realised_cost if f.arrived else np.inf for f in rsim.flights])
         record.update({
             "refined_estimated": ref_est.tolist(), "refined_simulated": ref_sim.tolist(),
