@@ -19,6 +19,7 @@ from windgraph import (
     UniformWind,
     WindgraphError,
 )
+from windgraph.model.edge_costs import solve_segments
 from windgraph.online.reference import Reference
 from windgraph.online.simulation import simulate
 from windgraph.online.stops import StopReason
@@ -97,15 +98,43 @@ def test_a_hold_at_an_intermediate_waypoint():
     assert np.ptp(during, axis=0).max() == 0.0  # u = -w: the hold does not move at all
 
 
-@pytest.mark.needs_numba
+@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("problem", [TIME, FUEL], ids=["time", "fuel"])
-def test_engines_agree_on_references(problem):
+def test_split_steps_fly_each_leg_exactly(problem, engine):
+    """With ``split_steps`` a waypoint switch happens where the chord passes the waypoint,
+    not at the step's end: in a uniform wind eq. 10 is exact on each straight leg, so the
+    flight's time and cost are the closed-form legs' sums up to the arrival tolerance
+    (a waypoint, or the target, counts as reached up to ``tol`` before it), whatever dt;
+    without it, the switches cost several times that at this dt."""
+    dt = 1e-2
+    rm = roadmap(problem, ROUTE[-1:])
+    d = np.diff(ROUTE, axis=0)
+    legs = solve_segments(d, problem.wind(ROUTE[:-1]), problem.control, problem.cost)
+    tol = 1e-3 * GRID.mesh_size  # simulate's default arrival tolerance
+    slack = len(ROUTE) * tol / np.min(np.hypot(*d.T) / legs.duration)  # time units
+    rate = 1.0 if problem is TIME else SPEED  # running cost per time unit, at most
+    f = simulate(problem, rm, ROUTE[:1], ROUTE[-1:], dt=dt, engine=engine,
+                 references=[Reference(ROUTE)], split_steps=True).flights[0]
+    assert f.arrived
+    assert abs(f.time - legs.duration.sum()) <= slack
+    assert abs(f.realised_cost - legs.cost.sum()) <= rate * slack
+    # without the split each switch is late by up to a step
+    g = simulate(problem, rm, ROUTE[:1], ROUTE[-1:], dt=dt, engine=engine,
+                 references=[Reference(ROUTE)]).flights[0]
+    assert abs(g.time - legs.duration.sum()) <= LEG_STEPS * dt
+
+
+@pytest.mark.needs_numba
+@pytest.mark.parametrize("split_steps", [False, True], ids=["switch-at-step", "split"])
+@pytest.mark.parametrize("problem", [TIME, FUEL], ids=["time", "fuel"])
+def test_engines_agree_on_references(problem, split_steps):
     starts = np.array([ROUTE[0], [9.0, 1.0], [5.0, 5.0]])
     targets = np.array([ROUTE[-1], [1.0, 9.0], [9.5, 9.0]])
     refs = [Reference(ROUTE, [2.0, -np.inf, 3.5, -np.inf]), None,
             Reference.polyline([[5.0, 5.0], [9.5, 5.0], [9.5, 9.0]], departure=1.0)]
     rm = roadmap(problem, targets)
-    a, b = (simulate(problem, rm, starts, targets, dt=1e-2, engine=engine, references=refs)
+    a, b = (simulate(problem, rm, starts, targets, dt=1e-2, engine=engine, references=refs,
+                     split_steps=split_steps)
             for engine in ("numpy", "numba"))
     for fa, fb in zip(a.flights, b.flights, strict=True):
         assert fa.stop == fb.stop and fa.arrived

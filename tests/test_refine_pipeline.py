@@ -6,11 +6,13 @@ import copy
 import dataclasses
 import itertools
 import json
+import tomllib
 
 import numpy as np
 import pytest
+from conftest import EXAMPLES
 
-from windgraph import WindgraphError, scenario_from_dict
+from windgraph import WindgraphError, optimal_path, scenario_from_dict
 from windgraph.cli import main
 from windgraph.io.scenario import ScenarioError
 from windgraph.model.edge_costs import solve_segments
@@ -83,6 +85,25 @@ def test_flying_a_refined_plan_realises_its_estimates(plans):
         assert f.estimated_cost == path.cost
         np.testing.assert_allclose(f.realised_cost, path.cost, rtol=FLIGHT_RTOL)
         assert f.barrier_depth <= 0.05 * refined.scenario.problem.grid.mesh_size
+
+
+def test_a_fuel_pair_of_the_paper_flies_at_its_optimum():
+    """UAV 3 -> target 3 of ``examples/fuel_s4.toml`` (rotating wind, box control, fuel):
+    the refined path is a free drift along a streamline with short powered bursts. Flown
+    with the scenario's dt, its waypoint switches split inside the step, it realises the
+    true optimum (:func:`optimal_path`) within 0.01 % (issue 8 asks 0.1 % of every pair
+    of the fleet). Holding a burst's control to the step's end instead overshoots into
+    the drift and costs the correction: +0.05 % on this pair, up to +0.24 % in the
+    paper's fleets."""
+    raw = tomllib.loads((EXAMPLES / "fuel_s4.toml").read_text())
+    raw["fleet"] = {"starts": [[60.0, 0.0]], "targets": [[70.0, 20.0]]}
+    sc = scenario_from_dict(raw)
+    plan = plan_fleet(sc, refine=True)
+    optimum = optimal_path(sc.problem, np.array([60.0, 0.0]), np.array([70.0, 20.0])).cost
+    f = fly(plan).flights[0]
+    assert f.arrived
+    assert abs(f.realised_cost / optimum - 1.0) <= 1e-4
+    assert abs(f.realised_cost / plan.refined[0].cost - 1.0) <= 1e-4
 
 
 def test_a_fallback_path_is_flown_as_its_polyline():

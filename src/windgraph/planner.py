@@ -350,8 +350,8 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
 
     The scenario's ``[simulation]`` settings are the defaults; the plan's
     :attr:`~FleetPlan.references` (if any) are followed unless ``references`` is given.
-    A separated plan's references are recorded at every step. A refined plan's flights split a step at
-    each waypoint they pass (``split_steps=True``, unless given).
+    A separated plan's references are recorded at every step. A refined plan's flights
+    split a step at each waypoint they pass (``split_steps=True``, unless given).
 
     Examples
     --------
