@@ -6,9 +6,10 @@ wind at their midpoint, recomputed every step: the same law as the roadmap guida
 ``"waypoint"`` mode flies between nodes). Waypoint ``k`` is *reached* when a step's chord
 passes within the arrival tolerance of it; the UAV then aims at ``k + 1``, unless it may
 not leave ``k`` yet (``hold_until[k]`` later than the time it reached it): it then holds
-its position with ``u = -w(p)`` until ``hold_until[k]``. With ``simulate(..., split_steps=True)``
-the step that passes waypoint ``k`` is split there and its rest flown toward ``k + 1``. A hold that the control set
-cannot fly (``-w(p)`` not admissible) ends the flight with
+its position with ``u = -w(p)`` until ``hold_until[k]``. With
+``simulate(..., split_steps=True)`` the step that passes waypoint ``k`` is split there and
+its rest flown toward ``k + 1``. A hold that the control set cannot fly (``-w(p)`` not
+admissible) ends the flight with
 :attr:`~windgraph.online.stops.StopReason.HOLD_NOT_ADMISSIBLE`. The last waypoint is the
 target: reaching it is the arrival (its ``hold_until`` is not used; an arrived UAV stays at
 its target).
