@@ -178,3 +178,16 @@ def as_node_indices(value: ArrayLike, name: str, n_nodes: int) -> NDArray[np.int
             raise WindgraphError(f"{name} must be node numbers in [0, {n_nodes}), got "
                                  f"{first.item()!r}")
     return a.astype(np.intp)
+
+
+def closest_pair(points: NDArray[np.float64]) -> tuple[int, int, float] | None:
+    """The two closest of ``points`` (K, 2): indices ``a < b`` and their distance.
+
+    ``None`` for fewer than two points. O(K^2) memory: for fleets, not point clouds.
+    """
+    if len(points) < 2:
+        return None
+    gap = np.hypot(*(points[:, None, :] - points[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(gap, np.inf)
+    a, b = sorted(int(k) for k in np.unravel_index(int(np.argmin(gap)), gap.shape))
+    return a, b, float(gap[a, b])

@@ -37,7 +37,7 @@ from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..options import DECONFLICT_METHODS, DeconflictMethod
-from ..validation import as_points, check_choice, check_count, positive_number
+from ..validation import as_points, check_choice, check_count, closest_pair, positive_number
 from .separation import Conflict, SeparationReport, pair_closest_approach, separation_report
 from .spacetime import EdgeTable, Reservations, SpaceTimePath, plan_in_spacetime
 
@@ -363,27 +363,24 @@ def _pbs(ctx: _Context, order: list[int], max_nodes: int):
     last_fail = None
     nodes = 0
 
-    def ancestors(prio: frozenset, i: int) -> set[int]:
+    def linked(prio: frozenset, i: int, upward: bool) -> set[int]:
+        """UAVs above ``i`` in the priority order (``upward``) or below it."""
         out: set[int] = set()
         todo = [i]
         while todo:
             x = todo.pop()
             for hi, lo in prio:
-                if lo == x and hi not in out:
-                    out.add(hi)
-                    todo.append(hi)
+                near, far = (lo, hi) if upward else (hi, lo)
+                if near == x and far not in out:
+                    out.add(far)
+                    todo.append(far)
         return out
 
+    def ancestors(prio: frozenset, i: int) -> set[int]:
+        return linked(prio, i, upward=True)
+
     def descendants(prio: frozenset, i: int) -> set[int]:
-        out: set[int] = set()
-        todo = [i]
-        while todo:
-            x = todo.pop()
-            for hi, lo in prio:
-                if hi == x and lo not in out:
-                    out.add(lo)
-                    todo.append(lo)
-        return out
+        return linked(prio, i, upward=False)
 
     while stack and nodes < max_nodes:
         prio, paths = stack.pop()
@@ -481,15 +478,12 @@ def _describe_failure(ctx: _Context, failed, unconstrained: SeparationReport) ->
 
 def check_start_spacing(points: NDArray[np.float64], separation: float, name: str) -> None:
     """Raise unless every two of ``points`` (M, 2) are at least ``separation`` apart."""
-    if len(points) < 2:
-        return
-    gap = np.hypot(*(points[:, None, :] - points[None, :, :]).transpose(2, 0, 1))
-    np.fill_diagonal(gap, np.inf)
-    if gap.min() < separation:
-        a, b = sorted(int(k) for k in np.unravel_index(int(np.argmin(gap)), gap.shape))
+    pair = closest_pair(points)
+    if pair is not None and pair[2] < separation:
+        a, b, gap = pair
         raise WindgraphError(
             f"{name}[{a}] {points[a].tolist()} and {name}[{b}] {points[b].tolist()} are "
-            f"{gap[a, b]:.6g} apart, closer than the separation {separation:g}")
+            f"{gap:.6g} apart, closer than the separation {separation:g}")
 
 
 def deconflict(

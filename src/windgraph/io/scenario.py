@@ -46,6 +46,7 @@ from ..model.grid import Grid
 from ..model.problem import ASSIGNMENT_METHODS, Fleet, Problem
 from ..model.wind import ExpressionWind, RotationWind, UniformWind
 from ..resources import flight_steps
+from ..validation import closest_pair
 from .geo import GeoFrame
 
 
@@ -386,13 +387,10 @@ def _fleet(raw: Mapping, problem: Problem, frame: GeoFrame | None) -> Fleet | No
 
 def _check_spacing(points: NDArray[np.float64], separation: float, name: str) -> None:
     """Reject two of ``points`` (K, 2) closer than ``separation`` (no plan could separate them)."""
-    if len(points) < 2:
-        return
-    gap = np.hypot(*(points[:, None, :] - points[None, :, :]).transpose(2, 0, 1))
-    np.fill_diagonal(gap, np.inf)
-    if gap.min() < separation:
-        a, b = sorted(int(k) for k in np.unravel_index(int(np.argmin(gap)), gap.shape))
-        raise ScenarioError(f"fleet.{name}[{b}]", f"{points[b].tolist()} is {gap[a, b]:.6g} "
+    pair = closest_pair(points)
+    if pair is not None and pair[2] < separation:
+        a, b, gap = pair
+        raise ScenarioError(f"fleet.{name}[{b}]", f"{points[b].tolist()} is {gap:.6g} "
                                                   f"from fleet.{name}[{a}] {points[a].tolist()}, "
                                                   f"closer than fleet.separation = {separation:g}")
 
