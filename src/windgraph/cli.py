@@ -385,6 +385,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() != ".png":
         raise WindgraphError(f"--out {args.out!r}: expected a .png file")
+    from .io.files import check_overwrite
+
+    check_overwrite(out, "figure-png")  # before the work: only a figure windgraph wrote
     scenario = load_scenario(args.scenario)
     plan = _plan(args, scenario, assign_targets=True)
     import matplotlib
@@ -392,10 +395,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .io.files import atomic_write
+    from .io.files import FIGURE_METADATA, atomic_write
 
     ax = plan.plot()
-    atomic_write(out, lambda f: ax.figure.savefig(f, format="png", dpi=110))
+    atomic_write(out, lambda f: ax.figure.savefig(f, format="png", dpi=110,
+                                                  metadata=FIGURE_METADATA),
+                 kind="figure-png")
     plt.close(ax.figure)
     if plan.separated is not None:
         _say(f"wrote {args.out}: {len(plan.separated.schedules)} separated routes, "

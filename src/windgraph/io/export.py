@@ -92,9 +92,14 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
     return Path(path)
 
 
+def json_text(obj: Any) -> str:
+    """Strict JSON of ``obj``, indented (inf/nan written as null), with a final newline."""
+    return json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n"
+
+
 def write_json(path: str | os.PathLike, obj: Any) -> Path:
     """Write JSON atomically (inf/nan written as null)."""
-    return write_text(path, json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
+    return write_text(path, json_text(obj))
 
 
 def json_safe(record: Any) -> Any:

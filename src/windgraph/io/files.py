@@ -15,6 +15,8 @@ destroy the scenario.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import tempfile
 from collections.abc import Callable
@@ -24,11 +26,18 @@ from typing import BinaryIO, Literal
 from ..errors import WindgraphError
 
 #: Kinds of output that :func:`is_output_of_kind` recognises.
-OutputKind = Literal["roadmap-npz", "trajectories-csv", "trajectories-npz"]
+OutputKind = Literal["roadmap-npz", "trajectories-csv", "trajectories-npz", "figure-png"]
 #: Header line of a trajectories CSV file.
 TRAJECTORY_CSV_HEADER = b"uav,t,x1,x2,u1,u2"
 #: First member of each windgraph ``.npz`` output (``numpy.savez`` writes members in order).
 _FIRST_MEMBER = {"roadmap-npz": b"roots.npy", "trajectories-npz": b"uav.npy"}
+#: The PNG text chunk windgraph's figures carry (``savefig(metadata=FIGURE_METADATA)``),
+#: before the image data, so that a figure windgraph wrote is recognised from its start.
+FIGURE_METADATA = {"Software": "windgraph"}
+_FIGURE_MARK = b"tEXtSoftware\x00windgraph"
+#: The manifest of a folder of windgraph outputs: the name and SHA-256 of each file
+#: windgraph wrote there (see :func:`check_output_folder`).
+OUTPUT_MANIFEST = ".windgraph-outputs.json"
 
 
 def _zip_first_member(head: bytes) -> bytes | None:
@@ -56,6 +65,8 @@ def is_output_of_kind(path: str | os.PathLike, kind: OutputKind) -> bool:
         return True  # an empty file holds nothing to lose
     if kind == "trajectories-csv":
         return head.startswith(TRAJECTORY_CSV_HEADER + b"\n")
+    if kind == "figure-png":
+        return head.startswith(b"\x89PNG\r\n\x1a\n") and _FIGURE_MARK in head
     return _zip_first_member(head) == _FIRST_MEMBER[kind]
 
 
@@ -102,4 +113,65 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object], *
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return path
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _read_manifest(directory: Path, manifest: str, option: str) -> dict[str, str]:
+    path = directory / manifest
+    if not path.exists():
+        return {}
+    try:
+        files = json.loads(path.read_text(encoding="utf-8"))["files"]
+        return {str(k): str(v) for k, v in files.items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        raise WindgraphError(f"{option}: {os.fspath(path)!r} is not a windgraph output "
+                             "manifest; choose another folder") from None
+
+
+def check_output_folder(directory: str | os.PathLike, names: list[str], *, option: str,
+                        manifest: str = OUTPUT_MANIFEST) -> Path:
+    """Refuse, before anything is written, a folder where writing ``names`` would replace
+    a file windgraph did not write there, or one changed since it wrote it.
+
+    A folder of outputs keeps a manifest (``manifest``: each file's name and SHA-256, as
+    :func:`write_into_folder` records them); a file of the same name that is not in the
+    manifest, or whose content differs from what was recorded, is the user's.
+    """
+    d = Path(directory)
+    if d.exists() and not d.is_dir():
+        raise WindgraphError(f"{option} {os.fspath(d)!r}: exists and is not a folder")
+    if not d.exists():
+        return d
+    recorded = _read_manifest(d, manifest, option)
+    for name in names:
+        target = d / name
+        if not (target.exists() or target.is_symlink()):
+            continue
+        if (not target.is_file() or target.is_symlink() or name not in recorded
+                or _sha256(target.read_bytes()) != recorded[name]):
+            raise WindgraphError(f"{option}: {os.fspath(target)!r} exists and was not written "
+                                 "by windgraph (or was changed since); it is not overwritten "
+                                 "(choose another folder or remove it yourself)")
+    return d
+
+
+def write_into_folder(directory: str | os.PathLike, name: str, data: bytes, *, option: str,
+                      manifest: str = OUTPUT_MANIFEST) -> Path:
+    """Write ``data`` to ``directory / name`` atomically and record it in the manifest.
+
+    The file is checked first (:func:`check_output_folder`), so a file that appeared or
+    changed since the folder was checked is not replaced either.
+    """
+    d = check_output_folder(directory, [name], option=option, manifest=manifest)
+    d.mkdir(parents=True, exist_ok=True)
+    path = atomic_write(d / name, lambda f: f.write(data))
+    recorded = _read_manifest(d, manifest, option)
+    recorded[name] = _sha256(data)
+    record = {"generator": "windgraph", "files": dict(sorted(recorded.items()))}
+    blob = (json.dumps(record, indent=2) + "\n").encode()
+    atomic_write(d / manifest, lambda f: f.write(blob))
     return path

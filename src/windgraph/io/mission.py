@@ -31,14 +31,12 @@ writing anything.
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import os
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,7 +45,7 @@ from ..errors import WindgraphError
 from ..model.barriers import Circle, Polygon, any_segment_hits
 from ..model.edge_costs import edge_costs
 from ..model.problem import Problem
-from .files import atomic_write
+from .files import check_output_folder, write_into_folder
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..online.simulation import SimulationResult
@@ -455,44 +453,10 @@ def _figure_bytes(mission_map: MissionMap) -> bytes:
 
 
 # --- writing --------------------------------------------------------------------------------
-def _writer(data: bytes) -> Callable[[BinaryIO], object]:
-    return lambda f: f.write(data)
-
-
-def _sha256(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
-def _read_manifest(directory: Path) -> dict[str, str]:
-    path = directory / MANIFEST
-    if not path.exists():
-        return {}
-    try:
-        files = json.loads(path.read_text(encoding="utf-8"))["files"]
-        return {str(k): str(v) for k, v in files.items()}
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        raise WindgraphError(f"--export: {os.fspath(path)!r} is not a windgraph export "
-                             "manifest; choose another folder") from None
-
-
 def check_export_dir(directory: str | os.PathLike, names: list[str]) -> Path:
     """Refuse (before anything is written) a folder where writing ``names`` would
     overwrite a file windgraph did not write, or changed since it wrote it."""
-    d = Path(directory)
-    if d.exists() and not d.is_dir():
-        raise WindgraphError(f"--export {os.fspath(d)!r}: exists and is not a folder")
-    if not d.exists():
-        return d
-    manifest = _read_manifest(d)
-    for name in names:
-        target = d / name
-        if not target.exists():
-            continue
-        if not target.is_file() or name not in manifest or \
-                _sha256(target.read_bytes()) != manifest[name]:
-            raise WindgraphError(f"--export: {os.fspath(target)!r} exists and was not written "
-                                 "by windgraph (or was changed since); it is not overwritten")
-    return d
+    return check_output_folder(directory, names, option="--export", manifest=MANIFEST)
 
 
 def export_names(scenario: Scenario) -> list[str]:
@@ -531,12 +495,5 @@ def export_mission(plan: FleetPlan, directory: str | os.PathLike,
                               + "\n").encode()
     contents[MAP_NAME] = _figure_bytes(MissionMap.compute(scenario, paths))
     check_export_dir(d, list(contents))
-    manifest = _read_manifest(d) if d.exists() else {}
-    written = []
-    for name, data in contents.items():
-        written.append(atomic_write(d / name, _writer(data)))
-        manifest[name] = _sha256(data)
-    record = {"generator": "windgraph", "files": dict(sorted(manifest.items()))}
-    blob = (json.dumps(record, indent=2) + "\n").encode()
-    atomic_write(d / MANIFEST, _writer(blob))
-    return written
+    return [write_into_folder(d, name, data, option="--export", manifest=MANIFEST)
+            for name, data in contents.items()]

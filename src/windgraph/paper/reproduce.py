@@ -19,6 +19,7 @@ Outputs (all written atomically into ``out``): ``tables.md``, ``results.json``,
 from __future__ import annotations
 
 import dataclasses
+import io
 import math
 import os
 import time
@@ -30,7 +31,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..io.export import write_json, write_text
+from ..io.export import json_text
+from ..io.files import FIGURE_METADATA, check_output_folder, write_into_folder
 from ..io.scenario import scenario_from_dict
 from ..optimal import optimal_path
 from ..planner import fly, plan_fleet
@@ -59,6 +61,10 @@ CONVERGENCE_SIZES: tuple[float, ...] = (4.0, 2.0, 4.0 / 3.0, 1.0, 0.8)
 CONVERGENCE_DT = 1e-3
 
 Progress = Callable[[str], None]
+
+#: What :func:`reproduce` writes into its folder (the last two with ``convergence``).
+OUTPUTS = ("results.json", "tables.md", "figure2.png", "figure3.png", "report.md",
+           "convergence.json", "convergence.png")
 
 
 @dataclass
@@ -265,7 +271,8 @@ def reproduce(
         Also run the convergence study (``convergence.png``).
     """
     say = progress or (lambda _msg: None)
-    out = Path(out)
+    out = check_output_folder(out, list(OUTPUTS if convergence else OUTPUTS[:-2]),
+                              option="--out")  # before any work, never the user's files
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     workers = workers or min(4, cpu_count())
@@ -321,14 +328,14 @@ def reproduce(
                     f"{100 * rec['estimated_error']:.2f} %")
 
     records = _records(cases, optima)
-    write_json(out / "results.json", records)
-    write_text(out / "tables.md", _tables(cases, optima))
+    _write(out, "results.json", json_text(records))
+    _write(out, "tables.md", _tables(cases, optima))
     _figures(out, cases, optima)
     if convergence:
-        write_json(out / "convergence.json", conv)
+        _write(out, "convergence.json", json_text(conv))
         _convergence_figure(out / "convergence.png", conv)
     elapsed = time.perf_counter() - t_start
-    write_text(out / "report.md", _report(cases, optima, conv, elapsed, dt))
+    _write(out, "report.md", _report(cases, optima, conv, elapsed, dt))
     say(f"done in {elapsed:.1f} s")
     return (f"wrote tables.md, results.json, figure2.png, figure3.png"
             f"{', convergence.png' if convergence else ''}, report.md to {out} "
@@ -487,10 +494,14 @@ def _convergence_figure(path: Path, records) -> None:
     plt.close(fig)
 
 
-def _save_figure(fig, path: Path) -> None:
-    from ..io.files import atomic_write
+def _write(out: Path, name: str, text: str) -> None:
+    write_into_folder(out, name, text.encode("utf-8"), option="--out")
 
-    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=130))
+
+def _save_figure(fig, path: Path) -> None:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=130, metadata=FIGURE_METADATA)
+    write_into_folder(path.parent, path.name, buf.getvalue(), option="--out")
 
 
 def _report(cases, optima, conv, elapsed: float, dt: float) -> str:
