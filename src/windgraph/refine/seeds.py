@@ -102,9 +102,9 @@ def connected_seed(problem: Problem, roadmap: Roadmap, start: NDArray[np.float64
     if not len(entry) or not np.isfinite(entry.min()):
         return None
     first = int(nodes[int(np.argmin(entry))])
-    x = grid.coordinates(roadmap.path(first, target_node))
-    along = float(roadmap.cost(first, target_node)) - roadmap.cost(
-        roadmap.path(first, target_node), target_node)
+    path = roadmap.path(first, target_node)
+    x = grid.coordinates(path)
+    along = float(roadmap.cost(first, target_node)) - roadmap.cost(path, target_node)
     ends = np.broadcast_to(target, x.shape)
     leave = along + _leg_costs(problem, x, ends)
     leave[~_clear_legs(problem, x, ends)] = np.inf
