@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import EXAMPLES
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -283,6 +284,32 @@ def test_refine_pairs_screening_keeps_the_assignment():
     json.dumps(screened.to_dict())
     with pytest.raises(WindgraphError, match="pairs"):
         refine_pairs(problem, roadmap, starts, targets, pairs=[(5, 0)])
+
+
+@pytest.mark.needs_casadi
+def test_refine_pairs_assigns_on_fully_refined_pairs():
+    """The paper's fuel fleet at s = 1: the first screened set, once refined, no longer
+    holds the best assignment (the coarse estimate of UAV 1 -> target 3 was too low);
+    the pairs of the new best must be refined in full too, not left coarse."""
+    from scipy.optimize import linear_sum_assignment
+
+    from windgraph.io.scenario import load_scenario
+    from windgraph.planner import plan_fleet
+
+    scenario = load_scenario(EXAMPLES / "fuel_s1.toml")
+    roadmap = plan_fleet(scenario, assign_targets=False).roadmap
+    starts, targets = scenario.fleet.starts, scenario.fleet.targets
+    pairs = refine_pairs(scenario.problem, roadmap, starts, targets)
+    rows, cols = linear_sum_assignment(pairs.cost_matrix)
+    assert cols.tolist() == [0, 1, 2, 3]  # the optimum's assignment (reproduction)
+    for i, k in zip(rows, cols, strict=True):
+        assert (i, k) not in pairs.coarse
+        assert pairs.paths[(i, k)].segments > RefineOptions().initial_segments
+    assert pairs.coarse and all(pairs.paths[p].segments <= RefineOptions().initial_segments
+                                for p in pairs.coarse)
+    assert pairs.to_dict()["coarse_pairs"] == [list(p) for p in sorted(pairs.coarse)]
+    # UAV 3 -> target 3: the optimum is 12.8011 (bench/refine.py), the coarse level 12.8021
+    assert pairs.cost_matrix[2, 2] == pytest.approx(12.8011, rel=1e-4)
 
 
 def test_reference_and_record():

@@ -76,15 +76,19 @@ class Guide(NamedTuple):
 
 
 class FleetArrays(NamedTuple):
-    """The fleet: ``starts``/``targets`` (M, 2); ``rows`` (M,) roadmap rows of the targets;
-    references as ``ref_points`` (M, K, 2), ``ref_count`` (M,) (0: roadmap guidance) and
-    ``ref_hold`` (M, K) (hold-until times, ``-inf`` for none)."""
+    """The fleet's M UAVs, their targets and their reference paths."""
 
+    #: (M, 2) start positions, length units
     starts: NDArray[np.float64]
+    #: (M, 2) target positions, length units
     targets: NDArray[np.float64]
+    #: (M,) roadmap row of each target's field
     rows: NDArray[np.int64]
+    #: (M, K, 2) reference waypoints, length units
     ref_points: NDArray[np.float64]
+    #: (M,) waypoints in use per UAV (0: roadmap guidance)
     ref_count: NDArray[np.int64]
+    #: (M, K) hold-until time at each waypoint, time units (``-inf``: none)
     ref_hold: NDArray[np.float64]
 
 

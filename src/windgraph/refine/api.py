@@ -112,7 +112,8 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], start, target,
     if use_drift:
         seeds += [(SeedKind.DRIFT, coarse(path))
                   for path in drift_seeds(problem, start, target, options.drift_samples)]
-    if len(seeds) > 1:  # only seeds near the cheapest are worth an NLP
+    if len(seeds) > 1:  # only distinct seeds near the cheapest are worth an NLP
+        seeds = _distinct(seeds)
         costs = [chain_cost(chain, problem.wind, problem.control, problem.cost)
                  for _, chain in seeds]
         cheapest = min(costs)
@@ -134,6 +135,18 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], start, target,
                                              options):  # the best seed, coarse to fine
         best = optimise_chain(problem, pieces, best.vertices, options, backend, resume=best)
     return kind, best
+
+
+def _distinct(seeds: list[tuple[SeedKind, NDArray[np.float64]]]
+              ) -> list[tuple[SeedKind, NDArray[np.float64]]]:
+    """The seeds without repeats: two chains with the same vertices give the same NLP
+    (the first one's kind is kept)."""
+    out: list[tuple[SeedKind, NDArray[np.float64]]] = []
+    for kind, chain in seeds:
+        if not any(other.shape == chain.shape and np.array_equal(other, chain)
+                   for _, other in out):
+            out.append((kind, chain))
+    return out
 
 
 def _backend(options: RefineOptions) -> str:
@@ -278,7 +291,9 @@ def refine_pairs(
     With ``screen`` (default), every pair is first refined at the coarsest level only
     (``initial_segments`` legs); then the pairs that some assignment within
     :data:`SCREEN_RTOL` of the best (by the summed coarse costs) uses are refined to the
-    full resolution. The coarse level is within a few 0.1 % of the finest, so a pair left
+    full resolution, and this repeats until every pair that such an assignment uses (on the
+    costs as refined so far) is refined in full: the assignment is always made on fully
+    refined pairs. The coarse level is within a few 0.1 % of the finest, so a pair left
     coarse cannot be in the optimal assignment; its entry is its coarse refined cost
     (its :attr:`RefinedPath.segments` says so). Screening needs one assignment solve per
     pair and is skipped above :data:`SCREEN_MAX_PAIRS` pairs.
@@ -329,17 +344,23 @@ def refine_pairs(
         options.max_segments > options.initial_segments)
     first = (replace(options, max_segments=options.initial_segments) if screened
              else options)
+    done: set[tuple[int, int]] = set()  # pairs refined in full
     for i, k in chosen:  # one NLP per pair
         path = refine_path(problem, roadmap, s[i], t[k], options=first)
         paths[(i, k)] = path
         costs[i, k] = path.cost
     if screened:
-        for i, k in _plausible_pairs(costs, chosen):
-            path = refine_path(problem, roadmap, s[i], t[k], options=options,
-                               _resume=paths[(i, k)])
-            paths[(i, k)] = path
-            costs[i, k] = path.cost
-    return RefinedPairs(costs, graph, paths, time.perf_counter() - t0)
+        # refining a pair changes its cost, and with it the assignments near the best:
+        # repeat until every pair such an assignment uses is refined in full
+        while todo := [pair for pair in _plausible_pairs(costs, chosen) if pair not in done]:
+            for i, k in todo:
+                path = refine_path(problem, roadmap, s[i], t[k], options=options,
+                                   _resume=paths[(i, k)])
+                paths[(i, k)] = path
+                costs[i, k] = path.cost
+                done.add((i, k))
+    coarse = frozenset(pair for pair in chosen if pair not in done) if screened else frozenset()
+    return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse)
 
 
 def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]]

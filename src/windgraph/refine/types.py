@@ -242,12 +242,17 @@ class RefinedPairs:
         ``(i, k) -> RefinedPath`` for every refined pair.
     seconds : float
         Wall time of all the refinements (s).
+    coarse : frozenset of (int, int)
+        Pairs whose entry is the screening's coarse estimate (refined at the coarsest
+        level only, because no assignment near the best uses them); every other pair is
+        refined in full.
     """
 
     cost_matrix: NDArray[np.float64]
     graph_cost_matrix: NDArray[np.float64]
     paths: dict[tuple[int, int], RefinedPath] = field(default_factory=dict)
     seconds: float = 0.0
+    coarse: frozenset[tuple[int, int]] = frozenset()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe: the matrices (``inf`` as ``None``) and the paths by ``"i,k"``."""
@@ -258,4 +263,5 @@ class RefinedPairs:
         return {"cost_matrix": mat(self.cost_matrix),
                 "graph_cost_matrix": mat(self.graph_cost_matrix),
                 "paths": {f"{i},{k}": p.to_dict() for (i, k), p in sorted(self.paths.items())},
+                "coarse_pairs": [[i, k] for i, k in sorted(self.coarse)],
                 "seconds": float(self.seconds)}
