@@ -36,6 +36,13 @@ def as_floats(value: Any, name: str, expected: str = "numbers") -> NDArray[np.fl
     raise WindgraphError(f"{name} must be {expected}, got {shown}") from None
 
 
+def freeze_floats(instance: object, name: str, values: NDArray[np.float64]) -> None:
+    """Store checked ``values`` in the frozen dataclass field ``name`` of ``instance``: a
+    float for shape (), else a tuple of floats (hashable, JSON-ready)."""
+    stored = float(values) if values.ndim == 0 else tuple(float(v) for v in values)
+    object.__setattr__(instance, name, stored)
+
+
 def as_points(value: ArrayLike, name: str) -> NDArray[np.float64]:
     """``value`` as a float array of shape (..., 2) of finite numbers, or an error naming it."""
     if isinstance(value, str | bytes):

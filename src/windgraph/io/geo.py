@@ -30,6 +30,15 @@ def _pyproj():
     return require("pyproj", "geographic coordinates ([domain] crs)")
 
 
+
+def _transformed(transformer: Any, positions: ArrayLike) -> NDArray[np.float64]:
+    """``positions`` (..., 2) through a pyproj ``Transformer`` (``None``: a copy), (..., 2)."""
+    p = np.asarray(positions, dtype=float)
+    if transformer is None:
+        return p.copy()
+    a, b = transformer.transform(p[..., 0], p[..., 1])
+    return np.stack([np.asarray(a, float), np.asarray(b, float)], axis=-1)
+
 @dataclass(frozen=True, eq=False)
 class GeoFrame:
     """The map between a scenario's coordinates and the metric frame it is solved in.
@@ -91,29 +100,18 @@ class GeoFrame:
     # --- transforms ---------------------------------------------------------------------
     def to_metric(self, positions: ArrayLike) -> NDArray[np.float64]:
         """Scenario coordinates (..., 2) to the metric frame (..., 2), metres."""
-        p = np.asarray(positions, dtype=float)
-        if not self.geographic:
-            return p.copy()
-        x, y = self._forward.transform(p[..., 0], p[..., 1])
-        return np.stack([np.asarray(x, float), np.asarray(y, float)], axis=-1)
+        return _transformed(self._forward if self.geographic else None, positions)
 
     def to_scenario(self, positions: ArrayLike) -> NDArray[np.float64]:
         """Metric positions (..., 2) back to the scenario's coordinates (..., 2)."""
-        p = np.asarray(positions, dtype=float)
-        if not self.geographic:
-            return p.copy()
-        lon, lat = self._inverse.transform(p[..., 0], p[..., 1])
-        return np.stack([np.asarray(lon, float), np.asarray(lat, float)], axis=-1)
+        return _transformed(self._inverse if self.geographic else None, positions)
 
     def to_lonlat(self, positions: ArrayLike) -> NDArray[np.float64]:
         """Metric positions (..., 2) to WGS 84 (longitude, latitude) in degrees."""
-        p = np.asarray(positions, dtype=float)
         if self.geographic:
-            return self.to_scenario(p)
-        pyproj = _pyproj()
-        t = pyproj.Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
-        lon, lat = t.transform(p[..., 0], p[..., 1])
-        return np.stack([np.asarray(lon, float), np.asarray(lat, float)], axis=-1)
+            return self.to_scenario(positions)
+        to_wgs84 = _pyproj().Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
+        return _transformed(to_wgs84, positions)
 
     def metric_bounds(self, bounds: ArrayLike) -> NDArray[np.float64]:
         """The metric bounding box (2, 2) of the scenario-coordinate box ``bounds`` (2, 2),

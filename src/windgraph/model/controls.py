@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from .._compiled.pack import ControlCode, KernelParams
 from ..errors import WindgraphError
-from ..validation import as_floats
+from ..validation import as_floats, freeze_floats
 
 
 class ControlSet(Protocol):
@@ -151,8 +151,7 @@ class BoxControl:
     umax: tuple[float, float]
 
     def __post_init__(self) -> None:
-        u = _speeds(self.umax, "umax", (2,))
-        object.__setattr__(self, "umax", (float(u[0]), float(u[1])))
+        freeze_floats(self, "umax", _speeds(self.umax, "umax", (2,)))
 
     def rate_interval(self, d, w):
         d = np.asarray(d, dtype=float)
@@ -208,7 +207,7 @@ class DiskControl:
     speed: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "speed", float(_speeds(self.speed, "speed", ())))
+        freeze_floats(self, "speed", _speeds(self.speed, "speed", ()))
 
     def rate_interval(self, d, w):
         d = np.asarray(d, dtype=float)

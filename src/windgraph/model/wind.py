@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._compiled.pack import KernelParams, WindCode
 from ..errors import WindgraphError
-from ..validation import as_floats
+from ..validation import as_floats, freeze_floats
 
 
 @dataclass(frozen=True)
@@ -102,8 +102,7 @@ class UniformWind:
     velocity: tuple[float, float]
 
     def __post_init__(self) -> None:
-        v = _finite_floats(self.velocity, "velocity", (2,))
-        object.__setattr__(self, "velocity", (float(v[0]), float(v[1])))
+        freeze_floats(self, "velocity", _finite_floats(self.velocity, "velocity", (2,)))
 
     def __call__(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.broadcast_to(np.asarray(self.velocity, dtype=float), np.shape(points)).copy()
@@ -133,7 +132,7 @@ class RotationWind:
     omega: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "omega", float(_finite_floats(self.omega, "omega", ())))
+        freeze_floats(self, "omega", _finite_floats(self.omega, "omega", ()))
 
     def __call__(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         p = np.asarray(points, dtype=float)

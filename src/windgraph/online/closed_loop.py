@@ -40,14 +40,11 @@ from numpy.typing import NDArray
 from .stops import StopReason
 
 # plain ints for the loop (numba reads module globals as constants)
-_ARRIVED = int(StopReason.ARRIVED)
-_TIME_LIMIT = int(StopReason.TIME_LIMIT)
-_UNREACHABLE = int(StopReason.UNREACHABLE)
-_NO_CONTROL = int(StopReason.NO_CONTROL)
-_OUTSIDE = int(StopReason.OUTSIDE)
-_LEFT_DOMAIN = int(StopReason.LEFT_DOMAIN)
-_BARRIER = int(StopReason.ENTERED_BARRIER)
-_HOLD_NOT_ADMISSIBLE = int(StopReason.HOLD_NOT_ADMISSIBLE)
+(_ARRIVED, _TIME_LIMIT, _UNREACHABLE, _NO_CONTROL, _OUTSIDE, _LEFT_DOMAIN, _BARRIER,
+ _HOLD_NOT_ADMISSIBLE) = map(int, (
+    StopReason.ARRIVED, StopReason.TIME_LIMIT, StopReason.UNREACHABLE, StopReason.NO_CONTROL,
+    StopReason.OUTSIDE, StopReason.LEFT_DOMAIN, StopReason.ENTERED_BARRIER,
+    StopReason.HOLD_NOT_ADMISSIBLE))
 
 #: columns of a trajectory record: t, x1, x2, u1, u2
 RECORD_WIDTH = 5

@@ -67,9 +67,8 @@ class GuidanceStatus(IntEnum):
 
 
 # plain ints for the hot path (an IntEnum in numpy expressions is slow)
-_UNREACHABLE = int(GuidanceStatus.UNREACHABLE)
-_NO_CONTROL = int(GuidanceStatus.NO_CONTROL)
-_OUTSIDE = int(GuidanceStatus.OUTSIDE)
+_UNREACHABLE, _NO_CONTROL, _OUTSIDE = map(int, (
+    GuidanceStatus.UNREACHABLE, GuidanceStatus.NO_CONTROL, GuidanceStatus.OUTSIDE))
 
 # corners of a grid cell, as index offsets from its lower-left node
 _CORNERS = np.array([[0, 0], [0, 1], [1, 0], [1, 1]], dtype=np.intp)
