@@ -9,8 +9,10 @@ Workloads:
   "optimal" column): the error of every assigned pair, and whether the assignment on the
   refined costs is the one on the optimal costs.
 * ``speed_s1``: the s = 1 fleets (time and fuel): ``refine_pairs`` + assignment, wall
-  and CPU seconds (the machine is shared: CPU seconds are the process's own), for the
-  IPOPT (CasADi) and the SLSQP solvers, with and without the screening; per pair.
+  and CPU seconds (the machine is shared: CPU seconds are the process's own and its
+  worker processes'), the first call (which builds CasADi's NLPs) and a second one: with
+  every core (the default, ``workers=None``) and with one, for the IPOPT (CasADi) and
+  the SLSQP solvers, with and without the screening; per pair.
 * ``fine_grid``: for comparison, the graph alone at s = 1, r = 8 s (build time and the
   estimates' error against the optimum).
 * ``custom``: scenarios with provable optima: uniform wind + disk control + a
@@ -27,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
+import resource
 import sys
 import time
 
@@ -76,10 +79,18 @@ def _optima(kind: str) -> tuple[np.ndarray, dict]:
     return out, {"seconds": round(time.perf_counter() - t0, 2), "methods": methods}
 
 
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and of its finished children (the refinement's worker
+    processes, :mod:`windgraph.refine.pool`)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
+        resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def _timed(fn):
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0 = time.perf_counter(), _cpu_seconds()
     out = fn()
-    return out, round(time.perf_counter() - t0, 3), round(time.process_time() - c0, 3)
+    return out, round(time.perf_counter() - t0, 3), round(_cpu_seconds() - c0, 3)
 
 
 def _example(kind: str, label: str, optimum: np.ndarray, options: RefineOptions) -> dict:
@@ -126,7 +137,7 @@ def _example(kind: str, label: str, optimum: np.ndarray, options: RefineOptions)
     }
 
 
-def _speed(kind: str, method: str, screen: bool) -> dict:
+def _speed(kind: str, method: str, screen: bool, workers: int | None = 1) -> dict:
     scenario = load_scenario(f"examples/{kind}_s1.toml")
     fleet = scenario.require_fleet()
     plan = plan_fleet(scenario)
@@ -134,13 +145,15 @@ def _speed(kind: str, method: str, screen: bool) -> dict:
 
     def run():
         pairs = refine_pairs(scenario.problem, plan.roadmap, fleet.starts, fleet.targets,
-                             options=options, screen=screen)
+                             options=options, screen=screen, workers=workers)
         return _least_sum(pairs.cost_matrix)
 
-    run()  # warm: CasADi builds its NLPs once per problem and size
+    (_, first_wall, _) = _timed(run)  # cold: CasADi builds its NLPs once per problem and size
     _, wall, cpu = _timed(run)
     n = len(fleet.starts) * len(fleet.targets)
     return {"problem": kind, "method": method, "screen": screen, "pairs": n,
+            "workers": "all" if workers is None else workers,
+            "first_call_seconds_wall": first_wall,
             "seconds_wall": wall, "seconds_cpu": cpu,
             "ms_per_pair_wall": round(1000 * wall / n, 1),
             "ms_per_pair_cpu": round(1000 * cpu / n, 1)}
@@ -205,8 +218,9 @@ def main() -> None:
                                           "seconds": info["seconds"]}
     record["examples"] = [_example(kind, label, optima[kind], RefineOptions())
                           for kind in ("time", "fuel") for label in labels]
-    record["speed_s1"] = [_speed(kind, method, screen) for kind in ("time", "fuel")
-                          for method in ("casadi", "chain") for screen in (True, False)]
+    record["speed_s1"] = [_speed(kind, "casadi", True, None) for kind in ("time", "fuel")]
+    record["speed_s1"] += [_speed(kind, method, screen) for kind in ("time", "fuel")
+                           for method in ("casadi", "chain") for screen in (True, False)]
     record["fine_grid"] = [_fine_grid(kind, optima[kind]) for kind in ("time", "fuel")]
     second = Polygon.create([[-45, 20], [-30, 20], [-30, 28], [-45, 28]])
     record["custom"] = [

@@ -312,6 +312,24 @@ def test_refine_pairs_assigns_on_fully_refined_pairs():
     assert pairs.cost_matrix[2, 2] == pytest.approx(12.8011, rel=1e-4)
 
 
+def test_refine_pairs_in_worker_processes_is_the_same_to_the_bit():
+    # (where worker processes are not available both run here: the same trivially)
+    problem = _rotation_problem(ROT, barriers=(WEDGE,))
+    starts = np.array([[-100.0, -10.0], [-100.0, 10.0]])
+    targets = np.array([[90.0, 50.0], [40.0, -70.0]])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    here = refine_pairs(problem, roadmap, starts, targets, workers=1)
+    pooled = refine_pairs(problem, roadmap, starts, targets, workers=2)
+    assert np.array_equal(here.cost_matrix, pooled.cost_matrix)
+    assert here.coarse == pooled.coarse
+    for pair, path in here.paths.items():
+        assert np.array_equal(path.positions, pooled.paths[pair].positions)
+        assert path.levels == pooled.paths[pair].levels
+    for bad in (0, -1, 1.5, "2"):
+        with pytest.raises(WindgraphError, match="workers"):
+            refine_pairs(problem, roadmap, starts, targets, workers=bad)
+
+
 def test_reference_and_record():
     problem = _oracle_problem(TimeCost())
     refined = refine_path(problem, _roadmap(problem, TARGET), START, TARGET)

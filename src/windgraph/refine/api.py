@@ -17,9 +17,10 @@ from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..optimal import FEASIBILITY_RTOL, path_violation
-from ..validation import as_points
+from ..validation import as_points, check_count
 from .chain import chain_cost
 from .constraints import convex_pieces
+from .pool import PairPool, PairTask
 from .seeds import SIMPLIFY_RTOL, connected_seed, drift_seeds, graph_seed, simplify
 from .solver import ChainResult, _clear, optimise_chain, self_converged
 from .types import (
@@ -285,6 +286,7 @@ def refine_pairs(
     pairs: Iterable[tuple[int, int]] | None = None,
     options: RefineOptions | None = None,
     screen: bool = True,
+    workers: int | None = None,
 ) -> RefinedPairs:
     """Refine (UAV, target) pairs and return the refined cost matrix.
 
@@ -311,6 +313,10 @@ def refine_pairs(
     options : RefineOptions, optional
     screen : bool
         Refine only the pairs the assignment could use to the full resolution.
+    workers : int, optional
+        Processes to refine the pairs in (:mod:`windgraph.refine.pool`); ``None`` (the
+        default) for every CPU this process may run on, 1 to refine them here in turn.
+        The result is the same to the bit for any number.
 
     Returns
     -------
@@ -320,6 +326,8 @@ def refine_pairs(
     """
     t0 = time.perf_counter()
     options = RefineOptions() if options is None else options
+    if workers is not None:
+        workers = check_count(workers, "workers")
     s = as_points(starts, "starts")
     t = as_points(targets, "targets")
     if s.ndim != 2 or t.ndim != 2:
@@ -345,20 +353,20 @@ def refine_pairs(
     first = (replace(options, max_segments=options.initial_segments) if screened
              else options)
     done: set[tuple[int, int]] = set()  # pairs refined in full
-    for i, k in chosen:  # one NLP per pair
-        path = refine_path(problem, roadmap, s[i], t[k], options=first)
-        paths[(i, k)] = path
-        costs[i, k] = path.cost
-    if screened:
-        # refining a pair changes its cost, and with it the assignments near the best:
-        # repeat until every pair such an assignment uses is refined in full
-        while todo := [pair for pair in _plausible_pairs(costs, chosen) if pair not in done]:
-            for i, k in todo:
-                path = refine_path(problem, roadmap, s[i], t[k], options=options,
-                                   _resume=paths[(i, k)])
-                paths[(i, k)] = path
-                costs[i, k] = path.cost
-                done.add((i, k))
+
+    def run(tasks: list[PairTask]) -> None:
+        for task, path in zip(tasks, pool.map(tasks), strict=True):
+            paths[(task.uav, task.target)] = path
+            costs[task.uav, task.target] = path.cost
+
+    with PairPool(problem, roadmap, s, t, workers) as pool:
+        run([PairTask(i, k, first) for i, k in chosen])  # one NLP per pair
+        if screened:
+            # refining a pair changes its cost, and with it the assignments near the best:
+            # repeat until every pair such an assignment uses is refined in full
+            while todo := [p for p in _plausible_pairs(costs, chosen) if p not in done]:
+                run([PairTask(i, k, options, paths[(i, k)]) for i, k in todo])
+                done.update(todo)
     coarse = frozenset(pair for pair in chosen if pair not in done) if screened else frozenset()
     return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse)
 

@@ -12,6 +12,7 @@ at its midpoint. Refining stops when a doubling gains less than ``rtol`` or at
 from __future__ import annotations
 
 import enum
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,9 +20,9 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize
 
 try:  # small dense NLPs run ~20x slower when BLAS spreads them over busy cores
-    from threadpoolctl import threadpool_limits
+    from threadpoolctl import ThreadpoolController
 except ImportError:  # pragma: no cover - optional
-    threadpool_limits = None
+    ThreadpoolController = None
 
 from ..model.barriers import any_segment_hits
 from ..model.edge_costs import solve_segments
@@ -310,10 +311,19 @@ def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np
     ``resume``: a result of this function (for the same seed) to go on from, at twice its
     legs; ``max_levels``: stop after that many levels (``None``: as the options say).
     """
-    if threadpool_limits is None:  # pragma: no cover - optional
+    controller = _blas_controller()
+    if controller is None:  # pragma: no cover - optional
         return _optimise_chain(problem, pieces, seed, options, backend, resume, max_levels)
-    with threadpool_limits(limits=1, user_api="blas"):
+    with controller.limit(limits=1, user_api="blas"):
         return _optimise_chain(problem, pieces, seed, options, backend, resume, max_levels)
+
+
+@functools.cache
+def _blas_controller():
+    """threadpoolctl's view of the loaded BLAS libraries, found once per process (a fresh
+    ``threadpool_limits`` scans the process's libraries on every call); ``None`` without
+    threadpoolctl."""
+    return None if ThreadpoolController is None else ThreadpoolController()
 
 
 def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np.float64],
