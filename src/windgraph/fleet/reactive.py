@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..model.controls import BoxControl, DiskControl
 from ..model.costs import TimeCost
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
@@ -230,10 +229,11 @@ def fly_reactive(
     m = len(p)
     guide = FleetGuidance(problem, roadmap, tgt)
     control = problem.control
-    if isinstance(control, DiskControl):
-        speed = float(control.speed)
-    elif isinstance(control, BoxControl):
-        speed = float(min(control.umax))
+    radius, umax = control.radial_limit(), control.axis_limits()
+    if radius is not None:  # a disk
+        speed = float(radius)
+    elif umax is not None:  # a box
+        speed = float(min(umax))
     else:
         speed = float(control.max_speed) / np.sqrt(2.0)
     tol = 1e-3 * roadmap.grid.mesh_size if arrival_tolerance is None else arrival_tolerance

@@ -18,7 +18,13 @@ Besides evaluating itself, a wind answers what the fast paths ask of it (the
   graph builder then evaluates it on two lines of midpoints instead of a rectangle);
 * ``kernel_params()``: its compiled form (:mod:`windgraph._compiled.pack`), or ``None``;
 * ``rigid_motion()``: ``w = omega (x2, -x1) + drift`` exactly, or ``None`` (the optimiser
-  flies such a wind in closed form).
+  flies such a wind in closed form; the refinement takes its Jacobian and its CasADi
+  form from it).
+
+A wind given by a formula may also offer ``evaluate_with(functions, x1, x2)``, the
+formula evaluated on other number types (:class:`ExpressionWind`): the refinement's IPOPT
+backend then differentiates it exactly; another wind is refined with SLSQP and finite
+differences.
 
 A new wind kind is one class answering these plus its scenario parser
 (:mod:`windgraph.io.scenario`); a compiled one also adds its branch to

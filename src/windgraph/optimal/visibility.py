@@ -31,7 +31,6 @@ from ..errors import WindgraphError
 from ..model.barriers import Barrier, Circle, HalfPlanes, Polygon, any_segment_hits
 from ..model.edge_costs import edge_costs
 from ..model.problem import Problem
-from ..model.wind import UniformWind
 
 
 @dataclass(frozen=True)
@@ -74,7 +73,8 @@ def visibility_optimum(problem: Problem, start: ArrayLike, target: ArrayLike
     -------
     VisibilityPath
     """
-    if not isinstance(problem.wind, UniformWind):
+    motion = problem.wind.rigid_motion()
+    if motion is None or motion.omega != 0.0:
         raise WindgraphError("visibility graph: needs a uniform wind")
     bounds = problem.grid.bounds
     start = np.asarray(start, dtype=float)
@@ -90,7 +90,7 @@ def visibility_optimum(problem: Problem, start: ArrayLike, target: ArrayLike
     clear = ~any_segment_hits(problem.barriers, p, q) if problem.barriers else np.ones(
         len(i), dtype=bool)
     d = q - p
-    w = np.broadcast_to(np.asarray(problem.wind.velocity, dtype=float), d.shape)
+    w = np.broadcast_to(np.asarray(motion.drift, dtype=np.float64), d.shape)
     cost = np.full(len(i), np.inf)
     cost[clear] = edge_costs(d[clear], w[clear], problem.control, problem.cost)
     ok = np.isfinite(cost)

@@ -11,7 +11,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import OutsideDomainError, WindgraphError
-from ..model.controls import BoxControl, DiskControl
 from ..model.costs import FuelCost, TimeCost
 from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
@@ -238,7 +237,8 @@ def refine_path(
                         "no admissible control can fly")
     if not isinstance(problem.cost, TimeCost | FuelCost):
         return fallback(RefineReason.UNSUPPORTED, "refinement needs a time or fuel cost")
-    if not isinstance(problem.control, BoxControl | DiskControl):
+    control = problem.control
+    if control.axis_limits() is None and control.radial_limit() is None:
         return fallback(RefineReason.UNSUPPORTED, "refinement needs a box or disk control")
     bounds = grid.bounds
     extent = float(np.max(bounds[:, 1] - bounds[:, 0]))

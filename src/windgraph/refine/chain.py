@@ -24,10 +24,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..model.controls import BoxControl, ControlSet, DiskControl
+from ..model.controls import ControlSet
 from ..model.costs import FuelCost, RunningCost, TimeCost
 from ..model.edge_costs import solve_segments
-from ..model.wind import RotationWind, UniformWind, WindField
+from ..model.wind import WindField
 
 #: Relative step of the central differences of a wind without analytic derivatives.
 WIND_FD_RTOL = 1e-6
@@ -40,9 +40,9 @@ def wind_jacobian(wind: WindField, points: NDArray[np.float64], scale: float
                   ) -> NDArray[np.float64]:
     """``dw_i / dx_j`` at each point, shape (E, 2, 2) (per time unit).
 
-    Analytic for :class:`RotationWind` (``[[0, omega], [-omega, 0]]``) and
-    :class:`UniformWind` (zero); central differences of the wind's public ``__call__``
-    otherwise, with step ``WIND_FD_RTOL * scale``.
+    Analytic for a wind that is a rigid motion (``WindField.rigid_motion()``:
+    ``[[0, omega], [-omega, 0]]``, the drift adding nothing); central differences of the
+    wind's public ``__call__`` otherwise, with step ``WIND_FD_RTOL * scale``.
 
     Parameters
     ----------
@@ -53,10 +53,10 @@ def wind_jacobian(wind: WindField, points: NDArray[np.float64], scale: float
         The domain's extent (length units), which sets the difference step.
     """
     e = len(points)
-    if isinstance(wind, UniformWind):
-        return np.zeros((e, 2, 2))
-    if isinstance(wind, RotationWind):
-        jac = np.array([[0.0, wind.omega], [-wind.omega, 0.0]])
+    motion = wind.rigid_motion()
+    if motion is not None:
+        omega = float(motion.omega)
+        jac = np.array([[0.0, omega], [-omega, 0.0]]) + 0.0  # + 0.0: no signed zeros
         return np.broadcast_to(jac, (e, 2, 2)).copy()
     h = WIND_FD_RTOL * scale
     offsets = np.array([[h, 0.0], [-h, 0.0], [0.0, h], [0.0, -h]])
@@ -74,11 +74,12 @@ def _active_normal(control: ControlSet, u: NDArray[np.float64]) -> NDArray[np.fl
     Box: the axis whose bound binds (the larger ``|u_k| / umax_k``; at a corner either
     one, a subgradient); disk: ``u / |u|``.
     """
-    if isinstance(control, DiskControl):
+    if control.radial_limit() is not None:
         norm = np.hypot(u[:, 0], u[:, 1])
         return u / np.where(norm > 0, norm, 1.0)[:, None]
-    if isinstance(control, BoxControl):
-        ratio = np.abs(u) / np.asarray(control.umax, dtype=float)
+    umax = control.axis_limits()
+    if umax is not None:
+        ratio = np.abs(u) / umax
         axis = np.argmax(ratio, axis=1)
         n = np.zeros_like(u)
         rows = np.arange(len(u))

@@ -8,9 +8,10 @@ sparse first and second derivatives) and IPOPT solves it; the solver is built on
 problem and number of legs, with the ends and the no-crossing rows as parameters (a row
 of a far piece gets a zero normal and a negative offset: it never binds).
 
-The wind must be expressible in CasADi: :class:`~windgraph.model.wind.RotationWind`,
-:class:`~windgraph.model.wind.UniformWind` or :class:`~windgraph.model.wind.ExpressionWind`
-(its formula evaluated on CasADi symbols); another wind is reported as unsupported.
+The wind must be expressible in CasADi: a rigid motion (``WindField.rigid_motion()``:
+the uniform and the rotation winds) or a formula the wind evaluates on other number types
+(``evaluate_with(functions, x1, x2)``, as :class:`~windgraph.model.wind.ExpressionWind`
+does, here on CasADi symbols); another wind is reported as unsupported.
 Needs the ``refine`` extra (``pip install windgraph[refine]``).
 """
 
@@ -24,15 +25,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import WindgraphError
-from ..model.controls import BoxControl, DiskControl
 from ..model.costs import TimeCost
 from ..model.problem import Problem
-from ..model.wind import (
-    ExpressionWind,
-    RotationWind,
-    UniformWind,
-    WindField,
-)
+from ..model.wind import WindField
 
 #: IPOPT return statuses that count as converged.
 _CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -64,12 +59,16 @@ def _import_casadi():
 def casadi_wind(wind: WindField, m):
     """The wind at the CasADi points ``m`` (an (E, 2) symbol), as (E, 2); or ``None``."""
     ca = _import_casadi()
-    if isinstance(wind, UniformWind):
-        c = np.asarray(wind.velocity, dtype=float)
-        return ca.repmat(ca.DM(c).T, m.shape[0], 1)
-    if isinstance(wind, RotationWind):
-        return ca.horzcat(wind.omega * m[:, 1], -wind.omega * m[:, 0])
-    if isinstance(wind, ExpressionWind):
+    motion = wind.rigid_motion()
+    if motion is not None:  # w = omega (x2, -x1) + drift
+        omega = float(motion.omega)
+        drift = np.asarray(motion.drift, dtype=float)
+        if omega == 0.0:
+            return ca.repmat(ca.DM(drift).T, m.shape[0], 1)
+        spin = ca.horzcat(omega * m[:, 1], -omega * m[:, 0])
+        return spin if not np.any(drift) else spin + ca.repmat(ca.DM(drift).T, m.shape[0], 1)
+    evaluate_with = getattr(wind, "evaluate_with", None)
+    if evaluate_with is not None:
         functions = {
             "sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "arcsin": ca.asin, "arccos": ca.acos,
             "arctan": ca.atan, "arctan2": ca.atan2, "sinh": ca.sinh, "cosh": ca.cosh,
@@ -79,7 +78,7 @@ def casadi_wind(wind: WindField, m):
             "ceil": ca.ceil,
         }  # fmt: skip
         cols = []
-        for value in wind.evaluate_with(functions, m[:, 0], m[:, 1]):
+        for value in evaluate_with(functions, m[:, 0], m[:, 1]):
             cols.append(value if not isinstance(value, float) else
                         ca.DM.ones(m.shape[0], 1) * value)
         return ca.horzcat(*cols)
@@ -125,12 +124,12 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
         split = [along - ap + am, cross - cp + cm]
         z_all = ca.vertcat(z, parts)
         del eps
-    control = problem.control
-    if isinstance(control, BoxControl):
-        ut = ca.horzcat(control.umax[0] * t, control.umax[1] * t)
+    umax = problem.control.axis_limits()
+    if umax is not None:  # a box
+        ut = ca.horzcat(float(umax[0]) * t, float(umax[1]) * t)
         g_control = ca.vec(ca.horzcat(ut - v, ut + v)) / extent
-    else:
-        speed = cast(DiskControl, control).speed  # refine_path admits box and disk only
+    else:  # a disk (refine_path admits box and disk only)
+        speed = cast(float, problem.control.radial_limit())
         g_control = (speed**2 * t * t - ca.sum2(v * v)) / extent**2
     g_legs = (max_leg**2 - ca.sum2(d * d)) / extent**2  # legs no longer than max_leg
     g = [g_control, g_legs, *split]

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..model.controls import BoxControl, DiskControl
 from ..model.costs import TimeCost
 from ..model.problem import Problem
 from .chain import wind_jacobian
@@ -118,15 +117,15 @@ class ChainNLP:
         self.eps = eps
         self.max_leg = max_leg
         self.is_time = isinstance(problem.cost, TimeCost)
-        control = problem.control
-        if isinstance(control, BoxControl):
+        umax, speed = problem.control.axis_limits(), problem.control.radial_limit()
+        if umax is not None:  # a box
             self.rows_per_leg = 4
-            self.umax = np.asarray(control.umax, dtype=float)
-        elif isinstance(control, DiskControl):
+            self.umax = np.asarray(umax, dtype=float)
+        elif speed is not None:  # a disk
             self.rows_per_leg = 1
-            self.speed = float(control.speed)
+            self.speed = float(speed)
         else:  # pragma: no cover - the caller checks
-            raise TypeError(f"no NLP for the control set {control!r}")
+            raise TypeError(f"no NLP for the control set {problem.control!r}")
         self._key: bytes | None = None
 
     # --- packing --------------------------------------------------------------------
