@@ -91,3 +91,36 @@ def test_unknown_names_list_the_valid_ones():
         paper_scenario("time", "s3")
     with pytest.raises(ValueError, match="time, fuel"):
         paper_scenario("distance", "s4")
+
+
+@pytest.mark.needs_matplotlib
+def test_convergence_figure_keeps_green_for_the_refinement_and_one_legend():
+    from matplotlib.colors import same_color
+
+    from windgraph.paper.figures import PAPER_SERIES, REFINED_COLOR, _pyplot, plot_convergence
+
+    records = []
+    for problem in ("time", "fuel"):
+        # five grid series, so that the colour cycle reaches its green (the third colour)
+        for ratio, r_over_s in (("√2 s", 1.41), (PAPER_SERIES, 2.0), ("√5 s", 2.24),
+                                ("4 s", 4.0), ("8 s", 8.0)):
+            for s in (4.0, 2.0, 1.0):
+                row = {"problem": problem, "s": s, "ratio": ratio, "r_over_s": r_over_s,
+                       "estimated_error": 0.1 / r_over_s, "simulated_error": 0.08 / r_over_s}
+                if ratio == PAPER_SERIES:
+                    row |= {"refined_estimated_error": 3e-5, "refined_simulated_error": 1e-6}
+                records.append(row)
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, layout="constrained")
+    out = plot_convergence(records, axes=axes)
+    fig.canvas.draw()
+    for ax in axes:
+        for line in ax.get_lines():
+            refined = line.get_label().startswith("refined")
+            assert same_color(line.get_color(), REFINED_COLOR) == refined, line.get_label()
+        # decades labelled (10 .. 1e-4 here), the minor ticks between them not
+        assert all(t.get_text() == "" for t in ax.yaxis.get_minorticklabels())
+        assert ax.get_legend() is None  # the one legend is the figure's, below the panels
+    labels = [t.get_text() for t in out["legend"].get_texts()]
+    assert len(labels) == len(set(labels)) == 2 * 5 + 2
+    plt.close(fig)

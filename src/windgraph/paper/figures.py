@@ -176,14 +176,19 @@ def plot_convergence(records: Sequence[dict], axes=None) -> dict[str, Any]:
     plt = _pyplot()
     problems = sorted({r["problem"] for r in records}, key=["time", "fuel"].index)
     if axes is None:
-        _, axes = plt.subplots(1, len(problems), figsize=(5.2 * len(problems), 4.2),
-                               squeeze=False)
+        _, axes = plt.subplots(1, len(problems), figsize=(5.2 * len(problems), 4.8),
+                               squeeze=False, layout="constrained")
         axes = axes[0]
     if len(axes) != len(problems):
         raise WindgraphError(f"need {len(problems)} axes, got {len(axes)}")
     ratios = sorted({r["ratio"] for r in records},
                     key=lambda lab: next(x["r_over_s"] for x in records if x["ratio"] == lab))
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    # the grid series' colours: the cycle without the refinement's green (which would
+    # read as a refined curve)
+    from matplotlib.colors import same_color
+
+    colors = [c for c in plt.rcParams["axes.prop_cycle"].by_key()["color"]
+              if not same_color(c, REFINED_COLOR)]
     lines = []
     for ax, prob in zip(axes, problems, strict=True):
         for c, ratio in enumerate(ratios):
@@ -212,13 +217,24 @@ def plot_convergence(records: Sequence[dict], axes=None) -> dict[str, Any]:
         ax.set_xticks(sizes)
         ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
         ax.xaxis.set_minor_formatter(NullFormatter())
+        # decades labelled, the ticks between them not (their labels collide)
         ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-        ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-        ax.tick_params(axis="y", which="minor", labelsize=7)
+        ax.yaxis.set_minor_formatter(NullFormatter())
         ax.invert_xaxis()
         ax.set_xlabel("mesh size $s$")
         ax.set_ylabel("mean relative error vs optimum (%)")
         ax.set_title(f"{prob}-optimal problem", fontsize=10)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
-    return {"axes": axes, "lines": lines}
+        ax.grid(True, which="major", alpha=0.35)
+        ax.grid(True, which="minor", alpha=0.12)
+    # one legend for the panels (they draw the same series), below them: inside, it
+    # would cover the curves, which span the whole height
+    handles, labels = axes[0].get_legend_handles_labels()
+    figure = axes[0].figure
+    if getattr(figure, "get_layout_engine", lambda: None)() is not None:
+        legend = figure.legend(handles, labels, loc="outside lower center",
+                               ncol=min(5, len(labels)), fontsize=7.5, frameon=False)
+    else:  # without a layout engine, "outside" is not available: below the axes
+        legend = axes[0].legend(handles, labels, loc="upper left", fontsize=7,
+                                bbox_to_anchor=(0.0, -0.15), ncol=min(5, len(labels)),
+                                frameon=False)
+    return {"axes": axes, "lines": lines, "legend": legend}

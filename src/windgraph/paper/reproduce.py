@@ -485,7 +485,7 @@ def _convergence_figure(path: Path, records) -> None:
     from .figures import _pyplot, plot_convergence
 
     plt = _pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), constrained_layout=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.2), layout="constrained")
     plot_convergence(records, axes=axes)
     fig.suptitle("Error of the estimated (solid) and simulated (dashed) cost against the "
                  "optimum, mean over the four UAVs (green: refined, paper's (s, r))",
