@@ -377,3 +377,29 @@ def test_analytic_gradients_match_differences(wind, control, cost):
         analytic = jac(zz)
         np.testing.assert_allclose(analytic, numeric.T if numeric.ndim == 2 else numeric,
                                    atol=1e-6 * (1 + np.abs(numeric).max()))
+
+
+def _refine_in_daemon(queue):
+    problem = _rotation_problem(ROT, barriers=(WEDGE,))
+    starts = np.array([[-100.0, -10.0], [-100.0, 10.0]])
+    targets = np.array([[90.0, 50.0], [40.0, -70.0]])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    queue.put(refine_pairs(problem, roadmap, starts, targets).cost_matrix.tolist())
+
+
+def test_refine_pairs_inside_a_daemonic_worker_runs_in_turn():
+    # a multiprocessing.Pool worker is daemonic and may not start processes of its own
+    import multiprocessing
+
+    ctx = multiprocessing.get_context()
+    queue = ctx.Queue()
+    child = ctx.Process(target=_refine_in_daemon, args=(queue,), daemon=True)
+    child.start()
+    costs = queue.get(timeout=120)
+    child.join(timeout=30)
+    assert child.exitcode == 0
+    problem = _rotation_problem(ROT, barriers=(WEDGE,))
+    starts = np.array([[-100.0, -10.0], [-100.0, 10.0]])
+    targets = np.array([[90.0, 50.0], [40.0, -70.0]])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    assert costs == refine_pairs(problem, roadmap, starts, targets, workers=1).cost_matrix.tolist()

@@ -64,8 +64,11 @@ def _refine_in_worker(pool_id: int, task: PairTask) -> RefinedPath:
 
 
 def processes_available() -> bool:
-    """Whether pairs can be refined in worker processes here (``fork`` on Linux)."""
-    return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+    """Whether pairs can be refined in worker processes here: ``fork`` on Linux, and not
+    from a daemonic process (a ``multiprocessing.Pool`` worker may not have children)."""
+    return (sys.platform.startswith("linux")
+            and "fork" in multiprocessing.get_all_start_methods()
+            and not multiprocessing.current_process().daemon)
 
 
 class PairPool:
