@@ -81,8 +81,9 @@ class PairPool:
     starts : ndarray, shape (M, 2)
     targets : ndarray, shape (T, 2)
     workers : int or None
-        Processes to use at most (``None``: every CPU this process may run on); the
-        pool starts them on its first map of more than one task and stops them on exit.
+        Processes to use at most (``None``: every CPU this process may run on), and never
+        more than the first map has tasks; the pool starts them on its first map of more
+        than one task and stops them on exit.
     """
 
     def __init__(self, problem: Problem, roadmap: Roadmap, starts: NDArray[np.float64],
@@ -109,9 +110,10 @@ class PairPool:
         try:
             if self._executor is None:
                 _FLEETS[self._id] = self._fleet  # before the workers fork: they inherit it
+                # the first map is the largest (every pair); a fork pool starts all of
+                # its workers at once, so never more than that map has tasks
                 self._executor = ProcessPoolExecutor(
-                    max_workers=worker_count(self._workers, sys.maxsize),
-                    mp_context=multiprocessing.get_context("fork"))
+                    max_workers=n, mp_context=multiprocessing.get_context("fork"))
             return list(self._executor.map(_refine_in_worker, itertools.repeat(self._id),
                                            tasks))
         except (OSError, BrokenProcessPool):
