@@ -132,3 +132,38 @@ def test_control_projection_is_admissible_and_fixes_admissible_controls():
     np.testing.assert_array_equal(BoxControl((2.0, 3.0)).axis_limits(), [2.0, 3.0])
     assert BoxControl((2.0, 3.0)).radial_limit() is None
     assert DiskControl(4.0).radial_limit() == 4.0 and DiskControl(4.0).axis_limits() is None
+
+
+# --- numba's on-disk cache: stale indexes (windgraph._compiled.disk_cache) ----------------
+@pytest.mark.needs_numba
+def test_unreadable_numba_indexes_are_removed_and_nothing_else(tmp_path):
+    import pickle
+
+    import numba
+
+    from windgraph._compiled.disk_cache import discard_unreadable
+
+    source = tmp_path / "pkg" / "online"
+    cache = source / "__pycache__"
+    cache.mkdir(parents=True)
+    (source / "loop.py").write_text("")
+    version = pickle.dumps(numba.__version__)
+    # an index naming a class that a newer windgraph renamed: numba fails to unpickle it
+    renamed = b"cwindgraph.online.closed_loop\nSteppingOfAnOlderRelease\n."
+    (cache / "loop.fly-419.py311.nbi").write_bytes(version + renamed)
+    (cache / "loop.fly-419.py311.1.nbc").write_bytes(b"data")
+    (cache / "loop.fly-419.py311.2.nbc").write_bytes(b"data")
+    # a readable index, and one of another numba version (numba skips it unread): kept
+    (cache / "loop.step-12.py311.nbi").write_bytes(version + pickle.dumps(("stamp", {})))
+    (cache / "loop.step-12.py311.1.nbc").write_bytes(b"data")
+    (cache / "loop.old-7.py311.nbi").write_bytes(pickle.dumps("0.1.0") + renamed)
+    (cache / "other.pyc").write_bytes(b"not numba's")
+
+    removed = discard_unreadable(tmp_path / "pkg")
+    assert sorted(p.name for p in removed) == ["loop.fly-419.py311.1.nbc",
+                                               "loop.fly-419.py311.2.nbc",
+                                               "loop.fly-419.py311.nbi"]
+    assert sorted(p.name for p in cache.iterdir()) == [
+        "loop.old-7.py311.nbi", "loop.step-12.py311.1.nbc", "loop.step-12.py311.nbi",
+        "other.pyc"]
+    assert discard_unreadable(tmp_path / "pkg") == []  # checked once per process

@@ -12,7 +12,8 @@ rotation/uniform wind), so its costs equal the explicit graph's bit for bit.
 
 Modules: :mod:`.pack` (the one packer of a problem into kernel arguments and the kind and
 end codes; pure Python, importable without numba), :mod:`.kernels` (heap, Dijkstra, scalar
-eq. 10, ``wind_at``), :mod:`.flight` (the compiled closed-loop flight).
+eq. 10, ``wind_at``), :mod:`.flight` (the compiled closed-loop flight), :mod:`.disk_cache`
+(stale on-disk caches removed before numba trips on them).
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ def load() -> ModuleType:
                 "pip install 'windgraph[fast]'"
             ) from None
         from . import kernels as _numba_kernels
+        from .disk_cache import discard_unreadable
 
+        discard_unreadable()  # before numba reads an index a newer windgraph made stale
         _CACHE["k"] = _numba_kernels
     return _CACHE["k"]

@@ -395,6 +395,9 @@ def _load_kernel(required: bool):
             raise ImportError("engine 'numba' needs numba; install the 'fast' extra: "
                               "pip install 'windgraph[fast]'") from None
         return None
+    from .._compiled.disk_cache import discard_unreadable
+
+    discard_unreadable()  # before numba reads an index a newer windgraph made stale
     return _flight_kernel
 
 
