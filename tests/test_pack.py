@@ -158,12 +158,16 @@ def test_unreadable_numba_indexes_are_removed_and_nothing_else(tmp_path):
     (cache / "loop.step-12.py311.1.nbc").write_bytes(b"data")
     (cache / "loop.old-7.py311.nbi").write_bytes(pickle.dumps("0.1.0") + renamed)
     (cache / "other.pyc").write_bytes(b"not numba's")
+    # not numba's files, although unreadable too: other names, or no such source here
+    (cache / "notes.nbi").write_bytes(version + renamed)
+    (cache / "loop.fly-419.py311.backup.nbc").write_bytes(b"a user's copy")
+    (cache / "gone.fly-3.py311.nbi").write_bytes(version + renamed)
 
     removed = discard_unreadable(tmp_path / "pkg")
     assert sorted(p.name for p in removed) == ["loop.fly-419.py311.1.nbc",
                                                "loop.fly-419.py311.2.nbc",
                                                "loop.fly-419.py311.nbi"]
     assert sorted(p.name for p in cache.iterdir()) == [
-        "loop.old-7.py311.nbi", "loop.step-12.py311.1.nbc", "loop.step-12.py311.nbi",
-        "other.pyc"]
+        "gone.fly-3.py311.nbi", "loop.fly-419.py311.backup.nbc", "loop.old-7.py311.nbi",
+        "loop.step-12.py311.1.nbc", "loop.step-12.py311.nbi", "notes.nbi", "other.pyc"]
     assert discard_unreadable(tmp_path / "pkg") == []  # checked once per process

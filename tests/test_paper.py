@@ -124,3 +124,20 @@ def test_convergence_figure_keeps_green_for_the_refinement_and_one_legend():
     labels = [t.get_text() for t in out["legend"].get_texts()]
     assert len(labels) == len(set(labels)) == 2 * 5 + 2
     plt.close(fig)
+
+
+@pytest.mark.needs_matplotlib
+def test_convergence_legend_lists_series_drawn_in_one_panel_only():
+    from windgraph.paper.figures import PAPER_SERIES, _pyplot, plot_convergence
+
+    records = [{"problem": problem, "s": s, "ratio": PAPER_SERIES, "r_over_s": 2.0,
+                "estimated_error": 0.1, "simulated_error": 0.05,
+                **({"refined_estimated_error": 1e-4, "refined_simulated_error": 1e-5}
+                   if problem == "fuel" else {})}
+               for problem in ("time", "fuel") for s in (4.0, 2.0)]
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, layout="constrained")
+    labels = [t.get_text() for t in plot_convergence(records, axes=axes)["legend"].get_texts()]
+    assert labels == ["estimated, paper's (s, r)", "simulated, paper's (s, r)",
+                      "refined, paper's (s, r)", "refined, simulated, paper's (s, r)"]
+    plt.close(fig)

@@ -403,3 +403,73 @@ def test_refine_pairs_inside_a_daemonic_worker_runs_in_turn():
     targets = np.array([[90.0, 50.0], [40.0, -70.0]])
     roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
     assert costs == refine_pairs(problem, roadmap, starts, targets, workers=1).cost_matrix.tolist()
+
+
+def test_a_user_control_set_without_the_fast_path_questions_falls_back_cleanly():
+    class DelegatingBox:  # a user's set: everything a roadmap needs, not axis/radial limits
+        def __init__(self):
+            self._box = BoxControl((8.0, 8.0))
+
+        def __getattr__(self, name):
+            if name in ("axis_limits", "radial_limit"):
+                raise AttributeError(name)
+            return getattr(self._box, name)
+
+    grid = Grid.from_spacing([[-50, 50], [-50, 50]], 5.0)
+    problem = Problem(grid, 14.5, RotationWind(0.05), DelegatingBox(), TimeCost())
+    target = np.array([42.0, 22.0])
+    from windgraph.refine.collocation import casadi_available
+
+    for method in ["chain", *(["casadi"] if casadi_available() else [])]:
+        path = refine_path(problem, _roadmap(problem, target), [-40.0, -35.0], target,
+                           options=RefineOptions(method=method))
+        assert path.status is RefineStatus.FALLBACK
+        assert path.reason is RefineReason.UNSUPPORTED
+
+
+def test_an_error_raised_by_a_refinement_in_a_worker_is_raised_here():
+    import os
+
+    parent = os.getpid()
+
+    def wind(p):  # fails in the worker processes only (a file a worker cannot read, say)
+        if os.getpid() != parent:
+            raise FileNotFoundError("the wind's file is missing")
+        return np.stack([0.08 * p[..., 1], -0.08 * p[..., 0]], axis=-1)
+
+    grid = Grid.from_spacing([[-100, 100], [-100, 100]], 10.0)
+    problem = Problem(grid, 15.0, CallableWind(wind), BoxControl((10.0, 10.0)), TimeCost())
+    starts = np.array([[-80.0, -10.0], [-80.0, 10.0]])
+    targets = np.array([[70.0, 40.0], [40.0, -70.0]])
+    roadmap = Roadmap.build(problem, grid.nearest_node(targets))
+    from windgraph.refine.pool import processes_available
+
+    if processes_available():  # (elsewhere the pairs run here, where the wind works)
+        with pytest.raises(FileNotFoundError, match="missing"):
+            refine_pairs(problem, roadmap, starts, targets, workers=2)
+
+
+def test_refining_from_several_threads_at_once_neither_hangs_nor_crashes():
+    # a fork while another thread is inside IPOPT would copy its held lock into the
+    # workers; two threads sharing the built solvers would corrupt memory
+    import threading
+
+    problem = _rotation_problem(ROT, barriers=(WEDGE,))
+    starts = np.array([[-100.0, -10.0], [-100.0, 10.0]])
+    targets = np.array([[90.0, 50.0], [40.0, -70.0]])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    expected = refine_pairs(problem, roadmap, starts, targets, workers=1).cost_matrix
+    results: list = []
+
+    def run(workers):
+        results.append(refine_pairs(problem, roadmap, starts, targets,
+                                    workers=workers).cost_matrix)
+
+    for _ in range(3):
+        threads = [threading.Thread(target=run, args=(w,), daemon=True) for w in (2, 1)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(timeout=120)
+            assert not thread.is_alive()
+    assert len(results) == 6 and all(np.array_equal(r, expected) for r in results)

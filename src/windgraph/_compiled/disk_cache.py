@@ -17,19 +17,28 @@ compiles afresh and writes a new cache. An index of another numba version is lef
 
 from __future__ import annotations
 
+import glob
+import os
 import pickle
+import re
 from pathlib import Path
 
 #: Folders already checked in this process (a check reads every index once).
 _CHECKED: set[Path] = set()
 
 
-def _cache_folders(package: Path) -> list[Path]:
-    """Where numba may keep the cache of windgraph's sources: ``__pycache__`` beside each
-    source folder, and numba's own place for it under ``NUMBA_CACHE_DIR`` or the user's
-    cache folder (used when the source folder is not writable)."""
+#: numba's name of a cached function's index: ``<module>.<qualified name>-<line>.pyXY.nbi``.
+_INDEX = re.compile(r"(?P<module>\w+)\.(?P<function>[\w.<>]+)-(?P<line>\d+)\.py\d+\.nbi")
+
+
+def _cache_folders(package: Path) -> list[tuple[Path, Path]]:
+    """``(cache folder, source folder)`` where numba may keep the cache of windgraph's
+    sources: ``__pycache__`` beside each source folder, and numba's own place for it under
+    ``NUMBA_CACHE_DIR`` or the user's cache folder (used when the source folder is not
+    writable), which numba names after the source folder's absolute path as imported
+    (symbolic links not resolved), as here."""
     sources = sorted({p.parent for p in package.rglob("*.py")})
-    folders = [d / "__pycache__" for d in sources]
+    folders = [(d / "__pycache__", d) for d in sources]
     try:  # numba's naming of a source folder's cache elsewhere (hashed absolute path)
         from numba.core import config
         from numba.core.caching import UserProvidedCacheLocator
@@ -38,11 +47,11 @@ def _cache_folders(package: Path) -> list[Path]:
         cache_dir = getattr(config, "CACHE_DIR", "")  # NUMBA_CACHE_DIR, or ""
         roots = [Path(cache_dir)] if cache_dir else []
         roots.append(Path(AppDirs(appname="numba", appauthor=False).user_cache_dir))
-        folders += [root / UserProvidedCacheLocator.get_suitable_cache_subpath(str(d / "_.py"))
-                    for root in roots for d in sources]
+        folders += [(root / UserProvidedCacheLocator.get_suitable_cache_subpath(
+            str(d / "_.py")), d) for root in roots for d in sources]
     except Exception:  # another numba layout: the in-tree caches only
         pass
-    return [f for f in folders if f.is_dir()]
+    return [(f, d) for f, d in folders if f.is_dir()]
 
 
 def _readable(index: Path, version: str) -> bool:
@@ -62,10 +71,14 @@ def _readable(index: Path, version: str) -> bool:
 def discard_unreadable(package: Path | None = None) -> list[Path]:
     """Remove the unreadable numba indexes of windgraph's sources and their data files.
 
+    Only files named as numba names them are considered: an index
+    ``<module>.<function>-<line>.pyXY.nbi`` whose ``<module>.py`` is in the source folder
+    the cache belongs to, and its data files ``<same stem>.<n>.nbc``.
+
     Parameters
     ----------
     package : Path, optional
-        The package folder (default: this windgraph's).
+        The package folder (default: this windgraph's, as imported).
 
     Returns
     -------
@@ -74,17 +87,24 @@ def discard_unreadable(package: Path | None = None) -> list[Path]:
     """
     import numba
 
-    package = Path(__file__).resolve().parents[1] if package is None else Path(package)
+    if package is None:
+        package = Path(os.path.abspath(__file__)).parents[1]
+    package = Path(os.path.abspath(package))
     removed: list[Path] = []
-    for folder in _cache_folders(package):
+    for folder, source in _cache_folders(package):
         if folder in _CHECKED:
             continue
         _CHECKED.add(folder)
         for index in folder.glob("*.nbi"):
+            named = _INDEX.fullmatch(index.name)
+            if named is None or not (source / f"{named['module']}.py").is_file():
+                continue  # not numba's index of one of these sources
             if _readable(index, numba.__version__):
                 continue
-            stem = index.name[: -len(".nbi")]  # <function>-<line>.pyXY
-            for stale in [index, *folder.glob(f"{stem}.*.nbc")]:
+            stem = index.name[: -len(".nbi")]  # <module>.<function>-<line>.pyXY
+            data = [p for p in folder.glob(f"{glob.escape(stem)}.*.nbc")
+                    if re.fullmatch(re.escape(stem) + r"\.\d+\.nbc", p.name)]
+            for stale in [index, *data]:
                 try:
                     stale.unlink()
                     removed.append(stale)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..model.controls import axis_limits_of, radial_limit_of
 from ..model.costs import TimeCost
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
@@ -229,7 +230,7 @@ def fly_reactive(
     m = len(p)
     guide = FleetGuidance(problem, roadmap, tgt)
     control = problem.control
-    radius, umax = control.radial_limit(), control.axis_limits()
+    radius, umax = radial_limit_of(control), axis_limits_of(control)
     if radius is not None:  # a disk
         speed = float(radius)
     elif umax is not None:  # a box

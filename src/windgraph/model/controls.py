@@ -93,6 +93,20 @@ class ControlSet(Protocol):
         ...
 
 
+def axis_limits_of(control: object) -> NDArray[np.float64] | None:
+    """``control.axis_limits()``: ``umax`` (2,) of a box; ``None`` otherwise, also for a
+    user set that does not answer it (the protocol's optional fast-path questions)."""
+    ask = getattr(control, "axis_limits", None)
+    return ask() if callable(ask) else None
+
+
+def radial_limit_of(control: object) -> float | None:
+    """``control.radial_limit()``: ``V`` of a disk; ``None`` otherwise, also for a user
+    set that does not answer it."""
+    ask = getattr(control, "radial_limit", None)
+    return ask() if callable(ask) else None
+
+
 def _speeds(value, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
     """A control bound as floats of ``shape`` in ``[MIN_MAGNITUDE, MAX_MAGNITUDE]``."""
     from ..resources import MAX_MAGNITUDE, MIN_MAGNITUDE

@@ -93,6 +93,21 @@ class WindField(Protocol):
         ...
 
 
+def rigid_motion_of(wind: object) -> RigidMotion | None:
+    """``wind.rigid_motion()``, or ``None`` for a wind that does not answer it."""
+    ask = getattr(wind, "rigid_motion", None)
+    return ask() if callable(ask) else None
+
+
+def formula_of(wind: object) -> Callable[..., Any] | None:
+    """The wind's ``evaluate_with(functions, x1, x2)`` when its class defines one (the
+    formula evaluated on other number types), else ``None``. Only the class is asked: an
+    attribute forwarded by a wrapper's ``__getattr__`` would evaluate the wrapped wind's
+    formula, not the wrapper's."""
+    method = getattr(type(wind), "evaluate_with", None)
+    return None if method is None else method.__get__(wind, type(wind))
+
+
 def _finite_floats(value: Any, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
     """A wind parameter as finite floats of ``shape``, or a WindgraphError naming it."""
     v = as_floats(value, name, f"finite numbers of shape {shape}")
@@ -465,7 +480,7 @@ def check_wind_finite(wind: WindField, grid: Any) -> None:
     """
     from ..resources import MAX_MAGNITUDE
 
-    motion = wind.rigid_motion() if hasattr(wind, "rigid_motion") else None
+    motion = rigid_motion_of(wind)
     if motion is not None:
         # affine in x: each component's extremes over the box are at its corners, so the
         # four corners decide (no lattice walk, whatever the grid's size)

@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq, minimize_scalar
 
 from ..errors import WindgraphError
-from ..model.controls import ControlSet
+from ..model.controls import ControlSet, axis_limits_of, radial_limit_of
 from ..model.costs import FuelCost, RunningCost, TimeCost
 from ..model.edge_costs import solve_segments
 from ..model.wind import WindField
@@ -282,9 +282,7 @@ def _omega(omega: float) -> float:
 
 def _box_or_disk(control: ControlSet) -> None:
     """Refuse a control set that is neither a box nor a disk (the closed forms' two cases)."""
-    asks = (getattr(control, "axis_limits", None), getattr(control, "radial_limit", None))
-    if not all(callable(ask) for ask in asks) or (
-            control.axis_limits() is None and control.radial_limit() is None):
+    if axis_limits_of(control) is None and radial_limit_of(control) is None:
         raise TypeError(
             f"control must be a box or a disk control set (BoxControl, DiskControl), got "
             f"{type(control).__name__}"

@@ -31,6 +31,7 @@ from ..errors import WindgraphError
 from ..model.barriers import Barrier, Circle, HalfPlanes, Polygon, any_segment_hits
 from ..model.edge_costs import edge_costs
 from ..model.problem import Problem
+from ..model.wind import rigid_motion_of
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,7 @@ def visibility_optimum(problem: Problem, start: ArrayLike, target: ArrayLike
     -------
     VisibilityPath
     """
-    motion = problem.wind.rigid_motion()
+    motion = rigid_motion_of(problem.wind)
     if motion is None or motion.omega != 0.0:
         raise WindgraphError("visibility graph: needs a uniform wind")
     bounds = problem.grid.bounds

@@ -187,8 +187,8 @@ def plot_convergence(records: Sequence[dict], axes=None) -> dict[str, Any]:
     # read as a refined curve)
     from matplotlib.colors import same_color
 
-    colors = [c for c in plt.rcParams["axes.prop_cycle"].by_key()["color"]
-              if not same_color(c, REFINED_COLOR)]
+    cycle = plt.rcParams["axes.prop_cycle"].by_key().get("color") or ["#1f77b4"]
+    colors = [c for c in cycle if not same_color(c, REFINED_COLOR)] or ["#1f77b4"]
     lines = []
     for ax, prob in zip(axes, problems, strict=True):
         for c, ratio in enumerate(ratios):
@@ -228,7 +228,12 @@ def plot_convergence(records: Sequence[dict], axes=None) -> dict[str, Any]:
         ax.grid(True, which="minor", alpha=0.12)
     # one legend for the panels (they draw the same series), below them: inside, it
     # would cover the curves, which span the whole height
-    handles, labels = axes[0].get_legend_handles_labels()
+    handles, labels = [], []
+    for ax in axes:  # each series once, wherever it is drawn (refined ones may be in one)
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            if label not in labels:
+                handles.append(handle)
+                labels.append(label)
     figure = axes[0].figure
     if getattr(figure, "get_layout_engine", lambda: None)() is not None:
         legend = figure.legend(handles, labels, loc="outside lower center",

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import OutsideDomainError, WindgraphError
+from ..model.controls import axis_limits_of, radial_limit_of
 from ..model.costs import FuelCost, TimeCost
 from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
@@ -237,8 +238,7 @@ def refine_path(
                         "no admissible control can fly")
     if not isinstance(problem.cost, TimeCost | FuelCost):
         return fallback(RefineReason.UNSUPPORTED, "refinement needs a time or fuel cost")
-    control = problem.control
-    if control.axis_limits() is None and control.radial_limit() is None:
+    if axis_limits_of(problem.control) is None and radial_limit_of(problem.control) is None:
         return fallback(RefineReason.UNSUPPORTED, "refinement needs a box or disk control")
     bounds = grid.bounds
     extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
@@ -367,7 +367,9 @@ def refine_pairs(
             while todo := [p for p in _plausible_pairs(costs, chosen) if p not in done]:
                 run([PairTask(i, k, options, paths[(i, k)]) for i, k in todo])
                 done.update(todo)
-    coarse = frozenset(pair for pair in chosen if pair not in done) if screened else frozenset()
+    coarse = frozenset(pair for pair in chosen if pair not in done
+                       and paths[pair].status is not RefineStatus.UNREACHABLE
+                       ) if screened else frozenset()
     return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse)
 
 

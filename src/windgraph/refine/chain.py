@@ -24,10 +24,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..model.controls import ControlSet
+from ..model.controls import ControlSet, axis_limits_of, radial_limit_of
 from ..model.costs import FuelCost, RunningCost, TimeCost
 from ..model.edge_costs import solve_segments
-from ..model.wind import WindField
+from ..model.wind import WindField, rigid_motion_of
 
 #: Relative step of the central differences of a wind without analytic derivatives.
 WIND_FD_RTOL = 1e-6
@@ -53,7 +53,7 @@ def wind_jacobian(wind: WindField, points: NDArray[np.float64], scale: float
         The domain's extent (length units), which sets the difference step.
     """
     e = len(points)
-    motion = wind.rigid_motion()
+    motion = rigid_motion_of(wind)
     if motion is not None:
         omega = float(motion.omega)
         jac = np.array([[0.0, omega], [-omega, 0.0]]) + 0.0  # + 0.0: no signed zeros
@@ -74,10 +74,10 @@ def _active_normal(control: ControlSet, u: NDArray[np.float64]) -> NDArray[np.fl
     Box: the axis whose bound binds (the larger ``|u_k| / umax_k``; at a corner either
     one, a subgradient); disk: ``u / |u|``.
     """
-    if control.radial_limit() is not None:
+    if radial_limit_of(control) is not None:
         norm = np.hypot(u[:, 0], u[:, 1])
         return u / np.where(norm > 0, norm, 1.0)[:, None]
-    umax = control.axis_limits()
+    umax = axis_limits_of(control)
     if umax is not None:
         ratio = np.abs(u) / umax
         axis = np.argmax(ratio, axis=1)

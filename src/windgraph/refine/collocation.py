@@ -25,9 +25,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import WindgraphError
+from ..model.controls import axis_limits_of, radial_limit_of
 from ..model.costs import TimeCost
 from ..model.problem import Problem
-from ..model.wind import WindField
+from ..model.wind import WindField, formula_of, rigid_motion_of
 
 #: IPOPT return statuses that count as converged.
 _CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -59,7 +60,7 @@ def _import_casadi():
 def casadi_wind(wind: WindField, m):
     """The wind at the CasADi points ``m`` (an (E, 2) symbol), as (E, 2); or ``None``."""
     ca = _import_casadi()
-    motion = wind.rigid_motion()
+    motion = rigid_motion_of(wind)
     if motion is not None:  # w = omega (x2, -x1) + drift
         omega = float(motion.omega)
         drift = np.asarray(motion.drift, dtype=float)
@@ -67,7 +68,7 @@ def casadi_wind(wind: WindField, m):
             return ca.repmat(ca.DM(drift).T, m.shape[0], 1)
         spin = ca.horzcat(omega * m[:, 1], -omega * m[:, 0])
         return spin if not np.any(drift) else spin + ca.repmat(ca.DM(drift).T, m.shape[0], 1)
-    evaluate_with = getattr(wind, "evaluate_with", None)
+    evaluate_with = formula_of(wind)
     if evaluate_with is not None:
         functions = {
             "sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "arcsin": ca.asin, "arccos": ca.acos,
@@ -124,12 +125,12 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
         split = [along - ap + am, cross - cp + cm]
         z_all = ca.vertcat(z, parts)
         del eps
-    umax = problem.control.axis_limits()
+    umax = axis_limits_of(problem.control)
     if umax is not None:  # a box
         ut = ca.horzcat(float(umax[0]) * t, float(umax[1]) * t)
         g_control = ca.vec(ca.horzcat(ut - v, ut + v)) / extent
     else:  # a disk (refine_path admits box and disk only)
-        speed = cast(float, problem.control.radial_limit())
+        speed = cast(float, radial_limit_of(problem.control))
         g_control = (speed**2 * t * t - ca.sum2(v * v)) / extent**2
     g_legs = (max_leg**2 - ca.sum2(d * d)) / extent**2  # legs no longer than max_leg
     g = [g_control, g_legs, *split]

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ..model.controls import axis_limits_of, radial_limit_of
 from ..model.costs import TimeCost
 from ..model.problem import Problem
 from .chain import wind_jacobian
@@ -117,7 +118,7 @@ class ChainNLP:
         self.eps = eps
         self.max_leg = max_leg
         self.is_time = isinstance(problem.cost, TimeCost)
-        umax, speed = problem.control.axis_limits(), problem.control.radial_limit()
+        umax, speed = axis_limits_of(problem.control), radial_limit_of(problem.control)
         if umax is not None:  # a box
             self.rows_per_leg = 4
             self.umax = np.asarray(umax, dtype=float)

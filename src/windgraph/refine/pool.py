@@ -8,15 +8,25 @@ already built; each returns its :class:`~windgraph.refine.RefinedPath`, the same
 bit as the one the calling process would compute (every step of a refinement is
 deterministic). Worker processes are used only where ``fork`` is the safe way to start
 them (Linux); elsewhere, with one worker, or for one task, the pairs run here in turn.
+
+Refinements in this process run one at a time (:data:`_IN_PROCESS`), and workers fork
+only while none is running, so that refining from several threads at once neither
+shares a CasADi solver between threads nor copies a held IPOPT lock into a worker. A
+worker dies with the process that forked it, and an error a refinement raises in a
+worker is raised in the caller.
 """
 
 from __future__ import annotations
 
+import ctypes
 import itertools
 import multiprocessing
+import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, NamedTuple
 
@@ -52,15 +62,39 @@ _FLEETS: dict[int, _Fleet] = {}
 _POOL_IDS = itertools.count()
 
 
+#: Held by every refinement run in this process, and while worker processes fork: the
+#: built CasADi solvers are not safe to share between threads, and a fork while another
+#: thread is inside IPOPT would copy its held MUMPS lock into the workers, which would
+#: then wait on it forever.
+_IN_PROCESS = threading.RLock()
+
+
 def _refine(fleet: _Fleet, task: PairTask) -> RefinedPath:
     from .api import refine_path
 
-    return refine_path(fleet.problem, fleet.roadmap, fleet.starts[task.uav],
-                       fleet.targets[task.target], options=task.options, _resume=task.resume)
+    with _IN_PROCESS:
+        return refine_path(fleet.problem, fleet.roadmap, fleet.starts[task.uav],
+                           fleet.targets[task.target], options=task.options,
+                           _resume=task.resume)
 
 
 def _refine_in_worker(pool_id: int, task: PairTask) -> RefinedPath:
     return _refine(_FLEETS[pool_id], task)
+
+
+def _exit_with_parent(parent: int) -> None:
+    """A worker's initializer: the worker is killed when the process that forked it dies
+    (Linux ``PR_SET_PDEATHSIG``), so that a killed planner leaves no workers behind."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):  # pragma: no cover - not glibc: best effort
+        return
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+
+_PR_SET_PDEATHSIG = 1
 
 
 def processes_available() -> bool:
@@ -83,7 +117,8 @@ class PairPool:
     workers : int or None
         Processes to use at most (``None``: every CPU this process may run on), and never
         more than the first map has tasks; the pool starts them on its first map of more
-        than one task and stops them on exit.
+        than one task and stops them on exit. A worker that dies (killed for memory, say)
+        has its pairs refined here instead; an error a refinement raises is raised here.
     """
 
     def __init__(self, problem: Problem, roadmap: Roadmap, starts: NDArray[np.float64],
@@ -107,16 +142,31 @@ class PairPool:
         n = worker_count(self._workers, len(tasks))
         if n == 1 or not processes_available():
             return [_refine(self._fleet, task) for task in tasks]
-        try:
-            if self._executor is None:
-                _FLEETS[self._id] = self._fleet  # before the workers fork: they inherit it
-                # the first map is the largest (every pair); a fork pool starts all of
-                # its workers at once, so never more than that map has tasks
-                self._executor = ProcessPoolExecutor(
-                    max_workers=n, mp_context=multiprocessing.get_context("fork"))
-            return list(self._executor.map(_refine_in_worker, itertools.repeat(self._id),
-                                           tasks))
-        except (OSError, BrokenProcessPool):
-            # no worker could start or one died (killed for memory, say): here, in turn
-            self._workers = 1
+        futures = self._submit(tasks, n)
+        if futures is None:  # no worker could start: here, in turn
             return [_refine(self._fleet, task) for task in tasks]
+        out: list[RefinedPath] = []
+        for task, future in zip(tasks, futures, strict=True):
+            try:
+                out.append(future.result())
+            except BrokenProcessPool:  # its worker died: this pair here instead
+                self._workers = 1
+                out.append(_refine(self._fleet, task))
+        return out
+
+    def _submit(self, tasks: Sequence[PairTask], n: int) -> list[Future] | None:
+        """The tasks submitted to the workers (started here on the first call: a fork
+        pool forks them all at the first submit), or ``None`` if they cannot start."""
+        with _IN_PROCESS:  # no refinement of this process is inside IPOPT while we fork
+            try:
+                if self._executor is None:
+                    _FLEETS[self._id] = self._fleet  # before the workers fork: inherited
+                    # the first map is the largest (every pair): never more workers
+                    self._executor = ProcessPoolExecutor(
+                        max_workers=n, mp_context=multiprocessing.get_context("fork"),
+                        initializer=_exit_with_parent, initargs=(os.getpid(),))
+                return [self._executor.submit(_refine_in_worker, self._id, task)
+                        for task in tasks]
+            except (OSError, BrokenProcessPool):
+                self._workers = 1
+                return None

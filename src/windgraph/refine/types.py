@@ -245,7 +245,7 @@ class RefinedPairs:
     coarse : frozenset of (int, int)
         Pairs whose entry is the screening's coarse estimate (refined at the coarsest
         level only, because no assignment near the best uses them); every other pair is
-        refined in full.
+        refined in full or unreachable.
     """
 
     cost_matrix: NDArray[np.float64]
