@@ -21,7 +21,7 @@ from ..errors import WindgraphError
 from ..model.controls import ControlSet, axis_limits_of, radial_limit_of
 from ..model.costs import FuelCost, RunningCost, TimeCost
 from ..model.edge_costs import solve_segments
-from ..model.wind import WindField
+from ..model.wind import WindField, rigid_motion_of
 from ..validation import as_point, at_least
 from .result import ClosedForm, OptimalPath, _at_start, _straight, _unreachable, closed_form
 
@@ -264,7 +264,7 @@ class ClosedFormWind:
 
 def closed_form_wind(wind: WindField) -> ClosedFormWind | None:
     """Which closed forms apply to ``wind`` (from its ``rigid_motion()``); ``None``: none."""
-    motion = wind.rigid_motion()
+    motion = rigid_motion_of(wind)
     if motion is None:
         return None
     if motion.omega == 0.0:
@@ -291,7 +291,7 @@ def _box_or_disk(control: ControlSet) -> None:
 
 def _inner_radius(control: ControlSet) -> float:
     """Radius of the largest disk centred at 0 inside the control set (a box or a disk)."""
-    umax = control.axis_limits()
+    umax = axis_limits_of(control)
     return float(min(umax)) if umax is not None else float(control.max_speed)
 
 
@@ -408,7 +408,7 @@ def _least_time(start: NDArray[np.float64], target: NDArray[np.float64], omega: 
     """The first root of the gap (time units): the least time, without the trajectory."""
     if not np.any(target != start):
         return 0.0
-    umax = control.axis_limits()
+    umax = axis_limits_of(control)
     if umax is not None:
         if omega == 0.0:
             return float(np.max(np.abs(target - start) / umax))
@@ -467,7 +467,7 @@ def time_optimal_rotating(
     at_least(samples, 2, "samples")
     if not np.any(target != start):
         return _at_start(start)
-    umax = control.axis_limits()
+    umax = axis_limits_of(control)
     if umax is not None and omega == 0.0:
         return _straight(start, target, float(np.max(np.abs(target - start) / umax)),
                          samples, closed_form(ClosedForm.BOX_GAUGE))

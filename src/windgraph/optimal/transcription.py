@@ -16,9 +16,10 @@ from scipy.optimize import minimize
 
 from ..errors import WindgraphError
 from ..model.barriers import Barrier, Circle, HalfPlanes
+from ..model.controls import axis_limits_of, radial_limit_of
 from ..model.costs import TimeCost
 from ..model.problem import Problem
-from ..model.wind import WindField
+from ..model.wind import WindField, rigid_motion_of
 from ..validation import as_point, as_points, at_least, positive_number
 from .checks import FEASIBILITY_RTOL, _extent, path_violation
 from .closed_forms import _arc_factor, _rotate
@@ -313,7 +314,7 @@ class _Trapezoidal:
         return x, u, z[-1] * self.time
 
     def _wind(self, x):
-        motion = self.wind.rigid_motion()
+        motion = rigid_motion_of(self.wind)
         if motion is not None and motion.omega == 0.0:
             return self.wind(x), np.zeros((len(x), 2, 2))
         if motion is not None:
@@ -476,7 +477,7 @@ def collocate(
     wind = problem.wind
     scales = (extent / 2, vmax, final_time)
     tr: Transcription
-    motion = wind.rigid_motion()
+    motion = rigid_motion_of(wind)
     if motion is not None:
         tr = _ExactFlow(start, target, motion.omega, motion.drift, n - 1, objective, *scales)
     else:
@@ -494,7 +495,7 @@ def collocate(
     lo = np.full(tr.nz, -np.inf)
     hi = np.full(tr.nz, np.inf)
     lo[-1], hi[-1] = 0.2, 5.0  # the final time, relative to the guess's
-    axis_limits = control.axis_limits()
+    axis_limits = axis_limits_of(control)
     if axis_limits is not None:
         umax = axis_limits / vmax
         lo[cols], hi[cols] = -umax, umax
@@ -514,7 +515,7 @@ def collocate(
             step = float(np.max(np.hypot(*np.diff(seed_points, axis=0).T)))
             circles.append((np.asarray(barrier.center, dtype=float),
                             barrier.radius + margin + 2 * step**2 / (8 * barrier.radius)))
-    disk = control.radial_limit() is not None  # |u| <= vmax, scaled: |z[cols]| <= 1
+    disk = radial_limit_of(control) is not None  # |u| <= vmax, scaled: |z[cols]| <= 1
     z = z0
     for prune in (True, False):
         keep = rows[3] <= PRUNE_RTOL * extent if prune else np.ones(len(rows[0]), dtype=bool)
