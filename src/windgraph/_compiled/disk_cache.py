@@ -23,7 +23,7 @@ import pickle
 import re
 from pathlib import Path
 
-#: Folders already checked in this process (a check reads every index once).
+#: Packages already checked in this process (a check reads every index once).
 _CHECKED: set[Path] = set()
 
 
@@ -90,11 +90,11 @@ def discard_unreadable(package: Path | None = None) -> list[Path]:
     if package is None:
         package = Path(os.path.abspath(__file__)).parents[1]
     package = Path(os.path.abspath(package))
+    if package in _CHECKED:
+        return []
+    _CHECKED.add(package)
     removed: list[Path] = []
     for folder, source in _cache_folders(package):
-        if folder in _CHECKED:
-            continue
-        _CHECKED.add(folder)
         for index in folder.glob("*.nbi"):
             named = _INDEX.fullmatch(index.name)
             if named is None or not (source / f"{named['module']}.py").is_file():

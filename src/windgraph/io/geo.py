@@ -30,7 +30,6 @@ def _pyproj():
     return require("pyproj", "geographic coordinates ([domain] crs)")
 
 
-
 def _transformed(transformer: Any, positions: ArrayLike) -> NDArray[np.float64]:
     """``positions`` (..., 2) through a pyproj ``Transformer`` (``None``: a copy), (..., 2)."""
     p = np.asarray(positions, dtype=float)
@@ -38,6 +37,7 @@ def _transformed(transformer: Any, positions: ArrayLike) -> NDArray[np.float64]:
         return p.copy()
     a, b = transformer.transform(p[..., 0], p[..., 1])
     return np.stack([np.asarray(a, float), np.asarray(b, float)], axis=-1)
+
 
 @dataclass(frozen=True, eq=False)
 class GeoFrame:

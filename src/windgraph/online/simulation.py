@@ -389,15 +389,15 @@ MAX_RECORDS = 20_000
 
 def _load_kernel(required: bool):
     try:
+        from .._compiled import load
+
+        load()  # the kernels the flight inlines, their stale disk caches removed first
         from .._compiled import flight as _flight_kernel
     except ImportError:
         if required:
             raise ImportError("engine 'numba' needs numba; install the 'fast' extra: "
                               "pip install 'windgraph[fast]'") from None
         return None
-    from .._compiled.disk_cache import discard_unreadable
-
-    discard_unreadable()  # before numba reads an index a newer windgraph made stale
     return _flight_kernel
 
 

@@ -61,7 +61,8 @@ def casadi_wind(wind: WindField, m):
     """The wind at the CasADi points ``m`` (an (E, 2) symbol), as (E, 2); or ``None``."""
     ca = _import_casadi()
     motion = rigid_motion_of(wind)
-    if motion is not None:  # w = omega (x2, -x1) + drift
+    if motion is not None:  # w = omega (x2, -x1) + drift, with no zero terms (so the
+        # uniform and the rotation winds build the very expressions they always did)
         omega = float(motion.omega)
         drift = np.asarray(motion.drift, dtype=float)
         if omega == 0.0:
