@@ -312,12 +312,18 @@ def test_refine_pairs_assigns_on_fully_refined_pairs():
     assert pairs.cost_matrix[2, 2] == pytest.approx(12.8011, rel=1e-4)
 
 
-def test_refine_pairs_in_worker_processes_is_the_same_to_the_bit():
-    # (where worker processes are not available both run here: the same trivially)
+def _two_pair_fleet():
+    """Two UAVs and two targets round the wedge in the rotation: (problem, roadmap,
+    starts (2, 2), targets (2, 2))."""
     problem = _rotation_problem(ROT, barriers=(WEDGE,))
     starts = np.array([[-100.0, -10.0], [-100.0, 10.0]])
     targets = np.array([[90.0, 50.0], [40.0, -70.0]])
-    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    return problem, Roadmap.build(problem, problem.grid.nearest_node(targets)), starts, targets
+
+
+def test_refine_pairs_in_worker_processes_is_the_same_to_the_bit():
+    # (where worker processes are not available both run here: the same trivially)
+    problem, roadmap, starts, targets = _two_pair_fleet()
     here = refine_pairs(problem, roadmap, starts, targets, workers=1)
     pooled = refine_pairs(problem, roadmap, starts, targets, workers=2)
     assert np.array_equal(here.cost_matrix, pooled.cost_matrix)
@@ -380,10 +386,7 @@ def test_analytic_gradients_match_differences(wind, control, cost):
 
 
 def _refine_in_daemon(queue):
-    problem = _rotation_problem(ROT, barriers=(WEDGE,))
-    starts = np.array([[-100.0, -10.0], [-100.0, 10.0]])
-    targets = np.array([[90.0, 50.0], [40.0, -70.0]])
-    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    problem, roadmap, starts, targets = _two_pair_fleet()
     queue.put(refine_pairs(problem, roadmap, starts, targets).cost_matrix.tolist())
 
 
@@ -398,10 +401,7 @@ def test_refine_pairs_inside_a_daemonic_worker_runs_in_turn():
     costs = queue.get(timeout=120)
     child.join(timeout=30)
     assert child.exitcode == 0
-    problem = _rotation_problem(ROT, barriers=(WEDGE,))
-    starts = np.array([[-100.0, -10.0], [-100.0, 10.0]])
-    targets = np.array([[90.0, 50.0], [40.0, -70.0]])
-    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    problem, roadmap, starts, targets = _two_pair_fleet()
     assert costs == refine_pairs(problem, roadmap, starts, targets, workers=1).cost_matrix.tolist()
 
 
@@ -454,10 +454,7 @@ def test_refining_from_several_threads_at_once_neither_hangs_nor_crashes():
     # workers; two threads sharing the built solvers would corrupt memory
     import threading
 
-    problem = _rotation_problem(ROT, barriers=(WEDGE,))
-    starts = np.array([[-100.0, -10.0], [-100.0, 10.0]])
-    targets = np.array([[90.0, 50.0], [40.0, -70.0]])
-    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    problem, roadmap, starts, targets = _two_pair_fleet()
     expected = refine_pairs(problem, roadmap, starts, targets, workers=1).cost_matrix
     results: list = []
 
