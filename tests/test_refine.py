@@ -284,6 +284,9 @@ def test_refine_pairs_screening_keeps_the_assignment():
     json.dumps(screened.to_dict())
     with pytest.raises(WindgraphError, match="pairs"):
         refine_pairs(problem, roadmap, starts, targets, pairs=[(5, 0)])
+    for bad in [("a", 0)], [(0.5, 1)], [(True, 0)], [(0, 1, 2)], [3]:
+        with pytest.raises(WindgraphError, match=r"pairs: .* two integers"):
+            refine_pairs(problem, roadmap, starts, targets, pairs=bad)
 
 
 @pytest.mark.needs_casadi

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 import time
 from collections.abc import Iterable
 from dataclasses import replace
@@ -341,7 +342,13 @@ def refine_pairs(
     else:
         chosen = []
         for pair in pairs:
-            i, k = (int(v) for v in pair)
+            try:
+                if any(isinstance(v, bool) for v in pair):
+                    raise TypeError
+                i, k = (operator.index(v) for v in pair)
+            except (TypeError, ValueError):
+                raise WindgraphError(f"pairs: {pair!r} is not a (UAV, target) pair of two "
+                                     "integers") from None
             if not (0 <= i < len(s) and 0 <= k < len(t)):
                 raise WindgraphError(f"pairs: ({i}, {k}) is not a (UAV, target) pair of "
                                      f"{len(s)} UAVs and {len(t)} targets")
