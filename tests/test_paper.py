@@ -141,3 +141,50 @@ def test_convergence_legend_lists_series_drawn_in_one_panel_only():
     assert labels == ["estimated, paper's (s, r)", "simulated, paper's (s, r)",
                       "refined, paper's (s, r)", "refined, simulated, paper's (s, r)"]
     plt.close(fig)
+
+
+@pytest.mark.needs_matplotlib
+def test_cost_labels_of_coincident_paths_are_moved_apart_inside_the_axes():
+    from windgraph.paper.figures import _pyplot, plot_case_panel, separate_labels
+
+    problem = paper_scenario("time", PARAMETER_SETS[0]).problem
+    # three UAVs on the same arc, so that every label's preferred place is shared
+    theta = np.linspace(0.0, np.pi, 60)
+    arc = 60.0 * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    paths = [arc, arc.copy(), arc.copy()]
+    starts, targets = arc[[0, 0, 0]], arc[[-1, -1, -1]]
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 6), layout="constrained")
+    handles = plot_case_panel(ax, problem, paths, paths, [1.0, 2.0, 3.0], [1.0, 2.0, 3.0],
+                              starts, targets, "coincident", refined=paths,
+                              refined_costs=[1.0, 2.0, 3.0])
+    labels = handles["labels"]
+    assert len(labels) == 9
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+
+    def boxes():
+        return [label.get_bbox_patch().get_window_extent(renderer) for label, *_ in labels]
+
+    before = boxes()
+    assert any(a.overlaps(b) for i, a in enumerate(before) for b in before[i + 1:])
+    moved = separate_labels(fig, labels, avoid=[(ax, handles["markers"])])
+    fig.canvas.draw()
+    after = boxes()
+    marks = ax.transData.transform(handles["markers"])
+    assert not any(b.contains(x, y) for b in after for x, y in marks)
+    assert moved > 0
+    assert not any(a.overlaps(b) for i, a in enumerate(after) for b in after[i + 1:])
+    frame = ax.get_window_extent(renderer)
+    assert all(frame.x0 <= b.x0 and b.x1 <= frame.x1 and frame.y0 <= b.y0 and b.y1 <= frame.y1
+               for b in after)
+    # the first label (UAV 1's simulated cost) keeps its preferred place
+    assert labels[0][0].get_position() == before_position(labels[0])
+    plt.close(fig)
+
+
+def before_position(label):
+    from windgraph.paper.figures import _label_anchor
+
+    _, path, where, side = label
+    return _label_anchor(path, where, side)[1]

@@ -4,6 +4,7 @@ computed elsewhere, draws on the given axes (new ones if ``None``) and returns h
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -95,10 +96,22 @@ def plot_flights(result: SimulationResult, ax=None, *, color: str = SIMULATED_CO
     return lines
 
 
-def _cost_label(ax, path: np.ndarray, text: str, color: str, where: float = 0.5,
-                side: float = 1.0):
-    """Write ``text`` in a box beside ``path`` (K, 2), at fraction ``where`` of its length,
-    pushed ``side`` (+1 left, -1 right of the direction of travel) off the path."""
+#: Shifts (fractions of the path's length) tried, in turn, for a cost label that would
+#: overlap another label or leave the axes (:func:`separate_labels`).
+LABEL_SHIFTS = (0.0, 0.07, -0.07, 0.14, -0.14, 0.21, -0.21, 0.28, -0.28, 0.35, -0.35)
+#: Distances (points) off the path tried for a cost label, the first preferred.
+LABEL_DISTANCES = (11.0, 24.0)
+#: Gap kept between two labels' boxes, in pixels at the figure's dpi.
+LABEL_GAP_PX = 2.0
+#: Half the side of the box a start or target marker keeps free of labels, in pixels.
+MARKER_RADIUS_PX = 5.0
+
+
+def _label_anchor(path: np.ndarray, where: float, side: float,
+                  distance: float = LABEL_DISTANCES[0]
+                  ) -> tuple[np.ndarray, tuple[float, float]]:
+    """The point of ``path`` (K, 2) at fraction ``where`` of its length, and the offset
+    ``distance`` points ``side`` (+1 left, -1 right of the direction of travel) off it."""
     seg = np.hypot(*np.diff(path, axis=0).T)
     arc = np.concatenate([[0.0], np.cumsum(seg)])
     if arc[-1] == 0:
@@ -109,11 +122,84 @@ def _cost_label(ax, path: np.ndarray, text: str, color: str, where: float = 0.5,
         tangent = path[k] - path[k - 1]
         tangent = tangent / max(np.hypot(*tangent), 1e-12)
         normal = np.array([-tangent[1], tangent[0]])
-    off = 11.0 * side * normal
-    return ax.annotate(text, path[k], xytext=tuple(off), textcoords="offset points",
-                       color=color, fontsize=7.5, ha="center", va="center", zorder=5,
-                       bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": color,
-                             "lw": 0.8, "alpha": 0.9})
+    off = distance * side * normal
+    return path[k], (float(off[0]), float(off[1]))
+
+
+def _cost_label(ax, path: np.ndarray, text: str, color: str, where: float = 0.5,
+                side: float = 1.0) -> tuple[Any, np.ndarray, float, float]:
+    """Write ``text`` in a box beside ``path`` (K, 2), at fraction ``where`` of its length,
+    pushed ``side`` (+1 left, -1 right of the direction of travel) off the path.
+
+    Returns the annotation with what :func:`separate_labels` needs to move it."""
+    xy, off = _label_anchor(path, where, side)
+    label = ax.annotate(text, xy, xytext=off, textcoords="offset points",
+                        color=color, fontsize=7.5, ha="center", va="center", zorder=5,
+                        bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": color,
+                              "lw": 0.8, "alpha": 0.9})
+    return label, path, where, side
+
+
+def separate_labels(fig, labels: Sequence[tuple[Any, np.ndarray, float, float]],
+                    avoid: Sequence[tuple[Any, np.ndarray]] = ()) -> int:
+    """Move cost labels along their paths so that no two overlap; returns how many moved.
+
+    ``labels`` are :func:`_cost_label`'s returns, in order of precedence: each keeps the
+    first place, among its preferred one shifted by :data:`LABEL_SHIFTS` along the path,
+    on either side and at the :data:`LABEL_DISTANCES` from it, whose box stays inside its
+    axes and clear (by :data:`LABEL_GAP_PX`) of the boxes of the labels placed before it
+    in the same axes; a label with no such place keeps its preferred one. ``avoid``:
+    ``(axes, points (P, 2))`` pairs of markers (data coordinates) that labels must not
+    cover either (:data:`MARKER_RADIUS_PX`). Call it once the figure is complete (it runs
+    the layout: ``Figure.draw_without_rendering``).
+    """
+    from matplotlib.transforms import Bbox
+
+    fig.draw_without_rendering()
+    renderer = fig.canvas.get_renderer()
+    placed: dict[Any, list] = {}
+    for ax, points in avoid:
+        r = MARKER_RADIUS_PX
+        placed.setdefault(ax, []).extend(
+            Bbox([[x - r, y - r], [x + r, y + r]])
+            for x, y in ax.transData.transform(np.asarray(points, dtype=float)))
+    moved = 0
+    for label, path, where, side in labels:
+        taken = placed.setdefault(label.axes, [])
+        frame = label.axes.get_window_extent(renderer)
+        chosen = None
+        preferred = (0.0, side, LABEL_DISTANCES[0])
+        for shift, s, distance in itertools.product(LABEL_SHIFTS, (side, -side),
+                                                    LABEL_DISTANCES):
+            xy, off = _label_anchor(path, float(np.clip(where + shift, 0.0, 1.0)), s,
+                                    distance)
+            label.xy = xy
+            label.set_position(off)
+            box = _label_box(label, renderer)
+            inside = (frame.x0 <= box.x0 and box.x1 <= frame.x1
+                      and frame.y0 <= box.y0 and box.y1 <= frame.y1)
+            if inside and not any(box.overlaps(other) for other in taken):
+                chosen = (shift, s, distance)
+                break
+        if chosen is None:  # nowhere free: the preferred place
+            xy, off = _label_anchor(path, where, side)
+            label.xy = xy
+            label.set_position(off)
+        elif chosen != preferred:
+            moved += 1
+        taken.append(_label_box(label, renderer))
+    return moved
+
+
+def _label_box(label, renderer):
+    """The label's box in display pixels, its frame and :data:`LABEL_GAP_PX` included."""
+    patch = label.get_bbox_patch()
+    if patch is not None:
+        label.update_bbox_position_size(renderer)
+        box = patch.get_window_extent(renderer)
+    else:  # pragma: no cover - every cost label has a frame
+        box = label.get_window_extent(renderer)
+    return box.padded(LABEL_GAP_PX / 2)
 
 
 def plot_case_panel(ax, problem: Problem, simulated: Sequence[np.ndarray],
@@ -134,34 +220,46 @@ def plot_case_panel(ax, problem: Problem, simulated: Sequence[np.ndarray],
     refined : sequence of ndarray (K_i, 2), optional
         The refined trajectory of each UAV (drawn dotted, green; the cost
         ``refined_costs[i]`` written at its end).
+
+    Returns
+    -------
+    dict
+        :func:`plot_problem`'s handles, and ``"simulated"``, ``"optimal"``, ``"refined"``
+        (line lists), ``"labels"`` (the cost labels, simulated and optimal first): give
+        them to :func:`separate_labels` once the figure is complete, with ``(ax,
+        handles["markers"])`` (the starts and targets, (2M, 2)) to avoid.
     """
     handles = plot_problem(problem, ax)
     handles["simulated"], handles["optimal"], handles["refined"] = [], [], []
+    labels: list[tuple[Any, np.ndarray, float, float]] = []  # simulated and optimal
+    later: list[tuple[Any, np.ndarray, float, float]] = []  # refined: placed after them
     for i, path in enumerate(refined or []):
         (h,) = ax.plot(path[:, 0], path[:, 1], color=REFINED_COLOR, lw=1.2, ls=":", zorder=3)
         handles["refined"].append(h)
         if refined_costs is not None:
-            _cost_label(ax, path, f"{i + 1}: {refined_costs[i]:.2f}", REFINED_COLOR,
-                        where=0.9, side=1.0)
+            later.append(_cost_label(ax, path, f"{i + 1}: {refined_costs[i]:.2f}",
+                                     REFINED_COLOR, where=0.9, side=1.0))
     m = len(simulated)
     for i, path in enumerate(simulated):
         # stagger the labels of neighbouring paths along their length
         where = 0.2 + 0.6 * (i + 0.5) / max(m, 1)
         (h,) = ax.plot(path[:, 0], path[:, 1], color=SIMULATED_COLOR, lw=1.3, zorder=3)
         handles["simulated"].append(h)
-        _cost_label(ax, path, f"{i + 1}: {simulated_costs[i]:.2f}", SIMULATED_COLOR,
-                    where=where, side=1.0)
+        labels.append(_cost_label(ax, path, f"{i + 1}: {simulated_costs[i]:.2f}",
+                                  SIMULATED_COLOR, where=where, side=1.0))
         opt = optimal[i]
         if opt is not None:
             (h,) = ax.plot(opt[:, 0], opt[:, 1], color=OPTIMAL_COLOR, lw=1.1, ls="--", zorder=2)
             handles["optimal"].append(h)
-            _cost_label(ax, opt, f"{i + 1}: {optimal_costs[i]:.2f}", OPTIMAL_COLOR,
-                        where=where, side=-1.0)
+            labels.append(_cost_label(ax, opt, f"{i + 1}: {optimal_costs[i]:.2f}",
+                                      OPTIMAL_COLOR, where=where, side=-1.0))
         ax.annotate(str(i + 1), starts[i], xytext=(-7, 5), textcoords="offset points",
                     fontsize=8, fontweight="bold", zorder=5)
     ax.plot(starts[:, 0], starts[:, 1], "o", color="k", ms=4, zorder=4)
     ax.plot(targets[:, 0], targets[:, 1], "*", color="k", ms=9, zorder=4)
     ax.set_title(title, fontsize=10)
+    handles["labels"] = labels + later
+    handles["markers"] = np.concatenate([starts, targets])
     return handles
 
 

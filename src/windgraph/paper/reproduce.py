@@ -454,7 +454,7 @@ def _refined_cell(c: CaseResult, optima, prob: ProblemName, i: int, fleet) -> st
 
 
 def _figures(out: Path, cases, optima) -> None:
-    from .figures import _pyplot, plot_case_panel
+    from .figures import _pyplot, plot_case_panel, separate_labels
 
     plt = _pyplot()
     figures: tuple[tuple[ProblemName, str, str], ...] = (
@@ -462,13 +462,14 @@ def _figures(out: Path, cases, optima) -> None:
         ("fuel", "figure3.png", "Figure 3: fuel-optimal paths"))
     for prob, name, title in figures:
         fig, axes = plt.subplots(2, 2, figsize=(11, 11), constrained_layout=True)
+        labels, markers = [], []
         for ax, ps in zip(axes.flat, PARAMETER_SETS, strict=True):
             c = cases[(prob, ps.tag)]
             scenario = paper_scenario(prob, ps)
             fleet = scenario.require_fleet()
             opts = [optima[(prob, i, k)] for i, k in enumerate(c.assignment)]
             refined = c.refined
-            plot_case_panel(
+            handles = plot_case_panel(
                 ax, scenario.problem, c.paths, [o["positions"] for o in opts], c.simulated,
                 [o["cost"] for o in opts], fleet.starts, fleet.targets[c.assignment],
                 f"{ps.label}   (red: simulated, blue: optimal"
@@ -476,7 +477,10 @@ def _figures(out: Path, cases, optima) -> None:
                 refined=None if refined is None else refined.paths,
                 refined_costs=None if refined is None else refined.simulated,
             )
+            labels += handles["labels"]
+            markers.append((ax, handles["markers"]))
         fig.suptitle(title, fontsize=13)
+        separate_labels(fig, labels, avoid=markers)
         _save_figure(fig, out / name)
         plt.close(fig)
 
