@@ -181,7 +181,7 @@ def test_simulate_json_is_strict_when_costs_are_infinite(capsys, tmp_path):
 
 
 def test_json_safe_records_reasons():
-    from windgraph.io.export import json_dumps
+    from windgraph.io.strict_json import json_dumps
 
     text = json_dumps({"a": float("inf"), "b": [1.0, float("nan")], "c": {"d": -np.inf}})
     assert json.loads(text) == {"a": None, "b": [1.0, None], "c": {"d": None,
@@ -642,3 +642,12 @@ def test_a_huge_fleet_is_refused_before_its_cost_matrix(tmp_path, capsys):
                                                  "assignment": "hungarian"}))
     assert_one_line_error(*run(["plan", path, "--memory-limit", "0.001"], capsys),
                           "cost matrix")
+
+
+def test_reproduce_json_files_give_the_reason_of_every_null():
+    from windgraph.io.strict_json import json_text
+
+    text = json_text([{"cost": float("inf"), "name": None}, {"cost": 1.5}])
+    assert text.endswith("}\n]\n")
+    assert json.loads(text) == [{"cost": None, "name": None, "null_reasons": {"cost": "inf"}},
+                                {"cost": 1.5}]

@@ -86,8 +86,8 @@ def _workers(text: str) -> int:
 
 
 def json_dumps(record: Any) -> str:
-    """Strictly valid JSON of a record (see :func:`windgraph.io.export.json_dumps`)."""
-    from .io.export import json_dumps as strict
+    """Strictly valid JSON of a record (see :func:`windgraph.io.strict_json.json_dumps`)."""
+    from .io.strict_json import json_dumps as strict
 
     return strict(record)
 

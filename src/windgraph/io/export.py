@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import json
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -14,6 +13,7 @@ import numpy as np
 from ..errors import WindgraphError
 from ..online.simulation import SimulationResult
 from .files import OutputKind, atomic_write, check_overwrite
+from .strict_json import json_dumps
 
 TRAJECTORY_FORMATS = (".csv", ".npz")
 _KINDS: dict[str, OutputKind] = {".csv": "trajectories-csv", ".npz": "trajectories-npz"}
@@ -83,80 +83,3 @@ def write_trajectories(result: SimulationResult, path: str | os.PathLike,
                                   "summary": np.array(json_dumps(result.to_dict()))}
         atomic_write(path, lambda f: np.savez_compressed(f, **arrays), kind="trajectories-npz")
     return path
-
-
-def write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write a text file atomically."""
-    data = text.encode("utf-8")
-    atomic_write(Path(path), lambda f: f.write(data))
-    return Path(path)
-
-
-def json_text(obj: Any) -> str:
-    """Strict JSON of ``obj``, indented (inf/nan written as null), with a final newline."""
-    return json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n"
-
-
-def write_json(path: str | os.PathLike, obj: Any) -> Path:
-    """Write JSON atomically (inf/nan written as null)."""
-    return write_text(path, json_text(obj))
-
-
-def json_safe(record: Any) -> Any:
-    """``record`` with every non-finite float replaced by ``None``, the reason recorded.
-
-    Each dict that held such a value gains ``"null_reasons": {key: "inf" | "-inf" |
-    "nan"}`` (for a list, one reason per item, comma-separated, empty for the finite
-    ones), so a reader knows why a number is missing. numpy scalars become Python
-    numbers. The result passes ``json.dumps(..., allow_nan=False)``.
-    """
-    def walk(obj: Any) -> tuple[Any, str | None]:
-        if isinstance(obj, np.generic):
-            obj = obj.item()
-        if isinstance(obj, float):
-            if np.isfinite(obj):
-                return obj, None
-            return None, "nan" if np.isnan(obj) else ("inf" if obj > 0 else "-inf")
-        if isinstance(obj, dict):
-            out: dict[str, Any] = {}
-            reasons: dict[str, str] = dict(obj.get("null_reasons") or {})
-            for k, v in obj.items():
-                if k == "null_reasons":
-                    continue
-                value, why = walk(v)
-                out[k] = value
-                if why is not None:
-                    reasons[str(k)] = why
-            if reasons:
-                out["null_reasons"] = reasons
-            return out, None
-        if isinstance(obj, list | tuple):
-            items, whys = [], []
-            for v in obj:
-                value, why = walk(v)
-                items.append(value)
-                whys.append(why)
-            if any(w is not None for w in whys):
-                return items, ",".join("" if w is None else w for w in whys)
-            return items, None
-        return obj, None
-
-    return walk(record)[0]
-
-
-def json_dumps(record: Any, **kwargs: Any) -> str:
-    """Strictly valid JSON (no ``NaN``/``Infinity`` tokens): :func:`json_safe`, then
-    ``json.dumps(..., allow_nan=False)``."""
-    return json.dumps(json_safe(record), allow_nan=False, **kwargs)
-
-
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _clean(obj.item())
-    return obj

@@ -31,9 +31,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..io.export import json_text
 from ..io.files import FIGURE_METADATA, check_output_folder, write_into_folder
 from ..io.scenario import scenario_from_dict
+from ..io.strict_json import json_text
 from ..optimal import optimal_path
 from ..planner import fly, plan_fleet
 from ..validation import cpu_count
