@@ -366,7 +366,7 @@ def refine_pairs(
             paths[(task.uav, task.target)] = path
             costs[task.uav, task.target] = path.cost
 
-    with PairPool(problem, roadmap, s, t, workers) as pool:
+    with PairPool(problem, roadmap, s, t, workers, options) as pool:
         run([PairTask(i, k, first) for i, k in chosen])  # one NLP per pair
         if screened:
             # refining a pair changes its cost, and with it the assignments near the best:
@@ -378,6 +378,22 @@ def refine_pairs(
                        and paths[pair].status is not RefineStatus.UNREACHABLE
                        ) if screened else frozenset()
     return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse)
+
+
+def prepare_solvers(problem: Problem, options: RefineOptions) -> None:
+    """Build the IPOPT solvers every level of ``options`` may use, where IPOPT is the
+    backend (see :func:`~windgraph.refine.collocation.build_solvers`)."""
+    if _backend(options) != "casadi" or not isinstance(problem.cost, TimeCost | FuelCost):
+        return
+    if axis_limits_of(problem.control) is None and radial_limit_of(problem.control) is None:
+        return
+    from .collocation import build_solvers
+
+    legs, sizes = options.initial_segments, []
+    while legs <= options.max_segments:
+        sizes.append(legs)
+        legs *= 2
+    build_solvers(problem, tuple(sizes), len(convex_pieces(problem)), options.max_iterations)
 
 
 def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]]

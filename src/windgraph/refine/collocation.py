@@ -157,6 +157,22 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
             n_rows, parts_at)
 
 
+def build_solvers(problem: Problem, legs: tuple[int, ...], n_pieces: int,
+                  max_iterations: int) -> None:
+    """Build (once per problem) the solvers of the chain NLP for each number of ``legs``.
+
+    :func:`solve_casadi` builds what it needs when first asked; building beforehand lets
+    worker processes forked afterwards inherit the solvers instead of each building its
+    own on every :func:`~windgraph.refine.refine_pairs` call (about 0.1 s for 16, 32 and
+    64 fuel legs).
+    """
+    per_problem = _SOLVERS.setdefault(problem, {})
+    for n in legs:
+        key = (n, n_pieces, max_iterations)
+        if key not in per_problem:
+            per_problem[key] = _build(problem, n, n_pieces, max_iterations)
+
+
 @dataclass(frozen=True)
 class CasadiSolve:
     """One IPOPT solve: the scaled unknowns, whether it converged, IPOPT's status."""
@@ -179,11 +195,8 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
     (copy 0 of vertex 1 .. n - 1, piece 0), ..., the copies being each vertex's earlier
     and later leg.
     """
-    per_problem = _SOLVERS.setdefault(problem, {})
-    key = (legs, n_pieces, max_iterations)
-    if key not in per_problem:
-        per_problem[key] = _build(problem, legs, n_pieces, max_iterations)
-    built = per_problem[key]
+    build_solvers(problem, (legs,), n_pieces, max_iterations)
+    built = _SOLVERS[problem][(legs, n_pieces, max_iterations)]
     if built is None:
         return None
     solver, n_control, n_split, n_rows, parts_at = built

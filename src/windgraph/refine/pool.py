@@ -78,6 +78,15 @@ def _refine(fleet: _Fleet, task: PairTask) -> RefinedPath:
                            _resume=task.resume)
 
 
+def _prepare(problem: Problem, options: set[RefineOptions | None]) -> None:
+    """Build the solvers of ``options`` here, so that the workers inherit them."""
+    from .api import prepare_solvers
+
+    for each in options:
+        if each is not None:
+            prepare_solvers(problem, each)
+
+
 def _refine_in_worker(pool_id: int, task: PairTask) -> RefinedPath:
     return _refine(_FLEETS[pool_id], task)
 
@@ -119,12 +128,17 @@ class PairPool:
         more than the first map has tasks; the pool starts them on its first map of more
         than one task and stops them on exit. A worker that dies (killed for memory, say)
         has its pairs refined here instead; an error a refinement raises is raised here.
+    options : RefineOptions, optional
+        Of the finest refinements the pool will run: their IPOPT solvers are built here
+        before the workers fork (they inherit them), with those of the first map's tasks.
     """
 
     def __init__(self, problem: Problem, roadmap: Roadmap, starts: NDArray[np.float64],
-                 targets: NDArray[np.float64], workers: int | None) -> None:
+                 targets: NDArray[np.float64], workers: int | None,
+                 options: RefineOptions | None = None) -> None:
         self._fleet = _Fleet(problem, roadmap, starts, targets)
         self._workers = workers
+        self._options = options
         self._id = next(_POOL_IDS)
         self._executor: ProcessPoolExecutor | None = None
 
@@ -161,6 +175,8 @@ class PairPool:
             try:
                 if self._executor is None:
                     _FLEETS[self._id] = self._fleet  # before the workers fork: inherited
+                    _prepare(self._fleet.problem, {self._options,
+                                                   *(task.options for task in tasks)})
                     # the first map is the largest (every pair): never more workers
                     self._executor = ProcessPoolExecutor(
                         max_workers=n, mp_context=multiprocessing.get_context("fork"),
