@@ -341,21 +341,25 @@ def test_refine_pairs_in_worker_processes_is_the_same_to_the_bit():
 
 @pytest.mark.needs_casadi
 def test_worker_processes_inherit_the_solvers_of_every_level():
-    # built here before the workers fork, so that a second call builds none (the workers'
-    # own builds die with them)
+    # built here before the workers fork, so that a later call builds none in them (the
+    # workers' own builds die with them): the first level, and the levels used before
     from windgraph.refine import collocation
     from windgraph.refine.pool import processes_available
 
     problem, roadmap, starts, targets = _two_pair_fleet()
     first = refine_pairs(problem, roadmap, starts, targets, workers=2)
-    options = RefineOptions()
-    sizes = {key[0] for key in collocation._SOLVERS.get(problem, {})}
-    if processes_available():
-        assert sizes == {16, 32, 64} == {options.initial_segments * 2**k for k in range(3)}
-    built = dict(collocation._SOLVERS[problem])
+    used = {legs for path in first.paths.values() for legs, _ in path.levels}
+    assert RefineOptions().initial_segments in used and len(used) > 1
+    built = {key[0] for key in collocation._SOLVERS.get(problem, {})}
+    if processes_available():  # the first level only: the workers built the others
+        assert built == {RefineOptions().initial_segments}
     again = refine_pairs(problem, roadmap, starts, targets, workers=2)
-    assert collocation._SOLVERS[problem] == built  # the very same solver objects
+    solvers = dict(collocation._SOLVERS[problem])
+    assert {key[0] for key in solvers} == used  # built here before the second call forked
+    third = refine_pairs(problem, roadmap, starts, targets, workers=2)
+    assert collocation._SOLVERS[problem] == solvers  # the very same solver objects
     assert np.array_equal(first.cost_matrix, again.cost_matrix)
+    assert np.array_equal(first.cost_matrix, third.cost_matrix)
 
 
 def test_reference_and_record():

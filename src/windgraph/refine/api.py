@@ -380,20 +380,22 @@ def refine_pairs(
     return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse)
 
 
-def prepare_solvers(problem: Problem, options: RefineOptions) -> None:
-    """Build the IPOPT solvers every level of ``options`` may use, where IPOPT is the
-    backend (see :func:`~windgraph.refine.collocation.build_solvers`)."""
+def prepare_solvers(problem: Problem, options: RefineOptions, legs: Iterable[int]) -> None:
+    """Build the IPOPT solvers of the chain NLPs with ``legs`` legs that ``options`` may
+    use (``initial_segments`` times a power of 2, at most ``max_segments``), where IPOPT
+    is the backend (see :func:`~windgraph.refine.collocation.build_solvers`)."""
     if _backend(options) != "casadi" or not isinstance(problem.cost, TimeCost | FuelCost):
         return
     if axis_limits_of(problem.control) is None and radial_limit_of(problem.control) is None:
         return
     from .collocation import build_solvers
 
-    legs, sizes = options.initial_segments, []
-    while legs <= options.max_segments:
-        sizes.append(legs)
-        legs *= 2
-    build_solvers(problem, tuple(sizes), len(convex_pieces(problem)), options.max_iterations)
+    levels, n = set(), options.initial_segments
+    while n <= options.max_segments:
+        levels.add(n)
+        n *= 2
+    build_solvers(problem, tuple(sorted(levels.intersection(legs))),
+                  len(convex_pieces(problem)), options.max_iterations)
 
 
 def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]]

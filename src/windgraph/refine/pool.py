@@ -25,6 +25,7 @@ import os
 import signal
 import sys
 import threading
+import weakref
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -78,13 +79,26 @@ def _refine(fleet: _Fleet, task: PairTask) -> RefinedPath:
                            _resume=task.resume)
 
 
+#: Legs of the chains each problem's pairs were refined at, in any pool of this process.
+_LEVELS: weakref.WeakKeyDictionary[Problem, set[int]] = weakref.WeakKeyDictionary()
+
+
 def _prepare(problem: Problem, options: set[RefineOptions | None]) -> None:
-    """Build the solvers of ``options`` here, so that the workers inherit them."""
+    """Build here, before the workers fork (they inherit them), the solvers of the first
+    level of ``options`` (every pair starts there) and of the levels this problem's pairs
+    went to before: a later call builds nothing in its workers. (Building every level
+    beforehand would make a first call wait for sizes its pairs may never reach.)"""
     from .api import prepare_solvers
 
+    seen = _LEVELS.get(problem, set())
     for each in options:
         if each is not None:
-            prepare_solvers(problem, each)
+            prepare_solvers(problem, each, {each.initial_segments, *seen})
+
+
+def _note_levels(problem: Problem, paths: Sequence[RefinedPath]) -> None:
+    _LEVELS.setdefault(problem, set()).update(legs for path in paths
+                                              for legs, _ in path.levels)
 
 
 def _refine_in_worker(pool_id: int, task: PairTask) -> RefinedPath:
@@ -129,8 +143,8 @@ class PairPool:
         than one task and stops them on exit. A worker that dies (killed for memory, say)
         has its pairs refined here instead; an error a refinement raises is raised here.
     options : RefineOptions, optional
-        Of the finest refinements the pool will run: their IPOPT solvers are built here
-        before the workers fork (they inherit them), with those of the first map's tasks.
+        Of the refinements the pool will run besides the first map's tasks (see
+        :func:`_prepare`: some of their IPOPT solvers are built before the workers fork).
     """
 
     def __init__(self, problem: Problem, roadmap: Roadmap, starts: NDArray[np.float64],
@@ -166,6 +180,7 @@ class PairPool:
             except BrokenProcessPool:  # its worker died: this pair here instead
                 self._workers = 1
                 out.append(_refine(self._fleet, task))
+        _note_levels(self._fleet.problem, out)
         return out
 
     def _submit(self, tasks: Sequence[PairTask], n: int) -> list[Future] | None:
