@@ -188,3 +188,21 @@ def before_position(label):
 
     _, path, where, side = label
     return _label_anchor(path, where, side)[1]
+
+
+@pytest.mark.needs_matplotlib
+def test_flight_cost_labels_are_kept_apart():
+    from windgraph.paper.figures import _pyplot
+    from windgraph.planner import fly, plan_fleet
+
+    # the paper's time fleet at s = 4: UAVs 1 and 2 (and 3 and 4) fly side by side
+    result = fly(plan_fleet(paper_scenario("time", PARAMETER_SETS[0])), dt=1e-2)
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(4, 4))
+    result.plot(ax=ax, label_costs=True)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    boxes = [t.get_bbox_patch().get_window_extent(renderer) for t in ax.texts]
+    assert len(boxes) == len(result.flights)
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+    plt.close(fig)

@@ -82,17 +82,25 @@ def _box(b):
 
 def plot_flights(result: SimulationResult, ax=None, *, color: str = SIMULATED_COLOR,
                  label_costs: bool = False, **line_kwargs) -> list:
-    """Draw each UAV's simulated trajectory; returns the line handles."""
+    """Draw each UAV's simulated trajectory; returns the line handles.
+
+    With ``label_costs``, each path gets its realised cost in a box, the boxes kept apart
+    and off the start and target markers (:func:`separate_labels`, on the figure as it is
+    when this returns).
+    """
     ax = _axes(ax)
-    lines = []
+    lines, labels, markers = [], [], []
     for f in result.flights:
         p = f.trajectory.positions
         (line,) = ax.plot(p[:, 0], p[:, 1], color=color, lw=1.4, zorder=3, **line_kwargs)
         lines.append(line)
         ax.plot(*p[0], "o", color="k", ms=4, zorder=4)
         ax.plot(*f.target, "*", color="k", ms=8, zorder=4)
+        markers += [p[0], np.asarray(f.target, dtype=float)]
         if label_costs:
-            _cost_label(ax, p, f"{f.realised_cost:.2f}", color)
+            labels.append(_cost_label(ax, p, f"{f.realised_cost:.2f}", color))
+    if labels:
+        separate_labels(ax.figure, labels, avoid=[(ax, np.array(markers))])
     return lines
 
 
