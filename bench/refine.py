@@ -10,7 +10,9 @@ Workloads:
   refined costs is the one on the optimal costs.
 * ``speed_s1``: the s = 1 fleets (time and fuel): ``refine_pairs`` + assignment, wall
   and CPU seconds (the machine is shared: CPU seconds are the process's own and its
-  worker processes'), the first call (which builds CasADi's NLPs) and a second one: with
+  worker processes'), the first call (which builds CasADi's NLPs), the second and, for
+  IPOPT, a third one (``seconds_wall``, ``seconds_cpu``: nothing left to build; see
+  :mod:`windgraph.refine.pool`): with
   every core (the default, ``workers=None``) and with one, for the IPOPT (CasADi) and
   the SLSQP solvers, with and without the screening; per pair.
 * ``fine_grid``: for comparison, the graph alone at s = 1, r = 8 s (build time and the
@@ -149,11 +151,15 @@ def _speed(kind: str, method: str, screen: bool, workers: int | None = 1) -> dic
         return _least_sum(pairs.cost_matrix)
 
     (_, first_wall, _) = _timed(run)  # cold: CasADi builds its NLPs once per problem and size
-    _, wall, cpu = _timed(run)
+    # the second call builds, before its workers fork, the NLPs the first call's workers
+    # built for themselves; from the third on, nothing is built
+    (_, second_wall, second_cpu) = _timed(run)
+    _, wall, cpu = _timed(run) if method == "casadi" else (None, second_wall, second_cpu)
     n = len(fleet.starts) * len(fleet.targets)
     return {"problem": kind, "method": method, "screen": screen, "pairs": n,
             "workers": "all" if workers is None else workers,
             "first_call_seconds_wall": first_wall,
+            "second_call_seconds_wall": second_wall,
             "seconds_wall": wall, "seconds_cpu": cpu,
             "ms_per_pair_wall": round(1000 * wall / n, 1),
             "ms_per_pair_cpu": round(1000 * cpu / n, 1)}
