@@ -206,3 +206,19 @@ def test_flight_cost_labels_are_kept_apart():
     assert len(boxes) == len(result.flights)
     assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
     plt.close(fig)
+
+
+@pytest.mark.needs_matplotlib
+def test_labels_on_a_canvas_without_a_raster_renderer_stay_put():
+    from matplotlib.backends.backend_svg import FigureCanvasSVG
+    from matplotlib.figure import Figure
+
+    from windgraph.paper.figures import _cost_label, separate_labels
+
+    fig = Figure()
+    FigureCanvasSVG(fig)
+    ax = fig.add_subplot()
+    path = np.array([[0.0, 0.0], [1.0, 0.0]])
+    labels = [_cost_label(ax, path, "1: 1.00", "k"), _cost_label(ax, path, "2: 2.00", "k")]
+    assert separate_labels(fig, labels) == 0
+    assert labels[0][0].get_position() == labels[1][0].get_position()

@@ -159,12 +159,17 @@ def separate_labels(fig, labels: Sequence[tuple[Any, np.ndarray, float, float]],
     in the same axes; a label with no such place keeps its preferred one. ``avoid``:
     ``(axes, points (P, 2))`` pairs of markers (data coordinates) that labels must not
     cover either (:data:`MARKER_RADIUS_PX`). Call it once the figure is complete (it runs
-    the layout: ``Figure.draw_without_rendering``).
+    the layout: ``Figure.draw_without_rendering``). On a canvas that has no raster
+    renderer to measure the labels with (matplotlib's svg or pdf backends), the labels
+    stay where they are and 0 is returned.
     """
     from matplotlib.transforms import Bbox
 
+    renderer_of = getattr(fig.canvas, "get_renderer", None)
+    if renderer_of is None:  # a canvas without a raster renderer (svg, pdf): left as is
+        return 0
     fig.draw_without_rendering()
-    renderer = fig.canvas.get_renderer()
+    renderer = renderer_of()
     placed: dict[Any, list] = {}
     for ax, points in avoid:
         r = MARKER_RADIUS_PX
