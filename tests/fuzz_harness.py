@@ -156,6 +156,8 @@ def command_lines(draw) -> tuple[str, list[str]]:
     if command != "roadmap":
         opts.append("--json")
         opts += ["--method", draw(st.sampled_from(["dijkstra", "floyd-warshall", "implicit"]))]
+    if command in ("plan", "simulate") and draw(st.booleans()):
+        opts.append("--refine")  # the refinement's own paths (CasADi formulas, NLPs)
     if command == "simulate":
         if draw(st.booleans()):
             opts += ["--dt", str(draw(st.sampled_from(DTS)))]

@@ -362,6 +362,23 @@ def test_worker_processes_inherit_the_solvers_of_every_level():
     assert np.array_equal(first.cost_matrix, third.cost_matrix)
 
 
+@pytest.mark.needs_casadi
+def test_a_formula_whose_constant_part_overflows_is_refined_as_numpy_evaluates_it():
+    # "9**9**9" is inf in numpy; on CasADi symbols it raised OverflowError (found by the
+    # fuzzer with --refine): now it is the same wind, refined the same
+    plain = _rotation_problem(ROT_AS_EXPRESSION)
+    odd = _rotation_problem(ExpressionWind("minimum(9**9**9, 0.08*x2) + minimum(1e300**2, 0)",
+                                           "-0.08*x1"))
+    start, target = np.array([-80.0, -10.0]), np.array([60.0, 50.0])
+    a = refine_path(plain, _roadmap(plain, target), start, target,
+                    options=RefineOptions(method="casadi"))
+    b = refine_path(odd, _roadmap(odd, target), start, target,
+                    options=RefineOptions(method="casadi"))
+    assert a.status is b.status is RefineStatus.REFINED
+    assert "IPOPT" in b.method
+    assert b.cost == pytest.approx(a.cost, rel=1e-9)
+
+
 def test_reference_and_record():
     problem = _oracle_problem(TimeCost())
     refined = refine_path(problem, _roadmap(problem, TARGET), START, TARGET)

@@ -144,6 +144,24 @@ def test_expression_with_huge_integer_power_fails_fast():
         pytest.fail("ExpressionWind('9**9**9', '0') did not return within 6 s")
 
 
+@pytest.mark.parametrize("w1, w2", [
+    ("minimum(9**9**9, x1)", "x2 + 9.0**400"),  # overflow: inf, not OverflowError
+    ("x1 + 1/0 * 0", "x2 % 0 + 5 % 0"),  # division by zero: nan or inf
+    ("x1 + (-8)**0.5", "(-2.0)**0.5 * x2"),  # negative base, fractional power: nan
+    ("-(x1 - 3) ** 2 / 7 + pi * x2 % 5", "e ** (x1 / 100) * hypot(x1, x2)"),
+])
+def test_formulas_on_other_number_types_give_what_numpy_gives(w1, w2):
+    # evaluate_with (the refinement's CasADi path) computes the constant parts as the
+    # numpy path does: same inf and nan, no exception
+    wind = ExpressionWind(w1, w2)
+    points = np.array([[2.0, 3.0], [-7.5, 0.25]])
+    expected = wind(points)
+    for x1, x2, row in zip(points[:, 0], points[:, 1], expected, strict=True):
+        got = np.array(wind.evaluate_with(EXPRESSION_FUNCTIONS, float(x1), float(x2)),
+                       dtype=float)
+        np.testing.assert_array_equal(got, row)
+
+
 def test_callable_wind_checks_shape(points):
     w = CallableWind(lambda p: 2 * p, name="double")
     np.testing.assert_array_equal(w(points), 2 * points)

@@ -212,10 +212,26 @@ _NUMPY_OPS: dict[str, Callable[..., Any]] = {
     "pow": np.power, "mod": np.mod, "pos": np.positive, "neg": np.negative,
     **EXPRESSION_FUNCTIONS,
 }
-#: Python's operators, for :meth:`ExpressionWind.evaluate_with` on other number types.
+def _ieee(python_op: Callable[..., Any], numpy_op: Callable[..., Any]) -> Callable[..., Any]:
+    """``python_op``, except on plain numbers, which get IEEE float64 arithmetic as numpy
+    gives it (``9.0 ** 1e9`` is ``inf`` and ``1 / 0`` is ``inf``, not an exception;
+    ``(-8) ** 0.5`` is ``nan``, not complex), as a Python float."""
+    def op(*args: Any) -> Any:
+        if all(isinstance(a, int | float) for a in args):
+            with np.errstate(all="ignore"):
+                return float(numpy_op(*(np.float64(a) for a in args)))
+        return python_op(*args)
+
+    return op
+
+
+#: Python's operators, for :meth:`ExpressionWind.evaluate_with` on other number types
+#: (the constant parts of a formula computed as :data:`_NUMPY_OPS` would).
 _PYTHON_OPS: dict[str, Callable[..., Any]] = {
-    "add": operator.add, "sub": operator.sub, "mul": operator.mul, "div": operator.truediv,
-    "pow": operator.pow, "mod": operator.mod, "pos": operator.pos, "neg": operator.neg,
+    name: _ieee(python_op, _NUMPY_OPS[name]) for name, python_op in (
+        ("add", operator.add), ("sub", operator.sub), ("mul", operator.mul),
+        ("div", operator.truediv), ("pow", operator.pow), ("mod", operator.mod),
+        ("pos", operator.pos), ("neg", operator.neg))
 }
 
 
@@ -432,7 +448,8 @@ class ExpressionWind(_NumpyOnlyWind):
 
         ``functions`` maps every name of :data:`EXPRESSION_FUNCTIONS` to its
         implementation for those types; the operators are Python's. Constants are
-        plain floats. Returns ``(w1, w2)``.
+        plain floats, and an operation on constants alone is computed as numpy computes
+        it (IEEE: an overflow is ``inf``, not an ``OverflowError``). Returns ``(w1, w2)``.
         """
         ops = {**_PYTHON_OPS, **functions}
         w1, w2 = (_run(program, x1, x2, ops, float) for program in self._code)
