@@ -117,7 +117,7 @@ def scenarios(draw) -> dict[str, Any]:
         if draw(st.booleans()):
             sc[section] = draw(st.sampled_from(variants))
     for _ in range(draw(st.integers(0, 3))):
-        what = draw(st.integers(0, 5))
+        what = draw(st.integers(0, 6))
         if what == 0:  # a value replaced by anything
             section, key = draw(st.sampled_from(KEY_PATHS))
             if isinstance(sc.get(section), dict):
@@ -139,10 +139,18 @@ def scenarios(draw) -> dict[str, Any]:
             b = draw(st.sampled_from(NASTY_FLOATS))
             sc["domain"] = {"bounds": [[b, b + draw(st.sampled_from([2.0, 20.0, 1e-300]))],
                                        [0.0, 20.0]]}
-        else:
+        elif what == 5:
             sc["simulation"] = {"dt": draw(st.sampled_from(DTS)),
                                 "max_time": draw(st.sampled_from(MAX_TIMES))}
+        else:  # the refinement's options (used with --refine)
+            sc["refine"] = {draw(st.sampled_from(REFINE_KEYS)): draw(
+                st.one_of(values, st.sampled_from(NASTY_INTS)))}
     return sc
+
+
+#: Keys of a scenario's [refine] table (RefineOptions' fields, and one that is not).
+REFINE_KEYS = ["method", "initial_segments", "max_segments", "rtol", "max_iterations",
+               "drift_seeds", "drift_samples", "bogus"]
 
 
 COMMANDS = ["costs", "plan", "simulate", "roadmap"]

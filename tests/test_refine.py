@@ -240,8 +240,21 @@ def test_unreachable_pair():
     ({"max_iterations": -1}, "max_iterations"),
     ({"max_iterations": 2.5}, "max_iterations"),
     ({"drift_seeds": "yes"}, "drift_seeds"),
+    # sizes that would build an NLP or a drift family no machine holds (found by fuzzing
+    # the scenario's [refine] table): refused, with the limit
+    ({"max_segments": 10**6}, "max_segments: must be an integer from 2 to 4096"),
+    ({"initial_segments": 2**40, "max_segments": 2**41}, "initial_segments"),
+    ({"max_iterations": 2**63}, "max_iterations: must be an integer from 0 to 100000"),
+    ({"drift_samples": 10**5}, "drift_samples: must be an integer from 2 to 1024"),
+    ({"collocation_nodes": 80}, None),  # no such option (it never did anything)
 ])
 def test_bad_options_name_the_option(kwargs, name):
+    if name is None:
+        with pytest.raises(TypeError):
+            RefineOptions(**kwargs)
+        with pytest.raises(WindgraphError, match="refine option collocation_nodes: unknown"):
+            RefineOptions.from_dict(kwargs)
+        return
     with pytest.raises(WindgraphError, match=f"refine option {name}"):
         RefineOptions(**kwargs)
 

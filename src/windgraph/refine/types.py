@@ -59,6 +59,16 @@ class SeedKind(enum.Enum):
     DRIFT = "drift"
 
 
+#: Most legs of a chain (``initial_segments``, ``max_segments``): an NLP of about
+#: 7 x 4096 unknowns, some seconds to build and to solve.
+MAX_SEGMENTS_LIMIT = 4096
+#: Most iterations of one NLP solve.
+MAX_ITERATIONS_LIMIT = 100_000
+#: Most points on a drift streamline: the drift family has ``drift_samples ** 2``
+#: members, costed at once (1024: a million).
+MAX_DRIFT_SAMPLES = 1024
+
+
 @dataclass(frozen=True)
 class RefineOptions:
     """Settings of :func:`~windgraph.refine.refine_path`.
@@ -74,24 +84,23 @@ class RefineOptions:
         callable) falls back to SLSQP, a level IPOPT fails is redone by SLSQP.
         ``"auto"`` (default): ``"casadi"`` when CasADi is installed, else ``"chain"``.
     initial_segments : int
-        Legs of the first (coarsest) chain, ``>= 2``.
+        Legs of the first (coarsest) chain, from 2 to :data:`MAX_SEGMENTS_LIMIT`.
     max_segments : int
-        Most legs of the finest chain; each level doubles the legs. ``>= initial_segments``.
+        Most legs of the finest chain; each level doubles the legs. From
+        ``initial_segments`` to :data:`MAX_SEGMENTS_LIMIT`.
     rtol : float
         Stop refining when one doubling of the legs lowers the cost by less than this
         fraction (the chain's error is ``O(h^2)``, so the next doubling would gain about a
         third as much). In ``(0, 1)``.
     max_iterations : int
-        Iteration limit of each NLP solve, ``>= 0``. A solve that hits it makes the
-        refinement fall back (:attr:`RefineReason.ITERATION_LIMIT`).
+        Iteration limit of each NLP solve, from 0 to :data:`MAX_ITERATIONS_LIMIT`. A solve
+        that hits it makes the refinement fall back (:attr:`RefineReason.ITERATION_LIMIT`).
     drift_seeds : bool or None
         Also start from drift-with-the-wind paths (:attr:`SeedKind.DRIFT`); ``None``
         (default) does so for fuel costs, where the graph's lattice prices a drift badly.
     drift_samples : int
         Points on each drift streamline (the drift family has ``drift_samples ** 2``
-        members), ``>= 2``.
-    collocation_nodes : int
-        Collocation intervals of ``method="casadi"``, ``>= 2``.
+        members), from 2 to :data:`MAX_DRIFT_SAMPLES`.
     """
 
     method: RefineMethod = "auto"
@@ -101,7 +110,6 @@ class RefineOptions:
     max_iterations: int = 500
     drift_seeds: bool | None = None
     drift_samples: int = 64
-    collocation_nodes: int = 80
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str, value: Any) -> WindgraphError:
@@ -109,12 +117,14 @@ class RefineOptions:
 
         if self.method not in REFINE_METHODS:
             raise bad("method", f"must be one of {', '.join(REFINE_METHODS)}", self.method)
-        for name, low in (("initial_segments", 2), ("max_segments", 2),
-                          ("max_iterations", 0), ("drift_samples", 2),
-                          ("collocation_nodes", 2)):
+        for name, low, high in (("initial_segments", 2, MAX_SEGMENTS_LIMIT),
+                                ("max_segments", 2, MAX_SEGMENTS_LIMIT),
+                                ("max_iterations", 0, MAX_ITERATIONS_LIMIT),
+                                ("drift_samples", 2, MAX_DRIFT_SAMPLES)):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-                raise bad(name, f"must be an integer >= {low}", value)
+            if (isinstance(value, bool) or not isinstance(value, int | np.integer)
+                    or not low <= value <= high):
+                raise bad(name, f"must be an integer from {low} to {high}", value)
         if self.max_segments < self.initial_segments:
             raise bad("max_segments", f"must be >= initial_segments ({self.initial_segments})",
                       self.max_segments)
