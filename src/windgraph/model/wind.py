@@ -212,6 +212,8 @@ _NUMPY_OPS: dict[str, Callable[..., Any]] = {
     "pow": np.power, "mod": np.mod, "pos": np.positive, "neg": np.negative,
     **EXPRESSION_FUNCTIONS,
 }
+
+
 def _ieee(python_op: Callable[..., Any], numpy_op: Callable[..., Any]) -> Callable[..., Any]:
     """``python_op``, except on plain numbers, which get IEEE float64 arithmetic as numpy
     gives it (``9.0 ** 1e9`` is ``inf`` and ``1 / 0`` is ``inf``, not an exception;

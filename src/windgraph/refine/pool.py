@@ -4,11 +4,11 @@ Each pair's refinement (:func:`~windgraph.refine.refine_path`) is independent of
 others and single-threaded (IPOPT's linear solver takes a global lock, so threads do not
 help), so :func:`~windgraph.refine.refine_pairs` spreads the pairs over forked worker
 processes, one task a pair. The workers inherit the problem, the roadmap and the solvers
-already built (this process builds some before they fork: :func:`_prepare`); each
+already built (this process builds some before they fork: :func:`_prepare`). Each
 returns its :class:`~windgraph.refine.RefinedPath`, the same to the bit as the one the
-calling process would compute (every step of a refinement is
-deterministic). Worker processes are used only where ``fork`` is the safe way to start
-them (Linux); elsewhere, with one worker, or for one task, the pairs run here in turn.
+calling process would compute (every step of a refinement is deterministic). Worker
+processes are used only where ``fork`` is the safe way to start them (Linux); elsewhere,
+with one worker, or for one task, the pairs run here in turn.
 
 Refinements in this process run one at a time (:data:`_IN_PROCESS`), and workers fork
 only while none is running, so that refining from several threads at once neither
