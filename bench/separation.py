@@ -89,6 +89,9 @@ def _reactive(scenario, roadmap, plan) -> dict:
         "arrived": int(r.arrived.sum()),
         "flown_min_separation": round(sep.fleet, 4),
         "separation_kept": bool(sep.fleet >= fleet.separation),
+        # ORCA knows nothing of barriers: how far it pushed a UAV into one (or out of the
+        # domain), length units
+        "max_barrier_or_domain_violation": round(float(r.violation.max()), 4),
         "flown_cost_percent": (round(100 * (float(r.cost.sum()) / base - 1), 3)
                                if r.arrived.all() else None),
         "flight_seconds": round(r.seconds, 2),

@@ -467,3 +467,22 @@ def test_reactive_flight_of_a_head_on_pair_arrives_and_keeps_apart():
     optimum = roadmap.cost(grid.nearest_node(pair.fleet.starts),
                            grid.nearest_node(pair.fleet.targets))
     assert np.all(flight.cost > optimum)  # the way around costs time
+    np.testing.assert_array_equal(flight.violation, 0.0)  # no barrier, in the domain
+
+
+def test_reactive_flight_reports_the_barrier_orca_pushed_a_uav_into():
+    # a head-on pair in a corridor of half-width 2 with separation 3: ORCA, which knows
+    # nothing of barriers, makes room by pushing one UAV 3 off the axis, 1 into the wall
+    from windgraph.fleet.reactive import fly_reactive
+
+    walls = [{"kind": "halfplanes", "a": [[0.0, 1.0]], "b": [2.0]},
+             {"kind": "halfplanes", "a": [[0.0, -1.0]], "b": [2.0]}]
+    pair = _scenario([(8, 0), (-8, 0)], [(-8, 0), (8, 0)], separation=3.0, barriers=walls,
+                     nodes=(41, 41))
+    flight = fly_reactive(pair.problem, scenario_roadmap(pair), pair.fleet.starts,
+                          pair.fleet.targets, 3.0, max_time=60.0)
+    pushed = int(np.argmax(flight.violation))
+    assert flight.violation[1 - pushed] == 0.0
+    off_axis = float(np.abs(flight.positions[pushed, :, 1]).max())
+    assert off_axis == pytest.approx(3.0, abs=0.05)
+    assert flight.violation[pushed] == pytest.approx(off_axis - 2.0, abs=1e-3)

@@ -27,6 +27,7 @@ from ..model.costs import TimeCost
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..online.guidance import FleetGuidance
+from ..optimal.checks import path_violation
 from ..validation import as_points
 from .separation import SeparationReport, sampled_separation_report
 
@@ -190,6 +191,10 @@ class ReactiveFlight:
         The objective flown (time: the arrival time; fuel: ``sum ||u|| dt``).
     seconds : float
         Wall time of the flight.
+    violation : ndarray, shape (M,)
+        Length units: how far each UAV's recorded path went out of the domain or into a
+        barrier (:func:`~windgraph.optimal.path_violation`; 0 for a clear one). ORCA
+        knows nothing of barriers: avoiding a neighbour can push a UAV into one.
     """
 
     times: NDArray[np.float64]
@@ -198,6 +203,7 @@ class ReactiveFlight:
     arrival_time: NDArray[np.float64]
     cost: NDArray[np.float64]
     seconds: float
+    violation: NDArray[np.float64]
 
     def separation(self) -> SeparationReport:
         return sampled_separation_report(self.times, self.positions)
@@ -284,5 +290,8 @@ def fly_reactive(
         record.append(p.copy())
     cost = arrival.copy() if isinstance(problem.cost, TimeCost) else np.where(
         arrived, fuel, np.inf)
-    return ReactiveFlight(np.asarray(times), np.stack(record, axis=1), arrived, arrival, cost,
-                          _time.perf_counter() - t_wall)
+    paths = np.stack(record, axis=1)
+    violation = np.array([path_violation(path, problem.grid.bounds, problem.barriers)
+                          for path in paths])
+    return ReactiveFlight(np.asarray(times), paths, arrived, arrival, cost,
+                          _time.perf_counter() - t_wall, violation)
