@@ -276,6 +276,27 @@ def test_bad_ends_are_errors():
         refine_path(problem, roadmap, [0.0, 0.0], [-90.0, 50.0])
 
 
+@pytest.mark.parametrize(("call", "message"), [
+    (lambda p, r: refine_path(p, r, "ab", [90.0, 50.0]), "start must be an array of numbers"),
+    (lambda p, r: refine_path(p, r, [np.nan, 0.0], [90.0, 50.0]), "start must be finite"),
+    (lambda p, r: refine_path(p, r, [0.0, 0.0, 0.0], [90.0, 50.0]),
+     r"start must have shape \(\.\.\., 2\), got \(3,\)"),
+    (lambda p, r: refine_path(p, None, [0.0, 0.0], [90.0, 50.0]),
+     "roadmap must be a Roadmap, got NoneType"),
+    (lambda p, r: refine_path(r, p, [0.0, 0.0], [90.0, 50.0]),
+     "problem must be a Problem, got Roadmap"),
+    (lambda p, r: refine_pairs(p, r, [[0.0, 0.0]], [[90.0, 50.0]], options="fast"),
+     "options must be a RefineOptions, got str"),
+    (lambda p, r: refine_pairs(None, r, [[0.0, 0.0]], [[90.0, 50.0]]),
+     "problem must be a Problem, got NoneType"),
+])
+def test_arguments_of_the_wrong_kind_get_a_one_line_error(call, message):
+    # (were AttributeError, TypeError or a bare numpy ValueError)
+    problem = _rotation_problem(ROT, barriers=(WEDGE,))
+    with pytest.raises(WindgraphError, match=message):
+        call(problem, _roadmap(problem, [90.0, 50.0]))
+
+
 # --- pairs, records ------------------------------------------------------------------------
 def test_refine_pairs_screening_keeps_the_assignment():
     problem = _rotation_problem(ROT, barriers=(WEDGE,))

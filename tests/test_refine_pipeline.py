@@ -146,6 +146,19 @@ def test_refine_options_need_refine():
         plan_fleet(scenario(), refine_options=RefineOptions())
 
 
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"refine": "yes"}, "refine must be True or False, got 'yes'"),
+    ({"assign_targets": 1}, "assign_targets must be True or False, got 1"),
+    ({"roadmap": "roadmap.npz"}, "roadmap must be a Roadmap, got str"),
+])
+def test_plan_fleet_arguments_of_the_wrong_kind(kwargs, message):
+    # ("yes" and 1 were taken as true; a path string failed with AttributeError)
+    with pytest.raises(WindgraphError, match=message):
+        plan_fleet(scenario(), **kwargs)
+    with pytest.raises(WindgraphError, match="scenario must be a Scenario, got dict"):
+        plan_fleet({"fleet": {}})
+
+
 @pytest.mark.parametrize(("table", "match"), [({"max_segments": 1}, "refine: refine option"),
                                               ({"nonsense": 1}, "unknown"),
                                               (3, "table")])

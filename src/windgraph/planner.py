@@ -31,6 +31,7 @@ from .model.problem import AssignmentMethod
 from .offline.roadmap import Roadmap
 from .online.assignment import Assignment, assign
 from .options import DeconflictMethod
+from .validation import check_type
 
 if TYPE_CHECKING:  # the flight, refinement and separation stages are imported when they run
     from .fleet.deconfliction import SeparatedPlan
@@ -282,6 +283,12 @@ def plan_fleet(
     >>> plan.assignment.targets
     array([0, 1])
     """
+    check_type(scenario, Scenario, "scenario")
+    if roadmap is not None:
+        check_type(roadmap, Roadmap, "roadmap")
+    for flag, name in ((assign_targets, "assign_targets"), (refine, "refine")):
+        if not isinstance(flag, bool | np.bool_):
+            raise WindgraphError(f"{name} must be True or False, got {flag!r}")
     fleet = scenario.require_fleet()
     grid = scenario.problem.grid
     if roadmap is None:

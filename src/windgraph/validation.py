@@ -66,6 +66,13 @@ def as_point(value: ArrayLike, name: str) -> NDArray[np.float64]:
     return p
 
 
+def check_type(value: object, expected: type, name: str) -> None:
+    """Refuse ``value`` unless it is an ``expected`` (``"{name} must be a X, got Y"``)."""
+    if not isinstance(value, expected):
+        raise WindgraphError(f"{name} must be a {expected.__name__}, got "
+                             f"{type(value).__name__}")
+
+
 def check_choice(value: object, choices: Iterable[str], name: str) -> None:
     """Refuse ``value`` unless it is one of ``choices``, listing them."""
     options = tuple(choices)

@@ -50,7 +50,7 @@ from ..model.edge_costs import edge_costs, edge_costs_xy
 from ..model.problem import Problem
 from ..options import DEFAULT_MEMORY_LIMIT
 from ..resources import check_memory, check_memory_limit, graph_build_bytes
-from ..validation import check_count, check_float_dtype
+from ..validation import check_count, check_float_dtype, check_type
 
 Orientation = Literal["forward", "reverse"]
 
@@ -170,8 +170,7 @@ def build_graph(
     >>> float(graph.matrix[0, 5]), float(graph.matrix[5, 0])  # with and against the wind
     (0.3333333333333333, 1.0)
     """
-    if not isinstance(problem, Problem):
-        raise WindgraphError(f"problem must be a Problem, got {type(problem).__name__}")
+    check_type(problem, Problem, "problem")
     if orientation not in ("forward", "reverse"):
         raise WindgraphError(f"orientation must be 'forward' or 'reverse', got {orientation!r}")
     dtype = check_float_dtype(dtype)

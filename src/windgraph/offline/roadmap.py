@@ -54,7 +54,13 @@ from ..resources import (
     fields_bytes,
     stencil_counts,
 )
-from ..validation import as_node_indices, check_count, check_float_dtype, cpu_count
+from ..validation import (
+    as_node_indices,
+    check_count,
+    check_float_dtype,
+    check_type,
+    cpu_count,
+)
 from .graph import Graph, build_graph
 
 #: Below this many roots, ``workers=None`` runs the searches serially (no start-up cost).
@@ -173,8 +179,7 @@ class Roadmap:
         >>> roadmap.path(0, 20)  # node k1 * 5 + k2 sits at (k1, k2)
         array([ 0,  5, 10, 15, 20])
         """
-        if not isinstance(problem, Problem):
-            raise WindgraphError(f"problem must be a Problem, got {type(problem).__name__}")
+        check_type(problem, Problem, "problem")
         if not isinstance(method, str) or method not in METHODS:
             raise WindgraphError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
         n = problem.grid.n_nodes

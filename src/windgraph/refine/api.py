@@ -18,7 +18,7 @@ from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..optimal import FEASIBILITY_RTOL, path_violation
-from ..validation import as_points, check_count
+from ..validation import as_point, as_points, check_count, check_type
 from .chain import chain_cost
 from .constraints import convex_pieces
 from .pool import PairPool, PairTask
@@ -40,13 +40,6 @@ SEED_RTOL = 0.05
 SCREEN_RTOL = 0.005
 #: Screening needs one assignment solve per pair; above this many pairs it is skipped.
 SCREEN_MAX_PAIRS = 400
-
-
-def _point(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    p = np.asarray(value, dtype=float)
-    if p.shape != (2,) or not np.all(np.isfinite(p)):
-        raise WindgraphError(f"{name} must be two finite numbers, got {value!r}")
-    return p
 
 
 def _check_end(problem: Problem, point: NDArray[np.float64], name: str) -> None:
@@ -202,11 +195,12 @@ def refine_path(
         root of the roadmap, or bad options.
     """
     t0 = time.perf_counter()
+    check_type(problem, Problem, "problem")
+    check_type(roadmap, Roadmap, "roadmap")
     options = RefineOptions() if options is None else options
-    if not isinstance(options, RefineOptions):
-        raise WindgraphError(f"options must be a RefineOptions, got {type(options).__name__}")
-    start = _point(start, "start")
-    target = _point(target, "target")
+    check_type(options, RefineOptions, "options")
+    start = as_point(start, "start")
+    target = as_point(target, "target")
     _check_end(problem, start, "start")
     _check_end(problem, target, "target")
     grid = problem.grid
@@ -326,7 +320,10 @@ def refine_pairs(
         assigning on it finds the assignment that is optimal for the refined costs.
     """
     t0 = time.perf_counter()
+    check_type(problem, Problem, "problem")
+    check_type(roadmap, Roadmap, "roadmap")
     options = RefineOptions() if options is None else options
+    check_type(options, RefineOptions, "options")
     if workers is not None:
         workers = check_count(workers, "workers")
     s = as_points(starts, "starts")
