@@ -651,3 +651,29 @@ def test_reproduce_json_files_give_the_reason_of_every_null():
     assert text.endswith("}\n]\n")
     assert json.loads(text) == [{"cost": None, "name": None, "null_reasons": {"cost": "inf"}},
                                 {"cost": 1.5}]
+
+
+def test_public_entry_points_name_an_argument_of_the_wrong_kind():
+    # each was an AttributeError deep inside ('NoneType' object has no attribute ...)
+    import windgraph
+    from windgraph.planner import scenario_roadmap
+
+    scenario = scenario_from_dict(small_scenario())
+    plan = plan_fleet(scenario)
+    problem, roadmap, fleet = scenario.problem, plan.roadmap, scenario.require_fleet()
+    calls = {
+        "plan must be a FleetPlan, got Scenario": lambda: windgraph.fly(scenario),
+        "roadmap must be a Roadmap, got Problem":
+            lambda: simulate(problem, problem, fleet.starts, fleet.targets),
+        "problem must be a Problem, got Roadmap":
+            lambda: simulate(roadmap, roadmap, fleet.starts, fleet.targets),
+        "problem must be a Problem, got NoneType":
+            lambda: windgraph.optimal_path(None, fleet.starts[0], fleet.targets[0]),
+        "roadmap must be a Roadmap, got str":
+            lambda: windgraph.deconflict(problem, "roadmap", fleet.starts, fleet.targets, 1.0),
+        "scenario must be a Scenario, got Problem": lambda: scenario_roadmap(problem),
+        "problem must be a Problem, got Scenario": lambda: build_graph(scenario),
+    }
+    for message, call in calls.items():
+        with pytest.raises(WindgraphError, match=message):
+            call()

@@ -185,6 +185,7 @@ def scenario_roadmap(
     target node is loaded; otherwise a new one is built and saved there (atomically),
     and ``notify`` (if given) is told why.
     """
+    check_type(scenario, Scenario, "scenario")
     problem = scenario.problem
     fleet = scenario.require_fleet()
     target_nodes = problem.grid.nearest_node(fleet.targets)
@@ -373,6 +374,7 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
     """
     from .online.simulation import simulate
 
+    check_type(plan, FleetPlan, "plan")
     a = plan._require_assignment()
     fleet = plan.scenario.require_fleet()
     settings = plan.scenario.simulation

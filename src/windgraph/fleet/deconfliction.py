@@ -37,7 +37,14 @@ from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..options import DECONFLICT_METHODS, DeconflictMethod
-from ..validation import as_points, check_choice, check_count, closest_pair, positive_number
+from ..validation import (
+    as_points,
+    check_choice,
+    check_count,
+    check_type,
+    closest_pair,
+    positive_number,
+)
 from .separation import Conflict, SeparationReport, pair_closest_approach, separation_report
 from .spacetime import EdgeTable, Reservations, SpaceTimePath, plan_in_spacetime
 
@@ -536,6 +543,8 @@ def deconflict(
     WindgraphError
         For bad arguments, or starts or targets closer than ``separation``.
     """
+    check_type(problem, Problem, "problem")
+    check_type(roadmap, Roadmap, "roadmap")
     check_choice(method, DECONFLICT_METHODS, "method")
     separation = positive_number(separation, "separation")
     max_expansions = check_count(max_expansions, "max_expansions")

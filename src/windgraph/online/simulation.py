@@ -42,7 +42,7 @@ from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..options import DEFAULT_MEMORY_LIMIT
 from ..resources import check_memory, flight_steps
-from ..validation import as_points
+from ..validation import as_points, check_type
 from .closed_loop import FleetArrays, Outcome, ProblemPhysics, Stepping, fly_python
 from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
 from .reference import Reference, pack_references
@@ -276,6 +276,8 @@ def simulate(
     -------
     SimulationResult
     """
+    check_type(problem, Problem, "problem")
+    check_type(roadmap, Roadmap, "roadmap")
     if engine not in ENGINES:
         raise WindgraphError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     p = as_points(starts, "starts").reshape(-1, 2).copy()

@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import OutsideDomainError, WindgraphError
 from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
-from ..validation import as_point, as_points, at_least, check_choice
+from ..validation import as_point, as_points, at_least, check_choice, check_type
 from .checks import FEASIBILITY_RTOL, _extent, path_violation
 from .closed_forms import (
     WindFamily,
@@ -101,6 +101,7 @@ def optimal_path(
     >>> path.method
     'closed form: straight line (eq. 10, uniform wind)'
     """
+    check_type(problem, Problem, "problem")
     start = as_point(start, "start")
     target = as_point(target, "target")
     for name, point in (("start", start), ("target", target)):
