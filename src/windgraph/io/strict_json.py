@@ -63,4 +63,3 @@ def json_dumps(record: Any, **kwargs: Any) -> str:
     """Strictly valid JSON (no ``NaN``/``Infinity`` tokens): :func:`json_safe`, then
     ``json.dumps(..., allow_nan=False)``."""
     return json.dumps(json_safe(record), allow_nan=False, **kwargs)
-

@@ -42,6 +42,15 @@ SCREEN_RTOL = 0.005
 SCREEN_MAX_PAIRS = 400
 
 
+def _unsupported(problem: Problem) -> str | None:
+    """Why the chain NLP cannot refine ``problem`` (its cost or control set), or ``None``."""
+    if not isinstance(problem.cost, TimeCost | FuelCost):
+        return "refinement needs a time or fuel cost"
+    if axis_limits_of(problem.control) is None and radial_limit_of(problem.control) is None:
+        return "refinement needs a box or disk control"
+    return None
+
+
 def _check_end(problem: Problem, point: NDArray[np.float64], name: str) -> None:
     if not problem.grid.contains(point):
         raise OutsideDomainError(f"{name} ({point[0]:g}, {point[1]:g}) is outside the domain "
@@ -231,10 +240,9 @@ def refine_path(
         return fallback(RefineReason.SEED_INFEASIBLE,
                         "the graph path with the exact ends crosses a barrier or has a leg "
                         "no admissible control can fly")
-    if not isinstance(problem.cost, TimeCost | FuelCost):
-        return fallback(RefineReason.UNSUPPORTED, "refinement needs a time or fuel cost")
-    if axis_limits_of(problem.control) is None and radial_limit_of(problem.control) is None:
-        return fallback(RefineReason.UNSUPPORTED, "refinement needs a box or disk control")
+    unsupported = _unsupported(problem)
+    if unsupported is not None:
+        return fallback(RefineReason.UNSUPPORTED, unsupported)
     bounds = grid.bounds
     extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
     pieces = convex_pieces(problem)
@@ -381,9 +389,7 @@ def prepare_solvers(problem: Problem, options: RefineOptions, legs: Iterable[int
     """Build the IPOPT solvers of the chain NLPs with ``legs`` legs that ``options`` may
     use (``initial_segments`` times a power of 2, at most ``max_segments``), where IPOPT
     is the backend (see :func:`~windgraph.refine.collocation.build_solvers`)."""
-    if _backend(options) != "casadi" or not isinstance(problem.cost, TimeCost | FuelCost):
-        return
-    if axis_limits_of(problem.control) is None and radial_limit_of(problem.control) is None:
+    if _backend(options) != "casadi" or _unsupported(problem) is not None:
         return
     from .collocation import build_solvers
 
