@@ -12,9 +12,9 @@ Workloads:
   and CPU seconds (the machine is shared: CPU seconds are the process's own and its
   worker processes'), the first call (which builds CasADi's NLPs), the second and, for
   IPOPT, a third one (``seconds_wall``, ``seconds_cpu``: nothing left to build; see
-  :mod:`windgraph.refine.pool`): with
-  every core (the default, ``workers=None``) and with one, for the IPOPT (CasADi) and
-  the SLSQP solvers, with and without the screening; per pair.
+  :mod:`windgraph.refine.pool`): with every core (the default, ``workers=None``) and
+  with one, for the IPOPT (CasADi) and the SLSQP solvers, with and without the
+  screening; per pair.
 * ``fine_grid``: for comparison, the graph alone at s = 1, r = 8 s (build time and the
   estimates' error against the optimum).
 * ``custom``: scenarios with provable optima: uniform wind + disk control + a
