@@ -99,6 +99,26 @@ def test_uniform_wind_matches_the_visibility_graph(cost, method):
     assert np.all(problem.control.contains(refined.controls))
 
 
+@pytest.mark.parametrize("method", METHODS)
+def test_fuel_where_the_control_set_binds_matches_the_visibility_graph(method):
+    # the flight from the start round the polygon's corner needs the box's full 7 across:
+    # its legs are neither drifts nor of free duration, where the IPOPT NLP's first
+    # (|a| + |c|) costing overstates ||v|| (it ended 0.59 % above the optimum)
+    grid = Grid.from_spacing([[-50, 50], [-50, 50]], 10.0)
+    polygon = Polygon.create([[12.4, -11.3], [11.9, -7.3], [7.7, -12.8], [0.5, -8.2],
+                              [2.2, -20.1], [-5.8, -21.6], [19.5, -22.6]])
+    problem = Problem(grid, 25.0, UniformWind((2.2, 1.0)), BoxControl((8.0, 7.0)),
+                      FuelCost(), (polygon,))
+    start, target = np.array([20.4, -29.6]), np.array([11.5, -2.9])
+    refined = refine_path(problem, _roadmap(problem, target), start, target,
+                          options=RefineOptions(method=method))
+    optimum = visibility_optimum(problem, start, target).cost
+    assert refined.status is RefineStatus.REFINED
+    assert optimum <= refined.cost <= optimum * (1 + 1e-5)
+    assert np.max(np.abs(refined.controls[:, 1])) == pytest.approx(7.0)  # the box binds
+    assert _clear(problem, refined)
+
+
 def test_visibility_oracle_is_the_straight_line_without_barriers():
     problem = dataclasses.replace(_oracle_problem(TimeCost()), barriers=())
     path = visibility_optimum(problem, START, TARGET)

@@ -8,6 +8,15 @@ sparse first and second derivatives) and IPOPT solves it; the solver is built on
 problem and number of legs, with the ends and the no-crossing rows as parameters (a row
 of a far piece gets a zero normal and a negative offset: it never binds).
 
+Fuel: a leg's cost ``||v_k||`` is written in the wind's frame, ``v = a w^ + c w^_perp``.
+The first solve costs it as ``|a| + |c|`` (non-negative split parts: smooth, linear, and
+exact where the duration is free, ``a = 0``, the drift time, or the leg is a pure drift,
+``c = 0``: the legs of fuel-optimal paths). Where the control set binds, neither is zero
+and ``|a| + |c|`` overstates the cost, which bends the optimum (1.3 % on a uniform-wind
+case). Those legs (:data:`EXACT_GAP_RTOL`) are then costed exactly,
+``sqrt(a^2 + c^2)``, in a second solve from the first's solution (a parameter per leg
+selects the form; the norm is smooth there because both parts are far from zero).
+
 The wind must be expressible in CasADi: a rigid motion (``WindField.rigid_motion()``:
 the uniform and the rotation winds) or a formula the wind evaluates on other number types
 (``evaluate_with(functions, x1, x2)``, as :class:`~windgraph.model.wind.ExpressionWind`
@@ -18,7 +27,7 @@ Needs the ``refine`` extra (``pip install windgraph[refine]``).
 from __future__ import annotations
 
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, cast
 
 import numpy as np
@@ -34,6 +43,13 @@ from ..model.wind import WindField, formula_of, rigid_motion_of
 _CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: IPOPT's convergence tolerance (on the scaled NLP).
 IPOPT_TOL = 1e-8
+#: Fuel: a leg whose ``|a| + |c|`` exceeds ``||v||`` by more than this fraction of the
+#: chain's cost is costed exactly in a second solve (see the module docstring).
+EXACT_GAP_RTOL = 1e-6
+#: Fuel, exactly costed legs: ``sqrt(a^2 + c^2 + delta^2) - delta`` with this ``delta``
+#: (parts scaled by the domain's extent), which keeps the norm differentiable should a
+#: leg's parts both vanish.
+EXACT_SMOOTHING = 1e-9
 
 _SOLVERS: weakref.WeakKeyDictionary[Problem, dict[tuple[int, int, int], Any]] = (
     weakref.WeakKeyDictionary())
@@ -95,7 +111,8 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     # parameters: start, target (2 each), centre (2), extent, t_scale, eps,
     # row normals (n_inner * 2 * P, 2) and offsets (n_inner * 2 * P)
     n_rows = n_inner * 2 * n_pieces
-    par = ca.SX.sym("p", 10 + 4 * n_rows)
+    fuel = not isinstance(problem.cost, TimeCost)
+    par = ca.SX.sym("p", 10 + 4 * n_rows + (legs if fuel else 0))
     start, target, center = par[0:2].T, par[2:4].T, par[4:6].T
     extent, t_scale, eps, max_leg = par[6], par[7], par[8], par[9]
     inner = ca.reshape(z[: 2 * n_inner], 2, n_inner).T * extent + ca.repmat(center, n_inner, 1)
@@ -109,20 +126,22 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     v = d - w * ca.repmat(t, 1, 2)
     split = []
     along = cross = None
-    if isinstance(problem.cost, TimeCost):
+    if not fuel:
         f = ca.sum1(t)
         z_all = z
     else:
-        # fuel: ||v|| in the wind's frame, v = a w^ + c w^_perp, costed as |a| + |c| with
-        # a = a+ - a-, c = c+ - c- (non-negative unknowns): smooth, and exact where the
-        # duration is free (a = 0: the drift time) or the leg is a pure drift (c = 0)
+        # fuel: ||v|| in the wind's frame, v = a w^ + c w^_perp, a = a+ - a-, c = c+ - c-
+        # (non-negative unknowns), costed as |a| + |c| or, where the leg's parameter
+        # says so, exactly (see the module docstring)
         speed = ca.sqrt(ca.sum2(w * w) + (1e-12 * extent) ** 2)
         along = (v[:, 0] * w[:, 0] + v[:, 1] * w[:, 1]) / speed / extent
         cross = (v[:, 0] * w[:, 1] - v[:, 1] * w[:, 0]) / speed / extent
         parts = ca.SX.sym("s", 4 * legs)
         ap, am = parts[0:legs], parts[legs:2 * legs]
         cp, cm = parts[2 * legs:3 * legs], parts[3 * legs:4 * legs]
-        f = ca.sum1(parts)
+        exact = par[10 + 4 * n_rows:]
+        norm = ca.sqrt((ap + am) ** 2 + (cp + cm) ** 2 + EXACT_SMOOTHING**2) - EXACT_SMOOTHING
+        f = ca.sum1((1 - exact) * (ap + am + cp + cm) + exact * norm)
         split = [along - ap + am, cross - cp + cm]
         z_all = ca.vertcat(z, parts)
         del eps
@@ -207,20 +226,42 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
     lbg = np.concatenate([np.zeros(n_control), np.zeros(n_split), np.zeros(n_rows)])
     ubg = np.concatenate([np.full(n_control, np.inf), np.zeros(n_split),
                           np.full(n_rows, np.inf)])
-    if parts_at is not None:  # the split parts of the fuel NLP start at |a|, |c|
-        ac = np.asarray(parts_at(z0, p)).ravel()  # a, then c, per leg
-        legs_ = len(ac) // 2
-        a, c = ac[:legs_], ac[legs_:]
-        z0 = np.concatenate([z0, np.maximum(a, 0), np.maximum(-a, 0), np.maximum(c, 0),
-                             np.maximum(-c, 0)])
-        lower = np.concatenate([lower, np.zeros(4 * legs_)])
-        upper = np.concatenate([upper, np.full(4 * legs_, np.inf)])
+    if parts_at is None:  # time
+        out = solver(x0=z0, p=p, lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
+        return _outcome(solver, np.asarray(out["x"]).ravel(), 0)
+    # fuel: the split parts start at |a|, |c|; every leg is costed |a| + |c| first
+    p = np.concatenate([p, np.zeros(legs)])
+    a, c = _parts(parts_at, z0, p)
+    z0 = np.concatenate([z0, np.maximum(a, 0), np.maximum(-a, 0), np.maximum(c, 0),
+                         np.maximum(-c, 0)])
+    lower = np.concatenate([lower, np.zeros(4 * legs)])
+    upper = np.concatenate([upper, np.full(4 * legs, np.inf)])
     out = solver(x0=z0, p=p, lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
+    first = _outcome(solver, np.asarray(out["x"]).ravel()[: -4 * legs], 0)
+    if not first.converged:
+        return first
+    a, c = _parts(parts_at, first.z, p)
+    gap = np.abs(a) + np.abs(c) - np.hypot(a, c)  # what |a| + |c| overstates, per leg
+    exact = gap > EXACT_GAP_RTOL * float(np.sum(np.abs(a) + np.abs(c)))
+    if not np.any(exact):
+        return first
+    p[-legs:] = exact  # those legs costed exactly, from the first solution
+    out = solver(x0=out["x"], p=p, lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
+    second = _outcome(solver, np.asarray(out["x"]).ravel()[: -4 * legs], first.iterations)
+    return second if second.converged else replace(first, iterations=second.iterations)
+
+
+def _parts(parts_at, z: NDArray[np.float64], p: NDArray[np.float64]
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The fuel NLP's ``a``, ``c`` (legs,) each: ``v`` along and across the wind (scaled)."""
+    ac = np.asarray(parts_at(z, p)).ravel()
+    return ac[: len(ac) // 2], ac[len(ac) // 2:]
+
+
+def _outcome(solver, z: NDArray[np.float64], iterations: int) -> CasadiSolve:
+    """The solve ``solver`` just made, ending at ``z`` (the unknowns without the fuel
+    parts), after ``iterations`` of earlier solves."""
     stats = solver.stats()
     status = str(stats.get("return_status", ""))
-    z_out = np.asarray(out["x"]).ravel()
-    if parts_at is not None:
-        z_out = z_out[: len(z_out) - 4 * legs]
-    return CasadiSolve(z_out, status in _CONVERGED,
-                       status == "Maximum_Iterations_Exceeded",
-                       int(stats.get("iter_count", 0)), status)
+    return CasadiSolve(z, status in _CONVERGED, status == "Maximum_Iterations_Exceeded",
+                       iterations + int(stats.get("iter_count", 0)), status)
