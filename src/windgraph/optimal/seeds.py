@@ -84,7 +84,8 @@ def _uniform_in_time(times: NDArray[np.float64], positions: NDArray[np.float64],
     return np.stack([np.interp(t, times, positions[:, k]) for k in range(2)], axis=-1)
 
 
-def _eq10_timed(path: NDArray[np.float64], problem: Problem, samples: int):
+def _eq10_timed(path: NDArray[np.float64], problem: Problem, samples: int
+                ) -> tuple[NDArray[np.float64], float]:
     """A polyline timed by eq. 10 on each segment: (samples, 2) uniform in time, duration."""
     keep = np.concatenate([[True], np.any(np.diff(path, axis=0) != 0, axis=1)])
     p = path[keep]
