@@ -17,6 +17,14 @@ Workloads:
   screening; per pair.
 * ``fine_grid``: for comparison, the graph alone at s = 1, r = 8 s (build time and the
   estimates' error against the optimum).
+* ``random_uniform``: random uniform-wind scenarios (seeds ``0 .. N - 1``; N = 200, 60
+  with ``--quick``): a wind of up to 1.3 times the UAV's speed in any direction, a disk
+  or a box control, time or fuel, one to three random star-shaped polygons, random ends
+  outside them, a grid of spacing 4, 5 or 10 and radius 1.5 or 2.5 spacings; each pair
+  refined (:func:`~windgraph.refine.refine_path`) and compared with the
+  visibility-graph optimum (exact here): the largest error, the cases above 0.1 %, the
+  pairs the roadmap cannot join that the refinement flies, and the largest barrier or
+  domain violation.
 * ``custom``: scenarios with provable optima: uniform wind + disk control + a
   non-convex polygon + a circle (visibility-graph oracle, circle bracketed by inscribed
   and circumscribed polygons), time and fuel; fuel with three barriers; the rotation
@@ -29,6 +37,7 @@ only). Prints one JSON document.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import json
 import resource
@@ -38,6 +47,7 @@ import time
 import numpy as np
 
 from windgraph import (
+    BoxControl,
     CallableWind,
     Circle,
     DiskControl,
@@ -48,10 +58,11 @@ from windgraph import (
     Problem,
     TimeCost,
     UniformWind,
+    WindgraphError,
 )
 from windgraph.io.scenario import load_scenario, scenario_from_dict
 from windgraph.offline.roadmap import Roadmap
-from windgraph.optimal import optimal_path, time_optimal_rotating
+from windgraph.optimal import optimal_path, path_violation, time_optimal_rotating
 from windgraph.optimal.visibility import circle_bracket, visibility_optimum
 from windgraph.paper.data import PARAMETER_SETS, paper_scenario_dict
 from windgraph.planner import plan_fleet
@@ -198,8 +209,6 @@ def _oracle(cost, barriers, start, target, name: str) -> dict:
 
 def _rotation_as(wind, name: str) -> dict:
     grid = Grid.from_bounds([[-100, 100], [-100, 100]], (21, 21))
-    from windgraph import BoxControl
-
     problem = Problem(grid, 15.0, wind, BoxControl((10.0, 10.0)), TimeCost())
     start, target = np.array([-100.0, -10.0]), np.array([50.0, -80.0])
     best = time_optimal_rotating(start, target, 0.08, problem.control).cost
@@ -210,6 +219,62 @@ def _rotation_as(wind, name: str) -> dict:
             "graph_cost": round(refined.graph_cost, 5),
             "error_pct": round(100 * (refined.cost / best - 1), 4),
             "method": refined.method[:60], "seconds_wall": wall}
+
+
+def _random_uniform(cases: int) -> dict:
+    errors, above, joined, truly_unreachable, seconds = [], [], 0, 0, []
+    worst_violation = 0.0
+    for case in range(cases):
+        rng = np.random.default_rng(case)
+        spacing = float(rng.choice([4.0, 5.0, 10.0]))
+        grid = Grid.from_spacing([[-50, 50], [-50, 50]], spacing)
+        speed = 8.0
+        gust, heading = rng.uniform(0, 1.3) * speed, rng.uniform(0, 2 * np.pi)
+        control = (DiskControl(speed) if rng.random() < 0.5
+                   else BoxControl((speed, rng.uniform(0.3, 1) * speed)))
+        cost = TimeCost() if rng.random() < 0.5 else FuelCost()
+        barriers = []
+        for _ in range(rng.integers(1, 4)):
+            center, k = rng.uniform(-30, 30, 2), rng.integers(3, 8)
+            angle, radius = np.sort(rng.uniform(0, 2 * np.pi, k)), rng.uniform(3, 15, k)
+            ring = center + np.c_[radius * np.cos(angle), radius * np.sin(angle)]
+            try:
+                barriers.append(Polygon.create(ring))
+            except WindgraphError:  # a repeated angle: no simple polygon
+                continue
+        problem = Problem(grid, float(rng.choice([1.5, 2.5])) * spacing,
+                          UniformWind((gust * np.cos(heading), gust * np.sin(heading))),
+                          control, cost, tuple(barriers))
+        ends: list[np.ndarray] = []
+        while len(ends) < 2:
+            p = rng.uniform(-48, 48, 2)
+            if not problem.blocked(p):
+                ends.append(p)
+        start, target = ends
+        roadmap = Roadmap.build(problem, grid.nearest_node(target[None]))
+        refined, wall, _ = _timed(functools.partial(refine_path, problem, roadmap, start,
+                                                    target))
+        seconds.append(wall)
+        optimum = visibility_optimum(problem, start, target).cost
+        worst_violation = max(worst_violation, float(path_violation(
+            refined.positions, grid.bounds, problem.barriers)))
+        if not np.isfinite(optimum):
+            truly_unreachable += 1
+            continue
+        if not np.isfinite(refined.graph_cost) and np.isfinite(refined.cost):
+            joined += 1
+        error = 100 * (refined.cost / optimum - 1)
+        errors.append(error)
+        if not error <= 0.1:
+            above.append({"case": case, "error_pct": round(error, 4),
+                          "status": refined.status.value})
+    return {"cases": cases, "with_a_path": len(errors), "without_any": truly_unreachable,
+            "max_error_pct": round(max(errors), 5),
+            "median_error_pct": round(float(np.median(errors)), 6),
+            "above_0.1_pct": above, "roadmap_cannot_join_but_refined": joined,
+            "max_violation": worst_violation,
+            "seconds_per_pair_median": round(float(np.median(seconds)), 3),
+            "seconds_per_pair_max": round(max(seconds), 3)}
 
 
 def main() -> None:
@@ -240,6 +305,7 @@ def main() -> None:
         _rotation_as(CallableWind(lambda p: 0.08 * np.stack([p[..., 1], -p[..., 0]], -1),
                                   name="rotation"), "callable"),
     ]
+    record["random_uniform"] = _random_uniform(60 if quick else 200)
     print(json.dumps(record, indent=1))
 
 

@@ -41,6 +41,7 @@ from windgraph.refine import (
     RefineOptions,
     RefineReason,
     RefineStatus,
+    SeedKind,
     refine_pairs,
     refine_path,
 )
@@ -116,6 +117,48 @@ def test_fuel_where_the_control_set_binds_matches_the_visibility_graph(method):
     assert refined.status is RefineStatus.REFINED
     assert optimum <= refined.cost <= optimum * (1 + 1e-5)
     assert np.max(np.abs(refined.controls[:, 1])) == pytest.approx(7.0)  # the box binds
+    assert _clear(problem, refined)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_the_other_side_of_a_barrier_when_the_graph_goes_the_wrong_way(method):
+    # a narrow box flown across the stencil's few headings: the lattice prices the route
+    # below the polygon dearer than the one above, and the chain keeps its seed's side
+    # (it ended 23 % above the optimum); the visibility graph's seed goes below
+    grid = Grid.from_bounds([[-50, 50], [-50, 50]], (26, 26))
+    barriers = (Polygon.create([[1.0, 30.7], [-1.6, 21.7], [0.1, 22.5], [0.5, 24.1]]),
+                Polygon.create([[16.6, 13.2], [12.7, 16.8], [4.5, 10.1], [2.9, 7.9],
+                                [-4.7, 10.7], [2.8, 0.3], [12.2, -5.0]]))
+    problem = Problem(grid, 10.0, UniformWind((4.4, -1.9)), BoxControl((8.0, 3.0)),
+                      TimeCost(), barriers)
+    start, target = np.array([-37.2, 16.9]), np.array([31.8, -2.7])
+    refined = refine_path(problem, _roadmap(problem, target), start, target,
+                          options=RefineOptions(method=method))
+    optimum = visibility_optimum(problem, start, target)
+    assert refined.status is RefineStatus.REFINED and refined.seed is SeedKind.VISIBILITY
+    assert refined.graph_cost > 1.2 * optimum.cost
+    assert optimum.cost <= refined.cost <= optimum.cost * (1 + 1e-4)
+    assert np.all(refined.positions[:, 1] < 17.0)  # below the polygon, as the optimum
+    assert _clear(problem, refined)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_pair_the_roadmap_cannot_join_is_refined_from_the_visibility_graph(method):
+    # the wind (8.44) outruns the UAV (8): its headings form a cone of +-71 degrees about
+    # the wind's, and the coarse stencil has none north of 90 degrees inside it, so the
+    # roadmap joins nothing northwards; the straight flight there is possible
+    grid = Grid.from_bounds([[-50, 50], [-50, 50]], (11, 11))
+    barrier = Polygon.create([[-35.0, 16.9], [-24.3, 12.0], [-18.5, -0.3], [-17.0, 6.7],
+                              [-15.5, 12.3]])
+    problem = Problem(grid, 15.0, UniformWind((-4.7, 7.0)), DiskControl(8.0), FuelCost(),
+                      (barrier,))
+    start, target = np.array([-28.6, -44.2]), np.array([-15.1, -3.0])
+    refined = refine_path(problem, _roadmap(problem, target), start, target,
+                          options=RefineOptions(method=method))
+    optimum = visibility_optimum(problem, start, target).cost
+    assert math.isinf(refined.graph_cost) and refined.seed is SeedKind.VISIBILITY
+    assert refined.status in (RefineStatus.REFINED, RefineStatus.FALLBACK)
+    assert refined.flyable and refined.cost == pytest.approx(optimum, rel=1e-9)
     assert _clear(problem, refined)
 
 

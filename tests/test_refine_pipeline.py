@@ -106,6 +106,41 @@ def test_a_fuel_pair_of_the_paper_flies_at_its_optimum():
     assert abs(f.realised_cost / plan.refined[0].cost - 1.0) <= 1e-4
 
 
+def test_a_uav_the_roadmap_cannot_take_anywhere_is_planned_and_flown_when_refined():
+    """A wind (8.44) faster than the UAV (8) on a coarse stencil: the roadmap joins UAV 0
+    to no target (a plain plan refuses the fleet), while both flights are possible. The
+    refined plan assigns on the refined costs (the least sum, brute force over the two
+    assignments), UAV 0's record has no graph cost, and both arrive at their estimates
+    (within the waypoint switches' few steps)."""
+    raw = {
+        "domain": {"bounds": [[-50.0, 50.0], [-50.0, 50.0]]},
+        "grid": {"nodes": [11, 11], "radius": 15.0},
+        "wind": {"kind": "uniform", "velocity": [-4.7, 7.0]},
+        "control": {"kind": "disk", "speed": 8.0},
+        "cost": {"kind": "fuel"},
+        "barrier": [{"kind": "polygon", "vertices": [[-35.0, 16.9], [-24.3, 12.0],
+                                                     [-18.5, -0.3], [-17.0, 6.7],
+                                                     [-15.5, 12.3]]}],
+        "fleet": {"starts": [[-28.6, -44.2], [0.0, -40.0]],
+                  "targets": [[-15.1, -3.0], [-30.0, 40.0]]},
+        "simulation": {"dt": 1e-3},
+    }
+    sc = scenario_from_dict(raw)
+    with pytest.raises(WindgraphError, match="UAV"):
+        plan_fleet(sc)
+    plan = plan_fleet(sc, refine=True)
+    costs = plan.cost_matrix
+    assert np.all(np.isfinite(costs)) and np.isinf(plan.graph_cost_matrix[0]).all()
+    best = min(((0, 1), (1, 0)), key=lambda p: costs[0, p[0]] + costs[1, p[1]])
+    assert tuple(int(k) for k in plan.assignment.targets) == best
+    assert plan.refine_record(0)["graph_cost"] is None
+    result = fly(plan)
+    assert result.all_arrived
+    for f, path in zip(result.flights, plan.refined, strict=True):
+        np.testing.assert_allclose(f.realised_cost, path.cost, rtol=FLIGHT_RTOL)
+        assert f.barrier_depth == 0.0
+
+
 def test_a_fallback_path_is_flown_as_its_polyline():
     """A hand-built FALLBACK RefinedPath (the graph's node path) in a uniform wind: eq. 10
     is exact on each straight leg, so the flight costs the legs' sum up to a few steps."""

@@ -129,7 +129,8 @@ class FleetPlan:
 
     def refine_record(self, uav: int) -> dict[str, Any]:
         """What a refined plan adds to UAV ``uav``'s JSON record (nothing for a plain one):
-        ``graph_cost`` (the roadmap's estimate of the same pair), ``refine_status`` and
+        ``graph_cost`` (the roadmap's estimate of the same pair; ``None`` where the roadmap
+        has no path, the pair refined from the visibility graph's), ``refine_status`` and
         ``refine_reason`` (:class:`windgraph.refine.RefineStatus`/``RefineReason`` values)."""
         if self.refined is None:
             return {}

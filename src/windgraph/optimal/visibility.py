@@ -77,6 +77,26 @@ def visibility_optimum(problem: Problem, start: ArrayLike, target: ArrayLike
     motion = rigid_motion_of(problem.wind)
     if motion is None or motion.omega != 0.0:
         raise WindgraphError("visibility graph: needs a uniform wind")
+    return visibility_path(problem, start, target)
+
+
+def visibility_path(problem: Problem, start: ArrayLike, target: ArrayLike, *,
+                    max_piece: float = np.inf) -> VisibilityPath:
+    """The least-cost polyline from ``start`` to ``target`` that bends only at barrier
+    vertices, each straight leg costed by eq. 10 in equal pieces of at most
+    ``max_piece`` (length units), each with the wind at its midpoint.
+
+    In a uniform wind one piece is exact and so is the path (:func:`visibility_optimum`).
+    In another wind it is an estimate whose worth is its route: which side of each
+    barrier the optimum passes (the refinement's seed of that homotopy class).
+    Barriers must be polygonal (polygons, half-plane sets; see :func:`circle_bracket`);
+    the domain must be convex (a grid's box is).
+
+    Returns
+    -------
+    VisibilityPath
+        ``cost`` inf (and the start alone) when no clear, flyable polyline exists.
+    """
     bounds = problem.grid.bounds
     start = np.asarray(start, dtype=float)
     target = np.asarray(target, dtype=float)
@@ -90,10 +110,8 @@ def visibility_optimum(problem: Problem, start: ArrayLike, target: ArrayLike
     p, q = points[i], points[j]
     clear = ~any_segment_hits(problem.barriers, p, q) if problem.barriers else np.ones(
         len(i), dtype=bool)
-    d = q - p
-    w = np.broadcast_to(np.asarray(motion.drift, dtype=np.float64), d.shape)
     cost = np.full(len(i), np.inf)
-    cost[clear] = edge_costs(d[clear], w[clear], problem.control, problem.cost)
+    cost[clear] = _leg_costs(problem, p[clear], q[clear], max_piece)
     ok = np.isfinite(cost)
     # explicit zeros are edges (a free drift along the wind); nudge them to stay stored
     weights = np.maximum(cost[ok], np.finfo(float).tiny)
@@ -105,6 +123,24 @@ def visibility_optimum(problem: Problem, start: ArrayLike, target: ArrayLike
     while order[-1] != 0:
         order.append(int(pred[order[-1]]))
     return VisibilityPath(float(dist[1]), points[order[::-1]])
+
+
+def _leg_costs(problem: Problem, p: NDArray[np.float64], q: NDArray[np.float64],
+               max_piece: float) -> NDArray[np.float64]:
+    """Eq. 10 cost of each leg ``p[e] -> q[e]`` (E, 2) in equal pieces of at most
+    ``max_piece``, each with its midpoint wind; shape (E,), inf where a piece is not
+    flyable."""
+    d = q - p
+    length = np.hypot(d[:, 0], d[:, 1])
+    pieces = np.ones(len(d), dtype=np.intp) if not np.isfinite(max_piece) else np.maximum(
+        np.ceil(length / max_piece).astype(np.intp), 1)
+    leg = np.repeat(np.arange(len(d)), pieces)
+    first = np.concatenate([[0], np.cumsum(pieces)[:-1]])
+    k = np.arange(len(leg)) - first[leg]  # the piece's place along its leg
+    step = d[leg] / pieces[leg][:, None]
+    mid = p[leg] + (k + 0.5)[:, None] * step
+    each = edge_costs(step, problem.wind(mid), problem.control, problem.cost, mid)
+    return np.add.reduceat(each, first) if len(leg) else np.zeros(0)
 
 
 def circle_bracket(circle: Circle, sides: int = 256) -> tuple[Polygon, Polygon]:

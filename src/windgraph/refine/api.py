@@ -22,8 +22,15 @@ from ..validation import as_point, as_points, check_count, check_type
 from .chain import chain_cost
 from .constraints import convex_pieces
 from .pool import PairPool, PairTask
-from .seeds import SIMPLIFY_RTOL, connected_seed, drift_seeds, graph_seed, simplify
-from .solver import ChainResult, _clear, optimise_chain, self_converged
+from .seeds import (
+    SIMPLIFY_RTOL,
+    connected_seed,
+    drift_seeds,
+    graph_seed,
+    simplify,
+    visibility_seed,
+)
+from .solver import ChainResult, _clear, optimise_chain, self_converged, subdivide
 from .types import (
     RefinedPairs,
     RefinedPath,
@@ -90,10 +97,11 @@ def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
                        seconds=time.perf_counter() - t0, levels=levels)
 
 
-def _grow(problem: Problem, pieces, seed: NDArray[np.float64], start, target,
-          options: RefineOptions, backend: str, extent: float
+def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, start,
+          target, options: RefineOptions, backend: str, extent: float
           ) -> tuple[SeedKind, ChainResult] | RefineReason:
-    """Optimise the seeds coarse to fine: the graph path's and (fuel) the drift paths'.
+    """Optimise the seeds coarse to fine: ``seed`` (of ``kind``: the graph path's), (fuel)
+    the drift paths' and, where it costs as little, the visibility graph's.
 
     Every seed within :data:`SEED_RTOL` of the cheapest gets the coarsest level; the best
     result goes on to the finer ones. Returns the seed's kind and the chain, or the
@@ -110,7 +118,7 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], start, target,
             out = simplify(problem, path, tol)
         return out
 
-    seeds: list[tuple[SeedKind, NDArray[np.float64]]] = [(SeedKind.GRAPH, coarse(seed))]
+    seeds: list[tuple[SeedKind, NDArray[np.float64]]] = [(kind, coarse(seed))]
     use_drift = (isinstance(problem.cost, FuelCost) if options.drift_seeds is None
                  else options.drift_seeds)
     if use_drift:
@@ -123,6 +131,18 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], start, target,
         cheapest = min(costs)
         seeds = [seed_ for seed_, c in zip(seeds, costs, strict=True)
                  if c <= cheapest * (1.0 + SEED_RTOL)]
+    if problem.barriers and kind is not SeedKind.VISIBILITY:  # the other side of a
+        corners = visibility_seed(problem, start, target)  # barrier (see visibility_seed)
+        if corners is not None:
+            # costed, as the others are here, as the chains their first NLPs start from
+            # (a long leg's midpoint wind says little of the wind along it)
+            def start_cost(chain: NDArray[np.float64]) -> float:
+                return chain_cost(subdivide(chain, options.initial_segments), problem.wind,
+                                  problem.control, problem.cost)
+
+            if start_cost(corners) <= min(start_cost(chain) for _, chain in seeds) * (
+                    1.0 + SEED_RTOL):
+                seeds = _distinct([*seeds, (SeedKind.VISIBILITY, corners)])
     results: list[tuple[SeedKind, ChainResult]] = []
     failures: list[RefineReason] = []
     for kind, chain in seeds:  # the coarsest level of every seed
@@ -178,10 +198,14 @@ def refine_path(
     The roadmap's node path (start's nearest node to the target's node, with the exact
     ends) seeds an elastic chain of eq. 10 legs that is optimised coarse to fine, in the
     seed's homotopy class, never entering a barrier nor leaving the domain (see
-    :mod:`windgraph.refine`). For fuel, drift-with-the-wind paths are tried as seeds too.
-    If the optimisation fails, or its path is not clear on the dense check of
+    :mod:`windgraph.refine`). For fuel, drift-with-the-wind paths are tried as seeds too,
+    and, where barriers are, the visibility graph's path round their corners when it costs
+    as little (the other side of a barrier than the graph's route). If the optimisation
+    fails, or its path is not clear on the dense check of
     :func:`~windgraph.optimal.path_violation`, or it costs more than the graph path, the
-    graph path is returned with ``status = FALLBACK`` and the reason.
+    graph path is returned with ``status = FALLBACK`` and the reason. A pair the roadmap
+    cannot join is refined from the visibility graph's path (``graph_cost`` inf), or is
+    ``UNREACHABLE`` when there is none or its refinement fails.
 
     Parameters
     ----------
@@ -217,10 +241,7 @@ def refine_path(
     target_node = int(grid.nearest_node(target))
     graph_cost = float(roadmap.cost(start_node, target_node))
     if not math.isfinite(graph_cost):
-        return RefinedPath(np.zeros(1), start[None].copy(), np.zeros((0, 2)), math.inf,
-                           graph_cost, RefineStatus.UNREACHABLE,
-                           method="the roadmap has no path for this pair",
-                           seconds=time.perf_counter() - t0)
+        return _without_graph_path(problem, start, target, options, t0)
     seed = graph_seed(roadmap, start, target, start_node, target_node)
     seed_cost = chain_cost(seed, problem.wind, problem.control, problem.cost)
 
@@ -243,24 +264,37 @@ def refine_path(
     unsupported = _unsupported(problem)
     if unsupported is not None:
         return fallback(RefineReason.UNSUPPORTED, unsupported)
-    bounds = grid.bounds
+    refined = _refine_seed(problem, seed, SeedKind.GRAPH, start, target, options,
+                           graph_cost, seed_cost, t0, _resume)
+    if isinstance(refined, RefinedPath):
+        return refined
+    return fallback(*refined)
+
+
+def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
+                 start: NDArray[np.float64], target: NDArray[np.float64],
+                 options: RefineOptions, graph_cost: float, seed_cost: float, t0: float,
+                 resume: RefinedPath | None = None
+                 ) -> RefinedPath | tuple[RefineReason, str]:
+    """The refinement of the clear chain ``seed`` (of ``kind``, costing ``seed_cost``;
+    :func:`_grow` adds the other seeds), or why it failed: ``(reason, prose)``."""
+    bounds = problem.grid.bounds
     extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
     pieces = convex_pieces(problem)
     backend = _backend(options)
-    if _resume is not None and _resume.status is RefineStatus.REFINED and _resume.seed:
+    if resume is not None and resume.status is RefineStatus.REFINED and resume.seed:
         # go on from a coarser refinement of this pair (refine_pairs' screening)
-        kind = _resume.seed
-        prior = ChainResult(_resume.positions, _resume.cost, None, _resume.levels, 0)
+        kind = resume.seed
+        prior = ChainResult(resume.positions, resume.cost, None, resume.levels, 0)
         best = optimise_chain(problem, pieces, prior.vertices, options, backend,
                               resume=prior)
     else:
-        grown = _grow(problem, pieces, seed, start, target, options, backend, extent)
+        grown = _grow(problem, pieces, seed, kind, start, target, options, backend, extent)
         if isinstance(grown, RefineReason):
-            return fallback(grown, f"the chain's NLP solve did not converge ({grown.value})")
+            return grown, f"the chain's NLP solve did not converge ({grown.value})"
         kind, best = grown
     if best.reason is not None:
-        return fallback(best.reason, "the chain's NLP solve did not converge "
-                                     f"({best.reason.value})")
+        return best.reason, f"the chain's NLP solve did not converge ({best.reason.value})"
     solver = "IPOPT (CasADi)" if backend == "casadi" else "SLSQP"
     method = (f"elastic chain of eq. 10 legs ({solver}), {len(best.vertices) - 1} legs, seed: "
               f"{kind.value}; levels (legs, cost): "
@@ -268,16 +302,42 @@ def refine_path(
     x = best.vertices
     violation = path_violation(x, bounds, problem.barriers)
     if violation > FEASIBILITY_RTOL * extent:
-        return fallback(RefineReason.CONSTRAINT_VIOLATION,
-                        f"the refined path leaves the domain or enters a barrier by "
-                        f"{violation:.3g}")
+        return (RefineReason.CONSTRAINT_VIOLATION,
+                f"the refined path leaves the domain or enters a barrier by {violation:.3g}")
     refined = _path(problem, x, graph_cost=graph_cost, seed_cost=seed_cost,
                     status=RefineStatus.REFINED, reason=None, seed=kind,
                     segments=len(x) - 1, method=method, t0=t0, levels=best.levels)
     if not refined.cost <= seed_cost:
-        return fallback(RefineReason.NOT_BETTER,
-                        f"the refined path costs {refined.cost:.6g} > {seed_cost:.6g}")
+        return (RefineReason.NOT_BETTER,
+                f"the refined path costs {refined.cost:.6g} > {seed_cost:.6g}")
     return refined
+
+
+def _without_graph_path(problem: Problem, start: NDArray[np.float64],
+                        target: NDArray[np.float64], options: RefineOptions, t0: float
+                        ) -> RefinedPath:
+    """A pair the roadmap cannot join: refined from the visibility seed when one exists
+    (the lattice's few directions can miss a route the wind allows: a wind faster than
+    the UAV leaves a cone of headings, which a coarse stencil may not reach), else
+    :attr:`RefineStatus.UNREACHABLE`."""
+    why = "the roadmap has no path for this pair"
+    seed = visibility_seed(problem, start, target) if _unsupported(problem) is None else None
+    if seed is not None:
+        seed_cost = chain_cost(seed, problem.wind, problem.control, problem.cost)
+        refined = _refine_seed(problem, seed, SeedKind.VISIBILITY, start, target, options,
+                               math.inf, seed_cost, t0)
+        if isinstance(refined, RefinedPath):
+            return refined
+        reason, prose = refined
+        if reason is RefineReason.NOT_BETTER:  # the seed is clear and flyable: kept
+            return _path(problem, seed, graph_cost=math.inf, seed_cost=seed_cost,
+                         status=RefineStatus.FALLBACK, reason=reason,
+                         seed=SeedKind.VISIBILITY, segments=0,
+                         method=f"{why}; visibility graph's path kept: {prose}", t0=t0)
+        why += f", and the refinement of the visibility graph's path failed: {prose}"
+    return RefinedPath(np.zeros(1), start[None].copy(), np.zeros((0, 2)), math.inf,
+                       math.inf, RefineStatus.UNREACHABLE, method=why,
+                       seconds=time.perf_counter() - t0)
 
 
 def refine_pairs(
@@ -311,8 +371,9 @@ def refine_pairs(
     starts : array_like, shape (M, 2)
     targets : array_like, shape (T, 2)
     pairs : iterable of (int, int), optional
-        ``(i, k)``: UAV ``i`` to target ``k``; default every pair whose graph cost is
-        finite (the assignment may use any of them).
+        ``(i, k)``: UAV ``i`` to target ``k``; default every pair (the assignment may use
+        any of them; a pair the roadmap cannot join is refined from the visibility seed,
+        see :func:`refine_path`).
     options : RefineOptions, optional
     screen : bool
         Refine only the pairs the assignment could use to the full resolution.
@@ -342,8 +403,7 @@ def refine_pairs(
     graph = np.asarray(roadmap.cost(grid.nearest_node(s)[:, None],
                                     grid.nearest_node(t)[None, :]), dtype=float)
     if pairs is None:
-        chosen = [(int(i), int(k)) for i, k in zip(*np.nonzero(np.isfinite(graph)),
-                                                   strict=True)]
+        chosen = [(i, k) for i in range(len(s)) for k in range(len(t))]
     else:
         chosen = []
         for pair in pairs:

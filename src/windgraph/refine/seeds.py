@@ -12,20 +12,28 @@
   that stay clear seed the chain. The lattice of the graph cannot price such drifts (a
   drift is free only along the wind's exact direction), which is why the graph's fuel
   route can be far from the optimum's.
+* :func:`visibility_seed`: the least-cost polyline bending only at barrier corners
+  (:func:`~windgraph.optimal.visibility.visibility_path`, legs costed in pieces with
+  their midpoint winds). The chain keeps its seed's side of every barrier, and where the
+  lattice misprices one route (an anisotropic control set flown across the stencil's
+  directions, say) the graph can go round a barrier the other way than the optimum:
+  this seed offers the other side. In a uniform wind it is the optimum itself.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
-from ..model.barriers import any_segment_hits
+from ..model.barriers import Circle, HalfPlanes, Polygon, any_segment_hits
 from ..model.edge_costs import edge_costs
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
+from ..optimal.visibility import circle_bracket, visibility_path
 from .chain import chain_cost
 
 #: Tolerance of :func:`simplify`, as a fraction of the domain's extent.
@@ -34,6 +42,17 @@ SIMPLIFY_RTOL = 0.01
 DRIFT_SEEDS_KEPT = 2
 #: Horizon of a streamline, in multiples of the domain's extent over the mean wind speed.
 DRIFT_HORIZON = 4.0
+#: :func:`visibility_seed`: legs are costed in pieces of at most this fraction of the
+#: domain's extent.
+VISIBILITY_PIECE_RTOL = 1.0 / 16.0
+#: :func:`visibility_seed`: the barriers grow by this fraction of the domain's extent.
+VISIBILITY_CLEARANCE_RTOL = 1e-5
+#: :func:`visibility_seed`: sides of the polygon that stands in for a circle.
+VISIBILITY_CIRCLE_SIDES = 16
+#: :func:`visibility_seed`: above this many corners (all barriers together) there is no
+#: visibility seed (the graph has ``corners ** 2`` legs, each tested against every
+#: barrier).
+VISIBILITY_MAX_CORNERS = 200
 
 
 def graph_seed(roadmap: Roadmap, start: NDArray[np.float64], target: NDArray[np.float64],
@@ -247,3 +266,36 @@ def drift_seeds(problem: Problem, start: NDArray[np.float64], target: NDArray[np
         used_a.add(i)
         out.append(path)
     return out
+
+
+def visibility_seed(problem: Problem, start: NDArray[np.float64], target: NDArray[np.float64]
+                    ) -> NDArray[np.float64] | None:
+    """The visibility graph's path from ``start`` to ``target``, shape (K, 2), or ``None``
+    (no clear, flyable polyline; a barrier that is not a polygon, half-plane set or
+    circle; more than :data:`VISIBILITY_MAX_CORNERS` corners).
+
+    The graph is that of the barriers grown by :data:`VISIBILITY_CLEARANCE_RTOL` of the
+    domain's extent (mitred), so that the path's corners lie strictly outside them (the
+    chain must start clear); a circle grows into the polygon of
+    :data:`VISIBILITY_CIRCLE_SIDES` sides circumscribed about it.
+    """
+    bounds = problem.grid.bounds
+    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    grown = []
+    for barrier in problem.barriers:
+        if isinstance(barrier, Circle):
+            barrier = circle_bracket(barrier, VISIBILITY_CIRCLE_SIDES)[1]
+        elif not isinstance(barrier, Polygon | HalfPlanes):
+            return None
+        shape = barrier.as_polygon(bounds).buffer(VISIBILITY_CLEARANCE_RTOL * extent,
+                                                  join_style="mitre")
+        for part in getattr(shape, "geoms", [shape]):
+            if not part.is_empty:
+                grown.append(Polygon.create(np.asarray(part.exterior.coords)[:-1],
+                                            tuple(np.asarray(h.coords)[:-1]
+                                                  for h in part.interiors)))
+    if sum(len(g.vertices) for g in grown) > VISIBILITY_MAX_CORNERS:
+        return None
+    path = visibility_path(replace(problem, barriers=tuple(grown)), start, target,
+                           max_piece=VISIBILITY_PIECE_RTOL * extent)
+    return path.positions if np.isfinite(path.cost) else None

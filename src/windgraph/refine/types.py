@@ -24,9 +24,12 @@ class RefineStatus(enum.Enum):
 
     #: The optimised trajectory (cheaper than the graph path, clear of barriers).
     REFINED = "refined"
-    #: The graph path (seed polyline) kept; :attr:`RefinedPath.reason` says why.
+    #: The seed polyline kept (the graph path; for a pair the roadmap cannot join, the
+    #: visibility graph's path: :attr:`RefinedPath.seed`); :attr:`RefinedPath.reason`
+    #: says why.
     FALLBACK = "fallback"
-    #: The roadmap has no path for the pair (``cost = inf``).
+    #: No path for the pair (``cost = inf``): the roadmap has none, and neither has the
+    #: visibility graph or its refinement failed.
     UNREACHABLE = "unreachable"
 
 
@@ -57,6 +60,8 @@ class SeedKind(enum.Enum):
     #: A free drift with the wind from the start, one straight leg, and a drift into the
     #: target (the best of a family of such paths; fuel).
     DRIFT = "drift"
+    #: The least-cost polyline bending only at barrier corners (the visibility graph).
+    VISIBILITY = "visibility"
 
 
 #: Most legs of a chain (``initial_segments``, ``max_segments``): an NLP of about
