@@ -44,6 +44,7 @@ from windgraph.refine import (
     SeedKind,
     refine_pairs,
     refine_path,
+    solver,
 )
 from windgraph.refine.chain import chain_cost, chain_objective
 from windgraph.refine.nlp import ChainNLP, SideRows
@@ -282,6 +283,40 @@ def test_falls_back_at_the_iteration_limit(method):
     assert refined.reason is RefineReason.ITERATION_LIMIT
     assert refined.cost == pytest.approx(refined.seed_cost, rel=1e-12)
     assert "iteration_limit" in refined.method
+    assert _clear(problem, refined)
+
+
+def test_a_failed_relinearisation_keeps_the_levels_first_solve(monkeypatch):
+    """Every solve after a re-linearisation of the no-crossing rows fails: each level
+    keeps its first solve's chain (clear, and here as good), instead of failing the level
+    (which fell back to the graph path, or redid an IPOPT level with SLSQP: 10 s for one
+    64-leg pair wrapping a circle)."""
+    problem = _oracle_problem(TimeCost())
+    state = {"first": True, "failed": 0}
+    real_level, real_solve = solver._solve_level, solver._slsqp_solve
+
+    def level(*args, **kwargs):
+        state["first"] = True
+        return real_level(*args, **kwargs)
+
+    def flaky(*args, **kwargs):
+        z, reason, nit = real_solve(*args, **kwargs)
+        if state["first"]:
+            state["first"] = False
+            return z, reason, nit
+        state["failed"] += 1
+        return z, RefineReason.SOLVER_FAILED, nit
+
+    monkeypatch.setattr(solver, "_solve_level", level)
+    monkeypatch.setattr(solver, "_slsqp_solve", flaky)
+    refined = refine_path(problem, _roadmap(problem, TARGET), START, TARGET,
+                          options=RefineOptions(method="chain"))
+    assert state["failed"] > 0
+    assert refined.status is RefineStatus.REFINED and refined.levels
+    inner, outer = circle_bracket(CIRCLE)
+    low, high = (visibility_optimum(dataclasses.replace(problem, barriers=(
+        problem.barriers[0], circle)), START, TARGET).cost for circle in (inner, outer))
+    assert low * (1 - OPTIMUM_RTOL) <= refined.cost <= high * (1 + OPTIMUM_RTOL)
     assert _clear(problem, refined)
 
 

@@ -172,6 +172,8 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
     """Optimise the chain ``x`` at a fixed number of legs (:class:`ChainNLP`, SLSQP).
 
     Returns ``(x, cost, outcome, reason, iterations)``; the cost is the eq. 10 chain cost.
+    A solve after a re-linearisation that fails ends the level with the chain of the
+    solve before (it is clear and no dearer); only a failed first solve fails the level.
     """
     start, target = x[0], x[-1]
     wind, control, cost = problem.wind, problem.control, problem.cost
@@ -179,7 +181,7 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
     legs = len(x) - 1
     value = chain_cost(x, wind, control, cost)
     iterations = 0
-    for _ in range(MAX_RELINEARISATIONS):
+    for relinearised in range(MAX_RELINEARISATIONS):  # 0 for the level's first solve
         durations = _durations(problem, x)
         t_scale = float(np.mean(durations))
         length = float(np.sum(np.hypot(*np.diff(x, axis=0).T)))
@@ -218,6 +220,8 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
             z, status, nit = solved
             iterations += nit
             if status is not None:
+                if relinearised:  # the level's first solve stands: stop re-linearising
+                    return x, value, _Outcome.OK, None, iterations
                 return x, value, _Outcome.FAILED, status, iterations
             candidate = nlp.vertices(np.clip(z, lower, upper))
             new_value = chain_cost(candidate, wind, control, cost)
