@@ -24,7 +24,10 @@ Workloads:
   refined (:func:`~windgraph.refine.refine_path`) and compared with the
   visibility-graph optimum (exact here): the largest error, the cases above 0.1 %, the
   pairs the roadmap cannot join that the refinement flies, and the largest barrier or
-  domain violation.
+  domain violation. A second set (seeds from 1000; 150, 40 with ``--quick``) adds a
+  random circle to 70 % of the scenarios: the errors are then against the optimum round
+  the circumscribed polygons (an upper bound), and no refined cost may fall below the
+  one round the inscribed polygons (a lower bound).
 * ``custom``: scenarios with provable optima: uniform wind + disk control + a
   non-convex polygon + a circle (visibility-graph oracle, circle bracketed by inscribed
   and circumscribed polygons), time and fuel; fuel with three barriers; the rotation
@@ -221,10 +224,10 @@ def _rotation_as(wind, name: str) -> dict:
             "method": refined.method[:60], "seconds_wall": wall}
 
 
-def _random_uniform(cases: int) -> dict:
+def _random_uniform(cases: int, circles: bool = False) -> dict:
     errors, above, joined, truly_unreachable, seconds = [], [], 0, 0, []
-    worst_violation = 0.0
-    for case in range(cases):
+    worst_violation, below_lower_bound = 0.0, []
+    for case in range(1000 * circles, 1000 * circles + cases):
         rng = np.random.default_rng(case)
         spacing = float(rng.choice([4.0, 5.0, 10.0]))
         grid = Grid.from_spacing([[-50, 50], [-50, 50]], spacing)
@@ -242,6 +245,8 @@ def _random_uniform(cases: int) -> dict:
                 barriers.append(Polygon.create(ring))
             except WindgraphError:  # a repeated angle: no simple polygon
                 continue
+        if circles and rng.random() < 0.7:
+            barriers.append(Circle(tuple(rng.uniform(-30, 30, 2)), float(rng.uniform(3, 12))))
         problem = Problem(grid, float(rng.choice([1.5, 2.5])) * spacing,
                           UniformWind((gust * np.cos(heading), gust * np.sin(heading))),
                           control, cost, tuple(barriers))
@@ -255,7 +260,12 @@ def _random_uniform(cases: int) -> dict:
         refined, wall, _ = _timed(functools.partial(refine_path, problem, roadmap, start,
                                                     target))
         seconds.append(wall)
-        optimum = visibility_optimum(problem, start, target).cost
+        # circles bracketed: inscribed polygons (a lower bound), circumscribed (upper)
+        low, optimum = (visibility_optimum(dataclasses.replace(problem, barriers=tuple(
+            b if not isinstance(b, Circle) else circle_bracket(b)[side] for b in barriers)),
+            start, target).cost for side in (0, 1))
+        if refined.cost < low * (1 - 1e-9):
+            below_lower_bound.append(case)
         worst_violation = max(worst_violation, float(path_violation(
             refined.positions, grid.bounds, problem.barriers)))
         if not np.isfinite(optimum):
@@ -268,7 +278,8 @@ def _random_uniform(cases: int) -> dict:
         if not error <= 0.1:
             above.append({"case": case, "error_pct": round(error, 4),
                           "status": refined.status.value})
-    return {"cases": cases, "with_a_path": len(errors), "without_any": truly_unreachable,
+    return {"cases": cases, "circles": circles, "with_a_path": len(errors),
+            "without_any": truly_unreachable, "below_lower_bound": below_lower_bound,
             "max_error_pct": round(max(errors), 5),
             "median_error_pct": round(float(np.median(errors)), 6),
             "above_0.1_pct": above, "roadmap_cannot_join_but_refined": joined,
@@ -305,7 +316,8 @@ def main() -> None:
         _rotation_as(CallableWind(lambda p: 0.08 * np.stack([p[..., 1], -p[..., 0]], -1),
                                   name="rotation"), "callable"),
     ]
-    record["random_uniform"] = _random_uniform(60 if quick else 200)
+    record["random_uniform"] = [_random_uniform(60 if quick else 200),
+                                _random_uniform(40 if quick else 150, circles=True)]
     print(json.dumps(record, indent=1))
 
 
