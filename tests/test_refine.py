@@ -121,6 +121,24 @@ def test_fuel_where_the_control_set_binds_matches_the_visibility_graph(method):
     assert _clear(problem, refined)
 
 
+@pytest.mark.needs_casadi
+def test_fuel_legs_between_drifts_and_the_box_are_costed_exactly_too():
+    # in this formula wind the optimum rides the box on legs that |a| + |c| priced
+    # right at the first solve's chain (a = 0 there) and wrong nearer the optimum: the
+    # exact costing of only the first solve's wrong legs stopped 0.36 % above the SLSQP
+    # refinement (whose smoothed objective is the norm everywhere)
+    grid = Grid.from_bounds([[-100, 100], [-100, 100]], (41, 41))
+    problem = Problem(grid, 7.5, ExpressionWind("0.061*x2 + 2*sin(x1/30)", "-0.061*x1"),
+                      BoxControl((10.0, 10.0)), FuelCost())
+    start, target = np.array([-69.5, -18.4]), np.array([-56.3, -45.2])
+    roadmap = _roadmap(problem, target)
+    ipopt, slsqp = (refine_path(problem, roadmap, start, target,
+                                options=RefineOptions(method=method))
+                    for method in ("casadi", "chain"))
+    assert ipopt.status is RefineStatus.REFINED and slsqp.status is RefineStatus.REFINED
+    assert ipopt.cost <= slsqp.cost * (1 + 1e-4)
+
+
 @pytest.mark.parametrize("method", METHODS)
 def test_the_other_side_of_a_barrier_when_the_graph_goes_the_wrong_way(method):
     # a narrow box flown across the stencil's few headings: the lattice prices the route

@@ -13,9 +13,12 @@ The first solve costs it as ``|a| + |c|`` (non-negative split parts: smooth, lin
 exact where the duration is free, ``a = 0``, the drift time, or the leg is a pure drift,
 ``c = 0``: the legs of fuel-optimal paths). Where the control set binds, neither is zero
 and ``|a| + |c|`` overstates the cost, which bends the optimum (1.3 % on a uniform-wind
-case). Those legs (:data:`EXACT_GAP_RTOL`) are then costed exactly,
-``sqrt(a^2 + c^2)``, in a second solve from the first's solution (a parameter per leg
-selects the form; the norm is smooth there because both parts are far from zero).
+case). When the first solution has such legs (:data:`EXACT_GAP_RTOL`), a second solve
+from it costs every leg but the drifts exactly, ``sqrt(a^2 + c^2)`` (a parameter per leg
+selects the form; the norm is smooth away from ``v = 0``, which the drifts,
+:data:`DRIFT_RTOL`, keep away from). Costing only the legs that were wrong at the first
+solution is not enough: legs priced right there can bind nearer the optimum (0.36 % short
+on a formula wind).
 
 The wind must be expressible in CasADi: a rigid motion (``WindField.rigid_motion()``:
 the uniform and the rotation winds) or a formula the wind evaluates on other number types
@@ -44,8 +47,11 @@ _CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: IPOPT's convergence tolerance (on the scaled NLP).
 IPOPT_TOL = 1e-8
 #: Fuel: a leg whose ``|a| + |c|`` exceeds ``||v||`` by more than this fraction of the
-#: chain's cost is costed exactly in a second solve (see the module docstring).
+#: chain's cost calls for the second solve (see the module docstring).
 EXACT_GAP_RTOL = 1e-6
+#: Fuel: in the second solve, legs whose ``||v||`` is below this fraction of the mean
+#: leg's keep the ``|a| + |c|`` costing (drifts: the norm is not smooth at 0).
+DRIFT_RTOL = 1e-3
 #: Fuel, exactly costed legs: ``sqrt(a^2 + c^2 + delta^2) - delta`` with this ``delta``
 #: (parts scaled by the domain's extent), which keeps the norm differentiable should a
 #: leg's parts both vanish.
@@ -242,10 +248,11 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
         return first
     a, c = _parts(parts_at, first.z, p)
     gap = np.abs(a) + np.abs(c) - np.hypot(a, c)  # what |a| + |c| overstates, per leg
-    exact = gap > EXACT_GAP_RTOL * float(np.sum(np.abs(a) + np.abs(c)))
-    if not np.any(exact):
+    norm = np.hypot(a, c)
+    if not np.any(gap > EXACT_GAP_RTOL * float(np.sum(norm))):
         return first
-    p[-legs:] = exact  # those legs costed exactly, from the first solution
+    # every leg but the (near) drifts costed exactly, from the first solution
+    p[-legs:] = norm > DRIFT_RTOL * float(np.mean(norm))
     out = solver(x0=out["x"], p=p, lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
     second = _outcome(solver, np.asarray(out["x"]).ravel()[: -4 * legs], first.iterations)
     return second if second.converged else replace(first, iterations=second.iterations)
