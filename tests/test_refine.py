@@ -33,6 +33,7 @@ from windgraph import (
     UniformWind,
 )
 from windgraph.errors import WindgraphError
+from windgraph.model.edge_costs import edge_costs
 from windgraph.offline.roadmap import Roadmap
 from windgraph.optimal import FEASIBILITY_RTOL, path_violation, time_optimal_rotating
 from windgraph.optimal.visibility import circle_bracket, visibility_optimum
@@ -179,6 +180,67 @@ def test_a_pair_the_roadmap_cannot_join_is_refined_from_the_visibility_graph(met
     assert refined.status in (RefineStatus.REFINED, RefineStatus.FALLBACK)
     assert refined.flyable and refined.cost == pytest.approx(optimum, rel=1e-9)
     assert _clear(problem, refined)
+
+
+def test_in_still_air_the_chain_tightens_round_a_circle():
+    # no wind and no Jacobian: no streamline to bow round (the curvature was taken as
+    # infinite, every leg's row inflated to the cap: 0.29 % above the optimum)
+    grid = Grid.from_bounds([[0.0, 100.0], [0.0, 100.0]], (51, 51))
+    circle = Circle((50.0, 50.0), 20.0)
+    problem = Problem(grid, 5.0, UniformWind((0.0, 0.0)), DiskControl(5.0), TimeCost(),
+                      (circle,))
+    start, target = np.array([10.0, 50.0]), np.array([90.0, 50.0])
+    refined = refine_path(problem, _roadmap(problem, target), start, target)
+    low, high = (visibility_optimum(dataclasses.replace(problem, barriers=(polygon,)),
+                                    start, target).cost for polygon in circle_bracket(circle))
+    assert refined.status is RefineStatus.REFINED
+    assert low <= refined.cost <= high * (1 + 2e-4)
+
+
+def test_the_visibility_graph_bends_at_the_corners_of_holes():
+    # a frame with an L-shaped hole: the path inside the hole bends at the hole's corner
+    frame = Polygon.create([[10, 10], [90, 10], [90, 90], [10, 90]],
+                           ([[20, 20], [80, 20], [80, 80], [60, 80], [60, 40], [20, 40]],))
+    grid = Grid.from_bounds([[0.0, 100.0], [0.0, 100.0]], (51, 51))
+    problem = Problem(grid, 5.0, UniformWind((6.0, 5.0)), DiskControl(5.0), TimeCost(),
+                      (frame,))
+    start, target = np.array([25.0, 30.0]), np.array([70.0, 75.0])
+    optimum = visibility_optimum(problem, start, target)
+    np.testing.assert_array_equal(optimum.positions, [start, [60.0, 40.0], target])
+    legs = np.diff(optimum.positions, axis=0)
+    assert optimum.cost == pytest.approx(float(np.sum(edge_costs(
+        legs, np.broadcast_to([6.0, 5.0], legs.shape), problem.control, problem.cost))))
+    # the lattice cannot head inside the wind's cone here; the refinement flies it
+    refined = refine_path(problem, _roadmap(problem, target), start, target)
+    assert refined.cost == pytest.approx(optimum.cost, rel=1e-4) and _clear(problem, refined)
+    assert visibility_optimum(problem, start, start).cost == 0.0
+
+
+def test_an_end_on_a_barriers_side_leaves_it_when_the_roadmap_cannot_join_the_pair():
+    square = Polygon.create([[40, 40], [60, 40], [60, 60], [40, 60]])
+    grid = Grid.from_bounds([[0.0, 100.0], [0.0, 100.0]], (11, 11))
+    problem = Problem(grid, 15.0, UniformWind((8.0, 0.0)), DiskControl(5.0), TimeCost(),
+                      (square,))
+    for start, target in (([60.0, 50.0], [90.0, 70.0]), ([10.0, 20.0], [40.0, 40.0])):
+        refined = refine_path(problem, _roadmap(problem, target), start, target)
+        assert math.isinf(refined.graph_cost)
+        assert refined.cost == pytest.approx(
+            visibility_optimum(problem, start, target).cost, rel=1e-6)
+
+
+def test_half_planes_that_bound_no_open_set_are_no_barrier():
+    # {x2 > 50} and {x2 < 50}: empty (their clipped shape is a line, which broke the
+    # refinement's convex pieces with an AttributeError)
+    empty = HalfPlanes.create([[0.0, 1.0], [0.0, -1.0]], [50.0, -50.0])
+    assert empty.as_polygon(np.array([[0.0, 100.0], [0.0, 100.0]])).is_empty
+    grid = Grid.from_bounds([[0.0, 100.0], [0.0, 100.0]], (21, 21))
+    problem = Problem(grid, 7.5, UniformWind((1.0, 0.0)), DiskControl(5.0), TimeCost(),
+                      (empty,))
+    start, target = np.array([10.0, 10.0]), np.array([90.0, 90.0])
+    refined = refine_path(problem, _roadmap(problem, target), start, target)
+    straight = chain_cost(np.stack([start, target]), problem.wind, problem.control,
+                          problem.cost)
+    assert refined.cost == pytest.approx(straight, rel=1e-6)
 
 
 def test_visibility_oracle_is_the_straight_line_without_barriers():

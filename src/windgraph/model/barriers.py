@@ -171,7 +171,9 @@ class HalfPlanes:
                 [x0 - big * t, x0 + big * t, x0 + big * t + big * n, x0 - big * t + big * n]
             )
             poly = poly.intersection(half)
-        return poly
+        # convex, so a polygon, or (lines that bound no open set: b = -b') a line, a
+        # point or nothing, which hold no point of the open barrier
+        return poly if isinstance(poly, shapely.Polygon) else shapely.Polygon()
 
     def to_dict(self) -> dict:
         return {"kind": "halfplanes", "a": self.a.tolist(), "b": self.b.tolist()}

@@ -51,10 +51,13 @@ class VisibilityPath:
 
 
 def _vertices(barrier: Barrier, bounds) -> NDArray[np.float64]:
-    if isinstance(barrier, Polygon):
-        return np.asarray(barrier.vertices, dtype=float)
+    if isinstance(barrier, Polygon):  # the holes' corners too (a path may bend there)
+        return np.concatenate([np.asarray(ring, dtype=float)
+                               for ring in (barrier.vertices, *barrier.holes)])
     if isinstance(barrier, HalfPlanes):
-        return np.asarray(barrier.as_polygon(bounds).exterior.coords)[:-1]
+        poly = barrier.as_polygon(bounds)
+        return (np.zeros((0, 2)) if poly.is_empty
+                else np.asarray(poly.exterior.coords)[:-1])
     raise WindgraphError(f"visibility graph: barrier {barrier.to_dict()['kind']!r} is not "
                          "polygonal (see circle_bracket)")
 
@@ -81,30 +84,36 @@ def visibility_optimum(problem: Problem, start: ArrayLike, target: ArrayLike
 
 
 def visibility_path(problem: Problem, start: ArrayLike, target: ArrayLike, *,
-                    max_piece: float = np.inf) -> VisibilityPath:
+                    max_piece: float = np.inf, corners: ArrayLike | None = None
+                    ) -> VisibilityPath:
     """The least-cost polyline from ``start`` to ``target`` that bends only at barrier
-    vertices, each straight leg costed by eq. 10 in equal pieces of at most
-    ``max_piece`` (length units), each with the wind at its midpoint.
+    vertices (or at ``corners`` (C, 2), when given; those outside the domain are
+    dropped), each straight leg clear of the open barriers and costed by eq. 10 in equal
+    pieces of at most ``max_piece`` (length units), each with the wind at its midpoint.
 
     In a uniform wind one piece is exact and so is the path (:func:`visibility_optimum`).
     In another wind it is an estimate whose worth is its route: which side of each
     barrier the optimum passes (the refinement's seed of that homotopy class).
-    Barriers must be polygonal (polygons, half-plane sets; see :func:`circle_bracket`);
-    the domain must be convex (a grid's box is).
+    Without ``corners``, barriers must be polygonal (polygons, half-plane sets; see
+    :func:`circle_bracket`); the domain must be convex (a grid's box is).
 
     Returns
     -------
     VisibilityPath
-        ``cost`` inf (and the start alone) when no clear, flyable polyline exists.
+        ``cost`` inf (and the start alone) when no clear, flyable polyline exists; 0 (and
+        the start alone) when the target is the start.
     """
     bounds = problem.grid.bounds
     start = np.asarray(start, dtype=float)
     target = np.asarray(target, dtype=float)
-    verts = [start[None], target[None]]
-    for barrier in problem.barriers:
-        v = _vertices(barrier, bounds)
-        verts.append(v[problem.grid.contains(v)])
-    points = np.concatenate(verts)
+    if np.array_equal(start, target):
+        return VisibilityPath(0.0, start[None].copy())
+    if corners is None:
+        corners = np.concatenate([np.zeros((0, 2)), *(_vertices(barrier, bounds)
+                                                      for barrier in problem.barriers)])
+    corners = np.asarray(corners, dtype=float).reshape(-1, 2)
+    points = np.concatenate([start[None], target[None],
+                             corners[problem.grid.contains(corners)]])
     n = len(points)
     i, j = np.nonzero(~np.eye(n, dtype=bool))
     p, q = points[i], points[j]

@@ -67,14 +67,18 @@ def streamline_bow(wind_at: NDArray[np.float64], jacobian: NDArray[np.float64],
 
     ``kappa = |w x (J w)| / |w|^3`` is the curvature of the streamline through the leg's
     midpoint (``w`` (n, 2) the wind there, ``J`` (n, 2, 2) its Jacobian, ``legs`` (n, 2)
-    the displacements).
+    the displacements). Where the wind vanishes it is taken as infinite (a stagnation
+    point: the streamlines nearby can turn as sharply as they like: the cap) unless the
+    Jacobian vanishes too (a calm: no drift to bow, ``kappa = 0``; the cap there kept a
+    chain in still air from tightening round a barrier, +1.2 %).
     """
     accel = np.einsum("eij,ej->ei", jacobian, wind_at)
     cross = np.abs(wind_at[:, 0] * accel[:, 1] - wind_at[:, 1] * accel[:, 0])
     speed = np.hypot(wind_at[:, 0], wind_at[:, 1])
     length = np.hypot(legs[:, 0], legs[:, 1])
+    calm = ~np.any(jacobian != 0, axis=(1, 2))
     with np.errstate(divide="ignore", invalid="ignore"):
-        kappa = np.where(speed > 0, cross / speed**3, np.inf)
+        kappa = np.where(speed > 0, cross / speed**3, np.where(calm, 0.0, np.inf))
         cap = np.where(length > 0, 4.0 / length, 0.0)
     return np.minimum(kappa, cap) / 8.0
 

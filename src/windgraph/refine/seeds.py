@@ -22,7 +22,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
@@ -274,14 +273,15 @@ def visibility_seed(problem: Problem, start: NDArray[np.float64], target: NDArra
     (no clear, flyable polyline; a barrier that is not a polygon, half-plane set or
     circle; more than :data:`VISIBILITY_MAX_CORNERS` corners).
 
-    The graph is that of the barriers grown by :data:`VISIBILITY_CLEARANCE_RTOL` of the
-    domain's extent (mitred), so that the path's corners lie strictly outside them (the
-    chain must start clear); a circle grows into the polygon of
+    The path bends at the corners of the barriers grown by
+    :data:`VISIBILITY_CLEARANCE_RTOL` of the domain's extent (mitred), strictly outside
+    them (the chain must start clear), and its legs miss the barriers themselves (so that
+    an end on a barrier's side can leave it); a circle grows from the polygon of
     :data:`VISIBILITY_CIRCLE_SIDES` sides circumscribed about it.
     """
     bounds = problem.grid.bounds
     extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
-    grown = []
+    corners = [np.zeros((0, 2))]
     for barrier in problem.barriers:
         if isinstance(barrier, Circle):
             barrier = circle_bracket(barrier, VISIBILITY_CIRCLE_SIDES)[1]
@@ -291,11 +291,11 @@ def visibility_seed(problem: Problem, start: NDArray[np.float64], target: NDArra
                                                   join_style="mitre")
         for part in getattr(shape, "geoms", [shape]):
             if not part.is_empty:
-                grown.append(Polygon.create(np.asarray(part.exterior.coords)[:-1],
-                                            tuple(np.asarray(h.coords)[:-1]
-                                                  for h in part.interiors)))
-    if sum(len(g.vertices) for g in grown) > VISIBILITY_MAX_CORNERS:
+                corners += [np.asarray(ring.coords)[:-1]
+                            for ring in (part.exterior, *part.interiors)]
+    points = np.concatenate(corners)
+    if len(points) > VISIBILITY_MAX_CORNERS:
         return None
-    path = visibility_path(replace(problem, barriers=tuple(grown)), start, target,
-                           max_piece=VISIBILITY_PIECE_RTOL * extent)
+    path = visibility_path(problem, start, target,
+                           max_piece=VISIBILITY_PIECE_RTOL * extent, corners=points)
     return path.positions if np.isfinite(path.cost) else None
