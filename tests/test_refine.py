@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 from conftest import EXAMPLES
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -48,6 +49,7 @@ from windgraph.refine import (
     solver,
 )
 from windgraph.refine.chain import chain_cost, chain_objective
+from windgraph.refine.constraints import convex_pieces
 from windgraph.refine.nlp import ChainNLP, SideRows
 
 OPTIMUM_RTOL = 1e-3  # the 0.1 %
@@ -241,6 +243,23 @@ def test_half_planes_that_bound_no_open_set_are_no_barrier():
     straight = chain_cost(np.stack([start, target]), problem.wind, problem.control,
                           problem.cost)
     assert refined.cost == pytest.approx(straight, rel=1e-6)
+
+
+def test_a_densified_polygon_is_refined_as_its_outline():
+    # a GeoJSON zone's edges come densified (here 1,600 vertices on a square's sides):
+    # one convex piece, not 1,600 triangles (whose NLP took minutes to build), and the
+    # optimum of the square
+    square = [[30, 30], [70, 30], [70, 70], [30, 70]]
+    dense = np.asarray(shapely.segmentize(shapely.Polygon(square), 0.1).exterior.coords)[:-1]
+    grid = Grid.from_bounds([[0.0, 100.0], [0.0, 100.0]], (51, 51))
+    problem = Problem(grid, 5.0, UniformWind((2.0, 1.0)), DiskControl(5.0), TimeCost(),
+                      (Polygon.create(dense),))
+    assert len(dense) == 1600 and len(convex_pieces(problem)) == 1
+    start, target = np.array([10.0, 45.0]), np.array([90.0, 57.0])
+    refined = refine_path(problem, _roadmap(problem, target), start, target)
+    optimum = visibility_optimum(dataclasses.replace(
+        problem, barriers=(Polygon.create(square),)), start, target).cost
+    assert optimum <= refined.cost <= optimum * (1 + 1e-5) and _clear(problem, refined)
 
 
 def test_visibility_oracle_is_the_straight_line_without_barriers():

@@ -32,6 +32,11 @@ from numpy.typing import NDArray
 from ..model.barriers import Circle, HalfPlanes
 from ..model.problem import Problem
 
+#: :func:`outline`: polygons with more vertices than this (all rings) are simplified.
+OUTLINE_MAX_VERTICES = 64
+#: :func:`outline`: the simplification's tolerance (and the growth that covers it), as a
+#: fraction of the domain's extent.
+OUTLINE_RTOL = 1e-6
 #: Relative pad (of the domain's extent) by which the triangles of a non-convex polygon
 #: grow, so that a leg cannot slip along a diagonal shared by two of them.
 TRIANGLE_PAD_RTOL = 1e-6
@@ -91,7 +96,7 @@ def convex_pieces(problem: Problem) -> list[ConvexPiece]:
             out.append(ConvexPiece(None, np.asarray(barrier.center, dtype=float),
                                    float(barrier.radius)))
             continue
-        poly = barrier.as_polygon(bounds)
+        poly = outline(barrier, bounds)
         if poly.is_empty:
             continue
         if isinstance(barrier, HalfPlanes) or poly.equals(poly.convex_hull):
@@ -105,6 +110,26 @@ def convex_pieces(problem: Problem) -> list[ConvexPiece]:
             ring = np.asarray(shapely.orient_polygons(part).exterior.coords)[:-1]
             out.append(ConvexPiece(ring.copy()))
     return out
+
+
+def outline(barrier, bounds: NDArray[np.float64]) -> shapely.Polygon:
+    """The barrier's polygon (clipped to a box round the domain) the chain keeps clear of.
+
+    A polygon of more than :data:`OUTLINE_MAX_VERTICES` vertices (a GeoJSON zone, whose
+    edges are densified for the projection, has thousands) is simplified by
+    :data:`OUTLINE_RTOL` of the domain's extent and grown by as much (mitred): a
+    superset of the barrier with few vertices. Each vertex makes convex pieces, and each
+    piece a row per leg: 2,400 pieces of a densified square with a hole made an NLP that
+    took minutes to build. The other barriers as they are.
+    """
+    poly = barrier.as_polygon(bounds)
+    if isinstance(barrier, HalfPlanes) or poly.is_empty or (
+            len(poly.exterior.coords) + sum(len(h.coords) for h in poly.interiors)
+            <= OUTLINE_MAX_VERTICES):
+        return poly
+    tol = OUTLINE_RTOL * float(np.max(bounds[:, 1] - bounds[:, 0]))
+    grown = poly.simplify(tol, preserve_topology=True).buffer(tol, join_style="mitre")
+    return grown if isinstance(grown, shapely.Polygon) else poly
 
 
 def separating_normals(pieces: list[ConvexPiece], x: NDArray[np.float64]

@@ -34,6 +34,7 @@ from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..optimal.visibility import circle_bracket, visibility_path
 from .chain import chain_cost
+from .constraints import outline
 
 #: Tolerance of :func:`simplify`, as a fraction of the domain's extent.
 SIMPLIFY_RTOL = 0.01
@@ -287,8 +288,8 @@ def visibility_seed(problem: Problem, start: NDArray[np.float64], target: NDArra
             barrier = circle_bracket(barrier, VISIBILITY_CIRCLE_SIDES)[1]
         elif not isinstance(barrier, Polygon | HalfPlanes):
             return None
-        shape = barrier.as_polygon(bounds).buffer(VISIBILITY_CLEARANCE_RTOL * extent,
-                                                  join_style="mitre")
+        shape = outline(barrier, bounds).buffer(VISIBILITY_CLEARANCE_RTOL * extent,
+                                                join_style="mitre")
         for part in getattr(shape, "geoms", [shape]):
             if not part.is_empty:
                 corners += [np.asarray(ring.coords)[:-1]
