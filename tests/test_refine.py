@@ -419,6 +419,16 @@ def test_a_failed_relinearisation_keeps_the_levels_first_solve(monkeypatch):
     assert _clear(problem, refined)
 
 
+def test_a_target_at_the_start_is_reached_without_an_nlp(capfd):
+    # the chain had only zero-length legs: CasADi's NaN warnings on stderr, a failed
+    # solve, and a fallback record for a flight of nothing
+    problem = _oracle_problem(FuelCost())
+    refined = refine_path(problem, _roadmap(problem, START), START, START)
+    assert refined.status is RefineStatus.REFINED and refined.cost == 0.0
+    np.testing.assert_array_equal(refined.positions, [START])
+    assert capfd.readouterr().err == ""
+
+
 def test_unreachable_pair():
     grid = Grid.from_bounds([[0, 100], [0, 100]], (11, 11))
     problem = Problem(grid, 15.0, UniformWind((12.0, 0.0)), DiskControl(5.0), TimeCost())

@@ -240,6 +240,11 @@ def refine_path(
     start_node = int(grid.nearest_node(start))
     target_node = int(grid.nearest_node(target))
     graph_cost = float(roadmap.cost(start_node, target_node))
+    if np.array_equal(start, target):  # nothing to fly (and no leg for an NLP)
+        return RefinedPath(np.zeros(1), start[None].copy(), np.zeros((0, 2)), 0.0,
+                           graph_cost, RefineStatus.REFINED, seed=SeedKind.GRAPH,
+                           method="the start is the target: nothing to fly",
+                           seconds=time.perf_counter() - t0)
     if not math.isfinite(graph_cost):
         return _without_graph_path(problem, start, target, options, t0)
     seed = graph_seed(roadmap, start, target, start_node, target_node)
