@@ -246,7 +246,7 @@ def refine_path(
                            method="the start is the target: nothing to fly",
                            seconds=time.perf_counter() - t0)
     if not math.isfinite(graph_cost):
-        return _without_graph_path(problem, start, target, options, t0)
+        return _without_graph_path(problem, start, target, options, t0, _resume)
     seed = graph_seed(roadmap, start, target, start_node, target_node)
     seed_cost = chain_cost(seed, problem.wind, problem.control, problem.cost)
 
@@ -319,18 +319,19 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
 
 
 def _without_graph_path(problem: Problem, start: NDArray[np.float64],
-                        target: NDArray[np.float64], options: RefineOptions, t0: float
-                        ) -> RefinedPath:
+                        target: NDArray[np.float64], options: RefineOptions, t0: float,
+                        resume: RefinedPath | None = None) -> RefinedPath:
     """A pair the roadmap cannot join: refined from the visibility seed when one exists
     (the lattice's few directions can miss a route the wind allows: a wind faster than
-    the UAV leaves a cone of headings, which a coarse stencil may not reach), else
+    the UAV leaves a cone of headings, which a coarse stencil may not reach), going on
+    from ``resume`` (a coarser refinement of it) when given; else
     :attr:`RefineStatus.UNREACHABLE`."""
     why = "the roadmap has no path for this pair"
     seed = visibility_seed(problem, start, target) if _unsupported(problem) is None else None
     if seed is not None:
         seed_cost = chain_cost(seed, problem.wind, problem.control, problem.cost)
         refined = _refine_seed(problem, seed, SeedKind.VISIBILITY, start, target, options,
-                               math.inf, seed_cost, t0)
+                               math.inf, seed_cost, t0, resume)
         if isinstance(refined, RefinedPath):
             return refined
         reason, prose = refined
