@@ -84,12 +84,14 @@ def visibility_optimum(problem: Problem, start: ArrayLike, target: ArrayLike
 
 
 def visibility_path(problem: Problem, start: ArrayLike, target: ArrayLike, *,
-                    max_piece: float = np.inf, corners: ArrayLike | None = None
-                    ) -> VisibilityPath:
+                    max_piece: float = np.inf, corners: ArrayLike | None = None,
+                    corner_costs: NDArray[np.float64] | None = None) -> VisibilityPath:
     """The least-cost polyline from ``start`` to ``target`` that bends only at barrier
     vertices (or at ``corners`` (C, 2), when given; those outside the domain are
     dropped), each straight leg clear of the open barriers and costed by eq. 10 in equal
     pieces of at most ``max_piece`` (length units), each with the wind at its midpoint.
+    ``corner_costs``: :func:`corner_leg_costs` of those corners (inside the domain), when
+    already known (they serve every pair of a fleet).
 
     In a uniform wind one piece is exact and so is the path (:func:`visibility_optimum`).
     In another wind it is an estimate whose worth is its route: which side of each
@@ -112,15 +114,17 @@ def visibility_path(problem: Problem, start: ArrayLike, target: ArrayLike, *,
         corners = np.concatenate([np.zeros((0, 2)), *(_vertices(barrier, bounds)
                                                       for barrier in problem.barriers)])
     corners = np.asarray(corners, dtype=float).reshape(-1, 2)
-    points = np.concatenate([start[None], target[None],
-                             corners[problem.grid.contains(corners)]])
+    corners = corners[problem.grid.contains(corners)]
+    points = np.concatenate([start[None], target[None], corners])
     n = len(points)
+    costs = np.full((n, n), np.inf)  # costs[a, b]: the leg from point a to point b
+    costs[2:, 2:] = (corner_leg_costs(problem, corners, max_piece) if corner_costs is None
+                     else corner_costs)
+    a, b = np.nonzero(~np.eye(n, dtype=bool) & ((np.arange(n) < 2)[:, None]
+                                                | (np.arange(n) < 2)[None, :]))
+    costs[a, b] = _clear_leg_costs(problem, points[a], points[b], max_piece)
     i, j = np.nonzero(~np.eye(n, dtype=bool))
-    p, q = points[i], points[j]
-    clear = ~any_segment_hits(problem.barriers, p, q) if problem.barriers else np.ones(
-        len(i), dtype=bool)
-    cost = np.full(len(i), np.inf)
-    cost[clear] = _leg_costs(problem, p[clear], q[clear], max_piece)
+    cost = costs[i, j]
     ok = np.isfinite(cost)
     # explicit zeros are edges (a free drift along the wind); nudge them to stay stored
     weights = np.maximum(cost[ok], np.finfo(float).tiny)
@@ -132,6 +136,29 @@ def visibility_path(problem: Problem, start: ArrayLike, target: ArrayLike, *,
     while order[-1] != 0:
         order.append(int(pred[order[-1]]))
     return VisibilityPath(float(dist[1]), points[order[::-1]])
+
+
+def corner_leg_costs(problem: Problem, corners: NDArray[np.float64], max_piece: float
+                     ) -> NDArray[np.float64]:
+    """The legs between ``corners`` (C, 2) as :func:`visibility_path` costs them: (C, C),
+    ``[a, b]`` the leg from corner ``a`` to ``b``, inf on the diagonal and where the leg
+    crosses a barrier or cannot be flown."""
+    c = len(corners)
+    out = np.full((c, c), np.inf)
+    a, b = np.nonzero(~np.eye(c, dtype=bool))
+    out[a, b] = _clear_leg_costs(problem, corners[a], corners[b], max_piece)
+    return out
+
+
+def _clear_leg_costs(problem: Problem, p: NDArray[np.float64], q: NDArray[np.float64],
+                     max_piece: float) -> NDArray[np.float64]:
+    """:func:`_leg_costs` of the legs ``p[e] -> q[e]`` that miss every barrier, inf for
+    the others; shape (E,)."""
+    clear = ~any_segment_hits(problem.barriers, p, q) if problem.barriers else np.ones(
+        len(p), dtype=bool)
+    cost = np.full(len(p), np.inf)
+    cost[clear] = _leg_costs(problem, p[clear], q[clear], max_piece)
+    return cost
 
 
 def _leg_costs(problem: Problem, p: NDArray[np.float64], q: NDArray[np.float64],

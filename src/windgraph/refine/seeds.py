@@ -32,7 +32,7 @@ from ..model.barriers import Circle, HalfPlanes, Polygon, any_segment_hits
 from ..model.edge_costs import edge_costs
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
-from ..optimal.visibility import circle_bracket, visibility_path
+from ..optimal.visibility import circle_bracket, corner_leg_costs, visibility_path
 from .chain import chain_cost
 from .constraints import outline
 
@@ -278,11 +278,28 @@ def visibility_seed(problem: Problem, start: NDArray[np.float64], target: NDArra
     :data:`VISIBILITY_CLEARANCE_RTOL` of the domain's extent (mitred), strictly outside
     them (the chain must start clear), and its legs miss the barriers themselves (so that
     an end on a barrier's side can leave it); a circle grows from the polygon of
-    :data:`VISIBILITY_CIRCLE_SIDES` sides circumscribed about it.
+    :data:`VISIBILITY_CIRCLE_SIDES` sides circumscribed about it. The legs between
+    corners serve every pair of a fleet: they are found once per problem.
     """
+    graph = _corner_graph(problem)
+    if graph is None:
+        return None
+    corners, costs = graph
+    extent = float(np.max(problem.grid.bounds[:, 1] - problem.grid.bounds[:, 0]))
+    path = visibility_path(problem, start, target, max_piece=VISIBILITY_PIECE_RTOL * extent,
+                           corners=corners, corner_costs=costs)
+    return path.positions if np.isfinite(path.cost) else None
+
+
+@lru_cache(maxsize=16)
+def _corner_graph(problem: Problem
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """:func:`visibility_seed`'s corners inside the domain (C, 2) and the costs of the legs
+    between them (C, C) (:func:`~windgraph.optimal.visibility.corner_leg_costs`), both
+    read-only; ``None`` where there is no visibility seed."""
     bounds = problem.grid.bounds
     extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
-    corners = [np.zeros((0, 2))]
+    rings = [np.zeros((0, 2))]
     for barrier in problem.barriers:
         if isinstance(barrier, Circle):
             barrier = circle_bracket(barrier, VISIBILITY_CIRCLE_SIDES)[1]
@@ -292,11 +309,13 @@ def visibility_seed(problem: Problem, start: NDArray[np.float64], target: NDArra
                                                 join_style="mitre")
         for part in getattr(shape, "geoms", [shape]):
             if not part.is_empty:
-                corners += [np.asarray(ring.coords)[:-1]
-                            for ring in (part.exterior, *part.interiors)]
-    points = np.concatenate(corners)
-    if len(points) > VISIBILITY_MAX_CORNERS:
+                rings += [np.asarray(ring.coords)[:-1]
+                          for ring in (part.exterior, *part.interiors)]
+    corners = np.concatenate(rings)
+    if len(corners) > VISIBILITY_MAX_CORNERS:
         return None
-    path = visibility_path(problem, start, target,
-                           max_piece=VISIBILITY_PIECE_RTOL * extent, corners=points)
-    return path.positions if np.isfinite(path.cost) else None
+    corners = corners[problem.grid.contains(corners)]
+    costs = corner_leg_costs(problem, corners, VISIBILITY_PIECE_RTOL * extent)
+    corners.setflags(write=False)
+    costs.setflags(write=False)
+    return corners, costs
