@@ -247,8 +247,8 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
     if not first.converged:
         return first
     a, c = _parts(parts_at, first.z, p)
-    gap = np.abs(a) + np.abs(c) - np.hypot(a, c)  # what |a| + |c| overstates, per leg
     norm = np.hypot(a, c)
+    gap = np.abs(a) + np.abs(c) - norm  # what |a| + |c| overstates, per leg
     if not np.any(gap > EXACT_GAP_RTOL * float(np.sum(norm))):
         return first
     # every leg but the (near) drifts costed exactly, from the first solution
