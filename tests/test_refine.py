@@ -754,3 +754,88 @@ def test_refining_from_several_threads_at_once_neither_hangs_nor_crashes():
             thread.join(timeout=120)
             assert not thread.is_alive()
     assert len(results) == 6 and all(np.array_equal(r, expected) for r in results)
+
+
+# --- the next level's start: legs halved along their flights -------------------------------
+def _fuel_rotation_problem(barriers=()) -> Problem:
+    grid = Grid.from_spacing([[-120, 120], [-120, 120]], 10.0)
+    return Problem(grid, 25.0, RotationWind(0.08), BoxControl((10.0, 10.0)), FuelCost(),
+                   tuple(barriers))
+
+
+def _on_circle(radius: float, angles) -> np.ndarray:
+    angles = np.asarray(angles, dtype=float)
+    return radius * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+
+
+def test_split_along_flow_halves_a_drift_chord_at_its_arc_midpoint():
+    # w = 0.08 (x2, -x1) turns clockwise: a chord between two points of one circle, taken
+    # clockwise, has the midpoint wind's direction, so the midpoint rule prices it as a
+    # free drift. Halved at its midpoint, both halves must be powered; halved on the
+    # circle (the flight's path), both stay free.
+    problem = _fuel_rotation_problem()
+    radius = 80.0
+    x = _on_circle(radius, [1.2, 0.2, -0.9])  # two chords of 1 and 1.1 rad, clockwise
+    wind, control, cost = problem.wind, problem.control, problem.cost
+    assert chain_cost(x, wind, control, cost) == pytest.approx(0.0, abs=1e-9)
+    assert chain_cost(solver.split(x), wind, control, cost) > 1.0
+    halved = solver.split_along_flow(problem, x)
+    np.testing.assert_array_equal(halved[::2], x)
+    np.testing.assert_allclose(halved[1::2], _on_circle(radius, [0.7, -0.35]), atol=1e-6)
+    assert chain_cost(halved, wind, control, cost) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_split_along_flow_is_the_midpoint_split_in_a_uniform_wind():
+    # straight flights: they cross the bisector at the chord's midpoint, no cheaper
+    problem = dataclasses.replace(_fuel_rotation_problem(), wind=UniformWind((3.0, -1.5)))
+    x = np.array([[-50.0, -40.0], [10.0, -35.0], [30.0, 20.0], [-5.0, 60.0]])
+    np.testing.assert_array_equal(solver.split_along_flow(problem, x), solver.split(x))
+
+
+def test_split_along_flow_keeps_the_midpoint_where_the_flight_meets_a_barrier():
+    radius = 80.0
+    arc_midpoint = _on_circle(radius, 0.7)
+    # a disk round the arc's midpoint, clear of the chord (whose sagitta is 9.4 here)
+    problem = _fuel_rotation_problem([Circle(tuple(arc_midpoint), 3.0)])
+    x = _on_circle(radius, [1.2, 0.2])
+    assert not np.any(problem.barriers[0].segment_hits(x[:1], x[1:]))
+    np.testing.assert_array_equal(solver.split_along_flow(problem, x), solver.split(x))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(-110, 110), st.floats(-110, 110)), min_size=2,
+                max_size=9),
+       st.sampled_from([TimeCost(), FuelCost()]))
+def test_split_along_flow_never_costs_more_than_the_midpoint_split(points, cost):
+    # where it moves a new vertex it is because both halves cost less there, and the
+    # halves stay in the domain: the next level starts no dearer than from split()
+    problem = dataclasses.replace(_fuel_rotation_problem(), cost=cost)
+    x = np.asarray(points, dtype=float)
+    halved = solver.split_along_flow(problem, x)
+    np.testing.assert_array_equal(halved[::2], x)
+    assert np.all(problem.grid.contains(halved))
+    by_leg = [chain_cost(halved[2 * k: 2 * k + 3], problem.wind, problem.control, cost)
+              for k in range(len(x) - 1)]
+    at_midpoints = [chain_cost(solver.split(x)[2 * k: 2 * k + 3], problem.wind,
+                               problem.control, cost) for k in range(len(x) - 1)]
+    for ours, theirs in zip(by_leg, at_midpoints, strict=True):
+        assert ours <= theirs or (math.isinf(ours) and math.isinf(theirs))
+
+
+@pytest.mark.needs_casadi
+def test_paper_fuel_levels_start_where_the_coarser_one_ended():
+    # UAV 3 to its target in the paper's fuel example: a 16-leg chain of long drifts.
+    # Halved at the legs' midpoints it cost 64.9 against 12.80, and the 32-leg NLP ended
+    # at 13.72, 7 % above the coarser level (the 64-leg one came back to 12.801)
+    from windgraph.io.scenario import load_scenario
+    from windgraph.optimal import optimal_path
+
+    scenario = load_scenario(EXAMPLES / "fuel_s1.toml")
+    problem, fleet = scenario.problem, scenario.require_fleet()
+    start, target = fleet.starts[2], fleet.targets[2]
+    roadmap = _roadmap(problem, target)
+    refined = refine_path(problem, roadmap, start, target, options=RefineOptions())
+    assert refined.status is RefineStatus.REFINED
+    costs = [cost for _, cost in refined.levels]
+    assert all(finer <= coarser * (1 + 1e-9) for coarser, finer in itertools.pairwise(costs))
+    assert refined.cost <= optimal_path(problem, start, target).cost * (1 + 1e-4)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import enum
 import functools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -58,6 +59,8 @@ FUEL_SMOOTHING_RTOL = 1e-2
 #: Least leg duration, as a fraction of the mean duration (keeps ``T > 0``).
 MIN_DURATION_RTOL = 1e-9
 _ITERATION_LIMIT = 9
+#: :func:`split_along_flow` follows a leg's flight for this many times its duration.
+FLOW_SPLIT_SPAN = 1.5
 
 
 class _Outcome(enum.Enum):
@@ -130,6 +133,105 @@ def split(x: NDArray[np.float64]) -> NDArray[np.float64]:
     out[::2] = x
     out[1::2] = 0.5 * (x[:-1] + x[1:])
     return out
+
+
+def split_along_flow(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The chain ``x`` (K, 2) with every leg split in two, shape (2K - 1, 2): the new
+    vertex of a leg is where its own flight crosses the leg's perpendicular bisector, when
+    that makes the two halves cheaper, else the leg's midpoint (:func:`split`).
+
+    A leg of the chain is flown (eq. 10) for a duration ``T`` under a constant control
+    ``u``; its flight ``p' = w(p) + u`` from the leg's first end, for up to
+    :data:`FLOW_SPLIT_SPAN` times ``T``, is integrated
+    (:func:`scipy.integrate.solve_ivp`) and the crossing found
+    (:func:`scipy.optimize.elementwise.find_root`). Why: the midpoint rule prices a leg
+    by the wind at its midpoint, so a long drift (fuel: ``u = 0``) whose chord has the
+    midpoint wind's direction costs nothing, while its two halves, split at the chord's
+    midpoint, leave the streamline and must be powered: on the paper's fuel example that
+    made the next level start from 5 times the cost it had reached, and the finer NLP
+    ended 7 % above it. On the flight's own path both halves stay (near) drifts. A
+    flight point is used only where both halves stay in the domain and miss every
+    barrier.
+    """
+    chord = split(x)
+    a, b = x[:-1], x[1:]
+    wind, control, cost = problem.wind, problem.control, problem.cost
+    mid = 0.5 * (a + b)
+    leg = solve_segments(b - a, wind(mid), control, cost, mid)
+    flown = (np.isfinite(leg.duration) & (leg.duration > 0)
+             & np.all(np.isfinite(leg.control), axis=1))
+    if not np.any(flown):
+        return chord
+    ks, y = _bisector_crossings(problem, a[flown], b[flown], leg.duration[flown],
+                                leg.control[flown])
+    ks = np.flatnonzero(flown)[ks]
+    if len(ks) == 0:
+        return chord
+
+    def halves(m: NDArray[np.float64]) -> NDArray[np.float64]:
+        first, second = 0.5 * (a[ks] + m), 0.5 * (m + b[ks])
+        return (solve_segments(m - a[ks], wind(first), control, cost, first).cost
+                + solve_segments(b[ks] - m, wind(second), control, cost, second).cost)
+
+    better = halves(y) < halves(chord[2 * ks + 1])
+    if problem.barriers:
+        better &= ~(any_segment_hits(problem.barriers, a[ks], y)
+                    | any_segment_hits(problem.barriers, y, b[ks]))
+    chord[2 * ks[better] + 1] = y[better]
+    return chord
+
+
+def _bisector_crossings(problem: Problem, a: NDArray[np.float64], b: NDArray[np.float64],
+                        duration: NDArray[np.float64], control: NDArray[np.float64]
+                        ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """Where the flights ``p' = w(p) + u_k`` from ``a_k`` cross the perpendicular bisector
+    of ``a_k b_k`` (``a``, ``b``, ``control`` (n, 2), ``duration`` (n,) > 0).
+
+    Returns the legs ``k`` (m,) whose flight crosses it within :data:`FLOW_SPLIT_SPAN`
+    times its duration at a point of the domain, and those points (m, 2).
+    """
+    from scipy.integrate import solve_ivp
+    from scipy.optimize.elementwise import find_root
+
+    n = len(a)
+    bounds = problem.grid.bounds
+    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    mid, along = 0.5 * (a + b), b - a
+    none = np.zeros(0, dtype=np.intp), np.zeros((0, 2))
+
+    def velocity(_s: float, z: NDArray[np.float64]) -> NDArray[np.float64]:
+        # every leg's flight at once, in its own time scale s = t / T; the wind is asked
+        # inside the domain only (a flight that leaves it gives a point outside: unused)
+        p = np.clip(z.reshape(n, 2), bounds[:, 0], bounds[:, 1])
+        return (duration[:, None] * (problem.wind(p) + control)).ravel()
+
+    with np.errstate(all="ignore"):
+        flight = solve_ivp(velocity, (0.0, FLOW_SPLIT_SPAN), a.ravel(), rtol=1e-9,
+                           atol=1e-9 * extent, dense_output=True)
+        if not flight.success:
+            return none
+
+        def at(s: NDArray[np.float64], k: NDArray[np.intp]) -> NDArray[np.float64]:
+            # the flights of legs k (m,) at their times s (m,), shape (m, 2)
+            z = flight.sol(s)  # (2n, m): every flight at every time
+            cols = np.arange(len(k))
+            return np.stack([z[2 * k, cols], z[2 * k + 1, cols]], axis=-1)
+
+        def past_bisector(s: NDArray[np.float64], k: NDArray[Any]) -> NDArray[np.float64]:
+            ki = np.ravel(k).astype(np.intp)
+            p = at(np.ravel(s), ki)
+            return np.sum((p - mid[ki]) * along[ki], axis=-1).reshape(np.shape(s))
+
+        legs = np.arange(n)
+        ks = legs[(past_bisector(np.zeros(n), legs) < 0)
+                  & (past_bisector(np.full(n, FLOW_SPLIT_SPAN), legs) > 0)]
+        if len(ks) == 0:
+            return none
+        root = find_root(past_bisector, (np.zeros(len(ks)), np.full(len(ks), FLOW_SPLIT_SPAN)),
+                         args=(ks,))
+        y = at(root.x, ks)
+    ok = root.success & np.all(np.isfinite(y), axis=1) & problem.grid.contains(y)
+    return ks[ok], y[ok]
 
 
 def _clear(problem: Problem, x: NDArray[np.float64]) -> bool:
@@ -347,7 +449,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
     else:
         levels = list(resume.levels)
         iterations = resume.iterations
-        x, previous = split(resume.vertices), resume.cost
+        x, previous = split_along_flow(problem, resume.vertices), resume.cost
         if 2 * (len(resume.vertices) - 1) > options.max_segments:
             return resume
     limit = np.inf if max_levels is None else max_levels + len(levels)
@@ -370,5 +472,5 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         if self_converged(previous, value, legs, options) or len(levels) >= limit:
             break
         previous = value
-        x = split(x)
+        x = split_along_flow(problem, x)
     return ChainResult(x, value, None, tuple(levels), iterations)
