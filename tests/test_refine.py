@@ -783,6 +783,9 @@ def test_split_along_flow_halves_a_drift_chord_at_its_arc_midpoint():
     np.testing.assert_array_equal(halved[::2], x)
     np.testing.assert_allclose(halved[1::2], _on_circle(radius, [0.7, -0.35]), atol=1e-6)
     assert chain_cost(halved, wind, control, cost) == pytest.approx(0.0, abs=1e-6)
+    # a time cost keeps the midpoints (full airspeed on every leg: second-order gains)
+    timed = dataclasses.replace(problem, cost=TimeCost())
+    np.testing.assert_array_equal(solver.split_along_flow(timed, x), solver.split(x))
 
 
 def test_split_along_flow_is_the_midpoint_split_in_a_uniform_wind():
@@ -839,3 +842,10 @@ def test_paper_fuel_levels_start_where_the_coarser_one_ended():
     costs = [cost for _, cost in refined.levels]
     assert all(finer <= coarser * (1 + 1e-9) for coarser, finer in itertools.pairwise(costs))
     assert refined.cost <= optimal_path(problem, start, target).cost * (1 + 1e-4)
+    # its last doubling gained less than rtol; stopped at 32 legs with an rtol no doubling
+    # meets, or at its first level, it says that it did not converge
+    assert refined.converged and refined.to_dict()["converged"] is True
+    for options in (RefineOptions(max_segments=32, rtol=1e-12),
+                    RefineOptions(max_segments=16)):
+        stopped = refine_path(problem, roadmap, start, target, options=options)
+        assert stopped.status is RefineStatus.REFINED and not stopped.converged

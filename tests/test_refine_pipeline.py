@@ -233,8 +233,10 @@ def test_cli_refine_flag(tmp_path, capsys, plans):
     assert code == 0
     rows = json.loads(out)["assignment"]
     for i, row in enumerate(rows):
-        assert set(row) == set(plain_rows[i]) | {"graph_cost", "refine_status", "refine_reason"}
+        assert set(row) == set(plain_rows[i]) | {"graph_cost", "refine_status", "refine_reason",
+                                                 "refine_converged"}
         path_i = refined.refined[i]
+        assert row["refine_converged"] is path_i.converged is True
         assert row["estimated_cost"] == path_i.cost
         assert row["graph_cost"] == path_i.graph_cost
         assert row["refine_status"] == path_i.status.value
@@ -244,7 +246,8 @@ def test_cli_refine_flag(tmp_path, capsys, plans):
     assert code == 0
     sim = json.loads(out)
     for row, plain_row in zip(sim["uavs"], plain_sim["uavs"], strict=True):
-        assert set(row) == set(plain_row) | {"graph_cost", "refine_status", "refine_reason"}
+        assert set(row) == set(plain_row) | {"graph_cost", "refine_status", "refine_reason",
+                                             "refine_converged"}
         assert row["arrived"]
         np.testing.assert_allclose(row["realised_cost"], row["estimated_cost"],
                                    rtol=FLIGHT_RTOL)
@@ -252,3 +255,14 @@ def test_cli_refine_flag(tmp_path, capsys, plans):
     assert code == 0 and "refinement" in out and "graph cost" in out
     code, out, _ = run(["plan", path, "--refine"], capsys)  # the table, graph cost beside
     assert code == 0 and "on refined costs" in out and rows[0]["refine_status"] in out
+    assert "not converged" not in out
+    # a turning wind and an rtol no doubling meets: every chain stops at max_segments
+    # still gaining, and both the records and the table say so
+    (tmp_path / "stopped").mkdir()
+    stopped = write(tmp_path / "stopped", dict(
+        SCENARIO, wind={"kind": "rotation", "omega": 0.05}, refine=dict(FAST, rtol=1e-12)))
+    code, out, _ = run(["plan", stopped, "--json", "--refine"], capsys)
+    assert code == 0
+    assert [row["refine_converged"] for row in json.loads(out)["assignment"]] == [False] * 2
+    code, out, _ = run(["plan", stopped, "--refine"], capsys)
+    assert code == 0 and out.count("not converged") == 2

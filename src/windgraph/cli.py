@@ -18,7 +18,8 @@
 roadmap, so the off-line part is paid once. ``plan`` and ``simulate`` take ``--refine``:
 every (UAV, target) pair is refined from the graph's route toward the true optimum, the
 targets are assigned on the refined costs and the UAVs fly their refined trajectories
-(JSON records add ``graph_cost``, ``refine_status`` and ``refine_reason``;
+(JSON records add ``graph_cost``, ``refine_status``, ``refine_reason`` and
+``refine_converged``;
 ``estimated_cost`` is then the refined estimate). Errors in the input are reported on one line
 with exit status 2, never a traceback.
 """
@@ -288,7 +289,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def _refine_text(row: dict[str, Any]) -> str:
     graph = row["graph_cost"]
-    why = f" ({row['refine_reason']})" if row["refine_reason"] else ""
+    why = (f" ({row['refine_reason']})" if row["refine_reason"] else
+           "" if row["refine_converged"] or row["refine_status"] != "refined" else
+           " (not converged: raise [refine] max_segments)")
     return f" {_fmt(math.inf if graph is None else graph, 11)} {row['refine_status']}{why}"
 
 

@@ -89,12 +89,22 @@ def _trajectory(problem: Problem, x: NDArray[np.float64]):
 def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
           status: RefineStatus, reason: RefineReason | None, seed: SeedKind | None,
           segments: int, method: str, t0: float,
-          levels: tuple[tuple[int, float], ...] = ()) -> RefinedPath:
+          levels: tuple[tuple[int, float], ...] = (), converged: bool = False
+          ) -> RefinedPath:
     x, times, controls, cost = _trajectory(problem, x)
     return RefinedPath(times=times, positions=x, controls=controls, cost=cost,
                        graph_cost=graph_cost, status=status, reason=reason,
                        seed_cost=seed_cost, seed=seed, segments=segments, method=method,
-                       seconds=time.perf_counter() - t0, levels=levels)
+                       seconds=time.perf_counter() - t0, levels=levels, converged=converged)
+
+
+def _converged(levels: tuple[tuple[int, float], ...], options: RefineOptions) -> bool:
+    """Whether the last of the ``(legs, cost)`` levels changed the cost by less than
+    ``rtol`` (see :attr:`RefinedPath.converged`)."""
+    if len(levels) < 2:
+        return False
+    (_, coarser), (_, finer) = levels[-2:]
+    return bool(abs(coarser - finer) < options.rtol * finer)
 
 
 def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, start,
@@ -244,7 +254,7 @@ def refine_path(
         return RefinedPath(np.zeros(1), start[None].copy(), np.zeros((0, 2)), 0.0,
                            graph_cost, RefineStatus.REFINED, seed=SeedKind.GRAPH,
                            method="the start is the target: nothing to fly",
-                           seconds=time.perf_counter() - t0)
+                           seconds=time.perf_counter() - t0, converged=True)
     if not math.isfinite(graph_cost):
         return _without_graph_path(problem, start, target, options, t0, _resume)
     seed = graph_seed(roadmap, start, target, start_node, target_node)
@@ -311,7 +321,8 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
                 f"the refined path leaves the domain or enters a barrier by {violation:.3g}")
     refined = _path(problem, x, graph_cost=graph_cost, seed_cost=seed_cost,
                     status=RefineStatus.REFINED, reason=None, seed=kind,
-                    segments=len(x) - 1, method=method, t0=t0, levels=best.levels)
+                    segments=len(x) - 1, method=method, t0=t0, levels=best.levels,
+                    converged=_converged(best.levels, options))
     if not refined.cost <= seed_cost:
         return (RefineReason.NOT_BETTER,
                 f"the refined path costs {refined.cost:.6g} > {seed_cost:.6g}")

@@ -26,6 +26,7 @@ except ImportError:  # pragma: no cover - optional
     ThreadpoolController = None
 
 from ..model.barriers import any_segment_hits
+from ..model.costs import TimeCost
 from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from .chain import INFEASIBLE_COST, chain_cost, wind_jacobian
@@ -152,8 +153,15 @@ def split_along_flow(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.flo
     ended 7 % above it. On the flight's own path both halves stay (near) drifts. A
     flight point is used only where both halves stay in the domain and miss every
     barrier.
+
+    A time cost keeps the chord's midpoints: every leg flies at full airspeed, so halving
+    it there changes its time at second order only, and moving vertices off the chord
+    for such gains perturbed the next level's start in a varying wind (one of 40 random
+    scenarios: its 64-leg NLP failed and the pair fell back to its seed, 4 % dearer).
     """
     chord = split(x)
+    if isinstance(problem.cost, TimeCost):
+        return chord
     a, b = x[:-1], x[1:]
     wind, control, cost = problem.wind, problem.control, problem.cost
     mid = 0.5 * (a + b)

@@ -186,6 +186,14 @@ class RefinedPath:
         Wall time of the refinement (s).
     levels : tuple of (int, float)
         ``(legs, cost)`` after each coarse-to-fine level (empty for a fallback).
+    converged : bool
+        Whether the last doubling of the legs changed the cost by less than
+        ``RefineOptions.rtol``. ``False`` where the refinement stopped at
+        ``max_segments`` still gaining (the estimate can then be optimistic: a coarse
+        chain in a strongly varying wind exploits the midpoint rule, and on two of 40
+        random such scenarios 64 legs were still 2 % below the converged cost; raise
+        ``max_segments``), for a chain left at its first level (``refine_pairs``'
+        screening) and for a fallback or an unreachable pair.
     """
 
     times: NDArray[np.float64]
@@ -201,6 +209,7 @@ class RefinedPath:
     method: str = ""
     seconds: float = 0.0
     levels: tuple[tuple[int, float], ...] = ()
+    converged: bool = False
 
     @property
     def duration(self) -> float:
@@ -236,6 +245,7 @@ class RefinedPath:
             "method": self.method,
             "seconds": float(self.seconds),
             "levels": [[int(n), float(c)] for n, c in self.levels],
+            "converged": bool(self.converged),
             "times": self.times.tolist(),
             "positions": self.positions.tolist(),
             "controls": self.controls.tolist(),
