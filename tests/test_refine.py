@@ -788,6 +788,19 @@ def test_split_along_flow_halves_a_drift_chord_at_its_arc_midpoint():
     np.testing.assert_array_equal(solver.split_along_flow(timed, x), solver.split(x))
 
 
+def test_split_along_flow_takes_the_first_crossing_of_a_drift_that_turns_on():
+    # a chord of 3 rad passes near the centre, where the wind is weak: the midpoint rule
+    # gives it 9 times the arc's duration, and its flight turns about 7 times round the
+    # circle within the span searched, crossing the bisector at both of its ends
+    problem = _fuel_rotation_problem()
+    radius = 80.0
+    x = _on_circle(radius, [1.6, -1.4])
+    halved = solver.split_along_flow(problem, x)
+    np.testing.assert_allclose(halved[1], _on_circle(radius, 0.1), atol=1e-6)
+    assert chain_cost(halved, problem.wind, problem.control, problem.cost) == pytest.approx(
+        0.0, abs=1e-6)
+
+
 def test_split_along_flow_is_the_midpoint_split_in_a_uniform_wind():
     # straight flights: they cross the bisector at the chord's midpoint, no cheaper
     problem = dataclasses.replace(_fuel_rotation_problem(), wind=UniformWind((3.0, -1.5)))

@@ -62,6 +62,8 @@ MIN_DURATION_RTOL = 1e-9
 _ITERATION_LIMIT = 9
 #: :func:`split_along_flow` follows a leg's flight for this many times its duration.
 FLOW_SPLIT_SPAN = 1.5
+#: Samples of each flight in which :func:`split_along_flow` looks for its first crossing.
+FLOW_SPLIT_SAMPLES = 64
 
 
 class _Outcome(enum.Enum):
@@ -230,13 +232,17 @@ def _bisector_crossings(problem: Problem, a: NDArray[np.float64], b: NDArray[np.
             p = at(np.ravel(s), ki)
             return np.sum((p - mid[ki]) * along[ki], axis=-1).reshape(np.shape(s))
 
-        legs = np.arange(n)
-        ks = legs[(past_bisector(np.zeros(n), legs) < 0)
-                  & (past_bisector(np.full(n, FLOW_SPLIT_SPAN), legs) > 0)]
+        # the first crossing: a flight can turn past the bisector and back (a chord
+        # across a rotation's centre is a drift of half a turn, its duration twice that)
+        times = np.linspace(0.0, FLOW_SPLIT_SPAN, FLOW_SPLIT_SAMPLES)
+        z = flight.sol(times).reshape(n, 2, -1)  # (n, 2, S)
+        side = np.einsum("nds,nd->ns", z - mid[:, :, None], along)  # (n, S)
+        up = (side[:, :-1] < 0) & (side[:, 1:] >= 0)
+        ks = np.flatnonzero(np.any(up, axis=1))
         if len(ks) == 0:
             return none
-        root = find_root(past_bisector, (np.zeros(len(ks)), np.full(len(ks), FLOW_SPLIT_SPAN)),
-                         args=(ks,))
+        first = np.argmax(up[ks], axis=1)
+        root = find_root(past_bisector, (times[first], times[first + 1]), args=(ks,))
         y = at(root.x, ks)
     ok = root.success & np.all(np.isfinite(y), axis=1) & problem.grid.contains(y)
     return ks[ok], y[ok]
