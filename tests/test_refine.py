@@ -49,7 +49,7 @@ from windgraph.refine import (
     solver,
 )
 from windgraph.refine.chain import chain_cost, chain_objective
-from windgraph.refine.constraints import convex_pieces
+from windgraph.refine.constraints import convex_pieces, outside_pieces
 from windgraph.refine.nlp import ChainNLP, SideRows
 
 OPTIMUM_RTOL = 1e-3  # the 0.1 %
@@ -862,3 +862,49 @@ def test_paper_fuel_levels_start_where_the_coarser_one_ended():
                     RefineOptions(max_segments=16)):
         stopped = refine_path(problem, roadmap, start, target, options=options)
         assert stopped.status is RefineStatus.REFINED and not stopped.converged
+
+
+# --- the domain's edges: a drift along one must not bow out of the domain -----------------
+def test_edges_at_risk_where_a_drift_bows_out_of_the_domain():
+    problem = _fuel_rotation_problem()
+    problem = dataclasses.replace(problem, grid=Grid.from_spacing([[-100, 100], [-100, 100]],
+                                                                  10.0))
+    extent = 200.0
+    # a chord of the circle of radius 110 along the bottom edge, taken clockwise (with
+    # the flow): a free drift by its midpoint wind, whose arc reaches y = -110
+    half = math.sqrt(110.0**2 - 100.0**2)
+    along_edge = np.array([[half, -100.0], [-half, -100.0]])
+    (bottom,) = solver._edges_at_risk(problem, along_edge, extent, 1.0)
+    np.testing.assert_array_equal(bottom.vertices,
+                                  outside_pieces(problem.grid.bounds)[2].vertices)
+    # a chord of the circle of radius 90 below the top edge: its arc bows up to y = 90
+    high = math.sqrt(90.0**2 - 40.0**2)
+    assert solver._edges_at_risk(problem, np.array([[-40.0, high], [40.0, high]]), extent,
+                                 1.0) == []
+
+
+def test_refined_fuel_flight_along_the_domain_edge_stays_in_the_domain():
+    # a turning wind whose free drift circles leave the domain: the chain laid a 103-long
+    # leg along the bottom edge, priced as a free drift by its midpoint wind, while the
+    # drift bowed 17 out of the domain: 2 % below the converged cost at 64 legs, and the
+    # refined flight left the domain by 0.97
+    from windgraph.io.scenario import scenario_from_dict
+    from windgraph.planner import fly, plan_fleet
+
+    raw = {"domain": {"bounds": [[-100, 100], [-100, 100]]},
+           "grid": {"nodes": [21, 21], "radius": 25.0},
+           "wind": {"kind": "expression", "w1": "0.06*x2 + 2", "w2": "-0.06*x1"},
+           "control": {"kind": "disk", "speed": 10.0}, "cost": {"kind": "fuel"},
+           "barrier": [{"kind": "polygon", "vertices": [
+               [-49.851, 13.508], [-55.268, 9.86], [-46.356, 2.933], [-43.593, -2.439],
+               [-41.822, 1.634], [-39.928, 6.308]]}],
+           "fleet": {"starts": [[6.535, 84.491]], "targets": [[-32.11, 77.638]]},
+           "simulation": {"dt": 0.01}}
+    plan = plan_fleet(scenario_from_dict(raw), refine=True)
+    (path,) = plan.refined
+    assert path.status is RefineStatus.REFINED
+    problem = plan.scenario.problem
+    assert solver._edges_at_risk(problem, path.positions, 200.0, 1.0) == []
+    (uav,) = fly(plan).to_dict()["uavs"]
+    assert uav["arrived"] and uav["domain_excursion"] <= 1e-3
+    assert uav["realised_cost"] == pytest.approx(path.cost, rel=1e-3)

@@ -112,6 +112,19 @@ def convex_pieces(problem: Problem) -> list[ConvexPiece]:
     return out
 
 
+def outside_pieces(bounds: NDArray[np.float64]) -> list[ConvexPiece]:
+    """The outside of the domain ``bounds`` (2, 2) as four convex pieces: the strips
+    beyond its edges, each as wide as the domain's extent (every leg inside is nearer
+    its own edge than the strip's far side)."""
+    (lo1, hi1), (lo2, hi2) = np.asarray(bounds, dtype=float)
+    e = float(max(hi1 - lo1, hi2 - lo2))
+    strips = ([[lo1 - e, lo2 - e], [lo1, lo2 - e], [lo1, hi2 + e], [lo1 - e, hi2 + e]],
+              [[hi1, lo2 - e], [hi1 + e, lo2 - e], [hi1 + e, hi2 + e], [hi1, hi2 + e]],
+              [[lo1 - e, lo2 - e], [hi1 + e, lo2 - e], [hi1 + e, lo2], [lo1 - e, lo2]],
+              [[lo1 - e, hi2], [hi1 + e, hi2], [hi1 + e, hi2 + e], [lo1 - e, hi2 + e]])
+    return [ConvexPiece(np.asarray(ring, dtype=float)) for ring in strips]
+
+
 def outline(barrier, bounds: NDArray[np.float64]) -> shapely.Polygon:
     """The barrier's polygon (clipped to a box round the domain) the chain keeps clear of.
 

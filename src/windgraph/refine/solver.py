@@ -30,7 +30,7 @@ from ..model.costs import TimeCost
 from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from .chain import INFEASIBLE_COST, chain_cost, wind_jacobian
-from .constraints import ConvexPiece, separating_normals
+from .constraints import ConvexPiece, outside_pieces, separating_normals
 from .nlp import ChainNLP, SideRows, streamline_bow
 from .types import RefineOptions, RefineReason
 
@@ -48,6 +48,10 @@ ACTIVE_RTOL = 1e-6
 #: SLSQP statuses that mean "converged as far as the precision allows" (0: success;
 #: 8: positive directional derivative in the line search, at the optimum's noise floor).
 _CONVERGED = (0, 8)
+#: A leg whose drift bowed this many times its sagitta would leave the domain gets rows
+#: against the edge (:func:`_edges_at_risk`; the solve can lengthen the leg). A solution
+#: whose drifts leave it at 1 sagitta is solved again with rows against every edge.
+EDGE_RISK_FACTOR = 1.5
 #: Longest leg of a level, in multiples of the chain's mean leg at the level's start.
 MAX_LEG_FACTOR = 3.0
 #: Clearance (fraction of the extent) the IPOPT rows keep from the barriers: IPOPT meets
@@ -321,14 +325,18 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
 
         accepted = False
         rows: SideRows | None = None
+        # the domain's edges where a leg's drift could bow out of it (see _edges_at_risk)
+        level_pieces = pieces + _edges_at_risk(problem, x, extent)
         for attempt in range(2):  # pruned rows first; every row if that crosses
+            if attempt == 1:
+                level_pieces = pieces + outside_pieces(bounds)
             if backend == "casadi":
                 prune = PRUNE_RTOL * extent if attempt == 0 else np.inf
-                solved = _casadi_solve(problem, pieces, x, nlp, z0, lower, upper, options,
-                                       extent, center, prune)
-                break_after = not pieces  # every row is in; retrying cannot help
+                solved = _casadi_solve(problem, level_pieces, x, nlp, z0, lower, upper,
+                                       options, extent, center, prune)
+                break_after = not pieces  # every barrier row is in; retrying cannot help
             else:
-                rows = _rows(problem, pieces, x,
+                rows = _rows(problem, level_pieces, x,
                              PRUNE_RTOL * extent if attempt == 0 else np.inf, extent)
                 solved = _slsqp_solve(nlp, fun, z0, box, cons, rows, options, extent,
                                       center)
@@ -341,20 +349,65 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
                 return x, value, _Outcome.FAILED, status, iterations
             candidate = nlp.vertices(np.clip(z, lower, upper))
             new_value = chain_cost(candidate, wind, control, cost)
-            if _clear(problem, candidate) and new_value < INFEASIBLE_COST:
+            bows_out = attempt == 0 and bool(_edges_at_risk(problem, candidate, extent, 1.0))
+            if _clear(problem, candidate) and new_value < INFEASIBLE_COST and not bows_out:
                 accepted = True
                 break
-            if break_after:
+            if break_after and not bows_out:
                 break
         if not accepted or new_value > value:
             break
         gain = value - new_value
         x, value = candidate, new_value
-        if gain <= RELINEARISE_RTOL * value or not pieces:
+        if gain <= RELINEARISE_RTOL * value or not level_pieces:
             break
-        if np.min(separating_normals(pieces, x)[2]) > ACTIVE_RTOL * extent:
+        if np.min(separating_normals(level_pieces, x)[2]) > ACTIVE_RTOL * extent:
             break
     return x, value, _Outcome.OK, None, iterations
+
+
+def _edges_at_risk(problem: Problem, x: NDArray[np.float64], extent: float,
+                   factor: float = EDGE_RISK_FACTOR) -> list[ConvexPiece]:
+    """The strips beyond the domain's edges (left, right, bottom, top:
+    :func:`~windgraph.refine.constraints.outside_pieces`) that the drift of some leg of
+    the chain ``x`` (K, 2) could reach: the point ``factor`` sagittas ``bow |d|^2``
+    (:func:`~windgraph.refine.nlp.streamline_bow`) from the leg's midpoint, toward the
+    convex side of its streamline, lies beyond the edge.
+
+    The vertices are kept in the domain by bounds; a leg whose drift could leave it gets
+    the barriers' rows against that edge's strip, inflated by the sagitta. A leg along
+    the edge that its midpoint wind priced as a free drift, while the drift bowed out of
+    the domain (17 at the middle of a 103-long leg), made a fuel chain in a turning wind 2 %
+    cheaper at 64 legs than the cost it converges to, and its flight left the domain by
+    0.97. Only the strips at risk get rows: all four made every NLP 2 to 2.5 times slower,
+    and a test by distance alone (a leg nearer the edge than its sagitta) flagged every
+    leg from a start on the edge: twice the solves on the paper's fuel fleet.
+    """
+    bounds = problem.grid.bounds
+    d = np.diff(x, axis=0)
+    mid = 0.5 * (x[:-1] + x[1:])
+    wind = problem.wind(mid)
+    jacobian = wind_jacobian(problem.wind, mid, extent)
+    sag = streamline_bow(wind, jacobian, d) * np.einsum("ij,ij->i", d, d)  # (n,)
+    # the drift bows to the convex side of its streamline, away from the centre of
+    # curvature: -(J w) across w; where that is undefined (a calm, a stagnation point)
+    # both ways
+    accel = np.einsum("eij,ej->ei", jacobian, wind)
+    speed = np.hypot(wind[:, 0], wind[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        along = wind / speed[:, None]
+        across = accel - np.einsum("ei,ei->e", accel, along)[:, None] * along
+        bulge = -across / np.hypot(across[:, 0], across[:, 1])[:, None]
+    sure = np.all(np.isfinite(bulge), axis=1)
+    reach = factor * sag[:, None] + ACTIVE_RTOL * extent
+    out = mid + np.where(sure[:, None], reach * bulge, 0.0)  # (n, 2): the bulge's tip
+    spread = np.where(sure, 0.0, reach[:, 0])[:, None]  # undefined: a disk of that radius
+    risk = [np.any(out[:, 0] - spread[:, 0] < bounds[0, 0]),
+            np.any(out[:, 0] + spread[:, 0] > bounds[0, 1]),
+            np.any(out[:, 1] - spread[:, 0] < bounds[1, 0]),
+            np.any(out[:, 1] + spread[:, 0] > bounds[1, 1])]
+    strips = outside_pieces(bounds)  # left, right, bottom, top: as risk
+    return [strip for strip, r in zip(strips, risk, strict=True) if r]
 
 
 def _slsqp_solve(nlp: ChainNLP, fun, z0, box, cons, rows, options: RefineOptions,

@@ -189,11 +189,10 @@ class RefinedPath:
     converged : bool
         Whether the last doubling of the legs changed the cost by less than
         ``RefineOptions.rtol``. ``False`` where the refinement stopped at
-        ``max_segments`` still gaining (the estimate can then be optimistic: a coarse
-        chain in a strongly varying wind exploits the midpoint rule, and on two of 40
-        random such scenarios 64 legs were still 2 % below the converged cost; raise
-        ``max_segments``), for a chain left at its first level (``refine_pairs``'
-        screening) and for a fallback or an unreachable pair.
+        ``max_segments`` still gaining (a chain in a strongly varying wind converges
+        slowly: its estimate is then as good as that level's; raise ``max_segments``),
+        for a chain left at its first level (``refine_pairs``' screening) and for a
+        fallback or an unreachable pair.
     """
 
     times: NDArray[np.float64]
