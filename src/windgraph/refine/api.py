@@ -30,7 +30,14 @@ from .seeds import (
     simplify,
     visibility_seed,
 )
-from .solver import ChainResult, _clear, optimise_chain, self_converged, subdivide
+from .solver import (
+    ChainResult,
+    _clear,
+    levels_converged,
+    optimise_chain,
+    self_converged,
+    subdivide,
+)
 from .types import (
     RefinedPairs,
     RefinedPath,
@@ -96,15 +103,6 @@ def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
                        graph_cost=graph_cost, status=status, reason=reason,
                        seed_cost=seed_cost, seed=seed, segments=segments, method=method,
                        seconds=time.perf_counter() - t0, levels=levels, converged=converged)
-
-
-def _converged(levels: tuple[tuple[int, float], ...], options: RefineOptions) -> bool:
-    """Whether the last of the ``(legs, cost)`` levels changed the cost by less than
-    ``rtol`` (see :attr:`RefinedPath.converged`)."""
-    if len(levels) < 2:
-        return False
-    (_, coarser), (_, finer) = levels[-2:]
-    return bool(abs(coarser - finer) < options.rtol * finer)
 
 
 def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, start,
@@ -322,7 +320,7 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     refined = _path(problem, x, graph_cost=graph_cost, seed_cost=seed_cost,
                     status=RefineStatus.REFINED, reason=None, seed=kind,
                     segments=len(x) - 1, method=method, t0=t0, levels=best.levels,
-                    converged=_converged(best.levels, options))
+                    converged=levels_converged(best.levels, options))
     if not refined.cost <= seed_cost:
         return (RefineReason.NOT_BETTER,
                 f"the refined path costs {refined.cost:.6g} > {seed_cost:.6g}")

@@ -126,12 +126,26 @@ def subdivide(x: NDArray[np.float64], legs: int) -> NDArray[np.float64]:
     return np.concatenate(out)
 
 
+def _gained_less_than_rtol(previous: float, value: float, options: RefineOptions) -> bool:
+    """Whether a doubling of the legs that went from ``previous`` to ``value`` changed the
+    cost by less than ``rtol``."""
+    return bool(abs(previous - value) < options.rtol * value)
+
+
 def self_converged(previous: float, value: float, legs: int, options: RefineOptions) -> bool:
     """Whether refining stops after a level of ``legs`` legs that went from ``previous``
     to ``value``: the doubling gained less than ``rtol``, or the next would exceed
     ``max_segments``."""
-    return bool(abs(previous - value) < options.rtol * value
-                or 2 * legs > options.max_segments)
+    return _gained_less_than_rtol(previous, value, options) or 2 * legs > options.max_segments
+
+
+def levels_converged(levels: tuple[tuple[int, float], ...], options: RefineOptions) -> bool:
+    """Whether the last of the ``(legs, cost)`` levels gained less than ``rtol`` on the one
+    before (see :attr:`~windgraph.refine.RefinedPath.converged`); ``False`` for one level."""
+    if len(levels) < 2:
+        return False
+    (_, coarser), (_, finer) = levels[-2:]
+    return _gained_less_than_rtol(coarser, finer, options)
 
 
 def split(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -516,9 +530,9 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
     else:
         levels = list(resume.levels)
         iterations = resume.iterations
-        x, previous = split_along_flow(problem, resume.vertices), resume.cost
         if 2 * (len(resume.vertices) - 1) > options.max_segments:
             return resume
+        x, previous = split_along_flow(problem, resume.vertices), resume.cost
     limit = np.inf if max_levels is None else max_levels + len(levels)
     while True:
         x_level = x
