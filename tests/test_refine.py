@@ -419,6 +419,76 @@ def test_a_failed_relinearisation_keeps_the_levels_first_solve(monkeypatch):
     assert _clear(problem, refined)
 
 
+def test_a_finer_level_that_fails_keeps_the_coarser_one(monkeypatch):
+    """The NLP of the second level fails: the path is the first level's chain (split as
+    the second level started), refined but not converged, and says why it stopped (it
+    fell back to the graph path, three times dearer on a formula wind near a stagnation
+    point)."""
+    problem = _oracle_problem(TimeCost())
+    real_level = solver._solve_level
+
+    def level(problem, pieces, x, options, *args):
+        out = real_level(problem, pieces, x, options, *args)
+        if len(x) - 1 > options.initial_segments:
+            return (x, math.inf, solver._Outcome.FAILED, RefineReason.ITERATION_LIMIT, 7)
+        return out
+
+    monkeypatch.setattr(solver, "_solve_level", level)
+    options = RefineOptions(method="chain", initial_segments=8, max_segments=32)
+    refined = refine_path(problem, _roadmap(problem, TARGET), START, TARGET, options=options)
+    assert refined.status is RefineStatus.REFINED and refined.reason is None
+    assert refined.stopped is RefineReason.ITERATION_LIMIT and not refined.converged
+    assert [n for n, _ in refined.levels] == [8]
+    # the 8-leg chain split as the failed level started (uniform wind: the same cost)
+    assert refined.segments == 16 and len(refined.positions) == 17
+    assert refined.cost == pytest.approx(refined.levels[0][1], rel=1e-9)
+    assert refined.cost < refined.seed_cost
+    assert "16 legs did not converge (iteration_limit)" in refined.method
+    assert refined.to_dict()["stopped"] == "iteration_limit"
+    assert _clear(problem, refined)
+
+
+@pytest.mark.needs_casadi
+def test_durations_adrift_in_a_near_calm_are_bounded_when_a_solve_fails(monkeypatch):
+    """A fuel chain through a formula wind's near-calm (a stagnation point of a sine
+    wind): its 32-leg NLP stretched the drifts there to 3,000 times the other legs'
+    durations until the iteration limit. The solve again with every duration at most
+    DURATION_CAP_FACTOR times the chain's converges, and the pair refines to 64 legs."""
+    grid = Grid.from_bounds([[-100, 100], [-100, 100]], (21, 21))
+    wind = ExpressionWind("3.834*sin(x2/57.40)", "3.840*cos(x1/23.87)")
+    polygon = Polygon.create([
+        [50.58701396710267, 31.1185140332694], [57.68156419861984, 35.79381585899142],
+        [49.91102246152384, 45.92372141442348], [34.07284349331339, 39.44875926491589],
+        [48.10101041602003, 13.645837151381677], [52.323349685403585, 29.52933002688373]])
+    problem = Problem(grid, 25.0, wind, DiskControl(10.0), FuelCost(), (polygon,))
+    start = np.array([-17.157213705450744, -31.565330965222223])
+    target = np.array([67.36008070358594, -45.575618599085466])
+    uppers = []
+    real_solve = solver._casadi_solve
+
+    def solve(problem, pieces, x, nlp, z0, lower, upper, *args):
+        out = real_solve(problem, pieces, x, nlp, z0, lower, upper, *args)
+        uppers.append((upper[-nlp.legs:].copy(), float(np.sum(z0[-nlp.legs:])), out[1]))
+        return out
+
+    monkeypatch.setattr(solver, "_casadi_solve", solve)
+    refined = refine_path(problem, _roadmap(problem, target), start, target,
+                          options=RefineOptions(method="casadi"))
+    assert refined.status is RefineStatus.REFINED and refined.stopped is None
+    assert [n for n, _ in refined.levels] == [16, 32, 64]
+    capped = [(upper, total, reason) for upper, total, reason in uppers
+              if np.all(np.isfinite(upper))]
+    assert capped, "no solve was retried with bounded durations"
+    for upper, total, _ in capped:
+        np.testing.assert_allclose(upper, solver.DURATION_CAP_FACTOR * total, rtol=1e-12)
+    # every failed solve is retried bounded, and each bounded retry follows a failure
+    failed = [i for i, (upper, _, reason) in enumerate(uppers)
+              if reason is not None and not np.all(np.isfinite(upper))]
+    assert all(np.all(np.isfinite(uppers[i + 1][0])) for i in failed)
+    assert refined.cost < 0.5 * refined.seed_cost
+    assert path_violation(refined.positions, grid.bounds, problem.barriers) == 0.0
+
+
 def test_a_target_at_the_start_is_reached_without_an_nlp(capfd):
     # the chain had only zero-length legs: CasADi's NaN warnings on stderr, a failed
     # solve, and a fallback record for a flight of nothing

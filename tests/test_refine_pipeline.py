@@ -234,7 +234,8 @@ def test_cli_refine_flag(tmp_path, capsys, plans):
     rows = json.loads(out)["assignment"]
     for i, row in enumerate(rows):
         assert set(row) == set(plain_rows[i]) | {"graph_cost", "refine_status", "refine_reason",
-                                                 "refine_converged"}
+                                                 "refine_converged", "refine_stopped"}
+        assert row["refine_stopped"] is None
         path_i = refined.refined[i]
         assert row["refine_converged"] is path_i.converged is True
         assert row["estimated_cost"] == path_i.cost
@@ -247,7 +248,7 @@ def test_cli_refine_flag(tmp_path, capsys, plans):
     sim = json.loads(out)
     for row, plain_row in zip(sim["uavs"], plain_sim["uavs"], strict=True):
         assert set(row) == set(plain_row) | {"graph_cost", "refine_status", "refine_reason",
-                                             "refine_converged"}
+                                             "refine_converged", "refine_stopped"}
         assert row["arrived"]
         np.testing.assert_allclose(row["realised_cost"], row["estimated_cost"],
                                    rtol=FLIGHT_RTOL)

@@ -18,9 +18,9 @@
 roadmap, so the off-line part is paid once. ``plan`` and ``simulate`` take ``--refine``:
 every (UAV, target) pair is refined from the graph's route toward the true optimum, the
 targets are assigned on the refined costs and the UAVs fly their refined trajectories
-(JSON records add ``graph_cost``, ``refine_status``, ``refine_reason`` and
-``refine_converged``;
-``estimated_cost`` is then the refined estimate). Errors in the input are reported on one line
+(JSON records add ``graph_cost``, ``refine_status``, ``refine_reason``,
+``refine_converged`` and ``refine_stopped``; ``estimated_cost`` is then the refined
+estimate). Errors in the input are reported on one line
 with exit status 2, never a traceback.
 """
 
@@ -291,7 +291,8 @@ def _refine_text(row: dict[str, Any]) -> str:
     graph = row["graph_cost"]
     why = (f" ({row['refine_reason']})" if row["refine_reason"] else
            "" if row["refine_converged"] or row["refine_status"] != "refined" else
-           " (not converged: raise [refine] max_segments)")
+           f" (not converged: the next level's NLP failed, {row['refine_stopped']})"
+           if row["refine_stopped"] else " (not converged: raise [refine] max_segments)")
     return f" {_fmt(math.inf if graph is None else graph, 11)} {row['refine_status']}{why}"
 
 

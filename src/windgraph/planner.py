@@ -131,15 +131,17 @@ class FleetPlan:
         """What a refined plan adds to UAV ``uav``'s JSON record (nothing for a plain one):
         ``graph_cost`` (the roadmap's estimate of the same pair; ``None`` where the roadmap
         has no path, the pair refined from the visibility graph's), ``refine_status`` and
-        ``refine_reason`` (:class:`windgraph.refine.RefineStatus`/``RefineReason`` values)
-        and ``refine_converged`` (:attr:`windgraph.refine.RefinedPath.converged`)."""
+        ``refine_reason`` (:class:`windgraph.refine.RefineStatus`/``RefineReason`` values),
+        ``refine_converged`` (:attr:`windgraph.refine.RefinedPath.converged`) and
+        ``refine_stopped`` (:attr:`windgraph.refine.RefinedPath.stopped`)."""
         if self.refined is None:
             return {}
         path = self.refined[uav]
         return {"graph_cost": _finite_or_none(path.graph_cost),
                 "refine_status": path.status.value,
                 "refine_reason": None if path.reason is None else path.reason.value,
-                "refine_converged": bool(path.converged)}
+                "refine_converged": bool(path.converged),
+                "refine_stopped": None if path.stopped is None else path.stopped.value}
 
     def plot(self, ax=None, **kwargs):
         """Draw the plan on ``ax`` (new axes if None); returns the axes.

@@ -96,13 +96,14 @@ def _trajectory(problem: Problem, x: NDArray[np.float64]):
 def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
           status: RefineStatus, reason: RefineReason | None, seed: SeedKind | None,
           segments: int, method: str, t0: float,
-          levels: tuple[tuple[int, float], ...] = (), converged: bool = False
-          ) -> RefinedPath:
+          levels: tuple[tuple[int, float], ...] = (), converged: bool = False,
+          stopped: RefineReason | None = None) -> RefinedPath:
     x, times, controls, cost = _trajectory(problem, x)
     return RefinedPath(times=times, positions=x, controls=controls, cost=cost,
                        graph_cost=graph_cost, status=status, reason=reason,
                        seed_cost=seed_cost, seed=seed, segments=segments, method=method,
-                       seconds=time.perf_counter() - t0, levels=levels, converged=converged)
+                       seconds=time.perf_counter() - t0, levels=levels, converged=converged,
+                       stopped=stopped)
 
 
 def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, start,
@@ -312,6 +313,10 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     method = (f"elastic chain of eq. 10 legs ({solver}), {len(best.vertices) - 1} legs, seed: "
               f"{kind.value}; levels (legs, cost): "
               + ", ".join(f"({n}, {c:.6g})" for n, c in best.levels))
+    if best.stopped is not None:
+        method += (f"; the NLP at {len(best.vertices) - 1} legs did not converge "
+                   f"({best.stopped.value}): the path is the last level's chain split as "
+                   "that NLP started")
     x = best.vertices
     violation = path_violation(x, bounds, problem.barriers)
     if violation > FEASIBILITY_RTOL * extent:
@@ -320,7 +325,8 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     refined = _path(problem, x, graph_cost=graph_cost, seed_cost=seed_cost,
                     status=RefineStatus.REFINED, reason=None, seed=kind,
                     segments=len(x) - 1, method=method, t0=t0, levels=best.levels,
-                    converged=levels_converged(best.levels, options))
+                    converged=best.stopped is None and levels_converged(best.levels, options),
+                    stopped=best.stopped)
     if not refined.cost <= seed_cost:
         return (RefineReason.NOT_BETTER,
                 f"the refined path costs {refined.cost:.6g} > {seed_cost:.6g}")

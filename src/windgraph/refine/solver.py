@@ -64,6 +64,14 @@ FUEL_SMOOTHING_RTOL = 1e-2
 #: Least leg duration, as a fraction of the mean duration (keeps ``T > 0``).
 MIN_DURATION_RTOL = 1e-9
 _ITERATION_LIMIT = 9
+#: A level whose IPOPT solve fails is solved again with every leg's duration at most this
+#: many times the whole chain's duration at the level's start. In a near calm the
+#: midpoint rule prices a leg's drift as nearly free however long it lasts, and the
+#: durations of such legs wander off along that flat direction (to 3,000 times the
+#: others' on a formula wind near a stagnation point, until the iteration limit). Only a
+#: failed solve gets the bound: on the paper's fuel fleet it changes the paths IPOPT
+#: finds and costs more iterations.
+DURATION_CAP_FACTOR = 3.0
 #: :func:`split_along_flow` follows a leg's flight for this many times its duration.
 FLOW_SPLIT_SPAN = 1.5
 #: Samples of each flight in which :func:`split_along_flow` looks for its first crossing.
@@ -90,7 +98,11 @@ class ChainResult:
     levels : list of (int, float)
         ``(legs, cost)`` after each level.
     iterations : int
-        SLSQP iterations, all solves together.
+        NLP iterations, all solves together.
+    stopped : RefineReason or None
+        Set when a finer level's solve failed after a coarser one succeeded: the chain
+        is then the coarser level's (the last of ``levels``) split as the failed level
+        started from it, and ``cost`` is that split chain's.
     """
 
     vertices: NDArray[np.float64]
@@ -98,6 +110,7 @@ class ChainResult:
     reason: RefineReason | None
     levels: tuple[tuple[int, float], ...]
     iterations: int
+    stopped: RefineReason | None = None
 
 
 def subdivide(x: NDArray[np.float64], legs: int) -> NDArray[np.float64]:
@@ -348,6 +361,13 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
                 prune = PRUNE_RTOL * extent if attempt == 0 else np.inf
                 solved = _casadi_solve(problem, level_pieces, x, nlp, z0, lower, upper,
                                        options, extent, center, prune)
+                if solved[1] not in (None, RefineReason.UNSUPPORTED):
+                    # durations adrift? (see DURATION_CAP_FACTOR)
+                    capped = upper.copy()
+                    capped[-legs:] = DURATION_CAP_FACTOR * float(np.sum(z0[-legs:]))
+                    iterations += solved[2]
+                    solved = _casadi_solve(problem, level_pieces, x, nlp, z0, lower, capped,
+                                           options, extent, center, prune)
                 break_after = not pieces  # every barrier row is in; retrying cannot help
             else:
                 rows = _rows(problem, level_pieces, x,
@@ -527,12 +547,14 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         levels: list[tuple[int, float]] = []
         iterations = 0
         previous = np.inf
+        succeeded = False  # whether some level succeeded
     else:
         levels = list(resume.levels)
         iterations = resume.iterations
         if 2 * (len(resume.vertices) - 1) > options.max_segments:
             return resume
         x, previous = split_along_flow(problem, resume.vertices), resume.cost
+        succeeded = True
     limit = np.inf if max_levels is None else max_levels + len(levels)
     while True:
         x_level = x
@@ -545,11 +567,21 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
                                                           extent, center, "slsqp")
             iterations += nit
         if outcome is _Outcome.FAILED:
+            if succeeded:
+                # a finer level failed: the chain stops at the coarser level, split as
+                # that level was (x_level). The split's cost is the honest one: a coarse
+                # chain in a strongly varying wind prices long legs by their midpoint
+                # winds (a sine wind's 32-leg fuel chain: 4.53, its split 20.2, flown
+                # 21.0), and a split dearer than the seed makes the pair fall back.
+                return ChainResult(x_level, chain_cost(x_level, problem.wind,
+                                                       problem.control, problem.cost),
+                                   None, tuple(levels), iterations, reason)
             return ChainResult(seed, chain_cost(seed, problem.wind, problem.control,
                                                 problem.cost), reason, tuple(levels),
                                iterations)
         legs = len(x) - 1
         levels.append((legs, value))
+        succeeded = True
         if self_converged(previous, value, legs, options) or len(levels) >= limit:
             break
         previous = value

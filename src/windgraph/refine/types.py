@@ -193,6 +193,12 @@ class RefinedPath:
         slowly: its estimate is then as good as that level's; raise ``max_segments``),
         for a chain left at its first level (``refine_pairs``' screening) and for a
         fallback or an unreachable pair.
+    stopped : RefineReason or None
+        Why a refined path stopped short of converging: the NLP of the next level
+        (twice the legs) failed, and the path is the last level's chain split as that
+        NLP started (its ``segments`` legs), costed by eq. 10 (a coarse chain in a
+        strongly varying wind prices its long legs by their midpoint winds; the split
+        is nearer what a flight costs). ``None`` otherwise.
     """
 
     times: NDArray[np.float64]
@@ -209,6 +215,7 @@ class RefinedPath:
     seconds: float = 0.0
     levels: tuple[tuple[int, float], ...] = ()
     converged: bool = False
+    stopped: RefineReason | None = None
 
     @property
     def duration(self) -> float:
@@ -245,6 +252,7 @@ class RefinedPath:
             "seconds": float(self.seconds),
             "levels": [[int(n), float(c)] for n, c in self.levels],
             "converged": bool(self.converged),
+            "stopped": None if self.stopped is None else self.stopped.value,
             "times": self.times.tolist(),
             "positions": self.positions.tolist(),
             "controls": self.controls.tolist(),
