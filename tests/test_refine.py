@@ -34,6 +34,7 @@ from windgraph import (
     UniformWind,
 )
 from windgraph.errors import WindgraphError
+from windgraph.model.barriers import any_segment_hits
 from windgraph.model.edge_costs import edge_costs
 from windgraph.offline.roadmap import Roadmap
 from windgraph.optimal import FEASIBILITY_RTOL, path_violation, time_optimal_rotating
@@ -487,6 +488,33 @@ def test_durations_adrift_in_a_near_calm_are_bounded_when_a_solve_fails(monkeypa
     assert all(np.all(np.isfinite(uppers[i + 1][0])) for i in failed)
     assert refined.cost < 0.5 * refined.seed_cost
     assert path_violation(refined.positions, grid.bounds, problem.barriers) == 0.0
+
+
+def test_respread_gives_bunched_vertices_to_the_longest_legs():
+    """Vertices parked on one point (legs of zero length) go to the longest legs: the
+    count, the ends and every other vertex are kept (one just off a barrier's corner
+    too), no leg is left near zero, and the chain stays clear."""
+    problem = dataclasses.replace(_oracle_problem(FuelCost()),
+                                  barriers=(Polygon.create(U_SHAPE),))
+    corner = np.array([10.0, 15.0])  # a corner of the U (its top right)
+    outside = corner + np.array([0.5, 0.5])
+    x = np.array([[-40.0, 30.0], [-40.0, 30.0], [-20.0, 30.0], [-20.0, 30.0 + 1e-9],
+                  [-20.0, 30.0], [0.0, 30.0], outside, outside + np.array([0.0, 1e-9]),
+                  [20.0, 0.0], [42.0, 22.0]])
+    out = solver.respread(problem, x)
+    assert out.shape == x.shape
+    np.testing.assert_array_equal(out[[0, -1]], x[[0, -1]])
+    lengths = np.hypot(*np.diff(out, axis=0).T)
+    assert lengths.min() > solver.BUNCHED_RTOL * lengths.mean()
+    # the distinct vertices are all still there, the corner's included
+    for v in (x[2], x[5], outside, x[8]):
+        assert np.min(np.hypot(*(out - v).T)) < 1e-8
+    assert not np.any(any_segment_hits(problem.barriers, out[:-1], out[1:]))
+    # the dropped ones went to the longest legs: each added vertex halves a leg
+    added = [v for v in out if np.min(np.hypot(*(x - v).T)) > 1e-6]
+    assert len(added) == 4
+    # a chain with no bunched leg is returned as it is
+    np.testing.assert_array_equal(solver.respread(problem, out), out)
 
 
 def test_a_target_at_the_start_is_reached_without_an_nlp(capfd):

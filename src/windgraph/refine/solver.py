@@ -72,6 +72,8 @@ _ITERATION_LIMIT = 9
 #: failed solve gets the bound: on the paper's fuel fleet it changes the paths IPOPT
 #: finds and costs more iterations.
 DURATION_CAP_FACTOR = 3.0
+#: :func:`respread`: a leg shorter than this fraction of the chain's mean leg is bunched.
+BUNCHED_RTOL = 1e-3
 #: :func:`split_along_flow` follows a leg's flight for this many times its duration.
 FLOW_SPLIT_SPAN = 1.5
 #: Samples of each flight in which :func:`split_along_flow` looks for its first crossing.
@@ -166,6 +168,36 @@ def split(x: NDArray[np.float64]) -> NDArray[np.float64]:
     out = np.empty((2 * len(x) - 1, 2))
     out[::2] = x
     out[1::2] = 0.5 * (x[:-1] + x[1:])
+    return out
+
+
+def respread(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The chain ``x`` (K, 2) with the same number of legs, its near-zero legs (shorter
+    than :data:`BUNCHED_RTOL` of the mean) given to its longest: each interior vertex
+    that ends such a leg is dropped where the leg that replaces it stays clear, and the
+    longest legs are halved, one vertex each, until the count is back.
+
+    An NLP can park several vertices on one point (their legs cost nothing there): a fuel
+    chain past a sine wind's stagnation point left 5 of its 64 vertices on one point and
+    spread the rest over legs up to 30 long, whose midpoint winds say nothing of the
+    diverging flow there. Splitting every leg in two keeps the bunch; this gives the next
+    level its vertices where they are useful.
+    """
+    lengths = np.hypot(*np.diff(x, axis=0).T)
+    short = lengths < BUNCHED_RTOL * float(np.mean(lengths))
+    if not np.any(short[:-1]) or len(x) < 3:
+        return x
+    keep = np.ones(len(x), dtype=bool)
+    last = 0  # the last kept vertex
+    for j in range(1, len(x) - 1):
+        if short[j - 1] and _clear(problem, np.stack([x[last], x[j + 1]])):
+            keep[j] = False  # its leg from the last kept vertex is (near) zero
+        else:
+            last = j
+    out = x[keep]
+    for _ in range(len(x) - len(out)):  # the longest leg halved, one at a time
+        k = int(np.argmax(np.hypot(*np.diff(out, axis=0).T)))
+        out = np.insert(out, k + 1, 0.5 * (out[k] + out[k + 1]), axis=0)
     return out
 
 
@@ -553,7 +585,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         iterations = resume.iterations
         if 2 * (len(resume.vertices) - 1) > options.max_segments:
             return resume
-        x, previous = split_along_flow(problem, resume.vertices), resume.cost
+        x, previous = split_along_flow(problem, respread(problem, resume.vertices)), resume.cost
         succeeded = True
     limit = np.inf if max_levels is None else max_levels + len(levels)
     while True:
@@ -585,5 +617,5 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         if self_converged(previous, value, legs, options) or len(levels) >= limit:
             break
         previous = value
-        x = split_along_flow(problem, x)
+        x = split_along_flow(problem, respread(problem, x))
     return ChainResult(x, value, None, tuple(levels), iterations)
