@@ -899,6 +899,27 @@ def test_split_along_flow_takes_the_first_crossing_of_a_drift_that_turns_on():
         0.0, abs=1e-6)
 
 
+def test_split_along_flow_does_not_follow_a_flight_of_thousands_of_turns(monkeypatch):
+    # a chord through the rotation's centre: its midpoint wind is nearly calm and along
+    # it, so eq. 10 gives it a drift of 40,000 time units (3,200 radians of the
+    # rotation); its flight is not integrated (that took minutes) and the leg is split at
+    # its midpoint, while the drift chord beside it is still split on its flight's path
+    problem = _fuel_rotation_problem()
+    followed = []
+    real = solver._bisector_crossings
+
+    def spy(problem, a, *args):
+        followed.append(a.copy())
+        return real(problem, a, *args)
+
+    monkeypatch.setattr(solver, "_bisector_crossings", spy)
+    x = np.vstack([_on_circle(80.0, [1.2, 0.2]), [[-10.0, 0.01]], [[10.0, 0.01]]])
+    halved = solver.split_along_flow(problem, x)
+    assert len(followed) == 1 and not any(np.allclose(p, [-10.0, 0.01]) for p in followed[0])
+    np.testing.assert_array_equal(halved[5], 0.5 * (x[2] + x[3]))  # the long leg: midpoint
+    np.testing.assert_allclose(halved[1], _on_circle(80.0, 0.7), atol=1e-6)  # the arc
+
+
 def test_split_along_flow_is_the_midpoint_split_in_a_uniform_wind():
     # straight flights: they cross the bisector at the chord's midpoint, no cheaper
     problem = dataclasses.replace(_fuel_rotation_problem(), wind=UniformWind((3.0, -1.5)))

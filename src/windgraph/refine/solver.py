@@ -76,6 +76,13 @@ DURATION_CAP_FACTOR = 3.0
 BUNCHED_RTOL = 1e-3
 #: :func:`split_along_flow` follows a leg's flight for this many times its duration.
 FLOW_SPLIT_SPAN = 1.5
+#: :func:`split_along_flow` follows a leg's flight only where the wind's gradient turns it
+#: by at most this many radians over the leg's duration (``||J|| T``), and splits any
+#: other leg at its midpoint. A chord through a rotation's centre, priced at its midpoint
+#: wind (nearly calm), lasted 120,000 radians of the rotation, and integrating its
+#: flight took 220 s (one paper fuel pair, refined without the screening); a chord of 3
+#: rad passing near the centre, whose flight must be followed, lasts 27.
+FLOW_SPLIT_MAX_TURN = 100.0
 #: Samples of each flight in which :func:`split_along_flow` looks for its first crossing.
 FLOW_SPLIT_SAMPLES = 64
 
@@ -231,8 +238,11 @@ def split_along_flow(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.flo
     wind, control, cost = problem.wind, problem.control, problem.cost
     mid = 0.5 * (a + b)
     leg = solve_segments(b - a, wind(mid), control, cost, mid)
+    extent = float(np.max(problem.grid.bounds[:, 1] - problem.grid.bounds[:, 0]))
+    turn = np.linalg.norm(wind_jacobian(wind, mid, extent), ord=2, axis=(1, 2))
     flown = (np.isfinite(leg.duration) & (leg.duration > 0)
-             & np.all(np.isfinite(leg.control), axis=1))
+             & np.all(np.isfinite(leg.control), axis=1)
+             & (turn * leg.duration <= FLOW_SPLIT_MAX_TURN))
     if not np.any(flown):
         return chord
     ks, y = _bisector_crossings(problem, a[flown], b[flown], leg.duration[flown],
