@@ -517,6 +517,34 @@ def test_respread_gives_bunched_vertices_to_the_longest_legs():
     np.testing.assert_array_equal(solver.respread(problem, out), out)
 
 
+def test_respread_handles_a_bunch_on_the_target_as_one_on_the_start():
+    problem = dataclasses.replace(_oracle_problem(FuelCost()), barriers=())
+    a, b = np.array([-40.0, 0.0]), np.array([40.0, 0.0])
+    for x in (np.array([a, [-20, 0], [0, 0], [20, 0], b, b]),
+              np.array([a, [-20, 0], [0, 0], b, b, b]), np.array([a, b, b])):
+        for chain in (x, x[::-1]):
+            out = solver.respread(problem, chain)
+            assert out.shape == chain.shape
+            np.testing.assert_array_equal(out[[0, -1]], chain[[0, -1]])
+            lengths = np.hypot(*np.diff(out, axis=0).T)
+            assert lengths.min() > solver.BUNCHED_RTOL * lengths.mean()
+
+
+def test_respread_halves_a_drift_chord_along_its_flight():
+    # a free drift round the rotation with one vertex doubled: the vertex it gets back
+    # lies on the flight (as split_along_flow puts it), not at a chord's midpoint (both
+    # halves powered), so the chain and the next level's start stay free
+    problem = _fuel_rotation_problem()
+    wind, control, cost = problem.wind, problem.control, problem.cost
+    x = _on_circle(80.0, np.linspace(1.2, -1.6, 8))
+    x = np.insert(x, 3, x[3], axis=0)
+    assert chain_cost(x, wind, control, cost) == pytest.approx(0.0, abs=1e-9)
+    out = solver.respread(problem, x)
+    assert chain_cost(out, wind, control, cost) == pytest.approx(0.0, abs=1e-6)
+    start = solver.split_along_flow(problem, out)
+    assert chain_cost(start, wind, control, cost) == pytest.approx(0.0, abs=1e-6)
+
+
 def test_a_target_at_the_start_is_reached_without_an_nlp(capfd):
     # the chain had only zero-length legs: CasADi's NaN warnings on stderr, a failed
     # solve, and a fallback record for a flight of nothing
@@ -918,6 +946,18 @@ def test_split_along_flow_does_not_follow_a_flight_of_thousands_of_turns(monkeyp
     assert len(followed) == 1 and not any(np.allclose(p, [-10.0, 0.01]) for p in followed[0])
     np.testing.assert_array_equal(halved[5], 0.5 * (x[2] + x[3]))  # the long leg: midpoint
     np.testing.assert_allclose(halved[1], _on_circle(80.0, 0.7), atol=1e-6)  # the arc
+
+
+def test_split_along_flow_gives_up_a_flight_too_long_to_follow(monkeypatch):
+    # a near calm whose gradient vanishes at the leg's midpoint: the turn test passes, and
+    # eq. 10 gives the leg a drift of 2e5; following its flight took 105 s. The flights are
+    # given up after FLOW_SPLIT_MAX_EVALUATIONS evaluations: the midpoint split
+    grid = Grid.from_spacing([[-120, 120], [-120, 120]], 10.0)
+    wind = ExpressionWind("1e-4 + 1e-3*x2**3", "-1e-3*x1**3")
+    problem = Problem(grid, 25.0, wind, BoxControl((10.0, 10.0)), FuelCost(), ())
+    x = np.array([[-10.0, 0.0], [10.0, 0.0]])
+    monkeypatch.setattr(solver, "FLOW_SPLIT_MAX_EVALUATIONS", 2_000)
+    np.testing.assert_array_equal(solver.split_along_flow(problem, x), solver.split(x))
 
 
 def test_split_along_flow_is_the_midpoint_split_in_a_uniform_wind():

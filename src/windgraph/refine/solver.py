@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import enum
 import functools
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -83,8 +84,18 @@ FLOW_SPLIT_SPAN = 1.5
 #: flight took 220 s (one paper fuel pair, refined without the screening); a chord of 3
 #: rad passing near the centre, whose flight must be followed, lasts 27.
 FLOW_SPLIT_MAX_TURN = 100.0
+#: :func:`split_along_flow` gives up following the flights (every leg is then split at
+#: its midpoint) after this many evaluations of their right-hand side: the turn test
+#: above reads the wind's gradient at a leg's midpoint only, and a near calm whose
+#: gradient vanishes there (``w = (1e-4 + 1e-3 x2^3, -1e-3 x1^3)``) gave a leg a
+#: duration of 2e5 whose flight took 105 s to integrate.
+FLOW_SPLIT_MAX_EVALUATIONS = 20_000
 #: Samples of each flight in which :func:`split_along_flow` looks for its first crossing.
 FLOW_SPLIT_SAMPLES = 64
+
+
+class _FlightTooLong(Exception):
+    """Raised inside :func:`_bisector_crossings`'s integration to stop it."""
 
 
 class _Outcome(enum.Enum):
@@ -181,8 +192,9 @@ def split(x: NDArray[np.float64]) -> NDArray[np.float64]:
 def respread(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
     """The chain ``x`` (K, 2) with the same number of legs, its near-zero legs (shorter
     than :data:`BUNCHED_RTOL` of the mean) given to its longest: each interior vertex
-    that ends such a leg is dropped where the leg that replaces it stays clear, and the
-    longest legs are halved, one vertex each, until the count is back.
+    on the last vertex kept before it (or, at the end, on the target) is dropped where
+    the leg that replaces it stays clear, and the longest legs are halved, one vertex
+    each, until the count is back.
 
     An NLP can park several vertices on one point (their legs cost nothing there): a fuel
     chain past a sine wind's stagnation point left 5 of its 64 vertices on one point and
@@ -190,21 +202,28 @@ def respread(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
     diverging flow there. Splitting every leg in two keeps the bunch; this gives the next
     level its vertices where they are useful.
     """
-    lengths = np.hypot(*np.diff(x, axis=0).T)
-    short = lengths < BUNCHED_RTOL * float(np.mean(lengths))
-    if not np.any(short[:-1]) or len(x) < 3:
+    if len(x) < 3:
         return x
-    keep = np.ones(len(x), dtype=bool)
-    last = 0  # the last kept vertex
+    lengths = np.hypot(*np.diff(x, axis=0).T)
+    tol = BUNCHED_RTOL * float(np.mean(lengths))
+    if not np.any(lengths < tol):
+        return x
+    kept = [0]
     for j in range(1, len(x) - 1):
-        if short[j - 1] and _clear(problem, np.stack([x[last], x[j + 1]])):
-            keep[j] = False  # its leg from the last kept vertex is (near) zero
-        else:
-            last = j
-    out = x[keep]
-    for _ in range(len(x) - len(out)):  # the longest leg halved, one at a time
+        if (math.hypot(*(x[j] - x[kept[-1]])) < tol
+                and _clear(problem, np.stack([x[kept[-1]], x[j + 1]]))):
+            continue  # on the last kept vertex
+        kept.append(j)
+    # a bunch on the target: the kept interior vertices on it go too
+    while (len(kept) > 1 and math.hypot(*(x[-1] - x[kept[-1]])) < tol
+           and _clear(problem, np.stack([x[kept[-2]], x[-1]]))):
+        kept.pop()
+    out = x[[*kept, len(x) - 1]]
+    for _ in range(len(x) - len(out)):  # the longest leg halved, one at a time, where
+        # split_along_flow would halve it (a drift chord halved at its midpoint must be
+        # powered on both halves)
         k = int(np.argmax(np.hypot(*np.diff(out, axis=0).T)))
-        out = np.insert(out, k + 1, 0.5 * (out[k] + out[k + 1]), axis=0)
+        out = np.insert(out, k + 1, split_along_flow(problem, out[k:k + 2])[1], axis=0)
     return out
 
 
@@ -282,15 +301,23 @@ def _bisector_crossings(problem: Problem, a: NDArray[np.float64], b: NDArray[np.
     mid, along = 0.5 * (a + b), b - a
     none = np.zeros(0, dtype=np.intp), np.zeros((0, 2))
 
+    evaluations = [0]
+
     def velocity(_s: float, z: NDArray[np.float64]) -> NDArray[np.float64]:
         # every leg's flight at once, in its own time scale s = t / T; the wind is asked
         # inside the domain only (a flight that leaves it gives a point outside: unused)
+        evaluations[0] += 1
+        if evaluations[0] > FLOW_SPLIT_MAX_EVALUATIONS:
+            raise _FlightTooLong
         p = np.clip(z.reshape(n, 2), bounds[:, 0], bounds[:, 1])
         return (duration[:, None] * (problem.wind(p) + control)).ravel()
 
     with np.errstate(all="ignore"):
-        flight = solve_ivp(velocity, (0.0, FLOW_SPLIT_SPAN), a.ravel(), rtol=1e-9,
-                           atol=1e-9 * extent, dense_output=True)
+        try:
+            flight = solve_ivp(velocity, (0.0, FLOW_SPLIT_SPAN), a.ravel(), rtol=1e-9,
+                               atol=1e-9 * extent, dense_output=True)
+        except _FlightTooLong:
+            return none
         if not flight.success:
             return none
 
