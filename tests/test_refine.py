@@ -440,7 +440,7 @@ def test_a_finer_level_that_fails_keeps_the_coarser_one(monkeypatch):
     assert refined.status is RefineStatus.REFINED and refined.reason is None
     assert refined.stopped is RefineReason.ITERATION_LIMIT and not refined.converged
     assert [n for n, _ in refined.levels] == [8]
-    # the 8-leg chain split as the failed level started (uniform wind: the same cost)
+    # the 8-leg chain split in two (uniform wind: the same cost)
     assert refined.segments == 16 and len(refined.positions) == 17
     assert refined.cost == pytest.approx(refined.levels[0][1], rel=1e-9)
     assert refined.cost < refined.seed_cost
@@ -450,44 +450,37 @@ def test_a_finer_level_that_fails_keeps_the_coarser_one(monkeypatch):
 
 
 @pytest.mark.needs_casadi
-def test_durations_adrift_in_a_near_calm_are_bounded_when_a_solve_fails(monkeypatch):
-    """A fuel chain through a formula wind's near-calm (a stagnation point of a sine
-    wind): its 32-leg NLP stretched the drifts there to 3,000 times the other legs'
-    durations until the iteration limit. The solve again with every duration at most
-    DURATION_CAP_FACTOR times the chain's converges, and the pair refines to 64 legs."""
-    grid = Grid.from_bounds([[-100, 100], [-100, 100]], (21, 21))
-    wind = ExpressionWind("3.834*sin(x2/57.40)", "3.840*cos(x1/23.87)")
-    polygon = Polygon.create([
-        [50.58701396710267, 31.1185140332694], [57.68156419861984, 35.79381585899142],
-        [49.91102246152384, 45.92372141442348], [34.07284349331339, 39.44875926491589],
-        [48.10101041602003, 13.645837151381677], [52.323349685403585, 29.52933002688373]])
-    problem = Problem(grid, 25.0, wind, DiskControl(10.0), FuelCost(), (polygon,))
-    start = np.array([-17.157213705450744, -31.565330965222223])
-    target = np.array([67.36008070358594, -45.575618599085466])
-    uppers = []
+def test_a_failed_ipopt_solve_is_solved_again_with_bounded_durations(monkeypatch):
+    """Near a stagnation point the midpoint rule prices a drift as free however long it
+    lasts, and a 32-leg fuel NLP let 8 durations wander to 3,000 times the others' until
+    the iteration limit. A failed solve is solved again with every duration at most
+    DURATION_CAP_FACTOR times the chain's: here every unbounded solve is made to fail,
+    and the bounded ones refine the pair."""
+    problem = _fuel_rotation_problem()
+    start, target = _on_circle(80.0, 1.2), _on_circle(40.0, -1.0)
+    calls = []
     real_solve = solver._casadi_solve
 
     def solve(problem, pieces, x, nlp, z0, lower, upper, *args):
-        out = real_solve(problem, pieces, x, nlp, z0, lower, upper, *args)
-        uppers.append((upper[-nlp.legs:].copy(), float(np.sum(z0[-nlp.legs:])), out[1]))
-        return out
+        bounded = bool(np.all(np.isfinite(upper[-nlp.legs:])))
+        calls.append((bounded, upper[-nlp.legs:].copy(), float(np.sum(z0[-nlp.legs:]))))
+        if not bounded:
+            return z0, RefineReason.ITERATION_LIMIT, 5
+        return real_solve(problem, pieces, x, nlp, z0, lower, upper, *args)
 
     monkeypatch.setattr(solver, "_casadi_solve", solve)
     refined = refine_path(problem, _roadmap(problem, target), start, target,
                           options=RefineOptions(method="casadi"))
     assert refined.status is RefineStatus.REFINED and refined.stopped is None
-    assert [n for n, _ in refined.levels] == [16, 32, 64]
-    capped = [(upper, total, reason) for upper, total, reason in uppers
-              if np.all(np.isfinite(upper))]
-    assert capped, "no solve was retried with bounded durations"
-    for upper, total, _ in capped:
-        np.testing.assert_allclose(upper, solver.DURATION_CAP_FACTOR * total, rtol=1e-12)
-    # every failed solve is retried bounded, and each bounded retry follows a failure
-    failed = [i for i, (upper, _, reason) in enumerate(uppers)
-              if reason is not None and not np.all(np.isfinite(upper))]
-    assert all(np.all(np.isfinite(uppers[i + 1][0])) for i in failed)
-    assert refined.cost < 0.5 * refined.seed_cost
-    assert path_violation(refined.positions, grid.bounds, problem.barriers) == 0.0
+    assert calls and calls[0][0] is False
+    # every failed (unbounded) solve is followed by its bounded retry
+    for (bounded, _, _), (next_bounded, upper, total) in itertools.pairwise(calls):
+        if not bounded:
+            assert next_bounded
+            np.testing.assert_allclose(upper, solver.DURATION_CAP_FACTOR * total,
+                                       rtol=1e-12)
+    assert refined.cost < refined.seed_cost
+    assert _clear(problem, refined)
 
 
 def test_respread_gives_bunched_vertices_to_the_longest_legs():
@@ -530,19 +523,26 @@ def test_respread_handles_a_bunch_on_the_target_as_one_on_the_start():
             assert lengths.min() > solver.BUNCHED_RTOL * lengths.mean()
 
 
-def test_respread_halves_a_drift_chord_along_its_flight():
-    # a free drift round the rotation with one vertex doubled: the vertex it gets back
-    # lies on the flight (as split_along_flow puts it), not at a chord's midpoint (both
-    # halves powered), so the chain and the next level's start stay free
+def test_the_next_level_starts_from_the_cheaper_of_the_respread_and_plain_splits():
+    # a free drift round the rotation with one vertex doubled: respread halves a drift
+    # chord at its midpoint (both halves powered), so the next level starts from the
+    # plain split along the flights, which stays free
     problem = _fuel_rotation_problem()
     wind, control, cost = problem.wind, problem.control, problem.cost
     x = _on_circle(80.0, np.linspace(1.2, -1.6, 8))
     x = np.insert(x, 3, x[3], axis=0)
     assert chain_cost(x, wind, control, cost) == pytest.approx(0.0, abs=1e-9)
-    out = solver.respread(problem, x)
-    assert chain_cost(out, wind, control, cost) == pytest.approx(0.0, abs=1e-6)
-    start = solver.split_along_flow(problem, out)
+    assert chain_cost(solver.split_along_flow(problem, solver.respread(problem, x)),
+                      wind, control, cost) > 1.0
+    start = solver.next_start(problem, x)
+    np.testing.assert_array_equal(start, solver.split_along_flow(problem, x))
     assert chain_cost(start, wind, control, cost) == pytest.approx(0.0, abs=1e-6)
+    # where respread gains, its split is the start
+    y = np.array([[-60.0, -60.0], [-60.0, -60.0], [0.0, -60.0], [60.0, -60.0]])
+    uniform = dataclasses.replace(problem, wind=UniformWind((3.0, 0.0)))
+    np.testing.assert_array_equal(solver.next_start(uniform, y),
+                                  solver.split_along_flow(uniform,
+                                                          solver.respread(uniform, y)))
 
 
 def test_a_target_at_the_start_is_reached_without_an_nlp(capfd):

@@ -315,8 +315,8 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
               + ", ".join(f"({n}, {c:.6g})" for n, c in best.levels))
     if best.stopped is not None:
         method += (f"; the NLP at {len(best.vertices) - 1} legs did not converge "
-                   f"({best.stopped.value}): the path is the last level's chain split as "
-                   "that NLP started")
+                   f"({best.stopped.value}): the path is the last level's chain split "
+                   "(the cheapest of its splits)")
     x = best.vertices
     violation = path_violation(x, bounds, problem.barriers)
     if violation > FEASIBILITY_RTOL * extent:

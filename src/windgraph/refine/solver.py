@@ -121,8 +121,8 @@ class ChainResult:
         NLP iterations, all solves together.
     stopped : RefineReason or None
         Set when a finer level's solve failed after a coarser one succeeded: the chain
-        is then the coarser level's (the last of ``levels``) split as the failed level
-        started from it, and ``cost`` is that split chain's.
+        is then the coarser level's (the last of ``levels``) split in two (the cheapest
+        split), and ``cost`` is that split chain's.
     """
 
     vertices: NDArray[np.float64]
@@ -193,8 +193,8 @@ def respread(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
     """The chain ``x`` (K, 2) with the same number of legs, its near-zero legs (shorter
     than :data:`BUNCHED_RTOL` of the mean) given to its longest: each interior vertex
     on the last vertex kept before it (or, at the end, on the target) is dropped where
-    the leg that replaces it stays clear, and the longest legs are halved, one vertex
-    each, until the count is back.
+    the leg that replaces it stays clear, and the longest legs are halved at their
+    midpoints, one vertex each, until the count is back (see :func:`next_start`).
 
     An NLP can park several vertices on one point (their legs cost nothing there): a fuel
     chain past a sine wind's stagnation point left 5 of its 64 vertices on one point and
@@ -219,12 +219,25 @@ def respread(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
            and _clear(problem, np.stack([x[kept[-2]], x[-1]]))):
         kept.pop()
     out = x[[*kept, len(x) - 1]]
-    for _ in range(len(x) - len(out)):  # the longest leg halved, one at a time, where
-        # split_along_flow would halve it (a drift chord halved at its midpoint must be
-        # powered on both halves)
+    for _ in range(len(x) - len(out)):  # the longest leg halved, one at a time
         k = int(np.argmax(np.hypot(*np.diff(out, axis=0).T)))
-        out = np.insert(out, k + 1, split_along_flow(problem, out[k:k + 2])[1], axis=0)
+        out = np.insert(out, k + 1, 0.5 * (out[k] + out[k + 1]), axis=0)
     return out
+
+
+def next_start(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The next level's start from the chain ``x`` (K, 2): :func:`split_along_flow` of
+    the :func:`respread` chain, or of ``x`` itself where that costs less (a drift chord
+    that respread halves at its midpoint must be powered on both halves; a chain whose
+    respread start cost 3.19 had a start of 1e-7 without it)."""
+    spread = respread(problem, x)
+    start = split_along_flow(problem, spread)
+    if spread is x:
+        return start
+    plain = split_along_flow(problem, x)
+    cost = functools.partial(chain_cost, wind=problem.wind, control=problem.control,
+                             cost=problem.cost)
+    return plain if cost(plain) < cost(start) else start
 
 
 def split_along_flow(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -616,14 +629,14 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         levels: list[tuple[int, float]] = []
         iterations = 0
         previous = np.inf
-        succeeded = False  # whether some level succeeded
+        solved: NDArray[np.float64] | None = None  # the last level's chain
     else:
         levels = list(resume.levels)
         iterations = resume.iterations
         if 2 * (len(resume.vertices) - 1) > options.max_segments:
             return resume
-        x, previous = split_along_flow(problem, respread(problem, resume.vertices)), resume.cost
-        succeeded = True
+        x, previous = next_start(problem, resume.vertices), resume.cost
+        solved = resume.vertices
     limit = np.inf if max_levels is None else max_levels + len(levels)
     while True:
         x_level = x
@@ -636,23 +649,29 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
                                                           extent, center, "slsqp")
             iterations += nit
         if outcome is _Outcome.FAILED:
-            if succeeded:
-                # a finer level failed: the chain stops at the coarser level, split as
-                # that level was (x_level). The split's cost is the honest one: a coarse
-                # chain in a strongly varying wind prices long legs by their midpoint
-                # winds (a sine wind's 32-leg fuel chain: 4.53, its split 20.2, flown
-                # 21.0), and a split dearer than the seed makes the pair fall back.
-                return ChainResult(x_level, chain_cost(x_level, problem.wind,
-                                                       problem.control, problem.cost),
-                                   None, tuple(levels), iterations, reason)
+            if solved is not None:
+                # a finer level failed: the chain stops at the coarser level, split, and
+                # costed at the finer resolution. The split's cost is the honest one: a
+                # coarse chain in a strongly varying wind prices long legs by their
+                # midpoint winds (a sine wind's 32-leg fuel chain: 4.53, split 20.2,
+                # flown 21.0). Which split is cheapest there depends on the chain (the
+                # same one respread and split along the flights cost 114): the cheapest
+                # of the failed level's start and the plain splits; one dearer than the
+                # seed makes the pair fall back.
+                splits = [x_level, split_along_flow(problem, solved), split(solved)]
+                costs = [chain_cost(c, problem.wind, problem.control, problem.cost)
+                         for c in splits]
+                best = int(np.argmin(costs))
+                return ChainResult(splits[best], costs[best], None, tuple(levels),
+                                   iterations, reason)
             return ChainResult(seed, chain_cost(seed, problem.wind, problem.control,
                                                 problem.cost), reason, tuple(levels),
                                iterations)
         legs = len(x) - 1
         levels.append((legs, value))
-        succeeded = True
+        solved = x
         if self_converged(previous, value, legs, options) or len(levels) >= limit:
             break
         previous = value
-        x = split_along_flow(problem, respread(problem, x))
+        x = next_start(problem, x)
     return ChainResult(x, value, None, tuple(levels), iterations)

@@ -195,10 +195,11 @@ class RefinedPath:
         fallback or an unreachable pair.
     stopped : RefineReason or None
         Why a refined path stopped short of converging: the NLP of the next level
-        (twice the legs) failed, and the path is the last level's chain split as that
-        NLP started (its ``segments`` legs), costed by eq. 10 (a coarse chain in a
-        strongly varying wind prices its long legs by their midpoint winds; the split
-        is nearer what a flight costs). ``None`` otherwise.
+        (twice the legs) failed, and the path is the last level's chain split in two
+        (the cheapest of the failed NLP's start and the plain splits; its ``segments``
+        legs), costed by eq. 10 (a coarse chain in a strongly varying wind prices its
+        long legs by their midpoint winds; the split is nearer what a flight costs).
+        ``None`` otherwise.
     """
 
     times: NDArray[np.float64]
