@@ -523,28 +523,6 @@ def test_respread_handles_a_bunch_on_the_target_as_one_on_the_start():
             assert lengths.min() > solver.BUNCHED_RTOL * lengths.mean()
 
 
-def test_the_next_level_starts_from_the_cheaper_of_the_respread_and_plain_splits():
-    # a free drift round the rotation with one vertex doubled: respread halves a drift
-    # chord at its midpoint (both halves powered), so the next level starts from the
-    # plain split along the flights, which stays free
-    problem = _fuel_rotation_problem()
-    wind, control, cost = problem.wind, problem.control, problem.cost
-    x = _on_circle(80.0, np.linspace(1.2, -1.6, 8))
-    x = np.insert(x, 3, x[3], axis=0)
-    assert chain_cost(x, wind, control, cost) == pytest.approx(0.0, abs=1e-9)
-    assert chain_cost(solver.split_along_flow(problem, solver.respread(problem, x)),
-                      wind, control, cost) > 1.0
-    start = solver.next_start(problem, x)
-    np.testing.assert_array_equal(start, solver.split_along_flow(problem, x))
-    assert chain_cost(start, wind, control, cost) == pytest.approx(0.0, abs=1e-6)
-    # where respread gains, its split is the start
-    y = np.array([[-60.0, -60.0], [-60.0, -60.0], [0.0, -60.0], [60.0, -60.0]])
-    uniform = dataclasses.replace(problem, wind=UniformWind((3.0, 0.0)))
-    np.testing.assert_array_equal(solver.next_start(uniform, y),
-                                  solver.split_along_flow(uniform,
-                                                          solver.respread(uniform, y)))
-
-
 def test_a_target_at_the_start_is_reached_without_an_nlp(capfd):
     # the chain had only zero-length legs: CasADi's NaN warnings on stderr, a failed
     # solve, and a fallback record for a flight of nothing

@@ -194,7 +194,7 @@ def respread(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
     than :data:`BUNCHED_RTOL` of the mean) given to its longest: each interior vertex
     on the last vertex kept before it (or, at the end, on the target) is dropped where
     the leg that replaces it stays clear, and the longest legs are halved at their
-    midpoints, one vertex each, until the count is back (see :func:`next_start`).
+    midpoints, one vertex each, until the count is back.
 
     An NLP can park several vertices on one point (their legs cost nothing there): a fuel
     chain past a sine wind's stagnation point left 5 of its 64 vertices on one point and
@@ -223,21 +223,6 @@ def respread(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
         k = int(np.argmax(np.hypot(*np.diff(out, axis=0).T)))
         out = np.insert(out, k + 1, 0.5 * (out[k] + out[k + 1]), axis=0)
     return out
-
-
-def next_start(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The next level's start from the chain ``x`` (K, 2): :func:`split_along_flow` of
-    the :func:`respread` chain, or of ``x`` itself where that costs less (a drift chord
-    that respread halves at its midpoint must be powered on both halves; a chain whose
-    respread start cost 3.19 had a start of 1e-7 without it)."""
-    spread = respread(problem, x)
-    start = split_along_flow(problem, spread)
-    if spread is x:
-        return start
-    plain = split_along_flow(problem, x)
-    cost = functools.partial(chain_cost, wind=problem.wind, control=problem.control,
-                             cost=problem.cost)
-    return plain if cost(plain) < cost(start) else start
 
 
 def split_along_flow(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -635,7 +620,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         iterations = resume.iterations
         if 2 * (len(resume.vertices) - 1) > options.max_segments:
             return resume
-        x, previous = next_start(problem, resume.vertices), resume.cost
+        x, previous = split_along_flow(problem, respread(problem, resume.vertices)), resume.cost
         solved = resume.vertices
     limit = np.inf if max_levels is None else max_levels + len(levels)
     while True:
@@ -673,5 +658,5 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         if self_converged(previous, value, legs, options) or len(levels) >= limit:
             break
         previous = value
-        x = next_start(problem, x)
+        x = split_along_flow(problem, respread(problem, x))
     return ChainResult(x, value, None, tuple(levels), iterations)
