@@ -225,6 +225,11 @@ def respread(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+def _next_start(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The next level's start from the chain ``x``: respread, then split along the flows."""
+    return split_along_flow(problem, respread(problem, x))
+
+
 def split_along_flow(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
     """The chain ``x`` (K, 2) with every leg split in two, shape (2K - 1, 2): the new
     vertex of a leg is where its own flight crosses the leg's perpendicular bisector, when
@@ -620,7 +625,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         iterations = resume.iterations
         if 2 * (len(resume.vertices) - 1) > options.max_segments:
             return resume
-        x, previous = split_along_flow(problem, respread(problem, resume.vertices)), resume.cost
+        x, previous = _next_start(problem, resume.vertices), resume.cost
         solved = resume.vertices
     limit = np.inf if max_levels is None else max_levels + len(levels)
     while True:
@@ -639,11 +644,13 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
                 # costed at the finer resolution. The split's cost is the honest one: a
                 # coarse chain in a strongly varying wind prices long legs by their
                 # midpoint winds (a sine wind's 32-leg fuel chain: 4.53, split 20.2,
-                # flown 21.0). Which split is cheapest there depends on the chain (the
-                # same one respread and split along the flights cost 114): the cheapest
-                # of the failed level's start and the plain splits; one dearer than the
-                # seed makes the pair fall back.
-                splits = [x_level, split_along_flow(problem, solved), split(solved)]
+                # flown 21.0). Which split is cheapest there depends on the chain: the
+                # cheapest of the failed level's start and the plain splits (the split
+                # along the flights only where respread changed the chain: else it is
+                # the start); one dearer than the seed makes the pair fall back.
+                splits = [x_level, split(solved)]
+                if respread(problem, solved) is not solved:
+                    splits.append(split_along_flow(problem, solved))
                 costs = [chain_cost(c, problem.wind, problem.control, problem.cost)
                          for c in splits]
                 best = int(np.argmin(costs))
@@ -658,5 +665,5 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         if self_converged(previous, value, legs, options) or len(levels) >= limit:
             break
         previous = value
-        x = split_along_flow(problem, respread(problem, x))
+        x = _next_start(problem, x)
     return ChainResult(x, value, None, tuple(levels), iterations)
