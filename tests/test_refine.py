@@ -1045,3 +1045,131 @@ def test_refined_fuel_flight_along_the_domain_edge_stays_in_the_domain():
     (uav,) = fly(plan).to_dict()["uavs"]
     assert uav["arrived"] and uav["domain_excursion"] <= 1e-3
     assert uav["realised_cost"] == pytest.approx(path.cost, rel=1e-3)
+
+
+def _rotation_flight(omega: float, a, u, duration: float) -> np.ndarray:
+    """Closed form of ``p' = omega (x2, -x1) + u`` from ``a`` after ``duration``."""
+    from scipy.linalg import expm
+
+    spin = np.array([[0.0, omega], [-omega, 0.0]])
+    turn = expm(spin * duration)
+    return turn @ a + np.linalg.solve(spin, (turn - np.eye(2)) @ u)
+
+
+def test_leg_flight_misses_match_the_rotations_closed_form():
+    # the drift chord of 1 rad on the circle of radius 80 (clockwise, as the wind turns):
+    # eq. 10 gives it T = 2 tan(1/2) / omega, so its flight turns 2 tan(1/2) = 1.0926 rad
+    # and overshoots the chord's end by 2 R sin(0.0926 / 2) = 7.40; the powered legs'
+    # flights are the rotation's closed form
+    problem = _fuel_rotation_problem()
+    x = np.vstack([_on_circle(80.0, [1.2, 0.2]), [[0.0, -60.0]], [[-70.0, -70.0]]])
+    misses = solver.leg_flight_misses(problem, x)
+    overshoot = 2 * math.tan(0.5) - 1.0
+    assert misses[0] == pytest.approx(2 * 80.0 * math.sin(overshoot / 2), rel=1e-6)
+    mid = 0.5 * (x[:-1] + x[1:])
+    from windgraph.model.edge_costs import solve_segments
+
+    legs = solve_segments(np.diff(x, axis=0), problem.wind(mid), problem.control,
+                          problem.cost, mid)
+    for k in (1, 2):
+        assert 0.08 * legs.duration[k] > solver.FLIGHT_CHECK_TURN  # flown, not skipped
+        end = _rotation_flight(0.08, x[k], legs.control[k], legs.duration[k])
+        assert misses[k] == pytest.approx(np.hypot(*(end - x[k + 1])), rel=1e-6, abs=1e-6)
+    # over the leg's length (at least the mean leg's)
+    lengths = np.hypot(*np.diff(x, axis=0).T)
+    assert solver.flight_miss_ratio(problem, x) == pytest.approx(
+        np.max(misses / np.maximum(lengths, lengths.mean())), rel=1e-12)
+
+
+def test_leg_flight_misses_in_a_uniform_wind_and_on_legs_that_cannot_be_flown():
+    grid = Grid.from_spacing([[-100, 100], [-100, 100]], 10.0)
+    calm_gradient = Problem(grid, 25.0, UniformWind((20.0, 0.0)), BoxControl((10.0, 10.0)),
+                            FuelCost(), ())
+    x = np.array([[-50.0, 0.0], [50.0, 10.0], [90.0, 20.0], [0.0, 20.0]])
+    misses = solver.leg_flight_misses(calm_gradient, x)
+    # a uniform wind is priced exactly (nothing to fly), but the last leg runs against a
+    # wind twice the airspeed: no control flies it
+    np.testing.assert_array_equal(misses[:2], 0.0)
+    assert misses[2] == np.inf
+    # a chord through the rotation's centre, priced at its nearly calm midpoint as a
+    # drift of thousands of radians, is not flown: it is mispriced
+    rotation = _fuel_rotation_problem()
+    through = np.array([[-10.0, 0.01], [10.0, 0.01]])
+    assert solver.leg_flight_misses(rotation, through)[0] == np.inf
+    assert solver.flight_miss_ratio(rotation, through) == np.inf
+    assert solver.flight_miss_ratio(rotation, through[:1]) == 0.0
+
+
+@pytest.mark.needs_casadi
+def test_a_refined_path_whose_legs_fly_elsewhere_falls_back(monkeypatch):
+    """The rotation's fuel path drifts on chords whose flights miss their ends by a few
+    hundredths of a leg (trusted); were that over FLIGHT_MISS_RTOL, the estimate would not
+    be what flying it costs, and the pair falls back to the graph path, saying why."""
+    problem = _rotation_problem(ROT, cost=FuelCost())
+    start, target = np.array([60.0, 0.0]), np.array([-60.0, 20.0])
+    roadmap = _roadmap(problem, target)
+    refined = refine_path(problem, roadmap, start, target)
+    assert refined.status is RefineStatus.REFINED
+    ratio = solver.flight_miss_ratio(problem, refined.positions)
+    assert 0.0 < ratio < solver.FLIGHT_MISS_RTOL
+    monkeypatch.setattr(solver, "FLIGHT_MISS_RTOL", 0.5 * ratio)
+    kept = refine_path(problem, roadmap, start, target)
+    assert kept.status is RefineStatus.FALLBACK and kept.reason is RefineReason.MISPRICED
+    assert kept.cost == kept.seed_cost == pytest.approx(kept.graph_cost)
+    assert "misses its end by" in kept.method
+    assert kept.to_dict()["reason"] == "mispriced"
+
+
+@pytest.mark.needs_casadi
+def test_the_screenings_coarse_chains_are_not_checked_for_mispricing(monkeypatch):
+    # with any miss too much, the pairs refined in full fall back (but those no leg of
+    # which the wind turns enough to be flown), while the screening's coarse chains (not
+    # flown) are not checked: the coarse pass keeps them, and a pair left coarse stays
+    # refined
+    problem = _rotation_problem(ROT, cost=FuelCost(), barriers=(WEDGE,))
+    starts = np.array([[-100.0, -10.0], [60.0, 0.0]])
+    targets = np.array([[90.0, 50.0], [-60.0, 20.0]])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    monkeypatch.setattr(solver, "FLIGHT_MISS_RTOL", 0.0)
+    checked = []
+    real = solver.flight_miss_ratio
+
+    def spy(problem, x):
+        checked.append(len(x) - 1)
+        return real(problem, x)
+
+    monkeypatch.setattr("windgraph.refine.api.flight_miss_ratio", spy)
+    pairs = refine_pairs(problem, roadmap, starts, targets, workers=1)
+    assert checked and min(checked) > RefineOptions().initial_segments
+    for pair, path in pairs.paths.items():
+        if pair in pairs.coarse:
+            assert path.status is RefineStatus.REFINED
+        elif path.status is RefineStatus.REFINED:
+            assert real(problem, path.positions) == 0.0
+        else:
+            assert path.reason is RefineReason.MISPRICED
+    assert any(path.reason is RefineReason.MISPRICED for path in pairs.paths.values())
+
+
+def test_a_mispriced_refinement_of_the_visibility_path_keeps_it_only_if_it_flies(
+        monkeypatch):
+    # the pair of test_a_pair_the_roadmap_cannot_join_is_refined_from_the_visibility_graph
+    # with the flight check made to reject the refined chain (and, second, the
+    # visibility graph's path too): the path kept, or none
+    grid = Grid.from_bounds([[-50, 50], [-50, 50]], (11, 11))
+    problem = Problem(grid, 15.0, UniformWind((-4.7, 7.0)), DiskControl(8.0), FuelCost(), ())
+    start, target = np.array([-28.6, -44.2]), np.array([-15.1, -3.0])
+    roadmap = _roadmap(problem, target)
+
+    def refined_chains_only(problem, x):
+        return 1.0 if len(x) - 1 >= RefineOptions().initial_segments else 0.0
+
+    monkeypatch.setattr("windgraph.refine.api.flight_miss_ratio", refined_chains_only)
+    kept = refine_path(problem, roadmap, start, target)
+    assert math.isinf(kept.graph_cost) and kept.seed is SeedKind.VISIBILITY
+    assert kept.status is RefineStatus.FALLBACK and kept.reason is RefineReason.MISPRICED
+    assert kept.cost == kept.seed_cost and kept.segments == 0
+    monkeypatch.setattr("windgraph.refine.api.flight_miss_ratio", lambda problem, x: 1.0)
+    none = refine_path(problem, roadmap, start, target)
+    assert none.status is RefineStatus.UNREACHABLE and math.isinf(none.cost)
+    assert "misses its end by 1 of the leg" in none.method

@@ -19,6 +19,7 @@ from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..optimal import FEASIBILITY_RTOL, path_violation
 from ..validation import as_point, as_points, check_count, check_type
+from . import solver
 from .chain import chain_cost
 from .constraints import convex_pieces
 from .pool import PairPool, PairTask
@@ -33,6 +34,7 @@ from .seeds import (
 from .solver import (
     ChainResult,
     _clear,
+    flight_miss_ratio,
     levels_converged,
     optimise_chain,
     self_converged,
@@ -201,6 +203,7 @@ def refine_path(
     *,
     options: RefineOptions | None = None,
     _resume: RefinedPath | None = None,
+    _screening: bool = False,
 ) -> RefinedPath:
     """Refine the graph's path from ``start`` to ``target`` into a near-optimal trajectory.
 
@@ -255,7 +258,8 @@ def refine_path(
                            method="the start is the target: nothing to fly",
                            seconds=time.perf_counter() - t0, converged=True)
     if not math.isfinite(graph_cost):
-        return _without_graph_path(problem, start, target, options, t0, _resume)
+        return _without_graph_path(problem, start, target, options, t0, _resume,
+                                   _screening)
     seed = graph_seed(roadmap, start, target, start_node, target_node)
     seed_cost = chain_cost(seed, problem.wind, problem.control, problem.cost)
 
@@ -279,7 +283,7 @@ def refine_path(
     if unsupported is not None:
         return fallback(RefineReason.UNSUPPORTED, unsupported)
     refined = _refine_seed(problem, seed, SeedKind.GRAPH, start, target, options,
-                           graph_cost, seed_cost, t0, _resume)
+                           graph_cost, seed_cost, t0, _resume, _screening)
     if isinstance(refined, RefinedPath):
         return refined
     return fallback(*refined)
@@ -288,10 +292,14 @@ def refine_path(
 def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
                  start: NDArray[np.float64], target: NDArray[np.float64],
                  options: RefineOptions, graph_cost: float, seed_cost: float, t0: float,
-                 resume: RefinedPath | None = None
+                 resume: RefinedPath | None = None, screening: bool = False
                  ) -> RefinedPath | tuple[RefineReason, str]:
     """The refinement of the clear chain ``seed`` (of ``kind``, costing ``seed_cost``;
-    :func:`_grow` adds the other seeds), or why it failed: ``(reason, prose)``."""
+    :func:`_grow` adds the other seeds), or why it failed: ``(reason, prose)``.
+
+    ``screening``: the coarse pass of :func:`refine_pairs`, whose chains are not flown
+    (a coarse chain's long drifts are often mispriced, and the finer levels mend them),
+    so its legs' flights are not checked (:attr:`RefineReason.MISPRICED`)."""
     bounds = problem.grid.bounds
     extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
     pieces = convex_pieces(problem)
@@ -309,9 +317,9 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
         kind, best = grown
     if best.reason is not None:
         return best.reason, f"the chain's NLP solve did not converge ({best.reason.value})"
-    solver = "IPOPT (CasADi)" if backend == "casadi" else "SLSQP"
-    method = (f"elastic chain of eq. 10 legs ({solver}), {len(best.vertices) - 1} legs, seed: "
-              f"{kind.value}; levels (legs, cost): "
+    solver_name = "IPOPT (CasADi)" if backend == "casadi" else "SLSQP"
+    method = (f"elastic chain of eq. 10 legs ({solver_name}), {len(best.vertices) - 1} legs, "
+              f"seed: {kind.value}; levels (legs, cost): "
               + ", ".join(f"({n}, {c:.6g})" for n, c in best.levels))
     if best.stopped is not None:
         method += (f"; the NLP at {len(best.vertices) - 1} legs did not converge "
@@ -322,6 +330,11 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     if violation > FEASIBILITY_RTOL * extent:
         return (RefineReason.CONSTRAINT_VIOLATION,
                 f"the refined path leaves the domain or enters a barrier by {violation:.3g}")
+    miss = 0.0 if screening else flight_miss_ratio(problem, x)
+    if miss > solver.FLIGHT_MISS_RTOL:
+        return (RefineReason.MISPRICED,
+                f"a leg's own flight misses its end by {miss:.3g} of the leg: eq. 10's "
+                "midpoint wind misprices the refined path in this wind")
     refined = _path(problem, x, graph_cost=graph_cost, seed_cost=seed_cost,
                     status=RefineStatus.REFINED, reason=None, seed=kind,
                     segments=len(x) - 1, method=method, t0=t0, levels=best.levels,
@@ -335,7 +348,8 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
 
 def _without_graph_path(problem: Problem, start: NDArray[np.float64],
                         target: NDArray[np.float64], options: RefineOptions, t0: float,
-                        resume: RefinedPath | None = None) -> RefinedPath:
+                        resume: RefinedPath | None = None, screening: bool = False
+                        ) -> RefinedPath:
     """A pair the roadmap cannot join: refined from the visibility seed when one exists
     (the lattice's few directions can miss a route the wind allows: a wind faster than
     the UAV leaves a cone of headings, which a coarse stencil may not reach), going on
@@ -346,11 +360,13 @@ def _without_graph_path(problem: Problem, start: NDArray[np.float64],
     if seed is not None:
         seed_cost = chain_cost(seed, problem.wind, problem.control, problem.cost)
         refined = _refine_seed(problem, seed, SeedKind.VISIBILITY, start, target, options,
-                               math.inf, seed_cost, t0, resume)
+                               math.inf, seed_cost, t0, resume, screening)
         if isinstance(refined, RefinedPath):
             return refined
         reason, prose = refined
-        if reason is RefineReason.NOT_BETTER:  # the seed is clear and flyable: kept
+        if reason is RefineReason.NOT_BETTER or (  # the seed is clear and flyable: kept
+                reason is RefineReason.MISPRICED
+                and flight_miss_ratio(problem, seed) <= solver.FLIGHT_MISS_RTOL):
             return _path(problem, seed, graph_cost=math.inf, seed_cost=seed_cost,
                          status=RefineStatus.FALLBACK, reason=reason,
                          seed=SeedKind.VISIBILITY, segments=0,
@@ -453,7 +469,8 @@ def refine_pairs(
             costs[task.uav, task.target] = path.cost
 
     with PairPool(problem, roadmap, s, t, workers, options) as pool:
-        run([PairTask(i, k, first) for i, k in chosen])  # one NLP per pair
+        run([PairTask(i, k, first, screening=screened)  # one NLP per pair
+             for i, k in chosen])
         if screened:
             # refining a pair changes its cost, and with it the assignments near the best:
             # repeat until every pair such an assignment uses is refined in full

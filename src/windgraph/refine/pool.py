@@ -43,12 +43,14 @@ from .types import RefinedPath, RefineOptions
 
 class PairTask(NamedTuple):
     """One refinement: UAV ``uav`` to target ``target`` with ``options``, going on from
-    ``resume`` (a coarser refinement of the same pair) when given."""
+    ``resume`` (a coarser refinement of the same pair) when given; ``screening``: the
+    coarse pass of :func:`~windgraph.refine.refine_pairs` (its chains are not flown)."""
 
     uav: int
     target: int
     options: RefineOptions
     resume: RefinedPath | None = None
+    screening: bool = False
 
 
 class _Fleet(NamedTuple):
@@ -77,7 +79,7 @@ def _refine(fleet: _Fleet, task: PairTask) -> RefinedPath:
     with _IN_PROCESS:
         return refine_path(fleet.problem, fleet.roadmap, fleet.starts[task.uav],
                            fleet.targets[task.target], options=task.options,
-                           _resume=task.resume)
+                           _resume=task.resume, _screening=task.screening)
 
 
 #: Legs of the chains each problem's pairs were refined at, in any pool of this process.

@@ -94,8 +94,98 @@ FLOW_SPLIT_MAX_EVALUATIONS = 20_000
 FLOW_SPLIT_SAMPLES = 64
 
 
+#: A refined chain is trusted only where each leg's own flight (its eq. 10 control held
+#: for its duration, :func:`leg_flight_misses`) ends within this fraction of the leg's
+#: length (at least the chain's mean leg) of the leg's end. The paper's refined fuel
+#: paths miss by at most 0.035 of a leg; the chains that a formula wind's saddle lets the
+#: NLP misprice (long drifts whose midpoint wind carries them where the wind along them
+#: does not: 64 legs at 11.4 whose flight never arrived) miss by 3 to 5 legs.
+FLIGHT_MISS_RTOL = 0.25
+#: :func:`leg_flight_misses` flies only the legs the wind's gradient turns by more than
+#: this many radians (``||J|| T``, the largest gradient of the leg's ends and midpoint):
+#: below it the midpoint rule's error is about ``turn^2 / 12`` of the leg.
+FLIGHT_CHECK_TURN = 0.25
+
+
 class _FlightTooLong(Exception):
-    """Raised inside :func:`_bisector_crossings`'s integration to stop it."""
+    """Raised inside :func:`_fly_legs`'s integration to stop it."""
+
+
+def _fly_legs(problem: Problem, a: NDArray[np.float64], duration: NDArray[np.float64],
+              control: NDArray[np.float64], span: float):
+    """The flights ``p' = w(p) + u_k`` from ``a_k`` (``a``, ``control`` (n, 2),
+    ``duration`` (n,) > 0), all at once, each in its own time ``s = t / T_k`` over
+    ``[0, span]`` (:func:`scipy.integrate.solve_ivp`, dense output); ``None`` when the
+    integration fails or needs more than :data:`FLOW_SPLIT_MAX_EVALUATIONS` evaluations.
+    The wind is asked inside the domain only (a flight that leaves it is flown on in the
+    wind of the nearest point of the domain)."""
+    from scipy.integrate import solve_ivp
+
+    n = len(a)
+    bounds = problem.grid.bounds
+    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    evaluations = [0]
+
+    def velocity(_s: float, z: NDArray[np.float64]) -> NDArray[np.float64]:
+        evaluations[0] += 1
+        if evaluations[0] > FLOW_SPLIT_MAX_EVALUATIONS:
+            raise _FlightTooLong
+        p = np.clip(z.reshape(n, 2), bounds[:, 0], bounds[:, 1])
+        return (duration[:, None] * (problem.wind(p) + control)).ravel()
+
+    with np.errstate(all="ignore"):
+        try:
+            flight = solve_ivp(velocity, (0.0, span), a.ravel(), rtol=1e-9,
+                               atol=1e-9 * extent, dense_output=True)
+        except _FlightTooLong:
+            return None
+    return flight.sol if flight.success else None
+
+
+def leg_flight_misses(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """How far each leg's own flight ends from the leg's end, shape (n,), length units.
+
+    Eq. 10 prices leg ``k`` of the chain ``x`` (n + 1, 2) as a constant ground velocity
+    with the wind at its midpoint: control ``u_k`` for a duration ``T_k``. Flown in the
+    real wind, ``p' = w(p) + u_k`` from ``x_k`` for ``T_k`` ends near ``x_{k+1}`` when
+    the wind varies little along the leg, and elsewhere when it does not (then the
+    estimate is not what a flight of the chain costs). Only legs the wind turns by more
+    than :data:`FLIGHT_CHECK_TURN` are flown (the others get 0); a leg no admissible
+    control can fly, one turned by more than :data:`FLOW_SPLIT_MAX_TURN`, or flights
+    too long to integrate get ``inf``.
+    """
+    a, b = x[:-1], x[1:]
+    mid = 0.5 * (a + b)
+    leg = solve_segments(b - a, problem.wind(mid), problem.control, problem.cost, mid)
+    extent = float(np.max(problem.grid.bounds[:, 1] - problem.grid.bounds[:, 0]))
+    misses = np.zeros(len(a))
+    flyable = np.isfinite(leg.duration) & np.all(np.isfinite(leg.control), axis=1)
+    misses[~flyable] = np.inf
+    gradient = np.max([np.linalg.norm(wind_jacobian(problem.wind, p, extent), ord=2,
+                                      axis=(1, 2)) for p in (a, mid, b)], axis=0)
+    turn = np.where(flyable, gradient * np.where(flyable, leg.duration, 0.0), 0.0)
+    misses[turn > FLOW_SPLIT_MAX_TURN] = np.inf
+    fly = np.flatnonzero((turn > FLIGHT_CHECK_TURN) & (turn <= FLOW_SPLIT_MAX_TURN))
+    if len(fly):
+        flight = _fly_legs(problem, a[fly], leg.duration[fly], leg.control[fly], 1.0)
+        if flight is None:
+            misses[fly] = np.inf
+        else:
+            end = flight(1.0).reshape(len(fly), 2)
+            misses[fly] = np.hypot(*(end - b[fly]).T)
+    return misses
+
+
+def flight_miss_ratio(problem: Problem, x: NDArray[np.float64]) -> float:
+    """The largest :func:`leg_flight_misses` of the chain ``x`` (K, 2) over its leg's
+    length (at least the chain's mean leg); 0 for a chain of one point."""
+    if len(x) < 2:
+        return 0.0
+    lengths = np.hypot(*np.diff(x, axis=0).T)
+    scale = np.maximum(lengths, float(np.mean(lengths)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = leg_flight_misses(problem, x) / scale
+    return float(np.max(np.where(scale > 0, ratio, 0.0)))
 
 
 class _Outcome(enum.Enum):
@@ -295,38 +385,17 @@ def _bisector_crossings(problem: Problem, a: NDArray[np.float64], b: NDArray[np.
     Returns the legs ``k`` (m,) whose flight crosses it within :data:`FLOW_SPLIT_SPAN`
     times its duration at a point of the domain, and those points (m, 2).
     """
-    from scipy.integrate import solve_ivp
     from scipy.optimize.elementwise import find_root
 
-    n = len(a)
-    bounds = problem.grid.bounds
-    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
     mid, along = 0.5 * (a + b), b - a
     none = np.zeros(0, dtype=np.intp), np.zeros((0, 2))
-
-    evaluations = [0]
-
-    def velocity(_s: float, z: NDArray[np.float64]) -> NDArray[np.float64]:
-        # every leg's flight at once, in its own time scale s = t / T; the wind is asked
-        # inside the domain only (a flight that leaves it gives a point outside: unused)
-        evaluations[0] += 1
-        if evaluations[0] > FLOW_SPLIT_MAX_EVALUATIONS:
-            raise _FlightTooLong
-        p = np.clip(z.reshape(n, 2), bounds[:, 0], bounds[:, 1])
-        return (duration[:, None] * (problem.wind(p) + control)).ravel()
-
+    sol = _fly_legs(problem, a, duration, control, FLOW_SPLIT_SPAN)
+    if sol is None:
+        return none
     with np.errstate(all="ignore"):
-        try:
-            flight = solve_ivp(velocity, (0.0, FLOW_SPLIT_SPAN), a.ravel(), rtol=1e-9,
-                               atol=1e-9 * extent, dense_output=True)
-        except _FlightTooLong:
-            return none
-        if not flight.success:
-            return none
-
         def at(s: NDArray[np.float64], k: NDArray[np.intp]) -> NDArray[np.float64]:
             # the flights of legs k (m,) at their times s (m,), shape (m, 2)
-            z = flight.sol(s)  # (2n, m): every flight at every time
+            z = sol(s)  # (2n, m): every flight at every time
             cols = np.arange(len(k))
             return np.stack([z[2 * k, cols], z[2 * k + 1, cols]], axis=-1)
 
@@ -338,7 +407,7 @@ def _bisector_crossings(problem: Problem, a: NDArray[np.float64], b: NDArray[np.
         # the first crossing: a flight can turn past the bisector and back (a chord
         # across a rotation's centre is a drift of half a turn, its duration twice that)
         times = np.linspace(0.0, FLOW_SPLIT_SPAN, FLOW_SPLIT_SAMPLES)
-        z = flight.sol(times).reshape(n, 2, -1)  # (n, 2, S)
+        z = sol(times).reshape(len(a), 2, -1)  # (n, 2, S)
         side = np.einsum("nds,nd->ns", z - mid[:, :, None], along)  # (n, S)
         up = (side[:, :-1] < 0) & (side[:, 1:] >= 0)
         ks = np.flatnonzero(np.any(up, axis=1))

@@ -50,6 +50,13 @@ class RefineReason(enum.Enum):
     #: The seed itself (the graph path with the exact start and target) crosses a barrier
     #: or has a leg no admissible control can fly.
     SEED_INFEASIBLE = "seed_infeasible"
+    #: The optimised path's estimate is not what flying it costs: a leg's own flight (its
+    #: eq. 10 control held for its duration, in the real wind) misses the leg's end by
+    #: more than ``windgraph.refine.solver.FLIGHT_MISS_RTOL`` of its length. Eq. 10
+    #: prices a leg by the wind at its midpoint, and in a strongly varying wind (near a
+    #: saddle of a formula wind) the NLP can find long drifts that the wind along them
+    #: does not fly.
+    MISPRICED = "mispriced"
 
 
 class SeedKind(enum.Enum):
