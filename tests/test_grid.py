@@ -230,3 +230,8 @@ def test_stencil_matches_brute_force_on_random_grids():
         r = float(rng.uniform(0.5, 3.5) * g.spacing.min())
         got = {tuple(o) for o in g.stencil(r).tolist()}
         assert got == _brute_force_offsets(g, r)
+
+
+def test_extent_is_the_larger_side():
+    assert Grid.from_bounds([[0.0, 4.0], [-1.0, 9.0]], (5, 6)).extent == 10.0
+    assert Grid.from_spacing([[-120, 120], [0, 60]], 10.0).extent == 240.0

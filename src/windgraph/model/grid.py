@@ -119,6 +119,12 @@ class Grid:
         """The paper's mesh size ``s = max(s1, s2)``."""
         return float(self.spacing.max())
 
+    @cached_property
+    def extent(self) -> float:
+        """The domain's larger side, ``max(x1_max - x1_min, x2_max - x2_min)`` (length
+        units): the scale of the relative tolerances."""
+        return float(np.max(self.bounds[:, 1] - self.bounds[:, 0]))
+
     @property
     def lower(self) -> NDArray[np.float64]:
         """``(x1_min, x2_min)``, shape (2,)."""

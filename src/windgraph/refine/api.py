@@ -301,7 +301,7 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     (a coarse chain's long drifts are often mispriced, and the finer levels mend them),
     so its legs' flights are not checked (:attr:`RefineReason.MISPRICED`)."""
     bounds = problem.grid.bounds
-    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    extent = problem.grid.extent
     pieces = convex_pieces(problem)
     backend = _backend(options)
     if resume is not None and resume.status is RefineStatus.REFINED and resume.seed:

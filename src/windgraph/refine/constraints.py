@@ -89,7 +89,7 @@ class ConvexPiece:
 def convex_pieces(problem: Problem) -> list[ConvexPiece]:
     """The problem's barriers as convex pieces (see the module docstring)."""
     bounds = problem.grid.bounds
-    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    extent = problem.grid.extent
     out: list[ConvexPiece] = []
     for barrier in problem.barriers:
         if isinstance(barrier, Circle):

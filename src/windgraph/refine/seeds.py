@@ -216,8 +216,7 @@ def drift_seeds(problem: Problem, start: NDArray[np.float64], target: NDArray[np
     ``a_0 .. a_i, b_j .. b_0``; a candidate's cost is the eq. 10 cost of its drift legs
     (cumulative sums) plus that of the joining leg (all ``samples ** 2`` at once).
     """
-    bounds = problem.grid.bounds
-    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    extent = problem.grid.extent
     probe = problem.grid.coordinates()[:: max(1, problem.grid.n_nodes // 400)]
     speed = float(np.mean(np.hypot(*problem.wind(probe).T)))
     if not speed > 0:
@@ -285,7 +284,7 @@ def visibility_seed(problem: Problem, start: NDArray[np.float64], target: NDArra
     if graph is None:
         return None
     corners, costs = graph
-    extent = float(np.max(problem.grid.bounds[:, 1] - problem.grid.bounds[:, 0]))
+    extent = problem.grid.extent
     path = visibility_path(problem, start, target, max_piece=VISIBILITY_PIECE_RTOL * extent,
                            corners=corners, corner_costs=costs)
     return path.positions if np.isfinite(path.cost) else None
@@ -298,7 +297,7 @@ def _corner_graph(problem: Problem
     between them (C, C) (:func:`~windgraph.optimal.visibility.corner_leg_costs`), both
     read-only; ``None`` where there is no visibility seed."""
     bounds = problem.grid.bounds
-    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    extent = problem.grid.extent
     rings = [np.zeros((0, 2))]
     for barrier in problem.barriers:
         if isinstance(barrier, Circle):

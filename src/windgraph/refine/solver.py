@@ -123,7 +123,7 @@ def _fly_legs(problem: Problem, a: NDArray[np.float64], duration: NDArray[np.flo
 
     n = len(a)
     bounds = problem.grid.bounds
-    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    extent = problem.grid.extent
     evaluations = [0]
 
     def velocity(_s: float, z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -157,7 +157,7 @@ def leg_flight_misses(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.fl
     a, b = x[:-1], x[1:]
     mid = 0.5 * (a + b)
     leg = solve_segments(b - a, problem.wind(mid), problem.control, problem.cost, mid)
-    extent = float(np.max(problem.grid.bounds[:, 1] - problem.grid.bounds[:, 0]))
+    extent = problem.grid.extent
     misses = np.zeros(len(a))
     flyable = np.isfinite(leg.duration) & np.all(np.isfinite(leg.control), axis=1)
     misses[~flyable] = np.inf
@@ -350,7 +350,7 @@ def split_along_flow(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.flo
     wind, control, cost = problem.wind, problem.control, problem.cost
     mid = 0.5 * (a + b)
     leg = solve_segments(b - a, wind(mid), control, cost, mid)
-    extent = float(np.max(problem.grid.bounds[:, 1] - problem.grid.bounds[:, 0]))
+    extent = problem.grid.extent
     turn = np.linalg.norm(wind_jacobian(wind, mid, extent), ord=2, axis=(1, 2))
     flown = (np.isfinite(leg.duration) & (leg.duration > 0)
              & np.all(np.isfinite(leg.control), axis=1)
@@ -678,7 +678,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
                     options: RefineOptions, backend: str, resume: ChainResult | None,
                     max_levels: int | None) -> ChainResult:
     bounds = problem.grid.bounds
-    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    extent = problem.grid.extent
     center = bounds.mean(axis=1)
     if resume is None:
         legs = options.initial_segments
