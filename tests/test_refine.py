@@ -1101,18 +1101,30 @@ def test_leg_flight_misses_in_a_uniform_wind_and_on_legs_that_cannot_be_flown():
 
 
 @pytest.mark.needs_casadi
-def test_a_refined_path_whose_legs_fly_elsewhere_falls_back(monkeypatch):
+def test_a_refined_path_whose_legs_fly_elsewhere_is_bounded_or_falls_back(monkeypatch):
     """The rotation's fuel path drifts on chords whose flights miss their ends by a few
-    hundredths of a leg (trusted); were that over FLIGHT_MISS_RTOL, the estimate would not
-    be what flying it costs, and the pair falls back to the graph path, saying why."""
+    hundredths of a leg (trusted). Were that over FLIGHT_MISS_RTOL, the estimate would
+    not be what flying it costs: the pair is optimised again with every leg's turn by
+    the wind's gradient bounded (here still at the closed-form optimum), and falls back
+    to the graph path, saying why, when that does not fly as priced either."""
     problem = _rotation_problem(ROT, cost=FuelCost())
     start, target = np.array([60.0, 0.0]), np.array([-60.0, 20.0])
     roadmap = _roadmap(problem, target)
+    bound = abs(np.hypot(*target) - np.hypot(*start))  # as in the drift test above
     refined = refine_path(problem, roadmap, start, target)
-    assert refined.status is RefineStatus.REFINED
+    assert refined.status is RefineStatus.REFINED and "bounded" not in refined.method
     ratio = solver.flight_miss_ratio(problem, refined.positions)
     assert 0.0 < ratio < solver.FLIGHT_MISS_RTOL
     monkeypatch.setattr(solver, "FLIGHT_MISS_RTOL", 0.5 * ratio)
+    capped = refine_path(problem, roadmap, start, target)
+    assert capped.status is RefineStatus.REFINED
+    assert f"bounded by {solver.LEG_TURN_CAP:g} rad" in capped.method
+    assert solver.flight_miss_ratio(problem, capped.positions) <= 0.5 * ratio
+    assert capped.cost == pytest.approx(bound, rel=OPTIMUM_RTOL)
+    gradient = solver.leg_gradients(problem, capped.positions)  # the rotation's 0.08
+    durations = np.diff(capped.times)
+    assert np.all(gradient * durations <= 2 * solver.LEG_TURN_CAP)
+    monkeypatch.setattr(solver, "FLIGHT_MISS_RTOL", -1.0)  # no chain flies as priced
     kept = refine_path(problem, roadmap, start, target)
     assert kept.status is RefineStatus.FALLBACK and kept.reason is RefineReason.MISPRICED
     assert kept.cost == kept.seed_cost == pytest.approx(kept.graph_cost)

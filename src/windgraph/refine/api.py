@@ -109,14 +109,15 @@ def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
 
 
 def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, start,
-          target, options: RefineOptions, backend: str, extent: float
-          ) -> tuple[SeedKind, ChainResult] | RefineReason:
+          target, options: RefineOptions, backend: str, extent: float,
+          turn_cap: float | None = None) -> tuple[SeedKind, ChainResult] | RefineReason:
     """Optimise the seeds coarse to fine: ``seed`` (of ``kind``: the graph path's), (fuel)
     the drift paths' and, where it costs as little, the visibility graph's.
 
     Every seed within :data:`SEED_RTOL` of the cheapest gets the coarsest level; the best
     result goes on to the finer ones. Returns the seed's kind and the chain, or the
-    reason of the first failure when every seed's NLP failed.
+    reason of the first failure when every seed's NLP failed. ``turn_cap``: as for
+    :func:`~windgraph.refine.solver.optimise_chain`.
     """
     def coarse(path: NDArray[np.float64]) -> NDArray[np.float64]:
         # few enough legs for the coarsest level (the tolerance doubles until they fit)
@@ -158,7 +159,7 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, s
     failures: list[RefineReason] = []
     for kind, chain in seeds:  # the coarsest level of every seed
         result = optimise_chain(problem, pieces, chain, options, backend,
-                                max_levels=1 if len(seeds) > 1 else None)
+                                max_levels=1 if len(seeds) > 1 else None, turn_cap=turn_cap)
         if result.reason is not None:
             failures.append(result.reason)
         else:
@@ -168,7 +169,8 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, s
     kind, best = min(results, key=lambda item: item[1].cost)
     if len(seeds) > 1 and not self_converged(np.inf, best.cost, len(best.vertices) - 1,
                                              options):  # the best seed, coarse to fine
-        best = optimise_chain(problem, pieces, best.vertices, options, backend, resume=best)
+        best = optimise_chain(problem, pieces, best.vertices, options, backend, resume=best,
+                              turn_cap=turn_cap)
     return kind, best
 
 
@@ -304,17 +306,29 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     extent = problem.grid.extent
     pieces = convex_pieces(problem)
     backend = _backend(options)
-    if resume is not None and resume.status is RefineStatus.REFINED and resume.seed:
-        # go on from a coarser refinement of this pair (refine_pairs' screening)
-        kind = resume.seed
-        prior = ChainResult(resume.positions, resume.cost, None, resume.levels, 0)
-        best = optimise_chain(problem, pieces, prior.vertices, options, backend,
-                              resume=prior)
-    else:
-        grown = _grow(problem, pieces, seed, kind, start, target, options, backend, extent)
-        if isinstance(grown, RefineReason):
-            return grown, f"the chain's NLP solve did not converge ({grown.value})"
-        kind, best = grown
+
+    def optimise(turn_cap: float | None) -> tuple[SeedKind, ChainResult] | RefineReason:
+        if resume is not None and resume.status is RefineStatus.REFINED and resume.seed:
+            # go on from a coarser refinement of this pair (refine_pairs' screening); with
+            # a turn cap, coarse to fine again from that chain
+            prior = ChainResult(resume.positions, resume.cost, None, resume.levels, 0)
+            return resume.seed, optimise_chain(
+                problem, pieces, prior.vertices, options, backend,
+                resume=prior if turn_cap is None else None, turn_cap=turn_cap)
+        return _grow(problem, pieces, seed, kind, start, target, options, backend, extent,
+                     turn_cap)
+
+    grown = optimise(None)
+    mispriced = None
+    if not isinstance(grown, RefineReason) and grown[1].reason is None and not screening:
+        first = grown[1].vertices
+        ratio = flight_miss_ratio(problem, first)
+        if ratio > solver.FLIGHT_MISS_RTOL:  # see solver.LEG_TURN_CAP
+            mispriced = (ratio, grown[1].cost)
+            grown = optimise(solver.LEG_TURN_CAP)
+    if isinstance(grown, RefineReason):
+        return grown, f"the chain's NLP solve did not converge ({grown.value})"
+    kind, best = grown
     if best.reason is not None:
         return best.reason, f"the chain's NLP solve did not converge ({best.reason.value})"
     solver_name = "IPOPT (CasADi)" if backend == "casadi" else "SLSQP"
@@ -325,12 +339,17 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
         method += (f"; the NLP at {len(best.vertices) - 1} legs did not converge "
                    f"({best.stopped.value}): the path is the last level's chain split "
                    "(the cheapest of its splits)")
+    if mispriced is not None:
+        method += (f"; every leg's turn by the wind's gradient bounded by "
+                   f"{solver.LEG_TURN_CAP:g} rad (unbounded, a leg's own flight missed its "
+                   f"end by {mispriced[0]:.3g} of the leg, at an estimate of "
+                   f"{mispriced[1]:.6g})")
     x = best.vertices
     violation = path_violation(x, bounds, problem.barriers)
     if violation > FEASIBILITY_RTOL * extent:
         return (RefineReason.CONSTRAINT_VIOLATION,
                 f"the refined path leaves the domain or enters a barrier by {violation:.3g}")
-    miss = 0.0 if screening else flight_miss_ratio(problem, x)
+    miss = 0.0 if screening or mispriced is None else flight_miss_ratio(problem, x)
     if miss > solver.FLIGHT_MISS_RTOL:
         return (RefineReason.MISPRICED,
                 f"a leg's own flight misses its end by {miss:.3g} of the leg: eq. 10's "

@@ -105,6 +105,12 @@ FLIGHT_MISS_RTOL = 0.25
 #: this many radians (``||J|| T``, the largest gradient of the leg's ends and midpoint):
 #: below it the midpoint rule's error is about ``turn^2 / 12`` of the leg.
 FLIGHT_CHECK_TURN = 0.25
+#: A chain that fails the flight check is optimised again with every leg's duration
+#: bounded so that the wind's gradient turns it by at most this many radians
+#: (``||J|| T``, the gradient of :func:`leg_gradients` at the level's start): the
+#: midpoint rule's error is then about ``turn^2 / 12`` of the leg. Only such chains: the
+#: paper's fuel paths hold coarse drift chords that the bound would forbid.
+LEG_TURN_CAP = 0.5
 
 
 class _FlightTooLong(Exception):
@@ -157,13 +163,11 @@ def leg_flight_misses(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.fl
     a, b = x[:-1], x[1:]
     mid = 0.5 * (a + b)
     leg = solve_segments(b - a, problem.wind(mid), problem.control, problem.cost, mid)
-    extent = problem.grid.extent
     misses = np.zeros(len(a))
     flyable = np.isfinite(leg.duration) & np.all(np.isfinite(leg.control), axis=1)
     misses[~flyable] = np.inf
-    gradient = np.max([np.linalg.norm(wind_jacobian(problem.wind, p, extent), ord=2,
-                                      axis=(1, 2)) for p in (a, mid, b)], axis=0)
-    turn = np.where(flyable, gradient * np.where(flyable, leg.duration, 0.0), 0.0)
+    turn = np.where(flyable, leg_gradients(problem, x) * np.where(flyable, leg.duration, 0.0),
+                    0.0)
     misses[turn > FLOW_SPLIT_MAX_TURN] = np.inf
     fly = np.flatnonzero((turn > FLIGHT_CHECK_TURN) & (turn <= FLOW_SPLIT_MAX_TURN))
     if len(fly):
@@ -174,6 +178,15 @@ def leg_flight_misses(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.fl
             end = flight(1.0).reshape(len(fly), 2)
             misses[fly] = np.hypot(*(end - b[fly]).T)
     return misses
+
+
+def leg_gradients(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The largest of the wind's gradient norms ``||J||_2`` at each leg's ends and
+    midpoint, shape (n,) for the chain ``x`` (n + 1, 2) (per time unit)."""
+    a, b = x[:-1], x[1:]
+    extent = problem.grid.extent
+    return np.max([np.linalg.norm(wind_jacobian(problem.wind, p, extent), ord=2,
+                                  axis=(1, 2)) for p in (a, 0.5 * (a + b), b)], axis=0)
 
 
 def flight_miss_ratio(problem: Problem, x: NDArray[np.float64]) -> float:
@@ -456,7 +469,7 @@ def _rows(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
 
 def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
                  options: RefineOptions, extent: float, center: NDArray[np.float64],
-                 backend: str):
+                 backend: str, turn_cap: float | None = None):
     """Optimise the chain ``x`` at a fixed number of legs (:class:`ChainNLP`, SLSQP).
 
     Returns ``(x, cost, outcome, reason, iterations)``; the cost is the eq. 10 chain cost.
@@ -482,6 +495,9 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
                                 np.full(legs, MIN_DURATION_RTOL)])
         upper = np.concatenate([np.tile((bounds[:, 1] - center) / extent, legs - 1),
                                 np.full(legs, np.inf)])
+        if turn_cap is not None:  # see LEG_TURN_CAP
+            with np.errstate(divide="ignore"):
+                upper[-legs:] = turn_cap / (leg_gradients(problem, x) * t_scale)
         box = list(zip(lower, upper, strict=True))
         cons: list[dict] = [{"type": "ineq", "fun": nlp.control_rows,
                              "jac": nlp.control_jacobian},
@@ -505,7 +521,8 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
                 if solved[1] not in (None, RefineReason.UNSUPPORTED):
                     # durations adrift? (see DURATION_CAP_FACTOR)
                     capped = upper.copy()
-                    capped[-legs:] = DURATION_CAP_FACTOR * float(np.sum(z0[-legs:]))
+                    capped[-legs:] = np.minimum(capped[-legs:], DURATION_CAP_FACTOR
+                                                * float(np.sum(z0[-legs:])))
                     iterations += solved[2]
                     solved = _casadi_solve(problem, level_pieces, x, nlp, z0, lower, capped,
                                            options, extent, center, prune)
@@ -650,20 +667,25 @@ def _durations(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
 def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np.float64],
                    options: RefineOptions, backend: str = "slsqp", *,
                    resume: ChainResult | None = None,
-                   max_levels: int | None = None) -> ChainResult:
+                   max_levels: int | None = None,
+                   turn_cap: float | None = None) -> ChainResult:
     """Coarse-to-fine chain optimisation from the polyline ``seed`` (K, 2).
 
     ``seed`` must stay clear (see :func:`_clear`); its ends are kept exactly. BLAS runs
     on one thread meanwhile (``threadpoolctl``, when installed).
 
     ``resume``: a result of this function (for the same seed) to go on from, at twice its
-    legs; ``max_levels``: stop after that many levels (``None``: as the options say).
+    legs; ``max_levels``: stop after that many levels (``None``: as the options say);
+    ``turn_cap``: bound every leg's duration so that the wind's gradient turns it by at
+    most that many radians (see :data:`LEG_TURN_CAP`).
     """
     controller = _blas_controller()
     if controller is None:  # pragma: no cover - optional
-        return _optimise_chain(problem, pieces, seed, options, backend, resume, max_levels)
+        return _optimise_chain(problem, pieces, seed, options, backend, resume, max_levels,
+                               turn_cap)
     with controller.limit(limits=1, user_api="blas"):
-        return _optimise_chain(problem, pieces, seed, options, backend, resume, max_levels)
+        return _optimise_chain(problem, pieces, seed, options, backend, resume, max_levels,
+                               turn_cap)
 
 
 @functools.cache
@@ -676,7 +698,7 @@ def _blas_controller():
 
 def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np.float64],
                     options: RefineOptions, backend: str, resume: ChainResult | None,
-                    max_levels: int | None) -> ChainResult:
+                    max_levels: int | None, turn_cap: float | None = None) -> ChainResult:
     bounds = problem.grid.bounds
     extent = problem.grid.extent
     center = bounds.mean(axis=1)
@@ -700,12 +722,12 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
     while True:
         x_level = x
         x, value, outcome, reason, nit = _solve_level(problem, pieces, x_level, options,
-                                                      extent, center, backend)
+                                                      extent, center, backend, turn_cap)
         iterations += nit
         if outcome is _Outcome.FAILED and backend == "casadi":
             # IPOPT failed (or cannot express the wind): SLSQP redoes the level
             x, value, outcome, reason, nit = _solve_level(problem, pieces, x_level, options,
-                                                          extent, center, "slsqp")
+                                                          extent, center, "slsqp", turn_cap)
             iterations += nit
         if outcome is _Outcome.FAILED:
             if solved is not None:

@@ -55,7 +55,9 @@ class RefineReason(enum.Enum):
     #: more than ``windgraph.refine.solver.FLIGHT_MISS_RTOL`` of its length. Eq. 10
     #: prices a leg by the wind at its midpoint, and in a strongly varying wind (near a
     #: saddle of a formula wind) the NLP can find long drifts that the wind along them
-    #: does not fly.
+    #: does not fly. Such a chain is first optimised again with every leg's turn by the
+    #: wind's gradient bounded (``solver.LEG_TURN_CAP``); this is the reason when that
+    #: chain misses too.
     MISPRICED = "mispriced"
 
 
