@@ -1072,25 +1072,47 @@ def test_leg_flight_misses_match_the_rotations_closed_form():
     legs = solve_segments(np.diff(x, axis=0), problem.wind(mid), problem.control,
                           problem.cost, mid)
     for k in (1, 2):
-        assert 0.08 * legs.duration[k] > solver.FLIGHT_CHECK_TURN  # flown, not skipped
         end = _rotation_flight(0.08, x[k], legs.control[k], legs.duration[k])
         assert misses[k] == pytest.approx(np.hypot(*(end - x[k + 1])), rel=1e-6, abs=1e-6)
-    # over the leg's length (at least the mean leg's)
-    lengths = np.hypot(*np.diff(x, axis=0).T)
-    assert solver.flight_miss_ratio(problem, x) == pytest.approx(
-        np.max(misses / np.maximum(lengths, lengths.mean())), rel=1e-12)
+    np.testing.assert_allclose(solver.leg_flight_misses(problem, x, np.array([2, 0])),
+                               misses[[2, 0]], rtol=1e-6)
+    # the drift chord alone: its chord is no drift (examined), the miss over its length
+    chord = np.hypot(*(x[1] - x[0]))
+    assert solver.flight_miss_ratio(problem, x[:2]) == pytest.approx(
+        2 * 80.0 * math.sin(overshoot / 2) / chord, rel=1e-6)
+    np.testing.assert_allclose(solver.leg_gradients(problem, x), 0.08, rtol=1e-12)
+
+
+def test_a_chain_on_a_tailwinds_crests_is_examined_and_misses():
+    # w = (5 cos(2 pi x1 / 10), 0), time: a chain of legs 10 long whose midpoints sit on
+    # the crests is priced at 170 / 15 = 11.33, while flying along x1 at full airspeed takes
+    # 170 / sqrt(10^2 - 5^2) = 19.63. The gradient vanishes at the legs' ends and
+    # midpoints (not at their quarter points), and each leg's flight falls short of its end
+    grid = Grid.from_bounds([[-100, 100], [-100, 100]], (21, 21))
+    wind = ExpressionWind(f"5*cos({2 * np.pi / 10}*x1)", "0")
+    problem = Problem(grid, 15.0, wind, DiskControl(10.0), TimeCost(), ())
+    x = np.stack([np.arange(-85.0, 86.0, 10.0), np.zeros(18)], axis=-1)
+    assert chain_cost(x, wind, problem.control, problem.cost) == pytest.approx(170 / 15)
+    assert chain_cost(solver.subdivide(x, 17 * 64), wind, problem.control,
+                      problem.cost) == pytest.approx(170 / math.sqrt(75), rel=1e-3)
+    np.testing.assert_allclose(solver.leg_gradients(problem, x), 5 * 2 * np.pi / 10)
+    assert solver.flight_miss_ratio(problem, x) > solver.FLIGHT_MISS_RTOL
+    # the same legs in a uniform wind: priced exactly, nothing examined
+    still = dataclasses.replace(problem, wind=UniformWind((5.0, 0.0)))
+    assert solver.flight_miss_ratio(still, x) == 0.0
 
 
 def test_leg_flight_misses_in_a_uniform_wind_and_on_legs_that_cannot_be_flown():
     grid = Grid.from_spacing([[-100, 100], [-100, 100]], 10.0)
-    calm_gradient = Problem(grid, 25.0, UniformWind((20.0, 0.0)), BoxControl((10.0, 10.0)),
-                            FuelCost(), ())
+    uniform = Problem(grid, 25.0, UniformWind((20.0, 0.0)), BoxControl((10.0, 10.0)),
+                      FuelCost(), ())
     x = np.array([[-50.0, 0.0], [50.0, 10.0], [90.0, 20.0], [0.0, 20.0]])
-    misses = solver.leg_flight_misses(calm_gradient, x)
-    # a uniform wind is priced exactly (nothing to fly), but the last leg runs against a
-    # wind twice the airspeed: no control flies it
-    np.testing.assert_array_equal(misses[:2], 0.0)
+    misses = solver.leg_flight_misses(uniform, x)
+    # a uniform wind flies each leg as priced, but the last leg runs against a wind twice
+    # the airspeed: no control flies it
+    np.testing.assert_allclose(misses[:2], 0.0, atol=1e-6)
     assert misses[2] == np.inf
+    assert solver.flight_miss_ratio(uniform, x[:3]) == 0.0  # priced exactly: not examined
     # a chord through the rotation's centre, priced at its nearly calm midpoint as a
     # drift of thousands of radians, is not flown: it is mispriced
     rotation = _fuel_rotation_problem()
@@ -1098,6 +1120,8 @@ def test_leg_flight_misses_in_a_uniform_wind_and_on_legs_that_cannot_be_flown():
     assert solver.leg_flight_misses(rotation, through)[0] == np.inf
     assert solver.flight_miss_ratio(rotation, through) == np.inf
     assert solver.flight_miss_ratio(rotation, through[:1]) == 0.0
+    # a repeated vertex (a leg of no length) is not examined
+    assert solver.flight_miss_ratio(uniform, x[[0, 1, 1]]) == 0.0
 
 
 @pytest.mark.needs_casadi
@@ -1185,3 +1209,16 @@ def test_a_mispriced_refinement_of_the_visibility_path_keeps_it_only_if_it_flies
     none = refine_path(problem, roadmap, start, target)
     assert none.status is RefineStatus.UNREACHABLE and math.isinf(none.cost)
     assert "misses its end by 1 of the leg" in none.method
+
+
+def test_a_wind_undefined_outside_the_domain_is_refined_from_its_edge():
+    # a start on the domain's edge and a wind that is NaN just outside it: the flight
+    # check's gradient probes stay inside (they made the refinement raise)
+    grid = Grid.from_bounds([[-100, 100], [-100, 100]], (21, 21))
+    start, target = np.array([100.0, 0.0]), np.array([-80.0, 20.0])
+    wind = ExpressionWind("0.5*sqrt(100 - x1)", "0.05*x1")
+    problem = Problem(grid, 15.0, wind, DiskControl(10.0), TimeCost(), ())
+    refined = refine_path(problem, _roadmap(problem, target), start, target)
+    assert refined.status is RefineStatus.REFINED
+    assert math.isfinite(refined.cost) and refined.cost < refined.graph_cost
+    assert np.all(np.isfinite(solver.leg_gradients(problem, refined.positions)))

@@ -30,7 +30,7 @@ from ..model.barriers import any_segment_hits
 from ..model.costs import TimeCost
 from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
-from .chain import INFEASIBLE_COST, chain_cost, wind_jacobian
+from .chain import INFEASIBLE_COST, WIND_FD_RTOL, chain_cost, wind_jacobian
 from .constraints import ConvexPiece, outside_pieces, separating_normals
 from .nlp import ChainNLP, SideRows, streamline_bow
 from .types import RefineOptions, RefineReason
@@ -94,17 +94,24 @@ FLOW_SPLIT_MAX_EVALUATIONS = 20_000
 FLOW_SPLIT_SAMPLES = 64
 
 
-#: A refined chain is trusted only where each leg's own flight (its eq. 10 control held
-#: for its duration, :func:`leg_flight_misses`) ends within this fraction of the leg's
-#: length (at least the chain's mean leg) of the leg's end. The paper's refined fuel
-#: paths miss by at most 0.035 of a leg; the chains that a formula wind's saddle lets the
-#: NLP misprice (long drifts whose midpoint wind carries them where the wind along them
-#: does not: 64 legs at 11.4 whose flight never arrived) miss by 3 to 5 legs.
+#: :func:`flight_miss_ratio` examines a leg when tracking its chord costs more than this
+#: fraction above eq. 10's price of it (at least the chain's mean leg's): the chord cut
+#: into :data:`CHORD_CHECK_PIECES` pieces, each priced by its own midpoint wind. The legs
+#: of a time chain across a cross wind that varies along them (tracked up to 18 % above
+#: their prices, the chain flown 1.8 % above its estimate) are not examined; a drift
+#: along a curved streamline (its chord is no drift) and a leg whose midpoint sits on a
+#: tailwind's crest (its chord costs 73 % more) are.
+CHORD_EXCESS_RTOL = 0.25
+#: Pieces of a leg's chord in :func:`flight_miss_ratio`.
+CHORD_CHECK_PIECES = 16
+#: A refined chain is trusted only where each examined leg's own flight (its eq. 10
+#: control held for its duration, :func:`leg_flight_misses`) ends within this fraction
+#: of the leg's length (at least the chain's mean leg) of the leg's end. The paper's
+#: refined fuel paths miss by at most 0.035 of a leg; the chains that a formula wind's
+#: saddle lets the NLP misprice (long drifts whose midpoint wind carries them where the
+#: wind along them does not: 64 legs at 11.4 whose flight never arrived) miss by 3 to 5
+#: legs.
 FLIGHT_MISS_RTOL = 0.25
-#: :func:`leg_flight_misses` flies only the legs the wind's gradient turns by more than
-#: this many radians (``||J|| T``, the largest gradient of the leg's ends and midpoint):
-#: below it the midpoint rule's error is about ``turn^2 / 12`` of the leg.
-FLIGHT_CHECK_TURN = 0.25
 #: A chain that fails the flight check is optimised again with every leg's duration
 #: bounded so that the wind's gradient turns it by at most this many radians
 #: (``||J|| T``, the gradient of :func:`leg_gradients` at the level's start): the
@@ -148,57 +155,81 @@ def _fly_legs(problem: Problem, a: NDArray[np.float64], duration: NDArray[np.flo
     return flight.sol if flight.success else None
 
 
-def leg_flight_misses(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """How far each leg's own flight ends from the leg's end, shape (n,), length units.
+def leg_flight_misses(problem: Problem, x: NDArray[np.float64],
+                      legs: NDArray[np.intp] | None = None) -> NDArray[np.float64]:
+    """How far each of the ``legs`` (default all) of the chain ``x`` (n + 1, 2) ends its
+    own flight from its end, shape (len(legs),), length units.
 
-    Eq. 10 prices leg ``k`` of the chain ``x`` (n + 1, 2) as a constant ground velocity
-    with the wind at its midpoint: control ``u_k`` for a duration ``T_k``. Flown in the
-    real wind, ``p' = w(p) + u_k`` from ``x_k`` for ``T_k`` ends near ``x_{k+1}`` when
-    the wind varies little along the leg, and elsewhere when it does not (then the
-    estimate is not what a flight of the chain costs). Only legs the wind turns by more
-    than :data:`FLIGHT_CHECK_TURN` are flown (the others get 0); a leg no admissible
-    control can fly, one turned by more than :data:`FLOW_SPLIT_MAX_TURN`, or flights
-    too long to integrate get ``inf``.
+    Eq. 10 prices leg ``k`` as a constant ground velocity with the wind at its midpoint:
+    control ``u_k`` for a duration ``T_k``. Flown in the real wind, ``p' = w(p) + u_k``
+    from ``x_k`` for ``T_k`` (:func:`scipy.integrate.solve_ivp`, all legs at once) ends
+    near ``x_{k+1}`` when the wind varies little along the leg, and elsewhere when it
+    does not. A leg no admissible control can fly, one the wind's gradient turns by more
+    than :data:`FLOW_SPLIT_MAX_TURN` radians over its duration, or flights too long to
+    integrate (:data:`FLOW_SPLIT_MAX_EVALUATIONS`) get ``inf``.
     """
-    a, b = x[:-1], x[1:]
+    k = np.arange(len(x) - 1) if legs is None else np.asarray(legs, dtype=np.intp)
+    a, b = x[:-1][k], x[1:][k]
     mid = 0.5 * (a + b)
     leg = solve_segments(b - a, problem.wind(mid), problem.control, problem.cost, mid)
-    misses = np.zeros(len(a))
+    misses = np.full(len(k), np.inf)
     flyable = np.isfinite(leg.duration) & np.all(np.isfinite(leg.control), axis=1)
-    misses[~flyable] = np.inf
-    turn = np.where(flyable, leg_gradients(problem, x) * np.where(flyable, leg.duration, 0.0),
-                    0.0)
-    misses[turn > FLOW_SPLIT_MAX_TURN] = np.inf
-    fly = np.flatnonzero((turn > FLIGHT_CHECK_TURN) & (turn <= FLOW_SPLIT_MAX_TURN))
+    duration = np.where(flyable, leg.duration, 0.0)
+    fly = np.flatnonzero(flyable & (leg_gradients(problem, x)[k] * duration
+                                    <= FLOW_SPLIT_MAX_TURN))
     if len(fly):
-        flight = _fly_legs(problem, a[fly], leg.duration[fly], leg.control[fly], 1.0)
-        if flight is None:
-            misses[fly] = np.inf
-        else:
+        flight = _fly_legs(problem, a[fly], duration[fly], leg.control[fly], 1.0)
+        if flight is not None:
             end = flight(1.0).reshape(len(fly), 2)
             misses[fly] = np.hypot(*(end - b[fly]).T)
     return misses
 
 
 def leg_gradients(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The largest of the wind's gradient norms ``||J||_2`` at each leg's ends and
-    midpoint, shape (n,) for the chain ``x`` (n + 1, 2) (per time unit)."""
+    """The largest of the wind's gradient norms ``||J||_2`` at each leg's ends, quarter
+    points and midpoint, shape (n,) for the chain ``x`` (n + 1, 2) (per time unit); the
+    difference probes are kept inside the domain (a wind may be undefined outside it)."""
     a, b = x[:-1], x[1:]
     extent = problem.grid.extent
+    inset = 2 * WIND_FD_RTOL * extent
+    lo, hi = problem.grid.bounds[:, 0] + inset, problem.grid.bounds[:, 1] - inset
+    samples = [np.clip(a + f * (b - a), lo, hi) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
     return np.max([np.linalg.norm(wind_jacobian(problem.wind, p, extent), ord=2,
-                                  axis=(1, 2)) for p in (a, 0.5 * (a + b), b)], axis=0)
+                                  axis=(1, 2)) for p in samples], axis=0)
 
 
 def flight_miss_ratio(problem: Problem, x: NDArray[np.float64]) -> float:
-    """The largest :func:`leg_flight_misses` of the chain ``x`` (K, 2) over its leg's
-    length (at least the chain's mean leg); 0 for a chain of one point."""
+    """How far the chain ``x`` (K, 2) is from flying as eq. 10 prices it: the largest
+    :func:`leg_flight_misses` of its examined legs over the leg's length (at least the
+    chain's mean leg); 0 when no leg is examined.
+
+    A leg is examined when tracking its chord costs more than :data:`CHORD_EXCESS_RTOL`
+    above its price (the chord in :data:`CHORD_CHECK_PIECES` pieces, each at its own
+    midpoint wind): a guidance that aims along the chord flies it at about that cost,
+    while a leg whose chord costs more is flown as eq. 10 prices it only if its own
+    flight (a drift, say) takes it to its end.
+    """
     if len(x) < 2:
         return 0.0
-    lengths = np.hypot(*np.diff(x, axis=0).T)
-    scale = np.maximum(lengths, float(np.mean(lengths)))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = leg_flight_misses(problem, x) / scale
-    return float(np.max(np.where(scale > 0, ratio, 0.0)))
+    d = np.diff(x, axis=0)
+    lengths = np.hypot(d[:, 0], d[:, 1])
+    wind, control, cost = problem.wind, problem.control, problem.cost
+    mid = 0.5 * (x[:-1] + x[1:])
+    price = solve_segments(d, wind(mid), control, cost, mid).cost
+    m = CHORD_CHECK_PIECES
+    frac = (np.arange(m) + 0.5) / m
+    piece_mid = (x[:-1, None, :] + frac[None, :, None] * d[:, None, :]).reshape(-1, 2)
+    piece = np.repeat(d / m, m, axis=0)
+    chord = solve_segments(piece, wind(piece_mid), control, cost, piece_mid).cost
+    tracked = chord.reshape(-1, m).sum(axis=1)
+    scale = np.maximum(price, float(np.mean(price)))
+    with np.errstate(invalid="ignore"):
+        examine = (lengths > 0) & ~(tracked - price <= CHORD_EXCESS_RTOL * scale)
+    legs = np.flatnonzero(examine)
+    if len(legs) == 0:
+        return 0.0
+    reach = np.maximum(lengths[legs], float(np.mean(lengths)))
+    return float(np.max(leg_flight_misses(problem, x, legs) / reach))
 
 
 class _Outcome(enum.Enum):
