@@ -45,6 +45,7 @@ from windgraph.refine import (
     RefineReason,
     RefineStatus,
     SeedKind,
+    api,
     refine_pairs,
     refine_path,
     solver,
@@ -1175,8 +1176,19 @@ def test_the_screenings_coarse_chains_are_not_checked_for_mispricing(monkeypatch
         return real(problem, x)
 
     monkeypatch.setattr("windgraph.refine.api.flight_miss_ratio", spy)
+    capped_from_seeds = []
+    real_grow = api._grow
+
+    def grow(*args):
+        capped_from_seeds.append(args[-1])
+        return real_grow(*args)
+
+    monkeypatch.setattr(api, "_grow", grow)
     pairs = refine_pairs(problem, roadmap, starts, targets, workers=1)
     assert checked and min(checked) > RefineOptions().initial_segments
+    # a pair that fails goes back to its seeds under the bound, not to its screening
+    # chain (a pair refined alone found 9.88 where that fell back at 64.9)
+    assert solver.LEG_TURN_CAP in capped_from_seeds
     for pair, path in pairs.paths.items():
         if pair in pairs.coarse:
             assert path.status is RefineStatus.REFINED
@@ -1222,3 +1234,18 @@ def test_a_wind_undefined_outside_the_domain_is_refined_from_its_edge():
     assert refined.status is RefineStatus.REFINED
     assert math.isfinite(refined.cost) and refined.cost < refined.graph_cost
     assert np.all(np.isfinite(solver.leg_gradients(problem, refined.positions)))
+
+
+@pytest.mark.parametrize("backend", ["slsqp", pytest.param("casadi",
+                                                        marks=pytest.mark.needs_casadi)])
+def test_the_turn_bound_never_falls_below_the_least_duration(monkeypatch, backend):
+    # a start with one leg of 2e14 (and the mean duration with it) gave every leg an upper
+    # bound of 2.5e-14 (scaled), below the lower one, and IPOPT raised "ill-posed problem"
+    problem = _fuel_rotation_problem()
+    x = solver.subdivide(np.array([[60.0, 0.0], [-60.0, 20.0]]), 16)
+    monkeypatch.setattr(solver, "leg_gradients",
+                        lambda problem, x: np.full(len(x) - 1, 1e30))
+    extent, center = problem.grid.extent, problem.grid.bounds.mean(axis=1)
+    out = solver._solve_level(problem, [], x, RefineOptions(), extent, center, backend,
+                              solver.LEG_TURN_CAP)
+    assert out[2] in (solver._Outcome.OK, solver._Outcome.FAILED)

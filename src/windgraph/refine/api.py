@@ -308,13 +308,14 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     backend = _backend(options)
 
     def optimise(turn_cap: float | None) -> tuple[SeedKind, ChainResult] | RefineReason:
-        if resume is not None and resume.status is RefineStatus.REFINED and resume.seed:
-            # go on from a coarser refinement of this pair (refine_pairs' screening); with
-            # a turn cap, coarse to fine again from that chain
+        if (turn_cap is None and resume is not None
+                and resume.status is RefineStatus.REFINED and resume.seed):
+            # go on from a coarser refinement of this pair (refine_pairs' screening)
             prior = ChainResult(resume.positions, resume.cost, None, resume.levels, 0)
-            return resume.seed, optimise_chain(
-                problem, pieces, prior.vertices, options, backend,
-                resume=prior if turn_cap is None else None, turn_cap=turn_cap)
+            return resume.seed, optimise_chain(problem, pieces, prior.vertices, options,
+                                               backend, resume=prior)
+        # with a turn cap, from every seed again (the screening's coarse chain, unbounded,
+        # is a poor start: a pair refined alone found 9.88 where it fell back at 64.9)
         return _grow(problem, pieces, seed, kind, start, target, options, backend, extent,
                      turn_cap)
 

@@ -526,9 +526,11 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
                                 np.full(legs, MIN_DURATION_RTOL)])
         upper = np.concatenate([np.tile((bounds[:, 1] - center) / extent, legs - 1),
                                 np.full(legs, np.inf)])
-        if turn_cap is not None:  # see LEG_TURN_CAP
+        if turn_cap is not None:  # see LEG_TURN_CAP; never below the least duration (a
+            # start with one leg of 2e14, and t_scale with it, gave bounds of 2.5e-14)
             with np.errstate(divide="ignore"):
-                upper[-legs:] = turn_cap / (leg_gradients(problem, x) * t_scale)
+                upper[-legs:] = np.maximum(turn_cap / (leg_gradients(problem, x) * t_scale),
+                                           lower[-legs:])
         box = list(zip(lower, upper, strict=True))
         cons: list[dict] = [{"type": "ineq", "fun": nlp.control_rows,
                              "jac": nlp.control_jacobian},
