@@ -55,3 +55,30 @@ def test_fields_out_must_match_the_roots_and_nodes():
                 (np.zeros((3, 5)), np.zeros((3, 5), np.int32))):
         with pytest.raises(WindgraphError, match="out must be"):
             check_fields_out(out, 2, 5)
+
+
+def test_a_fleet_takes_lists_and_names_a_bad_field():
+    # lists from Python (fly raised "only integer scalar arrays ..." deep in the flight)
+    from windgraph import (
+        DiskControl,
+        Fleet,
+        Grid,
+        Problem,
+        Scenario,
+        TimeCost,
+        UniformWind,
+        fly,
+        plan_fleet,
+    )
+
+    grid = Grid.from_bounds([[0.0, 4.0], [0.0, 4.0]], (5, 5))
+    problem = Problem(grid, 1.5, UniformWind((1.0, 0.0)), DiskControl(2.0), TimeCost())
+    fleet = Fleet(starts=[[0.0, 0.0], [0.0, 4.0]], targets=[[4.0, 0.0], [4.0, 4.0]])
+    assert fleet.starts.dtype == np.float64 and fleet.targets.shape == (2, 2)
+    flights = fly(plan_fleet(Scenario(problem, fleet))).to_dict()["uavs"]
+    # with the wind at 1 and the airspeed 2, the 4 east take 4 / 3
+    assert [u["realised_cost"] for u in flights] == pytest.approx([4 / 3, 4 / 3], rel=1e-3)
+    for bad, words in (([[0.0, 0.0, 0.0]], "shape"), ("ab", "array of numbers"),
+                       ([[0.0, float("nan")]], "finite"), ([0.0, 1.0], r"shape \(n, 2\)")):
+        with pytest.raises(WindgraphError, match=f"fleet starts must .*{words}"):
+            Fleet(starts=bad, targets=[[1.0, 1.0]])

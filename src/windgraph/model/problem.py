@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from ..errors import WindgraphError
 from ..options import ASSIGNMENT_METHODS, AssignmentMethod
 from ..resources import MAX_MAGNITUDE, stencil_counts
+from ..validation import as_points
 from .barriers import Barrier, any_contains
 from .controls import ControlSet
 from .costs import RunningCost
@@ -147,6 +148,16 @@ class Fleet:
     assignment: AssignmentMethod = "permutations"
     arrival_tolerance: float | None = field(default=None)
     separation: float | None = None
+
+    def __post_init__(self) -> None:
+        # array_likes (lists from Python) as float arrays, so that the planner and the
+        # compiled flight get what they index; a wrong shape is an error naming the field
+        for name in ("starts", "targets"):
+            points = as_points(getattr(self, name), f"fleet {name}")
+            if points.ndim != 2:
+                raise WindgraphError(f"fleet {name} must have shape (n, 2), got "
+                                     f"{points.shape}")
+            object.__setattr__(self, name, points)
 
     @property
     def n_uavs(self) -> int:
