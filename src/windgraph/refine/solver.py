@@ -175,7 +175,7 @@ def leg_flight_misses(problem: Problem, x: NDArray[np.float64],
     misses = np.full(len(k), np.inf)
     flyable = np.isfinite(leg.duration) & np.all(np.isfinite(leg.control), axis=1)
     duration = np.where(flyable, leg.duration, 0.0)
-    fly = np.flatnonzero(flyable & (leg_gradients(problem, x)[k] * duration
+    fly = np.flatnonzero(flyable & (_gradients_between(problem, a, b) * duration
                                     <= FLOW_SPLIT_MAX_TURN))
     if len(fly):
         flight = _fly_legs(problem, a[fly], duration[fly], leg.control[fly], 1.0)
@@ -189,7 +189,12 @@ def leg_gradients(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float6
     """The largest of the wind's gradient norms ``||J||_2`` at each leg's ends, quarter
     points and midpoint, shape (n,) for the chain ``x`` (n + 1, 2) (per time unit); the
     difference probes are kept inside the domain (a wind may be undefined outside it)."""
-    a, b = x[:-1], x[1:]
+    return _gradients_between(problem, x[:-1], x[1:])
+
+
+def _gradients_between(problem: Problem, a: NDArray[np.float64], b: NDArray[np.float64]
+                       ) -> NDArray[np.float64]:
+    """:func:`leg_gradients` of the legs ``a_k b_k`` (``a``, ``b`` (n, 2)), shape (n,)."""
     extent = problem.grid.extent
     inset = 2 * WIND_FD_RTOL * extent
     lo, hi = problem.grid.bounds[:, 0] + inset, problem.grid.bounds[:, 1] - inset
