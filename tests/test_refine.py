@@ -630,6 +630,8 @@ def test_refine_pairs_screening_keeps_the_assignment():
     json.dumps(screened.to_dict())
     with pytest.raises(WindgraphError, match="pairs"):
         refine_pairs(problem, roadmap, starts, targets, pairs=[(5, 0)])
+    with pytest.raises(WindgraphError, match=r"^targets must have shape \(n, 2\)"):
+        refine_pairs(problem, roadmap, starts, targets[0])
     for bad in [("a", 0)], [(0.5, 1)], [(True, 0)], [(0, 1, 2)], [3]:
         with pytest.raises(WindgraphError, match=r"pairs: .* two integers"):
             refine_pairs(problem, roadmap, starts, targets, pairs=bad)

@@ -8,6 +8,7 @@ import pytest
 from windgraph.errors import WindgraphError
 from windgraph.validation import (
     as_point,
+    as_point_list,
     at_least,
     check_choice,
     check_fields_out,
@@ -82,3 +83,14 @@ def test_a_fleet_takes_lists_and_names_a_bad_field():
                        ([[0.0, float("nan")]], "finite"), ([0.0, 1.0], r"shape \(n, 2\)")):
         with pytest.raises(WindgraphError, match=f"fleet starts must .*{words}"):
             Fleet(starts=bad, targets=[[1.0, 1.0]])
+
+
+def test_as_point_list_is_n_by_2_or_an_error_naming_the_field():
+    np.testing.assert_array_equal(as_point_list([[1, 2], [3, 4]], "starts"),
+                                  [[1.0, 2.0], [3.0, 4.0]])
+    assert as_point_list(np.zeros((0, 2)), "starts").shape == (0, 2)
+    for bad, words in (([1.0, 2.0], r"shape \(n, 2\), got \(2,\)"),
+                       (np.zeros((2, 2, 2)), r"shape \(n, 2\), got \(2, 2, 2\)"),
+                       ([[1.0, 2.0, 3.0]], r"shape \(\.\.\., 2\)")):
+        with pytest.raises(WindgraphError, match=f"^targets must have {words}"):
+            as_point_list(bad, "targets")

@@ -66,6 +66,14 @@ def as_point(value: ArrayLike, name: str) -> NDArray[np.float64]:
     return p
 
 
+def as_point_list(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``value`` as finite points, a float array of shape (n, 2), or an error naming it."""
+    p = as_points(value, name)
+    if p.ndim != 2:
+        raise WindgraphError(f"{name} must have shape (n, 2), got {p.shape}")
+    return p
+
+
 def check_type(value: object, expected: type, name: str) -> None:
     """Refuse ``value`` unless it is an ``expected`` (``"{name} must be a X, got Y"``)."""
     if not isinstance(value, expected):

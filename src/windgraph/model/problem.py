@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from ..errors import WindgraphError
 from ..options import ASSIGNMENT_METHODS, AssignmentMethod
 from ..resources import MAX_MAGNITUDE, stencil_counts
-from ..validation import as_points
+from ..validation import as_point_list
 from .barriers import Barrier, any_contains
 from .controls import ControlSet
 from .costs import RunningCost
@@ -153,11 +153,7 @@ class Fleet:
         # array_likes (lists from Python) as float arrays, so that the planner and the
         # compiled flight get what they index; a wrong shape is an error naming the field
         for name in ("starts", "targets"):
-            points = as_points(getattr(self, name), f"fleet {name}")
-            if points.ndim != 2:
-                raise WindgraphError(f"fleet {name} must have shape (n, 2), got "
-                                     f"{points.shape}")
-            object.__setattr__(self, name, points)
+            object.__setattr__(self, name, as_point_list(getattr(self, name), f"fleet {name}"))
 
     @property
     def n_uavs(self) -> int:

@@ -18,7 +18,7 @@ from ..model.edge_costs import solve_segments
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..optimal import FEASIBILITY_RTOL, path_violation
-from ..validation import as_point, as_points, check_count, check_type
+from ..validation import as_point, as_point_list, check_count, check_type
 from . import solver
 from .chain import chain_cost
 from .constraints import convex_pieces
@@ -452,10 +452,8 @@ def refine_pairs(
     check_type(options, RefineOptions, "options")
     if workers is not None:
         workers = check_count(workers, "workers")
-    s = as_points(starts, "starts")
-    t = as_points(targets, "targets")
-    if s.ndim != 2 or t.ndim != 2:
-        raise WindgraphError("starts and targets must have shapes (M, 2) and (T, 2)")
+    s = as_point_list(starts, "starts")
+    t = as_point_list(targets, "targets")
     grid = problem.grid
     graph = np.asarray(roadmap.cost(grid.nearest_node(s)[:, None],
                                     grid.nearest_node(t)[None, :]), dtype=float)
