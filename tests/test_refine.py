@@ -690,22 +690,29 @@ def test_refine_pairs_in_worker_processes_is_the_same_to_the_bit():
 @pytest.mark.needs_casadi
 def test_worker_processes_inherit_the_solvers_of_every_level():
     # built here before the workers fork, so that a later call builds none in them (the
-    # workers' own builds die with them): the first level, and the levels used before
-    from windgraph.refine import collocation
+    # workers' own builds die with them): the first level, and every size (legs and
+    # barrier pieces) the workers of earlier calls built
+    from windgraph.refine import collocation, pool
     from windgraph.refine.pool import processes_available
 
     problem, roadmap, starts, targets = _two_pair_fleet()
     first = refine_pairs(problem, roadmap, starts, targets, workers=2)
     used = {legs for path in first.paths.values() for legs, _ in path.levels}
     assert RefineOptions().initial_segments in used and len(used) > 1
-    built = {key[0] for key in collocation._SOLVERS.get(problem, {})}
-    if processes_available():  # the first level only: the workers built the others
-        assert built == {RefineOptions().initial_segments}
+    built = set(collocation._SOLVERS.get(problem, {}))
+    forked = processes_available()
+    if forked:  # the first level only: the workers built the others, and said so
+        assert {key[0] for key in built} == {RefineOptions().initial_segments}
+        assert pool._SIZES[problem] > built
     again = refine_pairs(problem, roadmap, starts, targets, workers=2)
     solvers = dict(collocation._SOLVERS[problem])
-    assert {key[0] for key in solvers} == used  # built here before the second call forked
+    assert {key[0] for key in solvers} >= used  # built here before the second call forked
+    if forked:
+        assert set(solvers) == pool._SIZES[problem]
     third = refine_pairs(problem, roadmap, starts, targets, workers=2)
     assert collocation._SOLVERS[problem] == solvers  # the very same solver objects
+    if forked:  # and the third call's workers built none of their own
+        assert pool._SIZES[problem] == set(solvers)
     assert np.array_equal(first.cost_matrix, again.cost_matrix)
     assert np.array_equal(first.cost_matrix, third.cost_matrix)
 

@@ -501,10 +501,13 @@ def refine_pairs(
     return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse)
 
 
-def prepare_solvers(problem: Problem, options: RefineOptions, legs: Iterable[int]) -> None:
-    """Build the IPOPT solvers of the chain NLPs with ``legs`` legs that ``options`` may
-    use (``initial_segments`` times a power of 2, at most ``max_segments``), where IPOPT
-    is the backend (see :func:`~windgraph.refine.collocation.build_solvers`)."""
+def prepare_solvers(problem: Problem, options: RefineOptions,
+                    sizes: Iterable[tuple[int, int, int]] = ()) -> None:
+    """Build the IPOPT solvers that ``options`` starts every pair with (its first level,
+    with the problem's barrier pieces) and those of ``sizes`` (``(legs, pieces,
+    max_iterations)``, as :func:`~windgraph.refine.collocation.built_sizes` gives them)
+    that ``options`` may use, where IPOPT is the backend (see
+    :func:`~windgraph.refine.collocation.build_solvers`)."""
     if _backend(options) != "casadi" or _unsupported(problem) is not None:
         return
     from .collocation import build_solvers
@@ -513,8 +516,10 @@ def prepare_solvers(problem: Problem, options: RefineOptions, legs: Iterable[int
     while n <= options.max_segments:
         levels.add(n)
         n *= 2
-    build_solvers(problem, tuple(sorted(levels.intersection(legs))),
-                  len(convex_pieces(problem)), options.max_iterations)
+    first = (options.initial_segments, len(convex_pieces(problem)))
+    later = sorted((legs, pieces) for legs, pieces, iterations in sizes
+                   if legs in levels and iterations == options.max_iterations)
+    build_solvers(problem, [first, *later], options.max_iterations)
 
 
 def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]]

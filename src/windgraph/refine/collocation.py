@@ -30,6 +30,7 @@ Needs the ``refine`` extra (``pip install windgraph[refine]``).
 from __future__ import annotations
 
 import weakref
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import Any, cast
 
@@ -182,20 +183,26 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
             n_rows, parts_at)
 
 
-def build_solvers(problem: Problem, legs: tuple[int, ...], n_pieces: int,
+def build_solvers(problem: Problem, sizes: Iterable[tuple[int, int]],
                   max_iterations: int) -> None:
-    """Build (once per problem) the solvers of the chain NLP for each number of ``legs``.
+    """Build (once per problem) the solvers of the chain NLP for each ``(legs, pieces)``
+    of ``sizes`` (the chain's legs and the convex pieces with rows).
 
     :func:`solve_casadi` builds what it needs when first asked; building beforehand lets
     worker processes forked afterwards inherit the solvers instead of each building its
-    own on every :func:`~windgraph.refine.refine_pairs` call (about 0.1 s for 16, 32 and
-    64 fuel legs).
+    own on every :func:`~windgraph.refine.refine_pairs` call (30 to 90 ms a solver).
     """
     per_problem = _SOLVERS.setdefault(problem, {})
-    for n in legs:
-        key = (n, n_pieces, max_iterations)
+    for legs, n_pieces in sizes:
+        key = (legs, n_pieces, max_iterations)
         if key not in per_problem:
-            per_problem[key] = _build(problem, n, n_pieces, max_iterations)
+            per_problem[key] = _build(problem, legs, n_pieces, max_iterations)
+
+
+def built_sizes(problem: Problem) -> frozenset[tuple[int, int, int]]:
+    """``(legs, pieces, max_iterations)`` of every solver this process holds for
+    ``problem`` (built here, or inherited from the process that forked this one)."""
+    return frozenset(_SOLVERS.get(problem, ()))
 
 
 @dataclass(frozen=True)
@@ -220,7 +227,7 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
     (copy 0 of vertex 1 .. n - 1, piece 0), ..., the copies being each vertex's earlier
     and later leg.
     """
-    build_solvers(problem, (legs,), n_pieces, max_iterations)
+    build_solvers(problem, ((legs, n_pieces),), max_iterations)
     built = _SOLVERS[problem][(legs, n_pieces, max_iterations)]
     if built is None:
         return None

@@ -82,30 +82,36 @@ def _refine(fleet: _Fleet, task: PairTask) -> RefinedPath:
                            _resume=task.resume, _screening=task.screening)
 
 
-#: Legs of the chains each problem's pairs were refined at, in any pool of this process.
-_LEVELS: weakref.WeakKeyDictionary[Problem, set[int]] = weakref.WeakKeyDictionary()
+#: ``(legs, pieces, max_iterations)`` of the IPOPT solvers the workers of any pool of
+#: this process built for each problem (:func:`~windgraph.refine.collocation.built_sizes`).
+_SIZES: weakref.WeakKeyDictionary[Problem, set[tuple[int, int, int]]] = (
+    weakref.WeakKeyDictionary())
 
 
 def _prepare(problem: Problem, options: set[RefineOptions | None]) -> None:
     """Build here, before the workers fork (they inherit them), the solvers of the first
-    level of ``options`` (every pair starts there) and of the levels this problem's pairs
-    went to before: a later call builds nothing in its workers. (Building every level
-    beforehand would make a first call wait for sizes its pairs may never reach.)"""
+    level of ``options`` (every pair starts there) and those the workers of earlier pools
+    built for this problem: a later call builds nothing in its workers. (Building every
+    size beforehand would make a first call wait for sizes its pairs may never reach.)
+    Also load what every refinement loads once per process
+    (:func:`~windgraph.refine.solver.prepare_process`)."""
     from .api import prepare_solvers
+    from .solver import prepare_process
 
-    seen = _LEVELS.get(problem, set())
+    prepare_process(problem)
+    seen = _SIZES.get(problem, set())
     for each in options:
         if each is not None:
-            prepare_solvers(problem, each, {each.initial_segments, *seen})
+            prepare_solvers(problem, each, seen)
 
 
-def _note_levels(problem: Problem, paths: Sequence[RefinedPath]) -> None:
-    _LEVELS.setdefault(problem, set()).update(legs for path in paths
-                                              for legs, _ in path.levels)
+def _refine_in_worker(pool_id: int, task: PairTask
+                      ) -> tuple[RefinedPath, frozenset[tuple[int, int, int]]]:
+    """The task's refinement, and the sizes of the solvers this worker now holds."""
+    from .collocation import built_sizes
 
-
-def _refine_in_worker(pool_id: int, task: PairTask) -> RefinedPath:
-    return _refine(_FLEETS[pool_id], task)
+    fleet = _FLEETS[pool_id]
+    return _refine(fleet, task), built_sizes(fleet.problem)
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -177,13 +183,15 @@ class PairPool:
         if futures is None:  # no worker could start: here, in turn
             return [_refine(self._fleet, task) for task in tasks]
         out: list[RefinedPath] = []
+        sizes = _SIZES.setdefault(self._fleet.problem, set())
         for task, future in zip(tasks, futures, strict=True):
             try:
-                out.append(future.result())
+                path, built = future.result()
             except BrokenProcessPool:  # its worker died: this pair here instead
                 self._workers = 1
-                out.append(_refine(self._fleet, task))
-        _note_levels(self._fleet.problem, out)
+                path, built = _refine(self._fleet, task), frozenset()
+            out.append(path)
+            sizes.update(built)
         return out
 
     def _submit(self, tasks: Sequence[PairTask], n: int) -> list[Future] | None:

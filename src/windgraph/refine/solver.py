@@ -726,6 +726,17 @@ def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np
                                turn_cap)
 
 
+def prepare_process(problem: Problem) -> None:
+    """Load, once per process, what the chain optimisations of ``problem`` load on first
+    use: threadpoolctl's view of the BLAS libraries (:func:`_blas_controller`) and, for a
+    cost other than time, scipy's root finder (:func:`split_along_flow`). The pool of
+    :mod:`~windgraph.refine.pool` calls it before its workers fork, so that they inherit
+    both instead of each loading them on every call (about 40 ms each)."""
+    _blas_controller()
+    if not isinstance(problem.cost, TimeCost):
+        import scipy.optimize.elementwise  # noqa: F401
+
+
 @functools.cache
 def _blas_controller():
     """threadpoolctl's view of the loaded BLAS libraries, found once per process (a fresh
