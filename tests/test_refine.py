@@ -717,6 +717,50 @@ def test_worker_processes_inherit_the_solvers_of_every_level():
     assert np.array_equal(first.cost_matrix, third.cost_matrix)
 
 
+def test_a_callable_wind_given_on_its_domain_only_is_refined_from_the_edge():
+    # scipy's RegularGridInterpolator raises outside its grid: its ValueError came out of
+    # refine_path, as the gradients' differences and the flights ask for the wind a little
+    # beyond the edge the start lies on. Now a WindgraphError says so, and domain= works
+    from scipy.interpolate import RegularGridInterpolator
+
+    g = np.linspace(0.0, 100.0, 21)
+    g1, g2 = np.meshgrid(g, g, indexing="ij")
+    w1 = RegularGridInterpolator((g, g), 3 * np.sin(g2 / 15))
+    w2 = RegularGridInterpolator((g, g), 2 * np.cos(g1 / 20))
+
+    def interp(p):
+        q = p.reshape(-1, 2)
+        return np.stack([w1(q), w2(q)], axis=-1).reshape(p.shape)
+
+    grid = Grid.from_spacing([[0.0, 100.0], [0.0, 100.0]], 10.0)
+    start, target = np.array([0.0, 50.0]), np.array([100.0, 50.0])
+    bare = Problem(grid, 15.0, CallableWind(interp, name="interp"), BoxControl((5.0, 5.0)),
+                   TimeCost(), [])
+    with pytest.raises(WindgraphError, match="wind function 'interp' raised ValueError"):
+        refine_path(bare, _roadmap(bare, target), start, target)
+    boxed = dataclasses.replace(bare, wind=CallableWind(interp, name="interp",
+                                                        domain=grid.bounds))
+    path = refine_path(boxed, _roadmap(boxed, target), start, target)
+    assert path.status is RefineStatus.REFINED and _clear(boxed, path)
+
+    # a uniform wind given on the domain only refines as the uniform wind does
+    def data(p):
+        if np.any(p < 0.0) or np.any(p > 100.0):
+            raise ValueError("outside the data")
+        return np.broadcast_to(np.array([3.0, -1.0]), p.shape).copy()
+
+    target = np.array([100.0, 30.0])
+    for cost in (TimeCost(), FuelCost()):
+        given = Problem(grid, 15.0, CallableWind(data, domain=grid.bounds),
+                        BoxControl((5.0, 5.0)), cost, [])
+        uniform = dataclasses.replace(given, wind=UniformWind((3.0, -1.0)))
+        got = refine_path(given, _roadmap(given, target), start, target)
+        want = refine_path(uniform, _roadmap(uniform, target), start, target)
+        assert got.status is want.status is RefineStatus.REFINED
+        assert got.cost == pytest.approx(want.cost, rel=1e-9)
+    assert want.cost == pytest.approx(12.649110640673516, rel=1e-12)  # fuel: 4 sqrt(10)
+
+
 @pytest.mark.needs_casadi
 def test_a_formula_whose_constant_part_overflows_is_refined_as_numpy_evaluates_it():
     # "9**9**9" is inf in numpy; on CasADi symbols it raised OverflowError (found by the
@@ -843,7 +887,8 @@ def test_an_error_raised_by_a_refinement_in_a_worker_is_raised_here():
     from windgraph.refine.pool import processes_available
 
     if processes_available():  # (elsewhere the pairs run here, where the wind works)
-        with pytest.raises(FileNotFoundError, match="missing"):
+        with pytest.raises(WindgraphError, match="'callable' raised FileNotFoundError: "
+                                                 "the wind's file is missing"):
             refine_pairs(problem, roadmap, starts, targets, workers=2)
 
 

@@ -170,6 +170,35 @@ def test_callable_wind_checks_shape(points):
         bad(points)
 
 
+def test_a_callable_wind_defined_on_its_domain_only():
+    # scipy's RegularGridInterpolator raises outside its grid by default; windgraph asks
+    # for the wind a little beyond the domain's edges (gradients, flights)
+    from scipy.interpolate import RegularGridInterpolator
+
+    g = np.linspace(0.0, 10.0, 11)
+    interp = RegularGridInterpolator((g, g), np.add.outer(g, 2 * g))  # w1 = x1 + 2 x2
+
+    def f(p):
+        return np.stack([interp(p.reshape(-1, 2)), np.zeros(p.size // 2)], -1).reshape(p.shape)
+
+    beyond = np.array([[-1.0, 5.0], [11.0, 5.0], [3.0, 4.0]])
+    with pytest.raises(WindgraphError, match=r"wind function 'interp' raised ValueError: .*"
+                                             r"x1 in \[-1, 11\].*domain only, give "
+                                             r"CallableWind\(\.\.\., domain=bounds\)"):
+        CallableWind(f, name="interp")(beyond)
+    boxed = CallableWind(f, name="interp", domain=[[0, 10], [0, 10]])
+    # outside: the wind of the nearest point of the domain, as GridWind does
+    np.testing.assert_allclose(boxed(beyond)[:, 0], [10.0, 20.0, 11.0])
+    assert boxed.domain == ((0.0, 10.0), (0.0, 10.0))
+    assert boxed.to_dict() == {"kind": "callable", "name": "interp",
+                               "domain": [[0.0, 10.0], [0.0, 10.0]]}
+    for bad in ([[0, 10]], [[0, 10], [5, 1]], [[0, np.inf], [0, 1]], "box"):
+        with pytest.raises(WindgraphError, match="interp': domain must be"):
+            CallableWind(f, name="interp", domain=bad)
+    with pytest.raises(WindgraphError, match="not callable"):
+        CallableWind(3.0)
+
+
 def test_to_dict():
     assert UniformWind((1.0, 2.0)).to_dict() == {"kind": "uniform", "velocity": [1.0, 2.0]}
     assert RotationWind(0.08).to_dict() == {"kind": "rotation", "omega": 0.08}

@@ -463,14 +463,61 @@ class ExpressionWind(_NumpyOnlyWind):
 
 @dataclass(frozen=True)
 class CallableWind(_NumpyOnlyWind):
-    """Wrap a user function ``f(points (..., 2)) -> (..., 2)`` as a wind field."""
+    """Wrap a user function ``f(points (..., 2)) -> (..., 2)`` as a wind field.
+
+    windgraph asks for the wind a little beyond the domain's edges too: the finite
+    differences of its gradient (a step of ``1e-6`` of the domain's extent) and the
+    flights (a UAV may overshoot an edge). A function defined on the domain only (an
+    interpolator of gridded data that raises outside it, as scipy's
+    ``RegularGridInterpolator`` does by default) takes ``domain``: a point outside it
+    then gets the wind of the nearest point of the domain, as :class:`GridWind` does
+    outside its grid. An exception the function raises becomes a
+    :class:`~windgraph.errors.WindgraphError` naming the function and the points asked.
+
+    Attributes
+    ----------
+    function : callable
+        ``f(points)`` with ``points`` an ndarray (..., 2) (length units), returning the
+        wind (..., 2) (length per time unit).
+    name : str
+        Named in errors and records.
+    domain : ((x1_lo, x1_hi), (x2_lo, x2_hi)), optional
+        Where ``function`` is defined (length units); ``None``: everywhere.
+    """
 
     function: Callable[[NDArray[np.float64]], ArrayLike]
     name: str = "callable"
+    domain: tuple[tuple[float, float], tuple[float, float]] | None = None
+
+    def __post_init__(self) -> None:
+        if not callable(self.function):
+            raise WindgraphError(f"wind function {self.name!r}: {self.function!r} is not "
+                                 "callable")
+        if self.domain is not None:
+            try:
+                box = np.asarray(self.domain, dtype=float)
+            except (TypeError, ValueError):
+                box = np.zeros(0)
+            if (box.shape != (2, 2) or not np.all(np.isfinite(box))
+                    or np.any(box[:, 0] > box[:, 1])):
+                raise WindgraphError(
+                    f"wind function {self.name!r}: domain must be [[x1_lo, x1_hi], [x2_lo, "
+                    f"x2_hi]] with finite bounds, lo <= hi; got {self.domain!r}")
+            object.__setattr__(self, "domain", tuple(map(tuple, box.tolist())))
 
     def __call__(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         p = np.asarray(points, dtype=float)
-        out = np.asarray(self.function(p), dtype=float)
+        if self.domain is not None:
+            box = np.asarray(self.domain)
+            p = np.clip(p, box[:, 0], box[:, 1])
+        try:
+            out = np.asarray(self.function(p), dtype=float)
+        except Exception as exc:  # the user's code: say whose and where, keep the cause
+            raise WindgraphError(
+                f"wind function {self.name!r} raised {type(exc).__name__}: {exc} (asked at "
+                f"{_points_box(p)}); if it is defined on the domain only, give "
+                "CallableWind(..., domain=bounds): windgraph asks for the wind a little "
+                "beyond the domain's edges too (gradients, flights)") from exc
         if out.shape != p.shape:
             raise WindgraphError(
                 f"wind function {self.name!r} returned shape {out.shape}, expected {p.shape}"
@@ -478,7 +525,20 @@ class CallableWind(_NumpyOnlyWind):
         return out
 
     def to_dict(self) -> dict:
-        return {"kind": "callable", "name": self.name}
+        record: dict[str, Any] = {"kind": "callable", "name": self.name}
+        if self.domain is not None:
+            record["domain"] = [list(axis) for axis in self.domain]
+        return record
+
+
+def _points_box(p: NDArray[np.float64]) -> str:
+    """``x1 in [a, b], x2 in [c, d]`` of the points ``p`` (..., 2), for an error."""
+    flat = p.reshape(-1, 2)
+    if len(flat) == 0:
+        return "no points"
+    lo, hi = np.nanmin(flat, axis=0), np.nanmax(flat, axis=0)
+    return f"x1 in [{lo[0]:.6g}, {hi[0]:.6g}], x2 in [{lo[1]:.6g}, {hi[1]:.6g}]"
+
 
 #: Lattice points whose wind is evaluated per block by :func:`check_wind_finite`.
 _CHECK_BLOCK = 1 << 18
