@@ -50,7 +50,7 @@ from windgraph.refine import (
     refine_path,
     solver,
 )
-from windgraph.refine.chain import chain_cost, chain_objective
+from windgraph.refine.chain import chain_cost, chain_objective, wind_jacobian
 from windgraph.refine.constraints import convex_pieces, outside_pieces
 from windgraph.refine.nlp import ChainNLP, SideRows
 
@@ -759,6 +759,55 @@ def test_a_callable_wind_given_on_its_domain_only_is_refined_from_the_edge():
         assert got.status is want.status is RefineStatus.REFINED
         assert got.cost == pytest.approx(want.cost, rel=1e-9)
     assert want.cost == pytest.approx(12.649110640673516, rel=1e-12)  # fuel: 4 sqrt(10)
+
+
+def test_a_domain_on_a_wind_defined_everywhere_changes_no_gradient_nor_refinement():
+    # the domain clips the probes of the gradient's differences: at the edge they are
+    # one-sided (clipped central differences halved the derivative there). SLSQP, which
+    # refines callable winds, is sensitive to the last digits of the gradient near its
+    # iteration limit (a pair along the bottom edge: 13.57 or 13.87 by the rounding, from
+    # (0, 0) to (100, 60): 15.56 or 15.10), so the pair compared runs edge to edge across
+    def f(p):
+        return np.stack([3 * np.sin(p[..., 1] / 15), 2 * np.cos(p[..., 0] / 20)], axis=-1)
+
+    grid = Grid.from_spacing([[0.0, 100.0], [0.0, 100.0]], 10.0)
+    free, boxed = CallableWind(f), CallableWind(f, domain=grid.bounds)
+    edge = np.array([[50.0, 0.0], [0.0, 100.0], [100.0, 37.0], [42.0, 61.0]])
+    exact = np.zeros((4, 2, 2))
+    exact[:, 0, 1] = 0.2 * np.cos(edge[:, 1] / 15)
+    exact[:, 1, 0] = -0.1 * np.sin(edge[:, 0] / 20)
+    for wind in (free, boxed):
+        np.testing.assert_allclose(wind_jacobian(wind, edge, 100.0), exact, atol=1e-6)
+    start, target = np.array([50.0, 0.0]), np.array([50.0, 100.0])
+    costs = []
+    for wind in (free, boxed):
+        problem = Problem(grid, 15.0, wind, BoxControl((5.0, 5.0)), TimeCost(), [])
+        path = refine_path(problem, _roadmap(problem, target), start, target,
+                           options=RefineOptions(initial_segments=8, max_segments=32))
+        assert path.status is RefineStatus.REFINED
+        costs.append(path.cost)
+    assert costs[1] == pytest.approx(costs[0], rel=1e-6)
+
+
+@pytest.mark.needs_casadi
+def test_a_first_level_beyond_max_segments_is_built_before_the_workers_fork_too():
+    # the first level doubles until it has the seed's legs, past max_segments here: the
+    # size the workers built was reported but never built before a later fork
+    from windgraph.refine import collocation, pool
+    from windgraph.refine.pool import processes_available
+
+    problem = _rotation_problem(ROT, barriers=(WEDGE, Circle((-40.0, -40.0), 15.0),
+                                              Circle((40.0, -20.0), 15.0)))
+    starts = np.array([[-100.0, -10.0], [-90.0, -90.0]])
+    targets = np.array([[90.0, 50.0], [60.0, -60.0]])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    options = RefineOptions(initial_segments=2, max_segments=4)
+    first = refine_pairs(problem, roadmap, starts, targets, options=options, workers=2)
+    assert max(legs for path in first.paths.values() for legs, _ in path.levels) > 4
+    again = refine_pairs(problem, roadmap, starts, targets, options=options, workers=2)
+    if processes_available():
+        assert pool._SIZES[problem] == set(collocation._SOLVERS[problem])
+    assert np.array_equal(first.cost_matrix, again.cost_matrix)
 
 
 @pytest.mark.needs_casadi

@@ -192,11 +192,29 @@ def test_a_callable_wind_defined_on_its_domain_only():
     assert boxed.domain == ((0.0, 10.0), (0.0, 10.0))
     assert boxed.to_dict() == {"kind": "callable", "name": "interp",
                                "domain": [[0.0, 10.0], [0.0, 10.0]]}
-    for bad in ([[0, 10]], [[0, 10], [5, 1]], [[0, np.inf], [0, 1]], "box"):
-        with pytest.raises(WindgraphError, match="interp': domain must be"):
+    for bad in ([[0, 10]], [[0, 10], [5, 1]], [[0, 10], [1, 1]], [[0, np.inf], [0, 1]],
+                "box", [["0", "1"], ["0", "2"]], [[False, True], [0, 1]],
+                np.array([[0, 1], [0, 2]]) * 1j, np.zeros((5, 5)), [[0, 1], [0]]):
+        with pytest.raises(WindgraphError, match="interp': domain must be") as raised:
             CallableWind(f, name="interp", domain=bad)
+        assert "\n" not in str(raised.value)
     with pytest.raises(WindgraphError, match="not callable"):
         CallableWind(3.0)
+    with pytest.raises(WindgraphError, match="name must be a string"):
+        CallableWind(f, name=None)
+    # errors stay one line, and the hint is for a function without a domain
+    def fails(p):
+        raise RuntimeError("line one\nline two")
+
+    with pytest.raises(WindgraphError, match="raised RuntimeError: line one line two "
+                                             r"\(asked at x1 in \[3, 3\]") as raised:
+        CallableWind(fails, name="f", domain=[[0, 10], [0, 10]])(beyond[2:])
+    assert "domain=bounds" not in str(raised.value)
+    with pytest.raises(WindgraphError, match="2 points, none finite"):
+        CallableWind(fails, name="f")(np.full((2, 2), np.nan))
+    for shape in ((3,), (4, 3), ()):
+        with pytest.raises(WindgraphError, match=r"points must have shape \(\.\.\., 2\)"):
+            boxed(np.zeros(shape))
 
 
 def test_to_dict():

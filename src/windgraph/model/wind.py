@@ -491,38 +491,46 @@ class CallableWind(_NumpyOnlyWind):
 
     def __post_init__(self) -> None:
         if not callable(self.function):
-            raise WindgraphError(f"wind function {self.name!r}: {self.function!r} is not "
-                                 "callable")
+            raise WindgraphError(f"wind function {self.name!r}: {_brief(self.function)} is "
+                                 "not callable")
+        if not isinstance(self.name, str):
+            raise WindgraphError(f"wind function name must be a string, got "
+                                 f"{_brief(self.name)}")
         if self.domain is not None:
-            try:
-                box = np.asarray(self.domain, dtype=float)
-            except (TypeError, ValueError):
-                box = np.zeros(0)
-            if (box.shape != (2, 2) or not np.all(np.isfinite(box))
-                    or np.any(box[:, 0] > box[:, 1])):
-                raise WindgraphError(
-                    f"wind function {self.name!r}: domain must be [[x1_lo, x1_hi], [x2_lo, "
-                    f"x2_hi]] with finite bounds, lo <= hi; got {self.domain!r}")
+            box = _domain_box(self.domain, self.name)
             object.__setattr__(self, "domain", tuple(map(tuple, box.tolist())))
 
     def __call__(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         p = np.asarray(points, dtype=float)
-        if self.domain is not None:
-            box = np.asarray(self.domain)
+        if p.ndim == 0 or p.shape[-1] != 2:
+            raise WindgraphError(f"wind function {self.name!r}: points must have shape "
+                                 f"(..., 2), got {p.shape}")
+        box = defined_on(self)
+        if box is not None:
             p = np.clip(p, box[:, 0], box[:, 1])
         try:
             out = np.asarray(self.function(p), dtype=float)
         except Exception as exc:  # the user's code: say whose and where, keep the cause
-            raise WindgraphError(
-                f"wind function {self.name!r} raised {type(exc).__name__}: {exc} (asked at "
-                f"{_points_box(p)}); if it is defined on the domain only, give "
-                "CallableWind(..., domain=bounds): windgraph asks for the wind a little "
-                "beyond the domain's edges too (gradients, flights)") from exc
+            raise WindgraphError(self._raised(exc, p)) from exc
         if out.shape != p.shape:
             raise WindgraphError(
                 f"wind function {self.name!r} returned shape {out.shape}, expected {p.shape}"
             )
         return out
+
+    def _raised(self, exc: Exception, p: NDArray[np.float64]) -> str:
+        """One line on an exception the function raised at the points ``p`` (..., 2)."""
+        try:
+            text = " ".join(str(exc).split())
+        except Exception:  # an exception whose message cannot be rendered
+            text = "(no message)"
+        text = text if len(text) <= 200 else text[:197] + "..."
+        hint = ("" if self.domain is not None else
+                "; if it is defined on the domain only, give CallableWind(..., "
+                "domain=bounds): windgraph asks for the wind a little beyond the domain's "
+                "edges too (gradients, flights)")
+        return (f"wind function {self.name!r} raised {type(exc).__name__}: {text} (asked at "
+                f"{_points_box(p)}){hint}")
 
     def to_dict(self) -> dict:
         record: dict[str, Any] = {"kind": "callable", "name": self.name}
@@ -531,12 +539,42 @@ class CallableWind(_NumpyOnlyWind):
         return record
 
 
+def defined_on(wind: object) -> NDArray[np.float64] | None:
+    """The box ``[[x1_lo, x1_hi], [x2_lo, x2_hi]]`` (2, 2) a wind is defined on, where it
+    says so (``CallableWind(domain=...)``), else ``None`` (defined everywhere)."""
+    domain = getattr(wind, "domain", None) if isinstance(wind, CallableWind) else None
+    return None if domain is None else np.asarray(domain, dtype=float)
+
+
+def _brief(value: object) -> str:
+    """``repr(value)`` on one line, at most 120 characters (for an error message)."""
+    shown = " ".join(repr(value).split())
+    return shown if len(shown) <= 120 else shown[:117] + "..."
+
+
+def _domain_box(domain: object, name: str) -> NDArray[np.float64]:
+    """A CallableWind's ``domain`` as a float box (2, 2), or a WindgraphError."""
+    try:
+        raw = np.asarray(domain)
+    except (TypeError, ValueError):  # ragged
+        raw = np.zeros(0)
+    numbers = raw.dtype.kind in "iuf" and raw.shape == (2, 2) and not any(
+        isinstance(v, bool | np.bool_) for v in np.asarray(domain, dtype=object).ravel())
+    box = raw.astype(float) if numbers else None
+    if box is None or not np.all(np.isfinite(box)) or np.any(box[:, 0] >= box[:, 1]):
+        raise WindgraphError(f"wind function {name!r}: domain must be [[x1_lo, x1_hi], "
+                             f"[x2_lo, x2_hi]], finite numbers with lo < hi; got "
+                             f"{_brief(domain)}")
+    return box
+
+
 def _points_box(p: NDArray[np.float64]) -> str:
-    """``x1 in [a, b], x2 in [c, d]`` of the points ``p`` (..., 2), for an error."""
+    """``x1 in [a, b], x2 in [c, d]`` of the finite points of ``p`` (..., 2)."""
     flat = p.reshape(-1, 2)
-    if len(flat) == 0:
-        return "no points"
-    lo, hi = np.nanmin(flat, axis=0), np.nanmax(flat, axis=0)
+    finite = flat[np.all(np.isfinite(flat), axis=1)]
+    if len(finite) == 0:
+        return f"{len(flat)} points, none finite" if len(flat) else "no points"
+    lo, hi = finite.min(axis=0), finite.max(axis=0)
     return f"x1 in [{lo[0]:.6g}, {hi[0]:.6g}], x2 in [{lo[1]:.6g}, {hi[1]:.6g}]"
 
 

@@ -512,13 +512,14 @@ def prepare_solvers(problem: Problem, options: RefineOptions,
         return
     from .collocation import build_solvers
 
-    levels, n = set(), options.initial_segments
-    while n <= options.max_segments:
-        levels.add(n)
-        n *= 2
+    def level(legs: int) -> bool:  # initial_segments 2^k (the first level doubles until
+        # it has the seed's legs, which may be more than max_segments)
+        ratio, rest = divmod(legs, options.initial_segments)
+        return rest == 0 and ratio > 0 and ratio & (ratio - 1) == 0
+
     first = (options.initial_segments, len(convex_pieces(problem)))
     later = sorted((legs, pieces) for legs, pieces, iterations in sizes
-                   if legs in levels and iterations == options.max_iterations)
+                   if level(legs) and iterations == options.max_iterations)
     build_solvers(problem, [first, *later], options.max_iterations)
 
 

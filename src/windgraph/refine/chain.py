@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from ..model.controls import ControlSet, axis_limits_of, radial_limit_of
 from ..model.costs import FuelCost, RunningCost, TimeCost
 from ..model.edge_costs import solve_segments
-from ..model.wind import WindField, rigid_motion_of
+from ..model.wind import WindField, defined_on, rigid_motion_of
 
 #: Relative step of the central differences of a wind without analytic derivatives.
 WIND_FD_RTOL = 1e-6
@@ -42,7 +42,8 @@ def wind_jacobian(wind: WindField, points: NDArray[np.float64], scale: float
 
     Analytic for a wind that is a rigid motion (``WindField.rigid_motion()``:
     ``[[0, omega], [-omega, 0]]``, the drift adding nothing); central differences of the
-    wind's public ``__call__`` otherwise, with step ``WIND_FD_RTOL * scale``.
+    wind's public ``__call__`` otherwise, with step ``WIND_FD_RTOL * scale``: within the
+    box a wind is defined on (``CallableWind(domain=...)``), one-sided at its edges.
 
     Parameters
     ----------
@@ -59,12 +60,23 @@ def wind_jacobian(wind: WindField, points: NDArray[np.float64], scale: float
         jac = np.array([[0.0, omega], [-omega, 0.0]]) + 0.0  # + 0.0: no signed zeros
         return np.broadcast_to(jac, (e, 2, 2)).copy()
     h = WIND_FD_RTOL * scale
-    offsets = np.array([[h, 0.0], [-h, 0.0], [0.0, h], [0.0, -h]])
-    probe = points[:, None, :] + offsets[None, :, :]  # (E, 4, 2)
+    box = defined_on(wind)
+    if box is not None:  # differences within the box: one-sided at its edges (a probe
+        # beyond them would read the edge's value and halve the derivative)
+        q = np.clip(points, box[:, 0], box[:, 1])
+        hi, lo = np.minimum(q + h, box[:, 1]), np.maximum(q - h, box[:, 0])  # (E, 2)
+        probe = np.repeat(q[:, None, :], 4, axis=1)  # (E, 4, 2)
+        probe[:, 0, 0], probe[:, 1, 0] = hi[:, 0], lo[:, 0]
+        probe[:, 2, 1], probe[:, 3, 1] = hi[:, 1], lo[:, 1]
+        span = hi - lo
+    else:
+        offsets = np.array([[h, 0.0], [-h, 0.0], [0.0, h], [0.0, -h]])
+        probe = points[:, None, :] + offsets[None, :, :]  # (E, 4, 2)
+        span = np.full((e, 2), 2 * h)
     w = wind(probe.reshape(-1, 2)).reshape(e, 4, 2)
     jac = np.empty((e, 2, 2))
-    jac[:, :, 0] = (w[:, 0] - w[:, 1]) / (2 * h)
-    jac[:, :, 1] = (w[:, 2] - w[:, 3]) / (2 * h)
+    jac[:, :, 0] = (w[:, 0] - w[:, 1]) / span[:, 0:1]
+    jac[:, :, 1] = (w[:, 2] - w[:, 3]) / span[:, 1:2]
     return jac
 
 

@@ -99,7 +99,7 @@ def _prepare(problem: Problem, options: set[RefineOptions | None]) -> None:
     from .solver import prepare_process
 
     prepare_process(problem)
-    seen = _SIZES.get(problem, set())
+    seen = frozenset(_SIZES.get(problem, ()))  # a copy: another thread's map may add
     for each in options:
         if each is not None:
             prepare_solvers(problem, each, seen)
