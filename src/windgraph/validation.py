@@ -24,16 +24,20 @@ def as_floats(value: Any, name: str, expected: str = "numbers") -> NDArray[np.fl
     """A float copy of ``value``, or a WindgraphError ``"{name} must be {expected}, got ..."``.
 
     Never a bare numpy error; strings and booleans are not numbers; the value shown in
-    the message is cut to 120 characters.
+    the message is :func:`brief` of it.
     """
     if not isinstance(value, str | bytes | bool | np.bool_):
         try:
             return np.array(value, dtype=float)
         except (TypeError, ValueError, OverflowError):
             pass
-    shown = repr(value)
-    shown = shown if len(shown) <= 120 else shown[:117] + "..."
-    raise WindgraphError(f"{name} must be {expected}, got {shown}") from None
+    raise WindgraphError(f"{name} must be {expected}, got {brief(value)}") from None
+
+
+def brief(value: object) -> str:
+    """``repr(value)`` on one line, at most 120 characters (for an error message)."""
+    shown = " ".join(repr(value).split())
+    return shown if len(shown) <= 120 else shown[:117] + "..."
 
 
 def freeze_floats(instance: object, name: str, values: NDArray[np.float64]) -> None:

@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._compiled.pack import KernelParams, WindCode
 from ..errors import WindgraphError
-from ..validation import as_floats, freeze_floats
+from ..validation import as_floats, brief, freeze_floats
 
 
 @dataclass(frozen=True)
@@ -491,11 +491,11 @@ class CallableWind(_NumpyOnlyWind):
 
     def __post_init__(self) -> None:
         if not callable(self.function):
-            raise WindgraphError(f"wind function {self.name!r}: {_brief(self.function)} is "
+            raise WindgraphError(f"wind function {self.name!r}: {brief(self.function)} is "
                                  "not callable")
         if not isinstance(self.name, str):
             raise WindgraphError(f"wind function name must be a string, got "
-                                 f"{_brief(self.name)}")
+                                 f"{brief(self.name)}")
         if self.domain is not None:
             box = _domain_box(self.domain, self.name)
             object.__setattr__(self, "domain", tuple(map(tuple, box.tolist())))
@@ -542,14 +542,9 @@ class CallableWind(_NumpyOnlyWind):
 def defined_on(wind: object) -> NDArray[np.float64] | None:
     """The box ``[[x1_lo, x1_hi], [x2_lo, x2_hi]]`` (2, 2) a wind is defined on, where it
     says so (``CallableWind(domain=...)``), else ``None`` (defined everywhere)."""
-    domain = getattr(wind, "domain", None) if isinstance(wind, CallableWind) else None
-    return None if domain is None else np.asarray(domain, dtype=float)
-
-
-def _brief(value: object) -> str:
-    """``repr(value)`` on one line, at most 120 characters (for an error message)."""
-    shown = " ".join(repr(value).split())
-    return shown if len(shown) <= 120 else shown[:117] + "..."
+    if not isinstance(wind, CallableWind) or wind.domain is None:
+        return None
+    return np.asarray(wind.domain, dtype=float)
 
 
 def _domain_box(domain: object, name: str) -> NDArray[np.float64]:
@@ -564,7 +559,7 @@ def _domain_box(domain: object, name: str) -> NDArray[np.float64]:
     if box is None or not np.all(np.isfinite(box)) or np.any(box[:, 0] >= box[:, 1]):
         raise WindgraphError(f"wind function {name!r}: domain must be [[x1_lo, x1_hi], "
                              f"[x2_lo, x2_hi]], finite numbers with lo < hi; got "
-                             f"{_brief(domain)}")
+                             f"{brief(domain)}")
     return box
 
 
