@@ -32,6 +32,10 @@ Workloads:
   non-convex polygon + a circle (visibility-graph oracle, circle bracketed by inscribed
   and circumscribed polygons), time and fuel; fuel with three barriers; the rotation
   written as an expression wind and as a Python callable (closed-form least time).
+* ``rotation_as_grid``: the s = 4 fleets (time and fuel) with the rotation given as a
+  41 x 41 grid (bilinear, so exactly the rotation; IPOPT needs it linearised about each
+  chain, :func:`~windgraph.refine.solver.level_solvers`) and as itself, on one worker:
+  the assignment on the refined costs, its errors against the optima, the time.
 
 Run: ``PYTHONPATH=src python bench/refine.py [--quick]`` (``--quick``: s = 4 and s = 1
 only). Prints one JSON document.
@@ -64,6 +68,7 @@ from windgraph import (
     WindgraphError,
 )
 from windgraph.io.scenario import load_scenario, scenario_from_dict
+from windgraph.model.gridded import GridWind
 from windgraph.offline.roadmap import Roadmap
 from windgraph.optimal import optimal_path, path_violation, time_optimal_rotating
 from windgraph.optimal.visibility import circle_bracket, visibility_optimum
@@ -224,6 +229,37 @@ def _rotation_as(wind, name: str) -> dict:
             "method": refined.method[:60], "seconds_wall": wall}
 
 
+def _rotation_as_grid(kind: str, optimum: np.ndarray) -> dict:
+    """The s = 4 fleet with its rotation given as a 41 x 41 grid (bilinear: exactly the
+    rotation), refined as the rotation itself is, against the rotation's optima."""
+    scenario = load_scenario(f"examples/{kind}_s4.toml")
+    axis = np.linspace(-100.0, 100.0, 41)
+    grid_wind = GridWind.create(axis, axis, 0.08 * np.broadcast_to(axis, (41, 41)),
+                                -0.08 * np.broadcast_to(axis[:, None], (41, 41)))
+    fleet = scenario.require_fleet()
+    out: dict = {"problem": kind, "s": 4.0, "wind": "the rotation as a 41 x 41 grid"}
+    for name, wind in (("rotation", scenario.problem.wind), ("grid", grid_wind)):
+        problem = dataclasses.replace(scenario.problem, wind=wind)
+        roadmap = plan_fleet(dataclasses.replace(scenario, problem=problem)).roadmap
+        pairs, wall, _ = _timed(lambda problem=problem, roadmap=roadmap: refine_pairs(
+            problem, roadmap, fleet.starts, fleet.targets, workers=1))
+        chosen = _least_sum(pairs.cost_matrix)
+        out[name] = {
+            "assignment": list(chosen),
+            # the summed optimal cost of the assignment made on the refined costs against
+            # the least: equal also where two assignments tie (time: symmetric starts)
+            "assignment_optimal_within_1e-6": bool(
+                sum(optimum[i, k] for i, k in enumerate(chosen))
+                <= sum(optimum[i, k] for i, k in enumerate(_least_sum(optimum)))
+                * (1 + 1e-6)),
+            "assigned_error_pct": [round(100 * (pairs.cost_matrix[i, k] / optimum[i, k] - 1),
+                                         4) for i, k in enumerate(chosen)],
+            "statuses": sorted({p.status.value for p in pairs.paths.values()}),
+            "method": pairs.paths[(0, chosen[0])].method.split(")")[0] + ")",
+            "refine_seconds_wall_one_worker": wall}
+    return out
+
+
 def _random_uniform(cases: int, circles: bool = False) -> dict:
     errors, above, joined, truly_unreachable, seconds = [], [], 0, 0, []
     worst_violation, below_lower_bound = 0.0, []
@@ -316,6 +352,8 @@ def main() -> None:
         _rotation_as(CallableWind(lambda p: 0.08 * np.stack([p[..., 1], -p[..., 0]], -1),
                                   name="rotation"), "callable"),
     ]
+    record["rotation_as_grid"] = [_rotation_as_grid(kind, optima[kind])
+                                  for kind in ("time", "fuel")]
     record["random_uniform"] = [_random_uniform(60 if quick else 200),
                                 _random_uniform(40 if quick else 150, circles=True)]
     print(json.dumps(record, indent=1))

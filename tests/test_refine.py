@@ -36,6 +36,7 @@ from windgraph import (
 from windgraph.errors import WindgraphError
 from windgraph.model.barriers import any_segment_hits
 from windgraph.model.edge_costs import edge_costs
+from windgraph.model.gridded import GridWind
 from windgraph.offline.roadmap import Roadmap
 from windgraph.optimal import FEASIBILITY_RTOL, path_violation, time_optimal_rotating
 from windgraph.optimal.visibility import circle_bracket, visibility_optimum
@@ -301,15 +302,60 @@ def test_time_in_the_rotating_wind_matches_the_closed_form(wind, control):
     assert refined.cost < refined.graph_cost
 
 
+_AXIS = np.linspace(-100.0, 100.0, 21)
+#: The rotation sampled on a 21 x 21 grid: bilinear between nodes, a linear field is exact.
+ROT_AS_GRID = GridWind.create(_AXIS, _AXIS, 0.08 * np.broadcast_to(_AXIS, (21, 21)),
+                              -0.08 * np.broadcast_to(_AXIS[:, None], (21, 21)))
+
+
+def test_the_rotation_as_a_grid_is_the_rotation():
+    points = np.random.default_rng(3).uniform(-100, 100, (50, 2))
+    np.testing.assert_allclose(ROT_AS_GRID(points), ROT(points), rtol=1e-12, atol=1e-12)
+
+
 @pytest.mark.needs_casadi  # the default method; the SLSQP chain alone is within 1 %
-def test_fuel_in_the_rotating_wind_drifts_to_the_radius_bound():
-    # no barrier: the least fuel is | |T| - |I| | (optimal.fuel_optimal_rotating)
-    problem = _rotation_problem(ROT, cost=FuelCost())
+@pytest.mark.parametrize("wind", [ROT, ROT_AS_CALLABLE, ROT_AS_GRID],
+                         ids=["rotation", "callable", "grid"])
+def test_fuel_in_the_rotating_wind_drifts_to_the_radius_bound(wind):
+    # no barrier: the least fuel is | |T| - |I| | (optimal.fuel_optimal_rotating). A wind
+    # CasADi cannot express is linearised in IPOPT's NLP about the chain; SLSQP, which
+    # refined such winds alone, met its iteration limit here and fell back to the graph
+    problem = _rotation_problem(wind, cost=FuelCost())
     start, target = np.array([60.0, 0.0]), np.array([-60.0, 20.0])
     refined = refine_path(problem, _roadmap(problem, target), start, target)
     bound = abs(np.hypot(*target) - np.hypot(*start))
     assert refined.status is RefineStatus.REFINED
     assert refined.cost == pytest.approx(bound, rel=OPTIMUM_RTOL)
+    assert ("linearised" in refined.method) is (wind is not ROT)
+
+
+@pytest.mark.needs_casadi
+@pytest.mark.parametrize("uav", [1, 2])
+def test_a_linearised_wind_refines_as_the_same_wind_written_for_casadi(uav):
+    # the fixed point of the linearised NLPs is the true problem's: the paper's fuel
+    # pairs (s = 4, round the wedge) in the rotation as a grid and as CasADi's own
+    # expression refine to the same cost (SLSQP alone fell back on 4 of the 16 pairs)
+    from windgraph.io.scenario import load_scenario
+
+    scenario = load_scenario(EXAMPLES / "fuel_s4.toml")
+    fleet = scenario.require_fleet()
+    start, target = fleet.starts[uav], fleet.targets[uav]
+    costs = []
+    for wind in (ROT, ROT_AS_GRID):
+        problem = dataclasses.replace(scenario.problem, wind=wind)
+        refined = refine_path(problem, _roadmap(problem, target), start, target)
+        assert refined.status is RefineStatus.REFINED
+        costs.append(refined.cost)
+    assert costs[1] == pytest.approx(costs[0], rel=1e-4)
+
+
+def test_the_order_of_the_level_solvers():
+    rotation, callable_ = _rotation_problem(ROT), _rotation_problem(ROT_AS_CALLABLE)
+    fuel = dataclasses.replace(callable_, cost=FuelCost())
+    assert solver.level_solvers(rotation, "casadi") == ("casadi", "slsqp")
+    assert solver.level_solvers(fuel, "casadi") == ("casadi", "slsqp")
+    assert solver.level_solvers(callable_, "casadi") == ("slsqp",)
+    assert solver.level_solvers(fuel, "slsqp") == ("slsqp",)
 
 
 def test_converges_as_the_resolution_grows():

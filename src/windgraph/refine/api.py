@@ -332,7 +332,12 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     kind, best = grown
     if best.reason is not None:
         return best.reason, f"the chain's NLP solve did not converge ({best.reason.value})"
-    solver_name = "IPOPT (CasADi)" if backend == "casadi" else "SLSQP"
+    from .collocation import symbolic_wind
+
+    leading = solver.level_solvers(problem, backend)[0]
+    solver_name = "SLSQP" if leading == "slsqp" else (
+        "IPOPT (CasADi)" if symbolic_wind(problem.wind)
+        else "IPOPT (CasADi), the wind linearised about the chain")
     method = (f"elastic chain of eq. 10 legs ({solver_name}), {len(best.vertices) - 1} legs, "
               f"seed: {kind.value}; levels (legs, cost): "
               + ", ".join(f"({n}, {c:.6g})" for n, c in best.levels))
@@ -506,9 +511,10 @@ def prepare_solvers(problem: Problem, options: RefineOptions,
     """Build the IPOPT solvers that ``options`` starts every pair with (its first level,
     with the problem's barrier pieces) and those of ``sizes`` (``(legs, pieces,
     max_iterations)``, as :func:`~windgraph.refine.collocation.built_sizes` gives them)
-    that ``options`` may use, where IPOPT is the backend (see
+    that ``options`` may use, where IPOPT solves the levels (see
     :func:`~windgraph.refine.collocation.build_solvers`)."""
-    if _backend(options) != "casadi" or _unsupported(problem) is not None:
+    if ("casadi" not in solver.level_solvers(problem, _backend(options))
+            or _unsupported(problem) is not None):
         return
     from .collocation import build_solvers
 

@@ -20,10 +20,15 @@ selects the form; the norm is smooth away from ``v = 0``, which the drifts,
 solution is not enough: legs priced right there can bind nearer the optimum (0.36 % short
 on a formula wind).
 
-The wind must be expressible in CasADi: a rigid motion (``WindField.rigid_motion()``:
-the uniform and the rotation winds) or a formula the wind evaluates on other number types
-(``evaluate_with(functions, x1, x2)``, as :class:`~windgraph.model.wind.ExpressionWind`
-does, here on CasADi symbols); another wind is reported as unsupported.
+The wind is the NLP's own where CasADi can express it: a rigid motion
+(``WindField.rigid_motion()``: the uniform and the rotation winds) or a formula the wind
+evaluates on other number types (``evaluate_with(functions, x1, x2)``, as
+:class:`~windgraph.model.wind.ExpressionWind` does, here on CasADi symbols). Another wind
+(gridded data, a Python function) enters it linearised about a chain, leg by leg
+(:data:`LINEARISED_COLUMNS`): the caller solves a sequence of such NLPs, each about the
+last one's chain, within a trust region (:func:`~windgraph.refine.solver.optimise_chain`);
+at its fixed point the wind and its gradient are the true ones at every midpoint, so the
+optimality conditions are the true problem's.
 Needs the ``refine`` extra (``pip install windgraph[refine]``).
 """
 
@@ -57,6 +62,10 @@ DRIFT_RTOL = 1e-3
 #: (parts scaled by the domain's extent), which keeps the norm differentiable should a
 #: leg's parts both vanish.
 EXACT_SMOOTHING = 1e-9
+#: A wind CasADi cannot express (a gridded wind, a Python function) enters the NLP
+#: linearised about a chain, per leg: ``w(m) = w0 + J (m - m0)``, ``J[i, j] = dw_i / dx_j``;
+#: the columns of ``params["wind"]`` (legs, 8) of :func:`solve_casadi`.
+LINEARISED_COLUMNS = ("w0_x", "w0_y", "J_00", "J_01", "J_10", "J_11", "m0_x", "m0_y")
 
 _SOLVERS: weakref.WeakKeyDictionary[Problem, dict[tuple[int, int, int], Any]] = (
     weakref.WeakKeyDictionary())
@@ -110,16 +119,26 @@ def casadi_wind(wind: WindField, m):
     return None
 
 
+def symbolic_wind(wind: WindField) -> bool:
+    """Whether the chain NLP has ``wind`` itself (:func:`casadi_wind`); else it has the
+    wind linearised about a chain (:data:`LINEARISED_COLUMNS`)."""
+    return rigid_motion_of(wind) is not None or formula_of(wind) is not None
+
+
 def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     """The IPOPT solver of the chain NLP with ``legs`` legs and ``n_pieces`` pieces."""
     ca = _import_casadi()
     n_inner = legs - 1
     z = ca.SX.sym("z", 2 * n_inner + legs)
-    # parameters: start, target (2 each), centre (2), extent, t_scale, eps,
-    # row normals (n_inner * 2 * P, 2) and offsets (n_inner * 2 * P)
+    # parameters: start, target (2 each), centre (2), extent, t_scale, eps, max_leg, the
+    # rows' normals (n_inner * 2 * P, 2), offsets and bows (n_inner * 2 * P each), then
+    # for a wind CasADi cannot express its linearisation (legs, 8), and for fuel which
+    # legs are costed exactly (legs)
     n_rows = n_inner * 2 * n_pieces
     fuel = not isinstance(problem.cost, TimeCost)
-    par = ca.SX.sym("p", 10 + 4 * n_rows + (legs if fuel else 0))
+    linearised = not symbolic_wind(problem.wind)
+    n_linear = len(LINEARISED_COLUMNS) * legs if linearised else 0
+    par = ca.SX.sym("p", 10 + 4 * n_rows + n_linear + (legs if fuel else 0))
     start, target, center = par[0:2].T, par[2:4].T, par[4:6].T
     extent, t_scale, eps, max_leg = par[6], par[7], par[8], par[9]
     inner = ca.reshape(z[: 2 * n_inner], 2, n_inner).T * extent + ca.repmat(center, n_inner, 1)
@@ -127,9 +146,15 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     t = z[2 * n_inner:] * t_scale
     d = x[1:, :] - x[:-1, :]
     m = 0.5 * (x[1:, :] + x[:-1, :])
-    w = casadi_wind(problem.wind, m)
-    if w is None:
-        return None
+    if linearised:  # w0 + J (m - m0), each leg about its own point m0
+        first = 10 + 4 * n_rows
+        w0x, w0y, j00, j01, j10, j11, m0x, m0y = (
+            par[first + k * legs: first + (k + 1) * legs]
+            for k in range(len(LINEARISED_COLUMNS)))
+        dx, dy = m[:, 0] - m0x, m[:, 1] - m0y
+        w = ca.horzcat(w0x + j00 * dx + j01 * dy, w0y + j10 * dx + j11 * dy)
+    else:
+        w = casadi_wind(problem.wind, m)
     v = d - w * ca.repmat(t, 1, 2)
     split = []
     along = cross = None
@@ -146,7 +171,7 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
         parts = ca.SX.sym("s", 4 * legs)
         ap, am = parts[0:legs], parts[legs:2 * legs]
         cp, cm = parts[2 * legs:3 * legs], parts[3 * legs:4 * legs]
-        exact = par[10 + 4 * n_rows:]
+        exact = par[10 + 4 * n_rows + n_linear:]
         norm = ca.sqrt((ap + am) ** 2 + (cp + cm) ** 2 + EXACT_SMOOTHING**2) - EXACT_SMOOTHING
         f = ca.sum1((1 - exact) * (ap + am + cp + cm) + exact * norm)
         split = [along - ap + am, cross - cp + cm]
@@ -218,24 +243,24 @@ class CasadiSolve:
 
 def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.float64],
                  params: dict[str, Any], lower: NDArray[np.float64],
-                 upper: NDArray[np.float64], max_iterations: int) -> CasadiSolve | None:
-    """Solve the chain NLP with IPOPT from ``z0``; ``None`` if the wind is not expressible.
+                 upper: NDArray[np.float64], max_iterations: int) -> CasadiSolve:
+    """Solve the chain NLP with IPOPT from ``z0``.
 
     ``params`` holds ``start``, ``target``, ``center`` (2,), ``extent``, ``t_scale``,
     ``eps``, ``max_leg`` and ``normals`` (R, 2), ``offsets`` (R,), ``bows`` (R,) of the
     no-crossing rows (:class:`~windgraph.refine.nlp.SideRows`), ordered as
     (copy 0 of vertex 1 .. n - 1, piece 0), ..., the copies being each vertex's earlier
-    and later leg.
+    and later leg; and, for a wind that is not :func:`symbolic_wind`, ``wind`` (legs, 8):
+    its linearisation about a point of each leg (:data:`LINEARISED_COLUMNS`).
     """
     build_solvers(problem, ((legs, n_pieces),), max_iterations)
-    built = _SOLVERS[problem][(legs, n_pieces, max_iterations)]
-    if built is None:
-        return None
-    solver, n_control, n_split, n_rows, parts_at = built
+    solver, n_control, n_split, n_rows, parts_at = _SOLVERS[problem][
+        (legs, n_pieces, max_iterations)]
+    linear = [] if symbolic_wind(problem.wind) else [np.asarray(params["wind"]).T.ravel()]
     p = np.concatenate([params["start"], params["target"], params["center"],
                         [params["extent"], params["t_scale"], params["eps"],
                          params["max_leg"]],
-                        params["normals"].ravel(), params["offsets"], params["bows"]])
+                        params["normals"].ravel(), params["offsets"], params["bows"], *linear])
     lbg = np.concatenate([np.zeros(n_control), np.zeros(n_split), np.zeros(n_rows)])
     ubg = np.concatenate([np.full(n_control, np.inf), np.zeros(n_split),
                           np.full(n_rows, np.inf)])

@@ -1,12 +1,13 @@
 """Coarse-to-fine minimisation of the elastic chain under the no-crossing rows.
 
-Level ``l`` optimises a chain of ``n_l = n_0 2^l`` legs: SLSQP (scipy) on the interior
-vertices, scaled by the domain's extent, with the analytic gradient of
-:func:`~windgraph.refine.chain.chain_objective`, the domain as bounds and the linear
-no-crossing rows of :mod:`windgraph.refine.constraints` (re-chosen after each solve until
-the cost stops falling). The next level starts from the solution with every leg split
-at its midpoint. Refining stops when a doubling gains less than ``rtol`` or at
-``max_segments`` legs.
+Level ``l`` optimises a chain of ``n_l = n_0 2^l`` legs: IPOPT on the NLP of
+:mod:`windgraph.refine.collocation`, or SLSQP (scipy) with the analytic gradient of
+:func:`~windgraph.refine.chain.chain_objective` (:func:`level_solvers` says which, in
+which order), on the interior vertices scaled by the domain's extent, the domain as
+bounds and the linear no-crossing rows of :mod:`windgraph.refine.constraints` (re-chosen
+after each solve until the cost stops falling). The next level starts from the solution
+with every leg split at its midpoint. Refining stops when a doubling gains less than
+``rtol`` or at ``max_segments`` legs.
 """
 
 from __future__ import annotations
@@ -58,6 +59,13 @@ MAX_LEG_FACTOR = 3.0
 #: Clearance (fraction of the extent) the IPOPT rows keep from the barriers: IPOPT meets
 #: its constraints only to a tolerance, and a leg must not dip into an open barrier.
 IPOPT_CLEARANCE_RTOL = 1e-8
+#: IPOPT on a wind CasADi cannot express (:func:`_linearised_solves`): at most this many
+#: NLPs per solve, each linearised about the last one's chain ...
+MAX_LINEARISED_SOLVES = 20
+#: ... until a step lowers the chain's cost by less than this fraction ...
+LINEARISED_RTOL = 1e-7
+#: ... or moves no vertex farther than this fraction of the extent.
+LINEARISED_STEP_RTOL = 1e-7
 #: SLSQP's tolerance on the (scaled, O(1)) objective.
 SLSQP_FTOL = 1e-10
 #: Fuel smoothing ``eps`` of :class:`ChainNLP`, as a fraction of the cost per leg.
@@ -556,7 +564,7 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
                 prune = PRUNE_RTOL * extent if attempt == 0 else np.inf
                 solved = _casadi_solve(problem, level_pieces, x, nlp, z0, lower, upper,
                                        options, extent, center, prune)
-                if solved[1] not in (None, RefineReason.UNSUPPORTED):
+                if solved[1] is not None:
                     # durations adrift? (see DURATION_CAP_FACTOR)
                     capped = upper.copy()
                     capped[-legs:] = np.minimum(capped[-legs:], DURATION_CAP_FACTOR
@@ -658,19 +666,44 @@ def _slsqp_solve(nlp: ChainNLP, fun, z0, box, cons, rows, options: RefineOptions
 
 def _casadi_solve(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0,
                   lower, upper, options: RefineOptions, extent: float, center, prune: float):
-    """One IPOPT solve (:mod:`windgraph.refine.collocation`); rows of pieces farther than
-    ``prune`` from a leg are neutralised (zero normal, negative offset)."""
-    from .collocation import solve_casadi
+    """One IPOPT solve (:mod:`windgraph.refine.collocation`) from the chain ``x`` (packed
+    in ``z0``); rows of pieces farther than ``prune`` from a leg are neutralised (zero
+    normal, negative offset). A wind CasADi cannot express is linearised about the chain
+    and the solve repeated within a trust region (:func:`_linearised_solves`). Returns
+    ``(z, failure reason or None, iterations)``."""
+    from .collocation import symbolic_wind
+
+    if not symbolic_wind(problem.wind):
+        return _linearised_solves(problem, pieces, x, nlp, z0, lower, upper, options,
+                                  extent, center, prune)
+    out = _ipopt(problem, pieces, x, nlp, z0, lower, upper, options, extent, center, prune)
+    return out.z, _failure(out), out.iterations
+
+
+def _failure(out) -> RefineReason | None:
+    """The reason an IPOPT solve (a ``CasadiSolve``) failed, or ``None``."""
+    if out.iteration_limit:
+        return RefineReason.ITERATION_LIMIT
+    return None if out.converged else RefineReason.SOLVER_FAILED
+
+
+def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lower, upper,
+           options: RefineOptions, extent: float, center, prune: float):
+    """One IPOPT solve with the rows (and, for a wind that is not symbolic, the wind's
+    linearisation) taken at the chain ``x``; a ``CasadiSolve``."""
+    from .collocation import solve_casadi, symbolic_wind
 
     legs = nlp.legs
+    d = np.diff(x, axis=0)
+    mid = 0.5 * (x[:-1] + x[1:])
+    wind_mid = problem.wind(mid)
+    jacobian = wind_jacobian(problem.wind, mid, extent)  # (legs, 2, 2)
     if pieces:
         normals, offsets, margins = separating_normals(pieces, x)  # (P, n, 2), (P, n)
         far = margins >= prune
         normals[far] = 0.0
         offsets = np.where(far, -extent, offsets + IPOPT_CLEARANCE_RTOL * extent)
-        d = np.diff(x, axis=0)
-        mid = 0.5 * (x[:-1] + x[1:])
-        bow = streamline_bow(problem.wind(mid), wind_jacobian(problem.wind, mid, extent), d)
+        bow = streamline_bow(wind_mid, jacobian, d)
         bow = np.where(far, 0.0, bow[None, :])  # (P, n)
         # per piece: the row of each interior vertex for its earlier, then its later leg
         row_n = np.stack([normals[:, :-1], normals[:, 1:]], axis=1).reshape(-1, 2)
@@ -681,15 +714,62 @@ def _casadi_solve(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP,
     params = {"start": x[0], "target": x[-1], "center": center, "extent": extent,
               "t_scale": nlp.t_scale, "eps": nlp.eps, "max_leg": nlp.max_leg,
               "normals": row_n, "offsets": row_h, "bows": row_b}
-    out = solve_casadi(problem, legs, len(pieces), z0, params, lower, upper,
-                       options.max_iterations)
-    if out is None:
-        return z0, RefineReason.UNSUPPORTED, 0
-    if out.iteration_limit:
-        return out.z, RefineReason.ITERATION_LIMIT, out.iterations
-    if not out.converged:
-        return out.z, RefineReason.SOLVER_FAILED, out.iterations
-    return out.z, None, out.iterations
+    if not symbolic_wind(problem.wind):  # columns as collocation.LINEARISED_COLUMNS
+        params["wind"] = np.column_stack([wind_mid, jacobian.reshape(legs, 4), mid])
+    return solve_casadi(problem, legs, len(pieces), z0, params, lower, upper,
+                        options.max_iterations)
+
+
+def _linearised_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0,
+                       lower, upper, options: RefineOptions, extent: float, center,
+                       prune: float):
+    """IPOPT on a wind CasADi cannot express: a sequence of NLPs, each with the wind (and
+    the rows) linearised about the last accepted chain and its vertices kept within a
+    trust region (a box of half-width ``radius``, in extents) around it.
+
+    A solution is accepted when its eq. 10 chain cost, in the true wind, is lower and it
+    is clear; the region then doubles if the step reached its edge, and quarters after a
+    rejected or failed solve. It stops when a step gains less than
+    :data:`LINEARISED_RTOL` of the cost (or a solve ends within that fraction of the
+    chain's cost without lowering it: the chain is stationary), moves no vertex farther than
+    :data:`LINEARISED_STEP_RTOL` extents, or after :data:`MAX_LINEARISED_SOLVES`. At
+    its fixed point the wind and its gradient are the true ones at every midpoint. Returns
+    ``(z, failure reason or None, iterations)``: a failure only when no solve converged.
+    """
+    n_free = 2 * (nlp.legs - 1)
+    wind, control, cost = problem.wind, problem.control, problem.cost
+    z, chain, value = z0, x, chain_cost(x, wind, control, cost)
+    radius = float(np.max(np.hypot(*np.diff(x, axis=0).T))) / extent
+    iterations, converged, reason = 0, False, None
+    for _ in range(MAX_LINEARISED_SOLVES):
+        lo, up = lower.copy(), upper.copy()
+        lo[:n_free] = np.maximum(lower[:n_free], z[:n_free] - radius)
+        up[:n_free] = np.minimum(upper[:n_free], z[:n_free] + radius)
+        out = _ipopt(problem, pieces, chain, nlp, z, lo, up, options, extent, center, prune)
+        iterations += out.iterations
+        candidate = nlp.vertices(np.clip(out.z, lower, upper))
+        new_value = chain_cost(candidate, wind, control, cost)
+        if not out.converged:
+            reason = reason or _failure(out)
+        else:
+            converged = True
+        gain = value - new_value
+        if out.converged and gain > 0 and _clear(problem, candidate):
+            step = float(np.max(np.abs(out.z[:n_free] - z[:n_free]), initial=0.0))
+            z, chain, value = np.clip(out.z, lower, upper), candidate, new_value
+            if step >= 0.5 * radius:
+                radius *= 2.0
+            if gain <= LINEARISED_RTOL * value or step <= LINEARISED_STEP_RTOL:
+                break
+        elif out.converged and -gain <= LINEARISED_RTOL * value:
+            break  # the model's optimum is (nearly) this chain: stationary
+        else:
+            radius *= 0.25
+            if radius <= LINEARISED_STEP_RTOL:
+                break
+    if not converged:
+        return z0, reason or RefineReason.SOLVER_FAILED, iterations
+    return z, None, iterations
 
 
 def _durations(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -724,6 +804,30 @@ def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np
     with controller.limit(limits=1, user_api="blas"):
         return _optimise_chain(problem, pieces, seed, options, backend, resume, max_levels,
                                turn_cap)
+
+
+def level_solvers(problem: Problem, backend: str) -> tuple[str, ...]:
+    """The solvers that optimise a level, in turn until one succeeds: ``backend``'s
+    (``"casadi"``: IPOPT, then SLSQP; ``"slsqp"``: SLSQP alone).
+
+    A wind CasADi cannot express (gridded data, a Python function) is linearised in the
+    IPOPT NLP (:func:`_linearised_solves`), which then takes several NLPs a level. For
+    fuel that is worth it: SLSQP alone meets its iteration limit on fuel chains in such
+    winds (the paper's fuel fleet at s = 4 in its rotation given as a grid: 4 of the 16
+    pairs fell back to the graph path, and the assignment cost 5 % more than the optimal
+    one; linearised, every pair is refined, within 0.003 % of the rotation's own
+    refinement). For time SLSQP alone refines them (the same fleet's time pairs within
+    0.001 %), and the linearised NLPs were far slower where they redid its failed levels
+    on rough data with many barrier pieces (``examples/mission``, 51 pieces: 6 levels,
+    88 NLPs, 165 s, for 0.02 % on one UAV's cost).
+    """
+    if backend != "casadi":
+        return ("slsqp",)
+    from .collocation import symbolic_wind
+
+    if symbolic_wind(problem.wind) or not isinstance(problem.cost, TimeCost):
+        return ("casadi", "slsqp")
+    return ("slsqp",)
 
 
 def prepare_process(problem: Problem) -> None:
@@ -768,16 +872,16 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         x, previous = _next_start(problem, resume.vertices), resume.cost
         solved = resume.vertices
     limit = np.inf if max_levels is None else max_levels + len(levels)
+    order = level_solvers(problem, backend)
     while True:
         x_level = x
-        x, value, outcome, reason, nit = _solve_level(problem, pieces, x_level, options,
-                                                      extent, center, backend, turn_cap)
-        iterations += nit
-        if outcome is _Outcome.FAILED and backend == "casadi":
-            # IPOPT failed (or cannot express the wind): SLSQP redoes the level
+        for level_backend in order:  # the next redoes a level the one before failed
             x, value, outcome, reason, nit = _solve_level(problem, pieces, x_level, options,
-                                                          extent, center, "slsqp", turn_cap)
+                                                          extent, center, level_backend,
+                                                          turn_cap)
             iterations += nit
+            if outcome is not _Outcome.FAILED:
+                break
         if outcome is _Outcome.FAILED:
             if solved is not None:
                 # a finer level failed: the chain stops at the coarser level, split, and
