@@ -26,7 +26,7 @@ evaluates on other number types (``evaluate_with(functions, x1, x2)``, as
 :class:`~windgraph.model.wind.ExpressionWind` does, here on CasADi symbols). Another wind
 (gridded data, a Python function) enters it linearised about a chain, leg by leg
 (:data:`LINEARISED_COLUMNS`): the caller solves a sequence of such NLPs, each about the
-last one's chain, within a trust region (:func:`~windgraph.refine.solver.optimise_chain`);
+last one's chain, within a trust region (``solver._linearised_solves``);
 at its fixed point the wind and its gradient are the true ones at every midpoint, so the
 optimality conditions are the true problem's.
 Needs the ``refine`` extra (``pip install windgraph[refine]``).

@@ -688,9 +688,10 @@ def _failure(out) -> RefineReason | None:
 
 
 def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lower, upper,
-           options: RefineOptions, extent: float, center, prune: float):
-    """One IPOPT solve with the rows (and, for a wind that is not symbolic, the wind's
-    linearisation) taken at the chain ``x``; a ``CasadiSolve``."""
+           options: RefineOptions, extent: float, center, prune: float, about=None):
+    """One IPOPT solve with the rows taken at the chain ``x`` and, for a wind that is not
+    symbolic, the wind linearised about the chain ``about`` (default ``x``); a
+    ``CasadiSolve``."""
     from .collocation import solve_casadi, symbolic_wind
 
     legs = nlp.legs
@@ -698,6 +699,13 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
     mid = 0.5 * (x[:-1] + x[1:])
     wind_mid = problem.wind(mid)
     jacobian = wind_jacobian(problem.wind, mid, extent)  # (legs, 2, 2)
+    params = {"start": x[0], "target": x[-1], "center": center, "extent": extent,
+              "t_scale": nlp.t_scale, "eps": nlp.eps, "max_leg": nlp.max_leg}
+    if not symbolic_wind(problem.wind):  # columns as collocation.LINEARISED_COLUMNS
+        near = mid if about is None else 0.5 * (about[:-1] + about[1:])
+        w_near = wind_mid if about is None else problem.wind(near)
+        j_near = jacobian if about is None else wind_jacobian(problem.wind, near, extent)
+        params["wind"] = np.column_stack([w_near, j_near.reshape(legs, 4), near])
     if pieces:
         normals, offsets, margins = separating_normals(pieces, x)  # (P, n, 2), (P, n)
         far = margins >= prune
@@ -711,11 +719,7 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
         row_b = np.stack([bow[:, :-1], bow[:, 1:]], axis=1).ravel()
     else:
         row_n, row_h, row_b = np.zeros((0, 2)), np.zeros(0), np.zeros(0)
-    params = {"start": x[0], "target": x[-1], "center": center, "extent": extent,
-              "t_scale": nlp.t_scale, "eps": nlp.eps, "max_leg": nlp.max_leg,
-              "normals": row_n, "offsets": row_h, "bows": row_b}
-    if not symbolic_wind(problem.wind):  # columns as collocation.LINEARISED_COLUMNS
-        params["wind"] = np.column_stack([wind_mid, jacobian.reshape(legs, 4), mid])
+    params.update(normals=row_n, offsets=row_h, bows=row_b)
     return solve_casadi(problem, legs, len(pieces), z0, params, lower, upper,
                         options.max_iterations)
 
@@ -723,18 +727,25 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
 def _linearised_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0,
                        lower, upper, options: RefineOptions, extent: float, center,
                        prune: float):
-    """IPOPT on a wind CasADi cannot express: a sequence of NLPs, each with the wind (and
-    the rows) linearised about the last accepted chain and its vertices kept within a
-    trust region (a box of half-width ``radius``, in extents) around it.
+    """IPOPT on a wind CasADi cannot express: a sequence of NLPs, each with the wind
+    linearised about the last accepted chain and its vertices kept within a trust region
+    (a box of half-width ``radius``, in extents) around it. The rows stay those of the
+    level's start ``x``, as for a symbolic wind (:func:`_solve_level` re-takes them): rows
+    re-taken at each accepted chain, their bows and clearance included, made that chain
+    infeasible for its own next NLP, and every later step 2 % dearer until the region
+    collapsed (10 wasted NLPs a level round a polygon).
 
     A solution is accepted when its eq. 10 chain cost, in the true wind, is lower and it
     is clear; the region then doubles if the step reached its edge, and quarters after a
     rejected or failed solve. It stops when a step gains less than
-    :data:`LINEARISED_RTOL` of the cost (or a solve ends within that fraction of the
-    chain's cost without lowering it: the chain is stationary), moves no vertex farther than
-    :data:`LINEARISED_STEP_RTOL` extents, or after :data:`MAX_LINEARISED_SOLVES`. At
-    its fixed point the wind and its gradient are the true ones at every midpoint. Returns
-    ``(z, failure reason or None, iterations)``: a failure only when no solve converged.
+    :data:`LINEARISED_RTOL` of the cost (or a solve ends clear and within that fraction
+    of the chain's cost without lowering it: the chain is stationary), moves no vertex
+    farther than :data:`LINEARISED_STEP_RTOL` extents, or after
+    :data:`MAX_LINEARISED_SOLVES`. At its fixed point the wind and its gradient are the
+    true ones at every midpoint; in a strongly non-linear wind the cap can end the level
+    before it (the chain is then the last accepted one: clear, and cheaper than the
+    start). Returns ``(z, failure reason or None, iterations)``: a failure only when no
+    solve converged.
     """
     n_free = 2 * (nlp.legs - 1)
     wind, control, cost = problem.wind, problem.control, problem.cost
@@ -745,7 +756,8 @@ def _linearised_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: Chai
         lo, up = lower.copy(), upper.copy()
         lo[:n_free] = np.maximum(lower[:n_free], z[:n_free] - radius)
         up[:n_free] = np.minimum(upper[:n_free], z[:n_free] + radius)
-        out = _ipopt(problem, pieces, chain, nlp, z, lo, up, options, extent, center, prune)
+        out = _ipopt(problem, pieces, x, nlp, z, lo, up, options, extent, center, prune,
+                     about=chain)
         iterations += out.iterations
         candidate = nlp.vertices(np.clip(out.z, lower, upper))
         new_value = chain_cost(candidate, wind, control, cost)
@@ -761,7 +773,7 @@ def _linearised_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: Chai
                 radius *= 2.0
             if gain <= LINEARISED_RTOL * value or step <= LINEARISED_STEP_RTOL:
                 break
-        elif out.converged and -gain <= LINEARISED_RTOL * value:
+        elif out.converged and 0 <= -gain <= LINEARISED_RTOL * value:
             break  # the model's optimum is (nearly) this chain: stationary
         else:
             radius *= 0.25

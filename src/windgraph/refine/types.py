@@ -44,8 +44,8 @@ class RefineReason(enum.Enum):
     CONSTRAINT_VIOLATION = "constraint_violation"
     #: The optimised path costs more than the graph path (eq. 10 chain of the seed).
     NOT_BETTER = "not_better"
-    #: The problem is outside what the method handles (a custom cost or control set,
-    #: or a wind CasADi cannot express); the message in ``RefinedPath.method`` says which.
+    #: The problem is outside what the method handles (a custom cost or control set);
+    #: the message in ``RefinedPath.method`` says which.
     UNSUPPORTED = "unsupported"
     #: The seed itself (the graph path with the exact start and target) crosses a barrier
     #: or has a leg no admissible control can fly.
@@ -94,8 +94,10 @@ class RefineOptions:
         leg durations, eq. 10's constraints explicit; see :mod:`windgraph.refine.nlp`).
         ``"chain"``: scipy's SLSQP (dense quasi-Newton; no extra dependency).
         ``"casadi"``: IPOPT through CasADi (sparse, exact second derivatives; the
-        ``refine`` extra), about 5-10x faster; a wind CasADi cannot express (a Python
-        callable) falls back to SLSQP, a level IPOPT fails is redone by SLSQP.
+        ``refine`` extra), about 5-10x faster; a level IPOPT fails is redone by SLSQP.
+        A wind CasADi cannot express (gridded data, a Python callable) is linearised
+        about the chain for fuel, and left to SLSQP for time
+        (:func:`~windgraph.refine.solver.level_solvers`).
         ``"auto"`` (default): ``"casadi"`` when CasADi is installed, else ``"chain"``.
     initial_segments : int
         Legs of the first (coarsest) chain, from 2 to :data:`MAX_SEGMENTS_LIMIT`.
