@@ -33,7 +33,7 @@ Workloads:
   and circumscribed polygons), time and fuel; fuel with three barriers; the rotation
   written as an expression wind and as a Python callable (closed-form least time).
 * ``rotation_as_grid``: the s = 4 fleets (time and fuel) with the rotation given as a
-  41 x 41 grid (bilinear, so exactly the rotation; IPOPT needs it linearised about each
+  41 x 41 grid (bilinear, so exactly the rotation; IPOPT needs it expanded about each
   chain, :func:`~windgraph.refine.solver.level_solvers`) and as itself, on one worker:
   the assignment on the refined costs, its errors against the optima, the time.
 

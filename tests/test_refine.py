@@ -318,7 +318,7 @@ def test_the_rotation_as_a_grid_is_the_rotation():
                          ids=["rotation", "callable", "grid"])
 def test_fuel_in_the_rotating_wind_drifts_to_the_radius_bound(wind):
     # no barrier: the least fuel is | |T| - |I| | (optimal.fuel_optimal_rotating). A wind
-    # CasADi cannot express is linearised in IPOPT's NLP about the chain; SLSQP, which
+    # CasADi cannot express is expanded in IPOPT's NLP about the chain; SLSQP, which
     # refined such winds alone, met its iteration limit here and fell back to the graph
     problem = _rotation_problem(wind, cost=FuelCost())
     start, target = np.array([60.0, 0.0]), np.array([-60.0, 20.0])
@@ -326,13 +326,13 @@ def test_fuel_in_the_rotating_wind_drifts_to_the_radius_bound(wind):
     bound = abs(np.hypot(*target) - np.hypot(*start))
     assert refined.status is RefineStatus.REFINED
     assert refined.cost == pytest.approx(bound, rel=OPTIMUM_RTOL)
-    assert ("linearised" in refined.method) is (wind is not ROT)
+    assert ("expanded" in refined.method) is (wind is not ROT)
 
 
 @pytest.mark.needs_casadi
 @pytest.mark.parametrize("uav", [1, 2])
-def test_a_linearised_wind_refines_as_the_same_wind_written_for_casadi(uav):
-    # the fixed point of the linearised NLPs is the true problem's: the paper's fuel
+def test_a_modelled_wind_refines_as_the_same_wind_written_for_casadi(uav):
+    # the fixed point of the expanded NLPs is the true problem's: the paper's fuel
     # pairs (s = 4, round the wedge) in the rotation as a grid and as CasADi's own
     # expression refine to the same cost (SLSQP alone fell back on 4 of the 16 pairs)
     from windgraph.io.scenario import load_scenario
@@ -347,6 +347,23 @@ def test_a_linearised_wind_refines_as_the_same_wind_written_for_casadi(uav):
         assert refined.status is RefineStatus.REFINED
         costs.append(refined.cost)
     assert costs[1] == pytest.approx(costs[0], rel=1e-4)
+
+
+def test_the_winds_second_derivatives_match_the_closed_form():
+    # w = (3 sin(x2 / 40) + 0.03 x2, 2 cos(x1 / 50) - 0.03 x1): the only second
+    # derivatives are d2w_0/dx2^2 = -3 sin(x2 / 40) / 1600, d2w_1/dx1^2 = -2 cos(x1 / 50)
+    # / 2500; columns H_000, H_001, H_011, H_100, H_101, H_111
+    wind = CallableWind(lambda p: np.stack([3 * np.sin(p[..., 1] / 40) + 0.03 * p[..., 1],
+                                            2 * np.cos(p[..., 0] / 50) - 0.03 * p[..., 0]],
+                                           axis=-1))
+    points = np.random.default_rng(5).uniform(-90, 90, (20, 2))
+    h = solver._wind_hessian(_rotation_problem(wind), points, 200.0)
+    expected = np.zeros((20, 6))
+    expected[:, 2] = -3 * np.sin(points[:, 1] / 40) / 1600
+    expected[:, 3] = -2 * np.cos(points[:, 0] / 50) / 2500
+    np.testing.assert_allclose(h, expected, atol=1e-3 * 3 / 1600)  # step 2: O(h^2)
+    np.testing.assert_array_equal(solver._wind_hessian(_rotation_problem(ROT), points,
+                                                       200.0), 0.0)
 
 
 def test_the_order_of_the_level_solvers():

@@ -337,7 +337,7 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     leading = solver.level_solvers(problem, backend)[0]
     solver_name = "SLSQP" if leading == "slsqp" else (
         "IPOPT (CasADi)" if symbolic_wind(problem.wind)
-        else "IPOPT (CasADi), the wind linearised about the chain")
+        else "IPOPT (CasADi), the wind expanded about the chain")
     method = (f"elastic chain of eq. 10 legs ({solver_name}), {len(best.vertices) - 1} legs, "
               f"seed: {kind.value}; levels (legs, cost): "
               + ", ".join(f"({n}, {c:.6g})" for n, c in best.levels))

@@ -24,9 +24,10 @@ The wind is the NLP's own where CasADi can express it: a rigid motion
 (``WindField.rigid_motion()``: the uniform and the rotation winds) or a formula the wind
 evaluates on other number types (``evaluate_with(functions, x1, x2)``, as
 :class:`~windgraph.model.wind.ExpressionWind` does, here on CasADi symbols). Another wind
-(gridded data, a Python function) enters it linearised about a chain, leg by leg
-(:data:`LINEARISED_COLUMNS`): the caller solves a sequence of such NLPs, each about the
-last one's chain, within a trust region (``solver._linearised_solves``);
+(gridded data, a Python function) enters it expanded to second order about a chain, leg
+by leg
+(:data:`WIND_MODEL_COLUMNS`): the caller solves a sequence of such NLPs, each about the
+last one's chain, within a trust region (``solver._wind_model_solves``);
 at its fixed point the wind and its gradient are the true ones at every midpoint, so the
 optimality conditions are the true problem's.
 Needs the ``refine`` extra (``pip install windgraph[refine]``).
@@ -63,9 +64,12 @@ DRIFT_RTOL = 1e-3
 #: leg's parts both vanish.
 EXACT_SMOOTHING = 1e-9
 #: A wind CasADi cannot express (a gridded wind, a Python function) enters the NLP
-#: linearised about a chain, per leg: ``w(m) = w0 + J (m - m0)``, ``J[i, j] = dw_i / dx_j``;
-#: the columns of ``params["wind"]`` (legs, 8) of :func:`solve_casadi`.
-LINEARISED_COLUMNS = ("w0_x", "w0_y", "J_00", "J_01", "J_10", "J_11", "m0_x", "m0_y")
+#: as its second-order model about a point of each leg: ``w_i(m) = w0_i + J_ij dm_j +
+#: H_ijk dm_j dm_k / 2``, ``dm = m - m0``, ``J[i, j] = dw_i / dx_j``, ``H[i, j, k] =
+#: d2w_i / dx_j dx_k``; the columns of ``params["wind"]`` (legs, 14) of
+#: :func:`solve_casadi`.
+WIND_MODEL_COLUMNS = ("w0_x", "w0_y", "J_00", "J_01", "J_10", "J_11", "m0_x", "m0_y",
+                      "H_000", "H_001", "H_011", "H_100", "H_101", "H_111")
 
 _SOLVERS: weakref.WeakKeyDictionary[Problem, dict[tuple[int, int, int], Any]] = (
     weakref.WeakKeyDictionary())
@@ -121,7 +125,7 @@ def casadi_wind(wind: WindField, m):
 
 def symbolic_wind(wind: WindField) -> bool:
     """Whether the chain NLP has ``wind`` itself (:func:`casadi_wind`); else it has the
-    wind linearised about a chain (:data:`LINEARISED_COLUMNS`)."""
+    wind's second-order expansion about a chain (:data:`WIND_MODEL_COLUMNS`)."""
     return rigid_motion_of(wind) is not None or formula_of(wind) is not None
 
 
@@ -132,13 +136,13 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     z = ca.SX.sym("z", 2 * n_inner + legs)
     # parameters: start, target (2 each), centre (2), extent, t_scale, eps, max_leg, the
     # rows' normals (n_inner * 2 * P, 2), offsets and bows (n_inner * 2 * P each), then
-    # for a wind CasADi cannot express its linearisation (legs, 8), and for fuel which
+    # for a wind CasADi cannot express its expansion (legs, 14), and for fuel which
     # legs are costed exactly (legs)
     n_rows = n_inner * 2 * n_pieces
     fuel = not isinstance(problem.cost, TimeCost)
-    linearised = not symbolic_wind(problem.wind)
-    n_linear = len(LINEARISED_COLUMNS) * legs if linearised else 0
-    par = ca.SX.sym("p", 10 + 4 * n_rows + n_linear + (legs if fuel else 0))
+    modelled = not symbolic_wind(problem.wind)
+    n_model = len(WIND_MODEL_COLUMNS) * legs if modelled else 0
+    par = ca.SX.sym("p", 10 + 4 * n_rows + n_model + (legs if fuel else 0))
     start, target, center = par[0:2].T, par[2:4].T, par[4:6].T
     extent, t_scale, eps, max_leg = par[6], par[7], par[8], par[9]
     inner = ca.reshape(z[: 2 * n_inner], 2, n_inner).T * extent + ca.repmat(center, n_inner, 1)
@@ -146,13 +150,15 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     t = z[2 * n_inner:] * t_scale
     d = x[1:, :] - x[:-1, :]
     m = 0.5 * (x[1:, :] + x[:-1, :])
-    if linearised:  # w0 + J (m - m0), each leg about its own point m0
+    if modelled:  # w0 + J dm + H dm dm / 2, each leg about its own point m0
         first = 10 + 4 * n_rows
-        w0x, w0y, j00, j01, j10, j11, m0x, m0y = (
-            par[first + k * legs: first + (k + 1) * legs]
-            for k in range(len(LINEARISED_COLUMNS)))
+        (w0x, w0y, j00, j01, j10, j11, m0x, m0y, h000, h001, h011, h100, h101,
+         h111) = (par[first + k * legs: first + (k + 1) * legs]
+                  for k in range(len(WIND_MODEL_COLUMNS)))
         dx, dy = m[:, 0] - m0x, m[:, 1] - m0y
-        w = ca.horzcat(w0x + j00 * dx + j01 * dy, w0y + j10 * dx + j11 * dy)
+        w = ca.horzcat(
+            w0x + j00 * dx + j01 * dy + 0.5 * (h000 * dx * dx + h011 * dy * dy) + h001 * dx * dy,
+            w0y + j10 * dx + j11 * dy + 0.5 * (h100 * dx * dx + h111 * dy * dy) + h101 * dx * dy)
     else:
         w = casadi_wind(problem.wind, m)
     v = d - w * ca.repmat(t, 1, 2)
@@ -171,7 +177,7 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
         parts = ca.SX.sym("s", 4 * legs)
         ap, am = parts[0:legs], parts[legs:2 * legs]
         cp, cm = parts[2 * legs:3 * legs], parts[3 * legs:4 * legs]
-        exact = par[10 + 4 * n_rows + n_linear:]
+        exact = par[10 + 4 * n_rows + n_model:]
         norm = ca.sqrt((ap + am) ** 2 + (cp + cm) ** 2 + EXACT_SMOOTHING**2) - EXACT_SMOOTHING
         f = ca.sum1((1 - exact) * (ap + am + cp + cm) + exact * norm)
         split = [along - ap + am, cross - cp + cm]
@@ -251,7 +257,7 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
     no-crossing rows (:class:`~windgraph.refine.nlp.SideRows`), ordered as
     (copy 0 of vertex 1 .. n - 1, piece 0), ..., the copies being each vertex's earlier
     and later leg; and, for a wind that is not :func:`symbolic_wind`, ``wind`` (legs, 8):
-    its linearisation about a point of each leg (:data:`LINEARISED_COLUMNS`).
+    its second-order expansion about a point of each leg (:data:`WIND_MODEL_COLUMNS`).
     """
     build_solvers(problem, ((legs, n_pieces),), max_iterations)
     solver, n_control, n_split, n_rows, parts_at = _SOLVERS[problem][

@@ -59,13 +59,17 @@ MAX_LEG_FACTOR = 3.0
 #: Clearance (fraction of the extent) the IPOPT rows keep from the barriers: IPOPT meets
 #: its constraints only to a tolerance, and a leg must not dip into an open barrier.
 IPOPT_CLEARANCE_RTOL = 1e-8
-#: IPOPT on a wind CasADi cannot express (:func:`_linearised_solves`): at most this many
-#: NLPs per solve, each linearised about the last one's chain ...
-MAX_LINEARISED_SOLVES = 20
+#: IPOPT on a wind CasADi cannot express (:func:`_wind_model_solves`): at most this many
+#: NLPs per solve, each with the wind expanded about the last one's chain ...
+MAX_WIND_MODEL_SOLVES = 20
 #: ... until a step lowers the chain's cost by less than this fraction ...
-LINEARISED_RTOL = 1e-7
+WIND_MODEL_RTOL = 1e-7
 #: ... or moves no vertex farther than this fraction of the extent.
-LINEARISED_STEP_RTOL = 1e-7
+WIND_MODEL_STEP_RTOL = 1e-7
+#: The first trust region's half-width, in the level's longest legs.
+WIND_MODEL_RADIUS_LEGS = 1.0
+#: Step of the wind's second differences (:func:`_wind_hessian`), a fraction of the extent.
+WIND_HESSIAN_RTOL = 1e-2
 #: SLSQP's tolerance on the (scaled, O(1)) objective.
 SLSQP_FTOL = 1e-10
 #: Fuel smoothing ``eps`` of :class:`ChainNLP`, as a fraction of the cost per leg.
@@ -668,13 +672,13 @@ def _casadi_solve(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP,
                   lower, upper, options: RefineOptions, extent: float, center, prune: float):
     """One IPOPT solve (:mod:`windgraph.refine.collocation`) from the chain ``x`` (packed
     in ``z0``); rows of pieces farther than ``prune`` from a leg are neutralised (zero
-    normal, negative offset). A wind CasADi cannot express is linearised about the chain
-    and the solve repeated within a trust region (:func:`_linearised_solves`). Returns
-    ``(z, failure reason or None, iterations)``."""
+    normal, negative offset). A wind CasADi cannot express is expanded to second order
+    about the chain and the solve repeated within a trust region
+    (:func:`_wind_model_solves`). Returns ``(z, failure reason or None, iterations)``."""
     from .collocation import symbolic_wind
 
     if not symbolic_wind(problem.wind):
-        return _linearised_solves(problem, pieces, x, nlp, z0, lower, upper, options,
+        return _wind_model_solves(problem, pieces, x, nlp, z0, lower, upper, options,
                                   extent, center, prune)
     out = _ipopt(problem, pieces, x, nlp, z0, lower, upper, options, extent, center, prune)
     return out.z, _failure(out), out.iterations
@@ -690,7 +694,7 @@ def _failure(out) -> RefineReason | None:
 def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lower, upper,
            options: RefineOptions, extent: float, center, prune: float, about=None):
     """One IPOPT solve with the rows taken at the chain ``x`` and, for a wind that is not
-    symbolic, the wind linearised about the chain ``about`` (default ``x``); a
+    symbolic, the wind expanded about the chain ``about`` (default ``x``); a
     ``CasadiSolve``."""
     from .collocation import solve_casadi, symbolic_wind
 
@@ -701,11 +705,12 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
     jacobian = wind_jacobian(problem.wind, mid, extent)  # (legs, 2, 2)
     params = {"start": x[0], "target": x[-1], "center": center, "extent": extent,
               "t_scale": nlp.t_scale, "eps": nlp.eps, "max_leg": nlp.max_leg}
-    if not symbolic_wind(problem.wind):  # columns as collocation.LINEARISED_COLUMNS
+    if not symbolic_wind(problem.wind):  # columns as collocation.WIND_MODEL_COLUMNS
         near = mid if about is None else 0.5 * (about[:-1] + about[1:])
         w_near = wind_mid if about is None else problem.wind(near)
         j_near = jacobian if about is None else wind_jacobian(problem.wind, near, extent)
-        params["wind"] = np.column_stack([w_near, j_near.reshape(legs, 4), near])
+        params["wind"] = np.column_stack([w_near, j_near.reshape(legs, 4), near,
+                                          _wind_hessian(problem, near, extent)])
     if pieces:
         normals, offsets, margins = separating_normals(pieces, x)  # (P, n, 2), (P, n)
         far = margins >= prune
@@ -724,11 +729,28 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
                         options.max_iterations)
 
 
-def _linearised_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0,
+def _wind_hessian(problem: Problem, points: NDArray[np.float64], extent: float
+                  ) -> NDArray[np.float64]:
+    """``H[i, j, k] = d2w_i / dx_j dx_k`` at ``points`` (E, 2), as (E, 6): ``H_000, H_001,
+    H_011, H_100, H_101, H_111`` (collocation.WIND_MODEL_COLUMNS); central differences of
+    :func:`~windgraph.refine.chain.wind_jacobian` (step ``WIND_HESSIAN_RTOL`` extents),
+    symmetrised; zero for a rigid motion."""
+    h = WIND_HESSIAN_RTOL * extent
+    shifts = np.array([[h, 0.0], [0.0, h]])
+    dj = [(wind_jacobian(problem.wind, points + e, extent)
+           - wind_jacobian(problem.wind, points - e, extent)) / (2.0 * h) for e in shifts]
+    # dj[k][:, i, j] = d(J_ij) / dx_k
+    mixed = [0.5 * (dj[1][:, i, 0] + dj[0][:, i, 1]) for i in (0, 1)]
+    return np.column_stack([dj[0][:, 0, 0], mixed[0], dj[1][:, 0, 1],
+                            dj[0][:, 1, 0], mixed[1], dj[1][:, 1, 1]])
+
+
+def _wind_model_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0,
                        lower, upper, options: RefineOptions, extent: float, center,
                        prune: float):
     """IPOPT on a wind CasADi cannot express: a sequence of NLPs, each with the wind
-    linearised about the last accepted chain and its vertices kept within a trust region
+    expanded to second order about the last accepted chain (its value, gradient and
+    second derivatives at each leg's midpoint) and its vertices kept within a trust region
     (a box of half-width ``radius``, in extents) around it. The rows stay those of the
     level's start ``x``, as for a symbolic wind (:func:`_solve_level` re-takes them): rows
     re-taken at each accepted chain, their bows and clearance included, made that chain
@@ -738,10 +760,10 @@ def _linearised_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: Chai
     A solution is accepted when its eq. 10 chain cost, in the true wind, is lower and it
     is clear; the region then doubles if the step reached its edge, and quarters after a
     rejected or failed solve. It stops when a step gains less than
-    :data:`LINEARISED_RTOL` of the cost (or a solve ends clear and within that fraction
+    :data:`WIND_MODEL_RTOL` of the cost (or a solve ends clear and within that fraction
     of the chain's cost without lowering it: the chain is stationary), moves no vertex
-    farther than :data:`LINEARISED_STEP_RTOL` extents, or after
-    :data:`MAX_LINEARISED_SOLVES`. At its fixed point the wind and its gradient are the
+    farther than :data:`WIND_MODEL_STEP_RTOL` extents, or after
+    :data:`MAX_WIND_MODEL_SOLVES`. At its fixed point the wind and its gradient are the
     true ones at every midpoint; in a strongly non-linear wind the cap can end the level
     before it (the chain is then the last accepted one: clear, and cheaper than the
     start). Returns ``(z, failure reason or None, iterations)``: a failure only when no
@@ -750,9 +772,9 @@ def _linearised_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: Chai
     n_free = 2 * (nlp.legs - 1)
     wind, control, cost = problem.wind, problem.control, problem.cost
     z, chain, value = z0, x, chain_cost(x, wind, control, cost)
-    radius = float(np.max(np.hypot(*np.diff(x, axis=0).T))) / extent
+    radius = WIND_MODEL_RADIUS_LEGS * float(np.max(np.hypot(*np.diff(x, axis=0).T))) / extent
     iterations, converged, reason = 0, False, None
-    for _ in range(MAX_LINEARISED_SOLVES):
+    for _ in range(MAX_WIND_MODEL_SOLVES):
         lo, up = lower.copy(), upper.copy()
         lo[:n_free] = np.maximum(lower[:n_free], z[:n_free] - radius)
         up[:n_free] = np.minimum(upper[:n_free], z[:n_free] + radius)
@@ -771,13 +793,13 @@ def _linearised_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: Chai
             z, chain, value = np.clip(out.z, lower, upper), candidate, new_value
             if step >= 0.5 * radius:
                 radius *= 2.0
-            if gain <= LINEARISED_RTOL * value or step <= LINEARISED_STEP_RTOL:
+            if gain <= WIND_MODEL_RTOL * value or step <= WIND_MODEL_STEP_RTOL:
                 break
-        elif out.converged and 0 <= -gain <= LINEARISED_RTOL * value:
+        elif out.converged and 0 <= -gain <= WIND_MODEL_RTOL * value:
             break  # the model's optimum is (nearly) this chain: stationary
         else:
             radius *= 0.25
-            if radius <= LINEARISED_STEP_RTOL:
+            if radius <= WIND_MODEL_STEP_RTOL:
                 break
     if not converged:
         return z0, reason or RefineReason.SOLVER_FAILED, iterations
@@ -822,16 +844,17 @@ def level_solvers(problem: Problem, backend: str) -> tuple[str, ...]:
     """The solvers that optimise a level, in turn until one succeeds: ``backend``'s
     (``"casadi"``: IPOPT, then SLSQP; ``"slsqp"``: SLSQP alone).
 
-    A wind CasADi cannot express (gridded data, a Python function) is linearised in the
-    IPOPT NLP (:func:`_linearised_solves`), which then takes several NLPs a level. For
-    fuel that is worth it: SLSQP alone meets its iteration limit on fuel chains in such
-    winds (the paper's fuel fleet at s = 4 in its rotation given as a grid: 4 of the 16
-    pairs fell back to the graph path, and the assignment cost 5 % more than the optimal
-    one; linearised, every pair is refined, within 0.003 % of the rotation's own
-    refinement). For time SLSQP alone refines them (the same fleet's time pairs within
-    0.001 %), and the linearised NLPs were far slower where they redid its failed levels
-    on rough data with many barrier pieces (``examples/mission``, 51 pieces: 6 levels,
-    88 NLPs, 165 s, for 0.02 % on one UAV's cost).
+    A wind CasADi cannot express (gridded data, a Python function) enters the IPOPT NLP
+    expanded to second order about the chain (:func:`_wind_model_solves`), which then
+    takes several NLPs a level. For fuel that is worth it: SLSQP alone meets its
+    iteration limit on fuel chains in such winds (the paper's fuel fleet at s = 4 in its
+    rotation given as a grid: 4 of the 16 pairs fell back to the graph path, and the
+    assignment cost 5 % more than the optimal one; expanded, every pair is refined, the
+    assigned ones within 0.009 % of the optimum). For time SLSQP alone refines them (the
+    same fleet's time pairs within 0.003 %), and the expanded NLPs were far slower where
+    they redid its failed levels on rough data with many barrier pieces
+    (``examples/mission``, 51 pieces: 6 levels, 88 NLPs, 165 s, for 0.02 % on one UAV's
+    cost).
     """
     if backend != "casadi":
         return ("slsqp",)
