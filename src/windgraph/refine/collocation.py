@@ -25,11 +25,10 @@ The wind is the NLP's own where CasADi can express it: a rigid motion
 evaluates on other number types (``evaluate_with(functions, x1, x2)``, as
 :class:`~windgraph.model.wind.ExpressionWind` does, here on CasADi symbols). Another wind
 (gridded data, a Python function) enters it expanded to second order about a chain, leg
-by leg
-(:data:`WIND_MODEL_COLUMNS`): the caller solves a sequence of such NLPs, each about the
-last one's chain, within a trust region (``solver._wind_model_solves``);
-at its fixed point the wind and its gradient are the true ones at every midpoint, so the
-optimality conditions are the true problem's.
+by leg (:data:`WIND_MODEL_COLUMNS`): the caller solves a sequence of such NLPs, each about
+the last one's chain, within a trust region (``solver._wind_model_solves``); at its fixed
+point the wind and its gradient are the true ones at every midpoint, so the optimality
+conditions are the true problem's.
 Needs the ``refine`` extra (``pip install windgraph[refine]``).
 """
 
@@ -256,17 +255,17 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
     ``eps``, ``max_leg`` and ``normals`` (R, 2), ``offsets`` (R,), ``bows`` (R,) of the
     no-crossing rows (:class:`~windgraph.refine.nlp.SideRows`), ordered as
     (copy 0 of vertex 1 .. n - 1, piece 0), ..., the copies being each vertex's earlier
-    and later leg; and, for a wind that is not :func:`symbolic_wind`, ``wind`` (legs, 8):
+    and later leg; and, for a wind that is not :func:`symbolic_wind`, ``wind`` (legs, 14):
     its second-order expansion about a point of each leg (:data:`WIND_MODEL_COLUMNS`).
     """
     build_solvers(problem, ((legs, n_pieces),), max_iterations)
     solver, n_control, n_split, n_rows, parts_at = _SOLVERS[problem][
         (legs, n_pieces, max_iterations)]
-    linear = [] if symbolic_wind(problem.wind) else [np.asarray(params["wind"]).T.ravel()]
+    model = [] if symbolic_wind(problem.wind) else [np.asarray(params["wind"]).T.ravel()]
     p = np.concatenate([params["start"], params["target"], params["center"],
                         [params["extent"], params["t_scale"], params["eps"],
                          params["max_leg"]],
-                        params["normals"].ravel(), params["offsets"], params["bows"], *linear])
+                        params["normals"].ravel(), params["offsets"], params["bows"], *model])
     lbg = np.concatenate([np.zeros(n_control), np.zeros(n_split), np.zeros(n_rows)])
     ubg = np.concatenate([np.full(n_control, np.inf), np.zeros(n_split),
                           np.full(n_rows, np.inf)])
