@@ -366,6 +366,21 @@ def test_the_winds_second_derivatives_match_the_closed_form():
                                                        200.0), 0.0)
 
 
+def test_the_wind_models_prediction_is_the_chain_cost_where_the_model_is_exact():
+    # the expansion about a chain prices that chain exactly in any wind, and any chain
+    # exactly in a linear one (the rotation as a Python function)
+    sine = CallableWind(lambda p: np.stack([3 * np.sin(p[..., 1] / 40),
+                                            2 * np.cos(p[..., 0] / 50)], axis=-1))
+    x = np.column_stack([np.linspace(-80, 70, 9), 30 * np.sin(np.linspace(0, 3, 9))])
+    moved = x + np.random.default_rng(2).normal(0, 3, x.shape)
+    for wind, chains in ((sine, [x]), (ROT_AS_CALLABLE, [x, moved])):
+        problem = _rotation_problem(wind, cost=FuelCost())
+        model = solver._wind_model(problem, x, 200.0)
+        for chain in chains:
+            assert solver._model_chain_cost(problem, chain, model) == pytest.approx(
+                chain_cost(chain, wind, problem.control, problem.cost), rel=1e-9)
+
+
 def test_the_order_of_the_level_solvers():
     rotation, callable_ = _rotation_problem(ROT), _rotation_problem(ROT_AS_CALLABLE)
     fuel = dataclasses.replace(callable_, cost=FuelCost())

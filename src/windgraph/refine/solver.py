@@ -692,9 +692,9 @@ def _failure(out) -> RefineReason | None:
 
 
 def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lower, upper,
-           options: RefineOptions, extent: float, center, prune: float, about=None):
+           options: RefineOptions, extent: float, center, prune: float, model=None):
     """One IPOPT solve with the rows taken at the chain ``x`` and, for a wind that is not
-    symbolic, the wind expanded about the chain ``about`` (default ``x``); a
+    symbolic, the wind model ``model`` (:func:`_wind_model`; default, about ``x``); a
     ``CasadiSolve``."""
     from .collocation import solve_casadi, symbolic_wind
 
@@ -705,12 +705,8 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
     jacobian = wind_jacobian(problem.wind, mid, extent)  # (legs, 2, 2)
     params = {"start": x[0], "target": x[-1], "center": center, "extent": extent,
               "t_scale": nlp.t_scale, "eps": nlp.eps, "max_leg": nlp.max_leg}
-    if not symbolic_wind(problem.wind):  # columns as collocation.WIND_MODEL_COLUMNS
-        near = mid if about is None else 0.5 * (about[:-1] + about[1:])
-        w_near = wind_mid if about is None else problem.wind(near)
-        j_near = jacobian if about is None else wind_jacobian(problem.wind, near, extent)
-        params["wind"] = np.column_stack([w_near, j_near.reshape(legs, 4), near,
-                                          _wind_hessian(problem, near, extent)])
+    if not symbolic_wind(problem.wind):
+        params["wind"] = _wind_model(problem, x, extent) if model is None else model
     if pieces:
         normals, offsets, margins = separating_normals(pieces, x)  # (P, n, 2), (P, n)
         far = margins >= prune
@@ -727,6 +723,36 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
     params.update(normals=row_n, offsets=row_h, bows=row_b)
     return solve_casadi(problem, legs, len(pieces), z0, params, lower, upper,
                         options.max_iterations)
+
+
+def _wind_model(problem: Problem, x: NDArray[np.float64], extent: float
+                ) -> NDArray[np.float64]:
+    """The wind's second-order expansion about the midpoints of the chain ``x`` (K, 2):
+    shape (K - 1, 14), columns as ``collocation.WIND_MODEL_COLUMNS``."""
+    mid = 0.5 * (x[:-1] + x[1:])
+    jacobian = wind_jacobian(problem.wind, mid, extent)
+    return np.column_stack([problem.wind(mid), jacobian.reshape(len(mid), 4), mid,
+                            _wind_hessian(problem, mid, extent)])
+
+
+def _model_chain_cost(problem: Problem, x: NDArray[np.float64], model: NDArray[np.float64]
+                      ) -> float:
+    """Eq. 10 cost of the chain ``x`` (K, 2) in the wind model ``model`` (K - 1, 14) of
+    :func:`_wind_model` (each leg in its own expansion): what the NLP predicts."""
+    mid = 0.5 * (x[:-1] + x[1:])
+    dx, dy = (mid - model[:, 6:8]).T
+    w0, j, h = model[:, 0:2], model[:, 2:6], model[:, 8:14]
+    wind = np.column_stack([
+        w0[:, 0] + j[:, 0] * dx + j[:, 1] * dy + 0.5 * (h[:, 0] * dx * dx + h[:, 2] * dy * dy)
+        + h[:, 1] * dx * dy,
+        w0[:, 1] + j[:, 2] * dx + j[:, 3] * dy + 0.5 * (h[:, 3] * dx * dx + h[:, 5] * dy * dy)
+        + h[:, 4] * dx * dy])
+    d = np.diff(x, axis=0)
+    keep = np.any(d != 0, axis=1)
+    if not np.any(keep):
+        return 0.0
+    sol = solve_segments(d[keep], wind[keep], problem.control, problem.cost, mid[keep])
+    return float(np.sum(sol.cost))
 
 
 def _wind_hessian(problem: Problem, points: NDArray[np.float64], extent: float
@@ -758,8 +784,11 @@ def _wind_model_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: Chai
     collapsed (10 wasted NLPs a level round a polygon).
 
     A solution is accepted when its eq. 10 chain cost, in the true wind, is lower and it
-    is clear; the region then doubles if the step reached its edge, and quarters after a
-    rejected or failed solve. It stops when a step gains less than
+    is clear. The region quarters after a rejected or failed solve, and after an accepted
+    one that gained less than a quarter of what the model predicted
+    (:func:`_model_chain_cost`); it doubles after one that gained more than three
+    quarters of it with a step reaching half the region or more. It stops when a step
+    gains less than
     :data:`WIND_MODEL_RTOL` of the cost (or a solve ends clear and within that fraction
     of the chain's cost without lowering it: the chain is stationary), moves no vertex
     farther than :data:`WIND_MODEL_STEP_RTOL` extents, or after
@@ -778,8 +807,9 @@ def _wind_model_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: Chai
         lo, up = lower.copy(), upper.copy()
         lo[:n_free] = np.maximum(lower[:n_free], z[:n_free] - radius)
         up[:n_free] = np.minimum(upper[:n_free], z[:n_free] + radius)
+        model = _wind_model(problem, chain, extent)
         out = _ipopt(problem, pieces, x, nlp, z, lo, up, options, extent, center, prune,
-                     about=chain)
+                     model=model)
         iterations += out.iterations
         candidate = nlp.vertices(np.clip(out.z, lower, upper))
         new_value = chain_cost(candidate, wind, control, cost)
@@ -790,11 +820,14 @@ def _wind_model_solves(problem: Problem, pieces: list[ConvexPiece], x, nlp: Chai
         gain = value - new_value
         if out.converged and gain > 0 and _clear(problem, candidate):
             step = float(np.max(np.abs(out.z[:n_free] - z[:n_free]), initial=0.0))
+            predicted = value - _model_chain_cost(problem, candidate, model)
             z, chain, value = np.clip(out.z, lower, upper), candidate, new_value
-            if step >= 0.5 * radius:
-                radius *= 2.0
             if gain <= WIND_MODEL_RTOL * value or step <= WIND_MODEL_STEP_RTOL:
                 break
+            if gain < 0.25 * predicted:  # the model overpromised: a smaller region
+                radius *= 0.25
+            elif gain > 0.75 * predicted and step >= 0.5 * radius:
+                radius *= 2.0
         elif out.converged and 0 <= -gain <= WIND_MODEL_RTOL * value:
             break  # the model's optimum is (nearly) this chain: stationary
         else:
