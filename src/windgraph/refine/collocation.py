@@ -122,6 +122,18 @@ def casadi_wind(wind: WindField, m):
     return None
 
 
+def expanded_wind(columns, x1, x2):
+    """The wind model of :data:`WIND_MODEL_COLUMNS` at the points ``(x1, x2)``: ``(w_1,
+    w_2)``, each of the points' shape. ``columns`` holds the 14 columns, each a point's
+    (per leg); plain arithmetic, so numpy arrays and CasADi symbols alike."""
+    w0x, w0y, j00, j01, j10, j11, m0x, m0y, h000, h001, h011, h100, h101, h111 = columns
+    dx, dy = x1 - m0x, x2 - m0y
+    return (w0x + j00 * dx + j01 * dy + 0.5 * (h000 * dx * dx + h011 * dy * dy)
+            + h001 * dx * dy,
+            w0y + j10 * dx + j11 * dy + 0.5 * (h100 * dx * dx + h111 * dy * dy)
+            + h101 * dx * dy)
+
+
 def symbolic_wind(wind: WindField) -> bool:
     """Whether the chain NLP has ``wind`` itself (:func:`casadi_wind`); else it has the
     wind's second-order expansion about a chain (:data:`WIND_MODEL_COLUMNS`)."""
@@ -149,15 +161,11 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     t = z[2 * n_inner:] * t_scale
     d = x[1:, :] - x[:-1, :]
     m = 0.5 * (x[1:, :] + x[:-1, :])
-    if modelled:  # w0 + J dm + H dm dm / 2, each leg about its own point m0
+    if modelled:  # each leg about its own point m0
         first = 10 + 4 * n_rows
-        (w0x, w0y, j00, j01, j10, j11, m0x, m0y, h000, h001, h011, h100, h101,
-         h111) = (par[first + k * legs: first + (k + 1) * legs]
-                  for k in range(len(WIND_MODEL_COLUMNS)))
-        dx, dy = m[:, 0] - m0x, m[:, 1] - m0y
-        w = ca.horzcat(
-            w0x + j00 * dx + j01 * dy + 0.5 * (h000 * dx * dx + h011 * dy * dy) + h001 * dx * dy,
-            w0y + j10 * dx + j11 * dy + 0.5 * (h100 * dx * dx + h111 * dy * dy) + h101 * dx * dy)
+        columns = [par[first + k * legs: first + (k + 1) * legs]
+                   for k in range(len(WIND_MODEL_COLUMNS))]
+        w = ca.horzcat(*expanded_wind(columns, m[:, 0], m[:, 1]))
     else:
         w = casadi_wind(problem.wind, m)
     v = d - w * ca.repmat(t, 1, 2)

@@ -698,11 +698,6 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
     ``CasadiSolve``."""
     from .collocation import solve_casadi, symbolic_wind
 
-    legs = nlp.legs
-    d = np.diff(x, axis=0)
-    mid = 0.5 * (x[:-1] + x[1:])
-    wind_mid = problem.wind(mid)
-    jacobian = wind_jacobian(problem.wind, mid, extent)  # (legs, 2, 2)
     params = {"start": x[0], "target": x[-1], "center": center, "extent": extent,
               "t_scale": nlp.t_scale, "eps": nlp.eps, "max_leg": nlp.max_leg}
     if not symbolic_wind(problem.wind):
@@ -712,7 +707,9 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
         far = margins >= prune
         normals[far] = 0.0
         offsets = np.where(far, -extent, offsets + IPOPT_CLEARANCE_RTOL * extent)
-        bow = streamline_bow(wind_mid, jacobian, d)
+        d = np.diff(x, axis=0)
+        mid = 0.5 * (x[:-1] + x[1:])
+        bow = streamline_bow(problem.wind(mid), wind_jacobian(problem.wind, mid, extent), d)
         bow = np.where(far, 0.0, bow[None, :])  # (P, n)
         # per piece: the row of each interior vertex for its earlier, then its later leg
         row_n = np.stack([normals[:, :-1], normals[:, 1:]], axis=1).reshape(-1, 2)
@@ -721,7 +718,7 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
     else:
         row_n, row_h, row_b = np.zeros((0, 2)), np.zeros(0), np.zeros(0)
     params.update(normals=row_n, offsets=row_h, bows=row_b)
-    return solve_casadi(problem, legs, len(pieces), z0, params, lower, upper,
+    return solve_casadi(problem, nlp.legs, len(pieces), z0, params, lower, upper,
                         options.max_iterations)
 
 
@@ -739,14 +736,10 @@ def _model_chain_cost(problem: Problem, x: NDArray[np.float64], model: NDArray[n
                       ) -> float:
     """Eq. 10 cost of the chain ``x`` (K, 2) in the wind model ``model`` (K - 1, 14) of
     :func:`_wind_model` (each leg in its own expansion): what the NLP predicts."""
+    from .collocation import expanded_wind
+
     mid = 0.5 * (x[:-1] + x[1:])
-    dx, dy = (mid - model[:, 6:8]).T
-    w0, j, h = model[:, 0:2], model[:, 2:6], model[:, 8:14]
-    wind = np.column_stack([
-        w0[:, 0] + j[:, 0] * dx + j[:, 1] * dy + 0.5 * (h[:, 0] * dx * dx + h[:, 2] * dy * dy)
-        + h[:, 1] * dx * dy,
-        w0[:, 1] + j[:, 2] * dx + j[:, 3] * dy + 0.5 * (h[:, 3] * dx * dx + h[:, 5] * dy * dy)
-        + h[:, 4] * dx * dy])
+    wind = np.column_stack(expanded_wind(model.T, mid[:, 0], mid[:, 1]))
     d = np.diff(x, axis=0)
     keep = np.any(d != 0, axis=1)
     if not np.any(keep):
