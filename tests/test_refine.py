@@ -37,6 +37,7 @@ from windgraph.errors import WindgraphError
 from windgraph.model.barriers import any_segment_hits
 from windgraph.model.edge_costs import edge_costs
 from windgraph.model.gridded import GridWind
+from windgraph.model.wind import defined_on
 from windgraph.offline.roadmap import Roadmap
 from windgraph.optimal import FEASIBILITY_RTOL, path_violation, time_optimal_rotating
 from windgraph.optimal.visibility import circle_bracket, visibility_optimum
@@ -381,12 +382,63 @@ def test_the_wind_models_prediction_is_the_chain_cost_where_the_model_is_exact()
                 chain_cost(chain, wind, problem.control, problem.cost), rel=1e-9)
 
 
+@pytest.mark.needs_casadi
+@pytest.mark.parametrize("last_iterate", ["start", "solution"])
+def test_ipopt_redoes_a_first_level_slsqp_fails_and_leads_the_finer_ones(monkeypatch,
+                                                                         last_iterate):
+    # time in a wind CasADi cannot express goes to SLSQP first; where it meets its
+    # iteration limit at the first level (kept the graph path before: 17.79 against
+    # 14.74 in a bilinear sine wind), the expanded IPOPT redoes that level from SLSQP's
+    # last iterate, where it is clear and cheaper, and leads the finer levels. SLSQP
+    # here says it ran out of iterations, its last iterate the start or its solution
+    starts, iterates = [], []
+    slsqp = solver._slsqp_solve
+
+    def out_of_iterations(nlp, fun, z0, box, cons, rows, options, extent, center):
+        starts.append(nlp.vertices(z0))
+        z = z0 if last_iterate == "start" else slsqp(nlp, fun, z0, box, cons, rows,
+                                                        options, extent, center)[0]
+        iterates.append(nlp.vertices(np.clip(z, *np.transpose(box))))
+        return z, RefineReason.ITERATION_LIMIT, options.max_iterations
+
+    def redo_start(*args):
+        chosen = original(*args)
+        redone.append(chosen)
+        return chosen
+
+    original, redone = solver._redo_start, []
+    monkeypatch.setattr(solver, "_slsqp_solve", out_of_iterations)
+    monkeypatch.setattr(solver, "_redo_start", redo_start)
+    problem = _rotation_problem(ROT_AS_CALLABLE)
+    start, target = np.array([-100.0, -10.0]), np.array([50.0, -80.0])
+    best = time_optimal_rotating(start, target, 0.08, problem.control).cost
+    refined = refine_path(problem, _roadmap(problem, target), start, target)
+    assert refined.status is RefineStatus.REFINED
+    assert refined.cost == pytest.approx(best, rel=OPTIMUM_RTOL)
+    # SLSQP tried the first level of each seed only: IPOPT solved every finer one
+    assert {len(x) - 1 for x in starts} == {refined.levels[0][0]}
+    assert len(refined.levels) > 1
+    assert "(IPOPT (CasADi), the wind expanded about the chain)" in refined.method
+    # the iterate where it is cheaper than the level's start (and clear), else the start
+    assert len(redone) == len(starts)
+    for x, s, i in zip(redone, starts, iterates, strict=True):
+        cheaper = chain_cost(i, problem.wind, problem.control, problem.cost) < chain_cost(
+            s, problem.wind, problem.control, problem.cost)
+        assert cheaper is (last_iterate == "solution")
+        np.testing.assert_allclose(x, i if cheaper else s, rtol=0.0, atol=1e-9)
+
+
 def test_the_order_of_the_level_solvers():
     rotation, callable_ = _rotation_problem(ROT), _rotation_problem(ROT_AS_CALLABLE)
     fuel = dataclasses.replace(callable_, cost=FuelCost())
     assert solver.level_solvers(rotation, "casadi") == ("casadi", "slsqp")
     assert solver.level_solvers(fuel, "casadi") == ("casadi", "slsqp")
-    assert solver.level_solvers(callable_, "casadi") == ("slsqp",)
+    # time in a wind CasADi cannot express: IPOPT redoes a failed first level only
+    assert solver.level_solvers(callable_, "casadi") == ("slsqp", "casadi")
+    assert solver.level_solvers(callable_, "casadi", first_level=False) == ("slsqp",)
+    assert solver.level_solvers(callable_, "casadi", first_level=False, after="casadi") == (
+        "casadi", "slsqp")
+    assert solver.level_solvers(fuel, "casadi", first_level=False) == ("casadi", "slsqp")
     assert solver.level_solvers(fuel, "slsqp") == ("slsqp",)
 
 
@@ -820,6 +872,10 @@ def test_a_callable_wind_given_on_its_domain_only_is_refined_from_the_edge():
                                                         domain=grid.bounds))
     path = refine_path(boxed, _roadmap(boxed, target), start, target)
     assert path.status is RefineStatus.REFINED and _clear(boxed, path)
+    # SLSQP met its iteration limit at the first level in this bilinear wind on some
+    # machines (the last digits of its linear algebra), and the pair kept the graph path
+    # (17.79); the expanded IPOPT redoes a failed first level and leads the next: 14.74
+    assert path.cost < 0.85 * path.graph_cost
 
     # a uniform wind given on the domain only refines as the uniform wind does
     def data(p):
@@ -865,6 +921,18 @@ def test_a_domain_on_a_wind_defined_everywhere_changes_no_gradient_nor_refinemen
         assert path.status is RefineStatus.REFINED
         costs.append(path.cost)
     assert costs[1] == pytest.approx(costs[0], rel=1e-6)
+
+
+def test_a_gridded_wind_s_gradient_at_its_grid_s_edge_is_not_halved():
+    # beyond its grid a GridWind takes the edge's values, so a central difference there
+    # read half the derivative; its domain (the grid) makes them one-sided, as for a
+    # CallableWind with a domain. The rotation as a grid (bilinear: exactly linear)
+    np.testing.assert_array_equal(defined_on(ROT_AS_GRID), ROT_AS_GRID.bounds)
+    corners = np.array([[-100.0, -100.0], [100.0, 100.0], [-100.0, 37.0], [13.0, 100.0],
+                        [42.0, -61.0]])
+    exact = wind_jacobian(ROT, corners, 200.0)
+    np.testing.assert_allclose(exact[0], [[0.0, 0.08], [-0.08, 0.0]])
+    np.testing.assert_allclose(wind_jacobian(ROT_AS_GRID, corners, 200.0), exact, atol=1e-9)
 
 
 @pytest.mark.needs_casadi

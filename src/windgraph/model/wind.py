@@ -23,8 +23,11 @@ Besides evaluating itself, a wind answers what the fast paths ask of it (the
 
 A wind given by a formula may also offer ``evaluate_with(functions, x1, x2)``, the
 formula evaluated on other number types (:class:`ExpressionWind`): the refinement's IPOPT
-backend then differentiates it exactly; another wind is refined with SLSQP and finite
-differences.
+backend then differentiates it exactly; another wind enters IPOPT expanded about each
+chain (:mod:`windgraph.refine.collocation`), or SLSQP, with finite differences. A wind
+defined on a box only (beyond it, the wind of the box's nearest point) says so by its
+``domain`` (:func:`defined_on`): :class:`CallableWind` where given, the grid of a
+:class:`~windgraph.model.gridded.GridWind`; the differences then stay within it.
 
 A new wind kind is one class answering these plus its scenario parser
 (:mod:`windgraph.io.scenario`); a compiled one also adds its branch to
@@ -541,10 +544,10 @@ class CallableWind(_NumpyOnlyWind):
 
 def defined_on(wind: object) -> NDArray[np.float64] | None:
     """The box ``[[x1_lo, x1_hi], [x2_lo, x2_hi]]`` (2, 2) a wind is defined on, where it
-    says so (``CallableWind(domain=...)``), else ``None`` (defined everywhere)."""
-    if not isinstance(wind, CallableWind) or wind.domain is None:
-        return None
-    return np.asarray(wind.domain, dtype=float)
+    says so by its ``domain`` (``CallableWind(domain=...)``, a ``GridWind``'s grid: beyond
+    the box, the wind of its nearest point), else ``None`` (defined everywhere)."""
+    box = getattr(wind, "domain", None)
+    return None if box is None else np.asarray(box, dtype=float)
 
 
 def _domain_box(domain: object, name: str) -> NDArray[np.float64]:

@@ -334,10 +334,12 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
         return best.reason, f"the chain's NLP solve did not converge ({best.reason.value})"
     from .collocation import symbolic_wind
 
-    leading = solver.level_solvers(problem, backend)[0]
-    solver_name = "SLSQP" if leading == "slsqp" else (
-        "IPOPT (CasADi)" if symbolic_wind(problem.wind)
-        else "IPOPT (CasADi), the wind expanded about the chain")
+    names = {"slsqp": "SLSQP", "casadi": "IPOPT (CasADi)" if symbolic_wind(problem.wind)
+             else "IPOPT (CasADi), the wind expanded about the chain"}
+    # the solvers of the levels, in the order first used (the leading one's where a
+    # resumed chain's levels were all solved before)
+    used = dict.fromkeys(best.solvers or solver.level_solvers(problem, backend)[:1])
+    solver_name = ", then ".join(names[name] for name in used)
     method = (f"elastic chain of eq. 10 legs ({solver_name}), {len(best.vertices) - 1} legs, "
               f"seed: {kind.value}; levels (legs, cost): "
               + ", ".join(f"({n}, {c:.6g})" for n, c in best.levels))
@@ -513,7 +515,7 @@ def prepare_solvers(problem: Problem, options: RefineOptions,
     max_iterations)``, as :func:`~windgraph.refine.collocation.built_sizes` gives them)
     that ``options`` may use, where IPOPT solves the levels (see
     :func:`~windgraph.refine.collocation.build_solvers`)."""
-    if ("casadi" not in solver.level_solvers(problem, _backend(options))
+    if (solver.level_solvers(problem, _backend(options))[0] != "casadi"
             or _unsupported(problem) is not None):
         return
     from .collocation import build_solvers

@@ -274,6 +274,10 @@ class ChainResult:
         Set when a finer level's solve failed after a coarser one succeeded: the chain
         is then the coarser level's (the last of ``levels``) split in two (the cheapest
         split), and ``cost`` is that split chain's.
+    solvers : tuple of str
+        The solver (``"casadi"``, ``"slsqp"``; :func:`level_solvers`) of each level this
+        call solved: the last ``len(solvers)`` of ``levels`` (a resumed result's earlier
+        levels are not known here).
     """
 
     vertices: NDArray[np.float64]
@@ -282,6 +286,7 @@ class ChainResult:
     levels: tuple[tuple[int, float], ...]
     iterations: int
     stopped: RefineReason | None = None
+    solvers: tuple[str, ...] = ()
 
 
 def subdivide(x: NDArray[np.float64], legs: int) -> NDArray[np.float64]:
@@ -588,7 +593,8 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
             if status is not None:
                 if relinearised:  # the level's first solve stands: stop re-linearising
                     return x, value, _Outcome.OK, None, iterations
-                return x, value, _Outcome.FAILED, status, iterations
+                return (_redo_start(problem, nlp, x, value, z, lower, upper, backend, status),
+                        value, _Outcome.FAILED, status, iterations)
             candidate = nlp.vertices(np.clip(z, lower, upper))
             new_value = chain_cost(candidate, wind, control, cost)
             bows_out = attempt == 0 and bool(_edges_at_risk(problem, candidate, extent, 1.0))
@@ -606,6 +612,20 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
         if np.min(separating_normals(level_pieces, x)[2]) > ACTIVE_RTOL * extent:
             break
     return x, value, _Outcome.OK, None, iterations
+
+
+def _redo_start(problem: Problem, nlp: ChainNLP, x: NDArray[np.float64], value: float, z,
+                lower, upper, backend: str, status: RefineReason) -> NDArray[np.float64]:
+    """Where the solver that redoes a failed level starts: the last iterate of an SLSQP
+    solve that met its iteration limit, where it is clear and cheaper than the level's
+    start ``x`` (of cost ``value``); else ``x``. On the rough gridded data of
+    ``examples/mission`` SLSQP's last iterates lay within 1 % of IPOPT's optima, a start
+    from which IPOPT takes fewer NLPs than from ``x``."""
+    if backend != "slsqp" or status is not RefineReason.ITERATION_LIMIT:
+        return x
+    iterate = nlp.vertices(np.clip(z, lower, upper))
+    cheaper = chain_cost(iterate, problem.wind, problem.control, problem.cost) < value
+    return iterate if cheaper and _clear(problem, iterate) else x
 
 
 def _edges_at_risk(problem: Problem, x: NDArray[np.float64], extent: float,
@@ -866,7 +886,8 @@ def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np
                                turn_cap)
 
 
-def level_solvers(problem: Problem, backend: str) -> tuple[str, ...]:
+def level_solvers(problem: Problem, backend: str, first_level: bool = True,
+                  after: str | None = None) -> tuple[str, ...]:
     """The solvers that optimise a level, in turn until one succeeds: ``backend``'s
     (``"casadi"``: IPOPT, then SLSQP; ``"slsqp"``: SLSQP alone).
 
@@ -876,11 +897,16 @@ def level_solvers(problem: Problem, backend: str) -> tuple[str, ...]:
     iteration limit on fuel chains in such winds (the paper's fuel fleet at s = 4 in its
     rotation given as a grid: 4 of the 16 pairs fell back to the graph path, and the
     assignment cost 5 % more than the optimal one; expanded, every pair is refined, the
-    assigned ones within 0.009 % of the optimum). For time SLSQP alone refines them (the
+    assigned ones within 0.009 % of the optimum). For time SLSQP refines most of them (the
     same fleet's time pairs within 0.003 %), and the expanded NLPs were far slower where
-    they redid its failed levels on rough data with many barrier pieces
+    they redid its failed finer levels on rough data with many barrier pieces
     (``examples/mission``, 51 pieces: 6 levels, 88 NLPs, 165 s, for 0.02 % on one UAV's
-    cost).
+    cost): a failed finer level keeps the level before. They redo a failed
+    ``first_level`` only, whose failure would keep the graph path, and lead the levels
+    ``after`` one they solved (``"casadi"``): in a bilinear sine wind (a Python function
+    interpolating gridded data) SLSQP met its iteration limit at every level, and the
+    pair kept the graph path, 17.79 against 14.74 so (on ``examples/mission``: 6
+    first levels redone, 129 s instead of 51 s, the flown total 0.2 % lower).
     """
     if backend != "casadi":
         return ("slsqp",)
@@ -888,7 +914,9 @@ def level_solvers(problem: Problem, backend: str) -> tuple[str, ...]:
 
     if symbolic_wind(problem.wind) or not isinstance(problem.cost, TimeCost):
         return ("casadi", "slsqp")
-    return ("slsqp",)
+    if first_level:
+        return ("slsqp", "casadi")
+    return ("casadi", "slsqp") if after == "casadi" else ("slsqp",)
 
 
 def prepare_process(problem: Problem) -> None:
@@ -933,11 +961,14 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         x, previous = _next_start(problem, resume.vertices), resume.cost
         solved = resume.vertices
     limit = np.inf if max_levels is None else max_levels + len(levels)
-    order = level_solvers(problem, backend)
+    solvers: list[str] = []  # of each level solved here
     while True:
         x_level = x
-        for level_backend in order:  # the next redoes a level the one before failed
-            x, value, outcome, reason, nit = _solve_level(problem, pieces, x_level, options,
+        # the next redoes a level the one before failed, from its start or, where it is
+        # better, the failed solve's last iterate (_redo_start)
+        for level_backend in level_solvers(problem, backend, first_level=solved is None,
+                                           after=solvers[-1] if solvers else None):
+            x, value, outcome, reason, nit = _solve_level(problem, pieces, x, options,
                                                           extent, center, level_backend,
                                                           turn_cap)
             iterations += nit
@@ -960,15 +991,16 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
                          for c in splits]
                 best = int(np.argmin(costs))
                 return ChainResult(splits[best], costs[best], None, tuple(levels),
-                                   iterations, reason)
+                                   iterations, reason, tuple(solvers))
             return ChainResult(seed, chain_cost(seed, problem.wind, problem.control,
                                                 problem.cost), reason, tuple(levels),
                                iterations)
         legs = len(x) - 1
         levels.append((legs, value))
         solved = x
+        solvers.append(level_backend)
         if self_converged(previous, value, legs, options) or len(levels) >= limit:
             break
         previous = value
         x = _next_start(problem, x)
-    return ChainResult(x, value, None, tuple(levels), iterations)
+    return ChainResult(x, value, None, tuple(levels), iterations, None, tuple(solvers))

@@ -96,7 +96,8 @@ class RefineOptions:
         ``"casadi"``: IPOPT through CasADi (sparse, exact second derivatives; the
         ``refine`` extra), about 5-10x faster; a level IPOPT fails is redone by SLSQP.
         A wind CasADi cannot express (gridded data, a Python callable) is expanded to
-        second order about the chain for fuel, and left to SLSQP for time
+        second order about the chain for fuel; for time, SLSQP solves it and the
+        expanded NLPs redo a first level SLSQP fails
         (:func:`~windgraph.refine.solver.level_solvers`).
         ``"auto"`` (default): ``"casadi"`` when CasADi is installed, else ``"chain"``.
     initial_segments : int
