@@ -426,6 +426,19 @@ def test_ipopt_redoes_a_first_level_slsqp_fails_and_leads_the_finer_ones(monkeyp
             s, problem.wind, problem.control, problem.cost)
         assert cheaper is (last_iterate == "solution")
         np.testing.assert_allclose(x, i if cheaper else s, rtol=0.0, atol=1e-9)
+    # refine_pairs screens at the first level and resumes: the resumed chain goes on with
+    # the solver of its last level (it went back to SLSQP, and stopped at 16 legs)
+    starts.clear()
+    ends = np.array([target, [20.0, 60.0]])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(ends))
+    pairs = refine_pairs(problem, roadmap, np.array([start, [-60.0, 70.0]]), ends, workers=1)
+    assert pairs.paths[(0, 0)].cost == pytest.approx(best, rel=OPTIMUM_RTOL)
+    resumed = [p for p in pairs.paths.values() if len(p.levels) > 1]  # the others: screened
+    assert pairs.paths[(0, 0)] in resumed
+    for path in pairs.paths.values():
+        assert path.status is RefineStatus.REFINED
+        assert path.solvers == ("casadi",) * len(path.levels)
+    assert {len(x) - 1 for x in starts} == {refined.levels[0][0]}
 
 
 def test_the_order_of_the_level_solvers():
@@ -925,14 +938,51 @@ def test_a_domain_on_a_wind_defined_everywhere_changes_no_gradient_nor_refinemen
 
 def test_a_gridded_wind_s_gradient_at_its_grid_s_edge_is_not_halved():
     # beyond its grid a GridWind takes the edge's values, so a central difference there
-    # read half the derivative; its domain (the grid) makes them one-sided, as for a
-    # CallableWind with a domain. The rotation as a grid (bilinear: exactly linear)
+    # read half the derivative; its defined_box() (the grid) makes them one-sided, as for
+    # a CallableWind with a domain. The rotation as a grid (bilinear: exactly linear)
     np.testing.assert_array_equal(defined_on(ROT_AS_GRID), ROT_AS_GRID.bounds)
     corners = np.array([[-100.0, -100.0], [100.0, 100.0], [-100.0, 37.0], [13.0, 100.0],
                         [42.0, -61.0]])
     exact = wind_jacobian(ROT, corners, 200.0)
     np.testing.assert_allclose(exact[0], [[0.0, 0.08], [-0.08, 0.0]])
     np.testing.assert_allclose(wind_jacobian(ROT_AS_GRID, corners, 200.0), exact, atol=1e-9)
+    # beyond a grid smaller than the domain the wind is its edge's along that axis: the
+    # derivative along it is zero there (not the edge's one-sided one)
+    small = GridWind.create(_AXIS / 2, _AXIS / 2, 0.08 * np.broadcast_to(_AXIS / 2, (21, 21)),
+                            -0.08 * np.broadcast_to(_AXIS[:, None] / 2, (21, 21)))
+    beyond = np.array([[80.0, 10.0], [10.0, -80.0], [70.0, 70.0], [-20.0, 30.0]])
+    want = np.array([[[0.0, 0.08], [0.0, 0.0]], [[0.0, 0.0], [-0.08, 0.0]],
+                     [[0.0, 0.0], [0.0, 0.0]], [[0.0, 0.08], [-0.08, 0.0]]])
+    np.testing.assert_allclose(wind_jacobian(small, beyond, 200.0), want, atol=1e-9)
+
+
+def test_a_wind_s_defined_box_is_asked_of_its_class_and_checked():
+    # a wind answering defined_box() with something that is not a box gets a one-line
+    # error naming it; an attribute called domain (or one forwarded by a wrapper) is not
+    # a box a wind is defined on
+    class Boxed:
+        def __init__(self, box):
+            self.box = box
+
+        def __call__(self, p):
+            return ROT(p)
+
+        def defined_box(self):
+            return self.box
+
+    class WithDomain:
+        domain = "atmosphere"
+
+        def __call__(self, p):
+            return ROT(p)
+
+    assert defined_on(WithDomain()) is None
+    assert defined_on(Boxed(None)) is None
+    np.testing.assert_array_equal(defined_on(Boxed([[0, 1], [2, 3]])), [[0.0, 1.0], [2.0, 3.0]])
+    for bad in ("atmosphere", (-100, 100, -100, 100), [[-100, -100], [100, 100]],
+                [[0.0, np.nan], [0.0, 1.0]]):
+        with pytest.raises(WindgraphError, match=r"Boxed\.defined_box\(\): domain must be"):
+            defined_on(Boxed(bad))
 
 
 @pytest.mark.needs_casadi

@@ -96,8 +96,7 @@ class GridWind:
         """``[[x1_min, x1_max], [x2_min, x2_max]]`` of the grid's nodes, shape (2, 2)."""
         return np.array([[self.x1[0], self.x1[-1]], [self.x2[0], self.x2[-1]]])
 
-    @property
-    def domain(self) -> NDArray[np.float64]:
+    def defined_box(self) -> NDArray[np.float64]:
         """The box the wind is defined on, its grid's :attr:`bounds` (2, 2): beyond it, the
         wind of its nearest point (:func:`~windgraph.model.wind.defined_on`)."""
         return self.bounds

@@ -26,8 +26,8 @@ formula evaluated on other number types (:class:`ExpressionWind`): the refinemen
 backend then differentiates it exactly; another wind enters IPOPT expanded about each
 chain (:mod:`windgraph.refine.collocation`), or SLSQP, with finite differences. A wind
 defined on a box only (beyond it, the wind of the box's nearest point) says so by its
-``domain`` (:func:`defined_on`): :class:`CallableWind` where given, the grid of a
-:class:`~windgraph.model.gridded.GridWind`; the differences then stay within it.
+``defined_box()`` (:func:`defined_on`): :class:`CallableWind` with a ``domain``, the grid
+of a :class:`~windgraph.model.gridded.GridWind`; the differences then stay within it.
 
 A new wind kind is one class answering these plus its scenario parser
 (:mod:`windgraph.io.scenario`); a compiled one also adds its branch to
@@ -500,7 +500,7 @@ class CallableWind(_NumpyOnlyWind):
             raise WindgraphError(f"wind function name must be a string, got "
                                  f"{brief(self.name)}")
         if self.domain is not None:
-            box = _domain_box(self.domain, self.name)
+            box = _domain_box(self.domain, f"wind function {self.name!r}")
             object.__setattr__(self, "domain", tuple(map(tuple, box.tolist())))
 
     def __call__(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -508,7 +508,7 @@ class CallableWind(_NumpyOnlyWind):
         if p.ndim == 0 or p.shape[-1] != 2:
             raise WindgraphError(f"wind function {self.name!r}: points must have shape "
                                  f"(..., 2), got {p.shape}")
-        box = defined_on(self)
+        box = self.defined_box()  # validated when built
         if box is not None:
             p = np.clip(p, box[:, 0], box[:, 1])
         try:
@@ -520,6 +520,11 @@ class CallableWind(_NumpyOnlyWind):
                 f"wind function {self.name!r} returned shape {out.shape}, expected {p.shape}"
             )
         return out
+
+    def defined_box(self) -> NDArray[np.float64] | None:
+        """``domain`` as a box (2, 2), or ``None`` (defined everywhere): see
+        :func:`defined_on`."""
+        return None if self.domain is None else np.asarray(self.domain, dtype=float)
 
     def _raised(self, exc: Exception, p: NDArray[np.float64]) -> str:
         """One line on an exception the function raised at the points ``p`` (..., 2)."""
@@ -543,15 +548,21 @@ class CallableWind(_NumpyOnlyWind):
 
 
 def defined_on(wind: object) -> NDArray[np.float64] | None:
-    """The box ``[[x1_lo, x1_hi], [x2_lo, x2_hi]]`` (2, 2) a wind is defined on, where it
-    says so by its ``domain`` (``CallableWind(domain=...)``, a ``GridWind``'s grid: beyond
-    the box, the wind of its nearest point), else ``None`` (defined everywhere)."""
-    box = getattr(wind, "domain", None)
-    return None if box is None else np.asarray(box, dtype=float)
+    """The box ``[[x1_lo, x1_hi], [x2_lo, x2_hi]]`` (2, 2) a wind is defined on, where its
+    class says so by ``defined_box()`` (``CallableWind(domain=...)``, a ``GridWind``'s
+    grid: beyond the box, the wind of its nearest point), else ``None`` (defined
+    everywhere). Only the class is asked, as in :func:`formula_of`; a box that is not
+    finite numbers of shape (2, 2) with lo < hi is a :class:`WindgraphError`."""
+    ask = getattr(type(wind), "defined_box", None)
+    if ask is None:
+        return None
+    box = ask(wind)
+    return None if box is None else _domain_box(box, f"{type(wind).__name__}.defined_box()")
 
 
-def _domain_box(domain: object, name: str) -> NDArray[np.float64]:
-    """A CallableWind's ``domain`` as a float box (2, 2), or a WindgraphError."""
+def _domain_box(domain: object, owner: str) -> NDArray[np.float64]:
+    """A wind's box (a CallableWind's ``domain``) as floats (2, 2), or a WindgraphError
+    that names ``owner``."""
     try:
         raw = np.asarray(domain)
     except (TypeError, ValueError):  # ragged
@@ -560,7 +571,7 @@ def _domain_box(domain: object, name: str) -> NDArray[np.float64]:
         isinstance(v, bool | np.bool_) for v in np.asarray(domain, dtype=object).ravel())
     box = raw.astype(float) if numbers else None
     if box is None or not np.all(np.isfinite(box)) or np.any(box[:, 0] >= box[:, 1]):
-        raise WindgraphError(f"wind function {name!r}: domain must be [[x1_lo, x1_hi], "
+        raise WindgraphError(f"{owner}: domain must be [[x1_lo, x1_hi], "
                              f"[x2_lo, x2_hi]], finite numbers with lo < hi; got "
                              f"{brief(domain)}")
     return box

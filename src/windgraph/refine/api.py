@@ -99,13 +99,13 @@ def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
           status: RefineStatus, reason: RefineReason | None, seed: SeedKind | None,
           segments: int, method: str, t0: float,
           levels: tuple[tuple[int, float], ...] = (), converged: bool = False,
-          stopped: RefineReason | None = None) -> RefinedPath:
+          stopped: RefineReason | None = None, solvers: tuple[str, ...] = ()) -> RefinedPath:
     x, times, controls, cost = _trajectory(problem, x)
     return RefinedPath(times=times, positions=x, controls=controls, cost=cost,
                        graph_cost=graph_cost, status=status, reason=reason,
                        seed_cost=seed_cost, seed=seed, segments=segments, method=method,
                        seconds=time.perf_counter() - t0, levels=levels, converged=converged,
-                       stopped=stopped)
+                       stopped=stopped, solvers=solvers)
 
 
 def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, start,
@@ -311,7 +311,8 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
         if (turn_cap is None and resume is not None
                 and resume.status is RefineStatus.REFINED and resume.seed):
             # go on from a coarser refinement of this pair (refine_pairs' screening)
-            prior = ChainResult(resume.positions, resume.cost, None, resume.levels, 0)
+            prior = ChainResult(resume.positions, resume.cost, None, resume.levels, 0,
+                                solvers=resume.solvers)
             return resume.seed, optimise_chain(problem, pieces, prior.vertices, options,
                                                backend, resume=prior)
         # with a turn cap, from every seed again (the screening's coarse chain, unbounded,
@@ -336,8 +337,7 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
 
     names = {"slsqp": "SLSQP", "casadi": "IPOPT (CasADi)" if symbolic_wind(problem.wind)
              else "IPOPT (CasADi), the wind expanded about the chain"}
-    # the solvers of the levels, in the order first used (the leading one's where a
-    # resumed chain's levels were all solved before)
+    # the solvers of the levels, in the order first used
     used = dict.fromkeys(best.solvers or solver.level_solvers(problem, backend)[:1])
     solver_name = ", then ".join(names[name] for name in used)
     method = (f"elastic chain of eq. 10 legs ({solver_name}), {len(best.vertices) - 1} legs, "
@@ -366,7 +366,7 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
                     status=RefineStatus.REFINED, reason=None, seed=kind,
                     segments=len(x) - 1, method=method, t0=t0, levels=best.levels,
                     converged=best.stopped is None and levels_converged(best.levels, options),
-                    stopped=best.stopped)
+                    stopped=best.stopped, solvers=best.solvers)
     if not refined.cost <= seed_cost:
         return (RefineReason.NOT_BETTER,
                 f"the refined path costs {refined.cost:.6g} > {seed_cost:.6g}")

@@ -43,7 +43,8 @@ def wind_jacobian(wind: WindField, points: NDArray[np.float64], scale: float
     Analytic for a wind that is a rigid motion (``WindField.rigid_motion()``:
     ``[[0, omega], [-omega, 0]]``, the drift adding nothing); central differences of the
     wind's public ``__call__`` otherwise, with step ``WIND_FD_RTOL * scale``: within the
-    box a wind is defined on (``CallableWind(domain=...)``), one-sided at its edges.
+    box a wind is defined on (:func:`~windgraph.model.wind.defined_on`), one-sided at its
+    edges, and zero along an axis beyond them (the wind is its edge's there).
 
     Parameters
     ----------
@@ -77,6 +78,9 @@ def wind_jacobian(wind: WindField, points: NDArray[np.float64], scale: float
     jac = np.empty((e, 2, 2))
     jac[:, :, 0] = (w[:, 0] - w[:, 1]) / span[:, 0:1]
     jac[:, :, 1] = (w[:, 2] - w[:, 3]) / span[:, 1:2]
+    if box is not None:  # beyond the box the wind is its edge's along that axis
+        beyond = (points < box[:, 0]) | (points > box[:, 1])  # (E, 2)
+        jac[np.repeat(beyond[:, None, :], 2, axis=1)] = 0.0
     return jac
 
 

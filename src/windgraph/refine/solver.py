@@ -275,9 +275,8 @@ class ChainResult:
         is then the coarser level's (the last of ``levels``) split in two (the cheapest
         split), and ``cost`` is that split chain's.
     solvers : tuple of str
-        The solver (``"casadi"``, ``"slsqp"``; :func:`level_solvers`) of each level this
-        call solved: the last ``len(solvers)`` of ``levels`` (a resumed result's earlier
-        levels are not known here).
+        The solver (``"casadi"``, ``"slsqp"``; :func:`level_solvers`) of each of
+        ``levels``: the chain goes on with the solver of its last level.
     """
 
     vertices: NDArray[np.float64]
@@ -961,7 +960,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         x, previous = _next_start(problem, resume.vertices), resume.cost
         solved = resume.vertices
     limit = np.inf if max_levels is None else max_levels + len(levels)
-    solvers: list[str] = []  # of each level solved here
+    solvers = [] if resume is None else list(resume.solvers)  # of each level
     while True:
         x_level = x
         # the next redoes a level the one before failed, from its start or, where it is

@@ -212,6 +212,9 @@ class RefinedPath:
         legs), costed by eq. 10 (a coarse chain in a strongly varying wind prices its
         long legs by their midpoint winds; the split is nearer what a flight costs).
         ``None`` otherwise.
+    solvers : tuple of str
+        The solver of each of ``levels`` (``"casadi"``: IPOPT, ``"slsqp"``; see
+        :func:`~windgraph.refine.solver.level_solvers`), for going on from this path.
     """
 
     times: NDArray[np.float64]
@@ -229,6 +232,7 @@ class RefinedPath:
     levels: tuple[tuple[int, float], ...] = ()
     converged: bool = False
     stopped: RefineReason | None = None
+    solvers: tuple[str, ...] = ()
 
     @property
     def duration(self) -> float:
