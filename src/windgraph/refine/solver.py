@@ -905,7 +905,7 @@ def level_solvers(problem: Problem, backend: str, first_level: bool = True,
     ``after`` one they solved (``"casadi"``): in a bilinear sine wind (a Python function
     interpolating gridded data) SLSQP met its iteration limit at every level, and the
     pair kept the graph path, 17.79 against 14.74 so (on ``examples/mission``: 6
-    first levels redone, 129 s instead of 51 s, the flown total 0.2 % lower).
+    first levels redone, 138 s instead of 51 s, the flown total 0.2 % lower).
     """
     if backend != "casadi":
         return ("slsqp",)
