@@ -860,6 +860,38 @@ def test_worker_processes_inherit_the_solvers_of_every_level():
     assert np.array_equal(first.cost_matrix, third.cost_matrix)
 
 
+@pytest.mark.needs_casadi
+def test_workers_inherit_the_ipopt_solvers_that_redo_failed_slsqp_levels(monkeypatch):
+    # time in a wind CasADi cannot express: IPOPT solvers only where SLSQP fails, so none
+    # is built before the first fork; the sizes the workers built are built here before
+    # the next one
+    from windgraph.refine import collocation, pool
+    from windgraph.refine.pool import processes_available
+
+    def out_of_iterations(nlp, fun, z0, box, cons, rows, options, extent, center):
+        return z0, RefineReason.ITERATION_LIMIT, options.max_iterations
+
+    monkeypatch.setattr(solver, "_slsqp_solve", out_of_iterations)
+    problem = _rotation_problem(ROT_AS_CALLABLE)
+    ends = np.array([[50.0, -80.0], [20.0, 60.0]])
+    starts = np.array([[-100.0, -10.0], [-60.0, 70.0]])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(ends))
+    first = refine_pairs(problem, roadmap, starts, ends, workers=2)
+    assert all(p.status is RefineStatus.REFINED for p in first.paths.values())
+    if not processes_available():
+        return
+    assert not collocation._SOLVERS.get(problem)  # SLSQP leads: nothing built beforehand
+    reported = set(pool._SIZES[problem])
+    assert reported
+    again = refine_pairs(problem, roadmap, starts, ends, workers=2)
+    assert set(collocation._SOLVERS[problem]) >= reported  # built here before the fork
+    solvers = dict(collocation._SOLVERS[problem])
+    third = refine_pairs(problem, roadmap, starts, ends, workers=2)
+    assert pool._SIZES[problem] == set(solvers)  # the third call's workers built none
+    assert np.array_equal(first.cost_matrix, again.cost_matrix)
+    assert np.array_equal(first.cost_matrix, third.cost_matrix)
+
+
 def test_a_callable_wind_given_on_its_domain_only_is_refined_from_the_edge():
     # scipy's RegularGridInterpolator raises outside its grid: its ValueError came out of
     # refine_path, as the gradients' differences and the flights ask for the wind a little

@@ -514,9 +514,11 @@ def prepare_solvers(problem: Problem, options: RefineOptions,
     with the problem's barrier pieces) and those of ``sizes`` (``(legs, pieces,
     max_iterations)``, as :func:`~windgraph.refine.collocation.built_sizes` gives them)
     that ``options`` may use, where IPOPT solves the levels (see
-    :func:`~windgraph.refine.collocation.build_solvers`)."""
-    if (solver.level_solvers(problem, _backend(options))[0] != "casadi"
-            or _unsupported(problem) is not None):
+    :func:`~windgraph.refine.collocation.build_solvers`). Where IPOPT only redoes a level
+    SLSQP fails (time in a wind CasADi cannot express), only those of ``sizes``: the ones
+    a worker needed before."""
+    order = solver.level_solvers(problem, _backend(options))
+    if "casadi" not in order or _unsupported(problem) is not None:
         return
     from .collocation import build_solvers
 
@@ -525,10 +527,11 @@ def prepare_solvers(problem: Problem, options: RefineOptions,
         ratio, rest = divmod(legs, options.initial_segments)
         return rest == 0 and ratio > 0 and ratio & (ratio - 1) == 0
 
-    first = (options.initial_segments, len(convex_pieces(problem)))
+    first = [(options.initial_segments, len(convex_pieces(problem)))] if (
+        order[0] == "casadi") else []
     later = sorted((legs, pieces) for legs, pieces, iterations in sizes
                    if level(legs) and iterations == options.max_iterations)
-    build_solvers(problem, [first, *later], options.max_iterations)
+    build_solvers(problem, [*first, *later], options.max_iterations)
 
 
 def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]]
