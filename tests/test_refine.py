@@ -448,10 +448,10 @@ def test_the_order_of_the_level_solvers():
     assert solver.level_solvers(fuel, "casadi") == ("casadi", "slsqp")
     # time in a wind CasADi cannot express: IPOPT redoes a failed first level only
     assert solver.level_solvers(callable_, "casadi") == ("slsqp", "casadi")
-    assert solver.level_solvers(callable_, "casadi", first_level=False) == ("slsqp",)
-    assert solver.level_solvers(callable_, "casadi", first_level=False, after="casadi") == (
+    assert solver.level_solvers(callable_, "casadi", after="slsqp") == ("slsqp",)
+    assert solver.level_solvers(callable_, "casadi", after="casadi") == (
         "casadi", "slsqp")
-    assert solver.level_solvers(fuel, "casadi", first_level=False) == ("casadi", "slsqp")
+    assert solver.level_solvers(fuel, "casadi", after="slsqp") == ("casadi", "slsqp")
     assert solver.level_solvers(fuel, "slsqp") == ("slsqp",)
 
 

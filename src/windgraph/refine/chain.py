@@ -79,8 +79,8 @@ def wind_jacobian(wind: WindField, points: NDArray[np.float64], scale: float
     jac[:, :, 0] = (w[:, 0] - w[:, 1]) / span[:, 0:1]
     jac[:, :, 1] = (w[:, 2] - w[:, 3]) / span[:, 1:2]
     if box is not None:  # beyond the box the wind is its edge's along that axis
-        beyond = (points < box[:, 0]) | (points > box[:, 1])  # (E, 2)
-        jac[np.repeat(beyond[:, None, :], 2, axis=1)] = 0.0
+        beyond = (points < box[:, 0]) | (points > box[:, 1])  # (E, 2): column j of each
+        jac = np.where(beyond[:, None, :], 0.0, jac)
     return jac
 
 

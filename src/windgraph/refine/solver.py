@@ -885,8 +885,8 @@ def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np
                                turn_cap)
 
 
-def level_solvers(problem: Problem, backend: str, first_level: bool = True,
-                  after: str | None = None) -> tuple[str, ...]:
+def level_solvers(problem: Problem, backend: str, after: str | None = None
+                  ) -> tuple[str, ...]:
     """The solvers that optimise a level, in turn until one succeeds: ``backend``'s
     (``"casadi"``: IPOPT, then SLSQP; ``"slsqp"``: SLSQP alone).
 
@@ -900,9 +900,10 @@ def level_solvers(problem: Problem, backend: str, first_level: bool = True,
     same fleet's time pairs within 0.003 %), and the expanded NLPs were far slower where
     they redid its failed finer levels on rough data with many barrier pieces
     (``examples/mission``, 51 pieces: 6 levels, 88 NLPs, 165 s, for 0.02 % on one UAV's
-    cost): a failed finer level keeps the level before. They redo a failed
-    ``first_level`` only, whose failure would keep the graph path, and lead the levels
-    ``after`` one they solved (``"casadi"``): in a bilinear sine wind (a Python function
+    cost): a failed finer level keeps the level before. They redo a failed first level
+    only (``after`` is ``None``: no level before), whose failure would keep the graph
+    path, and lead the levels after one they solved (``after="casadi"``, the solver of the
+    level before): in a bilinear sine wind (a Python function
     interpolating gridded data) SLSQP met its iteration limit at every level, and the
     pair kept the graph path, 17.79 against 14.74 so (on ``examples/mission``: 6
     first levels redone, 138 s instead of 51 s, the flown total 0.2 % lower).
@@ -913,7 +914,7 @@ def level_solvers(problem: Problem, backend: str, first_level: bool = True,
 
     if symbolic_wind(problem.wind) or not isinstance(problem.cost, TimeCost):
         return ("casadi", "slsqp")
-    if first_level:
+    if after is None:
         return ("slsqp", "casadi")
     return ("casadi", "slsqp") if after == "casadi" else ("slsqp",)
 
@@ -965,8 +966,8 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         x_level = x
         # the next redoes a level the one before failed, from its start or, where it is
         # better, the failed solve's last iterate (_redo_start)
-        for level_backend in level_solvers(problem, backend, first_level=solved is None,
-                                           after=solvers[-1] if solvers else None):
+        for level_backend in level_solvers(problem, backend,
+                                           solvers[-1] if solvers else None):
             x, value, outcome, reason, nit = _solve_level(problem, pieces, x, options,
                                                           extent, center, level_backend,
                                                           turn_cap)
