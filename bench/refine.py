@@ -31,7 +31,9 @@ Workloads:
 * ``custom``: scenarios with provable optima: uniform wind + disk control + a
   non-convex polygon + a circle (visibility-graph oracle, circle bracketed by inscribed
   and circumscribed polygons), time and fuel; fuel with three barriers; the rotation
-  written as an expression wind and as a Python callable (closed-form least time).
+  written as an expression wind and as a Python callable (closed-form least time); a
+  tailwind oscillating along the route (closed-form least time), with the default
+  ``resolve_segments`` and with the levels stopped at ``max_segments``.
 * ``rotation_as_grid``: the s = 4 fleets (time and fuel) with the rotation given as a
   41 x 41 grid (bilinear, so exactly the rotation; IPOPT needs it expanded about each
   chain, :func:`~windgraph.refine.solver.level_solvers`) and as itself, on one worker:
@@ -229,6 +231,30 @@ def _rotation_as(wind, name: str) -> dict:
             "method": refined.method[:60], "seconds_wall": wall}
 
 
+def _oscillating_tailwind() -> dict:
+    """Time in the tailwind ``3 + 5 cos(2 pi x1 / 22.5)`` along a 180-long route (8
+    periods), box control 10: ``dx1/dt <= w1 + 10`` on any path and the straight line
+    attains it, so the least time is ``180 / sqrt(13^2 - 5^2) = 15``. The legs resolve the
+    wind only beyond ``max_segments`` (``RefineOptions.resolve_segments``)."""
+    grid = Grid.from_bounds([[0, 200], [0, 100]], (41, 21))
+    problem = Problem(grid, 12.0, ExpressionWind("3 + 5*cos(2*pi*x1/22.5)", "0"),
+                      BoxControl((10.0, 10.0)), TimeCost())
+    start, target, best = np.array([10.0, 50.0]), np.array([190.0, 50.0]), 15.0
+    roadmap = Roadmap.build(problem, grid.nearest_node(target[None]))
+    out = {"scenario": "oscillating tailwind (expression wind, closed-form least time 15)",
+           "optimal_cost": best}
+    for label, options in (("", RefineOptions()),
+                           ("_at_max_segments", RefineOptions(resolve_segments=64))):
+        refined, wall, _ = _timed(lambda o=options: refine_path(problem, roadmap, start,
+                                                                target, options=o))
+        out |= {f"refined_cost{label}": round(refined.cost, 6),
+                f"error_pct{label}": round(100 * (refined.cost / best - 1), 4),
+                f"segments{label}": refined.segments, f"status{label}": refined.status.value,
+                f"seconds_wall{label}": wall}
+    out["graph_cost"] = round(refined.graph_cost, 5)
+    return out
+
+
 def _rotation_as_grid(kind: str, optimum: np.ndarray) -> dict:
     """The s = 4 fleet with its rotation given as a 41 x 41 grid (bilinear: exactly the
     rotation), refined as the rotation itself is, against the rotation's optima."""
@@ -351,6 +377,7 @@ def main() -> None:
         _rotation_as(ExpressionWind("0.08*x2", "-0.08*x1"), "expression"),
         _rotation_as(CallableWind(lambda p: 0.08 * np.stack([p[..., 1], -p[..., 0]], -1),
                                   name="rotation"), "callable"),
+        _oscillating_tailwind(),
     ]
     record["rotation_as_grid"] = [_rotation_as_grid(kind, optima[kind])
                                   for kind in ("time", "fuel")]

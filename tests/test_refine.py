@@ -453,6 +453,11 @@ def test_the_order_of_the_level_solvers():
         "casadi", "slsqp")
     assert solver.level_solvers(fuel, "casadi", after="slsqp") == ("casadi", "slsqp")
     assert solver.level_solvers(fuel, "slsqp") == ("slsqp",)
+    # beyond max_segments (legs that do not resolve the wind) IPOPT leads, SLSQP's dense
+    # steps being too slow there; without CasADi there are no such levels (segment_cap)
+    assert solver.level_solvers(callable_, "casadi", after="slsqp", beyond=True) == (
+        "casadi", "slsqp")
+    assert solver.level_solvers(callable_, "slsqp", beyond=True) == ("slsqp",)
 
 
 def test_converges_as_the_resolution_grows():
@@ -701,6 +706,11 @@ def test_unreachable_pair():
     ({"initial_segments": 2**40, "max_segments": 2**41}, "initial_segments"),
     ({"max_iterations": 2**63}, "max_iterations: must be an integer from 0 to 100000"),
     ({"drift_samples": 10**5}, "drift_samples: must be an integer from 2 to 1024"),
+    ({"resolve_segments": 32}, r"resolve_segments: must be None or an integer from "
+                               r"max_segments \(64\) to 4096"),
+    ({"resolve_segments": 8192}, "resolve_segments"),
+    ({"resolve_segments": True}, "resolve_segments"),
+    ({"resolve_segments": 128.0}, "resolve_segments"),
     ({"collocation_nodes": 80}, None),  # no such option (it never did anything)
 ])
 def test_bad_options_name_the_option(kwargs, name):
@@ -716,6 +726,7 @@ def test_bad_options_name_the_option(kwargs, name):
 
 def test_options_from_a_mapping():
     assert RefineOptions.from_dict({"max_segments": 64}).max_segments == 64
+    assert RefineOptions.from_dict({"resolve_segments": 256}).resolve_cap == 256
     with pytest.raises(WindgraphError, match="refine option segments: unknown"):
         RefineOptions.from_dict({"segments": 3})
 
@@ -1580,3 +1591,74 @@ def test_the_turn_bound_never_falls_below_the_least_duration(monkeypatch, backen
     out = solver._solve_level(problem, [], x, RefineOptions(), extent, center, backend,
                               solver.LEG_TURN_CAP)
     assert out[2] in (solver._Outcome.OK, solver._Outcome.FAILED)
+
+
+# --- legs that do not resolve the wind ------------------------------------------------------
+def test_the_resolution_cap_defaults_and_triggers():
+    options = RefineOptions()
+    assert options.resolve_cap == 8 * options.max_segments == 512
+    assert RefineOptions(max_segments=1024).resolve_cap == 4096  # the limit
+    assert RefineOptions(resolve_segments=64).resolve_cap == 64  # off
+    cap = solver.segment_cap
+    # the doubling to max_segments changed the cost by 12 %: the legs do not resolve it
+    assert cap([(16, 10.0), (32, 12.8), (64, 14.4)], options) == 512
+    # and stays so beyond it while the levels gain rtol
+    assert cap([(16, 10.0), (32, 12.8), (64, 14.4), (128, 14.86), (256, 14.97)],
+               options) == 512
+    # converging (0.1 % at 64 legs), or a large change before max_segments only
+    assert cap([(16, 10.0), (32, 12.8), (64, 12.81)], options) == 64
+    assert cap([(16, 10.0), (32, 12.8)], options) == 64
+    # a first level above max_segments (a seed with many legs) is no doubling
+    assert cap([(128, 10.0)], options) == 64
+    # SLSQP alone (no CasADi) stops at max_segments
+    assert cap([(16, 10.0), (32, 12.8), (64, 14.4)], options, "slsqp") == 64
+    assert solver.self_converged(np.inf, [(64, 14.4)], options)  # one level at the cap
+    assert not solver.self_converged(12.8, [(16, 10.0), (32, 12.8), (64, 14.4)], options)
+    assert solver.self_converged(14.4, [(32, 12.8), (64, 14.4), (128, 14.4001)], options)
+
+
+def _oscillating_tailwind() -> tuple[Problem, np.ndarray, np.ndarray, float]:
+    """Time in a tailwind ``3 + 5 cos(2 pi x1 / 22.5)`` along the route (8 periods):
+    ``dx1/dt <= w1(x1) + 10`` for any path, and the straight line attains it, so the
+    least time is ``int dx1 / (13 + 5 cos(k x1)) = 180 / sqrt(13^2 - 5^2) = 15``."""
+    grid = Grid.from_bounds([[0, 200], [0, 100]], (41, 21))
+    wind = ExpressionWind("3 + 5*cos(2*pi*x1/22.5)", "0")
+    problem = Problem(grid, 12.0, wind, BoxControl((10.0, 10.0)), TimeCost())
+    return problem, np.array([10.0, 50.0]), np.array([190.0, 50.0]), 15.0
+
+
+@pytest.mark.needs_casadi
+def test_levels_go_on_where_the_legs_do_not_resolve_the_wind():
+    problem, start, target, best = _oscillating_tailwind()
+    roadmap = _roadmap(problem, target)
+    # the roadmap's 12-long edges sample the crests: its estimate is 4 % low
+    assert roadmap.cost(problem.grid.nearest_node(start),
+                        problem.grid.nearest_node(target)) < 0.96 * best
+    refined = refine_path(problem, roadmap, start, target)
+    assert refined.status is RefineStatus.REFINED and refined.seed is SeedKind.GRAPH
+    legs = [n for n, _ in refined.levels]
+    assert legs[-1] == refined.segments == 512 and legs == [16 * 2**k for k in range(6)]
+    # coarse chains place their midpoints on the crests: the levels rise to the optimum
+    costs = [c for _, c in refined.levels]
+    assert costs[0] < 0.7 * best and np.all(np.diff(costs) > 0)
+    assert abs(refined.cost / best - 1) < OPTIMUM_RTOL
+    assert not refined.converged  # the last doubling still gained 0.17 %
+    # more than the graph path's estimate, less than that path with its legs cut as
+    # finely (so no fallback: the two compared at one resolution)
+    assert refined.cost > refined.seed_cost
+    # without the extra levels the estimate stops 4 % low, at 64 legs
+    capped = refine_path(problem, roadmap, start, target,
+                         options=RefineOptions(resolve_segments=64))
+    assert capped.segments == 64 and capped.cost < 0.97 * best
+
+
+@pytest.mark.needs_casadi
+def test_refine_pairs_goes_on_only_for_the_pairs_an_assignment_uses():
+    problem, start, target, best = _oscillating_tailwind()
+    near = np.array([55.0, 50.0])  # 6 periods from the target: 135 / 12 = 11.25
+    pairs = refine_pairs(problem, _roadmap(problem, target), [start, near], [target])
+    far, close = pairs.paths[(0, 0)], pairs.paths[(1, 0)]
+    assert close.segments == 512 and abs(close.cost / 11.25 - 1) < OPTIMUM_RTOL
+    # the other UAV is dearer at 64 legs already (4 % low there): refined no further
+    assert far.segments == 64 and close.cost < far.cost < best
+    assert np.argmin(pairs.cost_matrix[:, 0]) == 1

@@ -292,7 +292,8 @@ def _refine_text(row: dict[str, Any]) -> str:
     why = (f" ({row['refine_reason']})" if row["refine_reason"] else
            "" if row["refine_converged"] or row["refine_status"] != "refined" else
            f" (not converged: the next level's NLP failed, {row['refine_stopped']})"
-           if row["refine_stopped"] else " (not converged: raise [refine] max_segments)")
+           if row["refine_stopped"] else
+           " (not converged: raise [refine] max_segments, or resolve_segments)")
     return f" {_fmt(math.inf if graph is None else graph, 11)} {row['refine_status']}{why}"
 
 

@@ -167,8 +167,8 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, s
     if not results:
         return failures[0]
     kind, best = min(results, key=lambda item: item[1].cost)
-    if len(seeds) > 1 and not self_converged(np.inf, best.cost, len(best.vertices) - 1,
-                                             options):  # the best seed, coarse to fine
+    if len(seeds) > 1 and not self_converged(np.inf, best.levels, options,
+                                             backend):  # the best seed, coarse to fine
         best = optimise_chain(problem, pieces, best.vertices, options, backend, resume=best,
                               turn_cap=turn_cap)
     return kind, best
@@ -368,8 +368,16 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
                     converged=best.stopped is None and levels_converged(best.levels, options),
                     stopped=best.stopped, solvers=best.solvers)
     if not refined.cost <= seed_cost:
-        return (RefineReason.NOT_BETTER,
-                f"the refined path costs {refined.cost:.6g} > {seed_cost:.6g}")
+        # compared at one resolution: the seed's legs cut as the refined chain's are (a
+        # seed's long legs priced by their midpoint winds can look cheaper than it flies:
+        # in a tailwind oscillating along the route, 14.36 against 15.00 cut into 512)
+        at_resolution = chain_cost(subdivide(seed, refined.segments), problem.wind,
+                                   problem.control, problem.cost)
+        if not refined.cost <= at_resolution:
+            cut = ("" if at_resolution == seed_cost else
+                   f", {at_resolution:.6g} with its legs cut into {refined.segments}")
+            return (RefineReason.NOT_BETTER,
+                    f"the refined path costs {refined.cost:.6g} > {seed_cost:.6g}{cut}")
     return refined
 
 
@@ -425,7 +433,10 @@ def refine_pairs(
     refined pairs. The coarse level is within a few 0.1 % of the finest, so a pair left
     coarse cannot be in the optimal assignment; its entry is its coarse refined cost
     (its :attr:`RefinedPath.segments` says so). Screening needs one assignment solve per
-    pair and is skipped above :data:`SCREEN_MAX_PAIRS` pairs.
+    pair and is skipped above :data:`SCREEN_MAX_PAIRS` pairs. With it, a chain whose legs
+    do not resolve the wind (see ``RefineOptions.resolve_segments``) goes on beyond
+    ``max_segments`` legs only where such an assignment still uses it once every pair is
+    refined in full (the levels beyond cost seconds a pair in fuel).
 
     Parameters
     ----------
@@ -486,7 +497,11 @@ def refine_pairs(
         options.max_segments > options.initial_segments)
     first = (replace(options, max_segments=options.initial_segments) if screened
              else options)
+    # in full: to max_segments legs, and beyond (resolve_segments) only for the pairs that
+    # an assignment near the best still uses then
+    full = replace(options, resolve_segments=options.max_segments) if screened else options
     done: set[tuple[int, int]] = set()  # pairs refined in full
+    resolved: set[tuple[int, int]] = set()  # and those gone on beyond max_segments
 
     def run(tasks: list[PairTask]) -> None:
         for task, path in zip(tasks, pool.map(tasks), strict=True):
@@ -500,12 +515,25 @@ def refine_pairs(
             # refining a pair changes its cost, and with it the assignments near the best:
             # repeat until every pair such an assignment uses is refined in full
             while todo := [p for p in _plausible_pairs(costs, chosen) if p not in done]:
-                run([PairTask(i, k, options, paths[(i, k)]) for i, k in todo])
+                run([PairTask(i, k, full, paths[(i, k)]) for i, k in todo])
                 done.update(todo)
+            while todo := [p for p in _plausible_pairs(costs, chosen)
+                           if p not in resolved and _resolves_further(paths[p], options)]:
+                run([PairTask(i, k, options, paths[(i, k)]) for i, k in todo])
+                resolved.update(todo)
     coarse = frozenset(pair for pair in chosen if pair not in done
                        and paths[pair].status is not RefineStatus.UNREACHABLE
                        ) if screened else frozenset()
     return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse)
+
+
+def _resolves_further(path: RefinedPath, options: RefineOptions) -> bool:
+    """Whether the refined ``path``, stopped at ``max_segments`` legs, goes on with
+    ``options`` because its legs do not resolve the wind (:func:`solver.segment_cap`)."""
+    if path.status is not RefineStatus.REFINED or path.stopped is not None or len(
+            path.levels) < 2:
+        return False
+    return not self_converged(path.levels[-2][1], path.levels, options, _backend(options))
 
 
 def prepare_solvers(problem: Problem, options: RefineOptions,

@@ -7,13 +7,16 @@ which order), on the interior vertices scaled by the domain's extent, the domain
 bounds and the linear no-crossing rows of :mod:`windgraph.refine.constraints` (re-chosen
 after each solve until the cost stops falling). The next level starts from the solution
 with every leg split at its midpoint. Refining stops when a doubling gains less than
-``rtol`` or at ``max_segments`` legs.
+``rtol`` or at ``max_segments`` legs; a chain whose doubling to ``max_segments`` legs
+still changed its cost by more than :data:`RESOLVE_RTOL` (its legs do not resolve the
+wind) goes on to ``resolve_segments`` legs.
 """
 
 from __future__ import annotations
 
 import enum
 import functools
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -320,11 +323,40 @@ def _gained_less_than_rtol(previous: float, value: float, options: RefineOptions
     return bool(abs(previous - value) < options.rtol * value)
 
 
-def self_converged(previous: float, value: float, legs: int, options: RefineOptions) -> bool:
-    """Whether refining stops after a level of ``legs`` legs that went from ``previous``
-    to ``value``: the doubling gained less than ``rtol``, or the next would exceed
-    ``max_segments``."""
-    return _gained_less_than_rtol(previous, value, options) or 2 * legs > options.max_segments
+#: A doubling to ``max_segments`` legs or more that changes the chain's cost by more than
+#: this fraction says that its legs do not resolve the wind (a converging chain's last
+#: doublings change it by 1e-4 or less: the paper's examples at most 4e-4, but for pairs
+#: whose coarse drift legs were mispriced): the levels then go on up to
+#: ``RefineOptions.resolve_segments`` legs (see :func:`segment_cap`).
+RESOLVE_RTOL = 0.01
+
+
+def segment_cap(levels: tuple[tuple[int, float], ...] | list[tuple[int, float]],
+                options: RefineOptions, backend: str = "casadi") -> int:
+    """The most legs a chain with the ``(legs, cost)`` levels so far may reach:
+    ``max_segments``, or ``options.resolve_cap`` once a doubling to ``max_segments`` legs
+    or more has changed the cost by more than :data:`RESOLVE_RTOL`, where IPOPT is the
+    ``backend`` (it leads the levels beyond ``max_segments``, :func:`level_solvers`;
+    SLSQP's dense quasi-Newton steps grow as the legs cubed: a time chain in a
+    Python-function wind, SLSQP's, ran past 5 minutes beyond 64 legs, where IPOPT took
+    7.5 s to 512)."""
+    if backend != "casadi":
+        return options.max_segments
+    for (_, coarser), (legs, finer) in itertools.pairwise(levels):
+        if legs >= options.max_segments and abs(finer - coarser) > RESOLVE_RTOL * finer:
+            return options.resolve_cap
+    return options.max_segments
+
+
+def self_converged(previous: float,
+                   levels: tuple[tuple[int, float], ...] | list[tuple[int, float]],
+                   options: RefineOptions, backend: str = "casadi") -> bool:
+    """Whether refining stops after the ``(legs, cost)`` levels (at least one), the last
+    of which went from ``previous`` (``inf`` for none) to its cost: the doubling gained
+    less than ``rtol``, or the next would exceed :func:`segment_cap`."""
+    legs, value = levels[-1]
+    return (_gained_less_than_rtol(previous, value, options)
+            or 2 * legs > segment_cap(levels, options, backend))
 
 
 def levels_converged(levels: tuple[tuple[int, float], ...], options: RefineOptions) -> bool:
@@ -885,8 +917,8 @@ def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np
                                turn_cap)
 
 
-def level_solvers(problem: Problem, backend: str, after: str | None = None
-                  ) -> tuple[str, ...]:
+def level_solvers(problem: Problem, backend: str, after: str | None = None,
+                  beyond: bool = False) -> tuple[str, ...]:
     """The solvers that optimise a level, in turn until one succeeds: ``backend``'s
     (``"casadi"``: IPOPT, then SLSQP; ``"slsqp"``: SLSQP alone).
 
@@ -906,13 +938,15 @@ def level_solvers(problem: Problem, backend: str, after: str | None = None
     level before): in a bilinear sine wind (a Python function
     interpolating gridded data) SLSQP met its iteration limit at every level, and the
     pair kept the graph path, 17.79 against 14.74 so (on ``examples/mission``: 6
-    first levels redone, 138 s instead of 51 s, the flown total 0.2 % lower).
+    first levels redone, 138 s instead of 51 s, the flown total 0.2 % lower). IPOPT
+    leads the levels beyond ``max_segments`` (``beyond``: a chain whose legs do not
+    resolve the wind, :func:`segment_cap`), where SLSQP's dense steps are too slow.
     """
     if backend != "casadi":
         return ("slsqp",)
     from .collocation import symbolic_wind
 
-    if symbolic_wind(problem.wind) or not isinstance(problem.cost, TimeCost):
+    if beyond or symbolic_wind(problem.wind) or not isinstance(problem.cost, TimeCost):
         return ("casadi", "slsqp")
     if after is None:
         return ("slsqp", "casadi")
@@ -956,7 +990,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
     else:
         levels = list(resume.levels)
         iterations = resume.iterations
-        if 2 * (len(resume.vertices) - 1) > options.max_segments:
+        if 2 * (len(resume.vertices) - 1) > segment_cap(levels, options, backend):
             return resume
         x, previous = _next_start(problem, resume.vertices), resume.cost
         solved = resume.vertices
@@ -967,7 +1001,9 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         # the next redoes a level the one before failed, from its start or, where it is
         # better, the failed solve's last iterate (_redo_start)
         for level_backend in level_solvers(problem, backend,
-                                           solvers[-1] if solvers else None):
+                                           solvers[-1] if solvers else None,
+                                           beyond=bool(levels) and (
+                                               len(x) - 1 > options.max_segments)):
             x, value, outcome, reason, nit = _solve_level(problem, pieces, x, options,
                                                           extent, center, level_backend,
                                                           turn_cap)
@@ -999,7 +1035,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         levels.append((legs, value))
         solved = x
         solvers.append(level_backend)
-        if self_converged(previous, value, legs, options) or len(levels) >= limit:
+        if self_converged(previous, levels, options, backend) or len(levels) >= limit:
             break
         previous = value
         x = _next_start(problem, x)

@@ -42,7 +42,9 @@ class RefineReason(enum.Enum):
     SOLVER_FAILED = "solver_failed"
     #: The optimised path enters a barrier or leaves the domain on the dense check.
     CONSTRAINT_VIOLATION = "constraint_violation"
-    #: The optimised path costs more than the graph path (eq. 10 chain of the seed).
+    #: The optimised path costs more than the graph path (eq. 10 chain of the seed), as
+    #: it is and with its legs cut as the optimised chain's are (the two compared at one
+    #: resolution: a long leg priced by its midpoint wind can look cheaper than it flies).
     NOT_BETTER = "not_better"
     #: The problem is outside what the method handles (a custom cost or control set);
     #: the message in ``RefinedPath.method`` says which.
@@ -104,7 +106,21 @@ class RefineOptions:
         Legs of the first (coarsest) chain, from 2 to :data:`MAX_SEGMENTS_LIMIT`.
     max_segments : int
         Most legs of the finest chain; each level doubles the legs. From
-        ``initial_segments`` to :data:`MAX_SEGMENTS_LIMIT`.
+        ``initial_segments`` to :data:`MAX_SEGMENTS_LIMIT`. A chain whose legs do not
+        resolve the wind may go further, up to ``resolve_segments``.
+    resolve_segments : int or None
+        Most legs of a chain whose legs do not resolve the wind: where the doubling to
+        ``max_segments`` legs (or more) still changed the cost by more than
+        :data:`~windgraph.refine.solver.RESOLVE_RTOL`, the levels go on doubling while
+        they gain ``rtol``, up to this many legs, with IPOPT (``method`` ``"casadi"``,
+        or ``"auto"`` with CasADi installed; SLSQP's dense steps grow as the legs cubed,
+        and ``"chain"`` stops at ``max_segments``; eq. 10 prices a leg by its midpoint
+        wind, and a chain whose legs are long against the wind's own length places its
+        midpoints where the wind helps most: in a tailwind oscillating along the route,
+        a third below the true cost at 16 legs, 4 % at 64, 0.06 % at 512). ``None``
+        (default): 8 times ``max_segments``, at most :data:`MAX_SEGMENTS_LIMIT`;
+        ``max_segments`` turns it off. From ``max_segments`` to
+        :data:`MAX_SEGMENTS_LIMIT`.
     rtol : float
         Stop refining when one doubling of the legs lowers the cost by less than this
         fraction (the chain's error is ``O(h^2)``, so the next doubling would gain about a
@@ -123,6 +139,7 @@ class RefineOptions:
     method: RefineMethod = "auto"
     initial_segments: int = 16
     max_segments: int = 64
+    resolve_segments: int | None = None
     rtol: float = 2e-4
     max_iterations: int = 500
     drift_seeds: bool | None = None
@@ -145,12 +162,26 @@ class RefineOptions:
         if self.max_segments < self.initial_segments:
             raise bad("max_segments", f"must be >= initial_segments ({self.initial_segments})",
                       self.max_segments)
+        resolve = self.resolve_segments
+        if resolve is not None and (
+                isinstance(resolve, bool) or not isinstance(resolve, int | np.integer)
+                or not self.max_segments <= resolve <= MAX_SEGMENTS_LIMIT):
+            raise bad("resolve_segments", f"must be None or an integer from max_segments "
+                      f"({self.max_segments}) to {MAX_SEGMENTS_LIMIT}", resolve)
         rtol = self.rtol
         if isinstance(rtol, bool) or not isinstance(rtol, int | float) or not (
                 math.isfinite(rtol) and 0.0 < rtol < 1.0):
             raise bad("rtol", "must be a number in (0, 1)", rtol)
         if self.drift_seeds is not None and not isinstance(self.drift_seeds, bool):
             raise bad("drift_seeds", "must be true, false or None", self.drift_seeds)
+
+    @property
+    def resolve_cap(self) -> int:
+        """The legs a chain that does not resolve the wind may reach (``resolve_segments``,
+        its default filled in)."""
+        if self.resolve_segments is not None:
+            return int(self.resolve_segments)
+        return max(self.max_segments, min(8 * self.max_segments, MAX_SEGMENTS_LIMIT))
 
     @classmethod
     def from_dict(cls, raw: dict[str, Any]) -> RefineOptions:
@@ -188,6 +219,8 @@ class RefinedPath:
         Why a fallback happened (``None`` when refined or unreachable).
     seed_cost : float
         Eq. 10 chain cost of the graph path with the exact ends (what a fallback costs).
+        A refined path costs no more, or no more than the same path with its legs cut
+        as the refined chain's are (:attr:`RefineReason.NOT_BETTER`).
     seed : SeedKind or None
         Which seed the refined path grew from (``None`` for a fallback).
     segments : int
@@ -201,8 +234,9 @@ class RefinedPath:
     converged : bool
         Whether the last doubling of the legs changed the cost by less than
         ``RefineOptions.rtol``. ``False`` where the refinement stopped at
-        ``max_segments`` still gaining (a chain in a strongly varying wind converges
-        slowly: its estimate is then as good as that level's; raise ``max_segments``),
+        ``max_segments`` (or ``resolve_segments``) legs still gaining (a chain in a
+        strongly varying wind converges slowly: its estimate is then as good as that
+        level's; raise ``max_segments`` or ``resolve_segments``),
         for a chain left at its first level (``refine_pairs``' screening) and for a
         fallback or an unreachable pair.
     stopped : RefineReason or None
