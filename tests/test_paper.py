@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -124,6 +127,31 @@ def test_convergence_figure_keeps_green_for_the_refinement_and_one_legend():
     labels = [t.get_text() for t in out["legend"].get_texts()]
     assert len(labels) == len(set(labels)) == 2 * 5 + 2
     plt.close(fig)
+
+
+@pytest.mark.needs_matplotlib
+def test_convergence_figure_orders_its_series_alike_in_every_process():
+    # the paper's series ties in r/s with the r = sqrt(2) s one (its first set is s = 4,
+    # r = 4 sqrt(2)); the series came from a set of strings, whose order follows the
+    # strings' hashes, so the colours and the legend changed from run to run
+    script = (
+        "from windgraph.paper.figures import PAPER_SERIES, _pyplot, plot_convergence\n"
+        "rows = [{'problem': 'time', 's': s, 'ratio': lab, 'r_over_s': q,\n"
+        "         'estimated_error': 0.1, 'simulated_error': 0.05}\n"
+        "        for lab, q in (('√2 s', 1.41), (PAPER_SERIES, 1.41), ('4 s', 4.0))\n"
+        "        for s in (4.0, 2.0)]\n"
+        "fig, axes = _pyplot().subplots(1, 1, squeeze=False, layout='constrained')\n"
+        "out = plot_convergence(rows, axes=axes[0])\n"
+        "print([t.get_text() for t in out['legend'].get_texts()])\n")
+    orders = set()
+    for seed in range(6):
+        env = {**os.environ, "PYTHONHASHSEED": str(seed), "MPLBACKEND": "Agg"}
+        done = subprocess.run([sys.executable, "-c", script], env=env, check=True,
+                              capture_output=True, text=True)
+        orders.add(done.stdout.strip())
+    assert orders == {str(["estimated, paper's (s, r)", "simulated, paper's (s, r)",
+                           "estimated, r = √2 s", "simulated, r = √2 s",
+                           "estimated, r = 4 s", "simulated, r = 4 s"])}
 
 
 @pytest.mark.needs_matplotlib

@@ -292,8 +292,11 @@ def plot_convergence(records: Sequence[dict], axes=None) -> dict[str, Any]:
         axes = axes[0]
     if len(axes) != len(problems):
         raise WindgraphError(f"need {len(problems)} axes, got {len(axes)}")
+    # by r/s (the paper's series first where its r/s ties with another's, then by label:
+    # the set's order changes from process to process with the strings' hashes)
     ratios = sorted({r["ratio"] for r in records},
-                    key=lambda lab: next(x["r_over_s"] for x in records if x["ratio"] == lab))
+                    key=lambda lab: (next(x["r_over_s"] for x in records if x["ratio"] == lab),
+                                     lab != PAPER_SERIES, lab))
     # the grid series' colours: the cycle without the refinement's green (which would
     # read as a refined curve)
     from matplotlib.colors import same_color
