@@ -513,14 +513,18 @@ def refine_pairs(
              for i, k in chosen])
         if screened:
             # refining a pair changes its cost, and with it the assignments near the best:
-            # repeat until every pair such an assignment uses is refined in full
-            while todo := [p for p in _plausible_pairs(costs, chosen) if p not in done]:
-                run([PairTask(i, k, full, paths[(i, k)]) for i, k in todo])
-                done.update(todo)
-            while todo := [p for p in _plausible_pairs(costs, chosen)
-                           if p not in resolved and _resolves_further(paths[p], options)]:
-                run([PairTask(i, k, options, paths[(i, k)]) for i, k in todo])
-                resolved.update(todo)
+            # repeat until every pair such an assignment uses is refined in full, and
+            # beyond max_segments where its legs do not resolve the wind
+            while plausible := _plausible_pairs(costs, chosen):
+                if todo := [p for p in plausible if p not in done]:
+                    run([PairTask(i, k, full, paths[(i, k)]) for i, k in todo])
+                    done.update(todo)
+                elif todo := [p for p in plausible if p not in resolved
+                              and _resolves_further(paths[p], options)]:
+                    run([PairTask(i, k, options, paths[(i, k)]) for i, k in todo])
+                    resolved.update(todo)
+                else:
+                    break
     coarse = frozenset(pair for pair in chosen if pair not in done
                        and paths[pair].status is not RefineStatus.UNREACHABLE
                        ) if screened else frozenset()
