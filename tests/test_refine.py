@@ -456,7 +456,8 @@ def test_the_order_of_the_level_solvers():
     # beyond max_segments (legs that do not resolve the wind) IPOPT leads, SLSQP's dense
     # steps being too slow there; without CasADi there are no such levels (segment_cap)
     assert solver.level_solvers(callable_, "casadi", after="slsqp", beyond=True) == (
-        "casadi", "slsqp")
+        "casadi",)
+    assert solver.level_solvers(rotation, "casadi", beyond=True) == ("casadi",)
     assert solver.level_solvers(callable_, "slsqp", beyond=True) == ("slsqp",)
 
 
@@ -1612,6 +1613,10 @@ def test_the_resolution_cap_defaults_and_triggers():
     assert cap([(128, 10.0)], options) == 64
     # SLSQP alone (no CasADi) stops at max_segments
     assert cap([(16, 10.0), (32, 12.8), (64, 14.4)], options, "slsqp") == 64
+    # rounding on a chain of free drifts (fuel) is no change: below the floor
+    drifts = [(16, 1.1e-14), (32, 1.3e-14), (64, 2.2e-14)]
+    assert cap(drifts, options) == 512 and cap(drifts, options, floor=2e-4) == 64
+    assert cap([(16, 10.0), (32, 12.8), (64, 14.4)], options, floor=2e-4) == 512
     assert solver.self_converged(np.inf, [(64, 14.4)], options)  # one level at the cap
     assert not solver.self_converged(12.8, [(16, 10.0), (32, 12.8), (64, 14.4)], options)
     assert solver.self_converged(14.4, [(32, 12.8), (64, 14.4), (128, 14.4001)], options)
@@ -1662,3 +1667,14 @@ def test_refine_pairs_goes_on_only_for_the_pairs_an_assignment_uses():
     # the other UAV is dearer at 64 legs already (4 % low there): refined no further
     assert far.segments == 64 and close.cost < far.cost < best
     assert np.argmin(pairs.cost_matrix[:, 0]) == 1
+
+
+@pytest.mark.needs_casadi
+def test_free_drifts_do_not_call_for_more_legs():
+    # fuel along the tailwind: the wind carries the UAV to the target for free, and the
+    # levels' costs are rounding (1e-14): no doubling changes them by anything
+    problem, start, target, _ = _oscillating_tailwind()
+    problem = dataclasses.replace(problem, cost=FuelCost())
+    refined = refine_path(problem, _roadmap(problem, target), start, target)
+    assert refined.segments <= 64 and all(n <= 64 for n, _ in refined.levels)
+    assert refined.cost < 1e-9

@@ -436,7 +436,8 @@ def refine_pairs(
     pair and is skipped above :data:`SCREEN_MAX_PAIRS` pairs. With it, a chain whose legs
     do not resolve the wind (see ``RefineOptions.resolve_segments``) goes on beyond
     ``max_segments`` legs only where such an assignment still uses it once every pair is
-    refined in full (the levels beyond cost seconds a pair in fuel).
+    refined in full, or where its cost fell at its last doubling (the levels beyond cost
+    seconds a pair in fuel).
 
     Parameters
     ----------
@@ -514,13 +515,18 @@ def refine_pairs(
         if screened:
             # refining a pair changes its cost, and with it the assignments near the best:
             # repeat until every pair such an assignment uses is refined in full, and
-            # beyond max_segments where its legs do not resolve the wind
+            # beyond max_segments where its legs do not resolve the wind; so is a pair no
+            # such assignment uses whose cost fell at its last doubling (it may fall on
+            # into one). One whose cost rose is left: chains whose legs do not resolve the
+            # wind price it too low and rise as they do (the paper's fuel s = 4/3 fleet:
+            # UAV 1 to target 3, 37.8, 51.7 and 53.1 at 16 to 64 legs, 52.8 at 512 in 30 s)
             while plausible := _plausible_pairs(costs, chosen):
                 if todo := [p for p in plausible if p not in done]:
                     run([PairTask(i, k, full, paths[(i, k)]) for i, k in todo])
                     done.update(todo)
-                elif todo := [p for p in plausible if p not in resolved
-                              and _resolves_further(paths[p], options)]:
+                elif todo := [p for p in sorted(done - resolved)
+                              if _resolves_further(paths[p], options, problem)
+                              and (p in plausible or _fell(paths[p]))]:
                     run([PairTask(i, k, options, paths[(i, k)]) for i, k in todo])
                     resolved.update(todo)
                 else:
@@ -531,13 +537,20 @@ def refine_pairs(
     return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse)
 
 
-def _resolves_further(path: RefinedPath, options: RefineOptions) -> bool:
+def _resolves_further(path: RefinedPath, options: RefineOptions, problem: Problem) -> bool:
     """Whether the refined ``path``, stopped at ``max_segments`` legs, goes on with
     ``options`` because its legs do not resolve the wind (:func:`solver.segment_cap`)."""
     if path.status is not RefineStatus.REFINED or path.stopped is not None or len(
             path.levels) < 2:
         return False
-    return not self_converged(path.levels[-2][1], path.levels, options, _backend(options))
+    floor = solver.RESOLVE_FLOOR_RTOL * solver.cost_scale(problem)
+    return not self_converged(path.levels[-2][1], path.levels, options, _backend(options),
+                              floor)
+
+
+def _fell(path: RefinedPath) -> bool:
+    """Whether the last doubling of ``path``'s legs lowered its cost."""
+    return len(path.levels) > 1 and path.levels[-1][1] < path.levels[-2][1]
 
 
 def prepare_solvers(problem: Problem, options: RefineOptions,

@@ -331,32 +331,46 @@ def _gained_less_than_rtol(previous: float, value: float, options: RefineOptions
 RESOLVE_RTOL = 0.01
 
 
+#: Changes of a level's cost below this fraction of :func:`cost_scale` are rounding, not
+#: resolution (a fuel chain of free drifts costs 1e-14 at every level).
+RESOLVE_FLOOR_RTOL = 1e-6
+
+
+def cost_scale(problem: Problem) -> float:
+    """The cost of flying the domain's extent at the control set's top speed in calm air
+    (time units for time, length units for fuel)."""
+    extent = problem.grid.extent
+    return extent / problem.control.max_speed if isinstance(problem.cost, TimeCost) else extent
+
+
 def segment_cap(levels: tuple[tuple[int, float], ...] | list[tuple[int, float]],
-                options: RefineOptions, backend: str = "casadi") -> int:
+                options: RefineOptions, backend: str = "casadi", floor: float = 0.0) -> int:
     """The most legs a chain with the ``(legs, cost)`` levels so far may reach:
     ``max_segments``, or ``options.resolve_cap`` once a doubling to ``max_segments`` legs
     or more has changed the cost by more than :data:`RESOLVE_RTOL`, where IPOPT is the
     ``backend`` (it leads the levels beyond ``max_segments``, :func:`level_solvers`;
     SLSQP's dense quasi-Newton steps grow as the legs cubed: a time chain in a
     Python-function wind, SLSQP's, ran past 5 minutes beyond 64 legs, where IPOPT took
-    7.5 s to 512)."""
+    7.5 s to 512). Changes below ``floor`` do not count (see :data:`RESOLVE_FLOOR_RTOL`)."""
     if backend != "casadi":
         return options.max_segments
     for (_, coarser), (legs, finer) in itertools.pairwise(levels):
-        if legs >= options.max_segments and abs(finer - coarser) > RESOLVE_RTOL * finer:
+        if legs >= options.max_segments and abs(finer - coarser) > RESOLVE_RTOL * max(
+                finer, floor):
             return options.resolve_cap
     return options.max_segments
 
 
 def self_converged(previous: float,
                    levels: tuple[tuple[int, float], ...] | list[tuple[int, float]],
-                   options: RefineOptions, backend: str = "casadi") -> bool:
+                   options: RefineOptions, backend: str = "casadi", floor: float = 0.0
+                   ) -> bool:
     """Whether refining stops after the ``(legs, cost)`` levels (at least one), the last
     of which went from ``previous`` (``inf`` for none) to its cost: the doubling gained
     less than ``rtol``, or the next would exceed :func:`segment_cap`."""
     legs, value = levels[-1]
     return (_gained_less_than_rtol(previous, value, options)
-            or 2 * legs > segment_cap(levels, options, backend))
+            or 2 * legs > segment_cap(levels, options, backend, floor))
 
 
 def levels_converged(levels: tuple[tuple[int, float], ...], options: RefineOptions) -> bool:
@@ -939,14 +953,17 @@ def level_solvers(problem: Problem, backend: str, after: str | None = None,
     interpolating gridded data) SLSQP met its iteration limit at every level, and the
     pair kept the graph path, 17.79 against 14.74 so (on ``examples/mission``: 6
     first levels redone, 138 s instead of 51 s, the flown total 0.2 % lower). IPOPT
-    leads the levels beyond ``max_segments`` (``beyond``: a chain whose legs do not
-    resolve the wind, :func:`segment_cap`), where SLSQP's dense steps are too slow.
+    alone solves the levels beyond ``max_segments`` (``beyond``: a chain whose legs do
+    not resolve the wind, :func:`segment_cap`), where SLSQP's dense steps are too slow: a
+    level IPOPT fails there ends the chain at the level before, split.
     """
     if backend != "casadi":
         return ("slsqp",)
     from .collocation import symbolic_wind
 
-    if beyond or symbolic_wind(problem.wind) or not isinstance(problem.cost, TimeCost):
+    if beyond:  # not SLSQP: at 128 to 512 legs it ran for minutes where IPOPT failed
+        return ("casadi",)
+    if symbolic_wind(problem.wind) or not isinstance(problem.cost, TimeCost):
         return ("casadi", "slsqp")
     if after is None:
         return ("slsqp", "casadi")
@@ -978,6 +995,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
     bounds = problem.grid.bounds
     extent = problem.grid.extent
     center = bounds.mean(axis=1)
+    floor = RESOLVE_FLOOR_RTOL * cost_scale(problem)
     if resume is None:
         legs = options.initial_segments
         while legs < len(seed) - 1:  # sizes n_0 2^l only: one NLP build per size
@@ -990,7 +1008,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
     else:
         levels = list(resume.levels)
         iterations = resume.iterations
-        if 2 * (len(resume.vertices) - 1) > segment_cap(levels, options, backend):
+        if 2 * (len(resume.vertices) - 1) > segment_cap(levels, options, backend, floor):
             return resume
         x, previous = _next_start(problem, resume.vertices), resume.cost
         solved = resume.vertices
@@ -1035,7 +1053,8 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         levels.append((legs, value))
         solved = x
         solvers.append(level_backend)
-        if self_converged(previous, levels, options, backend) or len(levels) >= limit:
+        if self_converged(previous, levels, options, backend, floor) or len(
+                levels) >= limit:
             break
         previous = value
         x = _next_start(problem, x)
