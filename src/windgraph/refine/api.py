@@ -543,9 +543,8 @@ def _resolves_further(path: RefinedPath, options: RefineOptions, problem: Proble
     if path.status is not RefineStatus.REFINED or path.stopped is not None or len(
             path.levels) < 2:
         return False
-    floor = solver.RESOLVE_FLOOR_RTOL * solver.cost_scale(problem)
     return not self_converged(path.levels[-2][1], path.levels, options, _backend(options),
-                              floor)
+                              solver.resolve_floor(problem))
 
 
 def _fell(path: RefinedPath) -> bool:

@@ -331,16 +331,19 @@ def _gained_less_than_rtol(previous: float, value: float, options: RefineOptions
 RESOLVE_RTOL = 0.01
 
 
-#: Changes of a level's cost below this fraction of :func:`cost_scale` are rounding, not
-#: resolution (a fuel chain of free drifts costs 1e-14 at every level).
+#: Changes of a level's cost below this fraction of the cost of flying the domain's extent
+#: are rounding, not resolution (a fuel chain of free drifts costs 1e-14 at every level):
+#: see :func:`resolve_floor`.
 RESOLVE_FLOOR_RTOL = 1e-6
 
 
-def cost_scale(problem: Problem) -> float:
-    """The cost of flying the domain's extent at the control set's top speed in calm air
+def resolve_floor(problem: Problem) -> float:
+    """The ``floor`` of :func:`segment_cap` for ``problem``: :data:`RESOLVE_FLOOR_RTOL` of
+    the cost of flying the domain's extent at the control set's top speed in calm air
     (time units for time, length units for fuel)."""
     extent = problem.grid.extent
-    return extent / problem.control.max_speed if isinstance(problem.cost, TimeCost) else extent
+    scale = extent / problem.control.max_speed if isinstance(problem.cost, TimeCost) else extent
+    return RESOLVE_FLOOR_RTOL * scale
 
 
 def segment_cap(levels: tuple[tuple[int, float], ...] | list[tuple[int, float]],
@@ -351,7 +354,7 @@ def segment_cap(levels: tuple[tuple[int, float], ...] | list[tuple[int, float]],
     ``backend`` (it leads the levels beyond ``max_segments``, :func:`level_solvers`;
     SLSQP's dense quasi-Newton steps grow as the legs cubed: a time chain in a
     Python-function wind, SLSQP's, ran past 5 minutes beyond 64 legs, where IPOPT took
-    7.5 s to 512). Changes below ``floor`` do not count (see :data:`RESOLVE_FLOOR_RTOL`)."""
+    7.5 s to 512). Changes below ``floor`` do not count (:func:`resolve_floor`)."""
     if backend != "casadi":
         return options.max_segments
     for (_, coarser), (legs, finer) in itertools.pairwise(levels):
@@ -995,7 +998,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
     bounds = problem.grid.bounds
     extent = problem.grid.extent
     center = bounds.mean(axis=1)
-    floor = RESOLVE_FLOOR_RTOL * cost_scale(problem)
+    floor = resolve_floor(problem)
     if resume is None:
         legs = options.initial_segments
         while legs < len(seed) - 1:  # sizes n_0 2^l only: one NLP build per size
