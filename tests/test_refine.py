@@ -700,15 +700,15 @@ def test_unreachable_pair():
     ({"rtol": float("nan")}, "rtol"),
     ({"max_iterations": -1}, "max_iterations"),
     ({"max_iterations": 2.5}, "max_iterations"),
-    ({"drift_seeds": "yes"}, "drift_seeds"),
+    ({"drift_seeds": "yes"}, "drift_seeds: must be true or false, or left out"),
     # sizes that would build an NLP or a drift family no machine holds (found by fuzzing
     # the scenario's [refine] table): refused, with the limit
     ({"max_segments": 10**6}, "max_segments: must be an integer from 2 to 4096"),
     ({"initial_segments": 2**40, "max_segments": 2**41}, "initial_segments"),
     ({"max_iterations": 2**63}, "max_iterations: must be an integer from 0 to 100000"),
     ({"drift_samples": 10**5}, "drift_samples: must be an integer from 2 to 1024"),
-    ({"resolve_segments": 32}, r"resolve_segments: must be None or an integer from "
-                               r"max_segments \(64\) to 4096"),
+    ({"resolve_segments": 32}, r"resolve_segments: must be an integer from "
+                               r"max_segments \(64\) to 4096, or left out"),
     ({"resolve_segments": 8192}, "resolve_segments"),
     ({"resolve_segments": True}, "resolve_segments"),
     ({"resolve_segments": 128.0}, "resolve_segments"),

@@ -166,14 +166,16 @@ class RefineOptions:
         if resolve is not None and (
                 isinstance(resolve, bool) or not isinstance(resolve, int | np.integer)
                 or not self.max_segments <= resolve <= MAX_SEGMENTS_LIMIT):
-            raise bad("resolve_segments", f"must be None or an integer from max_segments "
-                      f"({self.max_segments}) to {MAX_SEGMENTS_LIMIT}", resolve)
+            raise bad("resolve_segments", f"must be an integer from max_segments "
+                      f"({self.max_segments}) to {MAX_SEGMENTS_LIMIT}, or left out (None: "
+                      "8 x max_segments)", resolve)
         rtol = self.rtol
         if isinstance(rtol, bool) or not isinstance(rtol, int | float) or not (
                 math.isfinite(rtol) and 0.0 < rtol < 1.0):
             raise bad("rtol", "must be a number in (0, 1)", rtol)
         if self.drift_seeds is not None and not isinstance(self.drift_seeds, bool):
-            raise bad("drift_seeds", "must be true, false or None", self.drift_seeds)
+            raise bad("drift_seeds", "must be true or false, or left out (None: for fuel "
+                      "costs only)", self.drift_seeds)
 
     @property
     def resolve_cap(self) -> int:
