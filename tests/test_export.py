@@ -106,3 +106,24 @@ def test_overwrite_replaces_the_file(result, tmp_path):
     write_trajectories(result, path)
     text = path.read_text()
     assert text.startswith("uav,t,x1,x2,u1,u2\n") and "stale" not in text
+
+
+def test_a_geographic_trajectories_file_is_rewritten_and_a_users_csv_is_not(result, tmp_path):
+    """A geographic scenario's CSV (header ``uav,t,lon,lat,...``) is windgraph's own: the
+    next run replaces it; a CSV of the user's with other columns is refused."""
+    path = tmp_path / "flights.csv"
+    lonlat = ("lon", "lat")
+    write_trajectories(result, path, lambda p: p + 1.0, lonlat)
+    first = path.read_text()
+    assert first.startswith("uav,t,lon,lat,u1,u2\n")
+    write_trajectories(result, path, lambda p: p + 2.0, lonlat)  # refused before the fix
+    second = path.read_text()
+    table = trajectory_table(result)
+    np.testing.assert_allclose(np.loadtxt(path, delimiter=",", skiprows=1)[:, 2:4],
+                               table[:, 2:4] + 2.0, rtol=1e-8)
+    assert second != first
+    users = tmp_path / "mine.csv"
+    users.write_text("uav,t,lon,lat,speed\n0,0,1,2,3\n")
+    with pytest.raises(WindgraphError, match="not a windgraph trajectories csv"):
+        write_trajectories(result, users, lambda p: p, lonlat)
+    assert users.read_text() == "uav,t,lon,lat,speed\n0,0,1,2,3\n"

@@ -27,8 +27,10 @@ from ..errors import WindgraphError
 
 #: Kinds of output that :func:`is_output_of_kind` recognises.
 OutputKind = Literal["roadmap-npz", "trajectories-csv", "trajectories-npz", "figure-png"]
-#: Header line of a trajectories CSV file.
+#: Header line of a trajectories CSV file, and those of its positions in longitude and
+#: latitude (a geographic scenario's, :func:`windgraph.io.export.write_trajectories`).
 TRAJECTORY_CSV_HEADER = b"uav,t,x1,x2,u1,u2"
+TRAJECTORY_CSV_HEADERS = (TRAJECTORY_CSV_HEADER, b"uav,t,lon,lat,u1,u2")
 #: First member of each windgraph ``.npz`` output (``numpy.savez`` writes members in order).
 _FIRST_MEMBER = {"roadmap-npz": b"roots.npy", "trajectories-npz": b"uav.npy"}
 #: The PNG text chunk windgraph's figures carry (``savefig(metadata=FIGURE_METADATA)``),
@@ -64,7 +66,7 @@ def is_output_of_kind(path: str | os.PathLike, kind: OutputKind) -> bool:
     if not head:
         return True  # an empty file holds nothing to lose
     if kind == "trajectories-csv":
-        return head.startswith(TRAJECTORY_CSV_HEADER + b"\n")
+        return any(head.startswith(header + b"\n") for header in TRAJECTORY_CSV_HEADERS)
     if kind == "figure-png":
         return head.startswith(b"\x89PNG\r\n\x1a\n") and _FIGURE_MARK in head
     return _zip_first_member(head) == _FIRST_MEMBER[kind]
