@@ -1,6 +1,8 @@
 """Outputs never replace what windgraph did not write: folders with a manifest, figures
 recognised from their own PNG text chunk (the `reproduce --out` and `plot --out` cases)."""
 
+import errno
+import hashlib
 import json
 
 import pytest
@@ -13,6 +15,7 @@ from windgraph.io.files import (
     check_output_folder,
     is_output_of_kind,
     write_into_folder,
+    write_set_into_folder,
 )
 
 
@@ -29,6 +32,66 @@ def test_a_folder_output_replaces_only_what_it_recorded(tmp_path):
     (tmp_path / "b.md").write_bytes(b"the user's")  # never recorded
     with pytest.raises(WindgraphError, match=r"b\.md"):
         check_output_folder(tmp_path, ["b.md"], option="--out")
+
+
+def _folder(path):
+    """Every file of a folder (the manifest included) and its bytes."""
+    return {p.name: p.read_bytes() for p in sorted(path.iterdir())}
+
+
+def _is_plan(name):
+    return name.startswith("uav-")
+
+
+def test_a_set_of_outputs_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
+    """A failure while writing the third file of a set (a full disk) changes nothing: the
+    earlier set's files and manifest stay as they were, no temporary file is left, and
+    the error names the file."""
+    from windgraph.io import files
+
+    first = {"uav-0.plan": b"plan 0", "uav-1.plan": b"plan 1", "map.png": b"map 1"}
+    write_set_into_folder(tmp_path, first, option="--export", retire=_is_plan)
+    before = _folder(tmp_path)
+    real = files._temporary_beside
+
+    def full_disk(path, write):
+        if path.name == "map.png":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(path, write)
+
+    monkeypatch.setattr(files, "_temporary_beside", full_disk)
+    second = {"uav-0.plan": b"plan 0'", "uav-1.plan": b"plan 1'", "map.png": b"map 2"}
+    with pytest.raises(WindgraphError, match=r"writing 'map\.png' into .* failed \(No space "
+                                             r"left on device\); nothing in the folder was "
+                                             r"changed"):
+        write_set_into_folder(tmp_path, second, option="--export", retire=_is_plan)
+    assert _folder(tmp_path) == before
+    monkeypatch.setattr(files, "_temporary_beside", real)
+    write_set_into_folder(tmp_path, second, option="--export", retire=_is_plan)
+    after = _folder(tmp_path)
+    assert {k: v for k, v in after.items() if k != OUTPUT_MANIFEST} == second
+    recorded = json.loads(after[OUTPUT_MANIFEST])["files"]
+    assert recorded == {k: hashlib.sha256(v).hexdigest() for k, v in second.items()}
+
+
+def test_a_smaller_set_removes_its_own_stale_files_and_keeps_the_users(tmp_path):
+    """A set of fewer plans removes the earlier set's plans it does not rewrite when they
+    are unchanged (windgraph's own), keeps one the user edited (no longer recorded), and
+    never touches files of another kind or of the user's."""
+    write_set_into_folder(tmp_path, {f"uav-{i}.plan": f"plan {i}".encode() for i in range(4)}
+                          | {"map.png": b"map"}, option="--export", retire=_is_plan)
+    (tmp_path / "uav-3.plan").write_bytes(b"edited by the user")
+    (tmp_path / "notes.txt").write_bytes(b"the user's")
+    write_set_into_folder(tmp_path, {"uav-0.plan": b"new 0", "uav-1.plan": b"new 1"},
+                          option="--export", retire=_is_plan)
+    assert _folder(tmp_path).keys() == {OUTPUT_MANIFEST, "uav-0.plan", "uav-1.plan",
+                                        "uav-3.plan", "map.png", "notes.txt"}
+    assert (tmp_path / "uav-3.plan").read_bytes() == b"edited by the user"
+    recorded = json.loads((tmp_path / OUTPUT_MANIFEST).read_text())["files"]
+    assert set(recorded) == {"uav-0.plan", "uav-1.plan", "map.png"}  # map: not retired
+    with pytest.raises(WindgraphError, match=r"uav-3\.plan"):  # the user's now
+        write_set_into_folder(tmp_path, {"uav-3.plan": b"x"}, option="--export",
+                              retire=_is_plan)
 
 
 def test_a_broken_manifest_is_refused(tmp_path):

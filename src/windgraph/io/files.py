@@ -19,7 +19,7 @@ import hashlib
 import json
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import BinaryIO, Literal
 
@@ -103,12 +103,8 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object], *
     path = Path(path)
     if kind is not None:
         check_overwrite(path, kind)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = _temporary_beside(path, write)
     try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        os.chmod(tmp, 0o666 & ~_umask())
         if kind is not None:
             check_overwrite(path, kind)  # the file may have appeared meanwhile
         os.replace(tmp, path)
@@ -116,6 +112,22 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object], *
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _temporary_beside(path: Path, write: Callable[[BinaryIO], object]) -> str:
+    """A complete temporary file beside ``path`` holding what ``write(file)`` wrote, with
+    a new file's usual permissions (parent folders created); removed again if writing
+    fails."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.chmod(tmp, 0o666 & ~_umask())
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return tmp
 
 
 def _sha256(data: bytes) -> str:
@@ -153,8 +165,7 @@ def check_output_folder(directory: str | os.PathLike, names: list[str], *, optio
         target = d / name
         if not (target.exists() or target.is_symlink()):
             continue
-        if (not target.is_file() or target.is_symlink() or name not in recorded
-                or _sha256(target.read_bytes()) != recorded[name]):
+        if name not in recorded or not _is_recorded_file(target, recorded[name]):
             raise WindgraphError(f"{option}: {os.fspath(target)!r} exists and was not written "
                                  "by windgraph (or was changed since); it is not overwritten "
                                  "(choose another folder or remove it yourself)")
@@ -177,3 +188,57 @@ def write_into_folder(directory: str | os.PathLike, name: str, data: bytes, *, o
     blob = (json.dumps(record, indent=2) + "\n").encode()
     atomic_write(d / manifest, lambda f: f.write(blob))
     return path
+
+
+def write_set_into_folder(directory: str | os.PathLike, contents: Mapping[str, bytes], *,
+                          option: str, manifest: str = OUTPUT_MANIFEST,
+                          retire: Callable[[str], bool] | None = None) -> list[Path]:
+    """Write the files ``contents`` (name -> bytes) into ``directory`` as one set.
+
+    The folder is checked first (:func:`check_output_folder`). Every file, and the new
+    manifest, is then written whole to a temporary file beside its target; only when all
+    are complete are they renamed over their targets (the manifest last). A failure while
+    writing (a full disk, say) removes the temporary files and leaves the folder as it
+    was, never a mix of this set's files and an earlier one's.
+
+    ``retire(name)``: true for the names of this kind of set (for example every UAV's
+    plan file). A file an earlier set recorded that this one does not write, and for which
+    it is true, is removed if it is unchanged since (it is windgraph's own, and stale: the
+    plan of a UAV the fleet no longer has); one changed since is the user's, kept, and no
+    longer recorded. Returns the paths written.
+    """
+    d = check_output_folder(directory, list(contents), option=option, manifest=manifest)
+    recorded = _read_manifest(d, manifest, option) if d.exists() else {}
+    stale = [name for name in recorded if name not in contents and retire is not None
+             and retire(name)]
+    own_stale = [name for name in stale if _is_recorded_file(d / name, recorded[name])]
+    record = {name: digest for name, digest in recorded.items() if name not in stale}
+    record.update({name: _sha256(data) for name, data in contents.items()})
+    blob = (json.dumps({"generator": "windgraph", "files": dict(sorted(record.items()))},
+                       indent=2) + "\n").encode()
+    pending: list[tuple[str, Path]] = []  # (temporary file, its target)
+    try:
+        for name, data in [*contents.items(), (manifest, blob)]:
+            try:
+                pending.append((_temporary_beside(d / name, lambda f, b=data: f.write(b)),
+                                d / name))
+            except OSError as exc:
+                raise WindgraphError(
+                    f"{option}: writing {name!r} into {os.fspath(d)!r} failed "
+                    f"({exc.strerror or exc}); nothing in the folder was changed") from None
+        check_output_folder(d, list(contents), option=option, manifest=manifest)  # again:
+        for tmp, target in pending:  # files may have appeared meanwhile
+            os.replace(tmp, target)
+    finally:
+        for tmp, _ in pending:
+            Path(tmp).unlink(missing_ok=True)
+    for name in own_stale:
+        if _is_recorded_file(d / name, recorded[name]):  # still unchanged
+            (d / name).unlink()
+    return [d / name for name in contents]
+
+
+def _is_recorded_file(path: Path, digest: str) -> bool:
+    """Whether ``path`` is a plain file whose content has the SHA-256 ``digest``."""
+    return (path.is_file() and not path.is_symlink()
+            and _sha256(path.read_bytes()) == digest)

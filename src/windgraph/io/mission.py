@@ -23,10 +23,13 @@ the unthinned path's: an exact dynamic programme over the number of legs (cost o
 midpoint, as the graph's edges; clearance: the barriers' ``segment_hits``, shapely for
 polygons).
 
-**Files.** Every file is written atomically; a manifest ``.windgraph-export.json`` in
-``DIR`` records what windgraph wrote (SHA-256 of each file), and an existing file that
-is not in it, or was changed since, is never overwritten: the export stops before
-writing anything.
+**Files.** The files are written as one set (:func:`~windgraph.io.files.write_set_into_folder`):
+each whole to a temporary file first, then all renamed into place, so a failure (a full
+disk) leaves the folder as it was. A manifest ``.windgraph-export.json`` in ``DIR``
+records what windgraph wrote (SHA-256 of each file); an existing file that is not in it,
+or was changed since, is never overwritten: the export stops before writing anything.
+The plan file of a UAV an earlier export had and this one does not (a smaller fleet) is
+removed if unchanged since, so the folder never holds a stale plan.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -45,7 +49,7 @@ from ..errors import WindgraphError
 from ..model.barriers import Circle, Polygon, any_segment_hits
 from ..model.edge_costs import edge_costs
 from ..model.problem import Problem
-from .files import check_output_folder, write_into_folder
+from .files import check_output_folder, write_set_into_folder
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..online.simulation import SimulationResult
@@ -494,6 +498,10 @@ def export_mission(plan: FleetPlan, directory: str | os.PathLike,
     contents[GEOJSON_NAME] = (json.dumps(paths_geojson(scenario, paths, flights), indent=2)
                               + "\n").encode()
     contents[MAP_NAME] = _figure_bytes(MissionMap.compute(scenario, paths))
-    check_export_dir(d, list(contents))
-    return [write_into_folder(d, name, data, option="--export", manifest=MANIFEST)
-            for name, data in contents.items()]
+    return write_set_into_folder(d, contents, option="--export", manifest=MANIFEST,
+                                 retire=_is_plan_file_name)
+
+
+def _is_plan_file_name(name: str) -> bool:
+    """Whether ``name`` is that of a UAV's plan file (:func:`plan_file_name`)."""
+    return re.fullmatch(r"uav-\d+\.plan", name) is not None
