@@ -27,6 +27,7 @@ from windgraph import (
     load_scenario,
 )
 from windgraph.cli import main
+from windgraph.errors import WindgraphError
 from windgraph.io.mission import THINNING_RTOL, leg_costs, path_cost, thin_path
 from windgraph.model.barriers import any_segment_hits
 
@@ -459,3 +460,135 @@ def test_flying_the_exported_waypoints_keeps_clear_of_the_real_zones():
         gaps = shapely.distance(shapely.points(grown.vertices), outline.boundary)
         np.testing.assert_allclose(gaps, sc.mission.clearance, rtol=1e-6)
         assert shapely.Polygon(grown.vertices).contains(outline)
+
+
+# --- a separated plan's export -----------------------------------------------------------------
+#: Four UAVs swapping places through the centre of a 2 km box in a light wind: without
+#: separation all four cross the centre at once.
+SWAP_TOML = """
+[domain]
+crs = "EPSG:4326"
+bounds = [[9.44, 9.47], [47.64, 47.66]]
+[grid]
+spacing = 50.0
+radius = 120.0
+[wind]
+kind = "uniform"
+velocity = [2.0, 1.0]
+[control]
+kind = "disk"
+speed = 12.0
+[cost]
+kind = "time"
+[fleet]
+starts =  [[9.445, 47.65], [9.465, 47.65], [9.455, 47.6435], [9.455, 47.6565]]
+targets = [[9.465, 47.65], [9.445, 47.65], [9.455, 47.6565], [9.455, 47.6435]]
+assignment = "fixed"
+separation = 150.0
+[mission]
+altitude = 60.0
+"""
+
+
+def _flown_as_exported(plan_file, to_metric):
+    """The trajectory an autopilot flies from a plan file: from t = 0 at the first
+    waypoint, each waypoint's hold (param 1), then the next leg at the ground speed of the
+    DO_CHANGE_SPEED item before it; breakpoints ``times`` (2K,), ``positions`` (2K, 2)."""
+    items = json.loads(plan_file.read_text())["mission"]["items"]
+    points, holds, speeds = [], [], []
+    for item in items:
+        if item["command"] == 16:
+            points.append(item["params"][5:3:-1])  # lon, lat
+            holds.append(item["params"][0])
+        else:
+            assert item["command"] == 178 and item["frame"] == 2
+            assert item["params"][0] == 1 and item["params"][2] == -1  # ground speed
+            speeds.append(item["params"][1])
+    xy = to_metric(np.asarray(points, dtype=float))
+    assert len(speeds) == len(xy) - 1
+    times, positions, t = [], [], 0.0
+    for k, p in enumerate(xy):
+        if k:
+            t += np.hypot(*(p - xy[k - 1])) / speeds[k - 1]
+        times += [t, t + holds[k]]
+        positions += [p, p]
+        t += holds[k]
+    return np.asarray(times), np.asarray(positions)
+
+
+def test_a_separated_plan_is_exported_with_its_detours_and_timing(tmp_path):
+    """Flown as the exported files say (waypoints, holds, leg ground speeds), the fleet
+    keeps the separation: the files reproduce each UAV's schedule. Before, the detours
+    were thinned away, all four flew straight through the centre (closest approach 0 m)."""
+    from windgraph.fleet import separation_report
+    from windgraph.io.mission import export_mission
+    from windgraph.planner import plan_fleet
+
+    path = tmp_path / "swap.toml"
+    path.write_text(SWAP_TOML)
+    sc = load_scenario(path)
+    plan = plan_fleet(sc)
+    assert plan.separated is not None
+    out = tmp_path / "out"
+    export_mission(plan, out)
+    flown = []
+    for schedule in plan.separated.schedules:
+        times, positions = _flown_as_exported(out / f"uav-{schedule.uav}.plan",
+                                              sc.frame.to_metric)
+        flown.append((times, positions))
+        want_t, want_p = schedule.trajectory()
+        keep = np.ones(len(want_p), dtype=bool)  # a repeated waypoint is one
+        keep[2::2] = np.any(want_p[2::2] != want_p[1:-1:2], axis=1)
+        keep[1::2] = [*keep[2::2].tolist(), True]
+        np.testing.assert_allclose(positions, want_p[keep], atol=1e-3)  # 1e-9 degree
+        np.testing.assert_allclose(times, want_t[keep], atol=0.05)
+    report = separation_report(flown)
+    straight = separation_report([(np.array([0.0, 1.0]), np.vstack([a, b])) for a, b in zip(
+        sc.fleet.starts, sc.fleet.targets, strict=True)])
+    assert straight.fleet < 1.0  # the swap's straight lines all meet in the centre
+    assert report.fleet >= sc.fleet.separation - 1.0, report.fleet
+    record = json.loads((out / "paths.geojson").read_text())
+    for feature, schedule in zip(record["features"], plan.separated.schedules, strict=True):
+        assert feature["properties"]["waypoints"] == len(
+            _flown_as_exported(out / f"uav-{schedule.uav}.plan", sc.frame.to_metric)[0]) // 2
+
+
+def test_the_acceptance_radius_keeps_the_corner_cuts_out_of_the_zones(tmp_path):
+    """Near no-fly zones the acceptance radius is at most the clearance (a cut corner
+    strays from the path by at most the radius); the mission example's mesh size is 50 m
+    against a 25 m clearance."""
+    from windgraph.io.mission import ACCEPTANCE_FLOOR, acceptance_radius
+
+    sc = load_scenario(MISSION / "mission.toml")
+    assert sc.problem.grid.mesh_size > sc.mission.clearance == 25.0
+    assert acceptance_radius(sc) == 25.0
+    text = (MISSION / "mission.toml").read_text().replace("clearance = 25.0",
+                                                          "clearance = 0.0")
+    assert text != (MISSION / "mission.toml").read_text()
+    shutil.copytree(MISSION, tmp_path / "m")
+    (tmp_path / "m" / "mission.toml").write_text(text)
+    assert acceptance_radius(load_scenario(tmp_path / "m" / "mission.toml")) == ACCEPTANCE_FLOOR
+    swap = tmp_path / "swap.toml"
+    swap.write_text(SWAP_TOML)  # no zones: the mesh size
+    assert acceptance_radius(load_scenario(swap)) == pytest.approx(
+        load_scenario(swap).problem.grid.mesh_size)
+
+
+def test_a_route_with_holds_but_no_schedule_is_refused():
+    """A hand-made Reference with a hold cannot be exported (nothing times the hold); one
+    without holds is thinned as a refined route is."""
+    import dataclasses
+
+    from windgraph import plan_fleet
+    from windgraph.io.mission import mission_paths
+    from windgraph.online.reference import Reference
+
+    sc = load_scenario(MISSION / "mission.toml")
+    plan = plan_fleet(sc)
+    k0 = int(plan.assignment.targets[0])
+    route = np.vstack([sc.fleet.starts[0], sc.fleet.targets[k0]])
+    held = (Reference.polyline(route, departure=5.0),) + (None,) * (len(sc.fleet.starts) - 1)
+    with pytest.raises(WindgraphError, match=r"uav 0: its route has holds"):
+        mission_paths(dataclasses.replace(plan, references=held))
+    free = (Reference.polyline(route),) + (None,) * (len(sc.fleet.starts) - 1)
+    assert len(mission_paths(dataclasses.replace(plan, references=free))[0].waypoints) == 2

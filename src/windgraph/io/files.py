@@ -15,6 +15,7 @@ destroy the scenario.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -220,8 +221,8 @@ def write_set_into_folder(directory: str | os.PathLike, contents: Mapping[str, b
     try:
         for name, data in [*contents.items(), (manifest, blob)]:
             try:
-                pending.append((_temporary_beside(d / name, lambda f, b=data: f.write(b)),
-                                d / name))
+                pending.append((_temporary_beside(d / name, functools.partial(
+                    _write_bytes, data=data)), d / name))
             except OSError as exc:
                 raise WindgraphError(
                     f"{option}: writing {name!r} into {os.fspath(d)!r} failed "
@@ -236,6 +237,10 @@ def write_set_into_folder(directory: str | os.PathLike, contents: Mapping[str, b
         if _is_recorded_file(d / name, recorded[name]):  # still unchanged
             (d / name).unlink()
     return [d / name for name in contents]
+
+
+def _write_bytes(file: BinaryIO, data: bytes) -> None:
+    file.write(data)
 
 
 def _is_recorded_file(path: Path, digest: str) -> bool:

@@ -6,7 +6,8 @@
 * ``uav-<i>.plan`` per UAV: a QGroundControl plan (JSON, ``fileType: "Plan"``, version 1)
   whose mission is a list of ``SimpleItem`` s, each ``MAV_CMD_NAV_WAYPOINT`` (command 16)
   in ``MAV_FRAME_GLOBAL_RELATIVE_ALT`` (frame 3) with ``params = [hold, acceptance radius,
-  pass radius, yaw, latitude, longitude, altitude]``; the first waypoint is the UAV's start
+  pass radius, yaw, latitude, longitude, altitude]`` (the acceptance radius:
+  :func:`acceptance_radius`); the first waypoint is the UAV's start
   (also the planned home position), the last its target (also its rally point); the
   no-fly zones are exclusion polygons (and circles) of the geofence; ``cruiseSpeed`` is
   the control set's largest airspeed;
@@ -14,6 +15,13 @@
   (longitude, latitude), its costs and target in the properties;
 * ``map.png``: the paths over the wind field and the no-fly zones
   (:class:`MissionMap`, the ``plot`` extra).
+
+**Separated plans** (``[fleet] separation``) keep their routes whole (detours included)
+and their timing: each waypoint's ``hold`` is the scheduled wait there (the first one's,
+the departure delay), and a ``MAV_CMD_DO_CHANGE_SPEED`` item (command 178, frame 2,
+``params = [1, ground speed, -1, 0, 0, 0, 0]``) before each leg sets its scheduled
+ground speed, so that an autopilot flying the files keeps the schedule the separation
+was planned on; ``paths.geojson`` records the holds and speeds too.
 
 **Waypoints.** The planned path is the roadmap's node chain from the start to the target
 (``[start, v_a, v_P[a,b], ..., v_b, target]``). It is thinned to the fewest points whose
@@ -65,7 +73,15 @@ GEOFENCE_VERSION = 2
 RALLY_VERSION = 2
 FENCE_ITEM_VERSION = 1
 MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_FRAME_MISSION = 2
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
+#: ``MAV_CMD_DO_CHANGE_SPEED`` param 1: the speed is a ground speed.
+SPEED_TYPE_GROUND = 1
+#: Acceptance radius (m) of the waypoints near no-fly zones kept with no clearance.
+ACCEPTANCE_FLOOR = 1.0
+#: Decimals of the exported holds (s) and ground speeds (m/s).
+TIME_DIGITS = 3
 MAV_AUTOPILOT_GENERIC = 0
 MAV_TYPE_GENERIC = 0
 ALTITUDE_MODE_RELATIVE = 1
@@ -162,7 +178,14 @@ class MissionPath:
     cost, planned_cost : float
         :func:`path_cost` of each; ``cost <= (1 + THINNING_RTOL) planned_cost``.
     estimated_cost : float
-        The roadmap's ``D`` entry the assignment used.
+        The roadmap's ``D`` entry the assignment used; for a separated plan, the
+        schedule's cost (holds and departure delay included).
+    hold : ndarray, shape (K,), or None
+        A separated plan's timing (``None`` otherwise): seconds to hold at each waypoint
+        once reached; ``hold[0]`` is the departure delay, ``hold[-1]`` 0.
+    ground_speed : ndarray, shape (K - 1,), or None
+        A separated plan's ground speed on each leg (m/s): its length over the
+        schedule's time for it.
     """
 
     uav: int
@@ -172,6 +195,13 @@ class MissionPath:
     cost: float
     planned_cost: float
     estimated_cost: float
+    hold: NDArray[np.float64] | None = None
+    ground_speed: NDArray[np.float64] | None = None
+
+    @property
+    def timed(self) -> bool:
+        """Whether the path keeps a separated plan's timing (holds and leg speeds)."""
+        return self.hold is not None
 
 
 def mission_paths(plan: FleetPlan) -> tuple[MissionPath, ...]:
@@ -179,15 +209,28 @@ def mission_paths(plan: FleetPlan) -> tuple[MissionPath, ...]:
 
     The planned polyline of a UAV is its :class:`~windgraph.online.reference.Reference`'s
     waypoints when the plan has one (a refined route), else the roadmap's node chain.
+    A separated plan's routes (``[fleet] separation``) are kept whole, not thinned, with
+    their timing: the separation holds only if every UAV flies its detours, holds and
+    leg speeds as scheduled (:func:`_timed_path`).
     """
     a = plan._require_assignment()
     scenario = plan.scenario
     problem = scenario.problem
     fleet = scenario.require_fleet()
     grid = problem.grid
+    schedules = (None if plan.separated is None
+                 else {s.uav: s for s in plan.separated.schedules})
     out = []
     for i, k in enumerate(a.targets):
+        if schedules is not None:
+            out.append(_timed_path(problem, i, int(k), schedules[i]))
+            continue
         reference = plan.references[i] if plan.references is not None else None
+        if reference is not None and reference.hold_until is not None and np.any(
+                np.isfinite(reference.hold_until)):
+            raise WindgraphError(f"uav {i}: its route has holds, which only a separated "
+                                 "plan's schedule times ([fleet] separation); nothing to "
+                                 "export")
         if reference is not None:
             route = np.asarray(reference.waypoints, dtype=float)
         else:
@@ -210,6 +253,33 @@ def mission_paths(plan: FleetPlan) -> tuple[MissionPath, ...]:
         out.append(MissionPath(i, int(k), waypoints, planned, path_cost(problem, waypoints),
                                path_cost(problem, planned), float(a.costs[i])))
     return tuple(out)
+
+
+def _timed_path(problem: Problem, uav: int, target_index: int, schedule) -> MissionPath:
+    """A separated plan's route (a :class:`~windgraph.fleet.deconfliction.UAVSchedule`)
+    as a mission path: every waypoint, the holds (s) and the legs' ground speeds (m/s).
+
+    A waypoint repeated in the schedule (a start on a node) is one, held as long as both.
+    """
+    from ..fleet.deconfliction import HOLD_EPS
+
+    w = np.asarray(schedule.waypoints, dtype=float)
+    keep = np.ones(len(w), dtype=bool)
+    keep[1:] = np.any(np.diff(w, axis=0) != 0, axis=1)
+    first = np.flatnonzero(keep)
+    last = np.append(first[1:] - 1, len(w) - 1)  # the last of each run of one point
+    points = w[first]
+    reached = np.asarray(schedule.arrive, dtype=float)[first]
+    reached[0] = 0.0  # at its start from the fleet's t = 0
+    left = np.asarray(schedule.depart, dtype=float)[last]
+    hold = left - reached
+    hold[-1] = 0.0  # it holds at its target for ever
+    hold[hold < HOLD_EPS] = 0.0
+    length = np.hypot(*np.diff(points, axis=0).T)
+    speed = length / (reached[1:] - left[:-1])
+    cost = path_cost(problem, points)
+    return MissionPath(uav, target_index, points, points, cost, cost, float(schedule.cost),
+                       hold, speed)
 
 
 # --- file contents ----------------------------------------------------------------------
@@ -253,6 +323,22 @@ def _zones_lonlat(scenario) -> tuple[list[list[list[float]]], list[tuple[list[fl
     return polygons, circles
 
 
+def acceptance_radius(scenario: Scenario) -> float:
+    """The waypoints' acceptance radius (m): the mesh size, but no more than the
+    ``[mission] clearance`` where there are no-fly zones.
+
+    An autopilot that counts a waypoint reached within this radius and turns for the next
+    one cuts the corner by at most the radius (``R |sin(turn)|``); the planned path keeps
+    the clearance from the zones, so the cut stays out of them. Without a clearance (the
+    path may touch a zone) it is :data:`ACCEPTANCE_FLOOR`.
+    """
+    mesh = float(scenario.problem.grid.mesh_size)
+    if not scenario.no_fly_zones:
+        return mesh
+    clearance = 0.0 if scenario.mission is None else float(scenario.mission.clearance)
+    return min(mesh, clearance if clearance > 0 else ACCEPTANCE_FLOOR)
+
+
 def _deg(x: float) -> float:
     """Degrees rounded to DEGREE_DIGITS decimals (1e-9 degree is about 0.1 mm)."""
     return round(float(x), DEGREE_DIGITS)
@@ -264,21 +350,33 @@ def qgc_plan(scenario: Scenario, path: MissionPath) -> dict[str, Any]:
         raise WindgraphError("mission.altitude: --export needs a [mission] section with the "
                              "flight altitude")
     altitude = float(scenario.mission.altitude)
-    accept = float(scenario.problem.grid.mesh_size)
+    accept = acceptance_radius(scenario)
     ll = _lonlat(scenario, path.waypoints)
-    items = []
+    items: list[dict[str, Any]] = []
     for k, (lon, lat) in enumerate(ll):
+        hold = 0.0 if path.hold is None else round(float(path.hold[k]), TIME_DIGITS)
         items.append({
             "AMSLAltAboveTerrain": None,
             "Altitude": altitude,
             "AltitudeMode": ALTITUDE_MODE_RELATIVE,
             "autoContinue": True,
             "command": MAV_CMD_NAV_WAYPOINT,
-            "doJumpId": k + 1,
+            "doJumpId": len(items) + 1,
             "frame": MAV_FRAME_GLOBAL_RELATIVE_ALT,
-            "params": [0, accept, 0, None, _deg(lat), _deg(lon), altitude],
+            "params": [hold, accept, 0, None, _deg(lat), _deg(lon), altitude],
             "type": "SimpleItem",
         })
+        if path.ground_speed is not None and k < len(path.ground_speed):
+            # the next leg's scheduled ground speed (a separated plan's timing)
+            items.append({
+                "autoContinue": True,
+                "command": MAV_CMD_DO_CHANGE_SPEED,
+                "doJumpId": len(items) + 1,
+                "frame": MAV_FRAME_MISSION,
+                "params": [SPEED_TYPE_GROUND,
+                           round(float(path.ground_speed[k]), TIME_DIGITS), -1, 0, 0, 0, 0],
+                "type": "SimpleItem",
+            })
     polygons, circles = _zones_lonlat(scenario)
     speed = float(scenario.problem.control.max_speed)
     tlon, tlat = ll[-1]
@@ -330,6 +428,10 @@ def paths_geojson(scenario: Scenario, paths: tuple[MissionPath, ...],
             "estimated_cost": path.estimated_cost,
             "waypoints": len(path.waypoints),
         }
+        if path.hold is not None and path.ground_speed is not None:  # a separated plan's
+            props.update(departure_delay=float(path.hold[0]),
+                         holds=[float(h) for h in path.hold],
+                         ground_speeds=[float(v) for v in path.ground_speed])
         if flights is not None:
             f = flights.flights[path.uav]
             props.update(arrived=bool(f.arrived), realised_cost=float(f.realised_cost))
