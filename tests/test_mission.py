@@ -592,3 +592,54 @@ def test_a_route_with_holds_but_no_schedule_is_refused():
         mission_paths(dataclasses.replace(plan, references=held))
     free = (Reference.polyline(route),) + (None,) * (len(sc.fleet.starts) - 1)
     assert len(mission_paths(dataclasses.replace(plan, references=free))[0].waypoints) == 2
+
+
+@pytest.mark.parametrize("holes", [
+    [[(2, 2), (4, 2), (4, 4), (2, 4)]],
+    [[(2, 2), (4, 2), (4, 4), (2, 4)], [(6, 5), (8, 5), (7, 8)]],
+    [[(2, 1), (4, 1), (4, 3), (2, 3)], [(2.5, 5), (3.5, 5), (3.5, 8), (2.5, 8)]],  # stacked
+])
+def test_a_zone_with_holes_is_cut_into_pieces_without_holes_that_cover_it(holes):
+    from windgraph.io.mission import hole_free_parts
+
+    zone = shapely.Polygon([(0, 0), (10, 0), (10, 10), (0, 10)], holes)
+    pieces = hole_free_parts(zone)
+    assert len(pieces) > 1 and all(not p.interiors for p in pieces)
+    union = shapely.union_all(pieces)
+    assert union.symmetric_difference(zone).area < 1e-9
+    assert sum(p.area for p in pieces) == pytest.approx(zone.area)  # no overlaps
+    for hole in holes:  # a point inside a hole is in no piece
+        inside = shapely.Polygon(hole).representative_point()
+        assert not any(p.intersects(inside) for p in pieces)
+
+
+def test_the_geofence_of_a_zone_with_a_hole_leaves_the_hole_open(tmp_path):
+    """A UAV flying inside a zone's hole: the exported exclusion fences cover the zone and
+    not the hole, so no waypoint is inside a fence (before, the fence was the outer ring:
+    the start and the target were both inside it)."""
+    outer = [[9.445, 47.642], [9.495, 47.642], [9.495, 47.668], [9.445, 47.668],
+             [9.445, 47.642]]
+    hole = [[9.455, 47.648], [9.485, 47.648], [9.485, 47.662], [9.455, 47.662],
+            [9.455, 47.648]]
+    (tmp_path / "z.geojson").write_text(json.dumps({
+        "type": "FeatureCollection", "features": [{
+            "type": "Feature", "properties": {},
+            "geometry": {"type": "Polygon", "coordinates": [outer, hole]}}]}))
+    (tmp_path / "s.toml").write_text(SWAP_TOML.split("[fleet]")[0].replace(
+        "bounds = [[9.44, 9.47], [47.64, 47.66]]", "bounds = [[9.44, 9.50], [47.64, 47.67]]")
+        + '[[barrier]]\nkind = "geojson"\nfile = "z.geojson"\n'
+        + "[fleet]\nstarts = [[9.46, 47.655]]\ntargets = [[9.48, 47.655]]\n"
+        + "[mission]\naltitude = 50.0\n")
+    from windgraph.io.mission import export_mission
+    from windgraph.planner import plan_fleet
+
+    out = tmp_path / "out"
+    export_mission(plan_fleet(load_scenario(tmp_path / "s.toml")), out)
+    plan = json.loads((out / "uav-0.plan").read_text())
+    fences = [shapely.Polygon([(lo, la) for la, lo in p["polygon"]])
+              for p in plan["geoFence"]["polygons"]]
+    zone = shapely.Polygon(outer, [hole])
+    assert shapely.union_all(fences).symmetric_difference(zone).area < 1e-6 * zone.area
+    for item in plan["mission"]["items"]:
+        point = shapely.Point(item["params"][5], item["params"][4])
+        assert not any(f.contains(point) for f in fences)

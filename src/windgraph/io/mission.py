@@ -317,10 +317,43 @@ def _zones_lonlat(scenario) -> tuple[list[list[list[float]]], list[tuple[list[fl
             # a GeoJSON zone's edges are straight in longitude/latitude and were densified
             # along them: simplified there, its own vertices come back (an autopilot's
             # fence wants few vertices, and reads its edges as straight in lat/lon)
-            ll = _lonlat(scenario, np.asarray(part.exterior.coords))
-            ring = np.asarray(shapely.Polygon(ll).simplify(FENCE_SIMPLIFY).exterior.coords)
-            polygons.append([[_deg(la), _deg(lo)] for lo, la in ring[:-1]])
+            ll = shapely.Polygon(
+                _lonlat(scenario, np.asarray(part.exterior.coords)),
+                [_lonlat(scenario, np.asarray(h.coords)) for h in part.interiors])
+            # a fence polygon has no holes: a zone with one is fenced as pieces without
+            for piece in hole_free_parts(ll.simplify(FENCE_SIMPLIFY)):
+                ring = np.asarray(piece.exterior.coords)
+                polygons.append([[_deg(la), _deg(lo)] for lo, la in ring[:-1]])
     return polygons, circles
+
+
+def hole_free_parts(polygon) -> list:
+    """Polygons without holes whose union is the shapely ``polygon`` (a geofence polygon,
+    and a filled outline, cannot have a hole).
+
+    Cut along the vertical line through a point inside each hole (shapely's
+    ``split``), so no piece keeps a hole; a polygon without holes is returned as is.
+    """
+    import shapely
+    from shapely.ops import split
+
+    if polygon.is_empty:
+        return []
+    if not polygon.interiors:
+        return [polygon]
+    _, low, _, high = polygon.bounds
+    pad = high - low + 1.0
+    cuts = shapely.MultiLineString([
+        [(x, low - pad), (x, high + pad)]
+        for x in sorted({shapely.Polygon(h).representative_point().x
+                         for h in polygon.interiors})])
+    out = []
+    for piece in split(polygon, cuts).geoms:
+        if piece.interiors:  # not expected: every hole is cut
+            raise WindgraphError("a no-fly zone with holes could not be cut into a geofence "
+                                 "of polygons without holes")
+        out.append(piece)
+    return out
 
 
 def acceptance_radius(scenario: Scenario) -> float:
@@ -494,8 +527,8 @@ class MissionMap:
             for barrier in barriers:
                 shape = barrier.as_polygon(b)
                 for part in getattr(shape, "geoms", [shape]):
-                    if not part.is_empty:
-                        out.append(to(np.asarray(part.exterior.coords)))
+                    for piece in hole_free_parts(part):  # a hole is not filled
+                        out.append(to(np.asarray(piece.exterior.coords)))
             return out
 
         zones = outlines(scenario.no_fly_zones)
