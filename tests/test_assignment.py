@@ -280,3 +280,29 @@ def test_unknown_method_lists_the_valid_ones():
 def test_malformed_costs(bad):
     with pytest.raises(WindgraphError):
         assign(bad, "hungarian")
+
+
+def test_an_end_whose_node_lies_in_a_zone_is_named_as_the_cause():
+    """A start on a zone's edge is allowed (barriers are open), but its nearest node lies
+    inside the zone, so the roadmap reaches no target from it: the error says so. A UAV
+    that reaches nothing for another reason gets no such note."""
+    from windgraph.io.scenario import scenario_from_dict
+    from windgraph.planner import plan_fleet
+
+    def scenario(start, wind=(0.0, 0.0)):
+        return scenario_from_dict({
+            "domain": {"bounds": [[0.0, 100.0], [0.0, 100.0]]},
+            "grid": {"spacing": 4.0, "radius": 6.0},
+            "wind": {"kind": "uniform", "velocity": list(wind)},
+            "control": {"kind": "disk", "speed": 10.0}, "cost": {"kind": "time"},
+            "barrier": [{"kind": "polygon",
+                         "vertices": [[11.0, 20.0], [30.0, 20.0], [30.0, 80.0], [11.0, 80.0]]}],
+            "fleet": {"starts": [list(start)], "targets": [[90.0, 50.0]]}})
+
+    with pytest.raises(AssignmentError, match=r"cannot reach any target; the nearest grid "
+                                              r"node of UAV\(s\) \[0\] lies inside a barrier"):
+        plan_fleet(scenario((11.0, 50.0)))  # on the edge x1 = 11; its node (12, 52) inside
+    assert plan_fleet(scenario((10.0, 50.0))).assignment.targets.tolist() == [0]
+    with pytest.raises(AssignmentError) as info:  # a headwind faster than the UAV
+        plan_fleet(scenario((10.0, 50.0), wind=(-12.0, 0.0)))
+    assert "cannot reach any target" in str(info.value) and "inside" not in str(info.value)

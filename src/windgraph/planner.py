@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import WindgraphError
+from .errors import AssignmentError, WindgraphError
 from .fields.shortest_paths import DEFAULT_MEMORY_LIMIT, Method
 from .io.scenario import Scenario
 from .model.problem import AssignmentMethod
@@ -224,6 +224,29 @@ def _is_windgraph_roadmap(path: str | os.PathLike) -> bool:
     return p.is_file() and is_output_of_kind(p, "roadmap-npz")
 
 
+def _blocked_nodes_hint(scenario: Scenario, start_nodes: NDArray[np.intp],
+                        target_nodes: NDArray[np.intp]) -> str:
+    """Why UAVs reach no target when their ends' nearest nodes lie inside a barrier (an
+    end that touches a zone, or lies within half a mesh of it: barriers are open sets, so
+    the end is allowed, but the roadmap starts from the node, eq. 8-9); "" otherwise."""
+    problem = scenario.problem
+    if not problem.barriers:
+        return ""
+    from .model.barriers import any_contains
+
+    grid = problem.grid
+    notes = []
+    for name, nodes in (("UAV", start_nodes), ("target", target_nodes)):
+        inside = np.flatnonzero(any_contains(problem.barriers, grid.coordinates(nodes)))
+        if len(inside):
+            notes.append(f"{name}(s) {[int(i) for i in inside]}")
+    if not notes:
+        return ""
+    return ("; the nearest grid node of " + " and of ".join(notes) + " lies inside a barrier "
+            "(an end on a zone's edge or within half a mesh of it): move it off the zone, "
+            "use a finer grid, or plan with --refine, which joins the exact ends")
+
+
 def plan_fleet(
     scenario: Scenario,
     *,
@@ -314,7 +337,11 @@ def plan_fleet(
         chosen = None
         separated = None
         if assign_targets:
-            chosen = assign(cost_matrix, assignment or fleet.assignment)
+            try:
+                chosen = assign(cost_matrix, assignment or fleet.assignment)
+            except AssignmentError as exc:
+                raise AssignmentError(str(exc) + _blocked_nodes_hint(
+                    scenario, start_nodes, target_nodes), exc.unserved) from None
             if fleet.separation is not None:
                 from .fleet.deconfliction import deconflict
 
