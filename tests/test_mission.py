@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 import json
 import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -643,3 +644,49 @@ def test_the_geofence_of_a_zone_with_a_hole_leaves_the_hole_open(tmp_path):
     for item in plan["mission"]["items"]:
         point = shapely.Point(item["params"][5], item["params"][4])
         assert not any(f.contains(point) for f in fences)
+
+
+def test_a_polygon_zones_fence_follows_the_edges_the_planner_blocks(tmp_path):
+    """A ``polygon`` barrier's edges are straight in the metric frame (the planner's); the
+    fence is read as straight in lat/lon. Over a 700 km edge the two differ by kilometres:
+    the fence follows the metric edge (densified), not the lat/lon chord. In calm air the
+    map draws no arrows, without a warning."""
+    (tmp_path / "s.toml").write_text("""
+[domain]
+crs = "EPSG:4326"
+bounds = [[1.0, 10.0], [44.0, 47.0]]
+[grid]
+spacing = 25000.0
+radius = 60000.0
+[wind]
+kind = "uniform"
+velocity = [0.0, 0.0]
+[control]
+kind = "disk"
+speed = 50.0
+[cost]
+kind = "time"
+[[barrier]]
+kind = "polygon"
+vertices = [[2.0, 45.0], [9.0, 45.0], [9.0, 46.0], [2.0, 46.0]]
+[fleet]
+starts = [[1.5, 44.5]]
+targets = [[9.5, 44.5]]
+[mission]
+altitude = 100.0
+""")
+    from windgraph.io.mission import export_mission
+    from windgraph.planner import plan_fleet
+
+    sc = load_scenario(tmp_path / "s.toml")
+    out = tmp_path / "out"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the map of calm air warned (matplotlib's 0 / 0)
+        export_mission(plan_fleet(sc), out)
+    (fence,) = json.loads((out / "uav-0.plan").read_text())["geoFence"]["polygons"]
+    outline = shapely.Polygon([(lo, la) for la, lo in fence["polygon"]]).exterior
+    south = sc.frame.to_metric(np.array([[2.0, 45.0], [9.0, 45.0]]))
+    on_edge = sc.frame.to_lonlat(0.5 * (south[0] + south[1]))  # the planner's edge
+    assert outline.distance(shapely.Point(on_edge)) < 1e-6  # degrees: about 0.1 m
+    chord = shapely.Point(5.5, 45.0)  # the lat/lon chord's midpoint, 0.1 deg off
+    assert outline.distance(chord) > 0.05

@@ -58,6 +58,7 @@ from ..model.barriers import Circle, Polygon, any_segment_hits
 from ..model.edge_costs import edge_costs
 from ..model.problem import Problem
 from .files import check_output_folder, write_set_into_folder
+from .geojson import DENSIFY_FRACTION
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..online.simulation import SimulationResult
@@ -301,6 +302,7 @@ def _zones_lonlat(scenario) -> tuple[list[list[list[float]]], list[tuple[list[fl
     import shapely
 
     box = shapely.box(b[0, 0], b[1, 0], b[0, 1], b[1, 1])
+    step = DENSIFY_FRACTION * float(np.max(b[:, 1] - b[:, 0]))
     polygons: list[list[list[float]]] = []
     circles: list[tuple[list[float], float]] = []
     for barrier in scenario.no_fly_zones:  # their own outlines, not grown by the clearance
@@ -314,9 +316,11 @@ def _zones_lonlat(scenario) -> tuple[list[list[list[float]]], list[tuple[list[fl
         for part in getattr(shape, "geoms", [shape]):
             if part.is_empty:
                 continue
-            # a GeoJSON zone's edges are straight in longitude/latitude and were densified
-            # along them: simplified there, its own vertices come back (an autopilot's
-            # fence wants few vertices, and reads its edges as straight in lat/lon)
+            # an autopilot reads a fence's edges as straight in lat/lon: the zone's, straight
+            # in the metric frame (a polygon barrier's), are densified there; simplified in
+            # lat/lon, a GeoJSON zone's own vertices come back (densified along lat/lon when
+            # read), and so do a small zone's (its edges' curvature below FENCE_SIMPLIFY)
+            part = shapely.segmentize(part, step)
             ll = shapely.Polygon(
                 _lonlat(scenario, np.asarray(part.exterior.coords)),
                 [_lonlat(scenario, np.asarray(h.coords)) for h in part.interiors])
@@ -549,7 +553,9 @@ class MissionMap:
         q = self.lattice
         speed = np.hypot(self.wind[..., 0], self.wind[..., 1])
         out["wind"] = ax.quiver(q[..., 0], q[..., 1], self.wind[..., 0], self.wind[..., 1],
-                                speed, cmap="Blues", angles="uv", width=0.003, zorder=0)
+                                speed, cmap="Blues", angles="uv", width=0.003, zorder=0,
+                                # calm air: no arrows to scale to (matplotlib divides by 0)
+                                scale=None if np.any(speed > 0) else 1.0)
         out["zones"] = [ax.fill(z[:, 0], z[:, 1], color="0.5", alpha=0.5, lw=0, zorder=1)[0]
                         for z in self.zones]
         out["margins"] = [ax.plot(z[:, 0], z[:, 1], "--", color="0.45", lw=0.8, zorder=1)[0]
