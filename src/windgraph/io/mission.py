@@ -199,11 +199,6 @@ class MissionPath:
     hold: NDArray[np.float64] | None = None
     ground_speed: NDArray[np.float64] | None = None
 
-    @property
-    def timed(self) -> bool:
-        """Whether the path keeps a separated plan's timing (holds and leg speeds)."""
-        return self.hold is not None
-
 
 def mission_paths(plan: FleetPlan) -> tuple[MissionPath, ...]:
     """The thinned path of every UAV of a :class:`~windgraph.planner.FleetPlan`.
