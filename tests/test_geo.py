@@ -74,6 +74,43 @@ def test_unknown_crs_is_refused(crs, fragment, base_scenario):
     assert str(exc.value).startswith(fragment)
 
 
+@pytest.mark.parametrize("crs", ["EPSG:3857", "EPSG:3395"])
+def test_a_mercator_crs_is_refused_where_its_metres_are_not_ground_metres(crs, base_scenario):
+    """Mercator's scale factor is 1/cos(latitude) (sqrt(1 - e^2 sin^2) / cos on the
+    ellipsoid): 2 at 60 N. A 2 km box there is refused, naming the factor."""
+    x, y = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True).transform(10.0, 60.0)
+    base_scenario["domain"] = {"crs": crs, "bounds": [[x - 1e3, x + 1e3], [y - 1e3, y + 1e3]]}
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(base_scenario)
+    msg = str(exc.value)
+    assert msg.startswith(f"domain.crs: CRS {crs!r} scales lengths by ") and "UTM" in msg
+    factor = float(msg.split("scales lengths by ")[1].split()[0])
+    lat = np.deg2rad(60.0)
+    e2 = 0.0 if crs == "EPSG:3857" else 0.00669437999014  # WGS 84
+    assert factor == pytest.approx(np.sqrt(1 - e2 * np.sin(lat) ** 2) / np.cos(lat), rel=1e-3)
+    assert "\n" not in msg
+    # at the equator the same CRS is ground metres (scale 1): accepted
+    x, y = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True).transform(10.0, 0.0)
+    base_scenario["domain"]["bounds"] = [[x - 1e3, x + 1e3], [y - 1e3, y + 1e3]]
+    base_scenario["grid"] = {"spacing": 100.0, "radius": 250.0}
+    base_scenario["wind"] = {"kind": "uniform", "velocity": [1.0, 0.0]}
+    base_scenario.pop("fleet")
+    base_scenario.pop("barrier")
+    assert not scenario_from_dict(base_scenario).frame.geographic
+
+
+def test_a_geocentric_crs_and_a_domain_outside_the_crs_are_refused(base_scenario):
+    base_scenario["domain"]["crs"] = "EPSG:4978"
+    with pytest.raises(ScenarioError, match=r"^domain.crs: CRS 'EPSG:4978' is a geocentric CRS; "
+                                            r"windgraph needs a geographic CRS"):
+        scenario_from_dict(base_scenario)
+    base_scenario["domain"] = {"crs": "EPSG:32632", "bounds": [[1e8, 1e8 + 1e3], [0.0, 1e3]]}
+    with pytest.raises(ScenarioError, match=r"^domain.crs: the domain \[\[100000000.0, "
+                                            r"100001000.0\], \[0.0, 1000.0\]\] is outside where "
+                                            r"CRS 'EPSG:32632' is defined"):
+        scenario_from_dict(base_scenario)
+
+
 def test_geographic_bounds_must_be_degrees(base_scenario):
     base_scenario["domain"] = {"crs": "EPSG:4326", "bounds": [[100.0, 300.0], [0.0, 10.0]]}
     with pytest.raises(ScenarioError, match=r"domain.crs: bounds .* are not \[\[lon_min"):

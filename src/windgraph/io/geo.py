@@ -9,7 +9,12 @@ projected bounding box of the bounds (:meth:`GeoFrame.metric_bounds`). Every pos
 windgraph writes is given back in the scenario's coordinates (:meth:`GeoFrame.to_scenario`).
 
 A *projected* CRS in metres (a UTM zone, ``EPSG:32632``...) is used as it is: its
-coordinates are already metric, :class:`GeoFrame` is then the identity.
+coordinates are already metric, :class:`GeoFrame` is then the identity. Its metres must be
+ground metres over the domain: a CRS whose point scale factor (pyproj's ``get_factors``,
+Tissot's largest and smallest scale) differs from 1 by more than :data:`MAX_SCALE_ERROR`
+at the domain's corners, edge midpoints or centre is refused (Web Mercator ``EPSG:3857``
+scales lengths by 2 at 60 N); so is a CRS that is neither geographic nor projected (a
+geocentric one such as ``EPSG:4978``).
 
 pyproj is imported lazily (the ``geo`` extra).
 """
@@ -25,6 +30,9 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import WindgraphError
 from .optional import require
 
+#: Largest relative scale error of the metric frame anywhere in the domain (1 %).
+MAX_SCALE_ERROR = 0.01
+
 
 def _pyproj():
     return require("pyproj", "geographic coordinates ([domain] crs)")
@@ -37,6 +45,27 @@ def _transformed(transformer: Any, positions: ArrayLike) -> NDArray[np.float64]:
         return p.copy()
     a, b = transformer.transform(p[..., 0], p[..., 1])
     return np.stack([np.asarray(a, float), np.asarray(b, float)], axis=-1)
+
+
+def _outline(box: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The corners, edge midpoints and centre of ``box`` (2, 2), (9, 2)."""
+    x, y = np.meshgrid(np.linspace(box[0, 0], box[0, 1], 3),
+                       np.linspace(box[1, 0], box[1, 1], 3))
+    return np.stack([x.ravel(), y.ravel()], axis=-1)
+
+
+def _worst_scale(projection: Any, lonlat: NDArray[np.float64]) -> tuple[float, int]:
+    """The point scale factor of ``projection`` farthest from 1 over the points ``lonlat``
+    (P, 2), and the index of its point (a non-finite factor counts as the farthest).
+
+    The factors are Tissot's semi-axes (pyproj's ``Proj.get_factors``): the largest and
+    the smallest scale in any direction at each point.
+    """
+    f = _pyproj().Proj(projection).get_factors(lonlat[:, 0], lonlat[:, 1])
+    k = np.stack([np.asarray(f.tissot_semimajor, float), np.asarray(f.tissot_semiminor, float)])
+    err = np.where(np.isfinite(k), np.abs(k - 1.0), np.inf)
+    worst = np.unravel_index(int(np.argmax(err)), err.shape)
+    return float(k[worst]), int(worst[1])
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,8 +98,9 @@ class GeoFrame:
         Raises
         ------
         WindgraphError
-            Unknown CRS, a projected CRS not in metres, or geographic bounds outside
-            [-180, 180] x [-90, 90].
+            Unknown CRS, a CRS neither geographic nor projected, a projected CRS not in
+            metres or whose scale factor over the domain is off 1 by more than
+            :data:`MAX_SCALE_ERROR`, or geographic bounds outside [-180, 180] x [-90, 90].
         """
         pyproj = _pyproj()
         try:
@@ -90,11 +120,33 @@ class GeoFrame:
             fwd = pyproj.Transformer.from_crs(source, target, always_xy=True)
             inv = pyproj.Transformer.from_crs(target, source, always_xy=True)
             return cls(crs, proj, True, (lon0, lat0), fwd, inv)
+        if not source.is_projected:
+            kind = source.type_name.lower().replace("crs", "CRS")
+            raise WindgraphError(
+                f"CRS {crs!r} is a {kind}; windgraph needs a geographic CRS (degrees, e.g. "
+                "EPSG:4326) or a projected one in metres (e.g. a UTM zone)")
         units = {ax.unit_name for ax in source.axis_info}
         if not units <= {"metre", "meter"}:
             raise WindgraphError(
                 f"CRS {crs!r} has axis units {sorted(units)}; windgraph needs a geographic "
                 "CRS (degrees) or a projected one in metres")
+        try:
+            to_geodetic = pyproj.Transformer.from_crs(source, source.geodetic_crs,
+                                                      always_xy=True)
+            lonlat = _transformed(to_geodetic, _outline(b))
+            k, i = _worst_scale(source, lonlat)
+        except (pyproj.exceptions.CRSError, pyproj.exceptions.ProjError) as exc:
+            raise WindgraphError(f"cannot compute the scale of CRS {crs!r} over the domain "
+                                 f"({exc})") from None
+        if not np.all(np.isfinite(lonlat)):
+            raise WindgraphError(f"the domain {b.tolist()} is outside where CRS {crs!r} is "
+                                 "defined (no longitude/latitude at its corners)")
+        if not abs(k - 1.0) <= MAX_SCALE_ERROR:
+            where = np.round(lonlat[i], 4).tolist()
+            raise WindgraphError(
+                f"CRS {crs!r} scales lengths by {k:.4g} at {where} (lon, lat) in the domain, "
+                f"more than {100 * MAX_SCALE_ERROR:g} % off ground metres; use the UTM zone "
+                "of the domain or EPSG:4326 (longitude/latitude)")
         return cls(crs, crs, False)
 
     # --- transforms ---------------------------------------------------------------------
