@@ -117,6 +117,27 @@ def test_geographic_bounds_must_be_degrees(base_scenario):
         scenario_from_dict(base_scenario)
 
 
+def test_a_geographic_domain_too_large_for_the_local_projection_is_refused(base_scenario):
+    """The azimuthal equidistant frame stretches lengths across the radial direction by
+    c / sin(c) (c the angular distance from the centre; sphere): 1.0206 at 20 degrees along
+    the equator, more than 1 %; 18 x 18 degrees (corners 12.7 degrees away, 1.0083) pass."""
+    base_scenario["domain"] = {"crs": "EPSG:4326", "bounds": [[-20.0, 20.0], [-0.5, 0.5]]}
+    base_scenario["grid"] = {"nodes": [5, 5], "radius": 2.0e6}
+    base_scenario["wind"] = {"kind": "uniform", "velocity": [1.0, 0.0]}
+    base_scenario.pop("fleet")
+    base_scenario.pop("barrier")
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(base_scenario)
+    msg = str(exc.value)
+    assert msg.startswith("domain.bounds: [[-20.0, 20.0], [-0.5, 0.5]] is too large for the "
+                          "local projection: it scales lengths by ") and "1500 km" in msg
+    c = np.deg2rad(20.0)
+    factor = float(msg.split("scales lengths by ")[1].split()[0])
+    assert factor == pytest.approx(c / np.sin(c), rel=2e-3)
+    base_scenario["domain"]["bounds"] = [[-9.0, 9.0], [-9.0, 9.0]]
+    assert scenario_from_dict(base_scenario).frame.geographic
+
+
 def test_halfplanes_are_refused_in_longitude_latitude(base_scenario):
     base_scenario["domain"] = {"crs": "EPSG:4326", "bounds": [[8.53, 8.55], [47.37, 47.39]]}
     base_scenario["grid"] = {"spacing": 50.0, "radius": 120.0}

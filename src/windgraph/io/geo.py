@@ -4,8 +4,11 @@ A scenario with ``[domain] crs = "EPSG:4326"`` (any geographic CRS pyproj knows)
 positions as ``[longitude, latitude]`` in degrees. windgraph solves it in a local metric
 projection, an **azimuthal equidistant** projection (``+proj=aeqd``, WGS 84 ellipsoid)
 centred on the middle of the domain's bounds: distances from the centre are exact and the
-scale error over a domain of a few tens of kilometres is below 1e-5. The domain is the
-projected bounding box of the bounds (:meth:`GeoFrame.metric_bounds`). Every position
+scale error over a domain of a few tens of kilometres is below 1e-5. It grows as the
+square of the distance from the centre (``c / sin c - 1`` across the radial direction,
+``c`` the angular distance): a domain where it exceeds :data:`MAX_SCALE_ERROR` anywhere
+(farther than about 1500 km from its centre) is refused. The domain is the projected
+bounding box of the bounds (:meth:`GeoFrame.metric_bounds`). Every position
 windgraph writes is given back in the scenario's coordinates (:meth:`GeoFrame.to_scenario`).
 
 A *projected* CRS in metres (a UTM zone, ``EPSG:32632``...) is used as it is: its
@@ -27,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import WindgraphError
+from ..errors import ScenarioError, WindgraphError
 from .optional import require
 
 #: Largest relative scale error of the metric frame anywhere in the domain (1 %).
@@ -119,7 +122,20 @@ class GeoFrame:
             target = pyproj.CRS.from_proj4(proj)
             fwd = pyproj.Transformer.from_crs(source, target, always_xy=True)
             inv = pyproj.Transformer.from_crs(target, source, always_xy=True)
-            return cls(crs, proj, True, (lon0, lat0), fwd, inv)
+            frame = cls(crs, proj, True, (lon0, lat0), fwd, inv)
+            # the grid covers the projected bounding box: its corners are the farthest
+            lonlat = np.concatenate([_outline(b), frame.to_scenario(_outline(
+                frame.metric_bounds(b)))])
+            k, i = _worst_scale(proj, lonlat)
+            if not abs(k - 1.0) <= MAX_SCALE_ERROR:
+                where = ("" if i < 9 else "the projected domain's corner ") + str(
+                    np.round(lonlat[i], 4).tolist())
+                raise ScenarioError(
+                    "domain.bounds", f"{b.tolist()} is too large for the local projection: "
+                    f"it scales lengths by {k:.5g} at {where}, more "
+                    f"than {100 * MAX_SCALE_ERROR:g} % off; a geographic domain must lie "
+                    "within about 1500 km of its centre (split the mission)")
+            return frame
         if not source.is_projected:
             kind = source.type_name.lower().replace("crs", "CRS")
             raise WindgraphError(
@@ -144,7 +160,7 @@ class GeoFrame:
         if not abs(k - 1.0) <= MAX_SCALE_ERROR:
             where = np.round(lonlat[i], 4).tolist()
             raise WindgraphError(
-                f"CRS {crs!r} scales lengths by {k:.4g} at {where} (lon, lat) in the domain, "
+                f"CRS {crs!r} scales lengths by {k:.5g} at {where} (lon, lat) in the domain, "
                 f"more than {100 * MAX_SCALE_ERROR:g} % off ground metres; use the UTM zone "
                 "of the domain or EPSG:4326 (longitude/latitude)")
         return cls(crs, crs, False)
