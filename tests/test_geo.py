@@ -293,6 +293,54 @@ def test_geographic_zone_edges_follow_rfc7946_straight_lines(tmp_path):
     assert shape.boundary.distance(shapely.Point(mid)) < 1.0  # metres, on a 60 km edge
 
 
+def utm_zones_scenario(tmp_path, doc) -> dict:
+    """A 1 km x 0.8 km UTM 32N (EPSG:32632) scenario around Zurich with the GeoJSON
+    ``doc`` as its no-fly zones."""
+    (tmp_path / "z.geojson").write_text(json.dumps(doc))
+    x0, y0 = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:32632",
+                                         always_xy=True).transform(*ZURICH)
+    return {
+        "domain": {"crs": "EPSG:32632", "bounds": [[x0 - 500, x0 + 500], [y0 - 400, y0 + 400]]},
+        "grid": {"spacing": 50.0, "radius": 120.0},
+        "wind": {"kind": "uniform", "velocity": [0.0, 0.0]},
+        "control": {"kind": "disk", "speed": 12.0},
+        "cost": {"kind": "time"},
+        "barrier": [{"kind": "geojson", "file": "z.geojson"}],
+    }
+
+
+def test_geojson_zones_are_wgs84_longitude_latitude_in_a_projected_scenario(tmp_path):
+    """RFC 7946: a GeoJSON file is WGS 84 longitude/latitude whatever the scenario's CRS;
+    in a UTM scenario its zone lies where pyproj puts those degrees in UTM metres."""
+    lon, lat = ZURICH
+    ring = [[lon - 0.002, lat - 0.001], [lon + 0.002, lat - 0.001], [lon + 0.002, lat + 0.001],
+            [lon - 0.002, lat + 0.001], [lon - 0.002, lat - 0.001]]
+    raw = utm_zones_scenario(tmp_path, {"type": "Polygon", "coordinates": [ring]})
+    (zone,) = scenario_from_dict(raw, base_dir=tmp_path).problem.barriers
+    utm = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:32632", always_xy=True)
+    expected = shapely.Polygon(np.stack(utm.transform(*np.array(ring).T), axis=-1))
+    got = shapely.Polygon(zone.vertices)
+    assert got.area == pytest.approx(expected.area, rel=1e-6)  # about 300 m x 220 m
+    # its edges are straight in degrees, so bow by a millimetre from the UTM chords
+    assert got.symmetric_difference(expected).area < 1e-4 * expected.area
+    # a legacy 'crs' member naming WGS 84 is fine; one naming another CRS is refused
+    doc = {"type": "Polygon", "coordinates": [ring],
+           "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:OGC:1.3:CRS84"}}}
+    assert len(scenario_from_dict(utm_zones_scenario(tmp_path, doc),
+                                  base_dir=tmp_path).problem.barriers) == 1
+    doc["crs"]["properties"]["name"] = "urn:ogc:def:crs:EPSG::32632"
+    with pytest.raises(ScenarioError, match=r"^barrier\[0\].file: the file's 'crs' member names "
+                                            r"'urn:ogc:def:crs:EPSG::32632'; GeoJSON zones must "
+                                            r"be WGS 84"):
+        scenario_from_dict(utm_zones_scenario(tmp_path, doc), base_dir=tmp_path)
+    # UTM metres in the file are not degrees
+    metres = np.stack(utm.transform(*np.array(ring).T), axis=-1).tolist()
+    raw = utm_zones_scenario(tmp_path, {"type": "Polygon", "coordinates": [metres]})
+    with pytest.raises(ScenarioError, match=r"^barrier\[0\].file: feature 0: position \[.*\] is "
+                                            r"not \[longitude, latitude\] in degrees"):
+        scenario_from_dict(raw, base_dir=tmp_path)
+
+
 # --- the map's data, and a projected (UTM) scenario ----------------------------------------
 def test_mission_map_shows_the_files_wind_in_east_north_components():
     from windgraph.io.mission import MissionMap

@@ -181,6 +181,14 @@ class GeoFrame:
         to_wgs84 = _pyproj().Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
         return _transformed(to_wgs84, positions)
 
+    def from_lonlat(self, lonlat: ArrayLike) -> NDArray[np.float64]:
+        """WGS 84 (longitude, latitude) in degrees (..., 2) to the metric frame (..., 2);
+        the inverse of :meth:`to_lonlat` (GeoJSON positions, RFC 7946)."""
+        if self.geographic:
+            return self.to_metric(lonlat)
+        from_wgs84 = _pyproj().Transformer.from_crs("EPSG:4326", self.crs, always_xy=True)
+        return _transformed(from_wgs84, lonlat)
+
     def metric_bounds(self, bounds: ArrayLike) -> NDArray[np.float64]:
         """The metric bounding box (2, 2) of the scenario-coordinate box ``bounds`` (2, 2),
         its edges densified (pyproj's ``transform_bounds``)."""

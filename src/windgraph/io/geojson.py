@@ -1,11 +1,14 @@
 """No-fly zones from GeoJSON (``[[barrier]] kind = "geojson"``).
 
 Every ``Polygon`` and ``MultiPolygon`` feature of the file (a FeatureCollection, a single
-Feature, or a bare geometry) becomes one open barrier per polygon, holes included. The
-file's positions are in the scenario's CRS (RFC 7946 GeoJSON is longitude/latitude, so a
-geographic scenario reads standard files as they are). An edge of a GeoJSON polygon is
-straight in those coordinates (RFC 7946, section 3.1.1); it is densified there before the
-vertices are projected into the metric frame, so the barrier follows it.
+Feature, or a bare geometry) becomes one open barrier per polygon, holes included. In a
+scenario with a CRS (geographic or projected) the file's positions are WGS 84 longitude
+and latitude, as RFC 7946 says they always are, and are transformed into the scenario's
+frame (:meth:`~windgraph.io.geo.GeoFrame.from_lonlat`); a legacy ``crs`` member naming
+another CRS is refused. In a scenario without one they are used as they are. An edge of
+a GeoJSON polygon is straight in longitude/latitude (RFC 7946, section 3.1.1); it is
+densified there before the vertices are projected into the metric frame, so the barrier
+follows it.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from numpy.typing import NDArray
 from ..errors import ScenarioError, WindgraphError
 from ..model.barriers import Polygon
 from .geo import GeoFrame
+from .optional import require
 
 #: Geometry types that make no-fly zones.
 ZONE_TYPES = ("Polygon", "MultiPolygon")
@@ -51,6 +55,34 @@ def _geometries(doc, key: str) -> list[tuple[int, dict]]:
     return [(0, doc)]
 
 
+def _check_crs_member(doc, key: str) -> None:
+    """Refuse a legacy (pre-RFC 7946) ``crs`` member naming anything but WGS 84 lon/lat."""
+    member = doc.get("crs") if isinstance(doc, dict) else None
+    if member is None:
+        return
+    props = member.get("properties") if isinstance(member, dict) else None
+    name = props.get("name") if isinstance(props, dict) else None
+    pyproj = require("pyproj", "a GeoJSON 'crs' member")
+    try:
+        ok = isinstance(name, str) and pyproj.CRS.from_user_input(name).equals(
+            "OGC:CRS84", ignore_axis_order=True)
+    except pyproj.exceptions.CRSError:
+        ok = False
+    if not ok:
+        raise ScenarioError(key, f"the file's 'crs' member names {name!r}; GeoJSON zones "
+                                 "must be WGS 84 longitude/latitude (RFC 7946): reproject "
+                                 "the file (e.g. ogr2ogr -t_srs EPSG:4326)")
+
+
+def _check_lonlat(ring: NDArray[np.float64], key: str, feature: int) -> None:
+    """Refuse an outer ring whose positions are not longitude/latitude in degrees."""
+    bad = (np.abs(ring[:, 0]) > 180.0) | (np.abs(ring[:, 1]) > 90.0)
+    if bad.any():
+        raise ScenarioError(key, f"feature {feature}: position {ring[bad][0].tolist()} is not "
+                                 "[longitude, latitude] in degrees (GeoJSON is WGS 84 "
+                                 "longitude/latitude, RFC 7946, whatever the scenario's CRS)")
+
+
 def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
                key: str) -> list[Polygon]:
     """The no-fly zones of a GeoJSON file as barriers in the metric frame.
@@ -60,7 +92,8 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
     path : Path
         The GeoJSON file.
     frame : GeoFrame or None
-        The scenario's frame; ``None`` for a metric scenario (positions used as they are).
+        The scenario's frame (positions are then WGS 84 longitude/latitude); ``None`` for
+        a scenario without a CRS (positions used as they are).
     bounds : ndarray, shape (2, 2)
         The domain in scenario coordinates (sets the densification step).
     key : str
@@ -74,7 +107,12 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ScenarioError(key, f"cannot read GeoJSON file {os.fspath(path)!r}: "
                                  f"{exc}") from None
-    step = DENSIFY_FRACTION * float(np.max(bounds[:, 1] - bounds[:, 0]))
+    _check_crs_member(doc, key)
+    box = np.asarray(bounds, dtype=float)
+    if frame is not None and not frame.geographic:  # the domain's extent in degrees
+        corners = frame.to_lonlat(np.stack(np.meshgrid(*box), axis=-1).reshape(-1, 2))
+        box = np.stack([corners.min(axis=0), corners.max(axis=0)], axis=-1)
+    step = DENSIFY_FRACTION * float(np.max(box[:, 1] - box[:, 0]))
     zones: list[Polygon] = []
     for i, geom in _geometries(doc, key):
         kind = geom.get("type")
@@ -90,11 +128,13 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
             if not part.is_valid:  # checked before densifying, which may mend it
                 raise ScenarioError(key, f"feature {i}: vertices do not form a simple polygon "
                                          f"({shapely.is_valid_reason(part)})")
+            if frame is not None:
+                _check_lonlat(np.asarray(part.exterior.coords)[:, :2], key, i)
             dense = shapely.segmentize(part, step)
             rings = [np.asarray(dense.exterior.coords)[:-1, :2]]
             rings += [np.asarray(h.coords)[:-1, :2] for h in dense.interiors]
             if frame is not None:
-                rings = [frame.to_metric(r) for r in rings]
+                rings = [frame.from_lonlat(r) for r in rings]
             try:
                 zones.append(Polygon.create(rings[0], tuple(rings[1:])))
             except WindgraphError as exc:
