@@ -293,6 +293,30 @@ def test_geographic_zone_edges_follow_rfc7946_straight_lines(tmp_path):
     assert shape.boundary.distance(shapely.Point(mid)) < 1.0  # metres, on a 60 km edge
 
 
+def test_a_geojson_file_none_of_whose_zones_meets_the_domain_is_refused(tmp_path):
+    """[latitude, longitude] vertices put a Zurich zone at 8 N, 47 E: refused. A file
+    of zones of which some lie elsewhere (a region's zones) is fine."""
+    lon, lat = ZURICH
+    ring = [[lon - 0.002, lat - 0.001], [lon + 0.002, lat - 0.001], [lon + 0.002, lat + 0.001],
+            [lon - 0.002, lat - 0.001]]
+    swapped = [[b, a] for a, b in ring]
+    bounds = [[lon - 0.01, lon + 0.01], [lat - 0.01, lat + 0.01]]
+    raw = {"domain": {"crs": "EPSG:4326", "bounds": bounds},
+           "grid": {"spacing": 50.0, "radius": 120.0},
+           "wind": {"kind": "uniform", "velocity": [0.0, 0.0]},
+           "control": {"kind": "disk", "speed": 12.0}, "cost": {"kind": "time"},
+           "barrier": [{"kind": "geojson", "file": "z.geojson"}]}
+    (tmp_path / "z.geojson").write_text(json.dumps({"type": "Polygon",
+                                                    "coordinates": [swapped]}))
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(raw, base_dir=tmp_path)
+    assert str(exc.value) == (f"barrier[0].file: no zone of 'z.geojson' meets the domain "
+                              f"{bounds} (longitude/latitude swapped?)")
+    (tmp_path / "z.geojson").write_text(json.dumps({"type": "MultiPolygon",
+                                                    "coordinates": [[swapped], [ring]]}))
+    assert len(scenario_from_dict(raw, base_dir=tmp_path).problem.barriers) == 2
+
+
 def utm_zones_scenario(tmp_path, doc) -> dict:
     """A 1 km x 0.8 km UTM 32N (EPSG:32632) scenario around Zurich with the GeoJSON
     ``doc`` as its no-fly zones."""

@@ -375,6 +375,27 @@ def test_toml_with_barrier_kinds_and_expression(tmp_path):
                                rtol=1e-14)
 
 
+@pytest.mark.parametrize("barrier", [
+    # each 1 from the domain's edge x1 = 10
+    {"kind": "polygon", "vertices": [[11.0, 0.0], [13.0, -1.0], [13.0, 1.0]]},
+    {"kind": "circle", "center": [15.0, 0.0], "radius": 4.0},
+    {"kind": "halfplanes", "a": [[1.0, 0.0]], "b": [11.0]},  # x1 > 11
+])
+def test_a_barrier_wholly_outside_the_domain_is_refused(barrier):
+    raw = copy.deepcopy(BASE_SCENARIO)
+    raw["barrier"].append(barrier)
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(raw)
+    assert str(info.value) == ("barrier[1]: the zone lies wholly outside the domain "
+                               "[[-10.0, 10.0], [-10.0, 10.0]]")
+    # within [mission] clearance of the domain it blocks the grown zone there: kept
+    raw["mission"] = {"altitude": 50.0, "clearance": 0.75}
+    with pytest.raises(ScenarioError, match=r"^barrier\[1\]: the zone lies wholly outside"):
+        scenario_from_dict(raw)
+    raw["mission"]["clearance"] = 1.25
+    assert len(scenario_from_dict(raw).problem.barriers) == 2
+
+
 def test_beyond_the_paper_example_plans_and_flies():
     """examples/beyond/corridor.toml: polygon + circle, expression wind, disk, fuel."""
     from windgraph.planner import fly, plan_fleet

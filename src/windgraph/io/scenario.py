@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import shapely
 from numpy.typing import NDArray
 
 from ..errors import ScenarioError, WindgraphError
@@ -295,7 +296,14 @@ def _cost(raw: Mapping):
 
 
 def _barriers(raw: Mapping, base_dir: Path, frame: GeoFrame | None,
-              bounds: NDArray[np.float64]) -> tuple:
+              bounds: NDArray[np.float64], domain: NDArray[np.float64],
+              margin: float = 0.0) -> tuple:
+    """The barriers, in the metric frame, of the scenario-coordinate domain ``bounds``.
+
+    A barrier (for a GeoJSON file, every zone of it) that stays farther than ``margin``
+    (the ``[mission] clearance``) from the metric ``domain`` blocks nothing, and is
+    refused: its coordinates are most likely wrong (swapped, or in another CRS).
+    """
     items = raw.get("barrier", [])
     if isinstance(items, Mapping):
         items = [items]
@@ -305,9 +313,11 @@ def _barriers(raw: Mapping, base_dir: Path, frame: GeoFrame | None,
     def metric(points: NDArray[np.float64]) -> NDArray[np.float64]:
         return points if frame is None else frame.to_metric(points)
 
+    box = shapely.box(domain[0, 0], domain[1, 0], domain[0, 1], domain[1, 1])
     out: list = []
     for i, t in enumerate(items):
         key = f"barrier[{i}]"
+        first = len(out)
         _check_keys(t, key, ("kind",), ("a", "b", "vertices", "center", "radius", "file"))
         kind = _kind(t, key, ("halfplanes", "polygon", "circle", "geojson"))
         if kind == "geojson":
@@ -337,6 +347,14 @@ def _barriers(raw: Mapping, base_dir: Path, frame: GeoFrame | None,
             c = metric(_array(t["center"], f"{key}.center", (2,)))
             r = _number(t["radius"], f"{key}.radius", positive=True)
             out.append(Circle(tuple(c.tolist()), r))
+        if all(shapely.distance(b.as_polygon(domain), box) > margin for b in out[first:]):
+            what = (f"no zone of {t['file']!r} meets" if kind == "geojson"
+                    else "the zone lies wholly outside")
+            hint = ("" if frame is None else " (longitude/latitude swapped?)"
+                    if frame.geographic or kind == "geojson"
+                    else f" (coordinates not in {frame.crs}?)")
+            raise ScenarioError(f"{key}.file" if kind == "geojson" else key,
+                                f"{what} the domain {bounds.tolist()}{hint}")
     return tuple(out)
 
 
@@ -453,8 +471,9 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "<mapping>", *,
     wind = _wind(raw, folder, frame, grid.bounds)
     control = _control(raw)
     cost = _cost(raw)
-    zones = _barriers(raw, folder, frame, written_bounds)
     mission = _mission(raw)
+    zones = _barriers(raw, folder, frame, written_bounds, grid.bounds,
+                      0.0 if mission is None else mission.clearance)
     barriers = zones
     if mission is not None and mission.clearance > 0:
         barriers = tuple(_wrap(f"barrier[{i}]", b.grown, mission.clearance)
