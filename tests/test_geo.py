@@ -317,6 +317,43 @@ def test_a_geojson_file_none_of_whose_zones_meets_the_domain_is_refused(tmp_path
     assert len(scenario_from_dict(raw, base_dir=tmp_path).problem.barriers) == 2
 
 
+def test_a_geojson_zone_across_the_antimeridian_is_refused(tmp_path):
+    """179.5 E to 179.5 W drawn as one ring: straight in longitude/latitude (RFC 7946) its
+    edges run the long way round, and the zone became its complement. Refused; the same
+    zone split at 180 (RFC 7946, section 3.1.9) is read, its part in the domain kept."""
+    across = [[179.5, -0.5], [-179.5, -0.5], [-179.5, 0.5], [179.5, 0.5], [179.5, -0.5]]
+    raw = {"domain": {"crs": "EPSG:4326", "bounds": [[178.0, 180.0], [-1.0, 1.0]]},
+           "grid": {"nodes": [11, 11], "radius": 25000.0},
+           "wind": {"kind": "uniform", "velocity": [0.0, 0.0]},
+           "control": {"kind": "disk", "speed": 12.0}, "cost": {"kind": "time"},
+           "barrier": [{"kind": "geojson", "file": "z.geojson"}]}
+    (tmp_path / "z.geojson").write_text(json.dumps({"type": "Polygon", "coordinates": [across]}))
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(raw, base_dir=tmp_path)
+    assert str(exc.value) == ("barrier[0].file: feature 0: the zone crosses the antimeridian "
+                              "(from [179.5, -0.5] to [-179.5, -0.5]), which is not "
+                              "supported: split it at +-180 degrees (RFC 7946, section 3.1.9)")
+    east = [[179.5, -0.5], [180.0, -0.5], [180.0, 0.5], [179.5, 0.5], [179.5, -0.5]]
+    west = [[-180.0, -0.5], [-179.5, -0.5], [-179.5, 0.5], [-180.0, 0.5], [-180.0, -0.5]]
+    (tmp_path / "z.geojson").write_text(json.dumps({"type": "MultiPolygon",
+                                                    "coordinates": [[east], [west]]}))
+    sc = scenario_from_dict(raw, base_dir=tmp_path)
+    assert sc.problem.blocked(sc.frame.to_metric([179.75, 0.0]))
+    assert not sc.problem.blocked(sc.frame.to_metric([179.0, 0.0]))
+
+
+def test_a_domain_across_the_antimeridian_is_refused(base_scenario):
+    base_scenario["domain"] = {"crs": "EPSG:4326", "bounds": [[179.0, -179.0], [-1.0, 1.0]]}
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_dict(base_scenario)
+    assert str(exc.value) == ("domain.bounds: longitude 179 to -179 crosses the antimeridian: "
+                              "a domain crossing the antimeridian is not supported")
+    base_scenario["domain"]["bounds"] = [[179.0, 181.0], [-1.0, 1.0]]
+    with pytest.raises(ScenarioError, match=r"^domain.crs: bounds .*; a domain across the "
+                                            r"antimeridian is not supported$"):
+        scenario_from_dict(base_scenario)
+
+
 def utm_zones_scenario(tmp_path, doc) -> dict:
     """A 1 km x 0.8 km UTM 32N (EPSG:32632) scenario around Zurich with the GeoJSON
     ``doc`` as its no-fly zones."""

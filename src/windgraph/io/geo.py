@@ -41,6 +41,15 @@ def _pyproj():
     return require("pyproj", "geographic coordinates ([domain] crs)")
 
 
+def is_geographic(crs: str) -> bool:
+    """Whether ``crs`` names a geographic CRS (``False`` for an unknown one)."""
+    pyproj = _pyproj()
+    try:
+        return bool(pyproj.CRS.from_user_input(crs).is_geographic)
+    except pyproj.exceptions.CRSError:
+        return False
+
+
 def _transformed(transformer: Any, positions: ArrayLike) -> NDArray[np.float64]:
     """``positions`` (..., 2) through a pyproj ``Transformer`` (``None``: a copy), (..., 2)."""
     p = np.asarray(positions, dtype=float)
@@ -113,9 +122,12 @@ class GeoFrame:
         b = np.asarray(bounds, dtype=float)
         if source.is_geographic:
             if not (np.all(np.abs(b[0]) <= 180.0) and np.all(np.abs(b[1]) <= 90.0)):
+                across = ("; a domain across the antimeridian is not supported"
+                          if np.any(np.abs(b[0]) > 180.0) else "")
                 raise WindgraphError(
                     f"bounds {b.tolist()} are not [[lon_min, lon_max], [lat_min, lat_max]] "
-                    "in degrees (longitude within [-180, 180], latitude within [-90, 90])")
+                    "in degrees (longitude within [-180, 180], latitude within [-90, 90])"
+                    f"{across}")
             lon0, lat0 = float(b[0].mean()), float(b[1].mean())
             proj = (f"+proj=aeqd +lat_0={lat0:.10g} +lon_0={lon0:.10g} +x_0=0 +y_0=0 "
                     "+ellps=WGS84 +units=m +no_defs")

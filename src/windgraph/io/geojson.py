@@ -75,12 +75,20 @@ def _check_crs_member(doc, key: str) -> None:
 
 
 def _check_lonlat(ring: NDArray[np.float64], key: str, feature: int) -> None:
-    """Refuse an outer ring whose positions are not longitude/latitude in degrees."""
+    """Refuse a ring (V, 2) whose positions are not longitude/latitude in degrees, or
+    that crosses the antimeridian (a longitude step of more than 180 degrees)."""
     bad = (np.abs(ring[:, 0]) > 180.0) | (np.abs(ring[:, 1]) > 90.0)
     if bad.any():
         raise ScenarioError(key, f"feature {feature}: position {ring[bad][0].tolist()} is not "
                                  "[longitude, latitude] in degrees (GeoJSON is WGS 84 "
                                  "longitude/latitude, RFC 7946, whatever the scenario's CRS)")
+    jumps = np.flatnonzero(np.abs(np.diff(ring[:, 0])) > 180.0)
+    if jumps.size:
+        a, b = ring[jumps[0]], ring[jumps[0] + 1]
+        raise ScenarioError(key, f"feature {feature}: the zone crosses the antimeridian "
+                                 f"(from {a.tolist()} to {b.tolist()}), which is not "
+                                 "supported: split it at +-180 degrees (RFC 7946, "
+                                 "section 3.1.9)")
 
 
 def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
@@ -129,7 +137,8 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
                 raise ScenarioError(key, f"feature {i}: vertices do not form a simple polygon "
                                          f"({shapely.is_valid_reason(part)})")
             if frame is not None:
-                _check_lonlat(np.asarray(part.exterior.coords)[:, :2], key, i)
+                for ring in (part.exterior, *part.interiors):
+                    _check_lonlat(np.asarray(ring.coords)[:, :2], key, i)
             dense = shapely.segmentize(part, step)
             rings = [np.asarray(dense.exterior.coords)[:-1, :2]]
             rings += [np.asarray(h.coords)[:-1, :2] for h in dense.interiors]

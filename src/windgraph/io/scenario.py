@@ -48,7 +48,7 @@ from ..model.problem import ASSIGNMENT_METHODS, Fleet, Problem
 from ..model.wind import ExpressionWind, RotationWind, UniformWind
 from ..resources import flight_steps
 from ..validation import closest_pair
-from .geo import GeoFrame
+from .geo import GeoFrame, is_geographic
 
 
 @dataclass(frozen=True)
@@ -198,6 +198,12 @@ def _domain(raw: Mapping) -> tuple[NDArray[np.float64], GeoFrame | None]:
     """The bounds as written (scenario coordinates) and the frame (None: metric)."""
     domain = _check_keys(raw["domain"], "domain", ("bounds",), ("crs",))
     bounds = _array(domain["bounds"], "domain.bounds", (2, 2))
+    if (bounds[0, 1] < bounds[0, 0] and isinstance(domain.get("crs"), str)
+            and is_geographic(domain["crs"])):
+        raise ScenarioError("domain.bounds", f"longitude {bounds[0, 0]:g} to "
+                                             f"{bounds[0, 1]:g} crosses the antimeridian: a "
+                                             "domain crossing the antimeridian is not "
+                                             "supported")
     if not np.all(bounds[:, 1] > bounds[:, 0]):
         raise ScenarioError("domain.bounds", f"each axis needs min < max (empty domain), got "
                                              f"{bounds.tolist()}")
