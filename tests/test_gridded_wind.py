@@ -235,6 +235,27 @@ def test_npz_file_time_selection_units_and_variable_names(tmp_path, capsys):
         np.testing.assert_allclose(costs_json(path, capsys)["costs"], analytic, rtol=1e-9)
     sc = load_scenario(path)
     assert sc.problem.wind.to_dict()["time"] == "2026-12-15T12:00:00"
+    # a UTC offset is converted to UTC: 17:20 at +05:00 is 12:20 UTC, nearest 12:00
+    text = path.read_text()
+    path.write_text(text.replace("2026-12-15T12:10", "2026-12-15T17:20+05:00"))
+    assert load_scenario(path).problem.wind.to_dict()["time"] == "2026-12-15T12:00:00"
+    # up to one time step (1 h) beyond the file's times: its first or last time
+    for asked, used in (("2026-12-15T10:00", "11:00"), ("2026-12-15T13:59Z", "13:00")):
+        path.write_text(text.replace("2026-12-15T12:10", asked))
+        assert load_scenario(path).problem.wind.to_dict()["time"] == f"2026-12-15T{used}:00"
+    for asked in ("2026-12-15T09:59", "2026-12-15T14:01", "2031-07-01T00:00"):
+        path.write_text(text.replace("2026-12-15T12:10", asked))
+        with pytest.raises(ScenarioError) as exc:
+            load_scenario(path)
+        assert str(exc.value) == (f"wind.time: {asked!r} is outside the times of 'u10' "
+                                  "(2026-12-15T11:00:00 to 2026-12-15T13:00:00) by more than "
+                                  "its time step (3600 s)")
+    # a file of one time: that time
+    timed.isel(time=[1]).to_netcdf(tmp_path / "timed.nc")
+    path.write_text(text.replace("2026-12-15T12:10", "2026-12-15T12:00:01"))
+    with pytest.raises(ScenarioError, match=r"^wind.time: '2026-12-15T12:00:01' is outside the "
+                                            r"times of 'u10' \(2026-12-15T12:00:00\)$"):
+        load_scenario(path)
 
 
 def test_decreasing_coordinates_are_reversed(tmp_path):

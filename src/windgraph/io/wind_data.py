@@ -7,13 +7,15 @@ A file holds two wind components on a grid of nodes: variables named by the scen
 * ``longitude`` and ``latitude`` (or ``lon``/``lat``) in degrees; the scenario must then
   be geographic (``[domain] crs``), and the components are eastward and northward.
 
-A ``time`` dimension picks the time nearest to ``[wind] time``; any other extra dimension
-must have length 1. Coordinates may run either way (a decreasing latitude is reversed)
-but must be strictly monotonic. A ``units`` attribute on a component must be one of
-:data:`SPEED_UNITS` (knots and km/h are converted to m/s); on ``x``/``y``, metres or
-kilometres. A ``.npz`` file holds arrays ``x``, ``y`` (or ``longitude``, ``latitude``) and
-the components with shape ``(len(y), len(x))``, the NetCDF order, and optionally a string
-``units`` for both components.
+A ``time`` dimension picks the time nearest to ``[wind] time`` (ISO 8601; one with a UTC
+offset is converted to UTC, one without is the file's, CF files are UTC), which must lie
+within the file's times or beyond them by at most the file's step there (a file of one
+time: that time); any other extra dimension must have length 1. Coordinates may run either
+way (a decreasing latitude is reversed) but must be strictly monotonic. A ``units``
+attribute on a component must be one of :data:`SPEED_UNITS` (knots and km/h are converted
+to m/s); on ``x``/``y``, metres or kilometres. A ``.npz`` file holds arrays ``x``, ``y``
+(or ``longitude``, ``latitude``) and the components with shape ``(len(y), len(x))``, the
+NetCDF order, and optionally a string ``units`` for both components.
 
 Geographic data are resampled once onto a regular metric grid over the domain, at half
 the data's resolution or finer (bilinear in longitude/latitude, then each vector turned from
@@ -23,6 +25,7 @@ regular metric grid.
 
 from __future__ import annotations
 
+import datetime
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -120,16 +123,39 @@ def _select_time(var, time: str | None, key: str, name: str):
             raise ScenarioError(f"{key}.time", f"variable {name!r} has {len(times)} times "
                                                f"({times[0]} to {times[-1]}); choose one")
         return var.isel(time=0), times[0]
-    try:
-        wanted = np.datetime64(time)
-    except ValueError:
-        raise ScenarioError(f"{key}.time", f"cannot read {time!r} as a date and time "
-                                           "(ISO 8601, e.g. 2026-12-15T12:00)") from None
+    wanted = _parse_time(time, f"{key}.time")
     if not np.issubdtype(times.dtype, np.datetime64):
         raise ScenarioError(f"{key}.time", f"the time axis of {name!r} is not a date "
                                            f"({times.dtype})")
+    # within the file's times, or beyond its first or last by at most the step there
+    before = times[1] - times[0] if len(times) > 1 else np.timedelta64(0)
+    after = times[-1] - times[-2] if len(times) > 1 else np.timedelta64(0)
+    if wanted < times[0] - before or wanted > times[-1] + after:
+        span = (_iso(times[0]) if len(times) == 1 else
+                f"{_iso(times[0])} to {_iso(times[-1])}")
+        step = before if wanted < times[0] else after
+        by = ("" if len(times) == 1 else
+              f" by more than its time step ({step / np.timedelta64(1, 's'):g} s)")
+        raise ScenarioError(f"{key}.time", f"{time!r} is outside the times of {name!r} "
+                                           f"({span}){by}")
     k = int(np.argmin(np.abs(times - wanted)))
     return var.isel(time=k), times[k]
+
+
+def _iso(t) -> str:
+    return str(np.datetime_as_string(t, unit="s"))
+
+
+def _parse_time(time: str, key: str) -> np.datetime64:
+    """An ISO 8601 date and time; one with a UTC offset (``+05:00``, ``Z``) in UTC."""
+    try:
+        when = datetime.datetime.fromisoformat(time)
+    except ValueError:
+        raise ScenarioError(key, f"cannot read {time!r} as a date and time "
+                                 "(ISO 8601, e.g. 2026-12-15T12:00)") from None
+    if when.tzinfo is not None:
+        when = when.astimezone(datetime.UTC).replace(tzinfo=None)
+    return np.datetime64(when)
 
 
 def _factor(attrs: Mapping, table: dict[str, float], key: str, what: str) -> float:
