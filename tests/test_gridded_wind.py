@@ -4,6 +4,7 @@ kernels (implicit graph, compiled flight) and the consistency with the analytic 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -280,8 +281,18 @@ def with_nan(ds):
     return ds.assign(u=(("y", "x"), u))
 
 
+def with_inf(ds):
+    v = ds.v.values.copy()
+    v[20, 20] = np.inf
+    return ds.assign(v=(("y", "x"), v))
+
+
 @pytest.mark.parametrize("mutate,fragment", [
-    (with_nan, "wind.file: the wind is NaN at [0.0, 0.0], inside the domain"),
+    (with_nan, "wind.file: the wind is not finite (NaN or inf) at the node [0.0, 0.0], "
+               "which the wind inside the domain is interpolated from"),
+    (with_inf, "wind.file: the wind is not finite (NaN or inf) at the node [0.0, 0.0]"),
+    (lambda ds: ds.isel(x=slice(0, 1)), "wind.u: coordinate 'x' of 'u' has 1 value(s); a "
+                                        "wind grid needs at least 2 along each axis"),
     (lambda ds: ds.isel(x=slice(2, None)), "does not cover the domain"),
     (lambda ds: ds.rename(u="eastward"), "wind.u: no variable 'u' in the wind file "
                                          "(variables: eastward, v)"),
@@ -341,3 +352,17 @@ def test_graph_reads_a_grid_wind_from_its_midpoint_lattice():
         np.testing.assert_array_equal(a.indptr, b.indptr)
         np.testing.assert_array_equal(a.indices, b.indices)
         np.testing.assert_allclose(a.data, b.data, rtol=1e-12, atol=1e-15)
+
+
+def test_a_npz_component_that_is_not_2d_is_named(tmp_path):
+    """A .npz wind whose components have a time axis (3-D) is refused naming those arrays,
+    not as a file without variables."""
+    ds = rotation_dataset(spacing=5.0)
+    np.savez(tmp_path / "w.npz", x=ds.x.values, y=ds.y.values, u=ds.u.values[None],
+             v=ds.v.values[None])
+    path = grid_scenario_file(tmp_path, "time_s4", 'kind = "grid"\nfile = "w.npz"')
+    shape = (1, *ds.u.shape)
+    with pytest.raises(ScenarioError, match=re.escape(
+            f"wind.u: no variable 'u' in the wind file (variables: none); a .npz file's "
+            f"components are 2-D arrays (len(y), len(x)), and it has u {shape}, v {shape}")):
+        load_scenario(path)

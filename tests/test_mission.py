@@ -372,7 +372,7 @@ def _edit(folder: Path, old: str, new: str) -> None:
 BAD_INPUTS = {
     "missing data file": (lambda d: (d / "wind.nc").unlink(),
                           "wind.file: cannot read wind data file"),
-    "NaN in the wind": (_nan_wind, "wind.file: the wind is NaN at ["),
+    "NaN in the wind": (_nan_wind, "wind.file: the wind interpolated at ["),
     "grid not covering the domain": (
         lambda d: _edit(d, "bounds = [[9.440, 9.500]", "bounds = [[9.440, 9.520]"),
         "wind.file: the wind grid (longitude 9.43 to 9.51, latitude 47.63 to 47.68) does not "

@@ -64,6 +64,10 @@ def _xarray():
     return require("xarray", "gridded wind ([wind] kind = \"grid\")")
 
 
+#: Dataset attribute naming the arrays of a ``.npz`` file that are not 2-D components.
+_NPZ_OTHERS = "windgraph_npz_other_arrays"
+
+
 def open_wind_dataset(path: Path, key: str):
     """The file as an :class:`xarray.Dataset` (NetCDF, or ``.npz`` arrays)."""
     xr = _xarray()
@@ -86,12 +90,18 @@ def open_wind_dataset(path: Path, key: str):
         units = arrays.pop("units", None)
         attrs = {} if units is None else {"units": str(units)}
         data = {}
+        others = []  # arrays that cannot be components, named should one be asked for
         for name, arr in arrays.items():
             arr = np.asarray(arr)
             if arr.ndim == 2:
                 data[name] = ((ya, xa), arr, attrs)
+            else:
+                others.append(f"{name} {arr.shape}")
         try:
-            return xr.Dataset(data, coords={k: (k, v) for k, v in coords.items()})
+            ds = xr.Dataset(data, coords={k: (k, v) for k, v in coords.items()})
+            if others:
+                ds.attrs[_NPZ_OTHERS] = ", ".join(others)
+            return ds
         except ValueError as exc:
             raise ScenarioError(key, f"{os.fspath(path)!r}: {exc}") from None
     try:
@@ -171,8 +181,12 @@ def _factor(attrs: Mapping, table: dict[str, float], key: str, what: str) -> flo
 
 def _component(ds, name: str, time: str | None, key: str, var_key: str):
     if name not in ds.data_vars:
+        others = ds.attrs.get(_NPZ_OTHERS)
+        hint = ("" if others is None else f"; a .npz file's components are 2-D arrays "
+                f"(len(y), len(x)), and it has {others} (a time axis needs NetCDF)")
         raise ScenarioError(var_key, f"no variable {name!r} in the wind file (variables: "
-                                     f"{', '.join(sorted(map(str, ds.data_vars))) or 'none'})")
+                                     f"{', '.join(sorted(map(str, ds.data_vars))) or 'none'})"
+                                     f"{hint}")
     var = ds[name]
     xa, ya, geographic = _axes_of(var, var_key, name)
     var, when = _select_time(var, time, key, name)
@@ -192,7 +206,11 @@ def _component(ds, name: str, time: str | None, key: str, var_key: str):
         y = y * _factor(var[ya].attrs, LENGTH_UNITS, var_key, "coordinate y")
     for axis_name, axis in ((xa, x), (ya, y)):
         steps = np.diff(axis)
-        if len(axis) < 2 or not (np.all(steps > 0) or np.all(steps < 0)):
+        if len(axis) < 2:
+            raise ScenarioError(var_key, f"coordinate {axis_name!r} of {name!r} has "
+                                         f"{len(axis)} value(s); a wind grid needs at least "
+                                         "2 along each axis")
+        if not (np.all(steps > 0) or np.all(steps < 0)):
             raise ScenarioError(var_key, f"coordinate {axis_name!r} of {name!r} is not strictly "
                                          "monotonic (each step must have the same sign)")
     if x[1] < x[0]:
@@ -257,8 +275,9 @@ def _check_over_domain(wind: GridWind, domain, key: str, frame: GeoFrame | None)
     bad = wind.nan_inside(domain)
     if bad is not None:
         where = bad if frame is None else frame.to_scenario(bad)
-        raise ScenarioError(f"{key}.file", f"the wind is NaN at {where.tolist()}, inside the "
-                                           "domain")
+        raise ScenarioError(f"{key}.file", f"the wind is not finite (NaN or inf) at the node "
+                                           f"{where.tolist()}, which the wind inside the "
+                                           "domain is interpolated from")
 
 
 def _resample_geographic(lon, lat, u_east, v_north, frame: GeoFrame, domain, source, key):
@@ -291,8 +310,9 @@ def _resample_geographic(lon, lat, u_east, v_north, frame: GeoFrame, domain, sou
     en = interp(geo.reshape(-1, 2)).reshape(*geo.shape[:-1], 2)
     bad = ~np.all(np.isfinite(en), axis=-1)
     if bad.any():
-        raise ScenarioError(f"{key}.file", f"the wind is NaN at {geo[bad][0].tolist()}, "
-                                           "inside the domain")
+        raise ScenarioError(f"{key}.file", f"the wind interpolated at {geo[bad][0].tolist()} "
+                                           "(inside the domain) is not finite: the file has "
+                                           "NaN or inf there")
     east, north = frame.unit_vectors(geo)
     w = en[..., :1] * east + en[..., 1:] * north
     source = {**source, "resampled": [int(n[0]), int(n[1])]}
