@@ -295,7 +295,7 @@ def test_geographic_zone_edges_follow_rfc7946_straight_lines(tmp_path):
 
 def test_a_geojson_file_none_of_whose_zones_meets_the_domain_is_refused(tmp_path):
     """[latitude, longitude] vertices put a Zurich zone at 8 N, 47 E: refused. A file
-    of zones of which some lie elsewhere (a region's zones) is fine."""
+    of zones of which some lie elsewhere (a region's zones) is fine: those are skipped."""
     lon, lat = ZURICH
     ring = [[lon - 0.002, lat - 0.001], [lon + 0.002, lat - 0.001], [lon + 0.002, lat + 0.001],
             [lon - 0.002, lat - 0.001]]
@@ -314,7 +314,10 @@ def test_a_geojson_file_none_of_whose_zones_meets_the_domain_is_refused(tmp_path
                               f"{bounds} (longitude/latitude swapped?)")
     (tmp_path / "z.geojson").write_text(json.dumps({"type": "MultiPolygon",
                                                     "coordinates": [[swapped], [ring]]}))
-    assert len(scenario_from_dict(raw, base_dir=tmp_path).problem.barriers) == 2
+    sc = scenario_from_dict(raw, base_dir=tmp_path)
+    (zone,) = sc.problem.barriers  # the far one is skipped: it cannot block the domain
+    assert sc.problem.blocked(sc.frame.to_metric([lon + 0.001, lat - 0.0005]))
+    assert len(zone.vertices) > len(ring)  # densified along its lon/lat edges
 
 
 def test_a_geojson_zone_across_the_antimeridian_is_refused(tmp_path):
@@ -346,8 +349,9 @@ def test_a_domain_across_the_antimeridian_is_refused(base_scenario):
     base_scenario["domain"] = {"crs": "EPSG:4326", "bounds": [[179.0, -179.0], [-1.0, 1.0]]}
     with pytest.raises(ScenarioError) as exc:
         scenario_from_dict(base_scenario)
-    assert str(exc.value) == ("domain.bounds: longitude 179 to -179 crosses the antimeridian: "
-                              "a domain crossing the antimeridian is not supported")
+    assert str(exc.value) == ("domain.bounds: longitude 179 to -179: min > max (swapped?); "
+                              "read as a domain across the antimeridian, it is not supported "
+                              "either")
     base_scenario["domain"]["bounds"] = [[179.0, 181.0], [-1.0, 1.0]]
     with pytest.raises(ScenarioError, match=r"^domain.crs: bounds .*; a domain across the "
                                             r"antimeridian is not supported$"):
@@ -389,11 +393,20 @@ def test_geojson_zones_are_wgs84_longitude_latitude_in_a_projected_scenario(tmp_
            "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:OGC:1.3:CRS84"}}}
     assert len(scenario_from_dict(utm_zones_scenario(tmp_path, doc),
                                   base_dir=tmp_path).problem.barriers) == 1
-    doc["crs"]["properties"]["name"] = "urn:ogc:def:crs:EPSG::32632"
+    doc["crs"]["properties"]["name"] = "urn:ogc:def:crs:EPSG::32633"
     with pytest.raises(ScenarioError, match=r"^barrier\[0\].file: the file's 'crs' member names "
-                                            r"'urn:ogc:def:crs:EPSG::32632'; GeoJSON zones must "
-                                            r"be WGS 84"):
+                                            r"'urn:ogc:def:crs:EPSG::32633', neither WGS 84 "
+                                            r"longitude/latitude \(RFC 7946\) nor the "
+                                            r"scenario's EPSG:32632"):
         scenario_from_dict(utm_zones_scenario(tmp_path, doc), base_dir=tmp_path)
+    # a legacy member naming the scenario's own CRS: the positions are its metres
+    utm_ring = np.stack(utm.transform(*np.array(ring).T), axis=-1).tolist()
+    doc = {"type": "Polygon", "coordinates": [utm_ring],
+           "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::32632"}}}
+    (own,) = scenario_from_dict(utm_zones_scenario(tmp_path, doc),
+                                base_dir=tmp_path).problem.barriers
+    assert shapely.Polygon(own.vertices).symmetric_difference(expected).area < 1e-9 * (
+        expected.area)
     # UTM metres in the file are not degrees
     metres = np.stack(utm.transform(*np.array(ring).T), axis=-1).tolist()
     raw = utm_zones_scenario(tmp_path, {"type": "Polygon", "coordinates": [metres]})
@@ -474,3 +487,40 @@ def test_barriers_grown_by_the_clearance(base_scenario):
     base_scenario["mission"]["clearance"] = -1.0
     with pytest.raises(ScenarioError, match=r"mission\.clearance: must be >= 0"):
         scenario_from_dict(base_scenario)
+
+
+def test_a_scenario_without_a_crs_reads_a_geojson_crs_member_as_it_did(tmp_path):
+    """Without a CRS a GeoJSON file's positions are used as they are, whatever its legacy
+    ``crs`` member says (it was refused once lon/lat checks came in)."""
+    doc = {"type": "Polygon", "coordinates": [[[-2, -2], [2, -2], [2, 2], [-2, 2], [-2, -2]]],
+           "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::32632"}}}
+    (tmp_path / "z.geojson").write_text(json.dumps(doc))
+    raw = {"domain": {"bounds": [[-10.0, 10.0], [-10.0, 10.0]]},
+           "grid": {"nodes": [11, 11], "radius": 3.0},
+           "wind": {"kind": "uniform", "velocity": [0.0, 0.0]},
+           "control": {"kind": "disk", "speed": 1.0}, "cost": {"kind": "time"},
+           "barrier": [{"kind": "geojson", "file": "z.geojson"}]}
+    (zone,) = scenario_from_dict(raw, base_dir=tmp_path).problem.barriers
+    assert shapely.Polygon(zone.vertices).area == pytest.approx(16.0)
+
+
+def test_a_polar_ring_along_the_pole_is_not_an_antimeridian_crossing(tmp_path):
+    """Antarctica's outline runs along the south pole from (180, -90) to (-180, -90): that
+    step is the bottom edge of its polygon in longitude/latitude, not a crossing; a file
+    holding it and a zone in the domain is read."""
+    coast = [[float(x), -65.0] for x in range(-180, 181, 30)]  # west to east
+    antarctica = [*coast, [180.0, -90.0], [-180.0, -90.0], coast[0]]
+    lon, lat = ZURICH
+    local = [[lon - 0.001, lat - 0.001], [lon + 0.001, lat - 0.001],
+             [lon + 0.001, lat + 0.001], [lon - 0.001, lat + 0.001], [lon - 0.001, lat - 0.001]]
+    doc = {"type": "MultiPolygon", "coordinates": [[antarctica], [local]]}
+    (tmp_path / "z.geojson").write_text(json.dumps(doc))
+    raw = {"domain": {"crs": "EPSG:4326",
+                      "bounds": [[lon - 0.01, lon + 0.01], [lat - 0.005, lat + 0.005]]},
+           "grid": {"spacing": 100.0, "radius": 250.0},
+           "wind": {"kind": "uniform", "velocity": [0.0, 0.0]},
+           "control": {"kind": "disk", "speed": 12.0}, "cost": {"kind": "time"},
+           "barrier": [{"kind": "geojson", "file": "z.geojson"}]}
+    sc = scenario_from_dict(raw, base_dir=tmp_path)
+    assert sc.problem.blocked(sc.frame.to_metric([lon, lat]))
+    assert not sc.problem.blocked(sc.frame.to_metric([lon + 0.005, lat]))

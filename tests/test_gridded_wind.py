@@ -251,11 +251,27 @@ def test_npz_file_time_selection_units_and_variable_names(tmp_path, capsys):
         assert str(exc.value) == (f"wind.time: {asked!r} is outside the times of 'u10' "
                                   "(2026-12-15T11:00:00 to 2026-12-15T13:00:00) by more than "
                                   "its time step (3600 s)")
-    # a file of one time: that time
+    # times running backwards: the same choices (every time was refused)
+    timed.isel(time=[2, 1, 0]).to_netcdf(tmp_path / "timed.nc")
+    for asked, used in (("2026-12-15T12:10", "12:00"), ("2026-12-15T13:59Z", "13:00")):
+        path.write_text(text.replace("2026-12-15T12:10", asked))
+        assert load_scenario(path).problem.wind.to_dict()["time"] == f"2026-12-15T{used}:00"
+    # a file of one time stands for the hour either side of it
     timed.isel(time=[1]).to_netcdf(tmp_path / "timed.nc")
-    path.write_text(text.replace("2026-12-15T12:10", "2026-12-15T12:00:01"))
-    with pytest.raises(ScenarioError, match=r"^wind.time: '2026-12-15T12:00:01' is outside the "
-                                            r"times of 'u10' \(2026-12-15T12:00:00\)$"):
+    for asked in ("2026-12-15T11:00", "2026-12-15T12:59:59"):
+        path.write_text(text.replace("2026-12-15T12:10", asked))
+        assert load_scenario(path).problem.wind.to_dict()["time"] == "2026-12-15T12:00:00"
+    path.write_text(text.replace("2026-12-15T12:10", "2026-12-15T13:00:01"))
+    with pytest.raises(ScenarioError, match=r"^wind.time: '2026-12-15T13:00:01' is outside the "
+                                            r"times of 'u10' \(2026-12-15T12:00:00\) by more "
+                                            r"than the window of a file of one time \(3600 s\)$"):
+        load_scenario(path)
+    # a file time with a fraction of a second is shown with it
+    one = timed.isel(time=[1])
+    one["time"] = one.time + np.timedelta64(500, "ms")
+    one.to_netcdf(tmp_path / "timed.nc")
+    path.write_text(text.replace("2026-12-15T12:10", "2026-12-15T14:00"))
+    with pytest.raises(ScenarioError, match=r"\(2026-12-15T12:00:00\.500\)"):
         load_scenario(path)
 
 

@@ -569,6 +569,10 @@ def test_the_acceptance_radius_keeps_the_corner_cuts_out_of_the_zones(tmp_path):
     shutil.copytree(MISSION, tmp_path / "m")
     (tmp_path / "m" / "mission.toml").write_text(text)
     assert acceptance_radius(load_scenario(tmp_path / "m" / "mission.toml")) == ACCEPTANCE_FLOOR
+    # a clearance under the floor does not make the radius one an autopilot cannot reach
+    (tmp_path / "m" / "mission.toml").write_text(text.replace("clearance = 0.0",
+                                                              "clearance = 0.01"))
+    assert acceptance_radius(load_scenario(tmp_path / "m" / "mission.toml")) == ACCEPTANCE_FLOOR
     swap = tmp_path / "swap.toml"
     swap.write_text(SWAP_TOML)  # no zones: the mesh size
     assert acceptance_radius(load_scenario(swap)) == pytest.approx(
@@ -690,3 +694,26 @@ altitude = 100.0
     assert outline.distance(shapely.Point(on_edge)) < 1e-6  # degrees: about 0.1 m
     chord = shapely.Point(5.5, 45.0)  # the lat/lon chord's midpoint, 0.1 deg off
     assert outline.distance(chord) > 0.05
+
+
+def test_a_zone_that_only_touches_the_domains_edge_exports_no_fence(tmp_path):
+    """A half-plane whose line is the domain's edge (UTM: metric, so half-planes are
+    allowed) clips to a line, which blocks nothing: the export has no fence for it (it
+    raised AttributeError, a traceback)."""
+    utm = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:32632", always_xy=True)
+    x0, y0 = utm.transform(9.455, 47.65)
+    x1 = x0 + 1000.0
+    (tmp_path / "s.toml").write_text(SWAP_TOML.split("[fleet]")[0].replace(
+        'crs = "EPSG:4326"', 'crs = "EPSG:32632"').replace(
+        "bounds = [[9.44, 9.47], [47.64, 47.66]]",
+        f"bounds = [[{x0 - 1000.0}, {x1}], [{y0 - 800.0}, {y0 + 800.0}]]")
+        + f'[[barrier]]\nkind = "halfplanes"\na = [[1.0, 0.0]]\nb = [{x1}]\n'
+        + f"[fleet]\nstarts = [[{x0 - 500.0}, {y0}]]\ntargets = [[{x0 + 500.0}, {y0}]]\n"
+        + "[mission]\naltitude = 50.0\n")
+    from windgraph.io.mission import export_mission
+    from windgraph.planner import plan_fleet
+
+    out = tmp_path / "out"
+    export_mission(plan_fleet(load_scenario(tmp_path / "s.toml")), out)
+    plan = json.loads((out / "uav-0.plan").read_text())
+    assert plan["geoFence"]["polygons"] == []

@@ -74,6 +74,26 @@ def test_a_set_of_outputs_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
     assert recorded == {k: hashlib.sha256(v).hexdigest() for k, v in second.items()}
 
 
+def test_a_failed_set_into_a_new_folder_leaves_no_folder(tmp_path, monkeypatch):
+    """Writing a set into a folder that does not exist yet: a failure removes the folders
+    it made, so nothing is left (the error says nothing was written)."""
+    from windgraph.io import files
+
+    real = files._temporary_beside
+
+    def full_disk(path, write):
+        if path.name == "b.png":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(path, write)
+
+    monkeypatch.setattr(files, "_temporary_beside", full_disk)
+    out = tmp_path / "new" / "out"
+    with pytest.raises(WindgraphError, match=r"failed \(No space left on device\); nothing "
+                                             r"was written$"):
+        write_set_into_folder(out, {"a.plan": b"a", "b.png": b"b"}, option="--export")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_smaller_set_removes_its_own_stale_files_and_keeps_the_users(tmp_path):
     """A set of fewer plans removes the earlier set's plans it does not rewrite when they
     are unchanged (windgraph's own), keeps one the user edited (no longer recorded), and

@@ -396,6 +396,17 @@ def test_a_barrier_wholly_outside_the_domain_is_refused(barrier):
     assert len(scenario_from_dict(raw).problem.barriers) == 2
 
 
+def test_a_half_plane_far_from_the_domain_is_refused_and_one_on_its_edge_kept():
+    """x1 > 1000 in a [-10, 10] domain blocks nothing: refused (it was accepted, its
+    clipped polygon being empty); x1 >= 10, on the domain's edge, is kept."""
+    raw = copy.deepcopy(BASE_SCENARIO)
+    raw["barrier"].append({"kind": "halfplanes", "a": [[1.0, 0.0]], "b": [1000.0]})
+    with pytest.raises(ScenarioError, match=r"^barrier\[1\]: the zone lies wholly outside"):
+        scenario_from_dict(raw)
+    raw["barrier"][-1]["b"] = [10.0]
+    assert len(scenario_from_dict(raw).problem.barriers) == 2
+
+
 def test_beyond_the_paper_example_plans_and_flies():
     """examples/beyond/corridor.toml: polygon + circle, expression wind, disk, fuel."""
     from windgraph.planner import fly, plan_fleet

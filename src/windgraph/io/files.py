@@ -15,6 +15,7 @@ destroy the scenario.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import json
@@ -218,15 +219,23 @@ def write_set_into_folder(directory: str | os.PathLike, contents: Mapping[str, b
     blob = (json.dumps({"generator": "windgraph", "files": dict(sorted(record.items()))},
                        indent=2) + "\n").encode()
     pending: list[tuple[str, Path]] = []  # (temporary file, its target)
+    created = [p for p in (d, *d.parents) if not p.exists()]  # folders this makes
     try:
         for name, data in [*contents.items(), (manifest, blob)]:
             try:
                 pending.append((_temporary_beside(d / name, functools.partial(
                     _write_bytes, data=data)), d / name))
             except OSError as exc:
+                for tmp, _ in pending:
+                    Path(tmp).unlink(missing_ok=True)
+                for folder in created:  # innermost first; only if still empty
+                    with contextlib.suppress(OSError):
+                        folder.rmdir()
                 raise WindgraphError(
                     f"{option}: writing {name!r} into {os.fspath(d)!r} failed "
-                    f"({exc.strerror or exc}); nothing in the folder was changed") from None
+                    f"({exc.strerror or exc}); "
+                    + ("nothing was written" if created else
+                       "nothing in the folder was changed")) from None
         check_output_folder(d, list(contents), option=option, manifest=manifest)  # again:
         for tmp, target in pending:  # files may have appeared meanwhile
             os.replace(tmp, target)

@@ -55,23 +55,27 @@ def _geometries(doc, key: str) -> list[tuple[int, dict]]:
     return [(0, doc)]
 
 
-def _check_crs_member(doc, key: str) -> None:
-    """Refuse a legacy (pre-RFC 7946) ``crs`` member naming anything but WGS 84 lon/lat."""
+def _positions_in_scenario_crs(doc, frame: GeoFrame, key: str) -> bool:
+    """Whether the file's positions are in the scenario's CRS rather than WGS 84
+    longitude/latitude: a legacy (pre-RFC 7946) ``crs`` member naming the scenario's CRS
+    says so; one naming WGS 84 lon/lat, or none, says lon/lat; any other is refused."""
     member = doc.get("crs") if isinstance(doc, dict) else None
     if member is None:
-        return
+        return False
     props = member.get("properties") if isinstance(member, dict) else None
     name = props.get("name") if isinstance(props, dict) else None
     pyproj = require("pyproj", "a GeoJSON 'crs' member")
     try:
-        ok = isinstance(name, str) and pyproj.CRS.from_user_input(name).equals(
-            "OGC:CRS84", ignore_axis_order=True)
+        named = pyproj.CRS.from_user_input(name) if isinstance(name, str) else None
     except pyproj.exceptions.CRSError:
-        ok = False
-    if not ok:
-        raise ScenarioError(key, f"the file's 'crs' member names {name!r}; GeoJSON zones "
-                                 "must be WGS 84 longitude/latitude (RFC 7946): reproject "
-                                 "the file (e.g. ogr2ogr -t_srs EPSG:4326)")
+        named = None
+    if named is not None and named.equals("OGC:CRS84", ignore_axis_order=True):
+        return False
+    if named is not None and named.equals(frame.crs, ignore_axis_order=True):
+        return True
+    raise ScenarioError(key, f"the file's 'crs' member names {name!r}, neither WGS 84 "
+                             f"longitude/latitude (RFC 7946) nor the scenario's {frame.crs}: "
+                             "reproject the file (e.g. ogr2ogr -t_srs EPSG:4326)")
 
 
 def _check_lonlat(ring: NDArray[np.float64], key: str, feature: int) -> None:
@@ -82,7 +86,12 @@ def _check_lonlat(ring: NDArray[np.float64], key: str, feature: int) -> None:
         raise ScenarioError(key, f"feature {feature}: position {ring[bad][0].tolist()} is not "
                                  "[longitude, latitude] in degrees (GeoJSON is WGS 84 "
                                  "longitude/latitude, RFC 7946, whatever the scenario's CRS)")
-    jumps = np.flatnonzero(np.abs(np.diff(ring[:, 0])) > 180.0)
+    # a step of more than 180 degrees of longitude crosses the antimeridian, unless it
+    # runs along a pole (one point: Antarctica's outline goes from (180, -90) to
+    # (-180, -90), the bottom edge of its polygon in longitude/latitude)
+    head, tail = ring[:-1], ring[1:]
+    at_pole = (np.abs(head[:, 1]) == 90.0) & (tail[:, 1] == head[:, 1])
+    jumps = np.flatnonzero((np.abs(tail[:, 0] - head[:, 0]) > 180.0) & ~at_pole)
     if jumps.size:
         a, b = ring[jumps[0]], ring[jumps[0] + 1]
         raise ScenarioError(key, f"feature {feature}: the zone crosses the antimeridian "
@@ -92,7 +101,7 @@ def _check_lonlat(ring: NDArray[np.float64], key: str, feature: int) -> None:
 
 
 def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
-               key: str) -> list[Polygon]:
+               key: str, margin: float = 0.0) -> list[Polygon]:
     """The no-fly zones of a GeoJSON file as barriers in the metric frame.
 
     Parameters
@@ -106,6 +115,15 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
         The domain in scenario coordinates (sets the densification step).
     key : str
         The scenario key for error messages (``barrier[0].file``).
+    margin : float
+        Metres (``[mission] clearance``): a zone whose bounding box stays farther than
+        this from the domain's cannot block it and is skipped before it is densified and
+        projected (a file of the world's zones, Antarctica's among them, is read fast).
+
+    Returns
+    -------
+    list of Polygon
+        Empty when every zone of the file was skipped so.
     """
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
@@ -115,13 +133,16 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ScenarioError(key, f"cannot read GeoJSON file {os.fspath(path)!r}: "
                                  f"{exc}") from None
-    _check_crs_member(doc, key)
+    # with a CRS, positions are WGS 84 lon/lat (or, a legacy crs member says, its own)
+    lonlat = frame is not None and not _positions_in_scenario_crs(doc, frame, key)
     box = np.asarray(bounds, dtype=float)
-    if frame is not None and not frame.geographic:  # the domain's extent in degrees
+    if lonlat and frame is not None and not frame.geographic:  # the extent in degrees
         corners = frame.to_lonlat(np.stack(np.meshgrid(*box), axis=-1).reshape(-1, 2))
         box = np.stack([corners.min(axis=0), corners.max(axis=0)], axis=-1)
     step = DENSIFY_FRACTION * float(np.max(box[:, 1] - box[:, 0]))
+    near = _near_box(_domain_box(frame, bounds, lonlat), margin, lonlat)
     zones: list[Polygon] = []
+    far = 0
     for i, geom in _geometries(doc, key):
         kind = geom.get("type")
         if kind not in ZONE_TYPES:
@@ -136,18 +157,56 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
             if not part.is_valid:  # checked before densifying, which may mend it
                 raise ScenarioError(key, f"feature {i}: vertices do not form a simple polygon "
                                          f"({shapely.is_valid_reason(part)})")
-            if frame is not None:
+            if lonlat:
                 for ring in (part.exterior, *part.interiors):
                     _check_lonlat(np.asarray(ring.coords)[:, :2], key, i)
+            if not part.intersects(near):
+                far += 1
+                continue
             dense = shapely.segmentize(part, step)
             rings = [np.asarray(dense.exterior.coords)[:-1, :2]]
             rings += [np.asarray(h.coords)[:-1, :2] for h in dense.interiors]
             if frame is not None:
-                rings = [frame.from_lonlat(r) for r in rings]
+                rings = [frame.from_lonlat(r) if lonlat else frame.to_metric(r)
+                         for r in rings]
             try:
                 zones.append(Polygon.create(rings[0], tuple(rings[1:])))
             except WindgraphError as exc:
                 raise ScenarioError(key, f"feature {i}: {exc}") from None
-    if not zones:
+    if not zones and not far:
         raise ScenarioError(key, f"{os.fspath(path)!r} has no Polygon or MultiPolygon feature")
     return zones
+
+
+def _domain_box(frame: GeoFrame | None, bounds: NDArray[np.float64], lonlat: bool
+                ) -> NDArray[np.float64]:
+    """The box (2, 2) holding the metric domain (the projected bounding box of the
+    scenario's ``bounds``) in the file's coordinates: degrees when ``lonlat`` (its edges
+    sampled), else the scenario's."""
+    b = np.asarray(bounds, dtype=float)
+    if not lonlat or frame is None:
+        return b
+    metric = frame.metric_bounds(b) if frame.geographic else b
+    t = np.linspace(0.0, 1.0, 9)[:, None]
+    lo, hi = metric[:, 0], metric[:, 1]
+    edges = np.concatenate([lo + t * (hi - lo) * [1, 0], lo + t * (hi - lo) * [0, 1],
+                            hi - t * (hi - lo) * [1, 0], hi - t * (hi - lo) * [0, 1]])
+    ll = frame.to_lonlat(edges)
+    if frame.geographic:
+        ll = np.concatenate([ll, np.stack(np.meshgrid(*b), axis=-1).reshape(-1, 2)])
+    return np.stack([ll.min(axis=0), ll.max(axis=0)], axis=-1)
+
+
+def _near_box(box: NDArray[np.float64], margin: float, lonlat: bool):
+    """The box (2, 2) grown by ``margin`` metres (in degrees when ``lonlat``, generously:
+    a degree of longitude is taken as short as at the box's poleward edge) and by 1 % of
+    its extent, as a shapely rectangle: zones that do not meet it cannot block the
+    domain."""
+    pad = np.full(2, float(margin))
+    if lonlat:
+        metres_per_degree = 111_320.0
+        widest = np.cos(np.deg2rad(min(float(np.max(np.abs(box[1]))), 89.0)))
+        pad = pad / metres_per_degree / np.array([widest, 1.0])
+    pad = pad + 0.01 * float(np.max(box[:, 1] - box[:, 0]))
+    return shapely.box(box[0, 0] - pad[0], box[1, 0] - pad[1],
+                       box[0, 1] + pad[0], box[1, 1] + pad[1])

@@ -21,7 +21,10 @@ and their timing: each waypoint's ``hold`` is the scheduled wait there (the firs
 the departure delay), and a ``MAV_CMD_DO_CHANGE_SPEED`` item (command 178, frame 2,
 ``params = [1, ground speed, -1, 0, 0, 0, 0]``) before each leg sets its scheduled
 ground speed, so that an autopilot flying the files keeps the schedule the separation
-was planned on; ``paths.geojson`` records the holds and speeds too.
+was planned on; ``paths.geojson`` records the holds and speeds too. The speed item
+follows the waypoint its leg leaves (run on reaching it, as PX4 runs a mission);
+autopilots differ in when they run DO items, and fixed-wing ones ignore holds (see
+docs/scenario.md).
 
 **Waypoints.** The planned path is the roadmap's node chain from the start to the target
 (``[start, v_a, v_P[a,b], ..., v_b, target]``). It is thinned to the fewest points whose
@@ -79,7 +82,7 @@ MAV_FRAME_MISSION = 2
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 #: ``MAV_CMD_DO_CHANGE_SPEED`` param 1: the speed is a ground speed.
 SPEED_TYPE_GROUND = 1
-#: Acceptance radius (m) of the waypoints near no-fly zones kept with no clearance.
+#: The smallest acceptance radius (m) of the waypoints (one an autopilot can reach).
 ACCEPTANCE_FLOOR = 1.0
 #: Decimals of the exported holds (s) and ground speeds (m/s).
 TIME_DIGITS = 3
@@ -308,9 +311,7 @@ def _zones_lonlat(scenario) -> tuple[list[list[list[float]]], list[tuple[list[fl
         shape = barrier.as_polygon(b)
         if not isinstance(barrier, Polygon):
             shape = shape.intersection(box)
-        for part in getattr(shape, "geoms", [shape]):
-            if part.is_empty:
-                continue
+        for part in polygon_parts(shape):
             # an autopilot reads a fence's edges as straight in lat/lon: the zone's, straight
             # in the metric frame (a polygon barrier's), are densified there; simplified in
             # lat/lon, a GeoJSON zone's own vertices come back (densified along lat/lon when
@@ -324,6 +325,13 @@ def _zones_lonlat(scenario) -> tuple[list[list[list[float]]], list[tuple[list[fl
                 ring = np.asarray(piece.exterior.coords)
                 polygons.append([[_deg(la), _deg(lo)] for lo, la in ring[:-1]])
     return polygons, circles
+
+
+def polygon_parts(shape) -> list:
+    """The polygons of a shapely geometry (a zone clipped to the domain): a zone that only
+    touches the domain's edge clips to a line or a point, which blocks nothing."""
+    return [part for part in getattr(shape, "geoms", [shape])
+            if part.geom_type == "Polygon" and not part.is_empty]
 
 
 def hole_free_parts(polygon) -> list:
@@ -361,14 +369,15 @@ def acceptance_radius(scenario: Scenario) -> float:
 
     An autopilot that counts a waypoint reached within this radius and turns for the next
     one cuts the corner by at most the radius (``R |sin(turn)|``); the planned path keeps
-    the clearance from the zones, so the cut stays out of them. Without a clearance (the
-    path may touch a zone) it is :data:`ACCEPTANCE_FLOOR`.
+    the clearance from the zones, so the cut stays out of them. It is never below
+    :data:`ACCEPTANCE_FLOOR` (an autopilot needs a radius it can reach), so a clearance
+    under that (or none: the path may touch a zone) does not keep a cut corner out.
     """
     mesh = float(scenario.problem.grid.mesh_size)
     if not scenario.no_fly_zones:
         return mesh
     clearance = 0.0 if scenario.mission is None else float(scenario.mission.clearance)
-    return min(mesh, clearance if clearance > 0 else ACCEPTANCE_FLOOR)
+    return min(mesh, max(clearance, ACCEPTANCE_FLOOR))
 
 
 def _deg(x: float) -> float:
@@ -521,17 +530,18 @@ class MissionMap:
         if geographic:
             east, north = frame.unit_vectors(lattice)
             w = np.stack([np.sum(w * east, -1), np.sum(w * north, -1)], axis=-1)
-        def outlines(barriers) -> list[NDArray[np.float64]]:
+        def outlines(barriers, filled: bool) -> list[NDArray[np.float64]]:
+            """Rings to fill (pieces without holes: a hole is not filled) or to draw."""
             out = []
             for barrier in barriers:
-                shape = barrier.as_polygon(b)
-                for part in getattr(shape, "geoms", [shape]):
-                    for piece in hole_free_parts(part):  # a hole is not filled
-                        out.append(to(np.asarray(piece.exterior.coords)))
+                for part in polygon_parts(barrier.as_polygon(b)):
+                    rings = ([piece.exterior for piece in hole_free_parts(part)] if filled
+                             else [part.exterior, *part.interiors])
+                    out += [to(np.asarray(ring.coords)) for ring in rings]
             return out
 
-        zones = outlines(scenario.no_fly_zones)
-        margins = [] if scenario.zones is None else outlines(problem.barriers)
+        zones = outlines(scenario.no_fly_zones, filled=True)
+        margins = [] if scenario.zones is None else outlines(problem.barriers, filled=False)
         fleet = scenario.require_fleet()
         a = {p.uav: p.target_index for p in paths}
         return cls(lattice, w, [to(p.waypoints) for p in paths], zones, to(fleet.starts),

@@ -201,9 +201,9 @@ def _domain(raw: Mapping) -> tuple[NDArray[np.float64], GeoFrame | None]:
     if (bounds[0, 1] < bounds[0, 0] and isinstance(domain.get("crs"), str)
             and is_geographic(domain["crs"])):
         raise ScenarioError("domain.bounds", f"longitude {bounds[0, 0]:g} to "
-                                             f"{bounds[0, 1]:g} crosses the antimeridian: a "
-                                             "domain crossing the antimeridian is not "
-                                             "supported")
+                                             f"{bounds[0, 1]:g}: min > max (swapped?); read "
+                                             "as a domain across the antimeridian, it is not "
+                                             "supported either")
     if not np.all(bounds[:, 1] > bounds[:, 0]):
         raise ScenarioError("domain.bounds", f"each axis needs min < max (empty domain), got "
                                              f"{bounds.tolist()}")
@@ -301,6 +301,15 @@ def _cost(raw: Mapping):
     return TimeCost() if kind == "time" else FuelCost()
 
 
+def _wholly_outside(barrier, domain: NDArray[np.float64], box, margin: float) -> bool:
+    """Whether ``barrier`` stays farther than ``margin`` from the metric ``domain`` (2, 2)
+    (``box``, its shapely rectangle): clipped to the domain grown by the margin, it is
+    empty (a half-plane set far away), or farther than the margin from it."""
+    grown = np.asarray(domain, dtype=float) + np.array([-1.0, 1.0]) * (margin + 1.0)
+    shape = barrier.as_polygon(grown)
+    return bool(shape.is_empty or shapely.distance(shape, box) > margin)
+
+
 def _barriers(raw: Mapping, base_dir: Path, frame: GeoFrame | None,
               bounds: NDArray[np.float64], domain: NDArray[np.float64],
               margin: float = 0.0) -> tuple:
@@ -332,7 +341,8 @@ def _barriers(raw: Mapping, base_dir: Path, frame: GeoFrame | None,
                 raise ScenarioError(f"{key}.file", f"expected a file name, got {t['file']!r}")
             from .geojson import read_zones
 
-            out.extend(read_zones(base_dir / t["file"], frame, bounds, f"{key}.file"))
+            out.extend(read_zones(base_dir / t["file"], frame, bounds, f"{key}.file",
+                                  margin))
         elif kind == "halfplanes":
             _check_keys(t, key, ("kind", "a", "b"))
             if frame is not None and frame.geographic:
@@ -353,7 +363,7 @@ def _barriers(raw: Mapping, base_dir: Path, frame: GeoFrame | None,
             c = metric(_array(t["center"], f"{key}.center", (2,)))
             r = _number(t["radius"], f"{key}.radius", positive=True)
             out.append(Circle(tuple(c.tolist()), r))
-        if all(shapely.distance(b.as_polygon(domain), box) > margin for b in out[first:]):
+        if all(_wholly_outside(b, domain, box, margin) for b in out[first:]):
             what = (f"no zone of {t['file']!r} meets" if kind == "geojson"
                     else "the zone lies wholly outside")
             hint = ("" if frame is None else " (longitude/latitude swapped?)"

@@ -9,9 +9,10 @@ A file holds two wind components on a grid of nodes: variables named by the scen
 
 A ``time`` dimension picks the time nearest to ``[wind] time`` (ISO 8601; one with a UTC
 offset is converted to UTC, one without is the file's, CF files are UTC), which must lie
-within the file's times or beyond them by at most the file's step there (a file of one
-time: that time); any other extra dimension must have length 1. Coordinates may run either
-way (a decreasing latitude is reversed) but must be strictly monotonic. A ``units``
+within the file's times (in either order) or beyond them by at most the file's step there
+(a file of one time: within :data:`SINGLE_TIME_WINDOW` of it); any other extra dimension
+must have length 1. Coordinates may run either way (a decreasing latitude is reversed)
+but must be strictly monotonic. A ``units``
 attribute on a component must be one of :data:`SPEED_UNITS` (knots and km/h are converted
 to m/s); on ``x``/``y``, metres or kilometres. A ``.npz`` file holds arrays ``x``, ``y``
 (or ``longitude``, ``latitude``) and the components with shape ``(len(y), len(x))``, the
@@ -122,6 +123,11 @@ def _axes_of(var, key: str, name: str) -> tuple[str, str, bool]:
                              "x and y (metres) or longitude and latitude (degrees)")
 
 
+#: A file of one time stands for this long either side of it (weather analyses are
+#: hourly); a ``[wind] time`` farther away is refused.
+SINGLE_TIME_WINDOW = np.timedelta64(1, "h")
+
+
 def _select_time(var, time: str | None, key: str, name: str):
     if "time" not in var.dims:
         if time is not None:
@@ -137,23 +143,27 @@ def _select_time(var, time: str | None, key: str, name: str):
     if not np.issubdtype(times.dtype, np.datetime64):
         raise ScenarioError(f"{key}.time", f"the time axis of {name!r} is not a date "
                                            f"({times.dtype})")
-    # within the file's times, or beyond its first or last by at most the step there
-    before = times[1] - times[0] if len(times) > 1 else np.timedelta64(0)
-    after = times[-1] - times[-2] if len(times) > 1 else np.timedelta64(0)
-    if wanted < times[0] - before or wanted > times[-1] + after:
-        span = (_iso(times[0]) if len(times) == 1 else
-                f"{_iso(times[0])} to {_iso(times[-1])}")
-        step = before if wanted < times[0] else after
-        by = ("" if len(times) == 1 else
-              f" by more than its time step ({step / np.timedelta64(1, 's'):g} s)")
+    # within the file's times (in either order), or beyond the first or last by at most
+    # the step there; a file of one time stands for SINGLE_TIME_WINDOW either side of it
+    ordered = np.sort(times)
+    before = ordered[1] - ordered[0] if len(times) > 1 else SINGLE_TIME_WINDOW
+    after = ordered[-1] - ordered[-2] if len(times) > 1 else before
+    if wanted < ordered[0] - before or wanted > ordered[-1] + after:
+        span = (_iso(ordered[0]) if len(times) == 1 else
+                f"{_iso(ordered[0])} to {_iso(ordered[-1])}")
+        step = before if wanted < ordered[0] else after
+        what = "its time step" if len(times) > 1 else "the window of a file of one time"
         raise ScenarioError(f"{key}.time", f"{time!r} is outside the times of {name!r} "
-                                           f"({span}){by}")
+                                           f"({span}) by more than {what} "
+                                           f"({step / np.timedelta64(1, 's'):g} s)")
     k = int(np.argmin(np.abs(times - wanted)))
     return var.isel(time=k), times[k]
 
 
 def _iso(t) -> str:
-    return str(np.datetime_as_string(t, unit="s"))
+    """A file time in ISO 8601, to the second, or finer where it has a fraction."""
+    return str(np.datetime_as_string(t, unit="s" if t == t.astype("datetime64[s]")
+                                     else "auto"))
 
 
 def _parse_time(time: str, key: str) -> np.datetime64:
@@ -161,8 +171,11 @@ def _parse_time(time: str, key: str) -> np.datetime64:
     try:
         when = datetime.datetime.fromisoformat(time)
     except ValueError:
-        raise ScenarioError(key, f"cannot read {time!r} as a date and time "
-                                 "(ISO 8601, e.g. 2026-12-15T12:00)") from None
+        try:  # the reduced forms numpy reads, e.g. a month, "2026-12"
+            return np.datetime64(time)
+        except ValueError:
+            raise ScenarioError(key, f"cannot read {time!r} as a date and time "
+                                     "(ISO 8601, e.g. 2026-12-15T12:00)") from None
     if when.tzinfo is not None:
         when = when.astimezone(datetime.UTC).replace(tzinfo=None)
     return np.datetime64(when)
