@@ -524,3 +524,53 @@ def test_a_polar_ring_along_the_pole_is_not_an_antimeridian_crossing(tmp_path):
     sc = scenario_from_dict(raw, base_dir=tmp_path)
     assert sc.problem.blocked(sc.frame.to_metric([lon, lat]))
     assert not sc.problem.blocked(sc.frame.to_metric([lon + 0.005, lat]))
+
+
+@pytest.mark.parametrize("bounds,ring", [
+    # across the antimeridian from the domain, 600 m away
+    ([[-179.99, -179.9], [60.0, 60.05]],
+     [[179.995, 60.01], [179.999, 60.01], [179.999, 60.04], [179.995, 60.04]]),
+    # across the north pole, 1.7 km away
+    ([[0.0, 10.0], [89.8, 89.99]],
+     [[175.0, 89.995], [179.0, 89.995], [179.0, 89.998], [175.0, 89.998]]),
+    # 4990 m south of an equatorial domain (a degree of latitude is 110.6 km there)
+    ([[10.0, 10.01], [0.0, 0.01]],
+     [[10.0, -0.0452], [10.01, -0.0452], [10.01, -0.0460], [10.0, -0.0460]]),
+])
+def test_a_zone_near_the_domain_is_never_skipped(tmp_path, bounds, ring):
+    """A GeoJSON zone within [mission] clearance of the domain blocks what the same ring
+    as a polygon barrier blocks (never skipped as far: across the antimeridian, across a
+    pole, or where a degree of latitude is shortest)."""
+    (tmp_path / "z.geojson").write_text(json.dumps(
+        {"type": "Polygon", "coordinates": [[*ring, ring[0]]]}))
+    span = max(b[1] - b[0] for b in bounds)
+    raw = {"domain": {"crs": "EPSG:4326", "bounds": bounds},
+           "grid": {"nodes": [21, 21], "radius": 3000.0 * span / 0.01},
+           "wind": {"kind": "uniform", "velocity": [0.0, 0.0]},
+           "control": {"kind": "disk", "speed": 12.0}, "cost": {"kind": "time"},
+           "mission": {"altitude": 50.0, "clearance": 5000.0},
+           "barrier": [{"kind": "geojson", "file": "z.geojson"}]}
+    gj = scenario_from_dict(raw, base_dir=tmp_path)
+    raw["barrier"] = [{"kind": "polygon", "vertices": ring}]
+    poly = scenario_from_dict(raw, base_dir=tmp_path)
+    nodes = gj.problem.grid.coordinates()
+    blocked = gj.problem.blocked(nodes)
+    assert blocked.any()
+    np.testing.assert_array_equal(blocked, poly.problem.blocked(nodes))
+
+
+def test_a_crs_member_naming_the_scenarios_geographic_crs_is_still_checked(tmp_path):
+    """A file in the scenario's own geographic CRS (EPSG:4269) is still degrees: a ring
+    across the antimeridian is refused as in EPSG:4326 (it blocked the wrong half)."""
+    doc = {"type": "Polygon",
+           "coordinates": [[[179.0, 60.0], [-179.0, 60.0], [-179.0, 60.5], [179.0, 60.5],
+                            [179.0, 60.0]]],
+           "crs": {"type": "name", "properties": {"name": "EPSG:4269"}}}
+    (tmp_path / "z.geojson").write_text(json.dumps(doc))
+    raw = {"domain": {"crs": "EPSG:4269", "bounds": [[178.5, 179.9], [60.0, 60.5]]},
+           "grid": {"nodes": [11, 11], "radius": 20000.0},
+           "wind": {"kind": "uniform", "velocity": [0.0, 0.0]},
+           "control": {"kind": "disk", "speed": 12.0}, "cost": {"kind": "time"},
+           "barrier": [{"kind": "geojson", "file": "z.geojson"}]}
+    with pytest.raises(ScenarioError, match="crosses the antimeridian"):
+        scenario_from_dict(raw, base_dir=tmp_path)

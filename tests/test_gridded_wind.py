@@ -266,6 +266,24 @@ def test_npz_file_time_selection_units_and_variable_names(tmp_path, capsys):
                                             r"times of 'u10' \(2026-12-15T12:00:00\) by more "
                                             r"than the window of a file of one time \(3600 s\)$"):
         load_scenario(path)
+    # no time ("", NaT) is a parse error, not the file's first time
+    for asked in ("", "NaT", "now"):
+        path.write_text(text.replace('"2026-12-15T12:10"', f'"{asked}"'))
+        with pytest.raises(ScenarioError, match=r"^wind.time: cannot read"):
+            load_scenario(path)
+    # an axis with a missing or a repeated time is refused, naming it
+    bad = timed.copy()
+    bad["time"] = np.array(["2026-12-15T11:00", "NaT", "2026-12-15T13:00"],
+                           dtype="datetime64[ns]")
+    bad.to_netcdf(tmp_path / "timed.nc")
+    path.write_text(text.replace("2026-12-15T12:10", "2026-12-15T11:05"))
+    with pytest.raises(ScenarioError, match=r"has a missing time \(NaT\) at index 1$"):
+        load_scenario(path)
+    bad["time"] = np.array(["2026-12-15T12:00", "2026-12-15T12:00", "2026-12-15T13:00"],
+                           dtype="datetime64[ns]")
+    bad.to_netcdf(tmp_path / "timed.nc")
+    with pytest.raises(ScenarioError, match=r"repeats 2026-12-15T12:00:00$"):
+        load_scenario(path)
     # a file time with a fraction of a second is shown with it
     one = timed.isel(time=[1])
     one["time"] = one.time + np.timedelta64(500, "ms")

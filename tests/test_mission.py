@@ -573,6 +573,12 @@ def test_the_acceptance_radius_keeps_the_corner_cuts_out_of_the_zones(tmp_path):
     (tmp_path / "m" / "mission.toml").write_text(text.replace("clearance = 0.0",
                                                               "clearance = 0.01"))
     assert acceptance_radius(load_scenario(tmp_path / "m" / "mission.toml")) == ACCEPTANCE_FLOOR
+    tiny = {"domain": {"bounds": [[0.0, 5.0], [0.0, 5.0]]}, "grid": {"spacing": 0.5,
+            "radius": 1.2}, "wind": {"kind": "uniform", "velocity": [0.0, 0.0]},
+            "control": {"kind": "disk", "speed": 2.0}, "cost": {"kind": "time"}}
+    from windgraph.io.scenario import scenario_from_dict
+
+    assert acceptance_radius(scenario_from_dict(tiny)) == ACCEPTANCE_FLOOR  # mesh 0.5 m
     swap = tmp_path / "swap.toml"
     swap.write_text(SWAP_TOML)  # no zones: the mesh size
     assert acceptance_radius(load_scenario(swap)) == pytest.approx(

@@ -1,10 +1,11 @@
 """No-fly zones from GeoJSON (``[[barrier]] kind = "geojson"``).
 
-Every ``Polygon`` and ``MultiPolygon`` feature of the file (a FeatureCollection, a single
-Feature, or a bare geometry) becomes one open barrier per polygon, holes included. In a
-scenario with a CRS (geographic or projected) the file's positions are WGS 84 longitude
-and latitude, as RFC 7946 says they always are, and are transformed into the scenario's
-frame (:meth:`~windgraph.io.geo.GeoFrame.from_lonlat`); a legacy ``crs`` member naming
+Every ``Polygon`` and ``MultiPolygon`` feature of the file (a FeatureCollection, a
+single Feature, or a bare geometry) becomes one open barrier per polygon, holes
+included. In a scenario with a CRS (geographic or projected) the file's positions are
+WGS 84 longitude and latitude, as RFC 7946 says they always are, and are transformed
+into the scenario's frame (:meth:`~windgraph.io.geo.GeoFrame.from_lonlat`); a legacy
+``crs`` member naming the scenario's own CRS means the positions are in it, one naming
 another CRS is refused. In a scenario without one they are used as they are. An edge of
 a GeoJSON polygon is straight in longitude/latitude (RFC 7946, section 3.1.1); it is
 densified there before the vertices are projected into the metric frame, so the barrier
@@ -28,6 +29,11 @@ from .optional import require
 
 #: Geometry types that make no-fly zones.
 ZONE_TYPES = ("Polygon", "MultiPolygon")
+#: Zones farther than ``[mission] clearance`` plus this many degrees from a domain in
+#: degrees are skipped (they cannot block it); and the fewest metres in a degree of
+#: latitude (at the equator), so the margin in degrees is never short.
+NEAR_PAD_DEGREES = 0.5
+METRES_PER_DEGREE_MIN = 110_574.0
 #: Densify polygon edges in scenario coordinates to this fraction of the domain's extent.
 DENSIFY_FRACTION = 1e-3
 
@@ -116,9 +122,9 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
     key : str
         The scenario key for error messages (``barrier[0].file``).
     margin : float
-        Metres (``[mission] clearance``): a zone whose bounding box stays farther than
-        this from the domain's cannot block it and is skipped before it is densified and
-        projected (a file of the world's zones, Antarctica's among them, is read fast).
+        Metres (``[mission] clearance``): a zone that stays farther than this (and more,
+        :func:`_near_region`) from the domain cannot block it and is skipped before it is
+        densified and projected (a file of the world's zones is read fast).
 
     Returns
     -------
@@ -135,12 +141,14 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
                                  f"{exc}") from None
     # with a CRS, positions are WGS 84 lon/lat (or, a legacy crs member says, its own)
     lonlat = frame is not None and not _positions_in_scenario_crs(doc, frame, key)
+    # in degrees: lon/lat, or the scenario's own geographic CRS
+    degrees = lonlat or (frame is not None and frame.geographic)
     box = np.asarray(bounds, dtype=float)
     if lonlat and frame is not None and not frame.geographic:  # the extent in degrees
         corners = frame.to_lonlat(np.stack(np.meshgrid(*box), axis=-1).reshape(-1, 2))
         box = np.stack([corners.min(axis=0), corners.max(axis=0)], axis=-1)
     step = DENSIFY_FRACTION * float(np.max(box[:, 1] - box[:, 0]))
-    near = _near_box(_domain_box(frame, bounds, lonlat), margin, lonlat)
+    near = _near_region(_domain_box(frame, bounds, degrees), margin, degrees)
     zones: list[Polygon] = []
     far = 0
     for i, geom in _geometries(doc, key):
@@ -157,7 +165,7 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
             if not part.is_valid:  # checked before densifying, which may mend it
                 raise ScenarioError(key, f"feature {i}: vertices do not form a simple polygon "
                                          f"({shapely.is_valid_reason(part)})")
-            if lonlat:
+            if degrees:
                 for ring in (part.exterior, *part.interiors):
                     _check_lonlat(np.asarray(ring.coords)[:, :2], key, i)
             if not part.intersects(near):
@@ -178,13 +186,13 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
     return zones
 
 
-def _domain_box(frame: GeoFrame | None, bounds: NDArray[np.float64], lonlat: bool
+def _domain_box(frame: GeoFrame | None, bounds: NDArray[np.float64], degrees: bool
                 ) -> NDArray[np.float64]:
     """The box (2, 2) holding the metric domain (the projected bounding box of the
-    scenario's ``bounds``) in the file's coordinates: degrees when ``lonlat`` (its edges
+    scenario's ``bounds``) in the file's coordinates: degrees when ``degrees`` (its edges
     sampled), else the scenario's."""
     b = np.asarray(bounds, dtype=float)
-    if not lonlat or frame is None:
+    if not degrees or frame is None:
         return b
     metric = frame.metric_bounds(b) if frame.geographic else b
     t = np.linspace(0.0, 1.0, 9)[:, None]
@@ -197,16 +205,27 @@ def _domain_box(frame: GeoFrame | None, bounds: NDArray[np.float64], lonlat: boo
     return np.stack([ll.min(axis=0), ll.max(axis=0)], axis=-1)
 
 
-def _near_box(box: NDArray[np.float64], margin: float, lonlat: bool):
-    """The box (2, 2) grown by ``margin`` metres (in degrees when ``lonlat``, generously:
-    a degree of longitude is taken as short as at the box's poleward edge) and by 1 % of
-    its extent, as a shapely rectangle: zones that do not meet it cannot block the
-    domain."""
-    pad = np.full(2, float(margin))
-    if lonlat:
-        metres_per_degree = 111_320.0
-        widest = np.cos(np.deg2rad(min(float(np.max(np.abs(box[1]))), 89.0)))
-        pad = pad / metres_per_degree / np.array([widest, 1.0])
-    pad = pad + 0.01 * float(np.max(box[:, 1] - box[:, 0]))
-    return shapely.box(box[0, 0] - pad[0], box[1, 0] - pad[1],
-                       box[0, 1] + pad[0], box[1, 1] + pad[1])
+def _near_region(box: NDArray[np.float64], margin: float, degrees: bool):
+    """Where a zone must reach to block the domain: the box (2, 2) grown by ``margin``
+    metres and more, as a shapely geometry; a zone that does not meet it is skipped.
+
+    In degrees the growth is generous: :data:`NEAR_PAD_DEGREES` of latitude beyond the
+    margin (at :data:`METRES_PER_DEGREE_MIN`), the same in longitude over the cosine of
+    the box's poleward latitude, every longitude once it comes within a degree of a
+    pole, and the box repeated 360 degrees east and west (a zone across the
+    antimeridian from the domain). Elsewhere, the margin plus 1 % of the box's extent.
+    """
+    if not degrees:
+        pad = float(margin) + 0.01 * float(np.max(box[:, 1] - box[:, 0]))
+        return shapely.box(box[0, 0] - pad, box[1, 0] - pad, box[0, 1] + pad,
+                           box[1, 1] + pad)
+    pad_lat = float(margin) / METRES_PER_DEGREE_MIN + NEAR_PAD_DEGREES
+    south, north = box[1, 0] - pad_lat, box[1, 1] + pad_lat
+    poleward = max(abs(south), abs(north))
+    if poleward >= 89.0:
+        west, east = -180.0, 180.0
+    else:
+        pad_lon = pad_lat / np.cos(np.deg2rad(poleward))
+        west, east = box[0, 0] - pad_lon, box[0, 1] + pad_lon
+    return shapely.union_all([shapely.box(west + shift, south, east + shift, north)
+                              for shift in (-360.0, 0.0, 360.0)])

@@ -375,9 +375,9 @@ def acceptance_radius(scenario: Scenario) -> float:
     """
     mesh = float(scenario.problem.grid.mesh_size)
     if not scenario.no_fly_zones:
-        return mesh
+        return max(mesh, ACCEPTANCE_FLOOR)
     clearance = 0.0 if scenario.mission is None else float(scenario.mission.clearance)
-    return min(mesh, max(clearance, ACCEPTANCE_FLOOR))
+    return max(min(mesh, clearance), ACCEPTANCE_FLOOR)
 
 
 def _deg(x: float) -> float:

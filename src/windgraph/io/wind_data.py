@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import datetime
 import os
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -145,7 +146,15 @@ def _select_time(var, time: str | None, key: str, name: str):
                                            f"({times.dtype})")
     # within the file's times (in either order), or beyond the first or last by at most
     # the step there; a file of one time stands for SINGLE_TIME_WINDOW either side of it
+    missing = np.flatnonzero(np.isnat(times))
+    if missing.size:
+        raise ScenarioError(f"{key}.time", f"the time axis of {name!r} has a missing time "
+                                           f"(NaT) at index {int(missing[0])}")
     ordered = np.sort(times)
+    repeated = np.flatnonzero(np.diff(ordered) == np.timedelta64(0))
+    if repeated.size:
+        raise ScenarioError(f"{key}.time", f"the time axis of {name!r} repeats "
+                                           f"{_iso(ordered[repeated[0]])}")
     before = ordered[1] - ordered[0] if len(times) > 1 else SINGLE_TIME_WINDOW
     after = ordered[-1] - ordered[-2] if len(times) > 1 else before
     if wanted < ordered[0] - before or wanted > ordered[-1] + after:
@@ -171,11 +180,10 @@ def _parse_time(time: str, key: str) -> np.datetime64:
     try:
         when = datetime.datetime.fromisoformat(time)
     except ValueError:
-        try:  # the reduced forms numpy reads, e.g. a month, "2026-12"
-            return np.datetime64(time)
-        except ValueError:
-            raise ScenarioError(key, f"cannot read {time!r} as a date and time "
-                                     "(ISO 8601, e.g. 2026-12-15T12:00)") from None
+        if re.fullmatch(r"\d{4}(-\d{2})?", time.strip()):  # a year or a month, "2026-12"
+            return np.datetime64(time.strip())
+        raise ScenarioError(key, f"cannot read {time!r} as a date and time "
+                                 "(ISO 8601, e.g. 2026-12-15T12:00)") from None
     if when.tzinfo is not None:
         when = when.astimezone(datetime.UTC).replace(tzinfo=None)
     return np.datetime64(when)
