@@ -43,6 +43,20 @@ def _is_plan(name):
     return name.startswith("uav-")
 
 
+def _fill_the_disk_at(name, monkeypatch):
+    """Make writing the temporary file of ``name`` fail as a full disk does."""
+    from windgraph.io import files
+
+    real = files._temporary_beside
+
+    def full_disk(path, write):
+        if path.name == name:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(path, write)
+
+    monkeypatch.setattr(files, "_temporary_beside", full_disk)
+
+
 def test_a_set_of_outputs_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
     """A failure while writing the third file of a set (a full disk) changes nothing: the
     earlier set's files and manifest stay as they were, no temporary file is left, and
@@ -53,13 +67,7 @@ def test_a_set_of_outputs_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
     write_set_into_folder(tmp_path, first, option="--export", retire=_is_plan)
     before = _folder(tmp_path)
     real = files._temporary_beside
-
-    def full_disk(path, write):
-        if path.name == "map.png":
-            raise OSError(errno.ENOSPC, "No space left on device")
-        return real(path, write)
-
-    monkeypatch.setattr(files, "_temporary_beside", full_disk)
+    _fill_the_disk_at("map.png", monkeypatch)
     second = {"uav-0.plan": b"plan 0'", "uav-1.plan": b"plan 1'", "map.png": b"map 2"}
     with pytest.raises(WindgraphError, match=r"writing 'map\.png' into .* failed \(No space "
                                              r"left on device\); nothing in the folder was "
@@ -77,16 +85,7 @@ def test_a_set_of_outputs_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
 def test_a_failed_set_into_a_new_folder_leaves_no_folder(tmp_path, monkeypatch):
     """Writing a set into a folder that does not exist yet: a failure removes the folders
     it made, so nothing is left (the error says nothing was written)."""
-    from windgraph.io import files
-
-    real = files._temporary_beside
-
-    def full_disk(path, write):
-        if path.name == "b.png":
-            raise OSError(errno.ENOSPC, "No space left on device")
-        return real(path, write)
-
-    monkeypatch.setattr(files, "_temporary_beside", full_disk)
+    _fill_the_disk_at("b.png", monkeypatch)
     out = tmp_path / "new" / "out"
     with pytest.raises(WindgraphError, match=r"failed \(No space left on device\); nothing "
                                              r"was written$"):
