@@ -4,6 +4,7 @@ no-fly zones, and the projected problem against the metric one."""
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -574,3 +575,23 @@ def test_a_crs_member_naming_the_scenarios_geographic_crs_is_still_checked(tmp_p
            "barrier": [{"kind": "geojson", "file": "z.geojson"}]}
     with pytest.raises(ScenarioError, match="crosses the antimeridian"):
         scenario_from_dict(raw, base_dir=tmp_path)
+
+
+def test_east_and_north_at_a_pole_are_the_limits_along_the_meridian():
+    """At lat = +-90 the directions are those just off the pole along the point's
+    meridian: finite unit vectors, east perpendicular to north (they were 0 / 0, NaN with
+    RuntimeWarnings, for a domain touching a pole)."""
+    from windgraph.io.geo import GeoFrame
+
+    frame = GeoFrame.create("EPSG:4326", [[0.0, 10.0], [89.8, 90.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        east, north = frame.unit_vectors(np.array([[5.0, 90.0], [5.0, 89.99999]]))
+    np.testing.assert_allclose(np.linalg.norm(east, axis=-1), 1.0)
+    np.testing.assert_allclose(np.linalg.norm(north, axis=-1), 1.0)
+    assert abs(float(east[0] @ north[0])) < 1e-6
+    np.testing.assert_allclose(east[0], east[1], atol=1e-4)
+    np.testing.assert_allclose(north[0], north[1], atol=1e-4)
+    south = GeoFrame.create("EPSG:4326", [[0.0, 10.0], [-90.0, -89.8]])
+    east, north = south.unit_vectors(np.array([[5.0, -90.0]]))
+    assert np.all(np.isfinite(east)) and np.all(np.isfinite(north))

@@ -215,11 +215,15 @@ class GeoFrame:
         """Metric directions of local east and north at geographic points (..., 2).
 
         Returns ``(east, north)``, each of shape (..., 2), unit vectors in the metric
-        frame (finite differences of the projection over 1e-6 degrees); used to turn
+        frame (finite differences of the projection over 1e-6 degrees, taken 1e-5 degrees
+        off a pole, where east is the limit along the point's meridian); used to turn
         (eastward, northward) wind components into the frame's (x1, x2) components.
         """
-        q = np.asarray(lonlat, dtype=float)
+        q = np.array(lonlat, dtype=float)
         eps = 1e-6
+        # at a pole east is the limit along its meridian: the differences are taken just
+        # off it (a step past 90 degrees, or along a parallel of zero length, is undefined)
+        q[..., 1] = np.clip(q[..., 1], -90.0 + 10 * eps, 90.0 - 10 * eps)
         here = self.to_metric(q)
         east = self.to_metric(q + np.array([eps, 0.0])) - here
         north = self.to_metric(q + np.array([0.0, eps])) - here
