@@ -595,3 +595,17 @@ def test_east_and_north_at_a_pole_are_the_limits_along_the_meridian():
     south = GeoFrame.create("EPSG:4326", [[0.0, 10.0], [-90.0, -89.8]])
     east, north = south.unit_vectors(np.array([[5.0, -90.0]]))
     assert np.all(np.isfinite(east)) and np.all(np.isfinite(north))
+
+
+def test_a_crs_member_of_another_form_is_refused_saying_so(tmp_path):
+    """A 'link' crs member (no properties.name) is refused saying it names no CRS (the
+    message said it named None)."""
+    lon, lat = ZURICH
+    ring = [[lon - 0.002, lat - 0.001], [lon + 0.002, lat - 0.001], [lon + 0.002, lat + 0.001],
+            [lon - 0.002, lat - 0.001]]
+    doc = {"type": "Polygon", "coordinates": [ring],
+           "crs": {"type": "link", "properties": {"href": "http://example.com/crs"}}}
+    with pytest.raises(ScenarioError, match=r"the file's 'crs' member names no CRS \(a 'name' "
+                                            r"member with properties.name is expected\), "
+                                            r"neither WGS 84"):
+        scenario_from_dict(utm_zones_scenario(tmp_path, doc), base_dir=tmp_path)

@@ -79,7 +79,9 @@ def _positions_in_scenario_crs(doc, frame: GeoFrame, key: str) -> bool:
         return False
     if named is not None and named.equals(frame.crs, ignore_axis_order=True):
         return True
-    raise ScenarioError(key, f"the file's 'crs' member names {name!r}, neither WGS 84 "
+    names = (f"names {name!r}" if isinstance(name, str) else
+             "names no CRS (a 'name' member with properties.name is expected)")
+    raise ScenarioError(key, f"the file's 'crs' member {names}, neither WGS 84 "
                              f"longitude/latitude (RFC 7946) nor the scenario's {frame.crs}: "
                              "reproject the file (e.g. ogr2ogr -t_srs EPSG:4326)")
 
