@@ -609,3 +609,23 @@ def test_a_crs_member_of_another_form_is_refused_saying_so(tmp_path):
                                             r"member with properties.name is expected\), "
                                             r"neither WGS 84"):
         scenario_from_dict(utm_zones_scenario(tmp_path, doc), base_dir=tmp_path)
+
+
+def test_a_zone_reaching_a_pole_near_the_domain_is_kept_where_it_can_block(tmp_path):
+    """Antarctica's outline (along the south pole) off whose coast the domain lies: its
+    pole vertices meet in one point of the metric frame, so the whole zone cannot be
+    projected (it was refused as not a simple polygon); its part near the domain is the
+    barrier, and it blocks the shore side only."""
+    lons = np.linspace(180.0, -180.0, 361)
+    coast = [[float(x), -70.0 + 0.5 * np.sin(np.deg2rad(3 * x))] for x in lons]
+    ring = [*coast, [-180.0, -90.0], [180.0, -90.0], coast[0]]
+    (tmp_path / "z.geojson").write_text(json.dumps({"type": "Polygon", "coordinates": [ring]}))
+    raw = {"domain": {"crs": "EPSG:4326", "bounds": [[166.0, 167.0], [-69.9, -69.4]]},
+           "grid": {"spacing": 2000.0, "radius": 5000.0},
+           "wind": {"kind": "uniform", "velocity": [0.0, 0.0]},
+           "control": {"kind": "disk", "speed": 15.0}, "cost": {"kind": "time"},
+           "barrier": [{"kind": "geojson", "file": "z.geojson"}]}
+    sc = scenario_from_dict(raw, base_dir=tmp_path)
+    shore = -70.0 + 0.5 * np.sin(np.deg2rad(3 * 166.5))  # -69.675
+    assert sc.problem.blocked(sc.frame.to_metric([166.5, shore - 0.1]))
+    assert not sc.problem.blocked(sc.frame.to_metric([166.5, shore + 0.1]))

@@ -173,16 +173,29 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
             if not part.intersects(near):
                 far += 1
                 continue
-            dense = shapely.segmentize(part, step)
-            rings = [np.asarray(dense.exterior.coords)[:-1, :2]]
-            rings += [np.asarray(h.coords)[:-1, :2] for h in dense.interiors]
-            if frame is not None:
-                rings = [frame.from_lonlat(r) if lonlat else frame.to_metric(r)
-                         for r in rings]
+
+            def barrier(piece) -> Polygon:
+                dense = shapely.segmentize(piece, step)
+                rings = [np.asarray(dense.exterior.coords)[:-1, :2]]
+                rings += [np.asarray(h.coords)[:-1, :2] for h in dense.interiors]
+                if frame is not None:
+                    rings = [frame.from_lonlat(r) if lonlat else frame.to_metric(r)
+                             for r in rings]
+                return Polygon.create(rings[0], tuple(rings[1:]))
+
             try:
-                zones.append(Polygon.create(rings[0], tuple(rings[1:])))
+                zones.append(barrier(part))
             except WindgraphError as exc:
-                raise ScenarioError(key, f"feature {i}: {exc}") from None
+                # a zone too large for the frame (one reaching a pole, whose vertices there
+                # meet in one point; a continent in a UTM zone's CRS) is kept where it can
+                # block the domain: its part in the near region
+                pieces = [p for p in getattr(part.intersection(near), "geoms",
+                                             [part.intersection(near)])
+                          if p.geom_type == "Polygon" and not p.is_empty]
+                try:
+                    zones.extend(barrier(p) for p in pieces)
+                except WindgraphError:
+                    raise ScenarioError(key, f"feature {i}: {exc}") from None
     if not zones and not far:
         raise ScenarioError(key, f"{os.fspath(path)!r} has no Polygon or MultiPolygon feature")
     return zones
