@@ -186,6 +186,8 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
             try:
                 zones.append(barrier(part))
             except WindgraphError as exc:
+                if frame is None:  # no projection to blame: the file's own polygon
+                    raise ScenarioError(key, f"feature {i}: {exc}") from None
                 # a zone too large for the frame (one reaching a pole, whose vertices there
                 # meet in one point; a continent in a UTM zone's CRS) is kept where it can
                 # block the domain: its part in the near region
