@@ -176,19 +176,14 @@ def check_output_folder(directory: str | os.PathLike, names: list[str], *, optio
 
 def write_into_folder(directory: str | os.PathLike, name: str, data: bytes, *, option: str,
                       manifest: str = OUTPUT_MANIFEST) -> Path:
-    """Write ``data`` to ``directory / name`` atomically and record it in the manifest.
+    """Write ``data`` to ``directory / name`` atomically and record it in the manifest: a
+    set of one file (:func:`write_set_into_folder`).
 
     The file is checked first (:func:`check_output_folder`), so a file that appeared or
     changed since the folder was checked is not replaced either.
     """
-    d = check_output_folder(directory, [name], option=option, manifest=manifest)
-    d.mkdir(parents=True, exist_ok=True)
-    path = atomic_write(d / name, lambda f: f.write(data))
-    recorded = _read_manifest(d, manifest, option)
-    recorded[name] = _sha256(data)
-    record = {"generator": "windgraph", "files": dict(sorted(recorded.items()))}
-    blob = (json.dumps(record, indent=2) + "\n").encode()
-    atomic_write(d / manifest, lambda f: f.write(blob))
+    (path,) = write_set_into_folder(directory, {name: data}, option=option,
+                                    manifest=manifest)
     return path
 
 

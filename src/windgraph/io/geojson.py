@@ -23,7 +23,7 @@ import shapely
 from numpy.typing import NDArray
 
 from ..errors import ScenarioError, WindgraphError
-from ..model.barriers import Polygon
+from ..model.barriers import Polygon, polygon_parts
 from .geo import GeoFrame
 from .optional import require
 
@@ -191,11 +191,8 @@ def read_zones(path: Path, frame: GeoFrame | None, bounds: NDArray[np.float64],
                 # a zone too large for the frame (one reaching a pole, whose vertices there
                 # meet in one point; a continent in a UTM zone's CRS) is kept where it can
                 # block the domain: its part in the near region
-                pieces = [p for p in getattr(part.intersection(near), "geoms",
-                                             [part.intersection(near)])
-                          if p.geom_type == "Polygon" and not p.is_empty]
                 try:
-                    zones.extend(barrier(p) for p in pieces)
+                    zones.extend(barrier(p) for p in polygon_parts(part.intersection(near)))
                 except WindgraphError:
                     raise ScenarioError(key, f"feature {i}: {exc}") from None
     if not zones and not far:

@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import WindgraphError
-from ..model.barriers import Circle, Polygon, any_segment_hits
+from ..model.barriers import Circle, Polygon, any_segment_hits, polygon_parts
 from ..model.edge_costs import edge_costs
 from ..model.problem import Problem
 from .files import check_output_folder, write_set_into_folder
@@ -325,13 +325,6 @@ def _zones_lonlat(scenario) -> tuple[list[list[list[float]]], list[tuple[list[fl
                 ring = np.asarray(piece.exterior.coords)
                 polygons.append([[_deg(la), _deg(lo)] for lo, la in ring[:-1]])
     return polygons, circles
-
-
-def polygon_parts(shape) -> list:
-    """The polygons of a shapely geometry (a zone clipped to the domain): a zone that only
-    touches the domain's edge clips to a line or a point, which blocks nothing."""
-    return [part for part in getattr(shape, "geoms", [shape])
-            if part.geom_type == "Polygon" and not part.is_empty]
 
 
 def hole_free_parts(polygon) -> list:

@@ -12,11 +12,11 @@ offset is converted to UTC, one without is the file's, CF files are UTC), which 
 within the file's times (in either order) or beyond them by at most the file's step there
 (a file of one time: within :data:`SINGLE_TIME_WINDOW` of it); any other extra dimension
 must have length 1. Coordinates may run either way (a decreasing latitude is reversed)
-but must be strictly monotonic. A ``units``
-attribute on a component must be one of :data:`SPEED_UNITS` (knots and km/h are converted
-to m/s); on ``x``/``y``, metres or kilometres. A ``.npz`` file holds arrays ``x``, ``y``
-(or ``longitude``, ``latitude``) and the components with shape ``(len(y), len(x))``, the
-NetCDF order, and optionally a string ``units`` for both components.
+but must be strictly monotonic. A ``units`` attribute on a component must be one of
+:data:`SPEED_UNITS` (knots and km/h are converted to m/s); on ``x``/``y``, metres or
+kilometres. A ``.npz`` file holds arrays ``x``, ``y`` (or ``longitude``, ``latitude``) and
+the components with shape ``(len(y), len(x))``, the NetCDF order, and optionally a string
+``units`` for both components.
 
 Geographic data are resampled once onto a regular metric grid over the domain, at half
 the data's resolution or finer (bilinear in longitude/latitude, then each vector turned from

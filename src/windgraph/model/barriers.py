@@ -372,6 +372,13 @@ def _box(bounds, pad: float = 0.0) -> shapely.Polygon:
     return shapely.box(b[0, 0] - ext[0], b[1, 0] - ext[1], b[0, 1] + ext[0], b[1, 1] + ext[1])
 
 
+def polygon_parts(shape) -> list[shapely.Polygon]:
+    """The polygons of a shapely geometry (a zone clipped to a box): a zone that only
+    touches the box's edge clips to a line or a point, which blocks nothing."""
+    return [part for part in getattr(shape, "geoms", [shape])
+            if part.geom_type == "Polygon" and not part.is_empty]
+
+
 def any_contains(barriers: tuple[Barrier, ...], points: ArrayLike) -> NDArray[np.bool_]:
     """Whether each point (shape (..., 2)) is strictly inside some barrier."""
     p = np.asarray(points, dtype=float)
