@@ -70,7 +70,7 @@ def _flown(plan) -> dict:
     return {
         "all_arrived": result.all_arrived,
         "flown_min_separation": round(flown.fleet, 4),
-        "separation_kept": bool(flown.fleet >= plan.separated.separation),
+        "separation_kept": flown.keeps(plan.separated.separation),
         "flown_cost_percent": round(100 * (realised / base - 1), 3),
         "flight_seconds": round(seconds, 2),
     }
@@ -88,7 +88,7 @@ def _reactive(scenario, roadmap, plan) -> dict:
         "all_arrived": bool(r.arrived.all()),
         "arrived": int(r.arrived.sum()),
         "flown_min_separation": round(sep.fleet, 4),
-        "separation_kept": bool(sep.fleet >= fleet.separation),
+        "separation_kept": sep.keeps(fleet.separation),
         # ORCA knows nothing of barriers: how far it pushed a UAV into one (or out of the
         # domain), length units
         "max_barrier_or_domain_violation": round(float(r.violation.max()), 4),

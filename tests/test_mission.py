@@ -554,6 +554,24 @@ def test_a_separated_plan_is_exported_with_its_detours_and_timing(tmp_path):
             _flown_as_exported(out / f"uav-{schedule.uav}.plan", sc.frame.to_metric)[0]) // 2
 
 
+def test_a_separated_plan_reports_its_positions_in_lon_lat(tmp_path, capsys):
+    """Holds, resolved conflicts and the spacing error name positions in the scenario's
+    coordinates; they were in the metric frame (holds at [-1853.5, 473.2])."""
+    path = tmp_path / "swap.toml"
+    path.write_text(SWAP_TOML)
+    assert main(["plan", str(path), "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    positions = [c["position"] for c in record["separation"]["resolved_conflicts"]]
+    positions += [h["position"] for row in record["assignment"] for h in row["holds"]]
+    assert positions
+    for lon, lat in positions:
+        assert 9.44 <= lon <= 9.47 and 47.64 <= lat <= 47.66
+    path.write_text(SWAP_TOML.replace("separation = 150.0", "separation = 2000.0"))
+    assert main(["plan", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "fleet.starts[3]: [9.455, 47.6565] is 1042.42 from fleet.starts[0] [9.445, 47.65]" in err
+
+
 def test_the_acceptance_radius_keeps_the_corner_cuts_out_of_the_zones(tmp_path):
     """Near no-fly zones the acceptance radius is at most the clearance (a cut corner
     strays from the path by at most the radius); the mission example's mesh size is 50 m

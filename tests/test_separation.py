@@ -335,6 +335,13 @@ def test_cli_simulate_json_adds_min_separation_and_common_time_csv(tmp_path, cap
     times = [table[table[:, 0] == k, 1] for k in range(4)]
     for t in times[1:]:
         np.testing.assert_array_equal(t, times[0])  # every UAV at the same times
+    # each UAV's estimate is its separated schedule's cost (it was the unconstrained one)
+    assert main(["plan", str(path), "--json"]) == 0
+    planned = json.loads(capsys.readouterr().out)["assignment"]
+    for flown, row in zip(record["uavs"], planned, strict=True):
+        assert flown["estimated_cost"] == row["cost"]
+        assert flown["unconstrained_cost"] == row["unconstrained_cost"]
+    assert any(r["cost"] > r["unconstrained_cost"] for r in planned)
 
 
 def test_cli_plan_text_lists_holds_and_totals(tmp_path, capsys):
@@ -421,6 +428,126 @@ def test_plan_plot_marks_every_resolved_conflict(swap):
 def test_refined_plans_refuse_a_separation(swap):
     with pytest.raises(WindgraphError, match=r"fleet\.separation: refined trajectories"):
         plan_fleet(swap, refine=True)
+
+
+
+# --- hovering, exact ends, spare targets ------------------------------------------------
+def _fuel(scenario):
+    from dataclasses import replace
+
+    from windgraph.model.costs import FuelCost
+
+    return replace(scenario, problem=replace(scenario.problem, cost=FuelCost()))
+
+
+def test_a_departure_delay_is_planned_only_where_the_exact_start_can_hover():
+    """UAV 4 starts in a narrow jet (wind (3.42, 1.19) against a 2 x 1.5 box) 0.45 from a
+    calm node. The search waited at the node's hoverability: the plan delayed UAV 4 by
+    0.66 at a start where it cannot hold, and its flight stopped at t = 0."""
+    from windgraph.planner import fly
+
+    raw = {"domain": {"bounds": [[-10.0, 10.0], [-10.0, 10.0]]},
+           "grid": {"nodes": [21, 21], "radius": 2.5},
+           "wind": {"kind": "expression",
+                    "w1": "1.423 + 2.0*exp(-((x1+4.45)**2 + (x2+2)**2)/0.02)",
+                    "w2": "1.193 + 0*x1"},
+           "control": {"kind": "box", "umax": [2.0, 1.5]}, "cost": {"kind": "time"},
+           "fleet": {"starts": [[-9.0, 6.0], [-1.0, 0.0], [2.0, -4.0], [9.0, -8.0],
+                                [-4.45, -2.0]],
+                     "targets": [[-7.0, 9.0], [-6.0, 3.0], [-7.0, -9.0], [5.0, -5.0],
+                                 [1.0, -2.0]],
+                     "assignment": "fixed", "separation": 3.0},
+           "simulation": {"dt": 0.01}}
+    sc = scenario_from_dict(raw)
+    problem = sc.problem
+    assert not problem.control.contains(-problem.wind(sc.fleet.starts[4:5]))[0]
+    plan = plan_fleet(sc)
+    for schedule, start in zip(plan.separated.schedules, sc.fleet.starts, strict=True):
+        if schedule.departure_delay > 0:
+            assert problem.control.contains(-problem.wind(start[None]))[0], schedule.uav
+    assert plan.separated.schedules[4].departure_delay == 0.0
+    result = fly(plan)
+    assert result.all_arrived
+    from windgraph.fleet.flown import flown_separation
+
+    assert flown_separation(result).keeps(3.0)
+
+
+def test_a_target_where_the_uav_cannot_hover_is_refused():
+    """A separated plan keeps an arrived UAV at its target; in a jet of 3 against an air
+    speed of 2 it cannot stay there. Before, the plan parked it there and routed the
+    others round it."""
+    raw = {"domain": {"bounds": [[-10.0, 10.0], [-10.0, 10.0]]},
+           "grid": {"nodes": [41, 41], "radius": 2.5},
+           "wind": {"kind": "expression", "w1": "3.0*exp(-(x2/2.5)**2)", "w2": "0*x1"},
+           "control": {"kind": "disk", "speed": 2.0}, "cost": {"kind": "time"},
+           "fleet": {"starts": [[-8.0, 0.0], [0.0, -8.0]], "targets": [[0.0, 0.0], [0.0, 8.0]],
+                     "assignment": "fixed", "separation": 2.0}}
+    with pytest.raises(SeparationError, match=r"UAV 0 cannot hold at its target \[0\.0, 0\.0\]"):
+        plan_fleet(scenario_from_dict(raw))
+
+
+def test_a_fuel_departure_delay_costs_the_hover_it_is_flown_as():
+    """The flight holds a departure delay with u = -w: for fuel it burns |w| per time
+    unit, as the search costed it. The schedule had called it free ("on the ground")."""
+    from windgraph.planner import fly
+
+    sc = _fuel(_scenario([(-7, 8), (0, -2), (4, -3)], [(2, 6), (5, -6), (8, 4)],
+                         separation=3.0))
+    plan = plan_fleet(sc)
+    delayed = [s for s in plan.separated.schedules if s.departure_delay > 0.05]
+    assert delayed
+    hover = float(np.hypot(1.0, 0.5))  # fuel per time unit of u = -w in the wind (1, 0.5)
+    for s in delayed:
+        assert not s.holds
+        assert s.hold_cost == pytest.approx(hover * s.departure_delay, rel=1e-12)
+    result = fly(plan)
+    for flight, s in zip(result.flights, plan.separated.schedules, strict=True):
+        assert flight.arrived
+        assert flight.estimated_cost == s.cost
+        assert flight.realised_cost == pytest.approx(s.cost, rel=2e-3)
+
+
+def test_a_start_and_target_on_one_node_keep_their_leg():
+    """Both ends round to the node (0, 0): the schedule had one waypoint, the target, so
+    its trajectory put the UAV at the target from t = 0 and the separation check missed
+    the leg it flies."""
+    sc = _scenario([(0.45, 0.45), (-6.0, 5.0)], [(-0.45, -0.45), (6.0, 5.0)], separation=1.2)
+    plan = plan_fleet(sc)
+    s0 = plan.separated.schedules[0]
+    assert s0.waypoints[0].tolist() == [0.45, 0.45]
+    assert s0.waypoints[-1].tolist() == [-0.45, -0.45]
+    times, positions = s0.trajectory()
+    assert times[-1] == s0.arrive[-1]
+    assert positions[0].tolist() == [0.45, 0.45] and s0.arrive[-1] > 0 and s0.cost > 0
+
+
+def test_rounding_at_the_separation_is_not_a_conflict():
+    """Starts exactly D apart: the flown minimum came out 1 - 3e-13 against D = 1, which
+    `simulate` called VIOLATED (exit 1)."""
+    from windgraph.fleet import SeparationReport
+
+    def report(d):
+        return SeparationReport(np.array([[np.inf, d], [d, np.inf]]), np.zeros((2, 2)),
+                                np.zeros((2, 2, 2)))
+
+    assert report(1.0 - 3e-13).keeps(1.0) and not report(1.0 - 3e-13).conflicts(1.0)
+    assert not report(1.0 - 1e-6).keeps(1.0) and len(report(1.0 - 1e-6).conflicts(1.0)) == 1
+
+
+def test_spare_targets_are_spacing_checked_only_when_assigned():
+    """Two UAVs, four targets, two of the spare ones 0.1 apart: reading the scenario
+    refused it, although two UAVs can never be sent to both. Assigned, they are refused
+    by their indices in the scenario."""
+    far = _scenario([(-8, 0), (-8, 4)], [(8, 0), (8, 4), (-9, -9.5), (8, 4.1)],
+                    separation=1.0, assignment="hungarian")
+    plan = plan_fleet(far)
+    assert plan.separated is not None and not {1, 3} <= set(plan.assignment.targets.tolist())
+    near = _scenario([(-8, 0), (-8, 4)], [(9, 9), (-6, 0), (9, -9), (-6, 0.1)],
+                     separation=1.0, assignment="hungarian")
+    with pytest.raises(WindgraphError, match=r"fleet\.targets\[3\] \[-6\.0, 0\.1\] is 0\.1 from "
+                                             r"fleet\.targets\[1\] \[-6\.0, 0\.0\]"):
+        plan_fleet(near)
 
 
 # --- the reactive baseline ---------------------------------------------------------------

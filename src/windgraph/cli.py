@@ -357,9 +357,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
         flown = flown_separation(result)
         separation = plan.separated.separation
-        kept = flown.fleet >= separation
-        for row, d in zip(record["uavs"], flown.per_uav, strict=True):
+        kept = flown.keeps(separation)
+        for row, d, schedule in zip(record["uavs"], flown.per_uav,
+                                    plan.separated.schedules, strict=True):
             row["min_separation"] = float(d) if math.isfinite(d) else None
+            row["unconstrained_cost"] = schedule.unconstrained_cost
         record["min_separation"] = flown.fleet if math.isfinite(flown.fleet) else None
         record["separation"] = separation
         record["separation_kept"] = bool(kept)

@@ -31,7 +31,7 @@ from .model.problem import AssignmentMethod
 from .offline.roadmap import Roadmap
 from .online.assignment import Assignment, assign
 from .options import DeconflictMethod
-from .validation import check_type
+from .validation import check_type, closest_pair
 
 if TYPE_CHECKING:  # the flight, refinement and separation stages are imported when they run
     from .fleet.deconfliction import SeparatedPlan
@@ -122,6 +122,10 @@ class FleetPlan:
             sep = self.separated.to_dict()
             for row, schedule in zip(record["assignment"], sep.pop("uavs"), strict=True):
                 row.update({k: v for k, v in schedule.items() if k != "uav"})
+                for hold in row["holds"]:
+                    hold["position"] = to(hold["position"]).tolist()
+            for conflict in sep["resolved_conflicts"]:
+                conflict["position"] = to(conflict["position"]).tolist()
             record["separation"] = sep
         if self.scenario.frame is not None:
             record["frame"] = self.scenario.frame.to_dict()
@@ -345,9 +349,11 @@ def plan_fleet(
             if fleet.separation is not None:
                 from .fleet.deconfliction import deconflict
 
+                coords = None if scenario.frame is None else scenario.to_scenario_coords
+                _check_assigned_spacing(scenario, chosen.targets)
                 separated = deconflict(scenario.problem, roadmap, fleet.starts,
                                        fleet.targets[chosen.targets], fleet.separation,
-                                       method=deconfliction)
+                                       method=deconfliction, coords=coords)
         references = None if separated is None else tuple(separated.references())
         return FleetPlan(scenario, roadmap, start_nodes, target_nodes, cost_matrix, chosen,
                          references=references, separated=separated)
@@ -369,6 +375,24 @@ def plan_fleet(
     references = tuple(path.reference() if path.flyable else None for path in paths)
     return FleetPlan(scenario, roadmap, start_nodes, target_nodes, pairs.cost_matrix, chosen,
                      references=references, graph_cost_matrix=cost_matrix, refined=paths)
+
+
+def _check_assigned_spacing(scenario: Scenario, chosen: NDArray[np.intp]) -> None:
+    """Refuse assigned targets closer than ``[fleet] separation`` (spare targets are not
+    checked when the scenario is read), naming them as the scenario writes them."""
+    fleet = scenario.require_fleet()
+    separation = fleet.separation
+    if separation is None or len(fleet.targets) == len(fleet.starts):
+        return  # every target is used: checked when the scenario was read
+    pair = closest_pair(fleet.targets[chosen])
+    if pair is not None and pair[2] < separation:
+        a, b, gap = (int(chosen[pair[0]]), int(chosen[pair[1]]), pair[2])
+        a, b = min(a, b), max(a, b)
+        shown = scenario.to_scenario_coords(fleet.targets[[a, b]])
+        raise WindgraphError(
+            f"fleet.targets[{b}] {shown[1].tolist()} is {gap:.6g} from fleet.targets[{a}] "
+            f"{shown[0].tolist()}, closer than fleet.separation = {separation:g}, and "
+            "the assignment sends a UAV to each (no separated plan can hold both)")
 
 
 def flight_record(plan: FleetPlan, result: SimulationResult) -> dict[str, Any]:
@@ -422,12 +446,15 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
         if options["max_time"] is None:  # holds included: the last planned arrival, with room
             options["max_time"] = max(100.0, 3.0 * max(
                 s.arrive[-1] for s in plan.separated.schedules))
+    # a separated UAV's estimate is its schedule's cost (delays, holds and detours in)
+    estimated = a.costs if plan.separated is None else np.array(
+        [s.cost for s in plan.separated.schedules])
     return simulate(
         plan.scenario.problem,
         plan.roadmap,
         fleet.starts,
         fleet.targets[a.targets],
-        estimated_costs=a.costs,
+        estimated_costs=estimated,
         target_indices=a.targets,
         **options,
     )

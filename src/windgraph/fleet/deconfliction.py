@@ -24,7 +24,7 @@ returned: a plan that does not keep the separation is never returned as separate
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,15 +45,17 @@ from ..validation import (
     closest_pair,
     positive_number,
 )
-from .separation import Conflict, SeparationReport, pair_closest_approach, separation_report
+from .separation import (
+    SEPARATION_RTOL,
+    Conflict,
+    SeparationReport,
+    pair_closest_approach,
+    separation_report,
+)
 from .spacetime import EdgeTable, Reservations, SpaceTimePath, plan_in_spacetime
 
 #: Holds shorter than this (time units) are rounding, not holds.
 HOLD_EPS = 1e-9
-#: Between planned trajectories, closer than ``(1 - SEPARATION_RTOL) x`` the planning
-#: separation is a conflict: the search leaves exactly at the moments where the distance
-#: reaches it, and the recomputed closest approach rounds either way.
-SEPARATION_RTOL = 1e-9
 
 
 class SeparationError(WindgraphError):
@@ -268,6 +270,12 @@ class _Context:
     weight: float = 1.3
     required: float = 0.0
     searches: int = 0
+    #: (M,) whether each UAV can hover at its exact start (a departure delay is a hover)
+    start_hover: NDArray[np.bool_] | None = None
+    #: (M,) the objective per time unit of hovering at each exact start
+    start_hold_rate: NDArray[np.float64] | None = None
+    #: the positions of messages in the caller's coordinates (see :func:`deconflict`)
+    coords: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
 
     def field(self, i: int) -> NDArray[np.floating]:
         return np.asarray(self.roadmap.cost_to_go[self.rows[i]])
@@ -332,7 +340,10 @@ def _plan_one(ctx: _Context, i: int, higher: Sequence[int],
     return plan_in_spacetime(
         ctx.edges, ctx.field(i), int(ctx.start_nodes[i]), int(ctx.target_nodes[i]), res,
         ctx.separation, quantum=ctx.quantum, horizon=ctx.horizon,
-        max_expansions=ctx.max_expansions, weight=ctx.weight)
+        max_expansions=ctx.max_expansions, weight=ctx.weight,
+        start_may_wait=None if ctx.start_hover is None else bool(ctx.start_hover[i]),
+        start_hold_rate=(None if ctx.start_hold_rate is None
+                         else float(ctx.start_hold_rate[i])))
 
 
 def _prioritized(ctx: _Context, order: list[int], max_restarts: int):
@@ -444,29 +455,31 @@ def _first_conflict(trajs: dict[int, tuple[NDArray, NDArray]], separation: float
 def _schedule(ctx: _Context, i: int, path: SpaceTimePath) -> UAVSchedule:
     """The flyable schedule: exact start/target, legs of eq. 10 duration, holds absolute."""
     problem = ctx.problem
-    waypoints = ctx.roadmap.grid.coordinates(path.nodes).astype(float)
+    nodes, planned_depart = path.nodes, path.depart
+    if len(nodes) == 1:  # start and target share a node: the one leg start -> target
+        nodes = np.repeat(nodes, 2)
+        planned_depart = np.repeat(planned_depart, 2)
+    waypoints = ctx.roadmap.grid.coordinates(nodes).astype(float)
     waypoints[0] = ctx.starts[i]
     waypoints[-1] = ctx.targets[i]
     dur, leg_cost = _leg_durations(problem, waypoints)
     arrive = np.zeros(len(waypoints))
     depart = np.zeros(len(waypoints))
-    depart[0] = path.depart[0]
+    depart[0] = planned_depart[0]
     for k in range(1, len(waypoints)):
         arrive[k] = depart[k - 1] + dur[k - 1]
-        depart[k] = max(arrive[k], path.depart[k]) if k < len(waypoints) - 1 else arrive[k]
+        depart[k] = max(arrive[k], planned_depart[k]) if k < len(waypoints) - 1 else arrive[k]
     wait = depart - arrive
     wait[0] = depart[0]
     if isinstance(problem.cost, TimeCost):
         cost = float(arrive[-1])
         hold_cost = float(wait.sum())
-    else:
+    else:  # every wait is a hover, the departure delay too (the flight holds u = -w)
         rate = problem.cost(waypoints, -problem.wind(waypoints))
-        air_wait = wait.copy()
-        air_wait[0] = 0.0  # before departure the UAV is on the ground
-        hold_cost = float((rate * air_wait).sum())
+        hold_cost = float((rate * wait).sum())
         cost = float(leg_cost.sum()) + hold_cost
     base = float(ctx.roadmap.cost(ctx.start_nodes[i], ctx.target_nodes[i]))
-    return UAVSchedule(i, path.nodes, waypoints, arrive, depart, cost, base, hold_cost)
+    return UAVSchedule(i, nodes, waypoints, arrive, depart, cost, base, hold_cost)
 
 
 def _describe_failure(ctx: _Context, failed, unconstrained: SeparationReport) -> SeparationError:
@@ -474,7 +487,7 @@ def _describe_failure(ctx: _Context, failed, unconstrained: SeparationReport) ->
     conflicts = [c for c in unconstrained.conflicts(ctx.required) if i in c.uavs]
     if higher:
         conflicts = [c for c in conflicts if set(c.uavs) & set(higher)] or conflicts
-    where = "; ".join(c.describe() for c in conflicts[:3])
+    where = "; ".join(c.describe(ctx.coords) for c in conflicts[:3])
     msg = (f"no separated plan within the limits (separation {ctx.required:g}, planned with "
            f"{ctx.separation:g}; horizon {ctx.horizon:g}, {ctx.max_expansions} expansions per "
            f"search): UAV {i} cannot keep clear of UAV(s) {sorted(higher) if higher else '[]'}")
@@ -483,13 +496,17 @@ def _describe_failure(ctx: _Context, failed, unconstrained: SeparationReport) ->
     return SeparationError(msg, conflicts)
 
 
-def check_start_spacing(points: NDArray[np.float64], separation: float, name: str) -> None:
-    """Raise unless every two of ``points`` (M, 2) are at least ``separation`` apart."""
+def check_start_spacing(points: NDArray[np.float64], separation: float, name: str,
+                        coords: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None
+                        = None) -> None:
+    """Raise unless every two of ``points`` (M, 2) are at least ``separation`` apart
+    (``coords``: as in :func:`deconflict`)."""
     pair = closest_pair(points)
     if pair is not None and pair[2] < separation:
         a, b, gap = pair
+        shown = points if coords is None else np.asarray(coords(points))
         raise WindgraphError(
-            f"{name}[{a}] {points[a].tolist()} and {name}[{b}] {points[b].tolist()} are "
+            f"{name}[{a}] {shown[a].tolist()} and {name}[{b}] {shown[b].tolist()} are "
             f"{gap:.6g} apart, closer than the separation {separation:g}")
 
 
@@ -506,6 +523,7 @@ def deconflict(
     max_restarts: int | None = None,
     horizon: float | None = None,
     weight: float = 1.3,
+    coords: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
 ) -> SeparatedPlan:
     """Separated plans for UAVs flying ``starts[i] -> targets[i]`` on ``roadmap``.
 
@@ -535,13 +553,24 @@ def deconflict(
         Heuristic weight of each space-time search (weighted A*, ``>= 1``): each UAV's
         plan costs at most ``weight`` times its best among the others' reservations;
         larger is faster.
+    coords : callable, optional
+        Maps positions (K, 2) of the problem's frame to the caller's coordinates (a
+        geographic scenario's lon/lat) for the positions that error messages name.
 
     Raises
     ------
     SeparationError
-        When no separated plan is found within the limits; names the UAVs and where.
+        When no separated plan is found within the limits, or a UAV cannot hold at its
+        target (the plan keeps an arrived UAV there: the wind must let it hover); names
+        the UAVs and where.
     WindgraphError
         For bad arguments, or starts or targets closer than ``separation``.
+
+    Notes
+    -----
+    A UAV waits for its departure delay hovering at its exact start (the flight holds
+    ``u = -w`` there), so it is delayed only where the wind lets it hover, and for fuel
+    the delay costs the hover's fuel.
     """
     check_type(problem, Problem, "problem")
     check_type(roadmap, Roadmap, "roadmap")
@@ -559,9 +588,20 @@ def deconflict(
     g = as_points(targets, "targets").reshape(-1, 2)
     if s.shape != g.shape:
         raise WindgraphError(f"targets must have the shape of starts {s.shape}, got {g.shape}")
-    check_start_spacing(s, separation, "starts")
-    check_start_spacing(g, separation, "targets")
+    check_start_spacing(s, separation, "starts", coords)
+    check_start_spacing(g, separation, "targets", coords)
     m = len(s)
+    wind_at_targets = problem.wind(g)
+    stuck = np.flatnonzero(~problem.control.contains(-wind_at_targets))
+    if len(stuck):
+        i = int(stuck[0])
+        shown = g if coords is None else np.asarray(coords(g))
+        raise SeparationError(
+            f"UAV {i} cannot hold at its target {shown[i].tolist()}: the wind there "
+            f"{wind_at_targets[i].tolist()} is stronger than its control set can cancel, and "
+            "a separated plan keeps every UAV that has arrived at its target (move the "
+            "target where the UAV can hover, or plan without separation)")
+    hover_wind = -problem.wind(s)
     grid = roadmap.grid
     start_nodes = grid.nearest_node(s)
     target_nodes = grid.nearest_node(g)
@@ -579,7 +619,10 @@ def deconflict(
     ctx = _Context(problem, roadmap, EdgeTable(problem, roadmap), s, g, start_nodes,
                    target_nodes, rows, plan_sep, quantum=0.0, horizon=0.0,
                    max_expansions=int(max_expansions), weight=float(weight),
-                   required=float(separation))
+                   required=float(separation),
+                   start_hover=np.asarray(problem.control.contains(hover_wind), dtype=bool),
+                   start_hold_rate=np.asarray(problem.cost(s, hover_wind), dtype=float),
+                   coords=coords)
     free = [_unconstrained_path(ctx, i) for i in range(m)]
     unreachable = [i for i, p in enumerate(free) if p is None]
     if unreachable:
@@ -604,7 +647,9 @@ def deconflict(
     if still:
         raise SeparationError(
             "the planned trajectories do not keep the separation after placing the exact "
-            f"starts and targets: {'; '.join(c.describe() for c in still[:3])}", still)
+            f"starts and targets: {'; '.join(c.describe(coords) for c in still[:3])} (the "
+            "search plans on the grid's nodes: starts and targets on nodes, or a finer "
+            "grid, leave less to the exact legs)", still)
     routes = tuple(grid.coordinates(p.nodes) for p in free if p is not None)
     return SeparatedPlan(separation, plan_sep, method, schedules,
                          unconstrained.conflicts(separation), planned,

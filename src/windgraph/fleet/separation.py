@@ -17,7 +17,7 @@ samples).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -119,10 +119,21 @@ class Conflict:
         return {"uavs": list(self.uavs), "distance": self.distance, "time": self.time,
                 "position": self.position.tolist()}
 
-    def describe(self) -> str:
-        x, y = self.position
+    def describe(self, coords: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None
+                 = None) -> str:
+        """One line; ``coords`` maps the position to the caller's coordinates (K, 2)."""
+        if coords is None:
+            x, y = (f"{c:.4g}" for c in self.position)
+        else:  # lon/lat: 8 digits, about a metre
+            x, y = (f"{c:.8g}" for c in np.asarray(coords(self.position[None]))[0])
         return (f"UAVs {self.uavs[0]} and {self.uavs[1]} come within {self.distance:.4g} "
-                f"near ({x:.4g}, {y:.4g}) at t = {self.time:.4g}")
+                f"near ({x}, {y}) at t = {self.time:.4g}")
+
+
+#: Closer than ``(1 - SEPARATION_RTOL) x`` the separation is a conflict: plans leave
+#: exactly at the moments where the distance reaches it (a start exactly the separation
+#: from another), and a recomputed closest approach rounds either way.
+SEPARATION_RTOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -155,9 +166,15 @@ class SeparationReport:
         """Smallest distance between any two UAVs (``inf`` for fewer than two)."""
         return float(self.pair_distance.min()) if self.pair_distance.size else float("inf")
 
+    def keeps(self, separation: float) -> bool:
+        """Whether no two UAVs come closer than ``separation`` (to its rounding,
+        :data:`SEPARATION_RTOL`)."""
+        return self.fleet >= separation * (1.0 - SEPARATION_RTOL)
+
     def conflicts(self, separation: float) -> tuple[Conflict, ...]:
-        """Every pair closer than ``separation``, closest first."""
-        i, j = np.nonzero(np.triu(self.pair_distance < separation, 1))
+        """Every pair closer than ``separation`` (beyond its rounding,
+        :data:`SEPARATION_RTOL`), closest first."""
+        i, j = np.nonzero(np.triu(self.pair_distance < separation * (1.0 - SEPARATION_RTOL), 1))
         order = np.argsort(self.pair_distance[i, j], kind="stable")
         return tuple(Conflict((int(i[k]), int(j[k])), float(self.pair_distance[i[k], j[k]]),
                               float(self.pair_time[i[k], j[k]]), self.pair_position[i[k], j[k]])

@@ -324,6 +324,8 @@ def plan_in_spacetime(
     horizon: float,
     max_expansions: int,
     weight: float = 1.0,
+    start_may_wait: bool | None = None,
+    start_hold_rate: float | None = None,
 ) -> SpaceTimePath | None:
     """SIPP from ``start`` (at t = 0) to ``target``, holding there for ever; ``None`` if none.
 
@@ -347,6 +349,11 @@ def plan_in_spacetime(
     weight : float
         Heuristic weight ``>= 1`` (weighted A*): the cost found is within ``weight``
         times the best in the search space; larger is faster.
+    start_may_wait, start_hold_rate : optional
+        Whether the UAV may hover at its exact start before departing, and what that
+        costs per time unit (it starts there, off the node when the start is not a
+        node); default the start node's (:meth:`EdgeTable.can_hover`,
+        :meth:`EdgeTable.hold_cost_rate`).
     """
     grid = edges.grid
     lower0, lower1 = (float(c) for c in grid.lower)
@@ -411,7 +418,10 @@ def plan_in_spacetime(
         if len(nbrs) == 0:
             continue
         x = coords(v)
-        may_wait = edges.can_hover(v)  # the departure delay too: the flight holds at its start
+        # the departure delay too: the flight holds it at the exact start
+        departing = best[key][2] is None
+        may_wait = (start_may_wait if departing and start_may_wait is not None
+                    else edges.can_hover(v))
         latest = min(hi, horizon) if may_wait else arrival
         pool = reservations.near(x, max_len + separation)
         idx = pool[reservations.t1[pool] >= arrival] if len(pool) else pool
@@ -432,7 +442,8 @@ def plan_in_spacetime(
         e_try, dep, arr, which = e_try[order], dep[order], arr[order], which[order]
         first = np.ones(len(e_try), dtype=bool)
         first[1:] = (e_try[1:] != e_try[:-1]) | (which[1:] != which[:-1])
-        hold_rate = (edges.hold_cost_rate(v) if (may_wait and not time_objective) else 0.0)
+        hold_rate = (0.0 if not may_wait or time_objective else start_hold_rate
+                     if departing and start_hold_rate is not None else edges.hold_cost_rate(v))
         for e, w, d_e, a_u in zip(e_try[first].tolist(), which[first].tolist(),
                                   dep[first].tolist(), arr[first].tolist(), strict=True):
             u = int(nbrs[e])

@@ -414,18 +414,22 @@ def _fleet(raw: Mapping, problem: Problem, frame: GeoFrame | None) -> Fleet | No
     separation = None
     if "separation" in t:
         separation = _number(t["separation"], "fleet.separation", positive=True)
-        for name, pts in (("starts", starts), ("targets", targets)):
-            _check_spacing(pts, separation, name)
+        _check_spacing(starts, written["starts"], separation, "starts")
+        if len(targets) == len(starts):  # every target is used; spare targets are checked
+            # among those the assignment picks (plan_fleet)
+            _check_spacing(targets, written["targets"], separation, "targets")
     return Fleet(starts, targets, assignment, separation=separation)
 
 
-def _check_spacing(points: NDArray[np.float64], separation: float, name: str) -> None:
-    """Reject two of ``points`` (K, 2) closer than ``separation`` (no plan could separate them)."""
+def _check_spacing(points: NDArray[np.float64], written: NDArray[np.float64],
+                   separation: float, name: str) -> None:
+    """Reject two of ``points`` (K, 2) closer than ``separation`` (no plan could separate
+    them), naming them as ``written`` (K, 2) in the scenario."""
     pair = closest_pair(points)
     if pair is not None and pair[2] < separation:
         a, b, gap = pair
-        raise ScenarioError(f"fleet.{name}[{b}]", f"{points[b].tolist()} is {gap:.6g} "
-                                                  f"from fleet.{name}[{a}] {points[a].tolist()}, "
+        raise ScenarioError(f"fleet.{name}[{b}]", f"{written[b].tolist()} is {gap:.6g} "
+                                                  f"from fleet.{name}[{a}] {written[a].tolist()}, "
                                                   f"closer than fleet.separation = {separation:g}")
 
 
