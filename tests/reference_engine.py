@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from windgraph.model.barriers import any_segment_hits
 from windgraph.model.costs import FuelCost, TimeCost
+from windgraph.online.closed_loop import CHORD_SAMPLES
 from windgraph.online.guidance import FleetGuidance, GuidanceStatus
 from windgraph.online.stops import StopReason
 
@@ -78,6 +80,7 @@ def fly_vectorised(problem, roadmap, p, tgt, *, dt, mode="waypoint", max_time,
         length += np.hypot(chord[:, 0], chord[:, 1]) * frac
         if custom:
             realised_custom += problem.cost(p, u) * (frac * dt)
+        before = p
         p = p + frac[:, None] * chord
         step += 1
         moved = active & ~hit
@@ -85,6 +88,14 @@ def fly_vectorised(problem, roadmap, p, tgt, *, dt, mode="waypoint", max_time,
         depth = np.zeros(m)
         for barrier in problem.barriers:
             np.maximum(depth, barrier.depth(p), out=depth)
+        # a step whose chord meets a barrier: its depth at the chord's inner samples too
+        crossing = np.flatnonzero((depth <= depth_tol) & any_segment_hits(
+            problem.barriers, before, p)) if problem.barriers else []
+        for i in crossing:
+            f = np.arange(1, CHORD_SAMPLES)[:, None] / CHORD_SAMPLES
+            inner = before[i] + f * (p[i] - before[i])
+            for barrier in problem.barriers:
+                depth[i] = max(depth[i], float(barrier.depth(inner).max()))
         np.maximum(deepest, depth, out=deepest)
         np.maximum(farthest, excursion, out=farthest)
         left = moved & (excursion > edge_tol)

@@ -306,3 +306,14 @@ def test_an_end_whose_node_lies_in_a_zone_is_named_as_the_cause():
     with pytest.raises(AssignmentError) as info:  # a headwind faster than the UAV
         plan_fleet(scenario((10.0, 50.0), wind=(-12.0, 0.0)))
     assert "cannot reach any target" in str(info.value) and "inside" not in str(info.value)
+
+
+@pytest.mark.parametrize("method", ["permutations", "hungarian", "bottleneck"])
+def test_costs_whose_sums_overflow_are_refused(method):
+    """Sums of 1e300 and 1e308 overflow to inf: "permutations" picked an assignment
+    through inf entries, and scipy raised "cost matrix is infeasible"."""
+    inf = np.inf
+    with pytest.raises(WindgraphError, match=r"below 3\.6e\+307"):
+        assign([[inf, 1e300, 1e308], [1e308, inf, inf], [inf, 1e300, inf]], method)
+    a = assign([[inf, 1e300, 1e100], [1e100, inf, inf], [inf, 1e300, inf]], method)
+    assert a.targets.tolist() == [2, 0, 1]

@@ -336,3 +336,25 @@ def test_graph_with_circle_and_nonconvex_polygon():
     assert W[node((4, 1)), node((6, 1))] > 0  # tangent to the circle
     assert W[node((4, 2)), node((6, 2))] == 0  # through the circle's centre
     assert W[node((5, 2))].sum() == 0  # the centre node is inside
+
+
+def test_barriers_built_from_plain_lists_are_the_array_built_ones():
+    """``HalfPlanes(a=[[-8, 1], [8, 1]], b=[60, 60])`` (the class's own docstring) and
+    ``Polygon([[...], ...])`` kept the lists, and the graph build raised AttributeError
+    ('list' object has no attribute 'T' / 'min')."""
+    grid = Grid.from_bounds([[-100.0, 100.0], [-100.0, 100.0]], (26, 26))
+    wedge_lists = HalfPlanes(a=[[-8, 1], [8, 1]], b=[60, 60])
+    wall_lists = Polygon([[-1, -80], [1, -80], [1, 80], [-1, 80]])
+    wedge_arrays = HalfPlanes.create(np.array([[-8.0, 1.0], [8.0, 1.0]]), np.array([60.0, 60.0]))
+    wall_arrays = Polygon.create(np.array([[-1.0, -80.0], [1.0, -80.0], [1.0, 80.0],
+                                           [-1.0, 80.0]]))
+    for listed, arrays in ((wedge_lists, wedge_arrays), (wall_lists, wall_arrays)):
+        graphs = [build_graph(Problem(grid, 12.0, UniformWind((1.0, 0.0)), DiskControl(5.0),
+                                      TimeCost(), barriers=(b,))) for b in (listed, arrays)]
+        assert graphs[0].n_blocked > 0
+        assert (graphs[0].matrix != graphs[1].matrix).nnz == 0
+    assert not wedge_lists.a.flags.writeable and wall_lists.vertices.dtype == np.float64
+    with pytest.raises(WindgraphError, match=r"vertices must have shape \(V, 2\)"):
+        Polygon([[0, 0], [1, 1]])
+    with pytest.raises(WindgraphError, match="a must be numbers"):
+        HalfPlanes(a="x", b=[1.0])

@@ -298,6 +298,7 @@ def test_a_file_that_is_not_a_roadmap_is_never_overwritten(capsys, tmp_path):
     (["simulate", S4, "--dt", "-1"], "-1"),
     (["simulate", S4, "--dt", "abc"], "abc"),
     (["simulate", S4, "--mode", "direct"], "direct"),
+    (["simulate", S4, "--trajectories", ""], "trajectories file: the path is empty"),
 ])
 def test_bad_options(capsys, argv, fragment):
     assert_one_line_error(*run(argv, capsys), fragment)

@@ -271,3 +271,11 @@ def test_fractional_target_nodes_are_refused():
         Roadmap.build(problem, [1.5])
     # whole numbers given as floats are node numbers
     assert Roadmap.build(problem, np.array([3.0, 5.0])).roots.tolist() == [3, 5]
+
+
+def test_positions_given_as_target_nodes_are_refused():
+    """``targets=[[50.0, 0.0]]`` (a position) was read as the nodes 50 and 0."""
+    problem = load_scenario(EXAMPLES / "time_s4.toml").problem
+    with pytest.raises(WindgraphError, match=r"shape \(1, 2\) \(positions\? use "
+                                             r"grid\.nearest_node\)"):
+        Roadmap.build(problem, [[50.0, 0.0]])

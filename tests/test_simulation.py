@@ -29,6 +29,7 @@ from windgraph import (
     WindgraphError,
 )
 from windgraph.online.guidance import GuidanceStatus
+from windgraph.online.reference import Reference
 from windgraph.online.simulation import ARRIVED, ENTERED_BARRIER, REASONS, TIME_LIMIT, simulate
 from windgraph.paper.data import paper_scenario
 from windgraph.planner import fly, plan_fleet
@@ -226,6 +227,30 @@ def test_circle_depth_is_the_exact_distance_to_the_circle(engine):
     np.testing.assert_allclose(f.max_intrusion, depth, rtol=1e-9)
 
 
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("dt", [0.37, 0.6, 0.7])
+def test_a_step_across_a_thin_wall_is_an_intrusion(engine, dt):
+    """Steps of 3.7 to 7 length units across a wall 2 wide: both ends of the crossing
+    step lie outside it. Intrusion was checked at the ends only, and the flight arrived
+    with max_intrusion 0 through the wall."""
+    wall = HalfPlanes(np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]),
+                      np.array([-1.0, -1.0, -80.0, -80.0]))  # |x1| < 1, |x2| < 80
+    grid = Grid.from_bounds([[-100.0, 100.0], [-100.0, 100.0]], (41, 41))  # s = 5
+    problem = Problem(grid, 7.5, UniformWind((0.0, 0.0)), DiskControl(10.0), TimeCost(),
+                      barriers=(wall,))
+    roadmap = Roadmap.build(problem, grid.nearest_node(np.array([[50.0, 0.0]])))
+    straight = Reference.polyline([[-50.0, 0.0], [50.0, 0.0]])
+    (f,) = simulate(problem, roadmap, [[-50.0, 0.0]], [[50.0, 0.0]], dt=dt,
+                    references=[straight], engine=engine).flights
+    assert not f.arrived and f.reason == ENTERED_BARRIER
+    assert f.max_intrusion > 0.05 * grid.mesh_size
+    assert abs(f.final_position[0]) > 1.0  # the step's end is outside: its chord is not
+    # the roadmap's guidance goes round the wall, its corner cuts within the tolerance
+    (g,) = simulate(problem, roadmap, [[-50.0, 0.0]], [[50.0, 0.0]], dt=0.1,
+                    engine=engine).flights
+    assert g.arrived and 0.0 < g.max_intrusion <= 0.05 * grid.mesh_size
+
+
 @pytest.mark.needs_numba
 def test_engines_agree_on_the_paper_time_example(paper):
     p = paper[0]("time", "s2")
@@ -391,10 +416,31 @@ def test_result_records(uniform_roadmap):
     ({"boundary_tolerance": -1.0}, "boundary_tolerance"),
     ({"engine": "cuda"}, "auto, numpy, numba"),
     ({"mode": "direct"}, "waypoint, nearest"),
+    # each of these was a raw numpy/Python error, or accepted and misread
+    ({"record_interval": float("nan")}, "record_interval must be a finite number > 0"),
+    ({"record_interval": float("inf")}, "record_interval must be a finite number > 0"),
+    ({"record_interval": "0.1"}, "record_interval must be a finite number > 0"),
+    ({"estimated_costs": [1.0, 2.0]}, r"estimated_costs must have shape \(1,\)"),
+    ({"target_indices": [0.7]}, r"target_indices must be integers >= 0 of shape \(1,\)"),
+    ({"target_indices": [0, 1]}, r"target_indices must be integers >= 0 of shape \(1,\)"),
+    ({"split_steps": "no"}, "split_steps must be True or False"),
+    ({"arrival_tolerance": "0.1"}, "arrival_tolerance must be a finite number"),
+    # a tolerance beyond the mesh size ended every flight at once, "arrived" at cost 0
+    ({"arrival_tolerance": 1e3}, "arrival_tolerance must not exceed the mesh size"),
+    # a step longer than the flight reported a time past max_time; 1e300 overflowed
+    ({"dt": 10.0, "max_time": 1.0}, r"dt \(10\) must not exceed max_time \(1\)"),
+    ({"dt": 1e300}, r"dt \(1e\+300\) must not exceed max_time"),
 ])
 def test_bad_arguments_name_the_argument(uniform_roadmap, kwargs, match):
     with pytest.raises(WindgraphError, match=match):
         simulate(UNIFORM, uniform_roadmap, LINE[0], LINE[1], **kwargs)
+
+
+def test_a_subnormal_step_flies_to_its_time_limit(uniform_roadmap):
+    """dt = 5e-324 made the record stride inf, and round(inf) raised OverflowError."""
+    (f,) = simulate(UNIFORM, uniform_roadmap, LINE[0], LINE[1], dt=5e-324,
+                    max_time=1e-320).flights
+    assert not f.arrived and f.reason == TIME_LIMIT
 
 
 def test_targets_must_match_starts(uniform_roadmap):

@@ -325,7 +325,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .io.scenario import load_scenario
     from .planner import flight_record, fly
 
-    if args.trajectories:
+    if args.trajectories is not None:
         from .io.export import check_trajectory_path
 
         check_trajectory_path(args.trajectories)  # before the flight, not after
@@ -336,7 +336,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.dt is not None:
         options["dt"] = args.dt
     result = fly(plan, **options)
-    if args.trajectories:
+    if args.trajectories is not None:
         from .io.export import write_trajectories
 
         common = plan.separated is not None

@@ -37,6 +37,8 @@ def trajectory_table(result: SimulationResult,
 
 def check_trajectory_path(path: str | os.PathLike) -> Path:
     """The path as a :class:`Path`, if its extension names a trajectory format."""
+    if not os.fspath(path):
+        raise WindgraphError("trajectories file: the path is empty")
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in TRAJECTORY_FORMATS:

@@ -104,8 +104,12 @@ class HalfPlanes:
 
     @classmethod
     def create(cls, a: ArrayLike, b: ArrayLike) -> HalfPlanes:
-        a_ = as_floats(a, "a")  # copies: the caller's arrays stay writeable
-        b_ = as_floats(b, "b")
+        return cls(a, b)  # type: ignore[arg-type]  # checked on init
+
+    def __post_init__(self) -> None:
+        # any array_likes (the docstring's example), checked and kept as read-only copies
+        a_ = as_floats(self.a, "a")  # copies: the caller's arrays stay writeable
+        b_ = as_floats(self.b, "b")
         if a_.ndim != 2 or a_.shape[1] != 2 or len(a_) == 0:
             raise WindgraphError(f"a must have shape (K, 2) with K >= 1, got {a_.shape}")
         if b_.shape != (len(a_),):
@@ -118,7 +122,8 @@ class HalfPlanes:
             raise WindgraphError("every row of a must be a non-zero normal")
         a_.setflags(write=False)
         b_.setflags(write=False)
-        return cls(a_, b_)
+        object.__setattr__(self, "a", a_)
+        object.__setattr__(self, "b", b_)
 
     def _margins(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         """Signed margins ``a_k . x - b_k`` snapped to 0 within tolerance, shape (..., K)."""
@@ -269,10 +274,15 @@ class Polygon:
 
     @classmethod
     def create(cls, vertices: ArrayLike, holes: tuple[ArrayLike, ...] = ()) -> Polygon:
+        return cls(vertices, tuple(holes))  # type: ignore[arg-type]  # checked on init
+
+    def __post_init__(self) -> None:
+        # any array_like rings (``Polygon([[0, 0], [1, 0], [0, 1]])``), checked and kept as
+        # read-only float copies (the caller's arrays stay writeable)
         rings = []
-        for name, ring in (("vertices", vertices),
-                           *((f"holes[{k}]", h) for k, h in enumerate(holes))):
-            v = as_floats(ring, name)  # a copy: the caller's array stays writeable
+        for name, ring in (("vertices", self.vertices),
+                           *((f"holes[{k}]", h) for k, h in enumerate(self.holes))):
+            v = as_floats(ring, name)
             if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
                 raise WindgraphError(f"{name} must have shape (V, 2) with V >= 3, got "
                                      f"{v.shape}")
@@ -281,10 +291,8 @@ class Polygon:
             _check_magnitude(v, name)
             v.setflags(write=False)
             rings.append(v)
-        return cls(rings[0], tuple(rings[1:]))
-
-    def __post_init__(self) -> None:
-        _check_magnitude(np.asarray(self.vertices, dtype=float), "vertices")
+        object.__setattr__(self, "vertices", rings[0])
+        object.__setattr__(self, "holes", tuple(rings[1:]))
         try:
             poly = shapely.Polygon(self.vertices, holes=list(self.holes) or None)
         except (shapely.errors.GEOSException, ValueError, TypeError) as exc:

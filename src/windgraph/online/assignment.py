@@ -83,6 +83,11 @@ def _validate(costs: ArrayLike) -> NDArray[np.float64]:
         raise AssignmentError(f"{m} UAVs but only {t} targets: each UAV needs its own target")
     if np.any(np.isnan(c)) or np.any(c < 0):
         raise WindgraphError("costs must be non-negative numbers or inf (unreachable)")
+    limit = np.finfo(float).max / (m + 2)  # no sum of M costs, nor a difference, overflows
+    if np.any(np.isfinite(c) & (c > limit)):
+        largest = float(c[np.isfinite(c)].max())
+        raise WindgraphError(f"costs must be inf (unreachable) or below {limit:.3g}, so that "
+                             f"sums of {m} of them stay finite; got {largest:.3g}")
     return c
 
 

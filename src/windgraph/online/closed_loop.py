@@ -134,7 +134,7 @@ class Outcome(NamedTuple):
 
 #: Names of the loop's functions, in the order they are bound (callees first).
 LOOP_FUNCTIONS = ("corner", "roadmap_aim", "outside_domain", "control_toward", "chord_of",
-                  "closest", "record", "settle", "passed", "fly_one", "fly")
+                  "closest", "record", "settle", "passed", "chord_depth", "fly_one", "fly")
 #: Names of the physics functions a binding supplies (see :func:`bind`).
 PHYSICS_FUNCTIONS = ("phys_wind", "phys_duration", "phys_depth", "phys_blocked",
                      "phys_hover_ok", "phys_running", "phys_has_barriers")
@@ -270,6 +270,24 @@ def passed(fleet, i, k, holding, q0, q1, c0, c1, tol, base, scale, dt):
             k += 1
     return k, holding, first
 
+
+#: Points of a step's chord at which :func:`chord_depth` measures the depth.
+CHORD_SAMPLES = 16
+
+
+def chord_depth(phys, a0, a1, b0, b1):
+    """How deep the chord ``a -> b`` goes into the barriers (0 where it meets none):
+    sampled at :data:`CHORD_SAMPLES` - 1 inner points when the segment meets a barrier's
+    interior, since both ends of a step can lie outside a barrier its chord crosses."""
+    if not phys_blocked(phys, a0, a1, b0, b1):
+        return 0.0
+    deepest = 0.0
+    for j in range(1, CHORD_SAMPLES):
+        f = j / CHORD_SAMPLES
+        deepest = max(deepest, phys_depth(phys, a0 + f * (b0 - a0), a1 + f * (b1 - a1)))
+    return deepest
+
+
 def fly_one(phys, g, fleet, st, out, i, barriers):
     dt, tol = st.dt, st.tol
     p0, p1 = fleet.starts[i, 0], fleet.starts[i, 1]
@@ -344,6 +362,8 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
         length += math.hypot(c0, c1) * frac
         q0 = p0
         q1 = p1
+        s0 = p0  # where a split step turns (the step's start when it does not)
+        s1 = p1
         p0 += frac * c0
         p1 += frac * c1
         step += 1
@@ -362,6 +382,8 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
                 if math.isfinite(v0):
                     d0, d1 = chord_of(phys, r0, r1, v0, v1, rest)
                     if math.isfinite(d0) and math.isfinite(d1):
+                        s0 = r0
+                        s1 = r1
                         lam2, miss2 = closest(r0, r1, d0, d1, t0, t1)
                         hit = miss2 <= tol * tol and k == n_ref - 1
                         frac2 = lam2 if hit else 1.0
@@ -382,6 +404,9 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
                                                    tol, step - 1 + first, 1.0 - first, dt)
         excursion = max(max(g.lo0 - p0, p0 - st.hi0), max(g.lo1 - p1, p1 - st.hi1))
         dep = phys_depth(phys, p0, p1) if barriers else 0.0
+        if barriers and dep <= st.depth_tol:  # through a barrier between the step's ends?
+            dep = max(dep, chord_depth(phys, q0, q1, s0, s1),
+                      chord_depth(phys, s0, s1, p0, p1))
         deepest = max(deepest, dep)
         farthest = max(farthest, excursion)
         ended = True

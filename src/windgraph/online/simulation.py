@@ -42,7 +42,7 @@ from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..options import DEFAULT_MEMORY_LIMIT
 from ..resources import check_memory, flight_steps
-from ..validation import as_points, check_type
+from ..validation import as_floats, as_points, brief, check_type
 from .closed_loop import FleetArrays, Outcome, ProblemPhysics, Stepping, fly_python
 from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
 from .reference import Reference, pack_references
@@ -71,6 +71,18 @@ def _positive_number(value, name: str) -> float:
     x = float(value)
     if not (np.isfinite(x) and x > 0):
         raise WindgraphError(f"{name} must be a finite number > 0, got {value!r}")
+    return x
+
+
+def _tolerance(value, name: str, default: float, positive: bool = False) -> float:
+    """``default`` for ``None``, else a finite float ``>= 0`` (``> 0`` if ``positive``)."""
+    if value is None:
+        return default
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise WindgraphError(f"{name} must be a finite number, got {value!r}")
+    x = float(value)
+    if not (np.isfinite(x) and (x > 0 if positive else x >= 0)):
+        raise WindgraphError(f"{name} must be {'> 0' if positive else '>= 0'}, got {value!r}")
     return x
 
 
@@ -226,10 +238,12 @@ def simulate(
     mode : {"waypoint", "nearest"}
         Guidance law (see :mod:`windgraph.online.guidance`).
     arrival_tolerance : float, optional
-        Arrival distance (length units); default ``1e-3 * s``.
+        Arrival distance (length units), at most the mesh size ``s``; default
+        ``1e-3 * s``.
     boundary_tolerance : float, optional
         Depth (length units) by which a UAV may graze a barrier before its flight ends
-        there; default ``0.05 * s``. Planned paths may touch a barrier's boundary
+        there (measured at each step's end and, where the step's chord meets a barrier,
+        along the chord); default ``0.05 * s``. Planned paths may touch a barrier's boundary
         (barriers are open sets), and a feedback law flying such a path through the wind
         strays by a small fraction of the mesh size.
     domain_tolerance : float, optional
@@ -306,17 +320,29 @@ def simulate(
     roadmap.check_rows(guide.rows)  # what the flight loop reads, checked first
     if estimated_costs is None:
         estimated_costs = roadmap.cost(grid.nearest_node(p), guide.target_nodes)
-    est = np.asarray(estimated_costs, dtype=float).reshape(m)
-    idx = np.arange(m) if target_indices is None else np.asarray(target_indices, dtype=int)
-    tol = 1e-3 * grid.mesh_size if arrival_tolerance is None else float(arrival_tolerance)
-    if not (np.isfinite(tol) and tol > 0):
-        raise WindgraphError(f"arrival_tolerance must be > 0, got {arrival_tolerance!r}")
-    depth_tol = 0.05 * grid.mesh_size if boundary_tolerance is None else float(boundary_tolerance)
-    if not (np.isfinite(depth_tol) and depth_tol >= 0):
-        raise WindgraphError(f"boundary_tolerance must be >= 0, got {boundary_tolerance!r}")
-    edge_tol = 0.5 * grid.mesh_size if domain_tolerance is None else float(domain_tolerance)
-    if not (np.isfinite(edge_tol) and edge_tol >= 0):
-        raise WindgraphError(f"domain_tolerance must be >= 0, got {domain_tolerance!r}")
+    est = as_floats(estimated_costs, "estimated_costs")
+    if est.shape != (m,):
+        raise WindgraphError(f"estimated_costs must have shape ({m},), got {est.shape}")
+    if target_indices is None:
+        idx = np.arange(m)
+    else:
+        given = as_floats(target_indices, "target_indices", "integers")
+        if given.shape != (m,) or not np.all((given >= 0) & (np.mod(given, 1) == 0)):
+            raise WindgraphError(f"target_indices must be integers >= 0 of shape ({m},), got "
+                                 f"{brief(target_indices)}")
+        idx = given.astype(np.intp)
+    if not isinstance(split_steps, bool | np.bool_):
+        raise WindgraphError(f"split_steps must be True or False, got {split_steps!r}")
+    tol = _tolerance(arrival_tolerance, "arrival_tolerance", 1e-3 * grid.mesh_size, True)
+    if tol > grid.mesh_size:
+        raise WindgraphError(
+            f"arrival_tolerance must not exceed the mesh size s = {grid.mesh_size:g} (the "
+            f"paper's stopping radius), got {tol:g}: a flight would end before it reached "
+            "its target")
+    depth_tol = _tolerance(boundary_tolerance, "boundary_tolerance", 0.05 * grid.mesh_size)
+    edge_tol = _tolerance(domain_tolerance, "domain_tolerance", 0.5 * grid.mesh_size)
+    if record_interval is not None:
+        record_interval = _positive_number(record_interval, "record_interval")
     if max_time is None:
         finite = est[np.isfinite(est)]
         if isinstance(problem.cost, TimeCost) and len(finite):
@@ -327,8 +353,11 @@ def simulate(
         finite_holds = ref_hold[np.isfinite(ref_hold)]
         if len(finite_holds):  # the time limit counts from the last hold's end
             max_time += max(0.0, float(finite_holds.max()))
+    if dt > max_time:
+        raise WindgraphError(f"dt ({dt:g}) must not exceed max_time ({max_time:g})")
     max_steps = flight_steps(max_time, dt)  # refused beyond MAX_FLIGHT_STEPS
-    every = max(1, round((record_interval or max(dt, 0.01)) / dt))
+    # (a ratio beyond the flight's steps records its ends only; never an inf to round)
+    every = max(1, round(min((record_interval or max(dt, 0.01)) / dt, max_steps + 1.0)))
 
     fly: Any = fly_python
     phys: Any = None
