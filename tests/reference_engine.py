@@ -16,6 +16,7 @@ from windgraph.model.barriers import any_segment_hits
 from windgraph.model.costs import FuelCost, TimeCost
 from windgraph.online.closed_loop import CHORD_SAMPLES
 from windgraph.online.guidance import FleetGuidance, GuidanceStatus
+from windgraph.online.simulation import STALL_CELLS, STALL_RTOL
 from windgraph.online.stops import StopReason
 
 _UNREACHABLE = int(GuidanceStatus.UNREACHABLE)
@@ -35,6 +36,10 @@ def fly_vectorised(problem, roadmap, p, tgt, *, dt, mode="waypoint", max_time,
     depth_tol = 0.05 * grid.mesh_size
     edge_tol = 0.5 * grid.mesh_size
     max_steps = int(np.ceil(max_time / dt))
+    stall_steps = max(1, int(min(np.ceil(STALL_CELLS * grid.mesh_size
+                                         / problem.control.max_speed / dt), max_steps + 1.0)))
+    stall_dist = STALL_RTOL * grid.mesh_size
+    check = p.copy()
     top = np.asarray(grid.shape) - 1.0
     lo_box = grid.lower
     hi_box = grid.lower + top * grid.spacing
@@ -106,6 +111,14 @@ def fly_vectorised(problem, roadmap, p, tgt, *, dt, mode="waypoint", max_time,
                 code[i] = int(StopReason.ARRIVED if hit[i] else (
                     StopReason.ENTERED_BARRIER if crashed[i] else StopReason.LEFT_DOMAIN))
                 t_end[i] = (step - 1 + lam[i]) * dt if hit[i] else step * dt
+        if step % stall_steps == 0:  # moved less than stall_dist in stall_steps steps
+            stalled = active & ~ended & (
+                (p[:, 0] - check[:, 0]) ** 2 + (p[:, 1] - check[:, 1]) ** 2
+                <= stall_dist * stall_dist)
+            code[stalled] = int(StopReason.STALLED)
+            t_end[stalled] = step * dt
+            ended |= stalled
+            check = p.copy()
         active &= ~ended
     t_end[active] = step * dt
     return {"stop": code, "time": t_end, "fuel": fuel, "length": length, "final": p,

@@ -30,7 +30,17 @@ from windgraph import (
 )
 from windgraph.online.guidance import GuidanceStatus
 from windgraph.online.reference import Reference
-from windgraph.online.simulation import ARRIVED, ENTERED_BARRIER, REASONS, TIME_LIMIT, simulate
+from windgraph.online.simulation import (
+    ARRIVED,
+    ENTERED_BARRIER,
+    REASONS,
+    STALL_CELLS,
+    STALL_RTOL,
+    STALLED,
+    TIME_LIMIT,
+    simulate,
+)
+from windgraph.online.stops import StopReason
 from windgraph.paper.data import paper_scenario
 from windgraph.planner import fly, plan_fleet
 
@@ -249,6 +259,35 @@ def test_a_step_across_a_thin_wall_is_an_intrusion(engine, dt):
     (g,) = simulate(problem, roadmap, [[-50.0, 0.0]], [[50.0, 0.0]], dt=0.1,
                     engine=engine).flights
     assert g.arrived and 0.0 < g.max_intrusion <= 0.05 * grid.mesh_size
+
+
+def test_a_flight_that_stalls_ends_as_stalled_not_at_the_time_limit():
+    """Fuel near a stagnation point of a sine wind: eq. 10 prices the leg to the aim node
+    at a midpoint wind of almost nothing (a long, nearly free drift) while the wind at the
+    UAV pushes back: the feedback's fixed point is a hover, u = -w. The flight burnt fuel
+    hovering to the time limit (400 time units, 280 fuel against an estimate of 63). (An
+    expression wind: the plain-Python binding of the one loop; the compiled one is the
+    same code.)"""
+    from windgraph.io.scenario import scenario_from_dict
+
+    sc = scenario_from_dict({
+        "domain": {"bounds": [[-100.0, 100.0], [-100.0, 100.0]]},
+        "grid": {"nodes": [38, 38], "radius": 12.5},
+        "wind": {"kind": "expression", "w1": "4.22*sin(x2/24.6)", "w2": "6.29*cos(x1/31.3)"},
+        "control": {"kind": "box", "umax": [10.0, 10.0]}, "cost": {"kind": "fuel"},
+        "fleet": {"starts": [[37.48, 17.25]], "targets": [[-98.68, -63.43]]}})
+    plan = plan_fleet(sc)
+    engine = "numpy"
+    (f,) = fly(plan, dt=0.02, engine=engine, max_time=300.0).flights
+    assert not f.arrived and f.stop == StopReason.STALLED and f.reason == STALLED
+    window = STALL_CELLS * sc.problem.grid.mesh_size / sc.problem.control.max_speed
+    assert f.time < 150.0 and window < 10.0
+    held = f.trajectory.positions[f.trajectory.times >= f.time - window]
+    assert np.ptp(held, axis=0).max() <= STALL_RTOL * sc.problem.grid.mesh_size
+    (g,) = fly(plan, dt=0.02, engine=engine, max_time=150.0, stall_time=np.inf).flights
+    assert g.reason == TIME_LIMIT and g.time == 150.0
+    with pytest.raises(WindgraphError, match="stall_time must be a number > 0"):
+        fly(plan, dt=0.02, engine=engine, stall_time=0.0)
 
 
 @pytest.mark.needs_numba

@@ -41,10 +41,10 @@ from .stops import StopReason
 
 # plain ints for the loop (numba reads module globals as constants)
 (_ARRIVED, _TIME_LIMIT, _UNREACHABLE, _NO_CONTROL, _OUTSIDE, _LEFT_DOMAIN, _BARRIER,
- _HOLD_NOT_ADMISSIBLE) = map(int, (
+ _HOLD_NOT_ADMISSIBLE, _STALLED) = map(int, (
     StopReason.ARRIVED, StopReason.TIME_LIMIT, StopReason.UNREACHABLE, StopReason.NO_CONTROL,
     StopReason.OUTSIDE, StopReason.LEFT_DOMAIN, StopReason.ENTERED_BARRIER,
-    StopReason.HOLD_NOT_ADMISSIBLE))
+    StopReason.HOLD_NOT_ADMISSIBLE, StopReason.STALLED))
 
 #: columns of a trajectory record: t, x1, x2, u1, u2
 RECORD_WIDTH = 5
@@ -94,7 +94,9 @@ class Stepping(NamedTuple):
     domain ``edge_tol``; ``max_steps``; a record every ``every`` steps; domain box
     ``hi0``, ``hi1``; ``custom``: integrate the physics' running cost (a custom cost);
     ``split``: a step whose chord passes a reference waypoint is split there, the rest of
-    the step flown with the control toward the next waypoint (see :func:`fly_one`)."""
+    the step flown with the control toward the next waypoint (see :func:`fly_one`);
+    ``stall_steps``: a UAV not holding a reference's waypoint that moves less than
+    ``stall_dist`` (length units) in that many steps has stalled (0: never)."""
 
     dt: float
     tol: float
@@ -106,6 +108,8 @@ class Stepping(NamedTuple):
     hi1: float
     custom: bool
     split: bool = False
+    stall_steps: int = 0
+    stall_dist: float = 0.0
 
 
 class Outcome(NamedTuple):
@@ -311,6 +315,9 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
     custom = 0.0
     deepest = 0.0
     farthest = 0.0
+    check_step = 0  # the stall check: where the UAV was ``st.stall_steps`` steps ago
+    check0 = p0
+    check1 = p1
     if (t0 - p0) ** 2 + (t1 - p1) ** 2 <= tol * tol and (n_ref == 0 or k == n_ref - 1):
         out.code[i] = _ARRIVED
         step = st.max_steps  # skip the loop
@@ -421,6 +428,16 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
             out.t_end[i] = step * dt
         else:
             ended = False
+        if not ended and st.stall_steps > 0:
+            if holding:  # a planned hold is no stall: the window starts after it
+                check_step, check0, check1 = step, p0, p1
+            elif step - check_step >= st.stall_steps:
+                if (p0 - check0) ** 2 + (p1 - check1) ** 2 <= st.stall_dist * st.stall_dist:
+                    out.code[i] = _STALLED
+                    out.t_end[i] = step * dt
+                    ended = True
+                else:
+                    check_step, check0, check1 = step, p0, p1
         if ended or step % stride == 0:
             t_rec = out.t_end[i] if ended else step * dt
             n_rec, stride = record(out, i, n_rec, stride, t_rec, p0, p1, u0, u1)

@@ -62,6 +62,12 @@ REASONS = {
 }
 ENTERED_BARRIER = StopReason.ENTERED_BARRIER.prose
 TIME_LIMIT = StopReason.TIME_LIMIT.prose
+STALLED = StopReason.STALLED.prose
+
+#: The default stall window: the time to cross this many cells at the top airspeed.
+STALL_CELLS = 20
+#: Moving less than this fraction of the mesh size over the window is a stall.
+STALL_RTOL = 0.01
 
 
 def _positive_number(value, name: str) -> float:
@@ -223,6 +229,7 @@ def simulate(
     engine: Engine = "auto",
     references: Sequence[Reference | None] | None = None,
     split_steps: bool = False,
+    stall_time: float | None = None,
 ) -> SimulationResult:
     """Fly every UAV from ``starts`` to ``targets`` under the eq. 11 guidance law.
 
@@ -285,6 +292,14 @@ def simulate(
         control to the step's end (which costs ``O(dt)`` per switch where the control
         jumps, e.g. a fuel path's powered burst ending in a free drift). Default
         ``False`` (the switch on the step's end); refined flights use ``True``.
+    stall_time : float, optional
+        A UAV that moves less than :data:`STALL_RTOL` of the mesh size in this time
+        (while not holding a reference's waypoint) has stalled, and its flight ends there
+        (:attr:`StopReason.STALLED`) rather than at the time limit. It happens where eq.
+        10's midpoint wind prices the leg to the aim point as a drift the wind at the UAV
+        cancels (fuel, near a stagnation point of the wind): the feedback's fixed point is
+        a hover. Default: the time to cross :data:`STALL_CELLS` cells at the top airspeed;
+        ``inf`` never stops a flight for it.
 
     Returns
     -------
@@ -343,6 +358,11 @@ def simulate(
     edge_tol = _tolerance(domain_tolerance, "domain_tolerance", 0.5 * grid.mesh_size)
     if record_interval is not None:
         record_interval = _positive_number(record_interval, "record_interval")
+    if stall_time is None:
+        stall_time = STALL_CELLS * grid.mesh_size / problem.control.max_speed
+    elif not (isinstance(stall_time, int | float | np.integer | np.floating)
+              and not isinstance(stall_time, bool) and stall_time > 0):
+        raise WindgraphError(f"stall_time must be a number > 0 (inf: never), got {stall_time!r}")
     if max_time is None:
         finite = est[np.isfinite(est)]
         if isinstance(problem.cost, TimeCost) and len(finite):
@@ -375,9 +395,13 @@ def simulate(
 
     road = guide.pack()
     fleet = FleetArrays(p, tgt, guide.rows.astype(np.int64), ref_points, ref_count, ref_hold)
+    stall_steps = 0 if not np.isfinite(stall_time) else int(min(np.ceil(stall_time / dt),
+                                                               max_steps + 1.0))
     stepping = Stepping(float(dt), tol, depth_tol, edge_tol, max_steps, every,
                         road.lo0 + road.top0 * road.s0, road.lo1 + road.top1 * road.s1,
-                        not isinstance(problem.cost, TimeCost | FuelCost), bool(split_steps))
+                        not isinstance(problem.cost, TimeCost | FuelCost), bool(split_steps),
+                        max(stall_steps, 1) if stall_steps else 0,
+                        STALL_RTOL * grid.mesh_size)
     cap = int(min(max_steps // every + 3, MAX_RECORDS))
     check_memory(40.0 * m * cap, DEFAULT_MEMORY_LIMIT, f"the flight records of {m} UAVs",
                  "fly fewer UAVs at once or record less often (record_interval)")

@@ -23,6 +23,7 @@ class StopReason(IntEnum):
     LEFT_DOMAIN = 5  #: strayed past the domain's edge by more than the domain tolerance
     ENTERED_BARRIER = 6  #: deeper inside a barrier than the boundary tolerance
     HOLD_NOT_ADMISSIBLE = 7  #: a reference's hold the wind does not allow (``-w`` not in the set)
+    STALLED = 8  #: no ground progress over the stall window (see ``simulate``'s ``stall_time``)
 
     @property
     def prose(self) -> str:
@@ -40,4 +41,6 @@ _PROSE = {
     StopReason.ENTERED_BARRIER: "entered a barrier",
     StopReason.HOLD_NOT_ADMISSIBLE: "cannot hold position at a waypoint (wind stronger than "
                                     "the control set)",
+    StopReason.STALLED: "stalled: no progress (the eq. 10 leg toward the aim point, priced at "
+                        "its midpoint wind, is a drift the wind at the UAV cancels)",
 }
