@@ -10,11 +10,13 @@ is kept here, not in the package.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from windgraph.model.barriers import any_segment_hits
 from windgraph.model.costs import FuelCost, TimeCost
-from windgraph.online.closed_loop import CHORD_SAMPLES
+from windgraph.online.closed_loop import CHORD_SAMPLES, MAX_CHORD_SAMPLES
 from windgraph.online.guidance import FleetGuidance, GuidanceStatus
 from windgraph.online.simulation import STALL_CELLS, STALL_RTOL
 from windgraph.online.stops import StopReason
@@ -40,6 +42,9 @@ def fly_vectorised(problem, roadmap, p, tgt, *, dt, mode="waypoint", max_time,
                                          / problem.control.max_speed / dt), max_steps + 1.0)))
     stall_dist = STALL_RTOL * grid.mesh_size
     check = p.copy()
+    depth_before = np.zeros(m)  # each UAV's depth at the step's start
+    for barrier in problem.barriers:
+        np.maximum(depth_before, barrier.depth(p), out=depth_before)
     top = np.asarray(grid.shape) - 1.0
     lo_box = grid.lower
     hi_box = grid.lower + top * grid.spacing
@@ -93,14 +98,21 @@ def fly_vectorised(problem, roadmap, p, tgt, *, dt, mode="waypoint", max_time,
         depth = np.zeros(m)
         for barrier in problem.barriers:
             np.maximum(depth, barrier.depth(p), out=depth)
-        # a step whose chord meets a barrier: its depth at the chord's inner samples too
-        crossing = np.flatnonzero((depth <= depth_tol) & any_segment_hits(
-            problem.barriers, before, p)) if problem.barriers else []
+        # a step whose chord meets a barrier, and could pass the tolerance between its
+        # ends (the depth is 1-Lipschitz): its depth at the chord's inner samples too
+        chord_len = np.array([math.hypot(*(b - a)) for a, b in zip(before, p, strict=True)])
+        could = (depth <= depth_tol) & (0.5 * (depth_before + depth + chord_len) > depth_tol)
+        crossing = np.flatnonzero(could & any_segment_hits(problem.barriers, before, p)) if (
+            problem.barriers and could.any()) else []
         for i in crossing:
-            f = np.arange(1, CHORD_SAMPLES)[:, None] / CHORD_SAMPLES
+            n = CHORD_SAMPLES
+            if depth_tol > 0.0 and chord_len[i] > n * depth_tol:
+                n = int(min(np.ceil(chord_len[i] / depth_tol), MAX_CHORD_SAMPLES))
+            f = np.arange(1, n)[:, None] / n
             inner = before[i] + f * (p[i] - before[i])
             for barrier in problem.barriers:
                 depth[i] = max(depth[i], float(barrier.depth(inner).max()))
+        depth_before = depth
         np.maximum(deepest, depth, out=deepest)
         np.maximum(farthest, excursion, out=farthest)
         left = moved & (excursion > edge_tol)

@@ -358,3 +358,7 @@ def test_barriers_built_from_plain_lists_are_the_array_built_ones():
         Polygon([[0, 0], [1, 1]])
     with pytest.raises(WindgraphError, match="a must be numbers"):
         HalfPlanes(a="x", b=[1.0])
+    with pytest.raises(WindgraphError, match="a must be numbers, got booleans"):
+        HalfPlanes([[True, False]], [0.0])
+    square = [[0, 0], [1, 0], [1, 1], [0, 1]]
+    assert Polygon(square, None).holes == ()  # None: no holes (it raised a bare TypeError)

@@ -317,6 +317,9 @@ def test_missing_file(capsys, tmp_path, command):
     ("[fleet]", "[fleet]\nleader = 1", "fleet.leader"),
     ('assignment = "permutations"', 'assignment = "greedy"', "fleet.assignment"),
     ("[[barrier]]", "[[barrier]\n", ""),  # not TOML
+    # every flight "arrived" at once, at cost 0 (s = 4); a step past the time limit
+    ("[simulation]", "[simulation]\narrival_tolerance = 1000.0", "simulation.arrival_tolerance"),
+    ("dt = 0.001", "dt = 2.0\nmax_time = 0.5", "simulation.dt"),
 ])
 @pytest.mark.parametrize("command", ["costs", "plan", "simulate"])
 def test_bad_scenario(capsys, tmp_path, command, old, new, key):

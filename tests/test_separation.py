@@ -473,18 +473,22 @@ def test_a_departure_delay_is_planned_only_where_the_exact_start_can_hover():
     assert flown_separation(result).keeps(3.0)
 
 
-def test_a_target_where_the_uav_cannot_hover_is_refused():
-    """A separated plan keeps an arrived UAV at its target; in a jet of 3 against an air
-    speed of 2 it cannot stay there. Before, the plan parked it there and routed the
-    others round it."""
+def test_a_target_where_the_uav_cannot_hover_is_flagged(tmp_path, capsys):
+    """A separated plan keeps an arrived UAV at its target (the others keep clear of it);
+    in a jet of 3 against an air speed of 2 it cannot hover there, only land. The plan
+    said nothing of it; it now flags the UAV (the plan itself still stands)."""
     raw = {"domain": {"bounds": [[-10.0, 10.0], [-10.0, 10.0]]},
            "grid": {"nodes": [41, 41], "radius": 2.5},
            "wind": {"kind": "expression", "w1": "3.0*exp(-(x2/2.5)**2)", "w2": "0*x1"},
            "control": {"kind": "disk", "speed": 2.0}, "cost": {"kind": "time"},
            "fleet": {"starts": [[-8.0, 0.0], [0.0, -8.0]], "targets": [[0.0, 0.0], [0.0, 8.0]],
                      "assignment": "fixed", "separation": 2.0}}
-    with pytest.raises(SeparationError, match=r"UAV 0 cannot hold at its target \[0\.0, 0\.0\]"):
-        plan_fleet(scenario_from_dict(raw))
+    plan = plan_fleet(scenario_from_dict(raw))
+    assert [s.can_hover_at_target for s in plan.separated.schedules] == [False, True]
+    rows = plan.plan_dict()["assignment"]
+    assert [r["can_hover_at_target"] for r in rows] == [False, True]
+    one = dict(raw, fleet=dict(raw["fleet"], starts=[[-8.0, 0.0]], targets=[[0.0, 0.0]]))
+    assert not plan_fleet(scenario_from_dict(one)).separated.schedules[0].can_hover_at_target
 
 
 def test_a_fuel_departure_delay_costs_the_hover_it_is_flown_as():

@@ -465,10 +465,10 @@ def test_result_records(uniform_roadmap):
     ({"split_steps": "no"}, "split_steps must be True or False"),
     ({"arrival_tolerance": "0.1"}, "arrival_tolerance must be a finite number"),
     # a tolerance beyond the mesh size ended every flight at once, "arrived" at cost 0
-    ({"arrival_tolerance": 1e3}, "arrival_tolerance must not exceed the mesh size"),
+    ({"arrival_tolerance": 1e3}, "arrival_tolerance must be at most 2 mesh sizes"),
     # a step longer than the flight reported a time past max_time; 1e300 overflowed
-    ({"dt": 10.0, "max_time": 1.0}, r"dt \(10\) must not exceed max_time \(1\)"),
-    ({"dt": 1e300}, r"dt \(1e\+300\) must not exceed max_time"),
+    ({"dt": 10.0, "max_time": 1.0}, r"dt \(10\) must not exceed max_time, 1$"),
+    ({"dt": 1e300}, r"dt \(1e\+300\) must not exceed the default time limit \(max_time\)"),
 ])
 def test_bad_arguments_name_the_argument(uniform_roadmap, kwargs, match):
     with pytest.raises(WindgraphError, match=match):

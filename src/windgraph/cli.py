@@ -316,6 +316,9 @@ def _print_separated(record: dict[str, Any]) -> None:
         for h in row["holds"]:
             _say(f"{'':>6}hold at {_point(h['position'])} from t = {h['from']:.3f} "
                   f"until {h['until']:.3f}")
+        if not row["can_hover_at_target"]:
+            _say(f"{'':>6}note: the wind at its target is stronger than its control: it "
+                 "cannot hover there, only land (the others keep clear of it there)")
     _say(f"total {sep['total_cost']:.4f} (unconstrained {sep['unconstrained_total_cost']:.4f}, "
           f"+{100 * sep['added_cost_fraction']:.2f} %), planned min separation "
           f"{_distance(sep['planned_min_separation'])}")

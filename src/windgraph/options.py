@@ -32,3 +32,9 @@ BACKENDS: tuple[str, ...] = ("auto", "numba", "scipy")
 
 #: Default ceiling of the memory a shortest-path computation may allocate (bytes).
 DEFAULT_MEMORY_LIMIT = 4 * 2**30
+
+#: The largest arrival tolerance, in mesh sizes ``s``: the paper stops a UAV within ``s``
+#: of its target; a tolerance of many cells would end flights far from their targets
+#: (a scenario's ``arrival_tolerance`` set to its written spacing is a little above the
+#: mesh size when the bounds do not divide evenly).
+MAX_ARRIVAL_MESHES = 2.0

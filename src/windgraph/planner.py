@@ -122,6 +122,7 @@ class FleetPlan:
             sep = self.separated.to_dict()
             for row, schedule in zip(record["assignment"], sep.pop("uavs"), strict=True):
                 row.update({k: v for k, v in schedule.items() if k != "uav"})
+                row["estimated_cost"] = schedule["cost"]  # as simulate reports it
                 for hold in row["holds"]:
                     hold["position"] = to(hold["position"]).tolist()
             for conflict in sep["resolved_conflicts"]:
@@ -388,11 +389,13 @@ def _check_assigned_spacing(scenario: Scenario, chosen: NDArray[np.intp]) -> Non
     if pair is not None and pair[2] < separation:
         a, b, gap = (int(chosen[pair[0]]), int(chosen[pair[1]]), pair[2])
         a, b = min(a, b), max(a, b)
-        shown = scenario.to_scenario_coords(fleet.targets[[a, b]])
+        shown = [[float(f"{c:.10g}") for c in point]  # as written, not round-tripped
+                 for point in scenario.to_scenario_coords(fleet.targets[[a, b]])]
         raise WindgraphError(
-            f"fleet.targets[{b}] {shown[1].tolist()} is {gap:.6g} from fleet.targets[{a}] "
-            f"{shown[0].tolist()}, closer than fleet.separation = {separation:g}, and "
-            "the assignment sends a UAV to each (no separated plan can hold both)")
+            f"fleet.targets[{b}] {shown[1]} is {gap:.6g} from fleet.targets[{a}] "
+            f"{shown[0]}, closer than fleet.separation = {separation:g}, and the assignment "
+            "sends a UAV to each: a separated plan cannot keep both (move one, or leave one "
+            "of them out)")
 
 
 def flight_record(plan: FleetPlan, result: SimulationResult) -> dict[str, Any]:

@@ -108,6 +108,10 @@ class UAVSchedule:
         The roadmap's optimum ``D[start, target]`` for the same UAV.
     hold_cost : float
         Part of ``cost`` spent waiting (departure delay and holds).
+    can_hover_at_target : bool
+        Whether the UAV's control can cancel the wind at its target. The plan keeps an
+        arrived UAV there (the others keep clear of it): where it cannot hover it must
+        land there, or it drifts off and the separation after its arrival is not kept.
     """
 
     uav: int
@@ -118,6 +122,7 @@ class UAVSchedule:
     cost: float
     unconstrained_cost: float
     hold_cost: float
+    can_hover_at_target: bool = True
 
     @property
     def departure_delay(self) -> float:
@@ -174,6 +179,7 @@ class UAVSchedule:
             "added_cost": self.added_cost,
             "hold_cost": self.hold_cost,
             "detour_cost": self.detour_cost,
+            "can_hover_at_target": self.can_hover_at_target,
         }
 
 
@@ -479,7 +485,8 @@ def _schedule(ctx: _Context, i: int, path: SpaceTimePath) -> UAVSchedule:
         hold_cost = float((rate * wait).sum())
         cost = float(leg_cost.sum()) + hold_cost
     base = float(ctx.roadmap.cost(ctx.start_nodes[i], ctx.target_nodes[i]))
-    return UAVSchedule(i, nodes, waypoints, arrive, depart, cost, base, hold_cost)
+    hover = bool(problem.control.contains(-problem.wind(waypoints[-1:]))[0])
+    return UAVSchedule(i, nodes, waypoints, arrive, depart, cost, base, hold_cost, hover)
 
 
 def _describe_failure(ctx: _Context, failed, unconstrained: SeparationReport) -> SeparationError:
@@ -560,9 +567,7 @@ def deconflict(
     Raises
     ------
     SeparationError
-        When no separated plan is found within the limits, or a UAV cannot hold at its
-        target (the plan keeps an arrived UAV there: the wind must let it hover); names
-        the UAVs and where.
+        When no separated plan is found within the limits; names the UAVs and where.
     WindgraphError
         For bad arguments, or starts or targets closer than ``separation``.
 
@@ -570,7 +575,9 @@ def deconflict(
     -----
     A UAV waits for its departure delay hovering at its exact start (the flight holds
     ``u = -w`` there), so it is delayed only where the wind lets it hover, and for fuel
-    the delay costs the hover's fuel.
+    the delay costs the hover's fuel. An arrived UAV is kept at its target; where the wind
+    there is stronger than its control, :attr:`UAVSchedule.can_hover_at_target` says so
+    (it must land there).
     """
     check_type(problem, Problem, "problem")
     check_type(roadmap, Roadmap, "roadmap")
@@ -591,16 +598,6 @@ def deconflict(
     check_start_spacing(s, separation, "starts", coords)
     check_start_spacing(g, separation, "targets", coords)
     m = len(s)
-    wind_at_targets = problem.wind(g)
-    stuck = np.flatnonzero(~problem.control.contains(-wind_at_targets))
-    if len(stuck):
-        i = int(stuck[0])
-        shown = g if coords is None else np.asarray(coords(g))
-        raise SeparationError(
-            f"UAV {i} cannot hold at its target {shown[i].tolist()}: the wind there "
-            f"{wind_at_targets[i].tolist()} is stronger than its control set can cancel, and "
-            "a separated plan keeps every UAV that has arrived at its target (move the "
-            "target where the UAV can hover, or plan without separation)")
     hover_wind = -problem.wind(s)
     grid = roadmap.grid
     start_nodes = grid.nearest_node(s)

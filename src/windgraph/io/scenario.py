@@ -46,6 +46,7 @@ from ..model.costs import FuelCost, TimeCost
 from ..model.grid import Grid
 from ..model.problem import ASSIGNMENT_METHODS, Fleet, Problem
 from ..model.wind import ExpressionWind, RotationWind, UniformWind
+from ..options import MAX_ARRIVAL_MESHES
 from ..resources import flight_steps
 from ..validation import closest_pair
 from .geo import GeoFrame, is_geographic
@@ -433,11 +434,19 @@ def _check_spacing(points: NDArray[np.float64], written: NDArray[np.float64],
                                                   f"closer than fleet.separation = {separation:g}")
 
 
-def _simulation(raw: Mapping) -> SimulationSettings:
+def _simulation(raw: Mapping, mesh_size: float) -> SimulationSettings:
     if "simulation" not in raw:
         return SimulationSettings()
     t = _check_keys(raw["simulation"], "simulation", (), ("dt", "arrival_tolerance", "max_time"))
     kw = {k: _number(t[k], f"simulation.{k}", positive=True) for k in t}
+    if kw.get("arrival_tolerance", 0.0) > MAX_ARRIVAL_MESHES * mesh_size:
+        raise ScenarioError("simulation.arrival_tolerance",
+                            f"{kw['arrival_tolerance']:.6g} is more than {MAX_ARRIVAL_MESHES:g} "
+                            f"mesh sizes ({MAX_ARRIVAL_MESHES * mesh_size:.6g}): flights would "
+                            "count as arrived that far from their targets")
+    if "max_time" in kw and kw.get("dt", 0.0) > kw["max_time"]:
+        raise ScenarioError("simulation.dt", f"{kw['dt']:g} is longer than simulation.max_time "
+                                             f"= {kw['max_time']:g}")
     if "max_time" in kw:  # the step count, where the two numbers meet an integer
         try:
             flight_steps(kw["max_time"], kw.get("dt", SimulationSettings.dt), "simulation")
@@ -501,8 +510,8 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "<mapping>", *,
     problem = _wrap("grid", Problem, grid, radius, wind, control, cost, barriers)
     fleet = _fleet(raw, problem, frame)
     _refine(raw)
-    return Scenario(problem, fleet, _simulation(raw), source, raw, frame, mission,
-                    zones if barriers is not zones else None)
+    return Scenario(problem, fleet, _simulation(raw, problem.grid.mesh_size), source, raw,
+                    frame, mission, zones if barriers is not zones else None)
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:

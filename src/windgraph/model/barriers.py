@@ -108,6 +108,13 @@ class HalfPlanes:
 
     def __post_init__(self) -> None:
         # any array_likes (the docstring's example), checked and kept as read-only copies
+        for name, value in (("a", self.a), ("b", self.b)):
+            try:
+                booleans = np.asarray(value).dtype.kind == "b"
+            except (TypeError, ValueError):  # ragged: as_floats names it below
+                booleans = False
+            if booleans:
+                raise WindgraphError(f"{name} must be numbers, got booleans")
         a_ = as_floats(self.a, "a")  # copies: the caller's arrays stay writeable
         b_ = as_floats(self.b, "b")
         if a_.ndim != 2 or a_.shape[1] != 2 or len(a_) == 0:
@@ -279,9 +286,13 @@ class Polygon:
     def __post_init__(self) -> None:
         # any array_like rings (``Polygon([[0, 0], [1, 0], [0, 1]])``), checked and kept as
         # read-only float copies (the caller's arrays stay writeable)
+        holes = () if self.holes is None else self.holes
+        if isinstance(holes, np.ndarray) and holes.ndim == 2:
+            raise WindgraphError("holes must be a sequence of rings (arrays (H, 2)), got one "
+                                 "array of shape " + str(holes.shape))
         rings = []
         for name, ring in (("vertices", self.vertices),
-                           *((f"holes[{k}]", h) for k, h in enumerate(self.holes))):
+                           *((f"holes[{k}]", h) for k, h in enumerate(holes))):
             v = as_floats(ring, name)
             if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
                 raise WindgraphError(f"{name} must have shape (V, 2) with V >= 3, got "

@@ -204,10 +204,10 @@ class Roadmap:
                 given = np.asarray(targets)
             except (TypeError, ValueError):
                 raise WindgraphError("targets must be integer node numbers") from None
-            if given.dtype.kind == "f" and given.ndim > 1 and given.shape[-1] == 2:
+            if given.ndim > 1:
                 raise WindgraphError(
-                    f"targets must be node numbers, shape (K,), got numbers of shape "
-                    f"{given.shape} (positions? use grid.nearest_node)")
+                    f"targets must be node numbers, shape (K,), got shape {given.shape} "
+                    "(positions? use grid.nearest_node)")
             if given.dtype.kind == "f" and given.size and np.all(np.isfinite(given)) and not \
                     np.all(np.mod(given, 1) == 0):
                 raise WindgraphError(

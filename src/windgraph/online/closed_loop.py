@@ -275,19 +275,28 @@ def passed(fleet, i, k, holding, q0, q1, c0, c1, tol, base, scale, dt):
     return k, holding, first
 
 
-#: Points of a step's chord at which :func:`chord_depth` measures the depth.
+#: Fewest and most intervals :func:`chord_depth` cuts a chord into.
 CHORD_SAMPLES = 16
+MAX_CHORD_SAMPLES = 100_000
 
 
-def chord_depth(phys, a0, a1, b0, b1):
-    """How deep the chord ``a -> b`` goes into the barriers (0 where it meets none):
-    sampled at :data:`CHORD_SAMPLES` - 1 inner points when the segment meets a barrier's
-    interior, since both ends of a step can lie outside a barrier its chord crosses."""
+def chord_depth(phys, a0, a1, b0, b1, spacing):
+    """How deep the chord ``a -> b`` goes into the barriers (0 where it meets none).
+
+    Both ends of a step can lie outside a barrier its chord crosses: where the segment
+    meets a barrier's interior, the depth is sampled at points at most ``spacing`` apart
+    (at least :data:`CHORD_SAMPLES` intervals). The depth is 1-Lipschitz along the chord,
+    so an intrusion deeper than ``1.5 spacing`` is never missed (``spacing`` = the
+    boundary tolerance)."""
     if not phys_blocked(phys, a0, a1, b0, b1):
         return 0.0
+    n = CHORD_SAMPLES
+    length = math.hypot(b0 - a0, b1 - a1)
+    if spacing > 0.0 and length > n * spacing:
+        n = int(min(math.ceil(length / spacing), MAX_CHORD_SAMPLES))
     deepest = 0.0
-    for j in range(1, CHORD_SAMPLES):
-        f = j / CHORD_SAMPLES
+    for j in range(1, n):
+        f = j / n
         deepest = max(deepest, phys_depth(phys, a0 + f * (b0 - a0), a1 + f * (b1 - a1)))
     return deepest
 
@@ -318,6 +327,7 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
     check_step = 0  # the stall check: where the UAV was ``st.stall_steps`` steps ago
     check0 = p0
     check1 = p1
+    dep_before = phys_depth(phys, p0, p1) if barriers else 0.0  # at the step's start
     if (t0 - p0) ** 2 + (t1 - p1) ** 2 <= tol * tol and (n_ref == 0 or k == n_ref - 1):
         out.code[i] = _ARRIVED
         step = st.max_steps  # skip the loop
@@ -411,9 +421,17 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
                                                    tol, step - 1 + first, 1.0 - first, dt)
         excursion = max(max(g.lo0 - p0, p0 - st.hi0), max(g.lo1 - p1, p1 - st.hi1))
         dep = phys_depth(phys, p0, p1) if barriers else 0.0
-        if barriers and dep <= st.depth_tol:  # through a barrier between the step's ends?
-            dep = max(dep, chord_depth(phys, q0, q1, s0, s1),
-                      chord_depth(phys, s0, s1, p0, p1))
+        if barriers and dep <= st.depth_tol:
+            # through a barrier between the step's ends? The depth is 1-Lipschitz: along a
+            # path of length L between ends of depths d_a, d_b it stays below
+            # (d_a + d_b + L) / 2, so only a chord that could pass the tolerance is checked
+            path = math.hypot(s0 - q0, s1 - q1) + math.hypot(p0 - s0, p1 - s1)
+            if 0.5 * (dep_before + dep + path) > st.depth_tol:
+                spacing = st.depth_tol if st.depth_tol > 0.0 else st.tol
+                dep = max(dep, chord_depth(phys, s0, s1, p0, p1, spacing))
+                if s0 != q0 or s1 != q1:  # a split step: its first part too
+                    dep = max(dep, chord_depth(phys, q0, q1, s0, s1, spacing))
+        dep_before = dep
         deepest = max(deepest, dep)
         farthest = max(farthest, excursion)
         ended = True
@@ -515,6 +533,10 @@ class ProblemPhysics:
         self.barriers = tuple(problem.barriers)
         self.boxes = np.asarray([b.as_polygon(problem.grid.bounds).bounds
                                  for b in problem.barriers], dtype=float).reshape(-1, 4)
+        # the boxes a segment must meet to meet a barrier (a mesh size of room: a flight
+        # may stray past the domain's edge, where the clipped boxes end)
+        pad = problem.grid.mesh_size
+        self.reach = self.boxes + np.array([-pad, -pad, pad, pad])
 
 
 def _py_wind(phys: ProblemPhysics, x0, x1):
@@ -548,8 +570,12 @@ def _py_depth(phys: ProblemPhysics, x0, x1):
 def _py_blocked(phys: ProblemPhysics, p0, p1, q0, q1):
     from ..model.barriers import any_segment_hits
 
-    return bool(any_segment_hits(phys.barriers, np.array([[p0, p1]]),
-                                 np.array([[q0, q1]]))[0])
+    r = phys.reach
+    near = tuple(barrier for j, barrier in enumerate(phys.barriers)
+                 if min(p0, q0) <= r[j, 2] and max(p0, q0) >= r[j, 0]
+                 and min(p1, q1) <= r[j, 3] and max(p1, q1) >= r[j, 1])
+    return bool(near) and bool(any_segment_hits(near, np.array([[p0, p1]]),
+                                                np.array([[q0, q1]]))[0])
 
 
 def _py_hover_ok(phys: ProblemPhysics, w0, w1):

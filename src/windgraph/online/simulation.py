@@ -40,7 +40,7 @@ from ..errors import WindgraphError
 from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
-from ..options import DEFAULT_MEMORY_LIMIT
+from ..options import DEFAULT_MEMORY_LIMIT, MAX_ARRIVAL_MESHES
 from ..resources import check_memory, flight_steps
 from ..validation import as_floats, as_points, brief, check_type
 from .closed_loop import FleetArrays, Outcome, ProblemPhysics, Stepping, fly_python
@@ -84,7 +84,10 @@ def _tolerance(value, name: str, default: float, positive: bool = False) -> floa
     """``default`` for ``None``, else a finite float ``>= 0`` (``> 0`` if ``positive``)."""
     if value is None:
         return default
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, bool | np.bool_) or not isinstance(
+            value, int | float | np.integer | np.floating):
         raise WindgraphError(f"{name} must be a finite number, got {value!r}")
     x = float(value)
     if not (np.isfinite(x) and (x > 0 if positive else x >= 0)):
@@ -336,24 +339,28 @@ def simulate(
     if estimated_costs is None:
         estimated_costs = roadmap.cost(grid.nearest_node(p), guide.target_nodes)
     est = as_floats(estimated_costs, "estimated_costs")
-    if est.shape != (m,):
+    if est.size != m:
         raise WindgraphError(f"estimated_costs must have shape ({m},), got {est.shape}")
+    est = est.reshape(m)
     if target_indices is None:
         idx = np.arange(m)
     else:
-        given = as_floats(target_indices, "target_indices", "integers")
-        if given.shape != (m,) or not np.all((given >= 0) & (np.mod(given, 1) == 0)):
+        given = as_floats(target_indices, "target_indices", "integers").reshape(-1)
+        if given.shape != (m,) or not np.all((given >= 0) & (given < 2.0**62)
+                                             & (np.mod(given, 1) == 0)):
             raise WindgraphError(f"target_indices must be integers >= 0 of shape ({m},), got "
                                  f"{brief(target_indices)}")
         idx = given.astype(np.intp)
-    if not isinstance(split_steps, bool | np.bool_):
+    if not (isinstance(split_steps, bool | np.bool_) or (
+            isinstance(split_steps, int | np.integer) and split_steps in (0, 1))):
         raise WindgraphError(f"split_steps must be True or False, got {split_steps!r}")
     tol = _tolerance(arrival_tolerance, "arrival_tolerance", 1e-3 * grid.mesh_size, True)
-    if tol > grid.mesh_size:
+    if tol > MAX_ARRIVAL_MESHES * grid.mesh_size:
         raise WindgraphError(
-            f"arrival_tolerance must not exceed the mesh size s = {grid.mesh_size:g} (the "
-            f"paper's stopping radius), got {tol:g}: a flight would end before it reached "
-            "its target")
+            f"arrival_tolerance must be at most {MAX_ARRIVAL_MESHES:g} mesh sizes "
+            f"({MAX_ARRIVAL_MESHES * grid.mesh_size:.6g}; the paper stops a UAV within s = "
+            f"{grid.mesh_size:.6g} of its target), got {tol:.6g}: flights would count as "
+            "arrived that far from their targets")
     depth_tol = _tolerance(boundary_tolerance, "boundary_tolerance", 0.05 * grid.mesh_size)
     edge_tol = _tolerance(domain_tolerance, "domain_tolerance", 0.5 * grid.mesh_size)
     if record_interval is not None:
@@ -363,6 +370,7 @@ def simulate(
     elif not (isinstance(stall_time, int | float | np.integer | np.floating)
               and not isinstance(stall_time, bool) and stall_time > 0):
         raise WindgraphError(f"stall_time must be a number > 0 (inf: never), got {stall_time!r}")
+    given_max_time = max_time is not None
     if max_time is None:
         finite = est[np.isfinite(est)]
         if isinstance(problem.cost, TimeCost) and len(finite):
@@ -374,7 +382,8 @@ def simulate(
         if len(finite_holds):  # the time limit counts from the last hold's end
             max_time += max(0.0, float(finite_holds.max()))
     if dt > max_time:
-        raise WindgraphError(f"dt ({dt:g}) must not exceed max_time ({max_time:g})")
+        limit = "max_time" if given_max_time else "the default time limit (max_time)"
+        raise WindgraphError(f"dt ({dt:g}) must not exceed {limit}, {max_time:g}")
     max_steps = flight_steps(max_time, dt)  # refused beyond MAX_FLIGHT_STEPS
     # (a ratio beyond the flight's steps records its ends only; never an inf to round)
     every = max(1, round(min((record_interval or max(dt, 0.01)) / dt, max_steps + 1.0)))
