@@ -223,3 +223,31 @@ def test_repeated_waypoints_and_holds_at_the_same_point(engine):
     f = simulate(TIME, rm, [a], [b], dt=dt, engine=engine, references=[ref]).flights[0]
     assert f.arrived
     assert abs(f.time - (2.0 + leg_time(b - a))) <= LEG_STEPS * dt
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("problem", [TIME, FUEL], ids=["time", "fuel"])
+def test_a_timed_reference_reaches_each_waypoint_on_time(problem, engine):
+    """``arrive_at`` slower than eq. 10's pace: each waypoint is reached at its time, on
+    the straight leg (the plan's motion); a time the control set cannot make (sooner than
+    the top speed allows) is flown at eq. 10's pace instead."""
+    dt = 1e-2
+    fastest = np.cumsum([0.0, *(leg_time(b - a) for a, b in itertools.pairwise(ROUTE))])
+    due = 2.0 * fastest  # every leg at half its fastest pace
+    ref = Reference(ROUTE, None, np.concatenate([[-np.inf], due[1:]]))
+    rm = roadmap(problem, ROUTE[-1:])
+    f = simulate(problem, rm, ROUTE[:1], ROUTE[-1:], dt=dt, engine=engine, references=[ref],
+                 record_interval=dt).flights[0]
+    assert f.arrived and abs(f.time - due[-1]) <= LEG_STEPS * dt
+    for k in range(1, len(ROUTE) - 1):  # at each waypoint at its time
+        np.testing.assert_allclose(f.position_at([due[k]])[0], ROUTE[k], atol=0.02)
+    # between waypoints it keeps to the straight leg at the leg's pace
+    mid = 0.5 * (due[1] + due[2])
+    np.testing.assert_allclose(f.position_at([mid])[0], 0.5 * (ROUTE[1] + ROUTE[2]), atol=0.02)
+    # too soon: flown as fast as eq. 10 flies it, the reference's time missed
+    rushed = Reference(ROUTE, None, np.concatenate([[-np.inf], 0.5 * fastest[1:]]))
+    g = simulate(TIME, roadmap(TIME, ROUTE[-1:]), ROUTE[:1], ROUTE[-1:], dt=dt, engine=engine,
+                 references=[rushed]).flights[0]
+    assert g.arrived and abs(g.time - fastest[-1]) <= LEG_STEPS * dt
+    with pytest.raises(WindgraphError, match=r"arrive_at must have shape \(4,\)"):
+        Reference(ROUTE, None, [1.0, 2.0])

@@ -554,6 +554,34 @@ def test_spare_targets_are_spacing_checked_only_when_assigned():
         plan_fleet(near)
 
 
+
+def test_a_fuel_plan_in_a_varying_wind_is_flown_on_its_schedule():
+    """Eq. 10 re-optimised each leg's duration in flight: in this sine wind a planned
+    arrival of 61.7 came at 46.0 and the fleet came within 0.62 of each other (D = 3).
+    The schedule's times now steer each leg (the plan's straight leg at its pace)."""
+    from windgraph.fleet.flown import flown_separation
+    from windgraph.planner import fly
+
+    sc = scenario_from_dict({
+        "domain": {"bounds": [[-10.0, 10.0], [-10.0, 10.0]]},
+        "grid": {"nodes": [21, 21], "radius": 2.5},
+        "wind": {"kind": "expression", "w1": "1.5*sin(x2/3)", "w2": "1.2*cos(x1/4)"},
+        "control": {"kind": "box", "umax": [2.0, 1.5]}, "cost": {"kind": "fuel"},
+        "fleet": {"starts": [[-4.0, -6.0], [6.0, 6.0], [0.0, -7.0], [6.0, 0.0], [-7.0, -7.0]],
+                  "targets": [[-2.0, 4.0], [-9.0, -1.0], [0.0, 9.0], [-5.0, 6.0], [5.0, 1.0]],
+                  "assignment": "bottleneck", "separation": 3.0},
+        "simulation": {"dt": 0.01}})
+    plan = plan_fleet(sc)
+    result = fly(plan)
+    assert result.all_arrived
+    assert flown_separation(result).keeps(3.0)
+    # within 10 % of the schedule (UAV 0 is 6 % late: its control cannot fly every leg's
+    # straight line at the planned pace in this wind, and flies those legs by eq. 10)
+    late = [abs(f.time / s.arrive[-1] - 1.0) for f, s in zip(
+        result.flights, plan.separated.schedules, strict=True)]
+    assert max(late) <= 0.1 and sorted(late)[2] <= 1e-3
+
+
 # --- the reactive baseline ---------------------------------------------------------------
 def test_orca_velocity_keeps_the_preferred_one_when_nothing_is_near():
     from windgraph.fleet.reactive import orca_velocity

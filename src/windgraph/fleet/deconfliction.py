@@ -165,7 +165,9 @@ class UAVSchedule:
         hold[0] = self.depart[0]
         for h in self.holds:
             hold[h.waypoint] = h.end
-        return Reference(self.waypoints.copy(), hold)
+        arrive = self.arrive.copy()  # timed: each leg flown to its planned arrival
+        arrive[0] = -np.inf
+        return Reference(self.waypoints.copy(), hold, arrive)
 
     def to_dict(self) -> dict[str, Any]:
         return {

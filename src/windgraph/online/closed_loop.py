@@ -87,6 +87,8 @@ class FleetArrays(NamedTuple):
     ref_count: NDArray[np.int64]
     #: (M, K) hold-until time at each waypoint, time units (``-inf``: none)
     ref_hold: NDArray[np.float64]
+    #: (M, K) when to reach each waypoint, time units (``-inf``: untimed, eq. 10's pace)
+    ref_arrive: NDArray[np.float64]
 
 
 class Stepping(NamedTuple):
@@ -96,7 +98,8 @@ class Stepping(NamedTuple):
     ``split``: a step whose chord passes a reference waypoint is split there, the rest of
     the step flown with the control toward the next waypoint (see :func:`fly_one`);
     ``stall_steps``: a UAV not holding a reference's waypoint that moves less than
-    ``stall_dist`` (length units) in that many steps has stalled (0: never)."""
+    ``stall_dist`` (length units) in that many steps has stalled (0: never); ``track``:
+    the look-ahead (time units) of a timed reference (:func:`reference_control`)."""
 
     dt: float
     tol: float
@@ -110,6 +113,7 @@ class Stepping(NamedTuple):
     split: bool = False
     stall_steps: int = 0
     stall_dist: float = 0.0
+    track: float = 0.0
 
 
 class Outcome(NamedTuple):
@@ -137,8 +141,9 @@ class Outcome(NamedTuple):
 
 
 #: Names of the loop's functions, in the order they are bound (callees first).
-LOOP_FUNCTIONS = ("corner", "roadmap_aim", "outside_domain", "control_toward", "chord_of",
-                  "closest", "record", "settle", "passed", "chord_depth", "fly_one", "fly")
+LOOP_FUNCTIONS = ("corner", "roadmap_aim", "outside_domain", "control_toward",
+                  "reference_control", "chord_of", "closest", "record", "settle", "passed",
+                  "chord_depth", "fly_one", "fly")
 #: Names of the physics functions a binding supplies (see :func:`bind`).
 PHYSICS_FUNCTIONS = ("phys_wind", "phys_duration", "phys_depth", "phys_blocked",
                      "phys_hover_ok", "phys_running", "phys_has_barriers")
@@ -213,6 +218,35 @@ def control_toward(phys, p0, p1, a0, a1):
     if not math.isfinite(dur):
         return np.nan, np.nan
     return d0 / dur - wm0, d1 / dur - wm1
+
+def reference_control(phys, fleet, i, k, p0, p1, a0, a1, t, dt, horizon):
+    """The control toward reference waypoint ``k`` at ``(a0, a1)`` at time ``t``; nan if
+    none.
+
+    For a timed waypoint (``ref_arrive``) with more than a step left: toward the point
+    where the plan has the UAV ``horizon`` later, on the straight leg from waypoint
+    ``k - 1`` (left at its planned departure: its hold's end or its arrival time, and
+    not before t = 0) at the leg's planned pace, in the time to it (eq. 10's motion with
+    the duration fixed), where that control is admissible. Else, and for an untimed
+    waypoint, eq. 10's control toward the waypoint."""
+    due = fleet.ref_arrive[i, k]
+    if due - t > dt:
+        aim = min(t + horizon, due)
+        q0, q1 = a0, a1
+        if k > 0:
+            # (the flight starts at t = 0: no leg is left before)
+            left_at = max(fleet.ref_arrive[i, k - 1], fleet.ref_hold[i, k - 1], 0.0)
+            if left_at < due:  # the planned position on the leg at ``aim``
+                f = min(max((aim - left_at) / (due - left_at), 0.0), 1.0)
+                b0, b1 = fleet.ref_points[i, k - 1, 0], fleet.ref_points[i, k - 1, 1]
+                q0, q1 = b0 + f * (a0 - b0), b1 + f * (a1 - b1)
+        m0, m1 = 0.5 * (p0 + q0), 0.5 * (p1 + q1)
+        wm0, wm1 = phys_wind(phys, m0, m1)
+        v0, v1 = (q0 - p0) / (aim - t) - wm0, (q1 - p1) / (aim - t) - wm1
+        if phys_hover_ok(phys, -v0, -v1):  # v admissible
+            return v0, v1
+    return control_toward(phys, p0, p1, a0, a1)
+
 
 def chord_of(phys, p0, p1, u0, u1, dt):
     """RK2 step with the control held: the displacement (c0, c1)."""
@@ -357,7 +391,8 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
                 a0, a1 = fleet.ref_points[i, k, 0], fleet.ref_points[i, k, 1]
                 if k == n_ref - 1:
                     a0, a1 = t0, t1
-                u0, u1 = control_toward(phys, p0, p1, a0, a1)
+                u0, u1 = reference_control(phys, fleet, i, k, p0, p1, a0, a1, step * dt, dt,
+                                           st.track)
                 if not math.isfinite(u0):
                     end = _NO_CONTROL
         if end >= 0:
@@ -395,7 +430,8 @@ def fly_one(phys, g, fleet, st, out, i, barriers):
                 a0, a1 = fleet.ref_points[i, k, 0], fleet.ref_points[i, k, 1]
                 if k == n_ref - 1:
                     a0, a1 = t0, t1
-                v0, v1 = control_toward(phys, r0, r1, a0, a1)
+                v0, v1 = reference_control(phys, fleet, i, k, r0, r1, a0, a1,
+                                           (step - 1 + first) * dt, rest, st.track)
                 if math.isfinite(v0):
                     d0, d1 = chord_of(phys, r0, r1, v0, v1, rest)
                     if math.isfinite(d0) and math.isfinite(d1):

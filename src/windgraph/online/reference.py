@@ -14,6 +14,14 @@ admissible) ends the flight with
 target: reaching it is the arrival (its ``hold_until`` is not used; an arrived UAV stays at
 its target).
 
+A reference may also be *timed* (``arrive_at``, a separated plan's schedule): the leg to
+waypoint ``k`` is then flown to reach it at ``arrive_at[k]``, with the control
+``u = d / (arrive_at[k] - t) - w(m)`` (eq. 10's motion with the duration fixed to the time
+left) wherever that control is admissible, and by eq. 10 where it is not (late, or too
+early for the control set). Eq. 10 alone re-optimises each leg's duration from wherever
+the UAV is: for fuel in a varying wind that drifts from the plan's timing (a planned
+arrival of 61.7 flown in 46.0), and a separated plan is only separated on its schedule.
+
 Both engines of :func:`~windgraph.online.simulation.simulate` follow references.
 """
 
@@ -40,10 +48,14 @@ class Reference:
         Time units from the fleet's ``t = 0``: the UAV may not leave waypoint ``k`` before
         ``hold_until[k]`` (it holds position there). ``hold_until[0]`` is the departure
         delay. ``None``: no holds.
+    arrive_at : ndarray, shape (K,), or None
+        Time units from the fleet's ``t = 0``: when the UAV should reach each waypoint
+        (``-inf``: no time); see the module docstring. ``None``: untimed.
     """
 
     waypoints: NDArray[np.float64]
     hold_until: NDArray[np.float64] | None = None
+    arrive_at: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         w = np.array(self.waypoints, dtype=float)  # a copy, frozen below
@@ -62,6 +74,15 @@ class Reference:
                 raise WindgraphError("hold_until must be finite numbers (or -inf for none)")
             h.flags.writeable = False
             object.__setattr__(self, "hold_until", h)
+        if self.arrive_at is not None:
+            a = np.array(self.arrive_at, dtype=float).reshape(-1)
+            if a.shape != (len(w),):
+                raise WindgraphError(f"arrive_at must have shape ({len(w)},) like the "
+                                     f"waypoints, got {a.shape}")
+            if np.any(np.isnan(a)) or np.any(a == np.inf):
+                raise WindgraphError("arrive_at must be finite numbers (or -inf for none)")
+            a.flags.writeable = False
+            object.__setattr__(self, "arrive_at", a)
 
     @classmethod
     def polyline(cls, waypoints: ArrayLike, departure: float = 0.0) -> Reference:
@@ -79,18 +100,23 @@ class Reference:
         return 0.0 if self.hold_until is None else max(0.0, float(self.hold_until[0]))
 
     def to_dict(self) -> dict:
-        return {"waypoints": self.waypoints.tolist(),
-                "hold_until": None if self.hold_until is None else
-                [None if not np.isfinite(h) else float(h) for h in self.hold_until]}
+        def times(values):
+            return None if values is None else [
+                None if not np.isfinite(v) else float(v) for v in values]
+
+        return {"waypoints": self.waypoints.tolist(), "hold_until": times(self.hold_until),
+                "arrive_at": times(self.arrive_at)}
 
 
 def pack_references(references: Sequence[Reference | None] | None, m: int):
-    """References of M UAVs as arrays: points (M, K, 2), counts (M,), holds (M, K).
+    """References of M UAVs as arrays: points (M, K, 2), counts (M,), holds (M, K),
+    arrival times (M, K) (``-inf``: none).
 
     ``None`` (for the fleet or a UAV) is the roadmap guidance: count 0.
     """
     if references is None:
-        return np.zeros((m, 1, 2)), np.zeros(m, dtype=np.int64), np.full((m, 1), -np.inf)
+        return (np.zeros((m, 1, 2)), np.zeros(m, dtype=np.int64), np.full((m, 1), -np.inf),
+                np.full((m, 1), -np.inf))
     refs = list(references)
     if len(refs) != m:
         raise WindgraphError(f"references must hold one Reference (or None) per UAV ({m}), "
@@ -102,6 +128,7 @@ def pack_references(references: Sequence[Reference | None] | None, m: int):
     k = max([len(r.waypoints) for r in refs if r is not None], default=1)
     points = np.zeros((m, k, 2))
     holds = np.full((m, k), -np.inf)
+    arrivals = np.full((m, k), -np.inf)
     counts = np.zeros(m, dtype=np.int64)
     for i, r in enumerate(refs):
         if r is None:
@@ -111,4 +138,6 @@ def pack_references(references: Sequence[Reference | None] | None, m: int):
         counts[i] = n
         if r.hold_until is not None:
             holds[i, :n] = r.hold_until
-    return points, counts, holds
+        if r.arrive_at is not None:
+            arrivals[i, :n] = r.arrive_at
+    return points, counts, holds, arrivals

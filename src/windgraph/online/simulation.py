@@ -328,7 +328,7 @@ def simulate(
             first = int(np.flatnonzero(outside)[0])
             raise WindgraphError(f"{name}[{first}] {points[first].tolist()} is outside the domain "
                                  f"{grid.bounds.tolist()}")
-    ref_points, ref_count, ref_hold = pack_references(references, m)
+    ref_points, ref_count, ref_hold, ref_arrive = pack_references(references, m)
     for j in np.flatnonzero(ref_count):
         end = ref_points[j, ref_count[j] - 1]
         if not np.allclose(end, tgt[j], rtol=0.0, atol=1e-9 * (1.0 + np.abs(tgt[j]).max())):
@@ -403,14 +403,16 @@ def simulate(
         phys = ProblemPhysics(problem)
 
     road = guide.pack()
-    fleet = FleetArrays(p, tgt, guide.rows.astype(np.int64), ref_points, ref_count, ref_hold)
+    fleet = FleetArrays(p, tgt, guide.rows.astype(np.int64), ref_points, ref_count, ref_hold,
+                        ref_arrive)
     stall_steps = 0 if not np.isfinite(stall_time) else int(min(np.ceil(stall_time / dt),
                                                                max_steps + 1.0))
     stepping = Stepping(float(dt), tol, depth_tol, edge_tol, max_steps, every,
                         road.lo0 + road.top0 * road.s0, road.lo1 + road.top1 * road.s1,
                         not isinstance(problem.cost, TimeCost | FuelCost), bool(split_steps),
                         max(stall_steps, 1) if stall_steps else 0,
-                        STALL_RTOL * grid.mesh_size)
+                        STALL_RTOL * grid.mesh_size,
+                        max(dt, grid.mesh_size / problem.control.max_speed))
     cap = int(min(max_steps // every + 3, MAX_RECORDS))
     check_memory(40.0 * m * cap, DEFAULT_MEMORY_LIMIT, f"the flight records of {m} UAVs",
                  "fly fewer UAVs at once or record less often (record_interval)")
