@@ -65,24 +65,18 @@ class Reference:
             raise WindgraphError("waypoints must be finite numbers")
         w.flags.writeable = False
         object.__setattr__(self, "waypoints", w)
-        if self.hold_until is not None:
-            h = np.array(self.hold_until, dtype=float).reshape(-1)
-            if h.shape != (len(w),):
-                raise WindgraphError(f"hold_until must have shape ({len(w)},) like the "
-                                     f"waypoints, got {h.shape}")
-            if np.any(np.isnan(h)) or np.any(h == np.inf):
-                raise WindgraphError("hold_until must be finite numbers (or -inf for none)")
-            h.flags.writeable = False
-            object.__setattr__(self, "hold_until", h)
-        if self.arrive_at is not None:
-            a = np.array(self.arrive_at, dtype=float).reshape(-1)
-            if a.shape != (len(w),):
-                raise WindgraphError(f"arrive_at must have shape ({len(w)},) like the "
-                                     f"waypoints, got {a.shape}")
-            if np.any(np.isnan(a)) or np.any(a == np.inf):
-                raise WindgraphError("arrive_at must be finite numbers (or -inf for none)")
-            a.flags.writeable = False
-            object.__setattr__(self, "arrive_at", a)
+        for name in ("hold_until", "arrive_at"):  # times per waypoint, -inf for none
+            value = getattr(self, name)
+            if value is None:
+                continue
+            t = np.array(value, dtype=float).reshape(-1)
+            if t.shape != (len(w),):
+                raise WindgraphError(f"{name} must have shape ({len(w)},) like the "
+                                     f"waypoints, got {t.shape}")
+            if np.any(np.isnan(t)) or np.any(t == np.inf):
+                raise WindgraphError(f"{name} must be finite numbers (or -inf for none)")
+            t.flags.writeable = False
+            object.__setattr__(self, name, t)
 
     @classmethod
     def polyline(cls, waypoints: ArrayLike, departure: float = 0.0) -> Reference:
