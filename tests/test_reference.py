@@ -251,3 +251,25 @@ def test_a_timed_reference_reaches_each_waypoint_on_time(problem, engine):
     assert g.arrived and abs(g.time - fastest[-1]) <= LEG_STEPS * dt
     with pytest.raises(WindgraphError, match=r"arrive_at must have shape \(4,\)"):
         Reference(ROUTE, None, [1.0, 2.0])
+
+
+def test_timed_reference_times_are_checked_and_round_trip():
+    """``to_dict()`` writes a missing time as None, which Reference refused; strings raised
+    raw numpy errors and booleans were taken as times."""
+    ref = Reference(ROUTE, [0.5, None, None, None], [None, 3.0, 6.0, 9.0])
+    assert Reference(**ref.to_dict()).to_dict() == ref.to_dict()
+    assert ref.hold_until[1] == -np.inf and ref.arrive_at[0] == -np.inf
+    for bad, match in (("soon", "arrive_at must be numbers"),
+                       ([True, False, True, False], "arrive_at must be numbers, got booleans"),
+                       ([1.0, np.inf, 2.0, 3.0], "arrive_at must be finite")):
+        with pytest.raises(WindgraphError, match=match):
+            Reference(ROUTE, None, bad)
+
+
+def test_the_default_time_limit_covers_the_last_planned_arrival():
+    """A timed reference due at 300 was cut at the default limit (100 + holds)."""
+    rm = roadmap(TIME, ROUTE[-1:])
+    due = np.array([-np.inf, 100.0, 200.0, 300.0])
+    f = simulate(TIME, rm, ROUTE[:1], ROUTE[-1:], dt=0.05, references=[
+        Reference(ROUTE, None, due)]).flights[0]
+    assert f.arrived and abs(f.time - 300.0) <= 0.2

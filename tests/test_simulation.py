@@ -281,13 +281,32 @@ def test_a_flight_that_stalls_ends_as_stalled_not_at_the_time_limit():
     (f,) = fly(plan, dt=0.02, engine=engine, max_time=300.0).flights
     assert not f.arrived and f.stop == StopReason.STALLED and f.reason == STALLED
     window = STALL_CELLS * sc.problem.grid.mesh_size / sc.problem.control.max_speed
-    assert f.time < 150.0 and window < 10.0
+    assert f.time < 250.0 and window < 10.0
     held = f.trajectory.positions[f.trajectory.times >= f.time - window]
     assert np.ptp(held, axis=0).max() <= STALL_RTOL * sc.problem.grid.mesh_size
     (g,) = fly(plan, dt=0.02, engine=engine, max_time=150.0, stall_time=np.inf).flights
     assert g.reason == TIME_LIMIT and g.time == 150.0
     with pytest.raises(WindgraphError, match="stall_time must be a number > 0"):
         fly(plan, dt=0.02, engine=engine, stall_time=0.0)
+
+
+@pytest.mark.needs_numba
+def test_honest_slow_flights_are_not_stalls():
+    """A headwind 0.004 below the airspeed (ground speed 0.004) and a fuel drift 0.05 from
+    a rotation's centre (0.004) are slow, not stalled; a first stall rule (0.01 s per 20
+    cells at top speed) ended both."""
+    grid = Grid.from_bounds([[0.0, 10.0], [0.0, 10.0]], (11, 11))
+    head = Problem(grid, 1.5, UniformWind((-9.996, 0.0)), DiskControl(10.0), TimeCost())
+    rm = Roadmap.build(head, grid.nearest_node(np.array([[9.0, 5.0]])))
+    (f,) = simulate(head, rm, [[1.0, 5.0]], [[9.0, 5.0]], dt=0.01, engine="numba",
+                    max_time=2500.0).flights
+    assert f.arrived and f.time == pytest.approx(2000.0, rel=1e-3)
+    small = Grid.from_bounds([[-1.0, 1.0], [-1.0, 1.0]], (201, 201))  # s = 0.01
+    drift = Problem(small, 0.015, RotationWind(0.08), BoxControl((10.0, 10.0)), FuelCost())
+    rm = Roadmap.build(drift, small.nearest_node(np.array([[0.0, -0.05]])))
+    (g,) = simulate(drift, rm, [[0.05, 0.0]], [[0.0, -0.05]], dt=0.01,
+                    engine="numba").flights
+    assert g.arrived and g.time > 19.0
 
 
 @pytest.mark.needs_numba

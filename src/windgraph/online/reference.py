@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import WindgraphError
+from ..validation import as_floats
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,7 +70,15 @@ class Reference:
             value = getattr(self, name)
             if value is None:
                 continue
-            t = np.array(value, dtype=float).reshape(-1)
+            if isinstance(value, list | tuple):  # to_dict's None: no time
+                value = [-np.inf if v is None else v for v in value]
+            try:
+                booleans = np.asarray(value).dtype.kind == "b"
+            except (TypeError, ValueError):
+                booleans = False
+            if booleans:
+                raise WindgraphError(f"{name} must be numbers, got booleans")
+            t = as_floats(value, name)
             if t.shape != (len(w),):
                 raise WindgraphError(f"{name} must have shape ({len(w)},) like the "
                                      f"waypoints, got {t.shape}")

@@ -66,8 +66,10 @@ STALLED = StopReason.STALLED.prose
 
 #: The default stall window: the time to cross this many cells at the top airspeed.
 STALL_CELLS = 20
-#: Moving less than this fraction of the mesh size over the window is a stall.
-STALL_RTOL = 0.01
+#: Moving less than this fraction of the mesh size over the window is a stall: the
+#: feedback's fixed point is a hover to rounding, while an honest slow flight (a drift
+#: near a rotation's centre, a headwind just below the airspeed) moves far more.
+STALL_RTOL = 1e-6
 
 
 def _positive_number(value, name: str) -> float:
@@ -365,10 +367,12 @@ def simulate(
     edge_tol = _tolerance(domain_tolerance, "domain_tolerance", 0.5 * grid.mesh_size)
     if record_interval is not None:
         record_interval = _positive_number(record_interval, "record_interval")
+    if isinstance(stall_time, np.ndarray) and stall_time.ndim == 0:
+        stall_time = stall_time[()]
     if stall_time is None:
         stall_time = STALL_CELLS * grid.mesh_size / problem.control.max_speed
     elif not (isinstance(stall_time, int | float | np.integer | np.floating)
-              and not isinstance(stall_time, bool) and stall_time > 0):
+              and not isinstance(stall_time, bool | np.bool_) and stall_time > 0):
         raise WindgraphError(f"stall_time must be a number > 0 (inf: never), got {stall_time!r}")
     given_max_time = max_time is not None
     if max_time is None:
@@ -378,9 +382,10 @@ def simulate(
         else:
             span = float(np.hypot(*(grid.bounds[:, 1] - grid.bounds[:, 0])))
             max_time = max(100.0, 20.0 * span / problem.control.max_speed)
-        finite_holds = ref_hold[np.isfinite(ref_hold)]
-        if len(finite_holds):  # the time limit counts from the last hold's end
-            max_time += max(0.0, float(finite_holds.max()))
+        planned = np.concatenate([ref_hold[np.isfinite(ref_hold)],
+                                  ref_arrive[np.isfinite(ref_arrive)]])
+        if len(planned):  # the time limit counts from the last hold's end or planned arrival
+            max_time += max(0.0, float(planned.max()))
     if dt > max_time:
         limit = "max_time" if given_max_time else "the default time limit (max_time)"
         raise WindgraphError(f"dt ({dt:g}) must not exceed {limit}, {max_time:g}")
