@@ -34,6 +34,17 @@ def as_floats(value: Any, name: str, expected: str = "numbers") -> NDArray[np.fl
     raise WindgraphError(f"{name} must be {expected}, got {brief(value)}") from None
 
 
+def refuse_booleans(value: Any, name: str) -> None:
+    """Raise ``"{name} must be numbers, got booleans"`` for an array_like of booleans
+    (:func:`as_floats` reads them as 0 and 1); a ragged value is left to it."""
+    try:
+        booleans = np.asarray(value).dtype.kind == "b"
+    except (TypeError, ValueError):
+        return
+    if booleans:
+        raise WindgraphError(f"{name} must be numbers, got booleans")
+
+
 def brief(value: object) -> str:
     """``repr(value)`` on one line, at most 120 characters (for an error message)."""
     shown = " ".join(repr(value).split())

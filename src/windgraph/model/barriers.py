@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._compiled.pack import BarrierCode, KernelParams
 from ..errors import WindgraphError
-from ..validation import as_floats
+from ..validation import as_floats, refuse_booleans
 
 #: Relative tolerance of "strictly inside" (see the module docstring).
 BOUNDARY_TOL = 1e-9
@@ -108,13 +108,8 @@ class HalfPlanes:
 
     def __post_init__(self) -> None:
         # any array_likes (the docstring's example), checked and kept as read-only copies
-        for name, value in (("a", self.a), ("b", self.b)):
-            try:
-                booleans = np.asarray(value).dtype.kind == "b"
-            except (TypeError, ValueError):  # ragged: as_floats names it below
-                booleans = False
-            if booleans:
-                raise WindgraphError(f"{name} must be numbers, got booleans")
+        refuse_booleans(self.a, "a")
+        refuse_booleans(self.b, "b")
         a_ = as_floats(self.a, "a")  # copies: the caller's arrays stay writeable
         b_ = as_floats(self.b, "b")
         if a_.ndim != 2 or a_.shape[1] != 2 or len(a_) == 0:

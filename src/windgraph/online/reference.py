@@ -15,12 +15,16 @@ target: reaching it is the arrival (its ``hold_until`` is not used; an arrived U
 its target).
 
 A reference may also be *timed* (``arrive_at``, a separated plan's schedule): the leg to
-waypoint ``k`` is then flown to reach it at ``arrive_at[k]``, with the control
-``u = d / (arrive_at[k] - t) - w(m)`` (eq. 10's motion with the duration fixed to the time
-left) wherever that control is admissible, and by eq. 10 where it is not (late, or too
-early for the control set). Eq. 10 alone re-optimises each leg's duration from wherever
-the UAV is: for fuel in a varying wind that drifts from the plan's timing (a planned
-arrival of 61.7 flown in 46.0), and a separated plan is only separated on its schedule.
+waypoint ``k`` is then flown on the plan's motion, the straight line from waypoint
+``k - 1`` (left at its hold's end or its arrival time) to waypoint ``k`` at the pace that
+reaches it at ``arrive_at[k]``. Each step aims at where that motion has the UAV a look-ahead
+later (a cell's flight time at top speed) with eq. 10's motion over that time (the control
+``u = (q - p) / tau - w(m)``), wherever that control is admissible, and by eq. 10 toward
+the waypoint where it is not (late, or too early for the control set); see
+:func:`~windgraph.online.closed_loop.reference_control`. Eq. 10 alone re-optimises each
+leg's duration from wherever the UAV is: for fuel in a varying wind that drifts from the
+plan's timing (a planned arrival of 61.7 flown in 46.0), and a separated plan is only
+separated on its schedule.
 
 Both engines of :func:`~windgraph.online.simulation.simulate` follow references.
 """
@@ -34,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import WindgraphError
-from ..validation import as_floats
+from ..validation import as_floats, refuse_booleans
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,12 +76,7 @@ class Reference:
                 continue
             if isinstance(value, list | tuple):  # to_dict's None: no time
                 value = [-np.inf if v is None else v for v in value]
-            try:
-                booleans = np.asarray(value).dtype.kind == "b"
-            except (TypeError, ValueError):
-                booleans = False
-            if booleans:
-                raise WindgraphError(f"{name} must be numbers, got booleans")
+            refuse_booleans(value, name)
             t = as_floats(value, name)
             if t.shape != (len(w),):
                 raise WindgraphError(f"{name} must have shape ({len(w)},) like the "

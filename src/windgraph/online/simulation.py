@@ -82,19 +82,25 @@ def _positive_number(value, name: str) -> float:
     return x
 
 
-def _tolerance(value, name: str, default: float, positive: bool = False) -> float:
-    """``default`` for ``None``, else a finite float ``>= 0`` (``> 0`` if ``positive``)."""
+def _tolerance(value, name: str, default: float, positive: bool = False,
+               finite: bool = True) -> float:
+    """``default`` for ``None``, else a float ``>= 0`` (``> 0`` if ``positive``), finite
+    unless ``finite`` is False (``inf``: never); a 0-d array is its value."""
     if value is None:
         return default
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value[()]
-    if isinstance(value, bool | np.bool_) or not isinstance(
-            value, int | float | np.integer | np.floating):
+    bound = "> 0" if positive else ">= 0"
+    number = not isinstance(value, bool | np.bool_) and isinstance(
+        value, int | float | np.integer | np.floating)
+    x = float(value) if number else np.nan
+    if not np.isnan(x) and (np.isfinite(x) or not finite) and (x > 0 if positive else x >= 0):
+        return x
+    if not finite:
+        raise WindgraphError(f"{name} must be a number {bound} (inf: never), got {value!r}")
+    if not number:
         raise WindgraphError(f"{name} must be a finite number, got {value!r}")
-    x = float(value)
-    if not (np.isfinite(x) and (x > 0 if positive else x >= 0)):
-        raise WindgraphError(f"{name} must be {'> 0' if positive else '>= 0'}, got {value!r}")
-    return x
+    raise WindgraphError(f"{name} must be {bound}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -250,8 +256,8 @@ def simulate(
     mode : {"waypoint", "nearest"}
         Guidance law (see :mod:`windgraph.online.guidance`).
     arrival_tolerance : float, optional
-        Arrival distance (length units), at most the mesh size ``s``; default
-        ``1e-3 * s``.
+        Arrival distance (length units), at most :data:`~windgraph.options.MAX_ARRIVAL_MESHES`
+        mesh sizes ``s``; default ``1e-3 * s``.
     boundary_tolerance : float, optional
         Depth (length units) by which a UAV may graze a barrier before its flight ends
         there (measured at each step's end and, where the step's chord meets a barrier,
@@ -367,13 +373,9 @@ def simulate(
     edge_tol = _tolerance(domain_tolerance, "domain_tolerance", 0.5 * grid.mesh_size)
     if record_interval is not None:
         record_interval = _positive_number(record_interval, "record_interval")
-    if isinstance(stall_time, np.ndarray) and stall_time.ndim == 0:
-        stall_time = stall_time[()]
-    if stall_time is None:
-        stall_time = STALL_CELLS * grid.mesh_size / problem.control.max_speed
-    elif not (isinstance(stall_time, int | float | np.integer | np.floating)
-              and not isinstance(stall_time, bool | np.bool_) and stall_time > 0):
-        raise WindgraphError(f"stall_time must be a number > 0 (inf: never), got {stall_time!r}")
+    stall_time = _tolerance(stall_time, "stall_time",
+                            STALL_CELLS * grid.mesh_size / problem.control.max_speed,
+                            positive=True, finite=False)
     given_max_time = max_time is not None
     if max_time is None:
         finite = est[np.isfinite(est)]
