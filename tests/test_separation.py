@@ -117,7 +117,8 @@ def test_reservation_intervals_and_motions_are_the_closed_form():
 
 # --- scenarios -----------------------------------------------------------------------
 def _scenario(starts, targets, separation=None, assignment="fixed", barriers=(),
-              bounds=((-10.0, 10.0), (-10.0, 10.0)), nodes=(21, 21), radius=1.5):
+              bounds=((-10.0, 10.0), (-10.0, 10.0)), nodes=(21, 21), radius=1.5,
+              cost="time"):
     fleet = {"starts": [list(map(float, s)) for s in starts],
              "targets": [list(map(float, t)) for t in targets], "assignment": assignment}
     if separation is not None:
@@ -125,7 +126,7 @@ def _scenario(starts, targets, separation=None, assignment="fixed", barriers=(),
     raw = {"domain": {"bounds": [list(b) for b in bounds]},
            "grid": {"nodes": list(nodes), "radius": radius},
            "wind": {"kind": "uniform", "velocity": [1.0, 0.5]},
-           "control": {"kind": "box", "umax": [5.0, 5.0]}, "cost": {"kind": "time"},
+           "control": {"kind": "box", "umax": [5.0, 5.0]}, "cost": {"kind": cost},
            "fleet": fleet, "simulation": {"dt": 0.001}}
     if barriers:
         raw["barrier"] = list(barriers)
@@ -197,6 +198,30 @@ def test_unconstrained_paths_are_taken_when_nothing_conflicts():
         np.testing.assert_array_equal(s.nodes, path)
         assert s.departure_delay == 0.0 and s.holds == ()
         assert s.cost == pytest.approx(s.unconstrained_cost, rel=1e-12)
+
+
+@pytest.mark.parametrize("cost", ["time", "fuel"])
+@pytest.mark.parametrize(("starts", "targets"), [
+    ([(-8.3, -7.8), (8.2, 8.4)], [(-7.6, 8.3), (7.7, -8.2)]),
+    ([(-7.7, -8.2), (8.2, 7.6)], [(-8.3, 7.7), (7.7, -8.4)]),
+])
+def test_a_fleet_clear_of_itself_flies_its_routes_at_no_added_cost(cost, starts, targets):
+    """Ends off the nodes, no conflict. The unconstrained cost was the node-to-node D
+    (added costs of -0.018 in time, -0.22 in fuel: separation "saved" fuel), and a start
+    nearer than its node hovered to keep the node timeline (0.18 of fuel for nothing)."""
+    sc = _scenario(starts, targets, separation=2.0, cost=cost)
+    plan = plan_fleet(sc)
+    assert plan.separated.searches == 0
+    d = plan.roadmap.cost(plan.start_nodes, plan.target_nodes)
+    costs = [s.cost for s in plan.separated.schedules]
+    assert costs != pytest.approx(d, rel=1e-6)  # the exact ends differ from the nodes
+    for i, s in enumerate(plan.separated.schedules):
+        np.testing.assert_array_equal(
+            s.nodes, plan.roadmap.path(int(plan.start_nodes[i]), int(plan.target_nodes[i])))
+        assert s.holds == () and s.departure_delay == 0.0 and s.hold_cost == 0.0
+        assert s.unconstrained_cost == s.cost and s.added_cost == 0.0
+        np.testing.assert_array_equal(s.depart[1:-1], s.arrive[1:-1])
+    assert plan.separated.planned.keeps(2.0)
 
 
 def test_no_separation_leaves_the_plan_as_it_was(swap):

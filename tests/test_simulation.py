@@ -481,6 +481,11 @@ def test_result_records(uniform_roadmap):
     ({"estimated_costs": [1.0, 2.0]}, r"estimated_costs must have shape \(1,\)"),
     ({"target_indices": [0.7]}, r"target_indices must be integers >= 0 of shape \(1,\)"),
     ({"target_indices": [0, 1]}, r"target_indices must be integers >= 0 of shape \(1,\)"),
+    # nan became the reported estimate; True was read as target 1
+    ({"estimated_costs": [float("nan")]}, r"estimated_costs must be costs >= 0"),
+    ({"estimated_costs": [-1.0]}, r"estimated_costs must be costs >= 0"),
+    ({"estimated_costs": [True]}, r"estimated_costs must be numbers, got booleans"),
+    ({"target_indices": [True]}, r"target_indices must be numbers, got booleans"),
     ({"split_steps": "no"}, "split_steps must be True or False"),
     ({"arrival_tolerance": "0.1"}, "arrival_tolerance must be a finite number"),
     # a tolerance beyond the mesh size ended every flight at once, "arrived" at cost 0

@@ -23,6 +23,7 @@ returned: a plan that does not keep the separation is never returned as separate
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -105,7 +106,10 @@ class UAVSchedule:
         The scenario's objective along this schedule (time: the arrival time, delays
         included; fuel: legs plus the fuel of holding in the air).
     unconstrained_cost : float
-        The roadmap's optimum ``D[start, target]`` for the same UAV.
+        The cost of the same UAV's unconstrained roadmap route (the optimum ``D[start,
+        target]`` between the ends' nodes) flown as ``cost`` is: from the exact start to
+        the exact target, legs of eq. 10, no wait. ``added_cost`` compares like with
+        like (``D`` itself, node to node, could exceed a separated plan's cost).
     hold_cost : float
         Part of ``cost`` spent waiting (departure delay and holds).
     can_hover_at_target : bool
@@ -460,23 +464,55 @@ def _first_conflict(trajs: dict[int, tuple[NDArray, NDArray]], separation: float
     return None if best is None else (best[1], best[2])
 
 
-def _schedule(ctx: _Context, i: int, path: SpaceTimePath) -> UAVSchedule:
-    """The flyable schedule: exact start/target, legs of eq. 10 duration, holds absolute."""
-    problem = ctx.problem
-    nodes, planned_depart = path.nodes, path.depart
-    if len(nodes) == 1:  # start and target share a node: the one leg start -> target
+def _exact_ends(ctx: _Context, i: int, nodes: NDArray[np.intp], depart: NDArray[np.float64]
+                ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
+    """UAV ``i``'s route ``nodes`` (K,) flown from its exact start to its exact target:
+    the nodes, planned departures and waypoints (K', 2) (a route of one node, start and
+    target sharing it, keeps its one leg start -> target)."""
+    if len(nodes) == 1:
         nodes = np.repeat(nodes, 2)
-        planned_depart = np.repeat(planned_depart, 2)
+        depart = np.repeat(depart, 2)
     waypoints = ctx.roadmap.grid.coordinates(nodes).astype(float)
     waypoints[0] = ctx.starts[i]
     waypoints[-1] = ctx.targets[i]
+    return nodes, depart, waypoints
+
+
+def _waits(path: SpaceTimePath) -> bool:
+    """Whether ``path`` waits anywhere (a departure delay or a hold)."""
+    return bool(np.any(path.depart > path.arrive))
+
+
+def _schedule(ctx: _Context, i: int, path: SpaceTimePath, sync: bool = True) -> UAVSchedule:
+    """The flyable schedule: exact start/target, legs of eq. 10 duration, holds absolute.
+
+    With ``sync``, a waypoint reached before the planned (node) timeline leaves at its
+    planned time, as the search checked it against the others; without, it leaves on
+    arrival (for a UAV on its unconstrained route, whose plan has no wait: the exact
+    start nearer than its node made it hover for nothing). Its ``unconstrained_cost`` is
+    the unconstrained route's, costed the same way with no wait."""
+    problem = ctx.problem
+    nodes, waypoints, arrive, depart, cost, hold_cost = _timed(ctx, i, path, sync)
+    free = _unconstrained_path(ctx, i)
+    base = math.inf if free is None else _timed(ctx, i, free, False)[4]
+    hover = bool(problem.control.contains(-problem.wind(waypoints[-1:]))[0])
+    return UAVSchedule(i, nodes, waypoints, arrive, depart, cost, base, hold_cost, hover)
+
+
+def _timed(ctx: _Context, i: int, path: SpaceTimePath, sync: bool):
+    """``path`` flown from UAV ``i``'s exact start to its exact target (see
+    :func:`_schedule`): nodes (K,), waypoints (K, 2), arrive and depart (K,), cost and
+    the part of it spent waiting."""
+    problem = ctx.problem
+    nodes, planned_depart, waypoints = _exact_ends(ctx, i, path.nodes, path.depart)
     dur, leg_cost = _leg_durations(problem, waypoints)
     arrive = np.zeros(len(waypoints))
     depart = np.zeros(len(waypoints))
     depart[0] = planned_depart[0]
     for k in range(1, len(waypoints)):
         arrive[k] = depart[k - 1] + dur[k - 1]
-        depart[k] = max(arrive[k], planned_depart[k]) if k < len(waypoints) - 1 else arrive[k]
+        depart[k] = (max(arrive[k], planned_depart[k]) if sync and k < len(waypoints) - 1
+                     else arrive[k])
     wait = depart - arrive
     wait[0] = depart[0]
     if isinstance(problem.cost, TimeCost):
@@ -486,9 +522,7 @@ def _schedule(ctx: _Context, i: int, path: SpaceTimePath) -> UAVSchedule:
         rate = problem.cost(waypoints, -problem.wind(waypoints))
         hold_cost = float((rate * wait).sum())
         cost = float(leg_cost.sum()) + hold_cost
-    base = float(ctx.roadmap.cost(ctx.start_nodes[i], ctx.target_nodes[i]))
-    hover = bool(problem.control.contains(-problem.wind(waypoints[-1:]))[0])
-    return UAVSchedule(i, nodes, waypoints, arrive, depart, cost, base, hold_cost, hover)
+    return nodes, waypoints, arrive, depart, cost, hold_cost
 
 
 def _describe_failure(ctx: _Context, failed, unconstrained: SeparationReport) -> SeparationError:
@@ -640,9 +674,17 @@ def deconflict(
         paths, failed = _pbs(ctx, order, 8 * (m if max_restarts is None else max_restarts) + 8)
     if paths is None:
         raise _describe_failure(ctx, failed, unconstrained)
-    schedules = tuple(_schedule(ctx, i, paths[i]) for i in range(m))
+    # a UAV left on its unconstrained route need not keep its node timeline's waits
+    # (none were planned); should that lose the separation, every UAV keeps them
+    unsynced = [not _waits(paths[i]) and np.array_equal(paths[i].nodes, free[i].nodes)
+                for i in range(m)]
+    schedules = tuple(_schedule(ctx, i, paths[i], sync=not unsynced[i]) for i in range(m))
     planned = separation_report([sch.trajectory() for sch in schedules])
     still = planned.conflicts(separation)
+    if still and any(unsynced):
+        schedules = tuple(_schedule(ctx, i, paths[i]) for i in range(m))
+        planned = separation_report([sch.trajectory() for sch in schedules])
+        still = planned.conflicts(separation)
     if still:
         raise SeparationError(
             "the planned trajectories do not keep the separation after placing the exact "

@@ -42,7 +42,7 @@ from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..options import DEFAULT_MEMORY_LIMIT, MAX_ARRIVAL_MESHES
 from ..resources import check_memory, flight_steps
-from ..validation import as_floats, as_points, brief, check_type
+from ..validation import as_floats, as_points, brief, check_type, refuse_booleans
 from .closed_loop import FleetArrays, Outcome, ProblemPhysics, Stepping, fly_python
 from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
 from .reference import Reference, pack_references
@@ -346,13 +346,18 @@ def simulate(
     roadmap.check_rows(guide.rows)  # what the flight loop reads, checked first
     if estimated_costs is None:
         estimated_costs = roadmap.cost(grid.nearest_node(p), guide.target_nodes)
+    refuse_booleans(estimated_costs, "estimated_costs")
     est = as_floats(estimated_costs, "estimated_costs")
     if est.size != m:
         raise WindgraphError(f"estimated_costs must have shape ({m},), got {est.shape}")
+    if not np.all(est >= 0):  # inf (unreachable) is a cost; nan and negatives are not
+        raise WindgraphError(f"estimated_costs must be costs >= 0 (inf where unreachable), "
+                             f"got {brief(estimated_costs)}")
     est = est.reshape(m)
     if target_indices is None:
         idx = np.arange(m)
     else:
+        refuse_booleans(target_indices, "target_indices")
         given = as_floats(target_indices, "target_indices", "integers").reshape(-1)
         if given.shape != (m,) or not np.all((given >= 0) & (given < 2.0**62)
                                              & (np.mod(given, 1) == 0)):
