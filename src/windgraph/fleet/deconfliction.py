@@ -676,8 +676,8 @@ def deconflict(
         raise _describe_failure(ctx, failed, unconstrained)
     # a UAV left on its unconstrained route need not keep its node timeline's waits
     # (none were planned); should that lose the separation, every UAV keeps them
-    unsynced = [not _waits(paths[i]) and np.array_equal(paths[i].nodes, free[i].nodes)
-                for i in range(m)]
+    unsynced = [not _waits(paths[i]) and (route := free[i]) is not None
+                and np.array_equal(paths[i].nodes, route.nodes) for i in range(m)]
     schedules = tuple(_schedule(ctx, i, paths[i], sync=not unsynced[i]) for i in range(m))
     planned = separation_report([sch.trajectory() for sch in schedules])
     still = planned.conflicts(separation)
