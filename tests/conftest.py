@@ -145,7 +145,7 @@ def random_problem(rng: np.random.Generator, max_axis: int = 8) -> Problem:
     bounds = np.stack([x0, x0 + ext], -1)
     grid = Grid.from_bounds(bounds, (n1, n2))
     s = grid.spacing
-    radius = float(rng.uniform(s.min(), 2.5 * s.max()))
+    radius = float(rng.uniform(s.max(), 2.5 * s.max()))  # every axis joined
     control = (
         BoxControl(tuple(rng.uniform(1.5, 5.0, 2).tolist()))
         if rng.integers(2)

@@ -234,6 +234,7 @@ def zones_scenario(tmp_path, features, base) -> dict:
         {"type": "FeatureCollection", "features": [
             {"type": "Feature", "properties": {}, "geometry": g} for g in features]}))
     base["domain"]["bounds"] = [[-5.0, 25.0], [-5.0, 15.0]]
+    base["grid"]["radius"] = 4.0  # spacings 3 and 2
     base["barrier"] = [{"kind": "geojson", "file": "z.geojson"}]
     base["fleet"] = {"starts": [[-4.0, -4.0]], "targets": [[24.0, 14.0]]}
     return base

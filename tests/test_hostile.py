@@ -270,7 +270,7 @@ def test_save_refuses_to_overwrite_foreign_files(tmp_path):
     ([100000, 100000], 3.0, ("dijkstra", "floyd-warshall", "implicit"), "int32"),
     ([20000, 20000], 3.0, ("dijkstra", "floyd-warshall", "implicit"), "memory limit"),
     # the implicit graph stores no edges: these two fit in 1 GiB that way (a result)
-    ([3, 100000], 3.0, ("dijkstra", "floyd-warshall"), "memory limit"),
+    ([3, 100000], 10.0, ("dijkstra", "floyd-warshall"), "memory limit"),
     ([201, 201], 1e6, ("dijkstra", "floyd-warshall"), "memory limit"),
 ])
 def test_large_problems_are_refused_before_allocating(tmp_path, capsys, nodes, radius,
@@ -607,7 +607,7 @@ def test_stencil_counts_match_the_stencil(seed):
     rng = np.random.default_rng(seed)
     shape = (int(rng.integers(2, 30)), int(rng.integers(2, 30)))
     grid = Grid.from_bounds([[0.0, rng.uniform(1, 50)], [0.0, rng.uniform(1, 50)]], shape)
-    radius = float(rng.uniform(grid.spacing.min(), 3 * grid.spacing.max() + 1))
+    radius = float(rng.uniform(grid.spacing.max(), 3 * grid.spacing.max() + 1))
     problem = Problem(grid, radius, UniformWind((0.0, 0.0)), BoxControl((1.0, 1.0)),
                       TimeCost())
     k, e = stencil_counts(grid.spacing, grid.shape, radius)

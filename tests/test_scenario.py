@@ -190,6 +190,12 @@ BAD = [
     ("radius zero", _set(("grid", "radius"), 0.0), "grid.radius"),
     ("radius negative", _set(("grid", "radius"), -1.0), "grid.radius"),
     ("radius below spacing", _set(("grid", "radius"), 1.5), "grid.radius"),
+    # between the two spacings (5 and 4: spacing 4 on [0, 10] rounds to 3 nodes): no edge
+    # joined two columns, every cost was null, exit 0
+    ("radius between the spacings", lambda r: r.update(
+        domain={"bounds": [[0.0, 10.0], [0.0, 8.0]]}, grid={"spacing": 4.0, "radius": 4.5},
+        fleet={"starts": [[0.0, 0.0]], "targets": [[10.0, 0.0]]}, barrier=[]),
+     r"grid.radius: 4.5 is smaller than the grid spacing 5 along x1"),
     # domain
     ("empty domain", _set(("domain", "bounds"), [[0.0, 0.0], [-10.0, 10.0]]), "domain.bounds"),
     ("reversed domain", _set(("domain", "bounds"), [[10.0, -10.0], [-10.0, 10.0]]),

@@ -248,6 +248,13 @@ def _grid(raw: Mapping, bounds: NDArray[np.float64]) -> tuple[Grid, float]:
             "grid.radius", f"{radius:g} is smaller than the grid spacing "
             f"{grid.spacing.min():g}: no two nodes would be adjacent (the graph has no edges)"
         )
+    if radius < grid.spacing.max() * (1 - 1e-9):  # no edge across the coarser axis
+        axis = int(np.argmax(grid.spacing)) + 1
+        raise ScenarioError(
+            "grid.radius", f"{radius:g} is smaller than the grid spacing "
+            f"{grid.spacing.max():g} along x{axis}: no edge would join two nodes apart along "
+            f"x{axis}, the graph would fall apart into lines; it must be at least the largest "
+            "spacing")
     return grid, radius
 
 
