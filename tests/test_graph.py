@@ -246,6 +246,7 @@ def test_problem_rejects_radius_below_spacing():
 def test_problem_rejects_a_radius_that_splits_the_graph_into_lines():
     """Spacings 5 and 4, r = 4.5: edges along x2 only, no two columns joined."""
     grid = Grid.from_bounds([[0.0, 10.0], [0.0, 8.0]], (3, 3))
-    with pytest.raises(WindgraphError, match="spacing 5 along x1.*at least the largest spacing, 5"):
+    with pytest.raises(WindgraphError,
+                       match=r"spacing 5 along x1.*at least the largest spacing, 5"):
         Problem(grid, 4.5, UniformWind((0.0, 0.0)), DiskControl(1.0), TimeCost())
     assert Problem(grid, 5.0, UniformWind((0.0, 0.0)), DiskControl(1.0), TimeCost()).radius == 5
