@@ -258,9 +258,30 @@ def test_save_refuses_to_overwrite_foreign_files(tmp_path):
     with pytest.raises(WindgraphError, match="not a field store"):
         rm.save(foreign, format="dir")
     assert np.load(foreign)["x"].tolist() == [0, 1, 2]
+    # a user's npz whose first member is a roadmap's, and a user's folder holding only a
+    # roots.npy, were both taken for windgraph's and replaced (CLI: --roadmap rebuilt over
+    # it after saying it was not a roadmap)
+    lookalike = tmp_path / "results.npz"
+    np.savez(lookalike, roots=np.arange(3), my_data=np.ones(4))
+    folder = tmp_path / "mydata"
+    folder.mkdir()
+    np.save(folder / "roots.npy", np.arange(5))
+    with pytest.raises(WindgraphError, match="not a windgraph roadmap"):
+        rm.save(lookalike)
+    with pytest.raises(WindgraphError, match="not a field store"):
+        rm.save(folder, format="dir")
+    assert sorted(np.load(lookalike)) == ["my_data", "roots"]
+    assert np.load(folder / "roots.npy").tolist() == [0, 1, 2, 3, 4]
     mine = tmp_path / "mine.npz"
     rm.save(mine)
     rm.save(mine)  # its own output: replaced
+    truncated = tmp_path / "truncated.npz"  # a windgraph file cut short: rebuilt over
+    truncated.write_bytes(mine.read_bytes()[:300])
+    rm.save(truncated)
+    assert Roadmap.load(truncated).roots.tolist() == [0]
+    store = tmp_path / "store"
+    rm.save(store, format="dir")
+    rm.save(store, format="dir")  # its own store: replaced
     rm.save(mine, format="dir")  # a store may replace a roadmap file
     assert Roadmap.load(mine).roots.tolist() == [0]
 

@@ -208,12 +208,25 @@ def check_store_target(path: Path) -> None:
             empty = not any(path.iterdir())
         except OSError as exc:
             raise WindgraphError(f"store path {os.fspath(path)!r}: {exc}") from None
-        if empty or looks_like_store(path):
+        if empty or _is_finished_store(path):
             return
     elif path.is_file() and is_output_of_kind(path, "roadmap-npz"):
         return
     raise WindgraphError(f"store path {os.fspath(path)!r} exists and is not a field store "
                          "windgraph wrote; refusing to replace it (choose another path)")
+
+
+def _is_finished_store(path: Path) -> bool:
+    """Whether ``path`` holds a store windgraph finished: store files only, with the
+    ``meta.json`` that :meth:`FieldStore.finalize` writes last (a user's folder holding
+    a ``roots.npy`` is not one)."""
+    if not looks_like_store(path):
+        return False
+    try:
+        meta = read_meta_json(path / "meta.json")
+    except WindgraphError:
+        return False
+    return "store_version" in meta
 
 
 def _remove_store_dir(path: Path) -> None:

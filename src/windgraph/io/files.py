@@ -21,6 +21,7 @@ import hashlib
 import json
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import BinaryIO, Literal
@@ -33,8 +34,12 @@ OutputKind = Literal["roadmap-npz", "trajectories-csv", "trajectories-npz", "fig
 #: latitude (a geographic scenario's, :func:`windgraph.io.export.write_trajectories`).
 TRAJECTORY_CSV_HEADER = b"uav,t,x1,x2,u1,u2"
 TRAJECTORY_CSV_HEADERS = (TRAJECTORY_CSV_HEADER, b"uav,t,lon,lat,u1,u2")
-#: First member of each windgraph ``.npz`` output (``numpy.savez`` writes members in order).
-_FIRST_MEMBER = {"roadmap-npz": b"roots.npy", "trajectories-npz": b"uav.npy"}
+#: Members of each windgraph ``.npz`` output, the first one first (``numpy.savez`` writes
+#: them in order).
+NPZ_OUTPUT_MEMBERS = {
+    "roadmap-npz": ("roots.npy", "cost_to_go.npy", "next_hop.npy", "meta.npy"),
+    "trajectories-npz": ("uav.npy", "t.npy", "position.npy", "control.npy", "summary.npy"),
+}
 #: The PNG text chunk windgraph's figures carry (``savefig(metadata=FIGURE_METADATA)``),
 #: before the image data, so that a figure windgraph wrote is recognised from its start.
 FIGURE_METADATA = {"Software": "windgraph"}
@@ -55,10 +60,11 @@ def _zip_first_member(head: bytes) -> bytes | None:
 def is_output_of_kind(path: str | os.PathLike, kind: OutputKind) -> bool:
     """Whether the file at ``path`` is a windgraph output of ``kind`` (or empty).
 
-    Read from its first 512 bytes only: a roadmap ``.npz`` is a zip whose first member is
-    ``roots.npy``, a trajectories ``.npz`` one whose first member is ``uav.npy``, a
-    trajectories CSV starts with its header line. A truncated windgraph file is still
-    recognised (its start is intact), so it can be rebuilt over.
+    A roadmap or trajectories ``.npz`` is a zip of exactly the members windgraph writes
+    (:data:`NPZ_OUTPUT_MEMBERS`; a user's ``savez(roots=..., my_data=...)`` is not one); a
+    zip whose directory cannot be read (a truncated file) counts when its first member
+    is windgraph's first, so that it can be rebuilt over. A trajectories CSV starts with
+    its header line, a figure carries windgraph's PNG text chunk.
     """
     try:
         with open(path, "rb") as f:
@@ -71,7 +77,14 @@ def is_output_of_kind(path: str | os.PathLike, kind: OutputKind) -> bool:
         return any(head.startswith(header + b"\n") for header in TRAJECTORY_CSV_HEADERS)
     if kind == "figure-png":
         return head.startswith(b"\x89PNG\r\n\x1a\n") and _FIGURE_MARK in head
-    return _zip_first_member(head) == _FIRST_MEMBER[kind]
+    members = NPZ_OUTPUT_MEMBERS[kind]
+    if _zip_first_member(head) != members[0].encode():
+        return False
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return sorted(zf.namelist()) == sorted(members)
+    except (zipfile.BadZipFile, OSError, ValueError):
+        return True  # truncated: its start is windgraph's
 
 
 def check_overwrite(path: str | os.PathLike, kind: OutputKind) -> None:

@@ -44,7 +44,7 @@ from ..fields.store import (
     npz_memmap,
     parse_npy_header,
 )
-from ..io.files import atomic_write
+from ..io.files import NPZ_OUTPUT_MEMBERS, atomic_write
 from ..model.grid import Grid
 from ..model.problem import Problem
 from ..resources import (
@@ -609,4 +609,4 @@ def _check_fields(grid: Grid, roots, cost, hop, where: str) -> None:
 
 
 #: Members of a roadmap ``.npz`` file.
-NPZ_MEMBERS = frozenset(("roots.npy", "cost_to_go.npy", "next_hop.npy", "meta.npy"))
+NPZ_MEMBERS = frozenset(NPZ_OUTPUT_MEMBERS["roadmap-npz"])
