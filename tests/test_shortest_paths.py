@@ -314,6 +314,33 @@ def test_memory_estimates():
     assert target_fields_memory(40401, 4) == 12 * 40401 * 4
 
 
+def test_float32_fields_are_the_float64_ones_rounded_in_bounded_memory():
+    """scipy's Dijkstra returns float64: all targets at once, float32 fields peaked at
+    twice what the memory check counted. In chunks, its arrays stay a fraction of them."""
+    import tracemalloc
+
+    from windgraph.fields.shortest_paths import scipy_chunk
+
+    grid = Grid.from_bounds([[0.0, 39.0], [0.0, 39.0]], (40, 40))
+    problem = Problem(grid, 2.5, UniformWind((0.7, -0.4)), BoxControl((2.0, 1.5)), TimeCost(),
+                      (HalfPlanes.create([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]],
+                                         [-18.5, 21.5, -5.5]),))
+    reverse = build_graph(problem, orientation="reverse").matrix
+    n = grid.n_nodes
+    targets = np.arange(0, n, 4)
+    exact, exact_hop = dijkstra_fields(reverse, targets)
+    tracemalloc.start()
+    cost, hop = dijkstra_fields(reverse, targets, dtype=np.float32)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert cost.dtype == np.float32 and hop.dtype == np.int32
+    np.testing.assert_array_equal(cost, exact.astype(np.float32))
+    np.testing.assert_array_equal(hop, exact_hop)  # the same searches, chunk by chunk
+    fields = target_fields_memory(n, len(targets), np.float32)
+    assert scipy_chunk(len(targets)) < len(targets)
+    assert peak <= fields + 12 * n * scipy_chunk(len(targets)) + 2**20
+
+
 def test_floyd_warshall_refuses_over_the_limit():
     problem = problem3(BoxControl((2.0, 2.0)), TimeCost())
     need = floyd_warshall_memory(9)

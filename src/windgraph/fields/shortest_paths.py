@@ -67,6 +67,17 @@ def target_fields_memory(n_nodes: int, n_targets: int, dtype: type = np.float64)
     return (np.dtype(dtype).itemsize + 4) * n_nodes * n_targets
 
 
+#: :func:`dijkstra_fields` in a float type other than float64 runs scipy's Dijkstra on at
+#: most this fraction of the targets at once (its float64 distances and int32
+#: predecessors, 12 bytes a node and target, then stay within 1.5 / this of float32 fields).
+SCIPY_CHUNK_FRACTION = 8
+
+
+def scipy_chunk(n_targets: int) -> int:
+    """Targets per scipy Dijkstra call of :func:`dijkstra_fields` (float32 fields)."""
+    return max(1, -(-n_targets // SCIPY_CHUNK_FRACTION))
+
+
 def _check_memory(needed: int, limit: int, what: str) -> None:
     if needed > limit:
         raise MemoryLimitError(
@@ -126,10 +137,22 @@ def dijkstra_fields(
     if len(targets) == 0:
         return np.zeros((0, n), dtype=dtype), np.zeros((0, n), dtype=np.int32)
     if workers == 1 and progress is None and out is None:
-        dist, pred = dijkstra(reverse, directed=True, indices=targets,
-                              return_predecessors=True)
-        return (np.atleast_2d(dist).astype(dtype, copy=False),
-                _to_next_hop(np.atleast_2d(pred), targets))
+        if np.dtype(dtype) == np.float64:  # scipy's own arrays are the result
+            dist, pred = dijkstra(reverse, directed=True, indices=targets,
+                                  return_predecessors=True)
+            return np.atleast_2d(dist), _to_next_hop(np.atleast_2d(pred), targets)
+        # scipy returns float64: a few targets at a time, so that its arrays stay a
+        # fraction (SCIPY_CHUNK_FRACTION) of the fields (all at once, float32 fields
+        # peaked at twice the memory they were checked for)
+        cost = np.empty((len(targets), n), dtype=dtype)
+        hop = np.empty((len(targets), n), dtype=np.int32)
+        step = scipy_chunk(len(targets))
+        for a in range(0, len(targets), step):
+            dist, pred = dijkstra(reverse, directed=True, indices=targets[a:a + step],
+                                  return_predecessors=True)
+            cost[a:a + step] = dist
+            hop[a:a + step] = _to_next_hop(np.atleast_2d(pred), targets[a:a + step])
+        return cost, hop
     from .parallel import parallel_fields
 
     backend: Backend = "scipy" if workers == 1 else "auto"

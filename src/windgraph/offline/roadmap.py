@@ -34,6 +34,7 @@ from ..fields.shortest_paths import (
     METHODS,
     Method,
     Progress,
+    scipy_chunk,
     shortest_path_fields,
 )
 from ..fields.store import (
@@ -477,6 +478,8 @@ def _check_build_resources(problem: Problem, method: str, n_roots: int, dtype: t
     parts: dict[str, float] = {}
     if store is None:
         parts["fields"] = fields
+        if method == "dijkstra" and item != 8 and workers == 1:  # scipy's float64 chunks
+            parts["search chunks"] = 12.0 * n * scipy_chunk(n_roots)
     else:
         check_disk(fields, store, f"the field store of {n_roots} targets x {n} nodes")
     if method == "implicit":
