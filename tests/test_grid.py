@@ -235,3 +235,15 @@ def test_stencil_matches_brute_force_on_random_grids():
 def test_extent_is_the_larger_side():
     assert Grid.from_bounds([[0.0, 4.0], [-1.0, 9.0]], (5, 6)).extent == 10.0
     assert Grid.from_spacing([[-120, 120], [0, 60]], 10.0).extent == 240.0
+
+
+@pytest.mark.parametrize("nodes", [-1, 20, 1.7, "3", True, float("nan"), 1e30, [0, 20]])
+def test_coordinates_refuse_what_is_not_a_node_number(nodes):
+    """-1 gave [-1, 3] and 20 gave [5, 0] on this 5 x 4 grid (points outside the domain),
+    1.7 and True were read as nodes 1, '3' as node 3, 1e30 wrapped."""
+    g = Grid.from_bounds([[0.0, 4.0], [0.0, 3.0]], (5, 4))
+    with pytest.raises(WindgraphError, match="nodes must be"):
+        g.coordinates(nodes)
+    with pytest.raises(WindgraphError, match="nodes must be"):
+        g.indices(nodes)
+    assert g.coordinates([0, 19, 5.0]).tolist() == [[0.0, 0.0], [4.0, 3.0], [1.0, 1.0]]

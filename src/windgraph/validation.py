@@ -130,6 +130,10 @@ def node_numbers(nodes: ArrayLike, n_nodes: int, name: str) -> NDArray[np.intp]:
         if not whole:
             raise WindgraphError(f"{name} must be integer node numbers, got "
                                  f"{i.ravel()[:4].tolist()} (positions? use grid.nearest_node)")
+        outside = (i < 0) | (i >= n_nodes)  # before the cast, which would wrap 1e30
+        if np.any(outside):
+            raise WindgraphError(f"{name} must be node numbers in [0, {n_nodes}), got "
+                                 f"{i[outside].flat[0]:g}")
     i = i.astype(np.intp)
     bad = (i < 0) | (i >= n_nodes)
     if np.any(bad):

@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import OutsideDomainError, WindgraphError
 from ..resources import MAX_MAGNITUDE, MAX_NODES, MIN_MAGNITUDE, MIN_RELATIVE_SPACING
-from ..validation import as_floats
+from ..validation import as_floats, node_numbers
 
 #: Relative tolerance of the adjacency test ``||v_i - v_j|| <= r``, so that for example
 #: ``s = 4, r = 4 * sqrt(2)`` is exactly the 8-neighbourhood despite rounding of ``r``.
@@ -138,8 +138,12 @@ class Grid:
         )
 
     def indices(self, nodes: ArrayLike) -> NDArray[np.intp]:
-        """Grid indices ``(k1, k2)`` of node numbers (eq. 7): shape ``nodes.shape + (2,)``."""
-        i = np.asarray(nodes, dtype=np.intp)
+        """Grid indices ``(k1, k2)`` of node numbers (eq. 7): shape ``nodes.shape + (2,)``.
+
+        Node numbers outside ``0..N-1``, fractions, booleans and strings are refused (-1
+        read as the last column of row -1, 20 on a 20-node grid as row 5: points outside
+        the domain)."""
+        i = node_numbers(nodes, self.n_nodes, "nodes")
         return np.stack(np.divmod(i, self.shape[1]), axis=-1)
 
     def coordinates(self, nodes: ArrayLike | None = None) -> NDArray[np.float64]:
