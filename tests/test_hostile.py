@@ -249,6 +249,27 @@ def test_an_interrupted_store_rebuild_keeps_the_old_store(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["store"]
 
 
+def test_sigterm_mid_build_leaves_no_unfinished_store(tmp_path, capsys, monkeypatch):
+    """SIGTERM killed the process where it stood: a hidden half-built store (149 MB in
+    the probe) stayed beside the output. It now unwinds as Ctrl-C does: exit 143."""
+    import signal
+
+    from windgraph.fields import store as store_module
+
+    def terminate_midway(self, meta):
+        os.kill(os.getpid(), signal.SIGTERM)
+        raise AssertionError("SIGTERM did not interrupt")  # pragma: no cover
+
+    monkeypatch.setattr(store_module.FieldStore, "finalize", terminate_midway)
+    path = write(tmp_path, small_scenario())
+    before = signal.getsignal(signal.SIGTERM)
+    code, _out, err = run(["roadmap", path, "--out", tmp_path / "store", "--format", "dir",
+                          "--quiet"], capsys)
+    assert (code, err) == (143, "windgraph: terminated\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+    assert signal.getsignal(signal.SIGTERM) == before  # restored
+
+
 def test_save_refuses_to_overwrite_foreign_files(tmp_path):
     rm = Roadmap.build(problem3(BoxControl((2.0, 2.0)), TimeCost()), [0])
     foreign = tmp_path / "data.npz"

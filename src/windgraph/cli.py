@@ -532,9 +532,53 @@ COMMANDS = {"costs": cmd_costs, "plan": cmd_plan, "simulate": cmd_simulate, "plo
             "roadmap": cmd_roadmap, "reproduce": cmd_reproduce}
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised where the program is (as Ctrl-C raises KeyboardInterrupt), so
+    that unfinished outputs are removed on the way out."""
+
+
+def _terminate_by_exception() -> Any:
+    """Make SIGTERM raise :class:`Terminated` in this process (its default kills it at
+    once, leaving a half-built store behind); forked workers keep the default. Returns
+    the previous handler, or ``None`` where none can be set (not the main thread)."""
+    import signal
+
+    pid = os.getpid()
+
+    def handler(signum, frame):
+        if os.getpid() != pid:  # a forked worker: die as it would have
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
+        raise Terminated
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread of the main interpreter
+        return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = _terminate_by_exception()
+    try:
+        return _run(args)
+    except Terminated:
+        try:
+            if sys.stderr is not None:
+                print("windgraph: terminated", file=sys.stderr)
+        except (OSError, ValueError):
+            pass
+        return 143
+    finally:
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         code = COMMANDS[args.command](args)
         if sys.stdout is not None:
