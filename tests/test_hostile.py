@@ -249,6 +249,19 @@ def test_an_interrupted_store_rebuild_keeps_the_old_store(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["store"]
 
 
+def test_scenario_files_are_read_within_their_size_limit(tmp_path, capsys):
+    """Only regular files were size-checked: `costs /dev/zero` read until memory ran
+    out, then blamed the problem's size."""
+    big = tmp_path / "big.toml"
+    big.write_bytes(b"#" * (16 * 2**20 + 1))
+    for path in (big, "/dev/zero"):
+        assert_one_line_error(*run(["costs", path], capsys), "larger than 16 MiB")
+    crlf = tmp_path / "crlf.toml"  # read as bytes now: CRLF line ends still parse
+    crlf.write_bytes(to_toml(small_scenario()).replace("\n", "\r\n").encode())
+    code, out, _ = run(["costs", crlf, "--json"], capsys)
+    assert code == 0 and json.loads(out)["nodes"] == 121
+
+
 def test_sigterm_mid_build_leaves_no_unfinished_store(tmp_path, capsys, monkeypatch):
     """SIGTERM killed the process where it stood: a hidden half-built store (149 MB in
     the probe) stayed beside the output. It now unwinds as Ctrl-C does: exit 143."""

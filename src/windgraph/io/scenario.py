@@ -559,11 +559,16 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
     >>> folder.cleanup()
     """
     p = Path(path)
+    too_big = ScenarioError("", f"scenario file {os.fspath(path)!r} is larger than "
+                                f"{MAX_SCENARIO_BYTES // 2**20} MiB: not a scenario")
     try:
         if p.is_file() and p.stat().st_size > MAX_SCENARIO_BYTES:
-            raise ScenarioError("", f"scenario file {os.fspath(path)!r} is larger than "
-                                    f"{MAX_SCENARIO_BYTES // 2**20} MiB: not a scenario")
-        text = p.read_text(encoding="utf-8")
+            raise too_big
+        with open(p, "rb") as f:  # bounded: a device or a pipe has no size to check first
+            blob = f.read(MAX_SCENARIO_BYTES + 1)
+        if len(blob) > MAX_SCENARIO_BYTES:
+            raise too_big
+        text = blob.decode("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise ScenarioError(
