@@ -262,6 +262,20 @@ def test_scenario_files_are_read_within_their_size_limit(tmp_path, capsys):
     assert code == 0 and json.loads(out)["nodes"] == 121
 
 
+def test_outputs_get_a_new_file_s_usual_permissions(tmp_path):
+    """Stores were private (mkdtemp's 0o700) whatever the umask; files got 0o666 less it."""
+    rm = Roadmap.build(problem3(BoxControl((2.0, 2.0)), TimeCost()), [0])
+    old = os.umask(0o022)
+    try:
+        rm.save(tmp_path / "store", format="dir")
+        rm.save(tmp_path / "r.npz")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "store").stat().st_mode & 0o777 == 0o755
+    assert {p.stat().st_mode & 0o777 for p in (tmp_path / "store").iterdir()} == {0o644}
+    assert (tmp_path / "r.npz").stat().st_mode & 0o777 == 0o644
+
+
 def test_sigterm_mid_build_leaves_no_unfinished_store(tmp_path, capsys, monkeypatch):
     """SIGTERM killed the process where it stood: a hidden half-built store (149 MB in
     the probe) stayed beside the output. It now unwinds as Ctrl-C does: exit 143."""

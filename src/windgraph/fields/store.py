@@ -87,6 +87,10 @@ class FieldStore:
         final.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.new-"))
         try:
+            # a new folder's usual permissions (0o777 less the umask), not mkdtemp's 0o700
+            from ..io.files import umask
+
+            os.chmod(tmp, 0o777 & ~umask())
             r = np.asarray(roots, dtype=np.int64).reshape(-1)
             np.save(tmp / "roots.npy", r)
             shape = (len(r), int(n_nodes))

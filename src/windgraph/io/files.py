@@ -100,7 +100,8 @@ def check_overwrite(path: str | os.PathLike, kind: OutputKind) -> None:
             " file; refusing to overwrite it (choose another path or remove it yourself)")
 
 
-def _umask() -> int:
+def umask() -> int:
+    """This process's umask (read without changing it for long)."""
     mask = os.umask(0)
     os.umask(mask)
     return mask
@@ -138,7 +139,7 @@ def _temporary_beside(path: Path, write: Callable[[BinaryIO], object]) -> str:
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
-        os.chmod(tmp, 0o666 & ~_umask())
+        os.chmod(tmp, 0o666 & ~umask())
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
