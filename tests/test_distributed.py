@@ -50,3 +50,21 @@ def test_dask_scheduler_address(client, tmp_path):
     local = Roadmap.build(problem, targets)
     assert r.cost_to_go.dtype == np.float32
     np.testing.assert_array_equal(r.cost_to_go, local.cost_to_go.astype(np.float32))
+
+
+def test_a_failed_dask_build_leaves_nothing_behind(client, tmp_path):
+    """A dtype the store cannot hold failed on a worker once the cluster was up, and every
+    failure left a hidden half-written store beside the output."""
+    from windgraph import WindgraphError
+
+    problem = load_scenario(EXAMPLES / "time_s4.toml").problem
+    with pytest.raises(WindgraphError, match="dtype must be float32 or float64"):
+        dask_roadmap(problem, [0], tmp_path / "s", dtype=np.int32, client=client)
+
+    def stop(done, total):
+        raise RuntimeError("stopped by the caller")
+
+    with pytest.raises(RuntimeError, match="stopped by the caller"):
+        dask_roadmap(problem, [0, 100, 2600], tmp_path / "s", client=client, chunk=1,
+                     progress=stop)
+    assert list(tmp_path.iterdir()) == []

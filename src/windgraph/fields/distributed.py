@@ -25,10 +25,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._compiled import MissingDependencyError
+from ..errors import WindgraphError
 from ..model.problem import Problem
 from ..offline.graph import Graph, build_graph
 from ..offline.roadmap import Roadmap
-from ..validation import at_least, check_choice, cpu_count, node_numbers
+from ..validation import at_least, check_choice, check_float_dtype, cpu_count, node_numbers
 from .store import FieldStore
 
 if TYPE_CHECKING:
@@ -122,7 +123,21 @@ def dask_roadmap(
     at_least(chunk, 1, "chunk")
     n = problem.grid.n_nodes
     roots = np.arange(n) if targets is None else np.unique(node_numbers(targets, n, "targets"))
+    dtype = check_float_dtype(dtype)  # here, not on a worker once the cluster is up
     fields = FieldStore.create(store, roots, n, dtype=dtype)
+    try:
+        return _fill_store(problem, fields, roots, method, graph, client, scheduler,
+                           n_workers, chunk, progress, distributed)
+    except BaseException:  # a worker's error, an unreachable scheduler, Ctrl-C: no
+        fields.abort()     # half-written store is left beside the output
+        raise
+
+
+def _fill_store(problem, fields, roots, method, graph, client, scheduler, n_workers, chunk,
+                progress, distributed) -> Roadmap:
+    """:func:`dask_roadmap`'s work once the store is created: its rows, then finalized."""
+    n = problem.grid.n_nodes
+    dtype = fields.cost_to_go.dtype
     path = os.fspath(fields.path)
     info: dict = {"nodes": n, "dtype": np.dtype(dtype).name, "backend": "dask"}
     if method == "dijkstra":
@@ -141,7 +156,10 @@ def dask_roadmap(
     own = None
     if client is None:
         if scheduler is not None:
-            client = own = distributed.Client(scheduler)
+            try:
+                client = own = distributed.Client(scheduler)
+            except OSError as exc:  # unreachable, refused, timed out
+                raise WindgraphError(f"scheduler {scheduler!r}: {exc}") from None
         else:
             workers = n_workers or cpu_count()
             cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
