@@ -565,12 +565,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _run(args)
     except Terminated:
-        try:
-            if sys.stderr is not None:
-                print("windgraph: terminated", file=sys.stderr)
-        except (OSError, ValueError):
-            pass
-        return 143
+        return _stopped("terminated", 143)
     finally:
         if previous is not None:
             import signal
@@ -615,12 +610,17 @@ def _run(args: argparse.Namespace) -> int:
         _error(f"geometry error in the barriers: {exc}")
         return EXIT_USAGE
     except KeyboardInterrupt:
-        try:
-            if sys.stderr is not None:
-                print("windgraph: interrupted", file=sys.stderr)
-        except (OSError, ValueError):
-            pass
-        return 130
+        return _stopped("interrupted", 130)
+
+
+def _stopped(how: str, code: int) -> int:
+    """Say ``windgraph: {how}`` on stderr (if it can still be written) and return ``code``."""
+    try:
+        if sys.stderr is not None:
+            print(f"windgraph: {how}", file=sys.stderr)
+    except (OSError, ValueError):
+        pass
+    return code
 
 
 def _silence_stdout() -> None:
