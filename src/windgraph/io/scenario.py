@@ -184,6 +184,20 @@ def _kind(table: Mapping, key: str, kinds: tuple[str, ...]) -> str:
     return kind
 
 
+def _wrap_named(keys: Mapping[str, str], key: str, fn, *args):
+    """:func:`_wrap` for a constructor of several arguments: an error whose message
+    starts with an argument named in ``keys`` is re-raised under that argument's scenario
+    key, any other under ``key``."""
+    try:
+        return fn(*args)
+    except ScenarioError:
+        raise
+    except WindgraphError as exc:
+        msg = str(exc)
+        named = next((k for a, k in keys.items() if msg.startswith(a + " ")), key)
+        raise ScenarioError(named, msg) from None
+
+
 def _wrap(key: str, fn, *args):
     """Call a core constructor and re-raise its error under the scenario key."""
     try:
@@ -233,7 +247,8 @@ def _grid(raw: Mapping, bounds: NDArray[np.float64]) -> tuple[Grid, float]:
         if np.any(extent / spacing > 1e5):
             raise ScenarioError("grid.spacing", f"{spacing:g} gives more than 100,000 nodes "
                                                 "on an axis")
-        grid = Grid.from_spacing(bounds, spacing)
+        grid = _wrap_named({"bounds": "domain.bounds"}, "grid.spacing", Grid.from_spacing,
+                           bounds, spacing)
     else:
         nodes = grid_t["nodes"]
         if (not isinstance(nodes, list) or len(nodes) != 2
@@ -241,7 +256,8 @@ def _grid(raw: Mapping, bounds: NDArray[np.float64]) -> tuple[Grid, float]:
             raise ScenarioError("grid.nodes", f"expected two integers [N1, N2], got {nodes!r}")
         if min(nodes) < 2:
             raise ScenarioError("grid.nodes", f"need N_k >= 2 on each axis, got {nodes}")
-        grid = Grid.from_bounds(bounds, tuple(nodes))
+        grid = _wrap_named({"bounds": "domain.bounds"}, "grid.nodes", Grid.from_bounds,
+                           bounds, tuple(nodes))
     radius = _number(grid_t["radius"], "grid.radius", positive=True)
     if radius < grid.spacing.min() * (1 - 1e-9):
         raise ScenarioError(
@@ -298,9 +314,10 @@ def _control(raw: Mapping):
         umax = _array(t["umax"], "control.umax", (2,))
         if not np.all(umax > 0):
             raise ScenarioError("control.umax", f"each bound must be > 0, got {umax.tolist()}")
-        return BoxControl(tuple(umax.tolist()))
+        return _wrap("control.umax", BoxControl, tuple(umax.tolist()))
     _check_keys(t, "control", ("kind", "speed"))
-    return DiskControl(_number(t["speed"], "control.speed", positive=True))
+    return _wrap("control.speed", DiskControl,
+                 _number(t["speed"], "control.speed", positive=True))
 
 
 def _cost(raw: Mapping):
@@ -370,7 +387,8 @@ def _barriers(raw: Mapping, base_dir: Path, frame: GeoFrame | None,
             _check_keys(t, key, ("kind", "center", "radius"))
             c = metric(_array(t["center"], f"{key}.center", (2,)))
             r = _number(t["radius"], f"{key}.radius", positive=True)
-            out.append(Circle(tuple(c.tolist()), r))
+            out.append(_wrap_named({"center": f"{key}.center"}, f"{key}.radius", Circle,
+                                   tuple(c.tolist()), r))
         if all(_wholly_outside(b, domain, box, margin) for b in out[first:]):
             what = (f"no zone of {t['file']!r} meets" if kind == "geojson"
                     else "the zone lies wholly outside")
@@ -514,7 +532,7 @@ def scenario_from_dict(raw: Mapping[str, Any], source: str = "<mapping>", *,
     if mission is not None and mission.clearance > 0:
         barriers = tuple(_wrap(f"barrier[{i}]", b.grown, mission.clearance)
                          for i, b in enumerate(zones))
-    problem = _wrap("grid", Problem, grid, radius, wind, control, cost, barriers)
+    problem = _wrap("grid.radius", Problem, grid, radius, wind, control, cost, barriers)
     fleet = _fleet(raw, problem, frame)
     _refine(raw)
     return Scenario(problem, fleet, _simulation(raw, problem.grid.mesh_size), source, raw,
