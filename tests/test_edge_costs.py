@@ -17,6 +17,7 @@ from windgraph import (
     edge_costs,
     solve_segments,
 )
+from windgraph.errors import WindgraphError
 
 #: Closed forms evaluated two ways (library vs the formulas written here): rounding only.
 CLOSED_RTOL = 1e-12
@@ -275,7 +276,7 @@ def test_custom_cost_uses_the_midpoint():
     f = np.isfinite(time)
     np.testing.assert_allclose(got[f], (1.0 + mid[f, 0] ** 2) * time[f], rtol=NUMERIC_RTOL)
     assert np.all(np.isinf(got[~f]))
-    with pytest.raises(TypeError):
+    with pytest.raises(WindgraphError, match=r"^midpoints must be given"):
         edge_costs(d, w, control, custom)  # a custom cost needs the midpoints
 
 

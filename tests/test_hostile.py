@@ -22,6 +22,7 @@ from scenario_toml import small_scenario, to_toml
 from windgraph import (
     BoxControl,
     Circle,
+    CustomCost,
     DiskControl,
     ExpressionWind,
     Grid,
@@ -40,6 +41,7 @@ from windgraph import (
     plan_fleet,
     scenario_from_dict,
     simulate,
+    solve_segments,
 )
 from windgraph.cli import main
 from windgraph.model.controls import _box_axis
@@ -592,8 +594,57 @@ def bad_calls():
             ("Circle radius", lambda v=v: Circle((0.0, 0.0), v)),
             ("Polygon", lambda v=v: Polygon.create(v)),
             ("HalfPlanes", lambda v=v: HalfPlanes.create(v, [1.0])),
+            ("Polygon holes", lambda v=v: Polygon.create([[0, 0], [3, 0], [0, 3]], v)),
+            ("edge_costs d", lambda v=v: edge_costs(v, [[1.0, 0.0]], DiskControl(2.0),
+                                                    TimeCost())),
+            ("edge_costs w", lambda v=v: edge_costs([[1.0, 0.0]], v, DiskControl(2.0),
+                                                    TimeCost())),
+            ("edge_costs control", lambda v=v: edge_costs([[1.0, 0.0]], [[0.0, 0.0]], v,
+                                                          TimeCost())),
+            ("edge_costs cost", lambda v=v: edge_costs([[1.0, 0.0]], [[0.0, 0.0]],
+                                                       DiskControl(2.0), v)),
+            ("solve_segments d", lambda v=v: solve_segments(v, [[0.0, 0.0]], DiskControl(2.0),
+                                                            FuelCost())),
+            ("solve_segments w", lambda v=v: solve_segments([[1.0, 0.0]], v, DiskControl(2.0),
+                                                            FuelCost())),
+            ("solve_segments midpoints", lambda v=v: solve_segments(
+                [[1.0, 0.0]], [[0.0, 0.0]], DiskControl(2.0), _CUSTOM, v)),
         ]
     return calls
+
+
+_CUSTOM = CustomCost(lambda p, u: 1.0 + 0.0 * p[..., 0])
+
+
+def test_eq10_and_model_entry_points_name_the_argument():
+    # each was a TypeError, IndexError or ValueError from numpy, or a silent misreading
+    tri = [[0, 0], [3, 0], [0, 3]]
+    d, box, time = np.array([[1.0, 0.0]]), DiskControl(2.0), TimeCost()
+    calls = {
+        r"^holes must be a sequence of rings": lambda: Polygon.create(tri, np.nan),
+        r"^w must have shape \(\.\.\., 2\), got \(\)": lambda: edge_costs(d, np.nan, box, time),
+        r"^w must have shape \(\.\.\., 2\), got \(3,\)":  # used two of the three
+            lambda: edge_costs(d, [1.0, 2.0, 3.0], box, time),
+        r"^d must have shape \(\.\.\., 2\), got \(3,\)":
+            lambda: solve_segments([1, 2, 3], d, box, time),
+        r"^w must have the shape of d \(2, 2\), got \(3, 2\)":
+            lambda: solve_segments(np.ones((2, 2)), np.ones((3, 2)), box, time),
+        r"^d must be an array of numbers": lambda: edge_costs([[True, False]], d, box, time),
+        r"^midpoints must be given with a CustomCost": lambda: edge_costs(d, d, box, _CUSTOM),
+        r"^radius must be a finite number > 0, got 1000": lambda: Problem(
+            grid3(), 10**400, UniformWind((0.5, 0.0)), box, time),
+    }
+    for message, call in calls.items():
+        with pytest.raises(WindgraphError, match=message):
+            call()
+    # a Python int beyond int64 is the float it equals (np.isfinite refused it)
+    big = Problem(grid3(), 2**70, UniformWind((0.5, 0.0)), box, time)
+    assert big.fingerprint == Problem(grid3(), float(2**70), UniformWind((0.5, 0.0)), box,
+                                      time).fingerprint
+    # a wind that broadcasts against the displacements is still read as before
+    np.testing.assert_array_equal(edge_costs(np.ones((3, 2)), [0.5, 0.0], box, time),
+                                  edge_costs(np.ones((3, 2)), np.tile([0.5, 0.0], (3, 1)),
+                                             box, time))
 
 
 #: Calls with these values are valid for these entries (they return a result).

@@ -73,6 +73,22 @@ def as_points(value: ArrayLike, name: str) -> NDArray[np.float64]:
     return a
 
 
+def as_vectors(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``value`` as a float array of shape (..., 2) (no copy where it is one), or an error
+    naming it. Only the shape and the dtype are checked (booleans, strings and objects
+    are refused), not finiteness: for the public doors of hot kernels."""
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError):  # ragged
+        raise WindgraphError(f"{name} must be an array of numbers of shape (..., 2)") from None
+    if a.dtype.kind not in "iuf":
+        raise WindgraphError(f"{name} must be an array of numbers of shape (..., 2), got "
+                             f"{a.dtype} values")
+    if a.shape[-1:] != (2,):
+        raise WindgraphError(f"{name} must have shape (..., 2), got {a.shape}")
+    return a.astype(float, copy=False)
+
+
 def as_point(value: ArrayLike, name: str) -> NDArray[np.float64]:
     """``value`` as one finite point, a float array of shape (2,), or an error naming it."""
     p = as_points(value, name)

@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import WindgraphError
 from ..model.costs import TimeCost
-from ..model.edge_costs import solve_segments
+from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..options import DECONFLICT_METHODS, DeconflictMethod
@@ -303,7 +303,7 @@ def _leg_durations(problem: Problem, waypoints: NDArray[np.float64]):
     dur = np.zeros(len(d))
     cost = np.zeros(len(d))
     if moving.any():
-        sol = solve_segments(d[moving], problem.wind(mid[moving]), problem.control,
+        sol = solve_segments_unchecked(d[moving], problem.wind(mid[moving]), problem.control,
                              problem.cost, mid[moving])
         dur[moving] = sol.duration
         cost[moving] = sol.cost

@@ -42,7 +42,7 @@ from numpy.typing import NDArray
 
 from ..model.barriers import any_segment_hits
 from ..model.costs import TimeCost
-from ..model.edge_costs import solve_segments
+from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from .separation import segment_closest_approach
@@ -241,7 +241,7 @@ class EdgeTable:
         y = grid.lower + nk * grid.spacing
         d = y - x
         mid = 0.5 * (x + y)
-        sol = solve_segments(d, self.problem.wind(mid), self.problem.control,
+        sol = solve_segments_unchecked(d, self.problem.wind(mid), self.problem.control,
                              self.problem.cost, mid)
         feasible = np.isfinite(sol.cost)
         if self.problem.barriers:

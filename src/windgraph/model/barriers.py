@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._compiled.pack import BarrierCode, KernelParams
 from ..errors import WindgraphError
-from ..validation import as_floats, refuse_booleans
+from ..validation import as_floats, brief, refuse_booleans
 
 #: Relative tolerance of "strictly inside" (see the module docstring).
 BOUNDARY_TOL = 1e-9
@@ -276,7 +276,7 @@ class Polygon:
 
     @classmethod
     def create(cls, vertices: ArrayLike, holes: tuple[ArrayLike, ...] = ()) -> Polygon:
-        return cls(vertices, tuple(holes))  # type: ignore[arg-type]  # checked on init
+        return cls(vertices, holes)  # type: ignore[arg-type]  # checked on init
 
     def __post_init__(self) -> None:
         # any array_like rings (``Polygon([[0, 0], [1, 0], [0, 1]])``), checked and kept as
@@ -285,6 +285,14 @@ class Polygon:
         if isinstance(holes, np.ndarray) and holes.ndim == 2:
             raise WindgraphError("holes must be a sequence of rings (arrays (H, 2)), got one "
                                  "array of shape " + str(holes.shape))
+        if isinstance(holes, str | bytes):
+            raise WindgraphError(f"holes must be a sequence of rings (arrays (H, 2)), got "
+                                 f"{brief(holes)}")
+        try:
+            holes = tuple(holes)
+        except TypeError:
+            raise WindgraphError(f"holes must be a sequence of rings (arrays (H, 2)), got "
+                                 f"{brief(holes)}") from None
         rings = []
         for name, ring in (("vertices", self.vertices),
                            *((f"holes[{k}]", h) for k, h in enumerate(holes))):

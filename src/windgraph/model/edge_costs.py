@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import WindgraphError
+from ..validation import as_vectors
 from .controls import ControlSet
 from .costs import CustomCost, FuelCost, RunningCost, TimeCost
 
@@ -161,6 +163,36 @@ def _durations(d, w, control: ControlSet, cost: RunningCost, midpoints):
     return d, w, optimal_duration(d, w, control, cost, midpoints)
 
 
+def _checked(d, w, control, cost, midpoints):
+    """The public functions' arguments, checked (shapes and types only: no pass over the
+    values), as float arrays; for a CustomCost ``d``, ``w`` and ``midpoints`` broadcast to
+    one shape (its per-edge search indexes them alike)."""
+    d = as_vectors(d, "d")
+    w = as_vectors(w, "w")
+    try:
+        shape = np.broadcast_shapes(d.shape, w.shape)
+    except ValueError:
+        raise WindgraphError(f"w must have the shape of d {d.shape}, got {w.shape}") from None
+    if not hasattr(control, "rate_interval_xy"):
+        raise WindgraphError(f"control must be a windgraph control set, got "
+                             f"{type(control).__name__}")
+    if not isinstance(cost, TimeCost | FuelCost | CustomCost):
+        raise WindgraphError(f"cost must be a TimeCost, FuelCost or CustomCost, got "
+                             f"{type(cost).__name__}")
+    if not isinstance(cost, CustomCost):
+        return d, w, None if midpoints is None else as_vectors(midpoints, "midpoints")
+    if midpoints is None:
+        raise WindgraphError("midpoints must be given with a CustomCost (it depends on the "
+                             "position)")
+    m = as_vectors(midpoints, "midpoints")
+    try:
+        shape = np.broadcast_shapes(shape, m.shape)
+    except ValueError:
+        raise WindgraphError(f"midpoints must have the shape of d {d.shape}, got "
+                             f"{m.shape}") from None
+    return (np.broadcast_to(d, shape), np.broadcast_to(w, shape), np.broadcast_to(m, shape))
+
+
 def solve_segments(d: Vectors, w: Vectors, control: ControlSet, cost: RunningCost,
                    midpoints: Vectors | None = None) -> SegmentSolution:
     """Solve eq. 10 for E segments: cost, optimal duration and optimal control.
@@ -176,7 +208,22 @@ def solve_segments(d: Vectors, w: Vectors, control: ControlSet, cost: RunningCos
     ...                    FuelCost())
     >>> s.cost, s.duration, s.control
     (array([0.]), array([3.]), array([[0., 0.]]))
+
+    Raises
+    ------
+    WindgraphError
+        If ``d``, ``w`` or ``midpoints`` is not an array of shape (..., 2), ``d`` and
+        ``w`` do not broadcast, a CustomCost has no midpoints, or ``control`` or ``cost``
+        is not one.
     """
+    d, w, midpoints = _checked(d, w, control, cost, midpoints)
+    return solve_segments_unchecked(d, w, control, cost, midpoints)
+
+
+def solve_segments_unchecked(d: Vectors, w: Vectors, control: ControlSet,
+                             cost: RunningCost,
+                             midpoints: Vectors | None = None) -> SegmentSolution:
+    """:func:`solve_segments` without the checks of its arguments (internal callers)."""
     d, w, dt = _durations(d, w, control, cost, midpoints)
     with np.errstate(divide="ignore", invalid="ignore"):
         u = d / dt[..., None] - w  # -w where infeasible (dt = inf): masked below
@@ -198,7 +245,13 @@ def edge_costs(d: Vectors, w: Vectors, control: ControlSet, cost: RunningCost,
     >>> edge_costs(np.array([[3.0, 0.0], [-3.0, 0.0]]), np.array([[1.0, 0.0], [1.0, 0.0]]),
     ...            DiskControl(2.0), TimeCost())
     array([1., 3.])
+
+    Raises
+    ------
+    WindgraphError
+        As :func:`solve_segments`.
     """
+    d, w, midpoints = _checked(d, w, control, cost, midpoints)
     d, w, dt = _durations(d, w, control, cost, midpoints)
     if isinstance(cost, CustomCost):
         with np.errstate(divide="ignore", invalid="ignore"):

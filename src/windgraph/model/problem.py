@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -80,9 +81,13 @@ class Problem:
         if (isinstance(self.radius, bool)
                 or not isinstance(self.radius, int | float | np.integer | np.floating)):
             raise WindgraphError(f"radius must be a number, got {type(self.radius).__name__}")
-        if not np.isfinite(self.radius) or not self.radius > 0:
+        try:  # a Python int beyond float64 (10**400) or int64 (2**70: np.isfinite fails)
+            radius = float(self.radius)
+        except OverflowError:
+            radius = math.inf
+        if not math.isfinite(radius) or not radius > 0:
             raise WindgraphError(f"radius must be a finite number > 0, got {self.radius!r}")
-        if self.radius > MAX_MAGNITUDE:
+        if radius > MAX_MAGNITUDE:
             raise WindgraphError(f"radius must be at most {MAX_MAGNITUDE:g}, got {self.radius!r}")
         if stencil_counts(self.grid.spacing, self.grid.shape, float(self.radius))[0] == 0:
             raise WindgraphError(

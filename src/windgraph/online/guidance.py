@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..model.barriers import any_segment_hits
-from ..model.edge_costs import solve_segments
+from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..options import GUIDANCE_MODES, GuidanceMode
@@ -206,7 +206,7 @@ class FleetGuidance:
         aim[:, 1] = self._lower[1] + k2 * self._spacing[1]
         aim[final] = self.targets[final]
         mid = 0.5 * (p + aim)
-        sol = solve_segments(aim - p, self.problem.wind(mid), self.problem.control,
+        sol = solve_segments_unchecked(aim - p, self.problem.wind(mid), self.problem.control,
                              self.problem.cost, mid)
         status = final.astype(np.int8)  # EN_ROUTE = 0, FINAL_APPROACH = 1
         status[~np.isfinite(sol.cost)] = _NO_CONTROL

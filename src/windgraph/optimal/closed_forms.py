@@ -20,7 +20,7 @@ from scipy.optimize import brentq, minimize_scalar
 from ..errors import WindgraphError
 from ..model.controls import ControlSet, axis_limits_of, radial_limit_of
 from ..model.costs import FuelCost, RunningCost, TimeCost
-from ..model.edge_costs import solve_segments
+from ..model.edge_costs import solve_segments_unchecked
 from ..model.wind import WindField, rigid_motion_of
 from ..validation import as_point, at_least
 from .result import ClosedForm, OptimalPath, _at_start, _straight, _unreachable, closed_form
@@ -547,7 +547,8 @@ def fuel_optimal_rotating(
     at_least(extra_laps, 0, "extra_laps")
     at_least(samples, 2, "samples")
     if omega == 0.0:
-        seg = solve_segments((target - start)[None, :], np.zeros((1, 2)), control, TimeCost())
+        seg = solve_segments_unchecked((target - start)[None, :], np.zeros((1, 2)), control,
+                                       TimeCost())
         duration = float(seg.duration[0]) if np.any(target != start) else 0.0
         return _straight(start, target, duration, samples,
                          closed_form(ClosedForm.STRAIGHT_NO_WIND),
@@ -626,7 +627,7 @@ def straight_line_optimal(
     d = target - start
     if not np.any(d):
         return _at_start(start)
-    seg = solve_segments(d[None, :], w[None, :], control, cost)
+    seg = solve_segments_unchecked(d[None, :], w[None, :], control, cost)
     if not seg.feasible[0]:
         return _unreachable(start, closed_form(ClosedForm.STRAIGHT_INFEASIBLE))
     path = _straight(start, target, float(seg.duration[0]), samples,

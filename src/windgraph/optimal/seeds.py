@@ -7,7 +7,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from ..model.edge_costs import solve_segments
+from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from .checks import _extent, path_violation
 from .result import Passing, Side
@@ -91,7 +91,7 @@ def _eq10_timed(path: NDArray[np.float64], problem: Problem, samples: int
     p = path[keep]
     d = np.diff(p, axis=0)
     mid = 0.5 * (p[1:] + p[:-1])
-    dt = solve_segments(d, problem.wind(mid), problem.control, problem.cost, mid).duration
+    dt = solve_segments_unchecked(d, problem.wind(mid), problem.control, problem.cost, mid).duration
     if not np.all(np.isfinite(dt)):
         dt = np.hypot(d[:, 0], d[:, 1]) / problem.control.max_speed
     t = np.concatenate([[0.0], np.cumsum(dt)])

@@ -13,7 +13,7 @@ from scipy.optimize import minimize_scalar
 from ..errors import WindgraphError
 from ..model.barriers import Barrier, Circle
 from ..model.costs import TimeCost
-from ..model.edge_costs import solve_segments
+from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from ..validation import as_point
 from .checks import FEASIBILITY_RTOL, _extent, path_violation
@@ -55,7 +55,7 @@ def _leg_cost(problem: Problem, start, target) -> float:
         return _least_time(start, target, wind.omega, problem.control)
     if not np.any(target != start):
         return 0.0
-    seg = solve_segments((target - start)[None, :], wind.drift[None, :],
+    seg = solve_segments_unchecked((target - start)[None, :], wind.drift[None, :],
                          problem.control, problem.cost)
     return float(seg.cost[0])
 

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import OutsideDomainError, WindgraphError
 from ..model.controls import axis_limits_of, radial_limit_of
 from ..model.costs import FuelCost, TimeCost
-from ..model.edge_costs import solve_segments
+from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..optimal import FEASIBILITY_RTOL, path_violation
@@ -90,7 +90,7 @@ def _trajectory(problem: Problem, x: NDArray[np.float64]):
         return x, np.zeros(1), np.zeros((0, 2)), 0.0
     d = np.diff(x, axis=0)
     mid = 0.5 * (x[:-1] + x[1:])
-    sol = solve_segments(d, problem.wind(mid), problem.control, problem.cost, mid)
+    sol = solve_segments_unchecked(d, problem.wind(mid), problem.control, problem.cost, mid)
     times = np.concatenate([[0.0], np.cumsum(sol.duration)])
     return x, times, sol.control, float(np.sum(sol.cost))
 

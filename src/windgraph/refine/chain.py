@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from ..model.controls import ControlSet, axis_limits_of, radial_limit_of
 from ..model.costs import FuelCost, RunningCost, TimeCost
-from ..model.edge_costs import solve_segments
+from ..model.edge_costs import solve_segments_unchecked
 from ..model.wind import WindField, defined_on, rigid_motion_of
 
 #: Relative step of the central differences of a wind without analytic derivatives.
@@ -154,7 +154,7 @@ def segment_costs_and_gradients(
     """
     if not isinstance(cost, TimeCost | FuelCost):
         raise TypeError(f"no closed-form eq. 10 gradient for the cost {cost!r}")
-    sol = solve_segments(d, w, control, cost)
+    sol = solve_segments_unchecked(d, w, control, cost)
     if not gradients:
         return sol, None, None
     ok = np.isfinite(sol.cost)
@@ -194,7 +194,7 @@ def chain_cost(vertices: NDArray[np.float64], wind: WindField, control: ControlS
     if not np.any(keep):
         return 0.0
     mid = 0.5 * (vertices[:-1] + vertices[1:])[keep]
-    sol = solve_segments(d[keep], wind(mid), control, cost, mid)
+    sol = solve_segments_unchecked(d[keep], wind(mid), control, cost, mid)
     return float(np.sum(sol.cost))
 
 

@@ -32,7 +32,7 @@ except ImportError:  # pragma: no cover - optional
 
 from ..model.barriers import any_segment_hits
 from ..model.costs import TimeCost
-from ..model.edge_costs import solve_segments
+from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from .chain import INFEASIBLE_COST, WIND_FD_RTOL, chain_cost, wind_jacobian
 from .constraints import ConvexPiece, outside_pieces, separating_normals
@@ -186,7 +186,7 @@ def leg_flight_misses(problem: Problem, x: NDArray[np.float64],
     k = np.arange(len(x) - 1) if legs is None else np.asarray(legs, dtype=np.intp)
     a, b = x[:-1][k], x[1:][k]
     mid = 0.5 * (a + b)
-    leg = solve_segments(b - a, problem.wind(mid), problem.control, problem.cost, mid)
+    leg = solve_segments_unchecked(b - a, problem.wind(mid), problem.control, problem.cost, mid)
     misses = np.full(len(k), np.inf)
     flyable = np.isfinite(leg.duration) & np.all(np.isfinite(leg.control), axis=1)
     duration = np.where(flyable, leg.duration, 0.0)
@@ -235,12 +235,12 @@ def flight_miss_ratio(problem: Problem, x: NDArray[np.float64]) -> float:
     lengths = np.hypot(d[:, 0], d[:, 1])
     wind, control, cost = problem.wind, problem.control, problem.cost
     mid = 0.5 * (x[:-1] + x[1:])
-    price = solve_segments(d, wind(mid), control, cost, mid).cost
+    price = solve_segments_unchecked(d, wind(mid), control, cost, mid).cost
     m = CHORD_CHECK_PIECES
     frac = (np.arange(m) + 0.5) / m
     piece_mid = (x[:-1, None, :] + frac[None, :, None] * d[:, None, :]).reshape(-1, 2)
     piece = np.repeat(d / m, m, axis=0)
-    chord = solve_segments(piece, wind(piece_mid), control, cost, piece_mid).cost
+    chord = solve_segments_unchecked(piece, wind(piece_mid), control, cost, piece_mid).cost
     tracked = chord.reshape(-1, m).sum(axis=1)
     scale = np.maximum(price, float(np.mean(price)))
     with np.errstate(invalid="ignore"):
@@ -463,7 +463,7 @@ def split_along_flow(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.flo
     a, b = x[:-1], x[1:]
     wind, control, cost = problem.wind, problem.control, problem.cost
     mid = 0.5 * (a + b)
-    leg = solve_segments(b - a, wind(mid), control, cost, mid)
+    leg = solve_segments_unchecked(b - a, wind(mid), control, cost, mid)
     extent = problem.grid.extent
     turn = np.linalg.norm(wind_jacobian(wind, mid, extent), ord=2, axis=(1, 2))
     flown = (np.isfinite(leg.duration) & (leg.duration > 0)
@@ -479,8 +479,8 @@ def split_along_flow(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.flo
 
     def halves(m: NDArray[np.float64]) -> NDArray[np.float64]:
         first, second = 0.5 * (a[ks] + m), 0.5 * (m + b[ks])
-        return (solve_segments(m - a[ks], wind(first), control, cost, first).cost
-                + solve_segments(b[ks] - m, wind(second), control, cost, second).cost)
+        return (solve_segments_unchecked(m - a[ks], wind(first), control, cost, first).cost
+                + solve_segments_unchecked(b[ks] - m, wind(second), control, cost, second).cost)
 
     better = halves(y) < halves(chord[2 * ks + 1])
     if problem.barriers:
@@ -812,7 +812,7 @@ def _model_chain_cost(problem: Problem, x: NDArray[np.float64], model: NDArray[n
     keep = np.any(d != 0, axis=1)
     if not np.any(keep):
         return 0.0
-    sol = solve_segments(d[keep], wind[keep], problem.control, problem.cost, mid[keep])
+    sol = solve_segments_unchecked(d[keep], wind[keep], problem.control, problem.cost, mid[keep])
     return float(np.sum(sol.cost))
 
 
@@ -905,7 +905,7 @@ def _durations(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
     the largest airspeed (an infeasible start the NLP repairs)."""
     d = np.diff(x, axis=0)
     mid = 0.5 * (x[:-1] + x[1:])
-    sol = solve_segments(d, problem.wind(mid), problem.control, problem.cost, mid)
+    sol = solve_segments_unchecked(d, problem.wind(mid), problem.control, problem.cost, mid)
     fallback = np.hypot(d[:, 0], d[:, 1]) / problem.control.max_speed
     return np.where(np.isfinite(sol.duration), sol.duration, fallback)
 
