@@ -437,13 +437,27 @@ def test_roadmap_command_all_pairs_is_floyd_warshall(capsys, tmp_path):
 @pytest.mark.parametrize(
     ("targets", "fragment"),
     [("targets.txt", "expected 'fleet', 'all', or a .csv or .npy"),
-     ("bad.csv", "expected finite positions of shape (K, 2)")],
+     ("bad.csv", "expected finite positions of shape (K, 2)"),
+     # empty: the same one line for both (numpy's warning on the CSV not shown; the .npy
+     # wrote a roadmap of no target fields)
+     ("empty.csv", "empty.csv': holds no positions"),
+     ("empty.npy", "empty.npy': holds no positions"),
+     # 1e-6 beyond the bound: named with every digit (%g printed it as on the bound)
+     ("outside.csv", "outside.csv': row 1 (100.000001, 0.0) is outside the domain"),
+     # strictly inside the wedge, as fleet targets are refused
+     ("blocked.csv", "blocked.csv': row 0 (0.0, 80.0) is inside a barrier (barrier 0)")],
 )
-def test_roadmap_command_bad_targets(capsys, tmp_path, targets, fragment):
+def test_roadmap_command_bad_targets(capsys, recwarn, tmp_path, targets, fragment):
     (tmp_path / "bad.csv").write_text("1,2,3\n4,5,6\n")
+    (tmp_path / "empty.csv").write_text("")
+    np.save(tmp_path / "empty.npy", np.zeros((0, 2)))
+    (tmp_path / "outside.csv").write_text("0,0\n100.000001,0\n")
+    (tmp_path / "blocked.csv").write_text("0,80\n")
     code, out, err = run(["roadmap", str(S4), "--targets", str(tmp_path / targets),
                           "--out", str(tmp_path / "x.npz")], capsys)
     assert_one_line_error(code, out, err, fragment)
+    assert "--targets" in err
+    assert not [w for w in recwarn if issubclass(w.category, UserWarning)]  # on stderr
     assert not (tmp_path / "x.npz").exists()
 
 

@@ -130,6 +130,13 @@ def test_nearest_node_outside_domain_raises(point):
     assert issubclass(OutsideDomainError, ValueError)
 
 
+def test_the_outside_domain_message_shows_every_digit():
+    # %g printed 4.000001 as 4, a position that looks inside the domain [0, 4]
+    g = Grid.from_bounds([[0.0, 4.0], [0.0, 2.0]], (5, 3))
+    with pytest.raises(OutsideDomainError, match=r"^position \(4\.000001, 1\.0\) is outside"):
+        g.nearest_node([4.000001, 1.0])
+
+
 def test_nearest_node_on_the_boundary_within_tolerance():
     # a position a rounding error outside the closed domain is on its boundary
     g = Grid.from_bounds([[0.0, 4.0], [0.0, 2.0]], (5, 3))

@@ -421,7 +421,13 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _target_nodes(args: argparse.Namespace, scenario: Scenario):
+    """The root nodes of ``roadmap --targets``: ``None`` (all), the fleet's targets' or
+    those of the positions in a file (row ``i`` is its ``i``-th position, from 0)."""
+    import warnings
+
     import numpy as np
+
+    from .validation import point_text
 
     grid = scenario.problem.grid
     if args.targets == "all":
@@ -452,14 +458,30 @@ def _target_nodes(args: argparse.Namespace, scenario: Scenario):
 
             check_memory(8 * path.stat().st_size, limit, f"--targets {args.targets!r}",
                          "give fewer target positions")
-            positions = np.loadtxt(path, delimiter=",", ndmin=2)
+            with warnings.catch_warnings():  # an empty file: refused below, in one line
+                warnings.simplefilter("ignore", UserWarning)
+                positions = np.loadtxt(path, delimiter=",", ndmin=2)
     except ValueError as exc:
         if isinstance(exc, WindgraphError):
             raise
         raise WindgraphError(f"--targets {args.targets!r}: cannot read positions: {exc}") from None
+    if positions.size == 0:
+        raise WindgraphError(f"--targets {args.targets!r}: holds no positions (expected K >= 1 "
+                             "rows x1,x2)")
     if positions.ndim != 2 or positions.shape[1] != 2 or not np.all(np.isfinite(positions)):
         raise WindgraphError(f"--targets {args.targets!r}: expected finite positions of shape "
                              f"(K, 2), got shape {positions.shape}")
+    outside = ~grid.contains(positions)
+    if np.any(outside):
+        i = int(np.flatnonzero(outside)[0])
+        raise WindgraphError(f"--targets {args.targets!r}: row {i} {point_text(positions[i])} "
+                             f"is outside the domain {grid.bounds.tolist()}")
+    blocked = scenario.problem.blocked(positions)  # as the scenario's fleet targets are
+    if np.any(blocked):
+        i = int(np.flatnonzero(blocked)[0])
+        j = next(k for k, b in enumerate(scenario.problem.barriers) if b.contains(positions[i]))
+        raise WindgraphError(f"--targets {args.targets!r}: row {i} {point_text(positions[i])} "
+                             f"is inside a barrier (barrier {j})")
     return grid.nearest_node(positions)
 
 

@@ -51,6 +51,12 @@ def brief(value: object) -> str:
     return shown if len(shown) <= 120 else shown[:117] + "..."
 
 
+def point_text(point: Any) -> str:
+    """``(x1, x2)`` with every digit of each float (``(10.000001, 2.0)``): a position just
+    outside a bound is not shown as on it, as ``%g`` would."""
+    return f"({float(point[0])!r}, {float(point[1])!r})"
+
+
 def freeze_floats(instance: object, name: str, values: NDArray[np.float64]) -> None:
     """Store checked ``values`` in the frozen dataclass field ``name`` of ``instance``: a
     float for shape (), else a tuple of floats (hashable, JSON-ready)."""

@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import OutsideDomainError, WindgraphError
 from ..resources import MAX_MAGNITUDE, MAX_NODES, MIN_MAGNITUDE, MIN_RELATIVE_SPACING
-from ..validation import as_floats, node_numbers
+from ..validation import as_floats, node_numbers, point_text
 
 #: Relative tolerance of the adjacency test ``||v_i - v_j|| <= r``, so that for example
 #: ``s = 4, r = 4 * sqrt(2)`` is exactly the 8-neighbourhood despite rounding of ``r``.
@@ -185,7 +185,7 @@ class Grid:
         if not np.all(inside):
             bad = p[~inside].reshape(-1, 2)[0]
             raise OutsideDomainError(
-                f"position ({bad[0]:g}, {bad[1]:g}) is outside the domain "
+                f"position {point_text(bad)} is outside the domain "
                 f"{self.bounds.tolist()} and has no nearest node"
             )
         k = np.rint((p - self.lower) / self.spacing).astype(np.intp)

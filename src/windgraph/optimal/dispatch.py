@@ -12,7 +12,14 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import OutsideDomainError, WindgraphError
 from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
-from ..validation import as_point, as_points, at_least, check_choice, check_type
+from ..validation import (
+    as_point,
+    as_points,
+    at_least,
+    check_choice,
+    check_type,
+    point_text,
+)
 from .checks import FEASIBILITY_RTOL, _extent, path_violation
 from .closed_forms import (
     WindFamily,
@@ -107,10 +114,10 @@ def optimal_path(
     for name, point in (("start", start), ("target", target)):
         if not problem.grid.contains(point):
             raise OutsideDomainError(
-                f"{name} ({point[0]:g}, {point[1]:g}) is outside the domain "
+                f"{name} {point_text(point)} is outside the domain "
                 f"{problem.grid.bounds.tolist()}")
         if problem.blocked(point):
-            raise WindgraphError(f"{name} ({point[0]:g}, {point[1]:g}) is inside a barrier")
+            raise WindgraphError(f"{name} {point_text(point)} is inside a barrier")
     if not isinstance(problem.cost, TimeCost | FuelCost):
         raise TypeError(f"problem.cost must be a TimeCost or a FuelCost, got "
                         f"{type(problem.cost).__name__}")

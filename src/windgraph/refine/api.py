@@ -18,7 +18,7 @@ from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..optimal import FEASIBILITY_RTOL, path_violation
-from ..validation import as_point, as_point_list, check_count, check_type
+from ..validation import as_point, as_point_list, check_count, check_type, point_text
 from . import solver
 from .chain import chain_cost
 from .constraints import convex_pieces
@@ -69,10 +69,10 @@ def _unsupported(problem: Problem) -> str | None:
 
 def _check_end(problem: Problem, point: NDArray[np.float64], name: str) -> None:
     if not problem.grid.contains(point):
-        raise OutsideDomainError(f"{name} ({point[0]:g}, {point[1]:g}) is outside the domain "
+        raise OutsideDomainError(f"{name} {point_text(point)} is outside the domain "
                                  f"{problem.grid.bounds.tolist()}")
     if problem.blocked(point):
-        raise WindgraphError(f"{name} ({point[0]:g}, {point[1]:g}) is inside a barrier")
+        raise WindgraphError(f"{name} {point_text(point)} is inside a barrier")
 
 
 def _trajectory(problem: Problem, x: NDArray[np.float64]):
