@@ -182,6 +182,20 @@ def test_simulate_json_is_strict_when_costs_are_infinite(capsys, tmp_path):
     assert record["uavs"][0]["null_reasons"]["estimated_cost"] == "inf"
 
 
+def test_costs_json_gives_the_reason_of_every_null(capsys, tmp_path):
+    # a wind of 6 against a control of 5 along x2: no target upwind is reachable. costs
+    # --json wrote null for those pairs without a reason (converted before the strict pass)
+    path = write(tmp_path, small_scenario(wind={"kind": "uniform", "velocity": [0.0, -6.0]},
+                                          fleet={"starts": [[0.0, 10.0], [10.0, 10.0]],
+                                                 "targets": [[0.0, 20.0], [10.0, 0.0]]}))
+    code, out, err = run(["costs", path, "--json"], capsys)
+    assert code == 0, err
+    record = json.loads(out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert [[c is None for c in row] for row in record["costs"]] == [[True, False],
+                                                                     [True, False]]
+    assert record["null_reasons"] == {"costs": ["inf,", "inf,"]}
+
+
 def test_json_safe_records_reasons():
     from windgraph.io.strict_json import json_dumps
 
@@ -189,6 +203,10 @@ def test_json_safe_records_reasons():
     assert json.loads(text) == {"a": None, "b": [1.0, None], "c": {"d": None,
                                 "null_reasons": {"d": "-inf"}},
                                 "null_reasons": {"a": "inf", "b": ",nan"}}
+    # a matrix: one reason string per row (a flat string could not tell the rows apart)
+    text = json_dumps({"m": [[1.0, np.inf], [2.0, 3.0], [np.nan, -np.inf]]})
+    assert json.loads(text) == {"m": [[1.0, None], [2.0, 3.0], [None, None]],
+                                "null_reasons": {"m": [",inf", "", "nan,-inf"]}}
 
 
 def test_a_formula_cannot_write_into_the_positions():

@@ -86,14 +86,15 @@ class FleetPlan:
     separated: SeparatedPlan | None = None
 
     def costs_dict(self) -> dict[str, Any]:
-        """The ``windgraph costs --json`` record."""
+        """The ``windgraph costs --json`` record (``inf`` for an unreachable pair: the
+        strict JSON writes ``null`` with its reason, :func:`windgraph.io.strict_json.json_safe`)."""
         edges = self.roadmap.info.get("edges")  # None: an implicit graph stores none
         return {
             "nodes": int(self.roadmap.info.get("nodes", self.roadmap.n_nodes)),
             "edges": None if edges is None else int(edges),
             "start_nodes": self.start_nodes.tolist(),
             "target_nodes": self.target_nodes.tolist(),
-            "costs": [[_finite_or_none(c) for c in row] for row in self.cost_matrix],
+            "costs": np.asarray(self.cost_matrix, dtype=float).tolist(),
         }
 
     def plan_dict(self) -> dict[str, Any]:

@@ -21,11 +21,12 @@ def json_safe(record: Any) -> Any:
     """``record`` with every non-finite float replaced by ``None``, the reason recorded.
 
     Each dict that held such a value gains ``"null_reasons": {key: "inf" | "-inf" |
-    "nan"}`` (for a list, one reason per item, comma-separated, empty for the finite
-    ones), so a reader knows why a number is missing. numpy scalars become Python
-    numbers. The result passes ``json.dumps(..., allow_nan=False)``.
+    "nan"}`` (for a list of numbers, one reason per item, comma-separated, empty for the
+    finite ones; for a list holding lists, such as a matrix, a list of its items'
+    reasons: ``[",inf", ""]``), so a reader knows why a number is missing. numpy scalars
+    become Python numbers. The result passes ``json.dumps(..., allow_nan=False)``.
     """
-    def walk(obj: Any) -> tuple[Any, str | None]:
+    def walk(obj: Any) -> tuple[Any, Any]:
         if isinstance(obj, np.generic):
             obj = obj.item()
         if isinstance(obj, float):
@@ -34,7 +35,7 @@ def json_safe(record: Any) -> Any:
             return None, "nan" if np.isnan(obj) else ("inf" if obj > 0 else "-inf")
         if isinstance(obj, dict):
             out: dict[str, Any] = {}
-            reasons: dict[str, str] = dict(obj.get("null_reasons") or {})
+            reasons: dict[str, Any] = dict(obj.get("null_reasons") or {})
             for k, v in obj.items():
                 if k == "null_reasons":
                     continue
@@ -52,6 +53,8 @@ def json_safe(record: Any) -> Any:
                 items.append(value)
                 whys.append(why)
             if any(w is not None for w in whys):
+                if any(isinstance(v, list | tuple) for v in items):  # a row's reasons
+                    return items, ["" if w is None else w for w in whys]  # hold commas
                 return items, ",".join("" if w is None else w for w in whys)
             return items, None
         return obj, None
