@@ -17,7 +17,7 @@ from windgraph.cli import main
 from windgraph.io.scenario import ScenarioError
 from windgraph.model.edge_costs import solve_segments
 from windgraph.planner import fly, plan_fleet
-from windgraph.refine import RefinedPath, RefineOptions, RefineStatus
+from windgraph.refine import RefinedPath, RefineOptions, RefineStatus, refine_pairs
 
 #: A flight along a refined trajectory against its refined estimate (eq. 10 legs with
 #: the midpoint wind): each waypoint switch happens within one step of the waypoint
@@ -165,6 +165,42 @@ def test_a_fallback_path_is_flown_as_its_polyline():
     for f, path in zip(result.flights, paths, strict=True):
         assert f.arrived
         assert abs(f.realised_cost - path.cost) <= UNIFORM_STEPS * dt * (len(path.times) - 1)
+
+
+@pytest.mark.parametrize("method", ["fixed", "bottleneck"])
+def test_other_assignments_fly_fully_refined_pairs(method):
+    """The screening leaves coarse the pairs no assignment near the least sum uses: a
+    fixed or bottleneck assignment was made on, and flew, coarse screening chains."""
+    sc = scenario(fleet={**SCENARIO["fleet"], "assignment": method})
+    plan = plan_fleet(sc, refine=True)
+    alone = refine_pairs(sc.problem, plan.roadmap, sc.fleet.starts, sc.fleet.targets,
+                         options=sc.refine_options(), screen=False)
+    for i, k in enumerate(plan.assignment.targets):
+        path = plan.refined[i]
+        assert path.segments > FAST["initial_segments"] or path.converged
+        assert path.cost == alone.paths[(i, int(k))].cost
+    if method == "fixed":
+        assert plan.assignment.targets.tolist() == [0, 1]
+
+
+def test_a_refined_drift_longer_than_the_default_time_limit_is_flown_to_its_end():
+    """Fuel in a weak rotation: the refined path drifts 715 time units for 5.56 of fuel;
+    the default limit, 20 domain diagonals at top airspeed (565.7), stopped it short."""
+    box = [[-5.63, 12.32], [14.86, 12.32], [14.86, 17.32], [-5.63, 17.32]]
+    sc = scenario_from_dict({
+        "domain": {"bounds": [[-100.0, 100.0], [-100.0, 100.0]]},
+        "grid": {"nodes": [21, 21], "radius": 15.0},
+        "wind": {"kind": "rotation", "omega": -0.006},
+        "control": {"kind": "disk", "speed": 10.0}, "cost": {"kind": "fuel"},
+        "barrier": [{"kind": "polygon", "vertices": box}],
+        "fleet": {"starts": [[16.05, 68.59]], "targets": [[60.12, -46.49]]},
+        "simulation": {"dt": 0.05}})
+    plan = plan_fleet(sc, refine=True)
+    (path,) = plan.refined
+    assert path.times[-1] > 600.0
+    (flight,) = fly(plan).flights
+    assert flight.arrived
+    assert flight.realised_cost == pytest.approx(path.cost, rel=FLIGHT_RTOL)
 
 
 def test_plain_plan_is_unchanged(plans):

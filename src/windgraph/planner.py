@@ -15,6 +15,7 @@ assigned on the refined costs, and :func:`fly` follows each UAV's refined trajec
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -365,12 +366,21 @@ def plan_fleet(
             "plan follows the roadmap's space-time routes (plan without refine)")
     from .refine import refine_pairs
 
+    method_name = assignment or fleet.assignment
+    # the screening keeps coarse the pairs no assignment near the least SUM uses: right
+    # for the sum methods only (a fixed or bottleneck assignment flew 16-leg screening
+    # chains, 0.9 % off, into a barrier); "fixed" needs only its own pairs, in full
+    least_sum = not assign_targets or method_name in ("permutations", "hungarian")
     pairs = refine_pairs(scenario.problem, roadmap, fleet.starts, fleet.targets,
-                         options=refine_options or scenario.refine_options())
+                         pairs=([(i, i) for i in range(len(fleet.starts))]
+                                if assign_targets and method_name == "fixed"
+                                and len(fleet.targets) >= len(fleet.starts) else None),
+                         options=refine_options or scenario.refine_options(),
+                         screen=least_sum)
     if not assign_targets:
         return FleetPlan(scenario, roadmap, start_nodes, target_nodes, pairs.cost_matrix, None,
                          graph_cost_matrix=cost_matrix)
-    chosen = assign(pairs.cost_matrix, assignment or fleet.assignment)
+    chosen = assign(pairs.cost_matrix, method_name)
     paths = tuple(pairs.paths[(i, int(k))] for i, k in enumerate(chosen.targets))
     # a path that could not be made clear (its graph path's exact ends cross a barrier) is
     # not followed: that UAV flies the roadmap's guidance, which handles such corners
@@ -445,6 +455,13 @@ def fly(plan: FleetPlan, **options: Any) -> SimulationResult:
         options.setdefault("references", plan.references)
     if plan.refined is not None:  # refined paths switch waypoints inside a step
         options.setdefault("split_steps", True)
+        longest = max((float(p.times[-1]) for p in plan.refined
+                       if p.flyable and math.isfinite(p.cost)), default=0.0)
+        if options["max_time"] is None and longest > 0:  # a fuel path may drift longer than
+            from .online.simulation import default_max_time  # the default allows (674.7
+            # against 565.7 in the probe): three times its duration, at least
+            options["max_time"] = max(3.0 * longest, default_max_time(
+                plan.scenario.problem, np.asarray(a.costs, dtype=float)))
     if plan.separated is not None:
         options.setdefault("record_interval", options["dt"])
         if options["max_time"] is None:  # holds included: the last planned arrival, with room

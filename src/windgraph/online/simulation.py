@@ -222,6 +222,17 @@ class SimulationResult:
         return plot_flights(self, ax=ax, **kwargs)
 
 
+def default_max_time(problem: Problem, estimated_costs: NDArray[np.float64]) -> float:
+    """:func:`simulate`'s time limit when none is given, before planned holds: time
+    units, at least 100; for a time objective 20 times the largest finite estimate
+    (``estimated_costs`` (M,)), else 20 times the domain's diagonal at top airspeed."""
+    finite = estimated_costs[np.isfinite(estimated_costs)]
+    if isinstance(problem.cost, TimeCost) and len(finite):
+        return max(100.0, 20.0 * float(finite.max()))
+    span = float(np.hypot(*(problem.grid.bounds[:, 1] - problem.grid.bounds[:, 0])))
+    return max(100.0, 20.0 * span / problem.control.max_speed)
+
+
 def simulate(
     problem: Problem,
     roadmap: Roadmap,
@@ -383,12 +394,7 @@ def simulate(
                             positive=True, finite=False)
     given_max_time = max_time is not None
     if max_time is None:
-        finite = est[np.isfinite(est)]
-        if isinstance(problem.cost, TimeCost) and len(finite):
-            max_time = max(100.0, 20.0 * float(finite.max()))
-        else:
-            span = float(np.hypot(*(grid.bounds[:, 1] - grid.bounds[:, 0])))
-            max_time = max(100.0, 20.0 * span / problem.control.max_speed)
+        max_time = default_max_time(problem, est)
         planned = np.concatenate([ref_hold[np.isfinite(ref_hold)],
                                   ref_arrive[np.isfinite(ref_arrive)]])
         if len(planned):  # the time limit counts from the last hold's end or planned arrival
