@@ -203,6 +203,33 @@ def test_a_refined_drift_longer_than_the_default_time_limit_is_flown_to_its_end(
     assert flight.realised_cost == pytest.approx(path.cost, rel=FLIGHT_RTOL)
 
 
+def test_a_roadmap_of_another_problem_is_refused(plans):
+    """plan_fleet(roadmap=...) and the refinement took one built for another wind and
+    reported its costs as the graph's."""
+    from windgraph import Roadmap, RoadmapMismatchError
+    from windgraph.refine import refine_path
+
+    other = scenario(wind={"kind": "uniform", "velocity": [-1.5, 0.0]})
+    sc = plans[1].scenario
+    roadmap = Roadmap.build(other.problem, other.problem.grid.nearest_node(other.fleet.targets))
+    for call in (lambda: plan_fleet(sc, roadmap=roadmap),
+                 lambda: plan_fleet(sc, roadmap=roadmap, refine=True),
+                 lambda: refine_path(sc.problem, roadmap, sc.fleet.starts[0],
+                                     sc.fleet.targets[0]),
+                 lambda: refine_pairs(sc.problem, roadmap, sc.fleet.starts, sc.fleet.targets)):
+        with pytest.raises(RoadmapMismatchError, match="different problem"):
+            call()
+    # its own roadmap, given back: accepted
+    assert plan_fleet(sc, roadmap=plans[1].roadmap).cost_matrix.shape == (2, 2)
+
+
+def test_refine_pairs_names_the_end_inside_a_barrier(plans):
+    sc = plans[1].scenario
+    with pytest.raises(WindgraphError, match=r"starts\[1\] \(10.0, 10.0\) is inside a barrier"):
+        refine_pairs(sc.problem, plans[1].roadmap, [[1.0, 9.0], [10.0, 10.0]],
+                     sc.fleet.targets)
+
+
 def test_plain_plan_is_unchanged(plans):
     plain, _ = plans
     assert plain.references is None and plain.refined is None

@@ -327,6 +327,7 @@ def plan_fleet(
             raise WindgraphError(f"{name} must be True or False, got {flag!r}")
     fleet = scenario.require_fleet()
     grid = scenario.problem.grid
+    given = roadmap is not None
     if roadmap is None:
         roadmap = scenario_roadmap(scenario, method=method, memory_limit=memory_limit)
     from .resources import check_memory, check_memory_limit
@@ -337,6 +338,8 @@ def plan_fleet(
         "plan for fewer UAVs or targets")
     start_nodes = grid.nearest_node(fleet.starts)
     target_nodes = grid.nearest_node(fleet.targets)
+    if given:  # one built for another wind (say) gave that wind's costs, silently
+        roadmap.check_matches(scenario.problem, target_nodes, unverifiable_ok=True)
     cost_matrix = roadmap.cost(start_nodes[:, None], target_nodes[None, :])
     if not refine:
         if refine_options is not None:

@@ -444,8 +444,18 @@ class Roadmap:
                                  f"{type(exc).__name__}: {exc}") from None
         return cls(grid, roots.astype(np.intp), cost, hop, method, fingerprint, info)
 
-    def check_matches(self, problem: Problem, targets: ArrayLike | None = None) -> None:
-        """Raise :class:`RoadmapMismatchError` unless built for ``problem`` and ``targets``."""
+    def check_matches(self, problem: Problem, targets: ArrayLike | None = None, *,
+                      unverifiable_ok: bool = False) -> None:
+        """Raise :class:`RoadmapMismatchError` unless built for ``problem`` and ``targets``.
+
+        A problem with a Python callable (wind or cost) has no fingerprint: it cannot be
+        told apart from another, and is refused unless ``unverifiable_ok`` (a roadmap the
+        caller built for it, as :func:`~windgraph.plan_fleet` and the refinement take).
+        """
+        if unverifiable_ok and not problem.fingerprint:
+            if targets is not None:
+                self.root_index(np.asarray(targets))
+            return
         if not self.fingerprint or self.fingerprint != problem.fingerprint:
             raise RoadmapMismatchError(
                 "the roadmap was built for a different problem (grid, radius, wind, control, "

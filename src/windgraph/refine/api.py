@@ -246,6 +246,7 @@ def refine_path(
     check_type(roadmap, Roadmap, "roadmap")
     options = RefineOptions() if options is None else options
     check_type(options, RefineOptions, "options")
+    roadmap.check_matches(problem, unverifiable_ok=True)  # else another problem's costs
     start = as_point(start, "start")
     target = as_point(target, "target")
     _check_end(problem, start, "start")
@@ -471,8 +472,12 @@ def refine_pairs(
     check_type(options, RefineOptions, "options")
     if workers is not None:
         workers = check_count(workers, "workers")
+    roadmap.check_matches(problem, unverifiable_ok=True)
     s = as_point_list(starts, "starts")
     t = as_point_list(targets, "targets")
+    for name, points in (("starts", s), ("targets", t)):  # named by their row
+        for j, point in enumerate(points):
+            _check_end(problem, point, f"{name}[{j}]")
     grid = problem.grid
     graph = np.asarray(roadmap.cost(grid.nearest_node(s)[:, None],
                                     grid.nearest_node(t)[None, :]), dtype=float)
