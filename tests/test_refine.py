@@ -1678,3 +1678,22 @@ def test_free_drifts_do_not_call_for_more_legs():
     refined = refine_path(problem, _roadmap(problem, target), start, target)
     assert refined.segments <= 64 and all(n <= 64 for n, _ in refined.levels)
     assert refined.cost < 1e-9
+
+
+def test_a_wind_not_finite_between_the_nodes_is_named():
+    """A callable wind that is nan on a strip between the nodes passes the roadmap's
+    check (nodes and edge midpoints); the refinement raised numpy's LinAlgError."""
+    from windgraph import CallableWind, DiskControl, Grid, Polygon, Problem, Roadmap, TimeCost
+    from windgraph.refine import refine_path
+
+    def wind(p):
+        out = np.broadcast_to(np.array([4.0, -2.0]), p.shape).copy()
+        out[np.abs(p[..., 0] - 33.3) < 0.2] = np.nan
+        return out
+
+    grid = Grid.from_bounds([[0.0, 100.0], [0.0, 100.0]], (21, 21))
+    box = Polygon.create([[40, 20], [60, 20], [60, 80], [40, 80]])
+    problem = Problem(grid, 7.5, CallableWind(wind), DiskControl(10.0), TimeCost(), (box,))
+    roadmap = Roadmap.build(problem, [int(grid.nearest_node(np.array([90.0, 50.0])))])
+    with pytest.raises(WindgraphError, match=r"the wind is not finite near \(33\.\d+"):
+        refine_path(problem, roadmap, [10, 50], [90, 50])

@@ -30,10 +30,12 @@ try:  # small dense NLPs run ~20x slower when BLAS spreads them over busy cores
 except ImportError:  # pragma: no cover - optional
     ThreadpoolController = None
 
+from ..errors import WindgraphError
 from ..model.barriers import any_segment_hits
 from ..model.costs import TimeCost
 from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
+from ..validation import point_text
 from .chain import INFEASIBLE_COST, WIND_FD_RTOL, chain_cost, wind_jacobian
 from .constraints import ConvexPiece, outside_pieces, separating_normals
 from .nlp import ChainNLP, SideRows, streamline_bow
@@ -214,8 +216,17 @@ def _gradients_between(problem: Problem, a: NDArray[np.float64], b: NDArray[np.f
     inset = 2 * WIND_FD_RTOL * extent
     lo, hi = problem.grid.bounds[:, 0] + inset, problem.grid.bounds[:, 1] - inset
     samples = [np.clip(a + f * (b - a), lo, hi) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
-    return np.max([np.linalg.norm(wind_jacobian(problem.wind, p, extent), ord=2,
-                                  axis=(1, 2)) for p in samples], axis=0)
+    norms = []
+    for p in samples:
+        jac = wind_jacobian(problem.wind, p, extent)
+        bad = ~np.all(np.isfinite(jac), axis=(1, 2))
+        if bad.any():  # (an SVD of nan raised numpy's LinAlgError)
+            raise WindgraphError(
+                f"the wind is not finite near {point_text(p[int(np.flatnonzero(bad)[0])])}, "
+                "between the grid's nodes (the roadmap checks it at the nodes and at the "
+                "edges' midpoints only)")
+        norms.append(np.linalg.norm(jac, ord=2, axis=(1, 2)))
+    return np.max(norms, axis=0)
 
 
 def flight_miss_ratio(problem: Problem, x: NDArray[np.float64]) -> float:
