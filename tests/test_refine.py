@@ -1697,3 +1697,18 @@ def test_a_wind_not_finite_between_the_nodes_is_named():
     roadmap = Roadmap.build(problem, [int(grid.nearest_node(np.array([90.0, 50.0])))])
     with pytest.raises(WindgraphError, match=r"the wind is not finite near \(33\.\d+"):
         refine_path(problem, roadmap, [10, 50], [90, 50])
+
+
+def test_option_types_and_the_not_better_message():
+    """numpy float scalars are numbers like numpy integers; screen='no' was taken as true;
+    a fallback said "costs 7.59907 > 7.59907" (they differ in later digits)."""
+    from windgraph.refine import RefineOptions
+    from windgraph.refine.api import _digits_apart
+
+    options = RefineOptions(rtol=np.float32(1e-3))
+    assert type(options.rtol) is float and options.rtol == pytest.approx(1e-3)
+    with pytest.raises(WindgraphError, match="rtol"):
+        RefineOptions(rtol=np.bool_(True))
+    assert _digits_apart(7.599071234, 7.599074321) == 7
+    assert f"{7.599071234:.7g} > {7.599074321:.7g}" == "7.599071 > 7.599074"
+    assert _digits_apart(3.0, 4.0) == 6 and _digits_apart(1.0, 1.0 + 2**-52) == 17

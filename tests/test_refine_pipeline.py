@@ -228,6 +228,9 @@ def test_refine_pairs_names_the_end_inside_a_barrier(plans):
     with pytest.raises(WindgraphError, match=r"starts\[1\] \(10.0, 10.0\) is inside a barrier"):
         refine_pairs(sc.problem, plans[1].roadmap, [[1.0, 9.0], [10.0, 10.0]],
                      sc.fleet.targets)
+    with pytest.raises(WindgraphError, match="screen must be True or False, got 'no'"):
+        refine_pairs(sc.problem, plans[1].roadmap, sc.fleet.starts, sc.fleet.targets,
+                     screen="no")
 
 
 def test_plain_plan_is_unchanged(plans):

@@ -375,11 +375,22 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
         at_resolution = chain_cost(subdivide(seed, refined.segments), problem.wind,
                                    problem.control, problem.cost)
         if not refined.cost <= at_resolution:
+            digits = _digits_apart(refined.cost, seed_cost)
             cut = ("" if at_resolution == seed_cost else
-                   f", {at_resolution:.6g} with its legs cut into {refined.segments}")
+                   f", {at_resolution:.{digits}g} with its legs cut into {refined.segments}")
             return (RefineReason.NOT_BETTER,
-                    f"the refined path costs {refined.cost:.6g} > {seed_cost:.6g}{cut}")
+                    f"the refined path costs {refined.cost:.{digits}g} > "
+                    f"{seed_cost:.{digits}g}{cut}")
     return refined
+
+
+def _digits_apart(a: float, b: float) -> int:
+    """Significant digits (at least 6) that print ``a`` and ``b`` apart (17 at most):
+    "costs 7.59907 > 7.59907" said nothing."""
+    for digits in range(6, 17):
+        if f"{a:.{digits}g}" != f"{b:.{digits}g}":
+            return digits
+    return 17
 
 
 def _without_graph_path(problem: Problem, start: NDArray[np.float64],
@@ -472,6 +483,8 @@ def refine_pairs(
     check_type(options, RefineOptions, "options")
     if workers is not None:
         workers = check_count(workers, "workers")
+    if not isinstance(screen, bool | np.bool_):
+        raise WindgraphError(f"screen must be True or False, got {screen!r}")
     roadmap.check_matches(problem, unverifiable_ok=True)
     s = as_point_list(starts, "starts")
     t = as_point_list(targets, "targets")

@@ -170,9 +170,11 @@ class RefineOptions:
                       f"({self.max_segments}) to {MAX_SEGMENTS_LIMIT}, or left out (None: "
                       "8 x max_segments)", resolve)
         rtol = self.rtol
-        if isinstance(rtol, bool) or not isinstance(rtol, int | float) or not (
+        if isinstance(rtol, bool | np.bool_) or not isinstance(
+                rtol, int | float | np.integer | np.floating) or not (
                 math.isfinite(rtol) and 0.0 < rtol < 1.0):
             raise bad("rtol", "must be a number in (0, 1)", rtol)
+        object.__setattr__(self, "rtol", float(rtol))  # a numpy scalar, as a float
         if self.drift_seeds is not None and not isinstance(self.drift_seeds, bool):
             raise bad("drift_seeds", "must be true or false, or left out (None: for fuel "
                       "costs only)", self.drift_seeds)
