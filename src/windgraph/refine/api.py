@@ -488,9 +488,6 @@ def refine_pairs(
     roadmap.check_matches(problem, unverifiable_ok=True)
     s = as_point_list(starts, "starts")
     t = as_point_list(targets, "targets")
-    for name, points in (("starts", s), ("targets", t)):  # named by their row
-        for j, point in enumerate(points):
-            _check_end(problem, point, f"{name}[{j}]")
     grid = problem.grid
     graph = np.asarray(roadmap.cost(grid.nearest_node(s)[:, None],
                                     grid.nearest_node(t)[None, :]), dtype=float)
@@ -510,6 +507,10 @@ def refine_pairs(
                 raise WindgraphError(f"pairs: ({i}, {k}) is not a (UAV, target) pair of "
                                      f"{len(s)} UAVs and {len(t)} targets")
             chosen.append((i, k))
+    for name, points, used in (("starts", s, {i for i, _ in chosen}),
+                               ("targets", t, {k for _, k in chosen})):
+        for j in sorted(used):  # named by their row (refine_path says "start")
+            _check_end(problem, points[j], f"{name}[{j}]")
     costs = np.full(graph.shape, np.inf)
     paths: dict[tuple[int, int], RefinedPath] = {}
     screened = screen and 1 < len(chosen) <= SCREEN_MAX_PAIRS and (
