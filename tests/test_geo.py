@@ -630,3 +630,23 @@ def test_a_zone_reaching_a_pole_near_the_domain_is_kept_where_it_can_block(tmp_p
     shore = -70.0 + 0.5 * np.sin(np.deg2rad(3 * 166.5))  # -69.675
     assert sc.problem.blocked(sc.frame.to_metric([166.5, shore - 0.1]))
     assert not sc.problem.blocked(sc.frame.to_metric([166.5, shore + 0.1]))
+
+
+def test_a_targets_file_is_read_in_the_scenario_s_coordinates(tmp_path, capsys):
+    """roadmap --targets FILE of a geographic scenario took its longitudes and latitudes
+    for metres of the local frame: every row was refused as outside, or snapped wrong."""
+    scenario = load_scenario(EXAMPLES / "mission" / "mission.toml")
+    lonlat = scenario.to_scenario_coords(scenario.fleet.targets)
+    (tmp_path / "t.csv").write_text("".join(f"{float(x)!r},{float(y)!r}\n" for x, y in lonlat))
+    out = tmp_path / "r.npz"
+    assert main(["roadmap", str(EXAMPLES / "mission" / "mission.toml"), "--targets",
+                 str(tmp_path / "t.csv"), "--out", str(out), "--quiet"]) == 0
+    from windgraph import Roadmap
+
+    expected = np.unique(scenario.problem.grid.nearest_node(scenario.fleet.targets))
+    np.testing.assert_array_equal(Roadmap.load(out).roots, expected)
+    (tmp_path / "far.csv").write_text("9.6,47.65\n")
+    assert main(["roadmap", str(EXAMPLES / "mission" / "mission.toml"), "--targets",
+                 str(tmp_path / "far.csv"), "--out", str(tmp_path / "f.npz")]) == 2
+    err = capsys.readouterr().err
+    assert "row 0 (9.6, 47.65) is outside the domain [[9.44, 9.5], [47.64, 47.67]]" in err

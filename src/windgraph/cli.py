@@ -177,8 +177,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output: an .npz file, or a directory field store with --format dir")
     p.add_argument("--targets", default="fleet", metavar="WHICH",
                    help="'fleet' (the scenario's targets, default), 'all' (every node: all "
-                        "pairs), or a file of target positions (.csv with two columns x1,x2, "
-                        "or .npy of shape (K, 2))")
+                        "pairs), or a file of target positions in the scenario's coordinates "
+                        "(.csv with two columns x1,x2, or .npy of shape (K, 2))")
     p.add_argument("--method", choices=METHODS, default="dijkstra")
     p.add_argument("--format", choices=("npz", "dir"), default="npz",
                    help="npz file, or a directory store written field by field (for many "
@@ -420,6 +420,14 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _domain_as_written(scenario: Scenario) -> list:
+    """The domain's bounds in the scenario's coordinates (its file's, for a CRS)."""
+    bounds = scenario.problem.grid.bounds
+    if scenario.frame is not None:
+        bounds = scenario.raw.get("domain", {}).get("bounds", bounds)
+    return [[float(v) for v in row] for row in bounds]
+
+
 def _target_nodes(args: argparse.Namespace, scenario: Scenario):
     """The root nodes of ``roadmap --targets``: ``None`` (all), the fleet's targets' or
     those of the positions in a file (row ``i`` is its ``i``-th position, from 0)."""
@@ -471,16 +479,19 @@ def _target_nodes(args: argparse.Namespace, scenario: Scenario):
     if positions.ndim != 2 or positions.shape[1] != 2 or not np.all(np.isfinite(positions)):
         raise WindgraphError(f"--targets {args.targets!r}: expected finite positions of shape "
                              f"(K, 2), got shape {positions.shape}")
+    written = positions  # in the scenario's coordinates, as its fleet's (lon/lat in a CRS)
+    if scenario.frame is not None:
+        positions = scenario.frame.to_metric(positions)
     outside = ~grid.contains(positions)
     if np.any(outside):
         i = int(np.flatnonzero(outside)[0])
-        raise WindgraphError(f"--targets {args.targets!r}: row {i} {point_text(positions[i])} "
-                             f"is outside the domain {grid.bounds.tolist()}")
+        raise WindgraphError(f"--targets {args.targets!r}: row {i} {point_text(written[i])} "
+                             f"is outside the domain {_domain_as_written(scenario)}")
     blocked = scenario.problem.blocked(positions)  # as the scenario's fleet targets are
     if np.any(blocked):
         i = int(np.flatnonzero(blocked)[0])
         j = next(k for k, b in enumerate(scenario.problem.barriers) if b.contains(positions[i]))
-        raise WindgraphError(f"--targets {args.targets!r}: row {i} {point_text(positions[i])} "
+        raise WindgraphError(f"--targets {args.targets!r}: row {i} {point_text(written[i])} "
                              f"is inside a barrier (barrier {j})")
     return grid.nearest_node(positions)
 
