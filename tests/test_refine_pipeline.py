@@ -133,7 +133,12 @@ def test_a_uav_the_roadmap_cannot_take_anywhere_is_planned_and_flown_when_refine
     assert np.all(np.isfinite(costs)) and np.isinf(plan.graph_cost_matrix[0]).all()
     best = min(((0, 1), (1, 0)), key=lambda p: costs[0, p[0]] + costs[1, p[1]])
     assert tuple(int(k) for k in plan.assignment.targets) == best
-    assert plan.refine_record(0)["graph_cost"] is None
+    assert plan.refine_record(0)["graph_cost"] == np.inf
+    # the JSON record writes null with its reason (it had none)
+    from windgraph.io.strict_json import json_safe
+
+    record = json_safe(plan.plan_dict())["assignment"][0]
+    assert record["graph_cost"] is None and record["null_reasons"]["graph_cost"] == "inf"
     result = fly(plan)
     assert result.all_arrived
     for f, path in zip(result.flights, plan.refined, strict=True):

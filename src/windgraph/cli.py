@@ -294,7 +294,7 @@ def _refine_text(row: dict[str, Any]) -> str:
            f" (not converged: the next level's NLP failed, {row['refine_stopped']})"
            if row["refine_stopped"] else
            " (not converged: raise [refine] max_segments, or resolve_segments)")
-    return f" {_fmt(math.inf if graph is None else graph, 11)} {row['refine_status']}{why}"
+    return f" {_fmt(graph, 11)} {row['refine_status']}{why}"
 
 
 def _distance(x: float | None) -> str:

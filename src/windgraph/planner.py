@@ -136,15 +136,16 @@ class FleetPlan:
 
     def refine_record(self, uav: int) -> dict[str, Any]:
         """What a refined plan adds to UAV ``uav``'s JSON record (nothing for a plain one):
-        ``graph_cost`` (the roadmap's estimate of the same pair; ``None`` where the roadmap
-        has no path, the pair refined from the visibility graph's), ``refine_status`` and
+        ``graph_cost`` (the roadmap's estimate of the same pair; ``inf`` where the roadmap
+        has no path, the pair refined from the visibility graph's: the strict JSON writes
+        ``null`` with its reason), ``refine_status`` and
         ``refine_reason`` (:class:`windgraph.refine.RefineStatus`/``RefineReason`` values),
         ``refine_converged`` (:attr:`windgraph.refine.RefinedPath.converged`) and
         ``refine_stopped`` (:attr:`windgraph.refine.RefinedPath.stopped`)."""
         if self.refined is None:
             return {}
         path = self.refined[uav]
-        return {"graph_cost": _finite_or_none(path.graph_cost),
+        return {"graph_cost": float(path.graph_cost),
                 "refine_status": path.status.value,
                 "refine_reason": None if path.reason is None else path.reason.value,
                 "refine_converged": bool(path.converged),
@@ -177,10 +178,6 @@ class FleetPlan:
         if self.assignment is None:
             raise WindgraphError("this plan has no assignment (made with assign=False)")
         return self.assignment
-
-
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if np.isfinite(x) else None
 
 
 def scenario_roadmap(
