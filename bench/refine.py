@@ -34,6 +34,9 @@ Workloads:
   written as an expression wind and as a Python callable (closed-form least time); a
   tailwind oscillating along the route (closed-form least time), with the default
   ``resolve_segments`` and with the levels stopped at ``max_segments``.
+* ``circle_local_optima``: two random circle cases (uniform wind, disk control) where the
+  chain converges above a clear path round the circles' circumscribed 256-gons (0.33 %
+  and 0.16 % at the time of writing): its local optimum, printed against the bracket.
 * ``rotation_as_grid``: the s = 4 fleets (time and fuel) with the rotation given as a
   41 x 41 grid (bilinear, so exactly the rotation; IPOPT needs it expanded about each
   chain, :func:`~windgraph.refine.solver.level_solvers`) and as itself, on one worker:
@@ -350,6 +353,44 @@ def _random_uniform(cases: int, circles: bool = False) -> dict:
             "seconds_per_pair_max": round(max(seconds), 3)}
 
 
+#: Two random circle cases (an adversarial probe's) where the chain converges, its levels
+#: agreeing, clearly above a clear path round the circumscribed 256-gons: a local optimum
+#: its convergence test does not see. (cost, control, wind, circles, start, target).
+CIRCLE_LOCAL_OPTIMA = [
+    ("fuel", DiskControl(10.0), (5.744879213512813, -9.349356053267634),
+     [((48.759897808999526, 88.84065838606382), 8.162089567162846),
+      ((70.72929461731522, 23.041731237177494), 23.041731237177494),
+      ((58.016706410579964, 77.2905756564684), 11.09837598692428)],
+     (23.518951138421752, 94.39948991237769), (77.95398455434103, 71.5108639652022)),
+    ("time", DiskControl(10.0), (-8.364555233904992, -4.530698705854932),
+     [((29.667850336035137, 18.075809803143386), 16.450618496072885),
+      ((17.363513854204413, 27.61243404172302), 20.78179399194348)],
+     (55.1204754915506, 7.091636753953445), (7.512979225452298, 63.53820935630572)),
+]
+
+
+def _circle_local_optima() -> list[dict]:
+    """:data:`CIRCLE_LOCAL_OPTIMA` on a 21 x 21 grid of [0, 100]^2, r = 7.5: the refined
+    cost against the optimum's bracket (round the inscribed and circumscribed 256-gons)."""
+    out = []
+    for kind, control, wind, circles, start, target in CIRCLE_LOCAL_OPTIMA:
+        cost = FuelCost() if kind == "fuel" else TimeCost()
+        barriers = tuple(Circle(c, r) for c, r in circles)
+        grid = Grid.from_bounds([[0.0, 100.0], [0.0, 100.0]], (21, 21))
+        problem = Problem(grid, 7.5, UniformWind(wind), control, cost, barriers)
+        roadmap = Roadmap.build(problem, grid.nearest_node(np.asarray([target])))
+        refined, wall, _ = _timed(functools.partial(refine_path, problem, roadmap, start,
+                                                    target))
+        lo, hi = (visibility_optimum(dataclasses.replace(problem, barriers=tuple(
+            circle_bracket(b)[side] for b in barriers)), start, target).cost for side in (0, 1))
+        out.append({"cost": kind, "circles": len(circles), "refined_cost": round(refined.cost, 6),
+                    "converged": refined.converged, "levels": [list(v) for v in refined.levels],
+                    "oracle_low": round(lo, 6), "oracle_high": round(hi, 6),
+                    "error_pct_vs_high": round(100 * (refined.cost / hi - 1), 4),
+                    "seconds_wall": wall})
+    return out
+
+
 def main() -> None:
     quick = "--quick" in sys.argv
     labels = ("s4", "s1") if quick else EXAMPLES
@@ -383,6 +424,7 @@ def main() -> None:
                                   for kind in ("time", "fuel")]
     record["random_uniform"] = [_random_uniform(60 if quick else 200),
                                 _random_uniform(40 if quick else 150, circles=True)]
+    record["circle_local_optima"] = _circle_local_optima()
     print(json.dumps(record, indent=1))
 
 
