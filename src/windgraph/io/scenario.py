@@ -259,18 +259,9 @@ def _grid(raw: Mapping, bounds: NDArray[np.float64]) -> tuple[Grid, float]:
         grid = _wrap_named({"bounds": "domain.bounds"}, "grid.nodes", Grid.from_bounds,
                            bounds, tuple(nodes))
     radius = _number(grid_t["radius"], "grid.radius", positive=True)
-    if radius < grid.spacing.min() * (1 - 1e-9):
-        raise ScenarioError(
-            "grid.radius", f"{radius:g} is smaller than the grid spacing "
-            f"{grid.spacing.min():g}: no two nodes would be adjacent (the graph has no edges)"
-        )
-    if radius < grid.spacing.max() * (1 - 1e-9):  # no edge across the coarser axis
-        axis = int(np.argmax(grid.spacing)) + 1
-        raise ScenarioError(
-            "grid.radius", f"{radius:g} is smaller than the grid spacing "
-            f"{grid.spacing.max():g} along x{axis}: no edge would join two nodes apart along "
-            f"x{axis}, the graph would fall apart into lines; it must be at least the largest "
-            "spacing")
+    why = grid.radius_error(radius)
+    if why is not None:
+        raise ScenarioError("grid.radius", why)
     return grid, radius
 
 

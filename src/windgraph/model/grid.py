@@ -211,6 +211,23 @@ class Grid:
         keep = (dist <= radius * (1 + RADIUS_RTOL)) & ((k1 != 0) | (k2 != 0))
         return np.stack([k1[keep], k2[keep]], axis=-1).astype(np.intp)
 
+    def radius_error(self, radius: float) -> str | None:
+        """Why the adjacent radius ``radius`` cannot make a connected graph on this grid
+        (no edge at all, or none across an axis of more than one node: the graph falls
+        apart into lines), or ``None``. Compared as :meth:`stencil` compares."""
+        s = self.spacing
+        reach = np.floor(radius * (1 + RADIUS_RTOL) / s)
+        cut = [axis for axis in (0, 1) if self.shape[axis] > 1 and reach[axis] < 1]
+        if not cut:
+            return None
+        if len(cut) == sum(n > 1 for n in self.shape):
+            return (f"{radius:g} is smaller than the grid spacing {s.min():g}: no two nodes "
+                    "are adjacent, the graph has no edges")
+        axis = cut[0] + 1
+        return (f"{radius:g} is smaller than the grid spacing {s[axis - 1]:g} along x{axis}: "
+                f"no edge joins two nodes apart along x{axis}, the graph falls apart into "
+                f"lines; it must be at least the largest spacing, {s.max():g}")
+
     def __repr__(self) -> str:
         return f"Grid(bounds={self.bounds.tolist()}, shape={self.shape})"
 

@@ -19,12 +19,12 @@ from numpy.typing import NDArray
 
 from ..errors import WindgraphError
 from ..options import ASSIGNMENT_METHODS, AssignmentMethod
-from ..resources import MAX_MAGNITUDE, stencil_counts
+from ..resources import MAX_MAGNITUDE
 from ..validation import as_point_list
 from .barriers import Barrier, any_contains
 from .controls import ControlSet
 from .costs import RunningCost
-from .grid import RADIUS_RTOL, Grid
+from .grid import Grid
 from .wind import WindField, check_wind_finite
 
 __all__ = ["ASSIGNMENT_METHODS", "GRAPH_FORMAT", "AssignmentMethod", "Fleet", "Problem"]
@@ -89,19 +89,9 @@ class Problem:
             raise WindgraphError(f"radius must be a finite number > 0, got {self.radius!r}")
         if radius > MAX_MAGNITUDE:
             raise WindgraphError(f"radius must be at most {MAX_MAGNITUDE:g}, got {self.radius!r}")
-        if stencil_counts(self.grid.spacing, self.grid.shape, float(self.radius))[0] == 0:
-            raise WindgraphError(
-                f"radius {self.radius:g} is smaller than the grid spacing "
-                f"{self.grid.spacing.min():g}: no two nodes are adjacent, the graph has no edges"
-            )
-        reach = np.floor(float(self.radius) * (1 + RADIUS_RTOL) / self.grid.spacing)
-        for axis in (0, 1):
-            if self.grid.shape[axis] > 1 and reach[axis] < 1:
-                raise WindgraphError(
-                    f"radius {self.radius:g} is smaller than the grid spacing "
-                    f"{self.grid.spacing[axis]:g} along x{axis + 1}: no edge joins two nodes "
-                    f"apart along x{axis + 1}, the graph falls apart into lines; it must be at "
-                    f"least the largest spacing, {self.grid.spacing.max():g}")
+        why = self.grid.radius_error(radius)
+        if why is not None:
+            raise WindgraphError(f"radius {why}")
 
     def to_dict(self) -> dict:
         """A JSON-able description (used to fingerprint saved roadmaps)."""
