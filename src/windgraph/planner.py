@@ -32,7 +32,7 @@ from .model.problem import AssignmentMethod
 from .offline.roadmap import Roadmap
 from .online.assignment import Assignment, assign
 from .options import DeconflictMethod
-from .validation import check_type, closest_pair
+from .validation import check_flag, check_type, closest_pair
 
 if TYPE_CHECKING:  # the flight, refinement and separation stages are imported when they run
     from .fleet.deconfliction import SeparatedPlan
@@ -319,9 +319,8 @@ def plan_fleet(
     check_type(scenario, Scenario, "scenario")
     if roadmap is not None:
         check_type(roadmap, Roadmap, "roadmap")
-    for flag, name in ((assign_targets, "assign_targets"), (refine, "refine")):
-        if not isinstance(flag, bool | np.bool_):
-            raise WindgraphError(f"{name} must be True or False, got {flag!r}")
+    check_flag(assign_targets, "assign_targets")
+    check_flag(refine, "refine")
     fleet = scenario.require_fleet()
     grid = scenario.problem.grid
     given = roadmap is not None

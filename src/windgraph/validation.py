@@ -126,10 +126,21 @@ def check_choice(value: object, choices: Iterable[str], name: str) -> None:
 
 
 def positive_number(value: float, name: str) -> float:
-    """``value`` if it is a finite number ``> 0``, else an error naming it."""
-    if not np.isfinite(value) or not value > 0:
+    """``value`` as a float if it is a finite number ``> 0``, else an error naming it (a
+    bool, a string or an array is refused)."""
+    if isinstance(value, bool | np.bool_) or not isinstance(
+            value, int | float | np.integer | np.floating) or not (
+            np.isfinite(x := float(value)) and x > 0):
         raise WindgraphError(f"{name} must be a finite number > 0, got {value!r}")
-    return value
+    return x
+
+
+def check_flag(value: object, name: str) -> bool:
+    """``value`` if it is ``True`` or ``False`` (numpy's too), else an error naming it (a
+    string such as ``"no"`` is not read as true)."""
+    if not isinstance(value, bool | np.bool_):
+        raise WindgraphError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
 
 
 def at_least(value: int, minimum: int, name: str) -> int:

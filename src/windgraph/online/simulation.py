@@ -42,7 +42,14 @@ from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..options import DEFAULT_MEMORY_LIMIT, MAX_ARRIVAL_MESHES
 from ..resources import check_memory, flight_steps
-from ..validation import as_floats, as_points, brief, check_type, refuse_booleans
+from ..validation import (
+    as_floats,
+    as_points,
+    brief,
+    check_type,
+    positive_number,
+    refuse_booleans,
+)
 from .closed_loop import FleetArrays, Outcome, ProblemPhysics, Stepping, fly_python
 from .guidance import FleetGuidance, GuidanceMode, GuidanceStatus
 from .reference import Reference, pack_references
@@ -70,16 +77,6 @@ STALL_CELLS = 20
 #: feedback's fixed point is a hover to rounding, while an honest slow flight (a drift
 #: near a rotation's centre, a headwind just below the airspeed) moves far more.
 STALL_RTOL = 1e-6
-
-
-def _positive_number(value, name: str) -> float:
-    """A finite float > 0 (a bool, string or array is refused)."""
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise WindgraphError(f"{name} must be a finite number > 0, got {value!r}")
-    x = float(value)
-    if not (np.isfinite(x) and x > 0):
-        raise WindgraphError(f"{name} must be a finite number > 0, got {value!r}")
-    return x
 
 
 def _tolerance(value, name: str, default: float, positive: bool = False,
@@ -336,9 +333,9 @@ def simulate(
     m = len(p)
     if tgt.shape != p.shape:
         raise WindgraphError(f"targets must have the shape of starts {p.shape}, got {tgt.shape}")
-    dt = _positive_number(dt, "dt")
+    dt = positive_number(dt, "dt")
     if max_time is not None:
-        max_time = _positive_number(max_time, "max_time")
+        max_time = positive_number(max_time, "max_time")
     problem.require_finite_wind()
     grid = roadmap.grid
     for name, points in (("starts", p), ("targets", tgt)):
@@ -388,7 +385,7 @@ def simulate(
     depth_tol = _tolerance(boundary_tolerance, "boundary_tolerance", 0.05 * grid.mesh_size)
     edge_tol = _tolerance(domain_tolerance, "domain_tolerance", 0.5 * grid.mesh_size)
     if record_interval is not None:
-        record_interval = _positive_number(record_interval, "record_interval")
+        record_interval = positive_number(record_interval, "record_interval")
     stall_time = _tolerance(stall_time, "stall_time",
                             STALL_CELLS * grid.mesh_size / problem.control.max_speed,
                             positive=True, finite=False)

@@ -18,7 +18,14 @@ from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..optimal import FEASIBILITY_RTOL, path_violation
-from ..validation import as_point, as_point_list, check_count, check_type, point_text
+from ..validation import (
+    as_point,
+    as_point_list,
+    check_count,
+    check_flag,
+    check_type,
+    point_text,
+)
 from . import solver
 from .chain import chain_cost
 from .constraints import convex_pieces
@@ -483,8 +490,7 @@ def refine_pairs(
     check_type(options, RefineOptions, "options")
     if workers is not None:
         workers = check_count(workers, "workers")
-    if not isinstance(screen, bool | np.bool_):
-        raise WindgraphError(f"screen must be True or False, got {screen!r}")
+    check_flag(screen, "screen")
     roadmap.check_matches(problem, unverifiable_ok=True)
     s = as_point_list(starts, "starts")
     t = as_point_list(targets, "targets")
