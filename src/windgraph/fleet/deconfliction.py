@@ -483,17 +483,17 @@ def _waits(path: SpaceTimePath) -> bool:
     return bool(np.any(path.depart > path.arrive))
 
 
-def _schedule(ctx: _Context, i: int, path: SpaceTimePath, sync: bool = True) -> UAVSchedule:
+def _schedule(ctx: _Context, i: int, path: SpaceTimePath, free: SpaceTimePath | None,
+              sync: bool = True) -> UAVSchedule:
     """The flyable schedule: exact start/target, legs of eq. 10 duration, holds absolute.
 
     With ``sync``, a waypoint reached before the planned (node) timeline leaves at its
     planned time, as the search checked it against the others; without, it leaves on
     arrival (for a UAV on its unconstrained route, whose plan has no wait: the exact
     start nearer than its node made it hover for nothing). Its ``unconstrained_cost`` is
-    the unconstrained route's, costed the same way with no wait."""
+    that of ``free``, the unconstrained route, costed the same way with no wait."""
     problem = ctx.problem
     nodes, waypoints, arrive, depart, cost, hold_cost = _timed(ctx, i, path, sync)
-    free = _unconstrained_path(ctx, i)
     base = math.inf if free is None else _timed(ctx, i, free, False)[4]
     hover = bool(problem.control.contains(-problem.wind(waypoints[-1:]))[0])
     return UAVSchedule(i, nodes, waypoints, arrive, depart, cost, base, hold_cost, hover)
@@ -678,11 +678,12 @@ def deconflict(
     # (none were planned); should that lose the separation, every UAV keeps them
     unsynced = [not _waits(paths[i]) and (route := free[i]) is not None
                 and np.array_equal(paths[i].nodes, route.nodes) for i in range(m)]
-    schedules = tuple(_schedule(ctx, i, paths[i], sync=not unsynced[i]) for i in range(m))
+    schedules = tuple(_schedule(ctx, i, paths[i], free[i], sync=not unsynced[i])
+                      for i in range(m))
     planned = separation_report([sch.trajectory() for sch in schedules])
     still = planned.conflicts(separation)
     if still and any(unsynced):
-        schedules = tuple(_schedule(ctx, i, paths[i]) for i in range(m))
+        schedules = tuple(_schedule(ctx, i, paths[i], free[i]) for i in range(m))
         planned = separation_report([sch.trajectory() for sch in schedules])
         still = planned.conflicts(separation)
     if still:
