@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import WindgraphError
+from ..errors import OutsideDomainError, WindgraphError
 from ..options import ASSIGNMENT_METHODS, AssignmentMethod
 from ..resources import MAX_MAGNITUDE
-from ..validation import as_point_list
+from ..validation import as_point_list, point_text
 from .barriers import Barrier, any_contains
 from .controls import ControlSet
 from .costs import RunningCost
@@ -127,6 +127,15 @@ class Problem:
     def blocked(self, positions: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Whether positions (..., 2) are strictly inside a barrier."""
         return any_contains(self.barriers, positions)
+
+    def check_free(self, point: NDArray[np.float64], name: str) -> None:
+        """Raise unless ``point`` (2,), an end called ``name``, is in the domain
+        (:class:`OutsideDomainError`) and outside every barrier."""
+        if not self.grid.contains(point):
+            raise OutsideDomainError(f"{name} {point_text(point)} is outside the domain "
+                                     f"{self.grid.bounds.tolist()}")
+        if self.blocked(point):
+            raise WindgraphError(f"{name} {point_text(point)} is inside a barrier")
 
 
 @dataclass(frozen=True, eq=False)

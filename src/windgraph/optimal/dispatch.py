@@ -9,7 +9,6 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import OutsideDomainError, WindgraphError
 from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
 from ..validation import (
@@ -18,7 +17,6 @@ from ..validation import (
     at_least,
     check_choice,
     check_type,
-    point_text,
 )
 from .checks import FEASIBILITY_RTOL, _extent, path_violation
 from .closed_forms import (
@@ -111,13 +109,8 @@ def optimal_path(
     check_type(problem, Problem, "problem")
     start = as_point(start, "start")
     target = as_point(target, "target")
-    for name, point in (("start", start), ("target", target)):
-        if not problem.grid.contains(point):
-            raise OutsideDomainError(
-                f"{name} {point_text(point)} is outside the domain "
-                f"{problem.grid.bounds.tolist()}")
-        if problem.blocked(point):
-            raise WindgraphError(f"{name} {point_text(point)} is inside a barrier")
+    problem.check_free(start, "start")
+    problem.check_free(target, "target")
     if not isinstance(problem.cost, TimeCost | FuelCost):
         raise TypeError(f"problem.cost must be a TimeCost or a FuelCost, got "
                         f"{type(problem.cost).__name__}")

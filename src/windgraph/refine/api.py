@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import OutsideDomainError, WindgraphError
+from ..errors import WindgraphError
 from ..model.controls import axis_limits_of, radial_limit_of
 from ..model.costs import FuelCost, TimeCost
 from ..model.edge_costs import solve_segments_unchecked
@@ -24,7 +24,6 @@ from ..validation import (
     check_count,
     check_flag,
     check_type,
-    point_text,
 )
 from . import solver
 from .chain import chain_cost
@@ -72,14 +71,6 @@ def _unsupported(problem: Problem) -> str | None:
     if axis_limits_of(problem.control) is None and radial_limit_of(problem.control) is None:
         return "refinement needs a box or disk control"
     return None
-
-
-def _check_end(problem: Problem, point: NDArray[np.float64], name: str) -> None:
-    if not problem.grid.contains(point):
-        raise OutsideDomainError(f"{name} {point_text(point)} is outside the domain "
-                                 f"{problem.grid.bounds.tolist()}")
-    if problem.blocked(point):
-        raise WindgraphError(f"{name} {point_text(point)} is inside a barrier")
 
 
 def _trajectory(problem: Problem, x: NDArray[np.float64]):
@@ -256,8 +247,8 @@ def refine_path(
     roadmap.check_matches(problem, unverifiable_ok=True)  # else another problem's costs
     start = as_point(start, "start")
     target = as_point(target, "target")
-    _check_end(problem, start, "start")
-    _check_end(problem, target, "target")
+    problem.check_free(start, "start")
+    problem.check_free(target, "target")
     grid = problem.grid
     start_node = int(grid.nearest_node(start))
     target_node = int(grid.nearest_node(target))
@@ -516,7 +507,7 @@ def refine_pairs(
     for name, points, used in (("starts", s, {i for i, _ in chosen}),
                                ("targets", t, {k for _, k in chosen})):
         for j in sorted(used):  # named by their row (refine_path says "start")
-            _check_end(problem, points[j], f"{name}[{j}]")
+            problem.check_free(points[j], f"{name}[{j}]")
     costs = np.full(graph.shape, np.inf)
     paths: dict[tuple[int, int], RefinedPath] = {}
     screened = screen and 1 < len(chosen) <= SCREEN_MAX_PAIRS and (
