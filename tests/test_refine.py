@@ -673,6 +673,26 @@ def test_respread_handles_a_bunch_on_the_target_as_one_on_the_start():
             assert lengths.min() > solver.BUNCHED_RTOL * lengths.mean()
 
 
+def test_a_solved_chain_with_a_dust_leg_is_costed_without_it():
+    """In a wind stronger than the UAV (11 against 10), a leg of 1e-9 pointing upwind has
+    no admissible control, so the chain costs inf; with the leg dropped (its vertex given
+    to the longest leg, which the uniform wind prices the same halved) it costs what the
+    chain without it does. A chain with no leg to drop is given back as it is."""
+    grid = Grid.from_bounds([[0, 100], [0, 100]], (11, 11))
+    problem = Problem(grid, 15.0, UniformWind((11.0, 0.0)), DiskControl(10.0), FuelCost())
+    clean = np.array([[10.0, 20.0], [40.0, 50.0], [70.0, 60.0]])
+    dusty = np.insert(clean, 2, clean[1] - [1e-9, 0.0], axis=0)
+    assert math.isinf(chain_cost(dusty, problem.wind, problem.control, problem.cost))
+    out, value = solver._without_dust(problem, dusty, math.inf)
+    assert out.shape == dusty.shape
+    expected = chain_cost(clean, problem.wind, problem.control, problem.cost)
+    assert math.isfinite(expected) and value == pytest.approx(expected, rel=1e-12)
+    assert value == chain_cost(out, problem.wind, problem.control, problem.cost)
+    upwind = np.array([[70.0, 50.0], [40.0, 50.0], [10.0, 50.0]])  # no leg to drop
+    same, value = solver._without_dust(problem, upwind, math.inf)
+    assert same is upwind and math.isinf(value)
+
+
 def test_a_target_at_the_start_is_reached_without_an_nlp(capfd):
     # the chain had only zero-length legs: CasADi's NaN warnings on stderr, a failed
     # solve, and a fallback record for a flight of nothing

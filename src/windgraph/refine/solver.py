@@ -656,6 +656,8 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
                         value, _Outcome.FAILED, status, iterations)
             candidate = nlp.vertices(np.clip(z, lower, upper))
             new_value = chain_cost(candidate, wind, control, cost)
+            if not new_value < INFEASIBLE_COST:
+                candidate, new_value = _without_dust(problem, candidate, new_value)
             bows_out = attempt == 0 and bool(_edges_at_risk(problem, candidate, extent, 1.0))
             if _clear(problem, candidate) and new_value < INFEASIBLE_COST and not bows_out:
                 accepted = True
@@ -671,6 +673,27 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
         if np.min(separating_normals(level_pieces, x)[2]) > ACTIVE_RTOL * extent:
             break
     return x, value, _Outcome.OK, None, iterations
+
+
+def _without_dust(problem: Problem, x: NDArray[np.float64], value: float
+                  ) -> tuple[NDArray[np.float64], float]:
+    """The solved chain ``x`` (K, 2), whose eq. 10 cost ``value`` is ``inf``, respread
+    (:func:`respread`) where that makes it flyable, and its cost; else ``x`` and ``value``.
+
+    An NLP can collapse a leg to a near-zero length (1e-9 to 1e-6 of a leg), its duration
+    at the least: a wind stronger than the UAV then makes the NLP's rows hold to their
+    tolerance where eq. 10 has no admissible control for the leg's direction, or none
+    its closed form resolves at that length, and the whole chain costs ``inf``. Such legs
+    carry nothing of the path: dropped, the chain is the one the NLP meant. Rejecting it
+    left a fuel chain in a wind of 1.1 times the UAV's speed at 0.33 % above its optimum
+    (:data:`bench/refine.py` ``CIRCLE_LOCAL_OPTIMA``), every finer level's solution
+    costing ``inf``.
+    """
+    spread = respread(problem, x)
+    if spread is x:
+        return x, value
+    spread_value = chain_cost(spread, problem.wind, problem.control, problem.cost)
+    return (spread, spread_value) if spread_value < INFEASIBLE_COST else (x, value)
 
 
 def _redo_start(problem: Problem, nlp: ChainNLP, x: NDArray[np.float64], value: float, z,
