@@ -681,13 +681,12 @@ def _without_dust(problem: Problem, x: NDArray[np.float64], value: float
     (:func:`respread`) where that makes it flyable, and its cost; else ``x`` and ``value``.
 
     An NLP can collapse a leg to a near-zero length (1e-9 to 1e-6 of a leg), its duration
-    at the least: a wind stronger than the UAV then makes the NLP's rows hold to their
-    tolerance where eq. 10 has no admissible control for the leg's direction, or none
-    its closed form resolves at that length, and the whole chain costs ``inf``. Such legs
-    carry nothing of the path: dropped, the chain is the one the NLP meant. Rejecting it
-    left a fuel chain in a wind of 1.1 times the UAV's speed at 0.33 % above its optimum
-    (:data:`bench/refine.py` ``CIRCLE_LOCAL_OPTIMA``), every finer level's solution
-    costing ``inf``.
+    at the least. In a wind stronger than the UAV, the NLP's rows then hold to their
+    tolerance for a leg pointing upwind, which eq. 10 cannot fly at any length, and the
+    whole chain costs ``inf``. Such legs carry nothing of the path: dropped, the chain is
+    the one the NLP meant. Rejecting it left a fuel chain in a wind of 1.1 times the
+    UAV's speed at 0.33 % above its optimum (``CIRCLE_LOCAL_OPTIMA`` of
+    ``bench/refine.py``), every finer level's solution costing ``inf``.
     """
     spread = respread(problem, x)
     if spread is x:
