@@ -670,3 +670,14 @@ def test_reactive_flight_reports_the_barrier_orca_pushed_a_uav_into():
     off_axis = float(np.abs(flight.positions[pushed, :, 1]).max())
     assert off_axis == pytest.approx(3.0, abs=0.05)
     assert flight.violation[pushed] == pytest.approx(off_axis - 2.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("method", ["prioritized", "pbs"])
+def test_starts_exactly_the_separation_apart_closing_in_fail_cleanly(method):
+    """Two UAVs swapping ends exactly D = 16 apart: the second UAV's start node has no safe
+    interval at all (the first closes in from t = 0 and holds there), and the search
+    indexed the empty interval list (IndexError, a traceback from `windgraph plan`)."""
+    sc = _scenario([(-8, 0), (8, 0)], [(8, 0), (-8, 0)], separation=16.0)
+    with pytest.raises(SeparationError, match=r"no separated plan within the limits "
+                                              r"\(separation 16.*UAV \d cannot keep clear"):
+        plan_fleet(sc, deconfliction=method)

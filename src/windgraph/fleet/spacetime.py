@@ -383,7 +383,9 @@ def plan_in_spacetime(
         return iv
 
     iv0 = intervals(start)
-    if not (iv0[0, 0] <= 0.0 < iv0[0, 1]):
+    # no safe interval at all (another UAV exactly the separation away at t = 0 closes in
+    # on the start and holds near it) or none open at t = 0: it cannot leave from there
+    if len(iv0) == 0 or not (iv0[0, 0] <= 0.0 < iv0[0, 1]):
         return None
     counter = itertools.count()
     # state: (node, interval index); value: (arrival time, cost, parent key, departure at parent)
