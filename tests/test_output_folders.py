@@ -138,3 +138,47 @@ def test_plot_replaces_its_own_figure_and_nothing_else(tmp_path, capsys):
     assert is_output_of_kind(out, "figure-png")
     assert main(["plot", str(EXAMPLES / "time_s4.toml"), "--out", str(out)]) == 0
     capsys.readouterr()
+
+
+def test_a_signal_while_the_set_is_renamed_in_lands_after_it(tmp_path, monkeypatch):
+    """SIGTERM (or Ctrl-C) between two renames left the new plans beside the old map and
+    the old fleet's stale plans under the old manifest: a mixed set, and every later
+    export refused the folder ("was not written by windgraph"). The signal now takes
+    effect once the whole set, its manifest and the stale plans' removal are done."""
+    import os
+    import signal
+
+    from windgraph.io import files
+
+    class Stop(BaseException):
+        pass
+
+    def stop(signum, frame):
+        raise Stop
+
+    first = {f"uav-{i}.plan": f"plan {i}".encode() for i in range(4)} | {"map.png": b"map"}
+    write_set_into_folder(tmp_path, first, option="--export", retire=_is_plan)
+    real = os.replace
+    renamed = []
+
+    def replace_then_signal(src, dst):
+        real(src, dst)
+        renamed.append(os.path.basename(dst))
+        if len(renamed) == 2:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(files.os, "replace", replace_then_signal)
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        second = {"uav-0.plan": b"new 0", "uav-1.plan": b"new 1", "map.png": b"map 2"}
+        with pytest.raises(Stop):
+            write_set_into_folder(tmp_path, second, option="--export", retire=_is_plan)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert renamed == ["uav-0.plan", "uav-1.plan", "map.png", files.OUTPUT_MANIFEST]
+    after = _folder(tmp_path)
+    assert {k: v for k, v in after.items() if k != files.OUTPUT_MANIFEST} == second
+    recorded = json.loads(after[files.OUTPUT_MANIFEST])["files"]
+    assert recorded == {k: hashlib.sha256(v).hexdigest() for k, v in second.items()}
+    monkeypatch.setattr(files.os, "replace", real)
+    write_set_into_folder(tmp_path, second, option="--export", retire=_is_plan)  # its own

@@ -22,7 +22,7 @@ import json
 import os
 import tempfile
 import zipfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import BinaryIO, Literal
 
@@ -246,15 +246,55 @@ def write_set_into_folder(directory: str | os.PathLike, contents: Mapping[str, b
                     + ("nothing was written" if created else
                        "nothing in the folder was changed")) from None
         check_output_folder(d, list(contents), option=option, manifest=manifest)  # again:
-        for tmp, target in pending:  # files may have appeared meanwhile
-            os.replace(tmp, target)
+        # files may have appeared meanwhile. Ctrl-C or SIGTERM between two renames left
+        # a mix of both sets under the old manifest (and every later run refused the
+        # folder as the user's): they are held back until the set and its manifest are
+        # in and the stale plans gone, then raised
+        with signals_deferred():
+            for tmp, target in pending:
+                os.replace(tmp, target)
+            for name in own_stale:
+                if _is_recorded_file(d / name, recorded[name]):  # still unchanged
+                    (d / name).unlink()
     finally:
         for tmp, _ in pending:
             Path(tmp).unlink(missing_ok=True)
-    for name in own_stale:
-        if _is_recorded_file(d / name, recorded[name]):  # still unchanged
-            (d / name).unlink()
     return [d / name for name in contents]
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back while the block runs; one that came meanwhile is
+    raised again (to the handler it would have met) as the block ends.
+
+    The handlers are swapped for one that only records the signal (a signal mask would
+    not do: the kernel hands a process's signal to any thread that does not block it,
+    BLAS's among them). Outside the main thread, where handlers cannot be set, the block
+    runs unprotected.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+
+    def hold(signum: int, frame: object) -> None:
+        caught.append(signum)
+
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        handler = signal.getsignal(sig)
+        if handler is not None:  # None: set outside Python, cannot be put back
+            previous[sig] = signal.signal(sig, hold)
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for signum in dict.fromkeys(caught):
+            signal.raise_signal(signum)
 
 
 def _write_bytes(file: BinaryIO, data: bytes) -> None:
