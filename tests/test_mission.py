@@ -741,3 +741,61 @@ def test_a_zone_that_only_touches_the_domains_edge_exports_no_fence(tmp_path):
     export_mission(plan_fleet(load_scenario(tmp_path / "s.toml")), out)
     plan = json.loads((out / "uav-0.plan").read_text())
     assert plan["geoFence"]["polygons"] == []
+
+
+#: Two UAVs 40 m apart at least; UAV 0 starts 13 m north-east of its node, beside a
+#: 8 m x 8 m zone that its route's first roadmap edge (node -> south-east) passes.
+ZONE_BESIDE_START_TOML = """
+[domain]
+crs = "EPSG:4326"
+bounds = [[9.46799977533342, 9.472000224666582], [47.64865253323751, 47.65134746676249]]
+[grid]
+spacing = 20.0
+radius = 52.0
+[wind]
+kind = "uniform"
+velocity = [0.0, 0.0]
+[control]
+kind = "disk"
+speed = 15.0
+[cost]
+kind = "time"
+[[barrier]]
+kind = "polygon"
+vertices = [[9.469946511334161, 47.6498742006063], [9.470052995007414, 47.649874200606526],
+            [9.470052995080204, 47.64994615372342], [9.46994651126069, 47.6499461537232]]
+[fleet]
+starts = [[9.469986442681376, 47.649991124432475], [9.468801794566431, 47.65062970204431]]
+targets = [[9.470931482752928, 47.64973029060102], [9.46880182748081, 47.64919063970659]]
+assignment = "fixed"
+separation = 40
+[mission]
+altitude = 50.0
+"""
+
+
+def test_a_separated_plans_exported_legs_clear_the_zones_beside_its_ends(tmp_path):
+    """The separated route flew from the exact start straight to its second node, cutting
+    the corner through a zone beside the start: the exported mission's first leg crossed
+    its own exclusion fence (8 m inside), exit 0. Every exported leg now clears the
+    fences."""
+    from windgraph.io.mission import export_mission
+    from windgraph.planner import plan_fleet
+
+    (tmp_path / "s.toml").write_text(ZONE_BESIDE_START_TOML)
+    sc = load_scenario(tmp_path / "s.toml")
+    plan = plan_fleet(sc)
+    assert plan.separated is not None
+    out = tmp_path / "out"
+    export_mission(plan, out)
+    for uav in range(2):
+        mission = json.loads((out / f"uav-{uav}.plan").read_text())
+        points = [item["params"][5:3:-1] for item in mission["mission"]["items"]
+                  if item["command"] == 16]
+        (fence,) = mission["geoFence"]["polygons"]
+        zone = shapely.Polygon([(lo, la) for la, lo in fence["polygon"]])
+        assert not shapely.LineString(points).crosses(zone), uav
+        assert shapely.LineString(points).intersection(zone).length < 1e-9, uav
+        np.testing.assert_allclose(points[0], sc.to_scenario_coords(sc.fleet.starts[uav]),
+                                   atol=DEGREE_ATOL)
+

@@ -681,3 +681,30 @@ def test_starts_exactly_the_separation_apart_closing_in_fail_cleanly(method):
     with pytest.raises(SeparationError, match=r"no separated plan within the limits "
                                               r"\(separation 16.*UAV \d cannot keep clear"):
         plan_fleet(sc, deconfliction=method)
+
+
+def test_the_exact_ends_never_cut_a_leg_through_a_barrier():
+    """The exact start replaced the route's first node: its leg start -> second node cut
+    through a small zone beside the start (the roadmap's own edges go around it), and the
+    flight stopped in it (`entered a barrier`) while `plan` reported the route as fine.
+    The start's node is kept where the cut would cross a barrier."""
+    from windgraph.fleet.flown import flown_separation
+    from windgraph.model.barriers import any_segment_hits
+    from windgraph.planner import fly
+
+    box = {"kind": "polygon", "vertices": [[0.3, -0.2], [0.7, -0.2], [0.7, 0.2], [0.3, 0.2]]}
+    sc = _scenario([(0.45, 0.45), (-8, 8)], [(4, -3), (-8, -8)], separation=2.0,
+                   barriers=[box])
+    plan = plan_fleet(sc)
+    for s in plan.separated.schedules:
+        w = s.waypoints
+        assert not any_segment_hits(sc.problem.barriers, w[:-1], w[1:]).any(), s.uav
+        assert np.array_equal(w[0], sc.fleet.starts[s.uav])
+        assert np.array_equal(w[-1], sc.fleet.targets[s.uav])
+        assert s.cost >= s.unconstrained_cost - 1e-9 and s.hold_cost >= 0.0
+    first = plan.separated.schedules[0]
+    np.testing.assert_array_equal(first.waypoints[1], [0.0, 0.0])  # its start's node
+    result = fly(plan, dt=0.01)
+    assert [f.reason for f in result.flights] == ["arrived", "arrived"]
+    assert max(f.barrier_depth for f in result.flights) == 0.0
+    assert flown_separation(result).keeps(2.0)

@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import WindgraphError
+from ..model.barriers import any_segment_hits
 from ..model.costs import TimeCost
 from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
@@ -468,10 +469,26 @@ def _exact_ends(ctx: _Context, i: int, nodes: NDArray[np.intp], depart: NDArray[
                 ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
     """UAV ``i``'s route ``nodes`` (K,) flown from its exact start to its exact target:
     the nodes, planned departures and waypoints (K', 2) (a route of one node, start and
-    target sharing it, keeps its one leg start -> target)."""
+    target sharing it, keeps its one leg start -> target).
+
+    The exact start replaces the first node and the exact target the last, unless the
+    leg that makes (start -> second node, or last but one node -> target) crosses a
+    barrier: that end's node is then kept (the start's left at the planned departure),
+    so the route stays on the roadmap's clear edges (cut, it flew into a no-fly zone
+    and was exported through it)."""
     if len(nodes) == 1:
         nodes = np.repeat(nodes, 2)
         depart = np.repeat(depart, 2)
+    barriers = ctx.problem.barriers
+    for end in (0, -1):
+        waypoints = ctx.roadmap.grid.coordinates(nodes).astype(float)
+        waypoints[0] = ctx.starts[i]
+        waypoints[-1] = ctx.targets[i]
+        leg = waypoints[:2] if end == 0 else waypoints[-2:]
+        if barriers and any_segment_hits(barriers, leg[:1], leg[1:])[0]:
+            k = 0 if end == 0 else len(nodes) - 1
+            nodes = np.insert(nodes, k, nodes[k])
+            depart = np.insert(depart, k, depart[k])
     waypoints = ctx.roadmap.grid.coordinates(nodes).astype(float)
     waypoints[0] = ctx.starts[i]
     waypoints[-1] = ctx.targets[i]
