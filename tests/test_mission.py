@@ -799,3 +799,23 @@ def test_a_separated_plans_exported_legs_clear_the_zones_beside_its_ends(tmp_pat
         np.testing.assert_allclose(points[0], sc.to_scenario_coords(sc.fleet.starts[uav]),
                                    atol=DEGREE_ATOL)
 
+
+def test_a_separated_route_through_a_zone_is_refused_not_exported():
+    """A schedule whose leg crosses a barrier (a start whose own node lies across a zone)
+    is an error naming the UAV and the leg, as a thinned path's is."""
+    from types import SimpleNamespace
+
+    from windgraph.io.mission import _timed_path
+    from windgraph.model.barriers import Polygon as Zone
+
+    wall = Zone([[0.1, -0.5], [0.2, -0.5], [0.2, 0.5], [0.1, 0.5]])
+    p = small_problem(UniformWind((0.0, 0.0)), TimeCost(), (wall,))
+    schedule = SimpleNamespace(waypoints=np.array([[0.35, 0.0], [0.0, 0.0], [0.0, 2.0]]),
+                               arrive=np.array([0.0, 0.2, 1.0]),
+                               depart=np.array([0.0, 0.2, 1.0]), cost=1.0)
+    with pytest.raises(WindgraphError, match=r"uav 3: leg 0 of the separated plan's route "
+                                             r"crosses a barrier"):
+        _timed_path(p, 3, 0, schedule)
+    schedule.waypoints = np.array([[0.0, 1.0], [0.0, 0.0], [0.0, -2.0]])  # clear of it
+    path = _timed_path(p, 3, 0, schedule)
+    np.testing.assert_allclose(path.ground_speed, [5.0, 2.5])

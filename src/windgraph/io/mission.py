@@ -274,6 +274,13 @@ def _timed_path(problem: Problem, uav: int, target_index: int, schedule) -> Miss
     hold = left - reached
     hold[-1] = 0.0  # it holds at its target for ever
     hold[hold < HOLD_EPS] = 0.0
+    if problem.barriers:  # as a thinned path is checked: never a leg through a zone
+        hits = any_segment_hits(problem.barriers, points[:-1], points[1:])
+        if hits.any():
+            leg = int(np.flatnonzero(hits)[0])
+            raise WindgraphError(f"uav {uav}: leg {leg} of the separated plan's route "
+                                 "crosses a barrier (a start or target too close to a "
+                                 "no-fly zone?)")
     length = np.hypot(*np.diff(points, axis=0).T)
     speed = length / (reached[1:] - left[:-1])
     cost = path_cost(problem, points)
