@@ -819,3 +819,25 @@ def test_a_separated_route_through_a_zone_is_refused_not_exported():
     schedule.waypoints = np.array([[0.0, 1.0], [0.0, 0.0], [0.0, -2.0]])  # clear of it
     path = _timed_path(p, 3, 0, schedule)
     np.testing.assert_allclose(path.ground_speed, [5.0, 2.5])
+
+
+def test_a_uav_that_starts_at_its_target_is_a_valid_geojson_line(tmp_path):
+    """A separated UAV whose start is its target has one waypoint: its LineString had one
+    position, which RFC 7946 (and shapely) refuse; it is now that position twice."""
+    from windgraph.io.mission import export_mission
+    from windgraph.planner import plan_fleet
+
+    text = SWAP_TOML.replace("[9.455, 47.6565]]\ntargets", "[9.4551, 47.6590]]\ntargets")
+    text = text.replace("[9.455, 47.6435]]\nassignment", "[9.4551, 47.6590]]\nassignment")
+    (tmp_path / "s.toml").write_text(text)
+    sc = load_scenario(tmp_path / "s.toml")
+    assert np.array_equal(sc.fleet.starts[3], sc.fleet.targets[3])
+    out = tmp_path / "out"
+    export_mission(plan_fleet(sc), out)
+    record = json.loads((out / "paths.geojson").read_text())
+    feature = record["features"][3]
+    assert feature["properties"]["waypoints"] == 1
+    assert feature["properties"]["ground_speeds"] == []
+    line = shapely.geometry.shape(feature["geometry"])
+    assert line.length == 0.0
+    np.testing.assert_allclose(line.coords[0], [9.4551, 47.659], atol=DEGREE_ATOL)

@@ -476,9 +476,11 @@ def paths_geojson(scenario: Scenario, paths: tuple[MissionPath, ...],
         if flights is not None:
             f = flights.flights[path.uav]
             props.update(arrived=bool(f.arrived), realised_cost=float(f.realised_cost))
+        line = [[_deg(x), _deg(y)] for x, y in ll]
+        if len(line) == 1:  # a UAV that starts at its target: RFC 7946 needs two positions
+            line = line * 2
         features.append({"type": "Feature", "properties": props,
-                         "geometry": {"type": "LineString",
-                                      "coordinates": [[_deg(x), _deg(y)] for x, y in ll]}})
+                         "geometry": {"type": "LineString", "coordinates": line}})
     return {"type": "FeatureCollection", "features": features}
 
 
