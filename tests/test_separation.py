@@ -22,6 +22,7 @@ from windgraph.fleet import (
     SeparationError,
     common_samples,
     deconflict,
+    deconfliction,
     pair_closest_approach,
     sampled_separation_report,
     segment_closest_approach,
@@ -708,3 +709,33 @@ def test_the_exact_ends_never_cut_a_leg_through_a_barrier():
     assert [f.reason for f in result.flights] == ["arrived", "arrived"]
     assert max(f.barrier_depth for f in result.flights) == 0.0
     assert flown_separation(result).keeps(2.0)
+
+
+def test_exact_ends_that_lose_the_separation_are_planned_again_with_a_wider_margin(
+        monkeypatch):
+    """Off-node starts and targets (a random fleet of four in a formula wind): at the
+    first margin (and at twice it) the legs to the exact ends lose the separation;
+    planned again with four times the margin, the schedule keeps it and so does the
+    flight."""
+    raw = {"domain": {"bounds": [[-10.0, 10.0], [-10.0, 10.0]]},
+           "grid": {"nodes": [21, 21], "radius": 2.5},
+           "wind": {"kind": "expression", "w1": "0.5*sin(x2/3)", "w2": "0.3*cos(x1/4)"},
+           "control": {"kind": "disk", "speed": 2.0}, "cost": {"kind": "time"},
+           "fleet": {"starts": [[5.14, -1.54], [4.22, 3.8], [7.78, -6.93], [4.12, 7.69]],
+                     "targets": [[8.42, -8.74], [6.55, 8.66], [8.23, -6.32], [8.51, 7.02]],
+                     "assignment": "fixed", "separation": 1.499}}
+    scenario = scenario_from_dict(raw)
+    with monkeypatch.context() as patch:
+        patch.setattr(deconfliction, "MARGIN_FACTORS", (1.0,))
+        with pytest.raises(SeparationError, match="after placing the exact starts"):
+            plan_fleet(scenario)
+    plan = plan_fleet(scenario)
+    separated = plan.separated
+    assert separated.planning_separation == pytest.approx(1.499 * 1.4)
+    assert separated.planned.fleet >= 1.499
+    from windgraph.fleet.flown import flown_separation
+    from windgraph.planner import fly
+
+    result = fly(plan, dt=0.01)
+    assert result.all_arrived
+    assert flown_separation(result).keeps(1.499)
