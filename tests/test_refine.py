@@ -712,6 +712,26 @@ def test_unreachable_pair():
     assert refined.to_dict()["cost"] is None
 
 
+@pytest.mark.parametrize(("start", "target", "best"), [
+    ((45.0, 88.0), (50.0, 97.0), 9.0 / 7.0), ((42.0, 91.0), (48.0, 97.0), 6.0 / 7.0)])
+def test_a_target_upwind_of_its_node_is_reached_from_the_visibility_seed(start, target,
+                                                                           best):
+    # the wind's x2 component (4.6) beats the control's (2.4): no path descends, so the
+    # target's node (50, 100) above the target cannot reach it, nor can the start's node
+    # it joins directly; the straight line (dx2 / (4.6 + 2.4)) flies it. The graph path
+    # kept cost inf: `simulate --refine` said "UAV(s) [0] cannot reach any target"
+    grid = Grid.from_bounds([[0, 100], [0, 100]], (11, 11))
+    problem = Problem(grid, 15.0, UniformWind((6.0, 4.6)), BoxControl((8.0, 2.4)),
+                      TimeCost())
+    start, target = np.array(start), np.array(target)
+    refined = refine_path(problem, _roadmap(problem, target), start, target)
+    assert visibility_optimum(problem, start, target).cost == pytest.approx(best, rel=1e-12)
+    assert refined.status is RefineStatus.REFINED
+    assert refined.cost == pytest.approx(best, rel=OPTIMUM_RTOL)
+    assert refined.graph_cost == pytest.approx(10.0 / 7.0)
+    assert refined.positions[-1].tolist() == target.tolist()
+
+
 @pytest.mark.parametrize(("kwargs", "name"), [
     ({"method": "newton"}, "method"),
     ({"initial_segments": 1}, "initial_segments"),

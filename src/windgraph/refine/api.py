@@ -277,9 +277,17 @@ def refine_path(
             seed = joined
             seed_cost = chain_cost(seed, problem.wind, problem.control, problem.cost)
     if not (math.isfinite(seed_cost) and _clear(problem, seed)):
-        return fallback(RefineReason.SEED_INFEASIBLE,
-                        "the graph path with the exact ends crosses a barrier or has a leg "
-                        "no admissible control can fly")
+        # no graph path joins the exact ends (in a wind near the UAV's speed, a target
+        # just upwind of its node cannot be reached from it, nor from the nodes the graph
+        # path passes): refined from the visibility graph's path, as a pair the roadmap
+        # cannot join is, when there is one
+        why = ("the graph path with the exact ends crosses a barrier or has a leg no "
+               "admissible control can fly")
+        refined_ = _without_graph_path(problem, start, target, options, t0, _resume,
+                                       _screening, graph_cost=graph_cost, why=why)
+        if refined_.status is not RefineStatus.UNREACHABLE:
+            return refined_
+        return fallback(RefineReason.SEED_INFEASIBLE, why)
     unsupported = _unsupported(problem)
     if unsupported is not None:
         return fallback(RefineReason.UNSUPPORTED, unsupported)
@@ -393,32 +401,34 @@ def _digits_apart(a: float, b: float) -> int:
 
 def _without_graph_path(problem: Problem, start: NDArray[np.float64],
                         target: NDArray[np.float64], options: RefineOptions, t0: float,
-                        resume: RefinedPath | None = None, screening: bool = False
+                        resume: RefinedPath | None = None, screening: bool = False, *,
+                        graph_cost: float = math.inf,
+                        why: str = "the roadmap has no path for this pair"
                         ) -> RefinedPath:
     """A pair the roadmap cannot join: refined from the visibility seed when one exists
     (the lattice's few directions can miss a route the wind allows: a wind faster than
     the UAV leaves a cone of headings, which a coarse stencil may not reach), going on
     from ``resume`` (a coarser refinement of it) when given; else
-    :attr:`RefineStatus.UNREACHABLE`."""
-    why = "the roadmap has no path for this pair"
+    :attr:`RefineStatus.UNREACHABLE`. Also a pair whose graph path (``graph_cost``,
+    finite) cannot be joined to its exact ends (``why`` says so)."""
     seed = visibility_seed(problem, start, target) if _unsupported(problem) is None else None
     if seed is not None:
         seed_cost = chain_cost(seed, problem.wind, problem.control, problem.cost)
         refined = _refine_seed(problem, seed, SeedKind.VISIBILITY, start, target, options,
-                               math.inf, seed_cost, t0, resume, screening)
+                               graph_cost, seed_cost, t0, resume, screening)
         if isinstance(refined, RefinedPath):
             return refined
         reason, prose = refined
         if reason is RefineReason.NOT_BETTER or (  # the seed is clear and flyable: kept
                 reason is RefineReason.MISPRICED
                 and flight_miss_ratio(problem, seed) <= solver.FLIGHT_MISS_RTOL):
-            return _path(problem, seed, graph_cost=math.inf, seed_cost=seed_cost,
+            return _path(problem, seed, graph_cost=graph_cost, seed_cost=seed_cost,
                          status=RefineStatus.FALLBACK, reason=reason,
                          seed=SeedKind.VISIBILITY, segments=0,
                          method=f"{why}; visibility graph's path kept: {prose}", t0=t0)
         why += f", and the refinement of the visibility graph's path failed: {prose}"
     return RefinedPath(np.zeros(1), start[None].copy(), np.zeros((0, 2)), math.inf,
-                       math.inf, RefineStatus.UNREACHABLE, method=why,
+                       graph_cost, RefineStatus.UNREACHABLE, method=why,
                        seconds=time.perf_counter() - t0)
 
 
