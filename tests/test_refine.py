@@ -522,6 +522,24 @@ def test_never_crosses_a_barrier_nor_worse_than_the_graph(seed, fuel, disk):
     assert refined.positions[-1].tolist() == target.tolist()
 
 
+@pytest.mark.needs_casadi
+@pytest.mark.parametrize("control", [DiskControl(8.0), BoxControl((8.0, 8.0))])
+def test_fuel_in_no_wind_is_the_shortest_path_round_a_circle(control):
+    # fuel in a calm is the path's length; IPOPT's fuel NLP took each leg's parts in the
+    # wind's frame, which shrank to nothing there: every leg cost 0 and the chain stayed
+    # the visibility seed's 16-gon, 90.4889 (0.29 % above the optimum) at 16 and 32 legs
+    grid = Grid.from_bounds([[0, 100], [0, 100]], (11, 11))
+    problem = Problem(grid, 15.0, UniformWind((0.0, 0.0)), control, FuelCost(),
+                      (Circle((50.0, 50.0), 20.0),))
+    start, target = np.array([10.0, 50.0]), np.array([90.0, 50.0])
+    best = 2 * math.sqrt(40.0**2 - 20.0**2) + 20.0 * math.pi / 3  # tangents and the arc
+    refined = refine_path(problem, _roadmap(problem, target), start, target,
+                          options=RefineOptions(method="casadi"))
+    assert refined.status is RefineStatus.REFINED
+    assert best <= refined.cost <= best * (1 + OPTIMUM_RTOL)
+    assert _clear(problem, refined)
+
+
 # --- fallbacks and errors ------------------------------------------------------------------
 @pytest.mark.parametrize("method", METHODS)
 def test_falls_back_at_the_iteration_limit(method):

@@ -55,6 +55,10 @@ IPOPT_TOL = 1e-8
 #: Fuel: a leg whose ``|a| + |c|`` exceeds ``||v||`` by more than this fraction of the
 #: chain's cost calls for the second solve (see the module docstring).
 EXACT_GAP_RTOL = 1e-6
+#: Fuel: in a uniform wind slower than this fraction of the domain's extent per unit
+#: time, a leg's parts are taken along the axes instead of the wind's frame (which has no
+#: direction there).
+CALM_RTOL = 1e-8
 #: Fuel: in the second solve, legs whose ``||v||`` is below this fraction of the mean
 #: leg's keep the ``|a| + |c|`` costing (drifts: the norm is not smooth at 0).
 DRIFT_RTOL = 1e-3
@@ -140,6 +144,15 @@ def symbolic_wind(wind: WindField) -> bool:
     return rigid_motion_of(wind) is not None or formula_of(wind) is not None
 
 
+def _calm(problem: Problem) -> bool:
+    """Whether the wind is uniform and slower than :data:`CALM_RTOL` of the domain's
+    extent per unit time (a wind that has no direction for the fuel NLP's frame)."""
+    motion = rigid_motion_of(problem.wind)
+    return (motion is not None and motion.omega == 0.0
+            and float(np.hypot(*np.asarray(motion.drift, dtype=float)))
+            <= CALM_RTOL * problem.grid.extent)
+
+
 def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     """The IPOPT solver of the chain NLP with ``legs`` legs and ``n_pieces`` pieces."""
     ca = _import_casadi()
@@ -178,9 +191,15 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
         # fuel: ||v|| in the wind's frame, v = a w^ + c w^_perp, a = a+ - a-, c = c+ - c-
         # (non-negative unknowns), costed as |a| + |c| or, where the leg's parameter
         # says so, exactly (see the module docstring)
-        speed = ca.sqrt(ca.sum2(w * w) + (1e-12 * extent) ** 2)
-        along = (v[:, 0] * w[:, 0] + v[:, 1] * w[:, 1]) / speed / extent
-        cross = (v[:, 0] * w[:, 1] - v[:, 1] * w[:, 0]) / speed / extent
+        if _calm(problem):
+            # no wind: the parts along the axes (the wind's frame below shrinks to nothing
+            # there: a = c = 0 costed every leg 0, and IPOPT stopped wherever it began; a
+            # fuel path round a circle in no wind kept its seed, 0.29 % above the optimum)
+            along, cross = v[:, 0] / extent, -v[:, 1] / extent
+        else:
+            speed = ca.sqrt(ca.sum2(w * w) + (1e-12 * extent) ** 2)
+            along = (v[:, 0] * w[:, 0] + v[:, 1] * w[:, 1]) / speed / extent
+            cross = (v[:, 0] * w[:, 1] - v[:, 1] * w[:, 0]) / speed / extent
         parts = ca.SX.sym("s", 4 * legs)
         ap, am = parts[0:legs], parts[legs:2 * legs]
         cp, cm = parts[2 * legs:3 * legs], parts[3 * legs:4 * legs]
