@@ -400,3 +400,61 @@ def test_a_npz_component_that_is_not_2d_is_named(tmp_path):
             f"wind.u: no variable 'u' in the wind file (variables: none); a .npz file's "
             f"components are 2-D arrays (len(y), len(x)), and it has u {shape}, v {shape}")):
         load_scenario(path)
+
+
+# --- hostile files (probe C) --------------------------------------------------------------
+MISSION = EXAMPLES / "mission" / "mission.toml"
+
+
+def mission_with_wind(tmp_path: Path, ds, name: str = "w.nc", wind_extra: str = "") -> Path:
+    """examples/mission/mission.toml (geographic, zones.geojson) with its wind file
+    replaced by ``ds`` (written to ``name``; a Dataset, or a callable writing the file)."""
+    if callable(ds):
+        ds(tmp_path / name)
+    else:
+        ds.to_netcdf(tmp_path / name)
+    (tmp_path / "zones.geojson").write_text(
+        (EXAMPLES / "mission" / "zones.geojson").read_text())
+    text = MISSION.read_text()
+    head, rest = text.split("[wind]", 1)
+    tail = rest[rest.index("[control]"):]
+    path = tmp_path / "mission.toml"
+    path.write_text(f'{head}[wind]\nkind = "grid"\nfile = "{name}"\n{wind_extra}\n{tail}')
+    return path
+
+
+def lonlat_dataset(u=1.0, v=0.0, n=61, **attrs) -> xr.Dataset:
+    """A uniform wind on a 0.01 degree longitude/latitude grid around the mission area."""
+    lon = np.round(9.20 + 0.01 * np.arange(n), 6)
+    lat = np.round(47.40 + 0.01 * np.arange(n), 6)
+    shape = (n, n)
+    return xr.Dataset({"u": (("latitude", "longitude"), np.full(shape, u), dict(attrs)),
+                       "v": (("latitude", "longitude"), np.full(shape, v), dict(attrs))},
+                      coords={"latitude": lat, "longitude": lon})
+
+
+def test_a_dimension_without_coordinate_values_is_refused(tmp_path):
+    """A file whose latitude/longitude dimensions have no coordinate variables used to be
+    read with node numbers 0, 1, 2... as degrees (a wind from another place, exit 0)."""
+    ds = lonlat_dataset().drop_vars(["latitude", "longitude"])
+    path = mission_with_wind(tmp_path, ds)
+    with pytest.raises(ScenarioError, match=re.escape(
+            "wind.u: dimension 'longitude' of 'u' has no coordinate variable")):
+        load_scenario(path)
+
+
+def test_non_numeric_components_and_coordinates_are_refused(tmp_path):
+    """A component of strings raised a bare ValueError (a traceback from the CLI); a
+    coordinate of dates was read as nanoseconds."""
+    ds = rotation_dataset(spacing=5.0)
+    bad = ds.assign(u=(("y", "x"), np.full(ds.u.shape, "calm")))
+    bad.to_netcdf(tmp_path / "s.nc")
+    path = grid_scenario_file(tmp_path, "time_s4", 'kind = "grid"\nfile = "s.nc"')
+    with pytest.raises(ScenarioError, match=r"wind\.u: variable 'u' is not numeric"):
+        load_scenario(path)
+    dates = ds.assign_coords(x=np.datetime64("2026-01-01", "ns")
+                             + ds.x.values.astype("timedelta64[s]"))
+    dates.to_netcdf(tmp_path / "d.nc")
+    path = grid_scenario_file(tmp_path, "time_s4", 'kind = "grid"\nfile = "d.nc"')
+    with pytest.raises(ScenarioError, match=r"wind\.u: coordinate 'x' of 'u' is not numeric"):
+        load_scenario(path)

@@ -218,6 +218,18 @@ def _component(ds, name: str, time: str | None, key: str, var_key: str):
                                          f"length {var.sizes[d]}; only {xa}, {ya} and time "
                                          "may vary")
     var = var.isel({d: 0 for d in extra})
+    for axis_name in (xa, ya):
+        # a dimension without a coordinate variable has no positions: xarray would number
+        # its nodes 0, 1, 2... and those numbers would be taken for degrees or metres
+        if axis_name not in var.coords:
+            raise ScenarioError(var_key, f"dimension {axis_name!r} of {name!r} has no "
+                                         f"coordinate variable (no {axis_name} values in "
+                                         "the file)")
+        if var[axis_name].dtype.kind not in "iuf":
+            raise ScenarioError(var_key, f"coordinate {axis_name!r} of {name!r} is not "
+                                         f"numeric ({var[axis_name].dtype})")
+    if var.dtype.kind not in "iuf":
+        raise ScenarioError(var_key, f"variable {name!r} is not numeric ({var.dtype})")
     factor = _factor(var.attrs, SPEED_UNITS, var_key, f"variable {name!r}")
     x = np.asarray(var[xa].values, dtype=float)
     y = np.asarray(var[ya].values, dtype=float)
