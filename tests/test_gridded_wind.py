@@ -458,3 +458,56 @@ def test_non_numeric_components_and_coordinates_are_refused(tmp_path):
     path = grid_scenario_file(tmp_path, "time_s4", 'kind = "grid"\nfile = "d.nc"')
     with pytest.raises(ScenarioError, match=r"wind\.u: coordinate 'x' of 'u' is not numeric"):
         load_scenario(path)
+
+
+def test_netcdf_default_fill_is_a_missing_value(tmp_path):
+    """Values never written hold netCDF's default fill (9.97e36 for floats); without a
+    _FillValue attribute xarray leaves them as numbers, and the wind was 9.9e36 m/s over
+    the domain (costs all 'unreach.', exit 0). They are missing: the file is refused."""
+    netCDF4 = pytest.importorskip("netCDF4")
+
+    def write(path, rows_written):
+        ds = lonlat_dataset(u=4.0, v=-1.0)
+        with netCDF4.Dataset(path, "w") as nc:
+            for d in ("latitude", "longitude"):
+                nc.createDimension(d, ds.sizes[d])
+                nc.createVariable(d, "f8", (d,))[:] = ds[d].values
+            for name in ("u", "v"):
+                var = nc.createVariable(name, "f4", ("latitude", "longitude"))
+                var.units = "m s-1"
+                var[:rows_written, :] = ds[name].values[:rows_written]
+
+    path = mission_with_wind(tmp_path, lambda p: write(p, 61))
+    wind = load_scenario(path).problem.wind
+    assert np.all(np.abs(wind.u) < 10) and np.all(np.abs(wind.v) < 10)
+    path = mission_with_wind(tmp_path, lambda p: write(p, 20))  # latitude 47.40 to 47.59
+    with pytest.raises(ScenarioError, match=r"wind\.file: the wind interpolated at .* is not "
+                                            "finite"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("packed", [False, True])
+def test_values_outside_the_valid_range_are_missing(tmp_path, packed):
+    """CF's valid_min / valid_max / valid_range mark the values outside them missing;
+    xarray ignores them, and a -9999 sentinel was read as a 9999 m/s wind (plan exit 0)."""
+    ds = lonlat_dataset(u=4.0, v=-1.0)
+    u = ds.u.values.copy()
+    u[25, 27] = -9999.0  # (47.65 N, 9.47 E), the domain's centre
+    ds = ds.assign(u=(("latitude", "longitude"), u, {"units": "m s-1"}))
+    if packed:  # int16, 0.01 m/s; valid_range in packed units
+        u[25, 27] = -300.0  # packs to -30000, outside the valid range
+        ds = ds.assign(u=(("latitude", "longitude"), u, {
+            "units": "m s-1", "valid_range": np.array([-20000, 20000], dtype="i2")}))
+        ds.u.encoding.update(dtype="i2", scale_factor=0.01, _FillValue=np.int16(-32767))
+    else:
+        ds.u.attrs.update(valid_min=-200.0, valid_max=200.0)
+    path = mission_with_wind(tmp_path, ds)
+    with pytest.raises(ScenarioError, match=r"wind\.file: the wind interpolated at .* is not "
+                                            "finite"):
+        load_scenario(path)
+    u[25, 27] = 150.0  # within the range: kept
+    ds = ds.assign(u=(("latitude", "longitude"), u, ds.u.attrs))
+    if packed:
+        ds.u.encoding.update(dtype="i2", scale_factor=0.01, _FillValue=np.int16(-32767))
+    path = mission_with_wind(tmp_path, ds)
+    assert load_scenario(path).problem.wind.u.max() > 100.0

@@ -200,6 +200,52 @@ def _factor(attrs: Mapping, table: dict[str, float], key: str, what: str) -> flo
     return factor
 
 
+#: netCDF's default fill values (netcdf.h ``NC_FILL_*``), by the stored type: a value never
+#: written holds it, and with no ``_FillValue`` attribute it marks a missing value (NUG);
+#: xarray leaves it as a number (9.97e36 m/s). Bytes have no default fill check.
+NC_DEFAULT_FILL = {"i2": -32767, "u2": 65535, "i4": -2147483647, "u4": 4294967295,
+                   "i8": -9223372036854775806, "u8": 18446744073709551614,
+                   "f4": 9.969209968386869e36, "f8": 9.969209968386869e36}
+
+
+def _masked(var, name: str, var_key: str):
+    """The component as float64 with every missing value NaN: xarray masks
+    ``_FillValue`` and ``missing_value``; this adds CF's ``valid_min``, ``valid_max`` and
+    ``valid_range`` (in packed units where they have the packed type) and, without a
+    ``_FillValue``, netCDF's default fill of the stored type."""
+    values = var.astype(float)
+    enc = var.encoding
+    stored = np.dtype(enc.get("dtype", var.dtype))
+    scale, offset = float(enc.get("scale_factor", 1.0)), float(enc.get("add_offset", 0.0))
+    packed = "scale_factor" in enc or "add_offset" in enc
+
+    def unpacked(bound):
+        b = np.asarray(bound)
+        # CF: valid_* of the packed type are packed values; of the unpacked type, unpacked
+        return b * scale + offset if packed and b.dtype.kind in "iu" else b.astype(float)
+
+    lo, hi = -np.inf, np.inf
+    attrs = var.attrs
+    if "valid_range" in attrs:
+        r = np.ravel(unpacked(attrs["valid_range"]))
+        if r.size != 2 or not np.all(np.isfinite(r)):
+            raise ScenarioError(var_key, f"variable {name!r} has valid_range "
+                                         f"{np.ravel(attrs['valid_range']).tolist()}; "
+                                         "expected two numbers")
+        lo, hi = float(min(r)), float(max(r))
+    if "valid_min" in attrs:
+        lo = float(np.ravel(unpacked(attrs["valid_min"]))[0])
+    if "valid_max" in attrs:
+        hi = float(np.ravel(unpacked(attrs["valid_max"]))[0])
+    if ("source" in enc and "_FillValue" not in enc and "missing_value" not in enc
+            and stored.str[1:] in NC_DEFAULT_FILL):
+        fill = np.asarray(NC_DEFAULT_FILL[stored.str[1:]], dtype=stored).astype(float)
+        values = values.where(values != fill * scale + offset)
+    if lo > -np.inf or hi < np.inf:
+        values = values.where((values >= lo) & (values <= hi) | values.isnull())
+    return values
+
+
 def _component(ds, name: str, time: str | None, key: str, var_key: str):
     if name not in ds.data_vars:
         others = ds.attrs.get(_NPZ_OTHERS)
@@ -233,7 +279,7 @@ def _component(ds, name: str, time: str | None, key: str, var_key: str):
     factor = _factor(var.attrs, SPEED_UNITS, var_key, f"variable {name!r}")
     x = np.asarray(var[xa].values, dtype=float)
     y = np.asarray(var[ya].values, dtype=float)
-    values = np.asarray(var.transpose(xa, ya).values, dtype=float) * factor  # (nx, ny)
+    values = _masked(var, name, var_key).transpose(xa, ya).values * factor  # (nx, ny)
     if not geographic:
         x = x * _factor(var[xa].attrs, LENGTH_UNITS, var_key, "coordinate x")
         y = y * _factor(var[ya].attrs, LENGTH_UNITS, var_key, "coordinate y")
