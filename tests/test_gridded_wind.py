@@ -511,3 +511,22 @@ def test_values_outside_the_valid_range_are_missing(tmp_path, packed):
         ds.u.encoding.update(dtype="i2", scale_factor=0.01, _FillValue=np.int16(-32767))
     path = mission_with_wind(tmp_path, ds)
     assert load_scenario(path).problem.wind.u.max() > 100.0
+
+
+@pytest.mark.parametrize("content,suffix", [(b"", ".nc"), (b"CDF\x01 truncated", ".nc"),
+                                            (b"2-d x", ".npz")])
+def test_unreadable_wind_files_give_a_one_line_error(tmp_path, capsys, content, suffix):
+    """An empty or corrupt NetCDF gave xarray's message with two links on lines of their
+    own; a .npz with a 2-D coordinate printed the whole array over many lines."""
+    name = "w" + suffix
+    if content == b"2-d x":
+        ds = rotation_dataset(spacing=5.0)
+        X, _ = np.meshgrid(ds.x.values, ds.y.values)
+        np.savez(tmp_path / name, x=X, y=ds.y.values, u=ds.u.values, v=ds.v.values)
+    else:
+        (tmp_path / name).write_bytes(content)
+    path = grid_scenario_file(tmp_path, "time_s4", f'kind = "grid"\nfile = "{name}"')
+    assert main(["costs", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("windgraph: error: wind.file: ") and err.count("\n") == 1, err
+    assert "Traceback" not in err

@@ -70,6 +70,13 @@ def _xarray():
 _NPZ_OTHERS = "windgraph_npz_other_arrays"
 
 
+def _one_line(exc: BaseException, limit: int = 300) -> str:
+    """A library's error message on one line (xarray's name links on lines of their own,
+    numpy's print arrays over many), at most ``limit`` characters."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def open_wind_dataset(path: Path, key: str):
     """The file as an :class:`xarray.Dataset` (NetCDF, or ``.npz`` arrays)."""
     xr = _xarray()
@@ -81,7 +88,8 @@ def open_wind_dataset(path: Path, key: str):
             with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
         except (OSError, ValueError) as exc:
-            raise ScenarioError(key, f"cannot read {os.fspath(path)!r}: {exc}") from None
+            raise ScenarioError(key, f"cannot read {os.fspath(path)!r}: "
+                                     f"{_one_line(exc)}") from None
         axes = next((a for a in (METRIC_AXES, *GEOGRAPHIC_AXES) if set(a) <= set(arrays)),
                     None)
         if axes is None:
@@ -89,6 +97,10 @@ def open_wind_dataset(path: Path, key: str):
                                      "expected x, y (metres) or longitude, latitude")
         xa, ya = axes
         coords = {xa: np.asarray(arrays.pop(xa)), ya: np.asarray(arrays.pop(ya))}
+        for name, axis in coords.items():
+            if axis.ndim != 1:
+                raise ScenarioError(key, f"{os.fspath(path)!r}: array {name!r} has shape "
+                                         f"{axis.shape}; a coordinate is a 1-D array")
         units = arrays.pop("units", None)
         attrs = {} if units is None else {"units": str(units)}
         data = {}
@@ -105,12 +117,12 @@ def open_wind_dataset(path: Path, key: str):
                 ds.attrs[_NPZ_OTHERS] = ", ".join(others)
             return ds
         except ValueError as exc:
-            raise ScenarioError(key, f"{os.fspath(path)!r}: {exc}") from None
+            raise ScenarioError(key, f"{os.fspath(path)!r}: {_one_line(exc)}") from None
     try:
         return xr.open_dataset(path)
     except (OSError, ValueError) as exc:
         raise ScenarioError(key, f"cannot read wind data file {os.fspath(path)!r}: "
-                                 f"{exc}") from None
+                                 f"{_one_line(exc)}") from None
 
 
 def _axes_of(var, key: str, name: str) -> tuple[str, str, bool]:
