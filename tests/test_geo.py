@@ -4,6 +4,7 @@ no-fly zones, and the projected problem against the metric one."""
 from __future__ import annotations
 
 import json
+import re
 import warnings
 from pathlib import Path
 
@@ -650,3 +651,51 @@ def test_a_targets_file_is_read_in_the_scenario_s_coordinates(tmp_path, capsys):
                  str(tmp_path / "far.csv"), "--out", str(tmp_path / "f.npz")]) == 2
     err = capsys.readouterr().err
     assert "row 0 (9.6, 47.65) is outside the domain [[9.44, 9.5], [47.64, 47.67]]" in err
+
+
+def ed50_scenario(tmp_path, zone_center_wgs84, half=0.0003) -> dict:
+    """A 4.5 km geographic scenario in ED50 (EPSG:4230) with one square GeoJSON zone
+    (WGS 84, as RFC 7946 says) of +-``half`` degrees around ``zone_center_wgs84``."""
+    lon, lat = zone_center_wgs84
+    ring = [[lon - half, lat - half], [lon + half, lat - half], [lon + half, lat + half],
+            [lon - half, lat + half], [lon - half, lat - half]]
+    (tmp_path / "z.geojson").write_text(json.dumps(
+        {"type": "Feature", "properties": {}, "geometry": {"type": "Polygon",
+                                                           "coordinates": [ring]}}))
+    return {"domain": {"crs": "EPSG:4230", "bounds": [[9.44, 9.50], [47.63, 47.67]]},
+            "grid": {"nodes": [31, 31], "radius": 400.0},
+            "wind": {"kind": "uniform", "velocity": [1.0, 0.0]},
+            "control": {"kind": "disk", "speed": 15.0}, "cost": {"kind": "time"},
+            "barrier": [{"kind": "geojson", "file": "z.geojson"}],
+            "fleet": {"starts": [[9.445, 47.635]], "targets": [[9.495, 47.665]]}}
+
+
+def test_a_geographic_crs_on_another_datum_takes_geojson_and_exports_in_wgs84(tmp_path):
+    """In an ED50 scenario the GeoJSON zones (WGS 84) were read as ED50 positions and the
+    exported positions (QGroundControl: WGS 84) were ED50 numbers: both about 110 m off
+    here, exit 0. The zone must be where it is, relative to the scenario's positions."""
+    here = (9.47, 47.65)  # WGS 84
+    ed50 = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:4230", always_xy=True)
+    q = np.array(ed50.transform(*here))  # the same place in ED50 numbers
+    assert np.hypot(*((q - here) * [75_000, 111_000])) > 80  # ED50 is ~100 m off here
+    sc = scenario_from_dict(ed50_scenario(tmp_path, here), base_dir=tmp_path)
+    frame = sc.frame
+    assert sc.problem.blocked(frame.to_metric(q))  # the zone covers the place
+    np.testing.assert_allclose(frame.to_lonlat(frame.to_metric(q)), here, atol=2e-5)
+    np.testing.assert_allclose(frame.to_scenario(frame.to_metric(q)), q, atol=DEGREE_ATOL)
+    np.testing.assert_allclose(frame.from_lonlat(here), frame.to_metric(q), atol=2.0)
+    raw = ed50_scenario(tmp_path, here)
+    raw["fleet"]["starts"] = [q.tolist()]
+    with pytest.raises(ScenarioError, match=r"fleet\.starts\[0\]: .* is inside a barrier"):
+        scenario_from_dict(raw, base_dir=tmp_path)
+
+
+def test_a_geographic_crs_not_in_degrees_from_greenwich_is_refused(tmp_path):
+    """EPSG:4807 (NTF Paris) is in grads from the Paris meridian: positions written in
+    degrees were read as grads, the domain put 530 km from where it was written (exit 0)."""
+    raw = ed50_scenario(tmp_path, (9.47, 47.65))
+    raw["domain"]["crs"] = "EPSG:4807"
+    with pytest.raises(ScenarioError, match=re.escape(
+            "domain.crs: geographic CRS 'EPSG:4807' has axis units ['grad']; windgraph's "
+            "longitude/latitude are degrees from Greenwich")):
+        scenario_from_dict(raw, base_dir=tmp_path)
