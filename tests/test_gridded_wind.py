@@ -530,3 +530,21 @@ def test_unreadable_wind_files_give_a_one_line_error(tmp_path, capsys, content, 
     err = capsys.readouterr().err
     assert err.startswith("windgraph: error: wind.file: ") and err.count("\n") == 1, err
     assert "Traceback" not in err
+
+
+def test_an_era5_valid_time_dimension_is_the_time_axis(tmp_path):
+    """ERA5 files from the Climate Data Store (since 2024) name their time dimension
+    valid_time: with [wind] time such a file was refused as having 'no time dimension'."""
+    one, two = lonlat_dataset(u=1.0), lonlat_dataset(u=5.0)
+    ds = xr.concat([one, two], dim="valid_time").assign_coords(valid_time=np.array(
+        ["2026-12-15T11:00", "2026-12-15T12:00"], dtype="datetime64[ns]"))
+    ds = ds.rename(u="u10", v="v10")
+    path = mission_with_wind(tmp_path, ds, wind_extra='u = "u10"\nv = "v10"\n'
+                                                      'time = "2026-12-15T11:50"')
+    wind = load_scenario(path).problem.wind
+    assert wind.source["time"] == "2026-12-15T12:00:00"
+    speed = np.hypot(wind.u, wind.v)
+    np.testing.assert_allclose(speed, 5.0, rtol=1e-9)
+    path = mission_with_wind(tmp_path, ds, wind_extra='u = "u10"\nv = "v10"')
+    with pytest.raises(ScenarioError, match=r"wind\.time: variable 'u10' has 2 times"):
+        load_scenario(path)

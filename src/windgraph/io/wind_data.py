@@ -141,17 +141,23 @@ def _axes_of(var, key: str, name: str) -> tuple[str, str, bool]:
 SINGLE_TIME_WINDOW = np.timedelta64(1, "h")
 
 
+#: Names of a time dimension: CF's ``time``, and ``valid_time`` of ERA5 files from the
+#: Copernicus Climate Data Store (since 2024).
+TIME_DIMS = ("time", "valid_time")
+
+
 def _select_time(var, time: str | None, key: str, name: str):
-    if "time" not in var.dims:
+    tdim = next((d for d in TIME_DIMS if d in var.dims), None)
+    if tdim is None:
         if time is not None:
             raise ScenarioError(f"{key}.time", f"variable {name!r} has no time dimension")
         return var, None
-    times = var["time"].values
+    times = var[tdim].values
     if time is None:
         if len(times) != 1:
             raise ScenarioError(f"{key}.time", f"variable {name!r} has {len(times)} times "
                                                f"({times[0]} to {times[-1]}); choose one")
-        return var.isel(time=0), times[0]
+        return var.isel({tdim: 0}), times[0]
     wanted = _parse_time(time, f"{key}.time")
     if not np.issubdtype(times.dtype, np.datetime64):
         raise ScenarioError(f"{key}.time", f"the time axis of {name!r} is not a date "
@@ -178,7 +184,7 @@ def _select_time(var, time: str | None, key: str, name: str):
                                            f"({span}) by more than {what} "
                                            f"({step / np.timedelta64(1, 's'):g} s)")
     k = int(np.argmin(np.abs(times - wanted)))
-    return var.isel(time=k), times[k]
+    return var.isel({tdim: k}), times[k]
 
 
 def _iso(t) -> str:
