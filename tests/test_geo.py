@@ -699,3 +699,30 @@ def test_a_geographic_crs_not_in_degrees_from_greenwich_is_refused(tmp_path):
             "domain.crs: geographic CRS 'EPSG:4807' has axis units ['grad']; windgraph's "
             "longitude/latitude are degrees from Greenwich")):
         scenario_from_dict(raw, base_dir=tmp_path)
+
+
+@pytest.mark.parametrize(("units", "refused"), [
+    ("degrees_east", False), ("degree_E", False), ("degrees", False),
+    ("degrees_west", True), ("radians", True)])
+def test_a_longitude_coordinate_in_other_units_is_refused(tmp_path, units, refused):
+    """CF names a longitude's units degrees_east (or degree_E, ...): one in degrees_west or
+    radians was read as degrees east, the wind put on the other side of the meridian or
+    at a 57th of its place."""
+    path = geographic_time_s2(tmp_path)
+    with xr.open_dataset(tmp_path / "w.nc") as ds:
+        ds = ds.load()
+    ds["longitude"].attrs["units"] = units
+    ds["latitude"].attrs["units"] = "degrees_north"
+    ds.to_netcdf(tmp_path / "w2.nc")
+    (tmp_path / "w2.nc").replace(tmp_path / "w.nc")
+    if refused:
+        with pytest.raises(ScenarioError, match=rf"coordinate 'longitude' has units "
+                                                rf"'{units}'; expected one of"):
+            load_scenario(path)
+    else:
+        scenario = load_scenario(path)
+        (tmp_path / "plain").mkdir()
+        plain = load_scenario(geographic_time_s2(tmp_path / "plain"))
+        points = np.array([[0.0, 0.0], [50.0, -30.0]])
+        np.testing.assert_array_equal(scenario.problem.wind(points),
+                                      plain.problem.wind(points))

@@ -56,6 +56,14 @@ LENGTH_UNITS: dict[str, float] = {
     **dict.fromkeys(("m", "metre", "meter", "metres", "meters"), 1.0),
     **dict.fromkeys(("km", "kilometre", "kilometer", "kilometres", "kilometers"), 1000.0),
 }
+#: The units a longitude (latitude) coordinate may have (CF, section 4.1, and plain
+#: degrees): others (``degrees_west``, ``radians``) would be read as degrees east (north).
+LONGITUDE_UNITS: dict[str, float] = dict.fromkeys(
+    ("degrees_east", "degree_east", "degrees_e", "degree_e", "degreese", "degreee",
+     "degrees", "degree"), 1.0)
+LATITUDE_UNITS: dict[str, float] = dict.fromkeys(
+    ("degrees_north", "degree_north", "degrees_n", "degree_n", "degreesn", "degreen",
+     "degrees", "degree"), 1.0)
 METRIC_AXES = ("x", "y")
 GEOGRAPHIC_AXES = (("longitude", "latitude"), ("lon", "lat"))
 #: Most nodes per axis of a resampled geographic grid.
@@ -301,6 +309,9 @@ def _component(ds, name: str, time: str | None, key: str, var_key: str):
     if not geographic:
         x = x * _factor(var[xa].attrs, LENGTH_UNITS, var_key, "coordinate x")
         y = y * _factor(var[ya].attrs, LENGTH_UNITS, var_key, "coordinate y")
+    else:  # degrees east and north, or refused
+        _factor(var[xa].attrs, LONGITUDE_UNITS, var_key, f"coordinate {xa!r}")
+        _factor(var[ya].attrs, LATITUDE_UNITS, var_key, f"coordinate {ya!r}")
     for axis_name, axis in ((xa, x), (ya, y)):
         steps = np.diff(axis)
         if len(axis) < 2:
