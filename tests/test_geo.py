@@ -726,3 +726,34 @@ def test_a_longitude_coordinate_in_other_units_is_refused(tmp_path, units, refus
         points = np.array([[0.0, 0.0], [50.0, -30.0]])
         np.testing.assert_array_equal(scenario.problem.wind(points),
                                       plain.problem.wind(points))
+
+
+def test_a_longitude_latitude_wind_in_a_projected_scenario_is_refused_by_name(tmp_path):
+    """A projected scenario has a CRS: the error said to set one."""
+    utm = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:32632", always_xy=True)
+    x0, y0 = utm.transform(*ZURICH)
+    lon = np.linspace(ZURICH[0] - 0.05, ZURICH[0] + 0.05, 11)
+    lat = np.linspace(ZURICH[1] - 0.05, ZURICH[1] + 0.05, 11)
+    xr.Dataset({"u": (("latitude", "longitude"), np.ones((11, 11)), {"units": "m/s"}),
+                "v": (("latitude", "longitude"), np.zeros((11, 11)), {"units": "m/s"})},
+               coords={"longitude": lon, "latitude": lat}).to_netcdf(tmp_path / "w.nc")
+    (tmp_path / "s.toml").write_text(f"""
+[domain]
+crs = "EPSG:32632"
+bounds = [[{x0 - 500}, {x0 + 500}], [{y0 - 400}, {y0 + 400}]]
+[grid]
+spacing = 50.0
+radius = 120.0
+[wind]
+kind = "grid"
+file = "w.nc"
+[control]
+kind = "disk"
+speed = 12.0
+[cost]
+kind = "time"
+""")
+    with pytest.raises(ScenarioError, match=r"^wind.file: the wind grid is in longitude/"
+                                            r"latitude but the scenario's CRS 'EPSG:32632' "
+                                            r"is projected"):
+        load_scenario(tmp_path / "s.toml")

@@ -364,9 +364,14 @@ def read_grid_wind(
         source["time"] = str(np.datetime_as_string(when, unit="s")
                              if np.issubdtype(np.asarray(when).dtype, np.datetime64) else when)
     if geo_u:
-        if frame is None or not frame.geographic:
+        if frame is None:
             raise ScenarioError(f"{key}.file", "the wind grid is in longitude/latitude but the "
                                                "scenario is not geographic (set [domain] crs)")
+        if not frame.geographic:
+            raise ScenarioError(f"{key}.file", "the wind grid is in longitude/latitude but the "
+                                               f"scenario's CRS {frame.crs!r} is projected: "
+                                               "give x and y in its units, or a geographic "
+                                               "[domain] crs")
         return _resample_geographic(x, y, u, v, frame, domain, source, key)
     if frame is not None and frame.geographic:
         raise ScenarioError(f"{key}.file", "the wind grid is in metres (x, y) but the scenario "
