@@ -161,10 +161,10 @@ class GeoFrame:
             # positions are degrees from Greenwich (GeoJSON zones and mission files are
             # WGS 84 degrees): a CRS in grads or with another prime meridian would read
             # them as something else
-            units = sorted({ax.unit_name for ax in source.axis_info[:2]})
+            angle_units = sorted({ax.unit_name for ax in source.axis_info[:2]})
             meridian = source.prime_meridian
-            if units != ["degree"] or meridian is None or meridian.longitude != 0.0:
-                what = (f"axis units {units}" if units != ["degree"] else
+            if angle_units != ["degree"] or meridian is None or meridian.longitude != 0.0:
+                what = (f"axis units {angle_units}" if angle_units != ["degree"] else
                         f"the prime meridian {meridian.name if meridian else None!r}")
                 raise WindgraphError(
                     f"geographic CRS {crs!r} has {what}; windgraph's longitude/latitude are "
