@@ -513,6 +513,19 @@ def test_values_outside_the_valid_range_are_missing(tmp_path, packed):
     assert load_scenario(path).problem.wind.u.max() > 100.0
 
 
+@pytest.mark.parametrize(("attrs", "message"), [
+    ({"valid_range": "abc"}, r"has valid_range \['abc'\]; expected two numbers"),
+    ({"valid_min": "low"}, r"has valid_min \['low'\]; expected one number"),
+    ({"valid_max": np.array([1.0, 2.0])}, r"has valid_max \[1.0, 2.0\]; expected one number"),
+    ({"valid_range": np.array([1.0])}, r"has valid_range \[1.0\]; expected two numbers")])
+def test_a_valid_range_that_is_not_numbers_is_refused_by_name(tmp_path, attrs, message):
+    """A string valid_range or valid_min raised numpy's ValueError (a traceback)."""
+    ds = lonlat_dataset(u=4.0, v=-1.0)
+    ds.u.attrs.update(attrs)
+    with pytest.raises(ScenarioError, match=r"^wind\.u: variable 'u' " + message):
+        load_scenario(mission_with_wind(tmp_path, ds))
+
+
 @pytest.mark.parametrize("content,suffix", [(b"", ".nc"), (b"CDF\x01 truncated", ".nc"),
                                             (b"2-d x", ".npz")])
 def test_unreadable_wind_files_give_a_one_line_error(tmp_path, capsys, content, suffix):

@@ -245,24 +245,24 @@ def _masked(var, name: str, var_key: str):
     scale, offset = float(enc.get("scale_factor", 1.0)), float(enc.get("add_offset", 0.0))
     packed = "scale_factor" in enc or "add_offset" in enc
 
-    def unpacked(bound):
-        b = np.asarray(bound)
+    attrs = var.attrs
+
+    def unpacked(attr: str, size: int) -> NDArray[np.float64]:
+        b = np.ravel(attrs[attr])
+        if b.dtype.kind not in "iuf" or b.size != size or not np.all(np.isfinite(b)):
+            raise ScenarioError(var_key, f"variable {name!r} has {attr} {b.tolist()}; "
+                                         f"expected {'one number' if size == 1 else 'two numbers'}")
         # CF: valid_* of the packed type are packed values; of the unpacked type, unpacked
         return b * scale + offset if packed and b.dtype.kind in "iu" else b.astype(float)
 
     lo, hi = -np.inf, np.inf
-    attrs = var.attrs
     if "valid_range" in attrs:
-        r = np.ravel(unpacked(attrs["valid_range"]))
-        if r.size != 2 or not np.all(np.isfinite(r)):
-            raise ScenarioError(var_key, f"variable {name!r} has valid_range "
-                                         f"{np.ravel(attrs['valid_range']).tolist()}; "
-                                         "expected two numbers")
+        r = unpacked("valid_range", 2)
         lo, hi = float(min(r)), float(max(r))
     if "valid_min" in attrs:
-        lo = float(np.ravel(unpacked(attrs["valid_min"]))[0])
+        lo = float(unpacked("valid_min", 1)[0])
     if "valid_max" in attrs:
-        hi = float(np.ravel(unpacked(attrs["valid_max"]))[0])
+        hi = float(unpacked("valid_max", 1)[0])
     if ("source" in enc and "_FillValue" not in enc and "missing_value" not in enc
             and stored.str[1:] in NC_DEFAULT_FILL):
         fill = np.asarray(NC_DEFAULT_FILL[stored.str[1:]], dtype=stored).astype(float)
