@@ -561,3 +561,51 @@ def test_an_era5_valid_time_dimension_is_the_time_axis(tmp_path):
     path = mission_with_wind(tmp_path, ds, wind_extra='u = "u10"\nv = "v10"')
     with pytest.raises(ScenarioError, match=r"wind\.time: variable 'u10' has 2 times"):
         load_scenario(path)
+
+
+def test_a_global_file_on_0_to_360_longitudes_covers_a_domain_across_greenwich(tmp_path):
+    """Global models (GFS...) give longitudes 0 .. 360: a domain west of Greenwich, or
+    across it, was refused as not covered. The wind is the one the same data on -180 ..
+    180 gives, the cell across the file's seam (359 to 360) included."""
+    lon360 = np.arange(0.0, 360.0, 1.0)
+    lat = np.arange(40.0, 61.0, 1.0)
+    LAT, LON = np.meshgrid(lat, lon360, indexing="ij")
+    u = 5.0 * np.cos(np.deg2rad(LON)) + 0.1 * LAT
+    v = 3.0 * np.sin(np.deg2rad(LON))
+
+    def dataset(lon, order):
+        return xr.Dataset({"u": (("latitude", "longitude"), u[:, order], {"units": "m/s"}),
+                           "v": (("latitude", "longitude"), v[:, order], {"units": "m/s"})},
+                          coords={"latitude": lat, "longitude": lon})
+
+    lon180 = np.where(lon360 >= 180.0, lon360 - 360.0, lon360)
+    order = np.argsort(lon180)
+    winds = []
+    for name, ds in (("w360.nc", dataset(lon360, slice(None))),
+                     ("w180.nc", dataset(lon180[order], order))):
+        ds.to_netcdf(tmp_path / name)
+        (tmp_path / f"{name}.toml").write_text(f"""
+[domain]
+crs = "EPSG:4326"
+bounds = [[-0.6, 0.4], [51.2, 51.8]]
+[grid]
+nodes = [21, 21]
+radius = 8000.0
+[wind]
+kind = "grid"
+file = "{name}"
+[control]
+kind = "disk"
+speed = 15.0
+[cost]
+kind = "time"
+""")
+        winds.append(load_scenario(tmp_path / f"{name}.toml").problem.wind)
+    points = np.array([[0.0, 0.0], [-20000.0, 15000.0], [25000.0, -30000.0]])
+    np.testing.assert_allclose(winds[0](points), winds[1](points), rtol=0, atol=1e-12)
+    # west of Greenwich the east component is 5 cos(lon) + 0.1 lat: about 10.1 m/s
+    assert 9.5 < float(np.hypot(*winds[0](points[:1])[0])) < 11.5
+    # a file that does not go round, and does not reach the domain, is still refused
+    dataset(lon360[10:40], slice(10, 40)).to_netcdf(tmp_path / "w360.nc")
+    with pytest.raises(ScenarioError, match=r"does not cover the domain: no data at"):
+        load_scenario(tmp_path / "w360.nc.toml")

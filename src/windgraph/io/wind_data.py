@@ -393,6 +393,26 @@ def _check_over_domain(wind: GridWind, domain, key: str, frame: GeoFrame | None)
                                            "domain is interpolated from")
 
 
+def _longitudes_of(lon: NDArray[np.float64], values: NDArray[np.float64],
+                   query: NDArray[np.float64]
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The data's longitudes (nlon,) ascending, its values (nlon, nlat, 2) and the
+    longitudes ``query`` (...) of the domain (within [-180, 180]) as the data has them.
+
+    A query outside ``[lon[0], lon[-1]]`` is the same meridian 360 degrees on (a global
+    model's 0 .. 360 file, and a domain west of Greenwich); a grid that goes all the way
+    round (its last step returns to its first longitude) gets its first column again
+    after its last, so that the cell across its seam interpolates too. A query inside is
+    used as it is.
+    """
+    step = float(lon[-1] - lon[-2])
+    if abs(lon[-1] + step - (lon[0] + 360.0)) <= 1e-6 * step:  # all the way round
+        lon = np.append(lon, lon[0] + 360.0)
+        values = np.concatenate([values, values[:1]], axis=0)
+    inside = (query >= lon[0]) & (query <= lon[-1])
+    return lon, values, np.where(inside, query, lon[0] + np.mod(query - lon[0], 360.0))
+
+
 def _resample_geographic(lon, lat, u_east, v_north, frame: GeoFrame, domain, source, key):
     """Resample east/north components on a lon/lat grid onto a regular metric grid."""
     from scipy.interpolate import RegularGridInterpolator
@@ -410,7 +430,9 @@ def _resample_geographic(lon, lat, u_east, v_north, frame: GeoFrame, domain, sou
     x2 = np.linspace(b[1, 0], b[1, 1], n[1])
     nodes = np.stack(np.meshgrid(x1, x2, indexing="ij"), axis=-1)  # (n1, n2, 2)
     geo = frame.to_scenario(nodes)
-    outside = ((geo[..., 0] < lon[0]) | (geo[..., 0] > lon[-1])
+    values = np.stack([u_east, v_north], axis=-1)  # (nlon, nlat, 2)
+    lon, values, looked_up = _longitudes_of(lon, values, geo[..., 0])
+    outside = ((looked_up < lon[0]) | (looked_up > lon[-1])
                | (geo[..., 1] < lat[0]) | (geo[..., 1] > lat[-1]))
     if outside.any():
         q = geo[outside][0]
@@ -418,9 +440,9 @@ def _resample_geographic(lon, lat, u_east, v_north, frame: GeoFrame, domain, sou
                                            f"{lon[-1]:g}, latitude {lat[0]:g} to {lat[-1]:g}) "
                                            f"does not cover the domain: no data at "
                                            f"{q.tolist()}")
-    values = np.stack([u_east, v_north], axis=-1)  # (nlon, nlat, 2)
     interp = RegularGridInterpolator((lon, lat), values, method="linear")
-    en = interp(geo.reshape(-1, 2)).reshape(*geo.shape[:-1], 2)
+    en = interp(np.stack([looked_up, geo[..., 1]], axis=-1).reshape(-1, 2)).reshape(
+        *geo.shape[:-1], 2)
     bad = ~np.all(np.isfinite(en), axis=-1)
     if bad.any():
         raise ScenarioError(f"{key}.file", f"the wind interpolated at {geo[bad][0].tolist()} "
