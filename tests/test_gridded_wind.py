@@ -609,3 +609,19 @@ kind = "time"
     dataset(lon360[10:40], slice(10, 40)).to_netcdf(tmp_path / "w360.nc")
     with pytest.raises(ScenarioError, match=r"does not cover the domain: no data at"):
         load_scenario(tmp_path / "w360.nc.toml")
+
+
+def test_a_scalar_time_coordinate_is_the_files_one_time(tmp_path):
+    """A file whose one time is a scalar coordinate (no time dimension) was refused with
+    [wind] time set, as having "no time dimension"; it is a file of one time."""
+    ds = lonlat_dataset(u=4.0).assign_coords(time=np.datetime64("2026-12-15T12:00", "ns"))
+    assert "time" not in ds.u.dims
+    path = mission_with_wind(tmp_path, ds, wind_extra='time = "2026-12-15T12:30"')
+    wind = load_scenario(path).problem.wind
+    assert wind.source["time"] == "2026-12-15T12:00:00"
+    assert np.allclose(np.hypot(wind.u, wind.v), 4.0)
+    path = mission_with_wind(tmp_path, ds, wind_extra='time = "2026-12-15T14:00"')
+    with pytest.raises(ScenarioError, match=r"^wind\.time: '2026-12-15T14:00' is outside the "
+                                            r"times of 'u' \(2026-12-15T12:00:00\) by more "
+                                            r"than the window of a file of one time"):
+        load_scenario(path)

@@ -156,6 +156,9 @@ TIME_DIMS = ("time", "valid_time")
 
 def _select_time(var, time: str | None, key: str, name: str):
     tdim = next((d for d in TIME_DIMS if d in var.dims), None)
+    scalar = next((c for c in TIME_DIMS if c in var.coords and var[c].ndim == 0), None)
+    if tdim is None and scalar is not None:  # one time, as a scalar coordinate
+        var, tdim = var.expand_dims(scalar), scalar
     if tdim is None:
         if time is not None:
             raise ScenarioError(f"{key}.time", f"variable {name!r} has no time dimension")
