@@ -10,6 +10,7 @@ Tolerances, each for one quantity:
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -739,3 +740,23 @@ def test_exact_ends_that_lose_the_separation_are_planned_again_with_a_wider_marg
     result = fly(plan, dt=0.01)
     assert result.all_arrived
     assert flown_separation(result).keeps(1.499)
+
+
+@pytest.mark.parametrize("ends", ["starts", "targets"])
+def test_two_ends_nearest_one_node_are_refused_as_such(ends):
+    """Two starts (targets) 0.4 apart, on a grid of spacing 1, share their nearest node:
+    the search on nodes saw them 0 apart and could find no plan, and the error said the
+    unconstrained routes "come within 0 near (-8, 0) at t = 0"."""
+    near = [(-8.0, 0.0), (-8.0, 0.4)]
+    far = [(8.0, 0.0), (8.0, 2.0)]
+    starts, targets = (near, far) if ends == "starts" else (far, near)
+    scenario = _scenario(starts, targets, separation=0.3)
+    with pytest.raises(SeparationError, match=re.escape(
+            f"{ends}[0] [-8.0, 0.0] and {ends}[1] [-8.0, 0.4] are nearest the same grid "
+            "node [-8.0, 0.0]: the separated plan is searched on the grid's nodes, where "
+            "they would be 0 apart (they are 0.4 apart: a grid spacing below 0.282843 gives "
+            "each its own node)")):
+        plan_fleet(scenario)
+    finer = _scenario(starts, targets, separation=0.3, nodes=(81, 81), radius=0.6)
+    plan = plan_fleet(finer)
+    assert plan.separated.planned.fleet >= 0.3

@@ -563,6 +563,29 @@ def _describe_failure(ctx: _Context, failed, unconstrained: SeparationReport) ->
     return SeparationError(msg, conflicts)
 
 
+def _check_own_nodes(grid, nodes: NDArray[np.intp], points: NDArray[np.float64], name: str,
+                     coords: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None
+                     ) -> None:
+    """Raise unless each of ``points`` (M, 2) has a nearest node ``nodes`` (M,) of its own:
+    the search plans on the grid's nodes, where two UAVs on one node are 0 apart (no
+    plan could be found, and the error said they "come within 0")."""
+    _, first, inverse = np.unique(nodes, return_index=True, return_inverse=True)
+    shared = np.flatnonzero(first[inverse] != np.arange(len(nodes)))
+    if shared.size == 0:
+        return
+    b = int(shared[0])
+    a = int(first[inverse[b]])
+    shown = points if coords is None else np.asarray(coords(points))
+    node = grid.coordinates(nodes[[a]])
+    node_shown = node if coords is None else np.asarray(coords(node))
+    gap = float(np.hypot(*(points[a] - points[b])))
+    raise SeparationError(
+        f"{name}[{a}] {shown[a].tolist()} and {name}[{b}] {shown[b].tolist()} are nearest "
+        f"the same grid node {node_shown[0].tolist()}: the separated plan is searched on the "
+        f"grid's nodes, where they would be 0 apart (they are {gap:.6g} apart: a grid "
+        f"spacing below {gap / math.sqrt(2.0):.6g} gives each its own node)")
+
+
 def check_start_spacing(points: NDArray[np.float64], separation: float, name: str,
                         coords: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None
                         = None) -> None:
@@ -663,6 +686,8 @@ def deconflict(
     start_nodes = grid.nearest_node(s)
     target_nodes = grid.nearest_node(g)
     rows = roadmap.root_index(target_nodes)
+    _check_own_nodes(grid, start_nodes, s, "starts", coords)
+    _check_own_nodes(grid, target_nodes, g, "targets", coords)
     margin = 0.1 * separation if margin is None else float(margin)
     if not (np.isfinite(margin) and margin >= 0):
         raise WindgraphError(f"margin must be a finite number >= 0, got {margin!r}")
