@@ -567,3 +567,23 @@ def test_one_loop_equals_the_vectorised_reference(case):
         np.testing.assert_array_equal([getattr(f, attr) for f in one.flights], ref[name],
                                       err_msg=name)
     np.testing.assert_array_equal([f.final_position for f in one.flights], ref["final"])
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_max_time_a_multiple_of_dt_is_not_overrun_by_rounding(engine):
+    """1.11 / 0.01 is 111.00000000000001 in floating point: the ceiling of that ratio
+    flew a 112th step, past the limit, and a UAV arriving at t = 1.115 was reported as
+    arrived although max_time was 1.11."""
+    problem = Problem(Grid.from_bounds([[0.0, 10.0], [0.0, 10.0]], (11, 11)), 1.5,
+                      UniformWind((0.0, 0.0)), DiskControl(1.0), TimeCost())
+    target = np.array([[1.115, 0.0]])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(target))
+    (f,) = simulate(problem, roadmap, [[0.0, 0.0]], target, dt=0.01, max_time=1.11,
+                    engine=engine).flights
+    assert not f.arrived and f.reason == TIME_LIMIT
+    np.testing.assert_allclose(f.time, 1.11, rtol=1e-12)
+    np.testing.assert_allclose(f.final_position, [1.11, 0.0], rtol=1e-12)
+    (g,) = simulate(problem, roadmap, [[0.0, 0.0]], target, dt=0.01, max_time=1.12,
+                    engine=engine).flights
+    assert g.arrived
+    np.testing.assert_allclose(g.time, 1.115, rtol=1e-9)

@@ -142,7 +142,10 @@ def fields_bytes(n_nodes: int, n_roots: int, itemsize: int = 8) -> float:
 
 
 def flight_steps(max_time: float, dt: float, what: str = "the flight") -> int:
-    """``ceil(max_time / dt)``, refused above :data:`MAX_FLIGHT_STEPS` (naming the fix)."""
+    """``ceil(max_time / dt)``, refused above :data:`MAX_FLIGHT_STEPS` (naming the fix).
+
+    A ratio within rounding of a whole number is that number: ``1.11 / 0.01`` is
+    ``111.00000000000001``, and its ceiling would fly a step past the time limit."""
     steps = max_time / dt
     if not math.isfinite(steps) or steps > MAX_FLIGHT_STEPS:
         raise WindgraphError(
@@ -150,6 +153,9 @@ def flight_steps(max_time: float, dt: float, what: str = "the flight") -> int:
             f"more than {MAX_FLIGHT_STEPS:.0e}; raise dt or lower max_time "
             f"(scenario [simulation] dt, max_time; CLI --dt)"
         )
+    nearest = round(steps)
+    if nearest >= 1 and abs(steps - nearest) <= 1e-9 * steps:
+        return int(nearest)
     return math.ceil(steps)
 
 
