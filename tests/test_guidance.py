@@ -352,3 +352,20 @@ def test_guidance_velocity_is_the_nearest_law(roadmaps):
     b = FleetGuidance(problem, roadmap, tgt, mode="nearest")(p)
     np.testing.assert_array_equal(a.velocity, b.velocity)
     np.testing.assert_array_equal(a.status, b.status)
+
+
+def test_bad_positions_are_a_windgraph_error_naming_them():
+    """A nan position indexed the next-hop table at -2**63 (IndexError); a single point
+    of shape (2,) raised numpy's AxisError; more positions than targets an IndexError."""
+    from windgraph import DiskControl, Grid, Problem, Roadmap, TimeCost, UniformWind
+    from windgraph.errors import WindgraphError
+
+    grid = Grid.from_bounds([[0.0, 4.0], [0.0, 4.0]], (5, 5))
+    problem = Problem(grid, 1.5, UniformWind((1.0, 0.0)), DiskControl(2.0), TimeCost())
+    guide = FleetGuidance(problem, Roadmap.build(problem, [20]), [[4.0, 0.0]])
+    for bad in ([[np.nan, 0.0]], [0.0, 0.0], [[0.0, 0.0], [1.0, 1.0]], "ab"):
+        with pytest.raises(WindgraphError, match="positions"):
+            guide(bad)
+    far = guide([[np.inf, 0.0]])  # outside: a status, not an error
+    assert far.status[0] == GuidanceStatus.OUTSIDE and np.isnan(far.velocity).all()
+    np.testing.assert_allclose(guide([[0.0, 0.0]]).velocity, [[2.0, 0.0]])

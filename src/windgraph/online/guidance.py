@@ -44,12 +44,13 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import WindgraphError
 from ..model.barriers import any_segment_hits
 from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..options import GUIDANCE_MODES, GuidanceMode
-from ..validation import check_choice
+from ..validation import as_vectors, check_choice
 from .stops import StopReason
 
 
@@ -180,7 +181,12 @@ class FleetGuidance:
         ``waypoints`` (shape (M,)) is the previous command's ``waypoint`` (``"waypoint"``
         mode; ignored in ``"nearest"`` mode, and ``None`` on the first call).
         """
-        p = np.asarray(positions, dtype=float)
+        p = as_vectors(positions, "positions")
+        if p.shape != self.targets.shape:
+            raise WindgraphError(f"positions must have shape {self.targets.shape} (one per "
+                                 f"target), got {p.shape}")
+        if np.isnan(p).any():  # (an infinite position is a UAV OUTSIDE: a status)
+            raise WindgraphError("positions must be numbers, got nan")
         frac = (p - self._lower) / self._spacing
         outside = ((frac < -self._tol) | (frac > self._top + self._tol)).any(axis=1)
         k = np.clip(np.rint(frac), 0, self._top).astype(np.intp)
