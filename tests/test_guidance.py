@@ -369,3 +369,20 @@ def test_bad_positions_are_a_windgraph_error_naming_them():
     far = guide([[np.inf, 0.0]])  # outside: a status, not an error
     assert far.status[0] == GuidanceStatus.OUTSIDE and np.isnan(far.velocity).all()
     np.testing.assert_allclose(guide([[0.0, 0.0]]).velocity, [[2.0, 0.0]])
+
+
+def test_a_final_radius_that_is_not_a_positive_number_is_refused():
+    """final_radius = -1 acted as 1 (the check squares it: a UAV 3.9 from its target at 4
+    flew its final approach); a string raised a bare ValueError."""
+    from windgraph import DiskControl, Grid, Problem, Roadmap, TimeCost, UniformWind
+    from windgraph.errors import WindgraphError
+
+    grid = Grid.from_bounds([[0.0, 4.0], [0.0, 4.0]], (5, 5))
+    problem = Problem(grid, 1.5, UniformWind((1.0, 0.0)), DiskControl(2.0), TimeCost())
+    roadmap = Roadmap.build(problem, [20])
+    for bad in (-1.0, 0.0, "a", np.nan, True):
+        with pytest.raises(WindgraphError, match=r"^final_radius must be a finite number > 0"):
+            FleetGuidance(problem, roadmap, [[4.0, 0.0]], final_radius=bad)
+    guide = FleetGuidance(problem, roadmap, [[4.0, 0.0]], final_radius=0.5)
+    assert guide([[3.9, 0.0]]).status[0] == GuidanceStatus.FINAL_APPROACH
+    assert guide([[3.0, 0.0]]).status[0] != GuidanceStatus.FINAL_APPROACH

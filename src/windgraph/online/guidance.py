@@ -50,7 +50,7 @@ from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..options import GUIDANCE_MODES, GuidanceMode
-from ..validation import as_vectors, check_choice
+from ..validation import as_vectors, check_choice, positive_number
 from .stops import StopReason
 
 
@@ -115,7 +115,8 @@ class FleetGuidance:
     mode : {"waypoint", "nearest"}
         See the module docstring.
     final_radius : float, optional
-        Distance within which a UAV flies straight to its target; default the mesh size.
+        Distance within which a UAV flies straight to its target, > 0; default the mesh
+        size.
 
     Examples
     --------
@@ -145,7 +146,8 @@ class FleetGuidance:
         self.targets = np.asarray(targets, dtype=float).reshape(-1, 2)
         self.target_nodes = grid.nearest_node(self.targets)
         self._rows = roadmap.root_index(self.target_nodes)
-        self.final_radius = grid.mesh_size if final_radius is None else float(final_radius)
+        self.final_radius = (grid.mesh_size if final_radius is None
+                             else positive_number(final_radius, "final_radius"))
         self._lower = grid.lower
         self._spacing = grid.spacing
         self._n2 = grid.shape[1]
