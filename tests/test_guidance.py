@@ -386,3 +386,23 @@ def test_a_final_radius_that_is_not_a_positive_number_is_refused():
     guide = FleetGuidance(problem, roadmap, [[4.0, 0.0]], final_radius=0.5)
     assert guide([[3.9, 0.0]]).status[0] == GuidanceStatus.FINAL_APPROACH
     assert guide([[3.0, 0.0]]).status[0] != GuidanceStatus.FINAL_APPROACH
+
+
+def test_a_uav_on_its_target_holds_there_where_the_control_can():
+    """On its target a UAV has no leg to fly: eq. 10 of a zero-length leg has no finite
+    solution, and the command was NO_CONTROL ("wind too strong") with a nan velocity in
+    a wind of 1 against an airspeed of 2. It holds, u = -w; where the wind is stronger
+    than the UAV (3 against 2) it cannot, and NO_CONTROL stands."""
+    from windgraph import DiskControl, Grid, Problem, Roadmap, TimeCost, UniformWind
+
+    grid = Grid.from_bounds([[0.0, 4.0], [0.0, 4.0]], (5, 5))
+    for wind, status in ((1.0, GuidanceStatus.FINAL_APPROACH), (3.0, GuidanceStatus.NO_CONTROL)):
+        problem = Problem(grid, 1.5, UniformWind((wind, 0.5)), DiskControl(2.0), TimeCost())
+        guide = FleetGuidance(problem, Roadmap.build(problem, [20]), [[4.0, 0.0]] * 2)
+        command = guide(np.array([[4.0, 0.0], [3.5, 0.0]]))
+        assert command.status[0] == status
+        if status is GuidanceStatus.FINAL_APPROACH:
+            np.testing.assert_array_equal(command.velocity[0], [-wind, -0.5])
+        else:
+            assert np.isnan(command.velocity[0]).all()
+        assert command.status[1] == GuidanceStatus.FINAL_APPROACH  # 0.5 away: flies on

@@ -218,9 +218,15 @@ class FleetGuidance:
                              self.problem.cost, mid)
         status = final.astype(np.int8)  # EN_ROUTE = 0, FINAL_APPROACH = 1
         status[~np.isfinite(sol.cost)] = _NO_CONTROL
+        u = sol.control
+        on_target = final & np.all(gap == 0.0, axis=1)
+        if on_target.any():  # no leg to fly: hold there (u = -w) where the control can
+            hold = -np.asarray(self.problem.wind(p[on_target]), dtype=float)
+            can = np.asarray(self.problem.control.contains(hold), dtype=bool)
+            u[on_target] = np.where(can[:, None], hold, np.nan)
+            status[on_target] = np.where(can, int(GuidanceStatus.FINAL_APPROACH), _NO_CONTROL)
         status[lost] = _UNREACHABLE
         status[outside] = _OUTSIDE
-        u = sol.control
         u[status >= _UNREACHABLE] = np.nan
         waypoint = np.where(final, -1, hop).astype(np.intp)
         return GuidanceCommand(u, aim, waypoint, node, status)
