@@ -163,16 +163,12 @@ def node_numbers(nodes: ArrayLike, n_nodes: int, name: str) -> NDArray[np.intp]:
         if not whole:
             raise WindgraphError(f"{name} must be integer node numbers, got "
                                  f"{i.ravel()[:4].tolist()} (positions? use grid.nearest_node)")
-        outside = (i < 0) | (i >= n_nodes)  # before the cast, which would wrap 1e30
-        if np.any(outside):
-            raise WindgraphError(f"{name} must be node numbers in [0, {n_nodes}), got "
-                                 f"{i[outside].flat[0]:g}")
-    i = i.astype(np.intp)
-    bad = (i < 0) | (i >= n_nodes)
-    if np.any(bad):
-        raise WindgraphError(
-            f"{name} must be node numbers in [0, {n_nodes}), got {int(i[bad].flat[0])}")
-    return i
+    outside = (i < 0) | (i >= n_nodes)  # before the cast, which would wrap 1e30 or 2**64-1
+    if np.any(outside):
+        v = i[outside].flat[0]
+        raise WindgraphError(f"{name} must be node numbers in [0, {n_nodes}), got "
+                             f"{int(v) if np.issubdtype(i.dtype, np.integer) else f'{v:g}'}")
+    return i.astype(np.intp)
 
 
 def cpu_count() -> int:
