@@ -80,27 +80,6 @@ def _worst_scale(projection: Any, lonlat: NDArray[np.float64]) -> tuple[float, i
     return float(k[worst]), int(worst[1])
 
 
-class _Chain:
-    """Two pyproj ``Transformer`` s one after the other (a scenario CRS on another datum
-    than WGS 84: to WGS 84 longitude/latitude, then into the frame), with the two methods
-    :class:`GeoFrame` uses."""
-
-    def __init__(self, first: Any, second: Any) -> None:
-        self.first, self.second = first, second
-
-    def transform(self, a, b):
-        return self.second.transform(*self.first.transform(a, b))
-
-    def transform_bounds(self, x0, y0, x1, y1, densify_pts: int = 21):
-        t = np.linspace(0.0, 1.0, densify_pts + 2)
-        xs = np.concatenate([x0 + t * (x1 - x0), np.full_like(t, x1),
-                             x1 - t * (x1 - x0), np.full_like(t, x0)])
-        ys = np.concatenate([np.full_like(t, y0), y0 + t * (y1 - y0),
-                             np.full_like(t, y1), y1 - t * (y1 - y0)])
-        a, b = self.transform(xs, ys)
-        return float(np.min(a)), float(np.min(b)), float(np.max(a)), float(np.max(b))
-
-
 def _is_wgs84(source: Any) -> bool:
     """Whether the geographic CRS ``source`` is on the WGS 84 datum (its ensemble)."""
     datum = source.datum
@@ -170,31 +149,28 @@ class GeoFrame:
                     f"geographic CRS {crs!r} has {what}; windgraph's longitude/latitude are "
                     "degrees from Greenwich (use EPSG:4326 or the CRS's degree variant)")
             lon0, lat0 = float(b[0].mean()), float(b[1].mean())
-            to_wgs84 = from_wgs84 = None
-            if not _is_wgs84(source):  # another datum (ED50, NAD27...): shift to WGS 84
+            datum, aoi, to_wgs84, from_wgs84 = "+ellps=WGS84", None, None, None
+            if not _is_wgs84(source):  # another datum (ED50, NAD27...): the frame is on
+                # WGS 84's (GeoJSON zones and missions are WGS 84), and PROJ shifts between
+                # them; with +ellps=WGS84 alone it takes the frame's datum as unknown and
+                # shifts nothing (zones ~110 m off in ED50)
                 aoi = pyproj.aoi.AreaOfInterest(float(b[0].min()), float(b[1].min()),
                                                 float(b[0].max()), float(b[1].max()))
-                to_wgs84 = pyproj.Transformer.from_crs(source, "EPSG:4326", always_xy=True,
-                                                       area_of_interest=aoi)
-                from_wgs84 = pyproj.Transformer.from_crs("EPSG:4326", source, always_xy=True,
-                                                         area_of_interest=aoi)
-                lon0, lat0 = (float(c) for c in to_wgs84.transform(lon0, lat0))
+                lon0, lat0 = (float(c) for c in pyproj.Transformer.from_crs(
+                    source, "EPSG:4326", always_xy=True, area_of_interest=aoi
+                ).transform(lon0, lat0))
+                datum = "+datum=WGS84"
             proj = (f"+proj=aeqd +lat_0={lat0:.10g} +lon_0={lon0:.10g} +x_0=0 +y_0=0 "
-                    "+ellps=WGS84 +units=m +no_defs")
+                    f"{datum} +units=m +no_defs")
             target = pyproj.CRS.from_proj4(proj)
-            if to_wgs84 is None:
-                fwd = pyproj.Transformer.from_crs(source, target, always_xy=True)
-                inv = pyproj.Transformer.from_crs(target, source, always_xy=True)
-                frame = cls(crs, proj, True, (lon0, lat0), fwd, inv)
-            else:
-                # the frame is on WGS 84: through WGS 84 lon/lat, its datum shift applied
-                # (PROJ alone treats +ellps=WGS84 as an unknown datum and shifts nothing)
-                wgs_to_frame = pyproj.Transformer.from_crs("EPSG:4326", target,
-                                                           always_xy=True)
-                frame_to_wgs = pyproj.Transformer.from_crs(target, "EPSG:4326",
-                                                           always_xy=True)
-                frame = cls(crs, proj, True, (lon0, lat0), _Chain(to_wgs84, wgs_to_frame),
-                            _Chain(frame_to_wgs, from_wgs84), frame_to_wgs, wgs_to_frame)
+            fwd = pyproj.Transformer.from_crs(source, target, always_xy=True,
+                                              area_of_interest=aoi)
+            inv = pyproj.Transformer.from_crs(target, source, always_xy=True,
+                                              area_of_interest=aoi)
+            if aoi is not None:
+                to_wgs84 = pyproj.Transformer.from_crs(target, "EPSG:4326", always_xy=True)
+                from_wgs84 = pyproj.Transformer.from_crs("EPSG:4326", target, always_xy=True)
+            frame = cls(crs, proj, True, (lon0, lat0), fwd, inv, to_wgs84, from_wgs84)
             # the grid covers the projected bounding box: its corners are the farthest
             lonlat = np.concatenate([_outline(b), frame.to_scenario(_outline(
                 frame.metric_bounds(b)))])
