@@ -14,10 +14,15 @@ every time, as a user pays them):
 
 With ``--baseline SRC`` the same workloads run with ``PYTHONPATH=SRC`` too (another
 checkout's ``src``), interleaved run by run with this checkout's so that both see the
-same machine load, and the speed-ups are reported. Times are the median and the minimum
-of ``--repeat`` runs, in seconds: wall time, and the CPU time (user + system) of the
-process, which a loaded machine disturbs less, with bytecode caches (written by a warm-up run into a
-temporary directory, not into the checkouts). No test asserts a time.
+same machine load, and the speed-ups are reported: the ratio of the medians, and the
+median of the run-by-run ratios (``speedup_paired_median``: each baseline run against
+the current run beside it, which cancels the drift of a shared machine's speed over the
+minutes a record takes). Times are the median and the minimum of ``--repeat`` runs, in
+seconds (every run's in ``walls_s``): wall time, and the CPU time (user + system) of the
+process and its workers (a command builds its graph in a forked worker while it imports
+scipy, ``windgraph.offline.background``: its CPU time exceeds its wall time), with
+bytecode caches (written by a warm-up run into a temporary directory, not into the
+checkouts). No test asserts a time.
 """
 
 from __future__ import annotations
@@ -105,7 +110,8 @@ def measure(sources: dict[str, Path], repeat: int, scenario: Path = SCENARIO) ->
     out: dict = {}
     for name in sources:
         record = {w: {**_summary(v), "cpu_median_s": round(statistics.median(cpus[name][w]), 4),
-                      "cpu_min_s": round(min(cpus[name][w]), 4)}
+                      "cpu_min_s": round(min(cpus[name][w]), 4),
+                      "walls_s": [round(t, 4) for t in v]}
                   for w, v in walls[name].items()}
         record["import"] = {"median_us": int(statistics.median(imports[name])),
                             "min_us": min(imports[name])}
@@ -129,6 +135,14 @@ def record(baseline: Path | None, repeat: int, scenario: Path = SCENARIO) -> dic
         result["speedup_cpu_median"] = {
             w: round(result["baseline"][w]["cpu_median_s"] / result["current"][w]["cpu_median_s"],
                      2)
+            for w in ("help", "costs")
+        }
+        # run by run: each baseline run against the current run next to it, which cancels
+        # the drift of a shared machine's speed over the minutes a record takes
+        result["speedup_paired_median"] = {
+            w: round(statistics.median(b / c for b, c in zip(
+                result["baseline"][w]["walls_s"], result["current"][w]["walls_s"],
+                strict=True)), 2)
             for w in ("help", "costs")
         }
         result["speedup_import"] = round(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import shapely
@@ -250,3 +252,99 @@ def test_problem_rejects_a_radius_that_splits_the_graph_into_lines():
                        match=r"spacing 5 along x1.*at least the largest spacing, 5"):
         Problem(grid, 4.5, UniformWind((0.0, 0.0)), DiskControl(1.0), TimeCost())
     assert Problem(grid, 5.0, UniformWind((0.0, 0.0)), DiskControl(1.0), TimeCost()).radius == 5
+
+
+# --- the graph built by a forked worker (windgraph.offline.background) -------------------
+def _same_graph(a, b) -> None:
+    """Two graphs identical to the bit: CSR arrays, counts, orientation."""
+    assert a.orientation == b.orientation
+    assert (a.n_candidates, a.n_blocked, a.n_infeasible) == (
+        b.n_candidates, b.n_blocked, b.n_infeasible)
+    for name in ("data", "indices", "indptr"):
+        x, y = getattr(a.matrix, name), getattr(b.matrix, name)
+        assert x.dtype == y.dtype and np.array_equal(x, y), name
+
+
+@pytest.fixture
+def forking(monkeypatch):
+    """Let workers fork from the test process (which runs BLAS threads, that the command
+    line does not: see windgraph.cli._one_blas_thread), where fork is available."""
+    from windgraph import forking as forking_module
+    from windgraph.offline import background
+
+    if not forking_module.processes_available():
+        pytest.skip("no fork here (Linux only)")
+    monkeypatch.setattr(background, "fork_here", lambda: True)
+    return background
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_background_graph_is_build_graph_to_the_bit(forking, seed):
+    # random problems: barriers, infeasible edges (winds up to 6 against controls from
+    # 1.5), both orientations and float types
+    problem = random_problem(np.random.default_rng(seed))
+    orientation = ("forward", "reverse")[seed % 2]
+    dtype = (np.float64, np.float32)[seed // 3]
+    pending = forking.BackgroundGraph.start(problem, orientation=orientation, dtype=dtype)
+    assert pending is not None
+    with pending:
+        graph = pending.result()
+    _same_graph(graph, build_graph(problem, orientation=orientation, dtype=dtype))
+    assert graph.belongs_to(problem) and graph.seconds > 0
+
+
+def test_background_graph_of_the_paper_with_its_barrier(forking):
+    problem = load_scenario(EXAMPLES / "time_s4.toml").problem
+    with forking.BackgroundGraph.start(problem) as pending:
+        graph = pending.result()
+    expected = build_graph(problem, orientation="reverse")
+    assert expected.n_blocked > 0  # the wedge cuts edges
+    _same_graph(graph, expected)
+
+
+def test_background_graph_built_here_when_the_worker_fails(forking, monkeypatch):
+    problem = random_problem(np.random.default_rng(3))
+
+    def fails(*args):
+        raise MemoryError("the worker ran out of memory")
+
+    monkeypatch.setattr(forking, "_work", fails)  # the forked worker raises, exits 1
+    with forking.BackgroundGraph.start(problem) as pending:
+        graph = pending.result()
+    _same_graph(graph, build_graph(problem, orientation="reverse"))
+
+
+def test_background_graph_cancelled_leaves_no_worker(forking, monkeypatch):
+    import time
+
+    monkeypatch.setattr(forking, "_work", lambda *args: time.sleep(60))
+    pending = forking.BackgroundGraph.start(random_problem(np.random.default_rng(1)))
+    pid = pending._pid
+    with pending:
+        pass  # left without result(): the worker is killed and reaped
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)
+    with pytest.raises(WindgraphError, match="collected or cancelled"):
+        pending.result()
+
+
+def test_background_graph_checks_its_arguments_before_forking(forking, monkeypatch):
+    from windgraph.errors import MemoryLimitError
+
+    def no_fork(work):
+        raise AssertionError("forked")
+
+    monkeypatch.setattr(forking, "fork_worker", no_fork)
+    problem = random_problem(np.random.default_rng(2))
+    with pytest.raises(WindgraphError, match="orientation must be"):
+        forking.BackgroundGraph.start(problem, orientation="sideways")
+    paper = load_scenario(EXAMPLES / "time_s1.toml").problem  # 3.1 million edges
+    with pytest.raises(MemoryLimitError, match="memory limit"):
+        forking.BackgroundGraph.start(paper, memory_limit=2**22)
+
+
+def test_no_background_graph_where_workers_cannot_fork(monkeypatch):
+    from windgraph.offline import background
+
+    monkeypatch.setattr(background, "fork_here", lambda: False)
+    assert background.BackgroundGraph.start(random_problem(np.random.default_rng(0))) is None

@@ -7,6 +7,7 @@ against every other on random scenarios; shortest paths re-summed to ``D``.
 
 from __future__ import annotations
 
+import os
 import warnings
 from fractions import Fraction as F
 from itertools import pairwise, product
@@ -368,3 +369,72 @@ def test_unknown_method():
         shortest_path_fields(rev, None, "bellman-ford")  # type: ignore[arg-type]
     with pytest.raises(WindgraphError, match="method"):
         Roadmap.build(problem, None, method="astar")  # type: ignore[arg-type]
+
+
+# --- searches in forked workers (windgraph.fields.forked) ----------------
+@pytest.fixture
+def forking(monkeypatch):
+    """Let workers fork from the test process (which runs BLAS threads, that the command
+    line does not), where fork is available."""
+    from windgraph import forking as forking_module
+    from windgraph.fields import forked
+
+    if not forking_module.processes_available():
+        pytest.skip("no fork here (Linux only)")
+    monkeypatch.setattr(forked, "fork_here", lambda: True)
+    return forked
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_forked_fields_are_the_serial_ones_to_the_bit(forking, seed, dtype):
+    rng = np.random.default_rng(seed)
+    problem = random_problem(rng)
+    reverse = build_graph(problem, orientation="reverse").matrix
+    n = problem.grid.n_nodes
+    roots = rng.choice(n, size=min(n, 5), replace=False)
+    expected = dijkstra_fields(reverse, roots, dtype=dtype)
+    got = forking.forked_fields(reverse, roots, workers=3, dtype=dtype)
+    assert got is not None
+    for a, b in zip(got, expected, strict=True):
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(a, b)
+
+
+def test_forked_fields_search_here_what_a_worker_did_not(forking, monkeypatch):
+    problem = random_problem(np.random.default_rng(7))
+    reverse = build_graph(problem, orientation="reverse").matrix
+    roots = np.arange(min(6, problem.grid.n_nodes))
+    expected = dijkstra_fields(reverse, roots)
+    fork = forking.fork_worker
+    calls = []
+
+    def first_fails(work):  # the first worker exits 1 before searching; none forks later
+        calls.append(work)
+        return fork(lambda: os._exit(1)) if len(calls) == 1 else None
+
+    monkeypatch.setattr(forking, "fork_worker", first_fails)
+    got = forking.forked_fields(reverse, roots, workers=3)
+    assert len(calls) == 2
+    for a, b in zip(got, expected, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_roadmap_searches_few_roots_in_workers_where_they_fork(monkeypatch):
+    from windgraph.fields import forked
+    from windgraph.offline import roadmap as roadmap_module
+    from windgraph.validation import cpu_count
+
+    problem = random_problem(np.random.default_rng(5))
+    roots = [0, problem.grid.n_nodes - 1]
+    monkeypatch.setattr(roadmap_module, "fork_here", lambda: False)
+    assert Roadmap.build(problem, roots).info["workers"] == 1
+    used = []
+    monkeypatch.setattr(roadmap_module, "fork_here", lambda: True)
+    monkeypatch.setattr(forked, "forked_fields",
+                        lambda *a, **k: used.append(k["workers"]))  # None: searched here
+    built = Roadmap.build(problem, roots)
+    assert built.info["workers"] == cpu_count()
+    assert used == ([min(2, cpu_count())] if cpu_count() > 1 else [])
+    np.testing.assert_array_equal(built.cost_to_go, Roadmap.build(problem, roots,
+                                                                  workers=1).cost_to_go)

@@ -37,3 +37,77 @@ def test_costs_loads_no_optimiser_plotting_or_compiled_code():
               "windgraph.refine", "windgraph._compiled.kernels")
     assert not [m for m in loaded if m.startswith(unused)]
     assert "scipy.sparse.csgraph" in loaded  # what it does use
+
+
+def _env(**extra: str) -> dict[str, str]:
+    """This environment without the variables that choose BLAS threads, plus ``extra``."""
+    import os
+
+    from windgraph.cli import BLAS_THREAD_VARIABLES
+
+    env = {k: v for k, v in os.environ.items() if k not in BLAS_THREAD_VARIABLES}
+    return {**env, **extra}
+
+
+BLAS_PROBE = """
+import os
+from windgraph.cli import _one_blas_thread
+_one_blas_thread()
+print(os.environ.get("OPENBLAS_NUM_THREADS"))
+"""
+
+
+def test_cli_runs_blas_on_one_thread_unless_the_user_chose():
+    def chosen(**extra: str) -> str:
+        done = subprocess.run([sys.executable, "-c", BLAS_PROBE], env=_env(**extra),
+                              capture_output=True, text=True, check=True, timeout=120)
+        return done.stdout.strip()
+
+    assert chosen() == "1"
+    assert chosen(OMP_NUM_THREADS="3") == "None"  # the user's choice is kept
+    assert chosen(OPENBLAS_NUM_THREADS="4") == "4"
+
+
+FORK_PROBE = """
+import sys
+from windgraph.cli import _one_blas_thread, _graph_while_loading
+_one_blas_thread()
+from windgraph import build_graph, load_scenario
+scenario = load_scenario(sys.argv[1])
+graph = _graph_while_loading(scenario, 2**33)
+if graph is None:
+    print("built here")
+else:
+    expected = build_graph(scenario.problem, orientation="reverse").matrix
+    same = all((getattr(graph.matrix, a) == getattr(expected, a)).all()
+               for a in ("data", "indices", "indptr"))
+    print("forked", same)
+"""
+
+
+def test_cli_builds_the_graph_in_a_worker_while_it_imports_scipy():
+    import platform
+
+    def probe(**extra: str) -> str:
+        done = subprocess.run([sys.executable, "-c", FORK_PROBE,
+                               str(EXAMPLES / "time_s4.toml")], env=_env(**extra),
+                              capture_output=True, text=True, check=True, timeout=300)
+        return done.stdout.strip()
+
+    # a process with BLAS threads does not fork (they may hold locks), and builds here
+    assert probe(OPENBLAS_NUM_THREADS="2") == "built here"
+    assert probe() == ("forked True" if platform.system() == "Linux" else "built here")
+
+
+def test_cli_outputs_are_the_same_with_and_without_workers():
+    # forked graph build and searches (the default), against neither (BLAS threads)
+    for command in ("costs", "plan", "simulate"):
+        outputs = []
+        for extra in ({}, {"OPENBLAS_NUM_THREADS": "2"}):
+            done = subprocess.run([sys.executable, "-m", "windgraph.cli", command,
+                                   str(EXAMPLES / "fuel_s4.toml"), "--json"],
+                                  env=_env(**extra), capture_output=True, text=True,
+                                  check=True, timeout=300)
+            outputs.append(done.stdout)
+        assert outputs[0] == outputs[1], command
+        assert json.loads(outputs[0])  # a record, not an empty output

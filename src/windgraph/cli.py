@@ -41,6 +41,7 @@ from .options import SHORTEST_PATH_METHODS as METHODS
 
 if TYPE_CHECKING:  # pragma: no cover
     from .io.scenario import Scenario
+    from .offline.graph import Graph
     from .planner import FleetPlan
 
 # Each command imports what it needs when it runs (numpy, scipy, shapely, the planner):
@@ -202,6 +203,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) -> FleetPlan:
+    graph = None
+    if args.method != "implicit" and (args.roadmap is None
+                                      or not os.path.lexists(args.roadmap)):
+        graph = _graph_while_loading(scenario, int(args.memory_limit * 2**30))
     from .planner import plan_fleet, scenario_roadmap
 
     def notify(msg: str) -> None:
@@ -209,11 +214,34 @@ def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) ->
 
     roadmap = scenario_roadmap(scenario, method=args.method,
                                memory_limit=int(args.memory_limit * 2**30),
-                               path=args.roadmap, notify=notify)
+                               path=args.roadmap, notify=notify, graph=graph)
     return plan_fleet(scenario, roadmap=roadmap, assign_targets=assign_targets,
                       memory_limit=int(args.memory_limit * 2**30),
                       assignment=getattr(args, "assignment", None),
                       refine=getattr(args, "refine", False))
+
+
+def _graph_while_loading(scenario: Scenario, memory_limit: int) -> Graph | None:
+    """The scenario's graph, built by a forked worker while this process imports scipy's
+    shortest paths (:mod:`windgraph.offline.background`: the two take about as long, and
+    a fresh process pays both); ``None`` where no worker can fork, or scipy is loaded
+    already (the caller then builds the graph)."""
+    if "scipy.sparse.csgraph" in sys.modules:
+        return None
+    from .offline.background import BackgroundGraph
+
+    try:
+        pending = BackgroundGraph.start(scenario.problem, memory_limit=memory_limit)
+    except WindgraphError:  # the build in the caller says why, as it always has
+        return None
+    if pending is None:
+        return None
+    with pending:
+        import scipy.sparse.csgraph  # noqa: F401 - meanwhile: what the shortest paths
+
+        from . import planner  # noqa: F401 - and the planner need
+
+        return pending.result()
 
 
 def _fmt(x: float, width: int = 10) -> str:
@@ -591,7 +619,26 @@ def _terminate_by_exception() -> Any:
         return None
 
 
+#: Environment variables that choose OpenBLAS's threads (the user's choice is kept).
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def _one_blas_thread() -> None:
+    """Run OpenBLAS on one thread in this process, unless the user chose otherwise or
+    numpy is loaded already (set before numpy loads it).
+
+    windgraph's BLAS work is small (products with an inner dimension of 2, IPOPT's
+    linear solves on a few hundred unknowns, which the refinement runs on one thread
+    anyway), while OpenBLAS's idle threads spin after it: on two cores that cost a
+    ``windgraph costs`` 0.25 s of CPU time, 35 ms of it wall time. A process with no
+    other thread can also fork its graph build (:func:`_graph_while_loading`)."""
+    if "numpy" not in sys.modules and not any(name in os.environ
+                                              for name in BLAS_THREAD_VARIABLES):
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    _one_blas_thread()
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = _terminate_by_exception()

@@ -29,6 +29,7 @@ from .errors import AssignmentError, WindgraphError
 from .fields.shortest_paths import DEFAULT_MEMORY_LIMIT, Method
 from .io.scenario import Scenario
 from .model.problem import AssignmentMethod
+from .offline.graph import Graph
 from .offline.roadmap import Roadmap
 from .online.assignment import Assignment, assign
 from .options import DeconflictMethod
@@ -187,12 +188,14 @@ def scenario_roadmap(
     memory_limit: int = DEFAULT_MEMORY_LIMIT,
     path: str | os.PathLike | None = None,
     notify: Callable[[str], None] | None = None,
+    graph: Graph | None = None,
 ) -> Roadmap:
     """The roadmap of a scenario's targets, reusing the file at ``path`` when it matches.
 
     With ``path``: a roadmap saved there for the same problem whose roots include every
     target node is loaded; otherwise a new one is built and saved there (atomically),
-    and ``notify`` (if given) is told why.
+    and ``notify`` (if given) is told why. ``graph``: the scenario problem's graph, when
+    already built (as for :meth:`Roadmap.build`).
     """
     check_type(scenario, Scenario, "scenario")
     problem = scenario.problem
@@ -211,7 +214,8 @@ def scenario_roadmap(
         except WindgraphError as exc:  # a mismatch, or a damaged windgraph roadmap
             if notify:
                 notify(f"not reusing roadmap {os.fspath(path)!r} ({exc}); rebuilding it")
-    roadmap = Roadmap.build(problem, roots, method=method, memory_limit=memory_limit)
+    roadmap = Roadmap.build(problem, roots, method=method, memory_limit=memory_limit,
+                            graph=graph)
     if path is not None:
         roadmap.save(path)
     return roadmap

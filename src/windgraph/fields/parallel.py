@@ -12,6 +12,8 @@ graph. Two backends share it between workers without copying it per target:
     every worker maps them; each task is a chunk of targets whose rows come back as
     ``dtype`` costs and int32 next hops.
 
+For a few targets, :mod:`windgraph.fields.forked` is the lighter form of the second.
+
 Both give the same costs as :func:`windgraph.fields.shortest_paths.dijkstra_fields` (bit for
 bit in float64: the same sums along the same paths; next hops may differ between
 equal-cost paths). Results are written into ``out`` arrays, which may be memory-mapped

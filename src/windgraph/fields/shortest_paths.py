@@ -37,15 +37,15 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.sparse.csgraph import dijkstra, floyd_warshall
 
 from ..errors import MemoryLimitError, WindgraphError
 from ..options import DEFAULT_MEMORY_LIMIT, SHORTEST_PATH_METHODS, ShortestPathMethod
-from ..validation import check_choice
+from ..validation import check_choice, worker_count
 
 if TYPE_CHECKING:
+    import scipy.sparse as sp
+
     from .parallel import Backend
 
 Method = ShortestPathMethod
@@ -76,6 +76,13 @@ SCIPY_CHUNK_FRACTION = 8
 def scipy_chunk(n_targets: int) -> int:
     """Targets per scipy Dijkstra call of :func:`dijkstra_fields` (float32 fields)."""
     return max(1, -(-n_targets // SCIPY_CHUNK_FRACTION))
+
+
+#: Below this many roots, a search on several cores runs in forked workers
+#: (:func:`~windgraph.fields.forked.forked_fields`) where they can fork, not in a pool
+#: (numba's threads cost its import, 0.3 s; a process pool its start-up and a copy of
+#: the graph); and ``Roadmap.build(workers=None)`` searches here where they cannot.
+PARALLEL_MIN_ROOTS = 32
 
 
 def _check_memory(needed: int, limit: int, what: str) -> None:
@@ -136,7 +143,17 @@ def dijkstra_fields(
                       f"cost-to-go fields for {len(targets)} targets")
     if len(targets) == 0:
         return np.zeros((0, n), dtype=dtype), np.zeros((0, n), dtype=np.int32)
+    if workers != 1 and progress is None and out is None and len(targets) < (
+            PARALLEL_MIN_ROOTS):
+        from .forked import forked_fields
+
+        forked = forked_fields(reverse, targets, workers=worker_count(workers, len(targets)),
+                               dtype=dtype)
+        if forked is not None:
+            return forked
     if workers == 1 and progress is None and out is None:
+        from scipy.sparse.csgraph import dijkstra
+
         if np.dtype(dtype) == np.float64:  # scipy's own arrays are the result
             dist, pred = dijkstra(reverse, directed=True, indices=targets,
                                   return_predecessors=True)
@@ -178,6 +195,8 @@ def floyd_warshall_fields(
     """
     n = reverse.shape[0]
     _check_memory(floyd_warshall_memory(n), memory_limit, f"Floyd-Warshall on {n} nodes")
+    from scipy.sparse.csgraph import floyd_warshall
+
     dist, pred = floyd_warshall(reverse, directed=True, return_predecessors=True)
     return dist, _to_next_hop(pred, np.arange(n))
 

@@ -34,13 +34,12 @@ of one block (``block_edges``).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Literal, cast
+from typing import TYPE_CHECKING, Literal, cast
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..errors import WindgraphError
@@ -51,6 +50,9 @@ from ..model.problem import Problem
 from ..options import DEFAULT_MEMORY_LIMIT
 from ..resources import check_memory, check_memory_limit, graph_build_bytes
 from ..validation import check_count, check_float_dtype, check_type
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 Orientation = Literal["forward", "reverse"]
 
@@ -80,6 +82,8 @@ class Graph:
         Pairs dropped because no admissible control flies them (wind too strong).
     problem : Problem or None
         The problem it was built for (:meth:`belongs_to` compares it).
+    seconds : float
+        Wall time its build took.
     """
 
     matrix: sp.csr_array
@@ -88,6 +92,7 @@ class Graph:
     n_blocked: int
     n_infeasible: int
     problem: Problem | None = field(default=None, repr=False)
+    seconds: float = field(default=0.0, repr=False, compare=False)
 
     @property
     def n_nodes(self) -> int:
@@ -170,6 +175,20 @@ def build_graph(
     >>> float(graph.matrix[0, 5]), float(graph.matrix[5, 0])  # with and against the wind
     (0.3333333333333333, 1.0)
     """
+    t0 = time.perf_counter()
+    dtype, block_edges, threads = _checked(problem, orientation, dtype, block_edges, threads,
+                                           memory_limit)
+    sizes = _Sizes.of(problem)
+    data, indices, indptr, counts = _fill(problem, orientation, dtype, block_edges, threads,
+                                          sizes)
+    return _assemble(problem, orientation, data, indices, indptr, sizes, counts,
+                          time.perf_counter() - t0)
+
+
+def _checked(problem: Problem, orientation: str, dtype: type, block_edges: int,
+             threads: int | None, memory_limit: int) -> tuple[type, int, int | None]:
+    """:func:`build_graph`'s arguments checked (dtype, block_edges, threads), and its
+    memory estimate against ``memory_limit``."""
     check_type(problem, Problem, "problem")
     if orientation not in ("forward", "reverse"):
         raise WindgraphError(f"orientation must be 'forward' or 'reverse', got {orientation!r}")
@@ -186,37 +205,71 @@ def build_graph(
         "use method='implicit' (CLI: --method implicit; no stored graph), fewer nodes or a "
         "smaller radius")
     problem.require_finite_wind()
+    return dtype, block_edges, threads
+
+
+@dataclass(frozen=True)
+class _Sizes:
+    """The CSR arrays' sizes, known before the build: ``n_candidates`` (ordered node
+    pairs within the radius: the most edges there can be) and the column index type."""
+
+    n_candidates: int
+    index_dtype: type
+
+    @classmethod
+    def of(cls, problem: Problem) -> _Sizes:
+        n_candidates = n_candidate_pairs(problem)
+        small = max(n_candidates, problem.grid.n_nodes) < np.iinfo(np.int32).max
+        return cls(n_candidates, np.int32 if small else np.int64)
+
+
+@dataclass(frozen=True)
+class _Counts:
+    nnz: int
+    n_blocked: int
+    n_infeasible: int
+
+
+def _fill(problem: Problem, orientation: str, dtype: type, block_edges: int,
+          threads: int | None, sizes: _Sizes,
+          out: tuple[NDArray, NDArray, NDArray] | None = None
+          ) -> tuple[NDArray, NDArray, NDArray, _Counts]:
+    """The CSR arrays ``(data, indices, indptr)`` of the graph and its counts.
+
+    ``out``: arrays to write them into (``data`` and ``indices`` of ``n_candidates``
+    entries, of which the first ``nnz`` are written, and ``indptr`` of ``N + 1``); by
+    default they are allocated, and the first two shrunk to ``nnz``.
+    """
+    grid = problem.grid
     n1, n2 = grid.shape
     offsets = grid.stencil(problem.radius)  # (K, 2), symmetric, sorted
     n_off = len(offsets)
     sign = 1.0 if orientation == "forward" else -1.0
     flat_offsets = (offsets[:, 0] * n2 + offsets[:, 1]).astype(np.int64)
-    # candidate pairs per offset: every tail whose neighbour lies in the grid
-    per_offset = (n1 - np.abs(offsets[:, 0])) * (n2 - np.abs(offsets[:, 1]))
-    n_candidates = int(per_offset.sum())
-    index_dtype = np.int32 if max(n_candidates, grid.n_nodes) < np.iinfo(np.int32).max else (
-        np.int64
-    )
-
+    n_candidates, index_dtype = sizes.n_candidates, sizes.index_dtype
     rows_per_block = max(1, block_edges // max(1, n2 * n_off))
     blocks = [(a, min(n1, a + rows_per_block)) for a in range(0, n1, rows_per_block)]
     plan = _Plan.create(problem, offsets, sign)
 
     indptr = np.zeros(grid.n_nodes + 1, dtype=np.int64)
-    col_base = flat_offsets.astype(index_dtype)
+    col_base: NDArray[np.signedinteger] = flat_offsets.astype(index_dtype)
 
     def build(block: tuple[int, int]) -> _Block:
         return _build_block(plan, block, n2, col_base, dtype)
 
-    if len(blocks) == 1:  # the common small case: the block's arrays are the graph's
-        part = build(blocks[0])
+    if len(blocks) == 1 and out is None:  # the common small case: the block's arrays
+        part = build(blocks[0])  # are the graph's
         data, indices = part.data, part.indices
         indptr[1:] = part.counts
         nnz, n_blocked, n_infeasible = len(data), part.n_blocked, part.n_infeasible
     else:
-        # allocated once at the candidate count, filled block by block, shrunk at the end
-        data = np.empty(n_candidates, dtype=dtype)
-        indices = np.empty(n_candidates, dtype=index_dtype)
+        # allocated once at the candidate count (or given), filled block by block, shrunk
+        # at the end (unless given)
+        if out is None:
+            data = np.empty(n_candidates, dtype=dtype)
+            indices = np.empty(n_candidates, dtype=index_dtype)
+        else:
+            data, indices = out[0], out[1]
         nnz = n_blocked = n_infeasible = 0
         if threads is None:
             threads = 2
@@ -229,21 +282,36 @@ def build_graph(
             n_blocked += part.n_blocked
             n_infeasible += part.n_infeasible
     np.cumsum(indptr, out=indptr)
+    if out is not None:
+        out[2][:] = indptr
+        return out[0], out[1], out[2], _Counts(nnz, n_blocked, n_infeasible)
     if nnz < len(data):  # shrink in place (frees the tail; no copy in practice)
         data.resize(nnz, refcheck=False)
         indices.resize(nnz, refcheck=False)
-    matrix = sp.csr_array(
-        (data, indices, indptr.astype(index_dtype, copy=False)),
-        shape=(grid.n_nodes, grid.n_nodes),
-    )
+    return data, indices, indptr.astype(index_dtype, copy=False), _Counts(
+        nnz, n_blocked, n_infeasible)
+
+
+def _assemble(problem: Problem, orientation: Orientation, data: NDArray,
+                   indices: NDArray, indptr: NDArray, sizes: _Sizes, counts: _Counts,
+                   seconds: float) -> Graph:
+    """The :class:`Graph` of the CSR arrays :func:`_fill` made (``data`` and ``indices``
+    may be longer than ``counts.nnz``: the first ``nnz`` entries are the graph's)."""
+    import scipy.sparse as sp  # here, not at the top: the CLI loads it while a worker
+    # process builds the graph (windgraph.offline.background)
+
+    n = problem.grid.n_nodes
+    matrix = sp.csr_array((data[: counts.nnz], indices[: counts.nnz], indptr),
+                          shape=(n, n))
     matrix.has_sorted_indices = True
     return Graph(
         matrix=matrix,
         orientation=orientation,
-        n_candidates=n_candidates,
-        n_blocked=n_blocked,
-        n_infeasible=n_infeasible,
+        n_candidates=sizes.n_candidates,
+        n_blocked=counts.n_blocked,
+        n_infeasible=counts.n_infeasible,
         problem=problem,
+        seconds=seconds,
     )
 
 
@@ -432,6 +500,8 @@ def _ordered_map(fn: Callable, items: list, threads: int) -> Iterator:
     if threads <= 1 or len(items) <= 1:
         yield from map(fn, items)
         return
+    from concurrent.futures import ThreadPoolExecutor
+
     with ThreadPoolExecutor(max_workers=threads) as pool:
         pending = []
         window = 2 * threads

@@ -32,6 +32,7 @@ from ..errors import RoadmapMismatchError, WindgraphError
 from ..fields.shortest_paths import (
     DEFAULT_MEMORY_LIMIT,
     METHODS,
+    PARALLEL_MIN_ROOTS,
     Method,
     Progress,
     scipy_chunk,
@@ -45,6 +46,7 @@ from ..fields.store import (
     npz_memmap,
     parse_npy_header,
 )
+from ..forking import fork_here
 from ..io.files import NPZ_OUTPUT_MEMBERS, atomic_write
 from ..model.grid import Grid
 from ..model.problem import Problem
@@ -63,9 +65,6 @@ from ..validation import (
     cpu_count,
 )
 from .graph import Graph, build_graph
-
-#: Below this many roots, ``workers=None`` runs the searches serially (no start-up cost).
-PARALLEL_MIN_ROOTS = 32
 
 ROADMAP_FILE_VERSION = 1
 
@@ -157,12 +156,15 @@ class Roadmap:
             Bytes the shortest-path step may allocate before it refuses (the fields in
             memory; a ``store`` is on disk and not limited).
         graph : Graph, optional
-            A graph already built for ``problem`` (any orientation).
+            A graph already built for ``problem`` (any orientation); ``info``'s
+            ``seconds_graph`` is then the seconds its build took.
         dtype : numpy float type
             Of the stored costs; ``np.float32`` halves them (relative error ``2**-24``).
         workers : int, optional
             Cores for the searches; default all of them when there are at least
-            :data:`PARALLEL_MIN_ROOTS` roots, else 1.
+            :data:`~windgraph.fields.shortest_paths.PARALLEL_MIN_ROOTS` roots or, for
+            ``"dijkstra"`` in memory without ``progress``, where workers can fork here
+            (:func:`~windgraph.fields.forked.forked_fields`); else 1.
         progress : callable ``progress(done, total)``, optional
             Called as target fields complete (``total`` = number of roots).
         store : path, optional
@@ -217,7 +219,11 @@ class Roadmap:
             roots = np.unique(as_node_indices(targets, "targets", n).reshape(-1))
         n_roots = n if targets is None else len(roots)
         if workers is None:
-            workers = 1 if n_roots < PARALLEL_MIN_ROOTS else cpu_count()
+            # few roots: searched in forked workers where they are cheap (forked_fields:
+            # scipy's Dijkstra into memory, with no progress to report), else here
+            forked = (method == "dijkstra" and store is None and progress is None
+                      and fork_here())
+            workers = cpu_count() if n_roots >= PARALLEL_MIN_ROOTS or forked else 1
         _check_build_resources(problem, method, n_roots, dtype, workers, memory_limit,
                                store, graph)
         if targets is None:  # all pairs: every node a root, allocated once estimated
@@ -253,6 +259,7 @@ class Roadmap:
             if graph is None:
                 graph = build_graph(problem, orientation="reverse", memory_limit=memory_limit)
             t1 = time.perf_counter()
+            t0 = t1 - graph.seconds  # a graph given: the seconds its build took
             roots, cost, hop = shortest_path_fields(
                 graph.reverse(), None if targets is None else roots, method,
                 memory_limit=memory_limit, dtype=dtype, workers=workers, progress=progress,

@@ -29,9 +29,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
-from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from ..errors import AssignmentError, WindgraphError
 from ..model.problem import ASSIGNMENT_METHODS, AssignmentMethod
@@ -93,6 +91,9 @@ def _validate(costs: ArrayLike) -> NDArray[np.float64]:
 
 def unserved_uavs(reachable: NDArray[np.bool_]) -> tuple[int, ...]:
     """UAVs left without a target by a maximum matching on the reachable pairs (M, T)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
     match = maximum_bipartite_matching(sp.csr_array(reachable.astype(np.int8)), perm_type="column")
     return tuple(int(i) for i in np.flatnonzero(match < 0))
 

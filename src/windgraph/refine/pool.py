@@ -19,12 +19,9 @@ worker is raised in the caller.
 
 from __future__ import annotations
 
-import ctypes
 import itertools
 import multiprocessing
 import os
-import signal
-import sys
 import threading
 import weakref
 from collections.abc import Sequence
@@ -35,6 +32,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ..forking import exit_with_parent, processes_available
 from ..model.problem import Problem
 from ..offline.roadmap import Roadmap
 from ..validation import worker_count
@@ -114,29 +112,6 @@ def _refine_in_worker(pool_id: int, task: PairTask
     return _refine(fleet, task), built_sizes(fleet.problem)
 
 
-def _exit_with_parent(parent: int) -> None:
-    """A worker's initializer: the worker is killed when the process that forked it dies
-    (Linux ``PR_SET_PDEATHSIG``), so that a killed planner leaves no workers behind."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):  # pragma: no cover - not glibc: best effort
-        return
-    if os.getppid() != parent:  # the parent died before the signal was armed
-        os._exit(1)
-
-
-_PR_SET_PDEATHSIG = 1
-
-
-def processes_available() -> bool:
-    """Whether pairs can be refined in worker processes here: ``fork`` on Linux, and not
-    from a daemonic process (a ``multiprocessing.Pool`` worker may not have children)."""
-    return (sys.platform.startswith("linux")
-            and "fork" in multiprocessing.get_all_start_methods()
-            and not multiprocessing.current_process().daemon)
-
-
 class PairPool:
     """Refines :class:`PairTask` lists for one fleet; a context manager.
 
@@ -206,7 +181,7 @@ class PairPool:
                     # the first map is the largest (every pair): never more workers
                     self._executor = ProcessPoolExecutor(
                         max_workers=n, mp_context=multiprocessing.get_context("fork"),
-                        initializer=_exit_with_parent, initargs=(os.getpid(),))
+                        initializer=exit_with_parent, initargs=(os.getpid(),))
                 return [self._executor.submit(_refine_in_worker, self._id, task)
                         for task in tasks]
             except (OSError, BrokenProcessPool):
