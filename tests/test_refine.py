@@ -1422,6 +1422,7 @@ def test_edges_at_risk_where_a_drift_bows_out_of_the_domain():
                                  1.0) == []
 
 
+@pytest.mark.needs_casadi  # fuel in this wind: SLSQP alone meets its iteration limit
 def test_refined_fuel_flight_along_the_domain_edge_stays_in_the_domain():
     # a turning wind whose free drift circles leave the domain: the chain laid a 103-long
     # leg along the bottom edge, priced as a free drift by its midpoint wind, while the

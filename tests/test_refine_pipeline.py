@@ -87,6 +87,7 @@ def test_flying_a_refined_plan_realises_its_estimates(plans):
         assert f.barrier_depth <= 0.05 * refined.scenario.problem.grid.mesh_size
 
 
+@pytest.mark.needs_casadi  # to 0.01 %: IPOPT's solve (SLSQP alone stops short)
 def test_a_fuel_pair_of_the_paper_flies_at_its_optimum():
     """UAV 3 -> target 3 of ``examples/fuel_s4.toml`` (rotating wind, box control, fuel):
     the refined path is a free drift along a streamline with short powered bursts. Flown
