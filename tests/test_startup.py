@@ -74,7 +74,7 @@ from windgraph.cli import _one_blas_thread, _graph_while_loading
 _one_blas_thread()
 from windgraph import build_graph, load_scenario
 scenario = load_scenario(sys.argv[1])
-graph = _graph_while_loading(scenario, 2**33)
+graph = _graph_while_loading(scenario, "dijkstra", 2**33)
 if graph is None:
     print("built here")
 else:
@@ -111,3 +111,34 @@ def test_cli_outputs_are_the_same_with_and_without_workers():
             outputs.append(done.stdout)
         assert outputs[0] == outputs[1], command
         assert json.loads(outputs[0])  # a record, not an empty output
+
+
+def _many_targets_scenario(tmp_path, k: int = 100):
+    """time_s4's grid and wind with one UAV and ``k`` targets on distinct nodes."""
+    text = (EXAMPLES / "time_s4.toml").read_text()
+    fleet = text.index("[fleet]")
+    targets = [[-96.0 + 8.0 * (i % 25), -96.0 + 8.0 * (i // 25)] for i in range(k)]
+    path = tmp_path / "many.toml"
+    path.write_text(text[:fleet] + f"[fleet]\nstarts = [[100.0, 0.0]]\ntargets = {targets}\n"
+                    'assignment = "hungarian"\n')
+    return path
+
+
+def test_cli_memory_limit_counts_the_graph_a_worker_builds(tmp_path):
+    # Roadmap.build counts a given graph as built: the graph from the forked worker must
+    # not leave the roadmap's estimate (fields and graph together) unchecked
+    from windgraph import load_scenario
+    from windgraph.resources import fields_bytes, stencil_counts
+
+    path = _many_targets_scenario(tmp_path)
+    problem = load_scenario(path).problem
+    grid = problem.grid
+    _, pairs = stencil_counts(grid.spacing, grid.shape, problem.radius)
+    fields, graph = fields_bytes(grid.n_nodes, 100), pairs * 12.0 + (grid.n_nodes + 1) * 12.0
+    limit = float(fields + graph / 2) / 2**30  # the fields fit, fields and graph do not
+    for extra in ({}, {"OPENBLAS_NUM_THREADS": "2"}):  # forking, and not
+        done = subprocess.run([sys.executable, "-m", "windgraph.cli", "costs", str(path),
+                               "--json", "--memory-limit", repr(limit)], env=_env(**extra),
+                              capture_output=True, text=True, timeout=300)
+        assert (done.returncode, done.stdout) == (2, ""), extra
+        assert "the roadmap of 100 targets" in done.stderr and "graph" in done.stderr, extra

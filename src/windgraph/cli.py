@@ -206,7 +206,7 @@ def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) ->
     graph = None
     if args.method != "implicit" and (args.roadmap is None
                                       or not os.path.lexists(args.roadmap)):
-        graph = _graph_while_loading(scenario, int(args.memory_limit * 2**30))
+        graph = _graph_while_loading(scenario, args.method, int(args.memory_limit * 2**30))
     from .planner import plan_fleet, scenario_roadmap
 
     def notify(msg: str) -> None:
@@ -221,17 +221,31 @@ def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) ->
                       refine=getattr(args, "refine", False))
 
 
-def _graph_while_loading(scenario: Scenario, memory_limit: int) -> Graph | None:
+def _graph_while_loading(scenario: Scenario, method: str, memory_limit: int
+                         ) -> Graph | None:
     """The scenario's graph, built by a forked worker while this process imports scipy's
     shortest paths (:mod:`windgraph.offline.background`: the two take about as long, and
     a fresh process pays both); ``None`` where no worker can fork, or scipy is loaded
-    already (the caller then builds the graph)."""
+    already, or the roadmap of ``method`` would be refused (the caller then builds the
+    graph, or says why not, as it always has)."""
     if "scipy.sparse.csgraph" in sys.modules:
         return None
+    import numpy as np
+
     from .offline.background import BackgroundGraph
+    from .offline.roadmap import _check_build_resources
 
     try:
-        pending = BackgroundGraph.start(scenario.problem, memory_limit=memory_limit)
+        # Roadmap.build counts a given graph as built already: its estimate of the
+        # roadmap this graph is for (fields and graph together, as scenario_roadmap
+        # builds it) is checked here first, so that --memory-limit refuses what it did
+        problem = scenario.problem
+        targets = problem.grid.nearest_node(scenario.require_fleet().targets)
+        n_roots = (problem.grid.n_nodes if method == "floyd-warshall"
+                   else len(np.unique(targets)))
+        _check_build_resources(problem, method, n_roots, np.float64, 1, memory_limit,
+                               None, None)
+        pending = BackgroundGraph.start(problem, memory_limit=memory_limit)
     except WindgraphError:  # the build in the caller says why, as it always has
         return None
     if pending is None:
