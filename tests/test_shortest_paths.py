@@ -438,3 +438,23 @@ def test_roadmap_searches_few_roots_in_workers_where_they_fork(monkeypatch):
     assert used == ([min(2, cpu_count())] if cpu_count() > 1 else [])
     np.testing.assert_array_equal(built.cost_to_go, Roadmap.build(problem, roots,
                                                                   workers=1).cost_to_go)
+
+
+def test_roadmap_searches_one_root_here_where_workers_fork(monkeypatch):
+    # one root cannot be shared between workers: it is searched here, by scipy, as it
+    # was (not by parallel_fields' numba or pool backends, whose next hops may differ
+    # between equal-cost paths, and which cost numba's import)
+    from windgraph.fields import parallel
+    from windgraph.offline import roadmap as roadmap_module
+
+    def no_pool(*args, **kwargs):
+        raise AssertionError("parallel_fields for one root")
+
+    problem = random_problem(np.random.default_rng(5))
+    serial = Roadmap.build(problem, [3], workers=1)
+    monkeypatch.setattr(roadmap_module, "fork_here", lambda: True)
+    monkeypatch.setattr(parallel, "parallel_fields", no_pool)
+    built = Roadmap.build(problem, [3])
+    assert built.info["workers"] == 1
+    np.testing.assert_array_equal(built.cost_to_go, serial.cost_to_go)
+    np.testing.assert_array_equal(built.next_hop, serial.next_hop)

@@ -220,9 +220,10 @@ class Roadmap:
         n_roots = n if targets is None else len(roots)
         if workers is None:
             # few roots: searched in forked workers where they are cheap (forked_fields:
-            # scipy's Dijkstra into memory, with no progress to report), else here
+            # scipy's Dijkstra into memory, with no progress to report), else here; one
+            # root is never shared (several workers would search it in a thread pool)
             forked = (method == "dijkstra" and store is None and progress is None
-                      and fork_here())
+                      and n_roots >= 2 and fork_here())
             workers = cpu_count() if n_roots >= PARALLEL_MIN_ROOTS or forked else 1
         _check_build_resources(problem, method, n_roots, dtype, workers, memory_limit,
                                store, graph)
