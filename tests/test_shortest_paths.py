@@ -458,3 +458,45 @@ def test_roadmap_searches_one_root_here_where_workers_fork(monkeypatch):
     assert built.info["workers"] == 1
     np.testing.assert_array_equal(built.cost_to_go, serial.cost_to_go)
     np.testing.assert_array_equal(built.next_hop, serial.next_hop)
+
+
+def test_roadmap_float32_few_roots_keep_their_memory_estimate(monkeypatch):
+    # float32 fields are searched a chunk at a time (scipy returns float64): the estimate
+    # counts those chunks ("search chunks"), and a limit that the fields fit but fields
+    # and chunks do not is refused, where workers fork as where they do not
+    from windgraph import resources
+    from windgraph.errors import MemoryLimitError
+    from windgraph.offline import roadmap as roadmap_module
+    from windgraph.resources import fields_bytes
+
+    monkeypatch.setattr(resources, "SMALL_ALLOCATION", 0)  # a small problem's estimate
+    problem = random_problem(np.random.default_rng(5))
+    graph = build_graph(problem, orientation="reverse")
+    roots = [0, 1, problem.grid.n_nodes - 1]
+    limit = int(fields_bytes(problem.grid.n_nodes, 3, 4)) + 1
+    for forks in (False, True):
+        monkeypatch.setattr(roadmap_module, "fork_here", lambda forks=forks: forks)
+        with pytest.raises(MemoryLimitError, match="search chunks"):
+            Roadmap.build(problem, roots, dtype=np.float32, graph=graph, memory_limit=limit)
+
+
+def test_forked_fields_search_a_chunk_of_roots_at_a_time(forking, monkeypatch):
+    # as dijkstra_fields does: scipy's float64 arrays of a few roots at a time, not of a
+    # whole share at once (the fields' memory again, and more, for float32 fields)
+    from windgraph.fields.shortest_paths import scipy_chunk
+
+    problem = random_problem(np.random.default_rng(2))
+    reverse = build_graph(problem, orientation="reverse").matrix
+    roots = np.arange(min(24, problem.grid.n_nodes))
+    searched = []  # the roots of each search in this process (a worker's are its own)
+    dijkstra = forking.dijkstra
+
+    def counted(*args, indices, **kwargs):
+        searched.append(len(indices))
+        return dijkstra(*args, indices=indices, **kwargs)
+
+    monkeypatch.setattr(forking, "dijkstra", counted)
+    got = forking.forked_fields(reverse, roots, workers=2, dtype=np.float32)
+    assert searched and max(searched) <= scipy_chunk(len(roots)) < len(roots) // 2
+    for a, b in zip(got, dijkstra_fields(reverse, roots, dtype=np.float32), strict=True):
+        np.testing.assert_array_equal(a, b)

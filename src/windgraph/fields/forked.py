@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from scipy.sparse.csgraph import dijkstra
 
 from ..forking import fork_here, fork_worker, join_worker, stop_worker
-from .shortest_paths import _to_next_hop
+from .shortest_paths import _to_next_hop, scipy_chunk
 
 
 def forked_fields(reverse: sp.csr_array, roots: NDArray[np.intp], *, workers: int,
@@ -47,11 +47,18 @@ def forked_fields(reverse: sp.csr_array, roots: NDArray[np.intp], *, workers: in
     hop: NDArray[np.int32] = np.frombuffer(buffer, dtype=np.int32, count=size,
                                            offset=size * item).reshape(n_roots, n)
 
+    # scipy's float64 distances and int32 predecessors of a few roots at a time, as in
+    # dijkstra_fields (all of a share at once, float32 fields peaked at 2.5 times the
+    # memory they were checked for)
+    step = scipy_chunk(n_roots)
+
     def search(share: NDArray[np.intp]) -> None:
-        dist, pred = dijkstra(reverse, directed=True, indices=roots[share],
-                              return_predecessors=True)
-        cost[share] = dist
-        hop[share] = _to_next_hop(np.atleast_2d(pred), roots[share])
+        for a in range(0, len(share), step):
+            part = share[a:a + step]
+            dist, pred = dijkstra(reverse, directed=True, indices=roots[part],
+                                  return_predecessors=True)
+            cost[part] = dist
+            hop[part] = _to_next_hop(np.atleast_2d(pred), roots[part])
 
     working: dict[int, NDArray[np.intp]] = {}  # worker pid -> its share
     left: list[NDArray[np.intp]] = []  # shares no worker searched

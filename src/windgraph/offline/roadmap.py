@@ -163,7 +163,8 @@ class Roadmap:
         workers : int, optional
             Cores for the searches; default all of them when there are at least
             :data:`~windgraph.fields.shortest_paths.PARALLEL_MIN_ROOTS` roots or, for
-            ``"dijkstra"`` in memory without ``progress``, where workers can fork here
+            ``"dijkstra"`` of two or more roots into float64 fields in memory without
+            ``progress``, where workers can fork here
             (:func:`~windgraph.fields.forked.forked_fields`); else 1.
         progress : callable ``progress(done, total)``, optional
             Called as target fields complete (``total`` = number of roots).
@@ -221,9 +222,11 @@ class Roadmap:
         if workers is None:
             # few roots: searched in forked workers where they are cheap (forked_fields:
             # scipy's Dijkstra into memory, with no progress to report), else here; one
-            # root is never shared (several workers would search it in a thread pool)
+            # root is never shared (several workers would search it in a thread pool);
+            # float32 fields are searched here a chunk at a time, as estimated ("search
+            # chunks" in _check_build_resources)
             forked = (method == "dijkstra" and store is None and progress is None
-                      and n_roots >= 2 and fork_here())
+                      and n_roots >= 2 and np.dtype(dtype) == np.float64 and fork_here())
             workers = cpu_count() if n_roots >= PARALLEL_MIN_ROOTS or forked else 1
         _check_build_resources(problem, method, n_roots, dtype, workers, memory_limit,
                                store, graph)
