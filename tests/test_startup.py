@@ -142,3 +142,73 @@ def test_cli_memory_limit_counts_the_graph_a_worker_builds(tmp_path):
                               capture_output=True, text=True, timeout=300)
         assert (done.returncode, done.stdout) == (2, ""), extra
         assert "the roadmap of 100 targets" in done.stderr and "graph" in done.stderr, extra
+
+
+RLIMIT_PROBE = """
+from windgraph.forking import fork_here, processes_available
+print(fork_here(), processes_available())
+"""
+
+
+def test_no_worker_forks_under_an_address_space_limit():
+    # `ulimit -v`: the background graph's shared mapping, made before scipy is imported,
+    # could leave OpenBLAS's initialisation too little room, where it spins forever
+    import platform
+    import resource
+
+    if platform.system() != "Linux":
+        import pytest
+
+        pytest.skip("workers fork on Linux only")
+
+    def probe(limit: int | None) -> str:
+        def preexec() -> None:
+            if limit is not None:
+                resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+        done = subprocess.run([sys.executable, "-c", RLIMIT_PROBE], env=_env(),
+                              capture_output=True, text=True, check=True, timeout=120,
+                              preexec_fn=preexec)
+        return done.stdout.strip()
+
+    assert probe(None) == "True True"
+    assert probe(2**42) == "False True"  # 4 TiB: the limit itself, not its size, counts
+
+
+ORDER_PROBE = """
+import contextlib, io, sys
+from windgraph.offline import roadmap
+build, seen = roadmap.build_graph, []
+def spy(*args, **kwargs):
+    seen.append("scipy.sparse.csgraph" in sys.modules)
+    return build(*args, **kwargs)
+roadmap.build_graph = spy
+from windgraph.cli import main
+with contextlib.redirect_stdout(io.StringIO()):
+    code = main(sys.argv[1:])
+print(code, seen)
+"""
+
+
+def test_cli_loads_scipy_before_the_graph_under_an_address_space_limit(tmp_path):
+    # as before scipy was imported where used: OpenBLAS (which scipy's shortest paths
+    # load) retries its initial mmap forever where a large graph left it too little room
+    import platform
+    import resource
+
+    if platform.system() != "Linux":
+        import pytest
+
+        pytest.skip("RLIMIT_AS is Linux's here")
+
+    def limited() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (2**42, 2**42))
+
+    for command in ("costs", "roadmap"):
+        extra = ["--json"] if command == "costs" else ["--out", str(tmp_path / "r.npz"),
+                                                         "--quiet"]
+        done = subprocess.run([sys.executable, "-c", ORDER_PROBE, command,
+                               str(EXAMPLES / "time_s4.toml"), *extra], env=_env(),
+                              capture_output=True, text=True, timeout=300,
+                              preexec_fn=limited)
+        assert done.stdout.strip() == "0 [True]", (command, done.stderr[-2000:])

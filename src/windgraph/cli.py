@@ -202,7 +202,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _scipy_first() -> None:
+    """Under an address-space limit (``ulimit -v``), import scipy's shortest paths now,
+    before the graph and the fields are allocated, as the commands did before scipy was
+    imported where used: OpenBLAS, which they load, retries its initial mmap forever
+    where a large graph left it too little room (a hang, where the command ended in an
+    out-of-memory error)."""
+    from .forking import address_space_limited
+
+    if address_space_limited():
+        import scipy.sparse.csgraph  # noqa: F401
+
+
 def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) -> FleetPlan:
+    _scipy_first()
     graph = None
     if args.method != "implicit" and (args.roadmap is None
                                       or not os.path.lexists(args.roadmap)):
@@ -567,6 +580,7 @@ def cmd_roadmap(args: argparse.Namespace) -> int:
     from .io.scenario import load_scenario
     from .offline.roadmap import Roadmap
 
+    _scipy_first()
     scenario = load_scenario(args.scenario)
     targets = _target_nodes(args, scenario)
     progress = None if args.quiet else _ProgressBar("target fields")

@@ -54,11 +54,27 @@ def exit_with_parent(parent: int) -> None:
         os._exit(1)
 
 
+def address_space_limited() -> bool:
+    """Whether this process runs under an address-space limit (``ulimit -v``,
+    ``RLIMIT_AS``)."""
+    try:
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    except (ImportError, OSError, ValueError, AttributeError):  # pragma: no cover
+        return False
+    return soft != resource.RLIM_INFINITY
+
+
 def fork_here() -> bool:
-    """Whether a worker can fork from this process now: :func:`processes_available`, and
+    """Whether a worker can fork from this process now: :func:`processes_available`,
     this process runs no other thread (a fork copies the locks other threads hold, and
-    Python 3.12 warns of it)."""
-    return processes_available() and os_threads() == 1
+    Python 3.12 warns of it), and no address-space limit (``ulimit -v``) holds: the
+    workers' shared mappings are made before what the process loads meanwhile, and
+    where they leave too little room, OpenBLAS's initialisation in scipy's import
+    retries its mmap forever, where the work in this process ends as it always has
+    (an out-of-memory error)."""
+    return processes_available() and os_threads() == 1 and not address_space_limited()
 
 
 def fork_worker(work: Callable[[], None]) -> int | None:
@@ -105,5 +121,5 @@ def stop_worker(pid: int) -> None:
         pass
 
 
-__all__ = ["exit_with_parent", "fork_here", "fork_worker", "join_worker", "os_threads",
-           "processes_available", "stop_worker"]
+__all__ = ["address_space_limited", "exit_with_parent", "fork_here", "fork_worker",
+           "join_worker", "os_threads", "processes_available", "stop_worker"]
