@@ -348,3 +348,36 @@ def test_no_background_graph_where_workers_cannot_fork(monkeypatch):
 
     monkeypatch.setattr(background, "fork_here", lambda: False)
     assert background.BackgroundGraph.start(random_problem(np.random.default_rng(0))) is None
+
+
+def test_background_graph_frees_a_failed_workers_memory_before_building(forking,
+                                                                        monkeypatch):
+    # a worker killed for memory leaves its pages in the shared mapping: they go before
+    # the graph is built again here (else the build here needs the memory twice)
+    problem = random_problem(np.random.default_rng(4))
+    built = []
+
+    def fills_then_dies(problem, orientation, dtype, block_edges, sizes, buffer):
+        buffer[:] = b"\x01" * len(buffer)
+        os._exit(137)
+
+    def build_here(*args, **kwargs):
+        built.append(pending._buffer.closed)
+        return build_graph(*args, **kwargs)
+
+    monkeypatch.setattr(forking, "_work", fills_then_dies)
+    monkeypatch.setattr(forking, "build_graph", build_here)
+    with forking.BackgroundGraph.start(problem) as pending:
+        graph = pending.result()
+    assert built == [True]
+    _same_graph(graph, build_graph(problem, orientation="reverse"))
+
+
+def test_no_background_graph_without_room_for_its_shared_arrays(forking, monkeypatch):
+    import mmap
+
+    def no_room(*args):
+        raise OSError(12, "Cannot allocate memory")
+
+    monkeypatch.setattr(mmap, "mmap", no_room)
+    assert forking.BackgroundGraph.start(random_problem(np.random.default_rng(0))) is None

@@ -93,7 +93,10 @@ class BackgroundGraph:
         if not fork_here():
             return None
         sizes = _Sizes.of(problem)
-        buffer = mmap.mmap(-1, _layout(problem, sizes, dtype)[-1])  # shared, anonymous
+        try:
+            buffer = mmap.mmap(-1, _layout(problem, sizes, dtype)[-1])  # shared, anonymous
+        except OSError:  # no room for it (ENOMEM): built by the caller, which says so
+            return None
         pid = fork_worker(lambda: _work(problem, orientation, dtype, block_edges, sizes,
                                         buffer))
         if pid is None:  # no process to be had: built by the caller
@@ -109,6 +112,10 @@ class BackgroundGraph:
         pid, self._pid = self._pid, None
         header = np.frombuffer(self._buffer, dtype=np.int64, count=4)
         if not join_worker(pid) or header[0] != _DONE:
+            # the pages the failed worker wrote (one killed for memory: most of the
+            # graph) are freed before the graph is built again here
+            del header
+            self._buffer.close()
             return build_graph(self._problem, orientation=self._orientation,
                                dtype=self._dtype, memory_limit=self._memory_limit)
         data, indices, indptr = _arrays(self._problem, self._sizes, self._dtype,
