@@ -10,11 +10,11 @@ pair) while this process imports, and this process then wraps the arrays as the 
 matrix, without a copy. The graph is the one :func:`~windgraph.offline.graph.build_graph`
 builds, to the bit: the same code fills the same arrays.
 
-The worker is forked only where that is safe (:func:`windgraph.forking.processes_available`,
-and this process runs no other thread); elsewhere :meth:`BackgroundGraph.start` returns
-``None`` and the caller builds the graph itself. If the worker fails (killed, out of
-memory, an error), :meth:`BackgroundGraph.result` builds the graph here, which raises
-whatever the build raises.
+The worker is forked only where that is safe (:func:`windgraph.forking.fork_here`: Linux,
+no other thread in this process, no address-space limit); elsewhere
+:meth:`BackgroundGraph.start` returns ``None`` and the caller builds the graph itself.
+If the worker fails (killed, out of memory, an error), :meth:`BackgroundGraph.result`
+builds the graph here, which raises whatever the build raises.
 """
 
 from __future__ import annotations
@@ -82,8 +82,8 @@ class BackgroundGraph:
               dtype: type = np.float64, memory_limit: int = DEFAULT_MEMORY_LIMIT
               ) -> BackgroundGraph | None:
         """Fork a worker that builds ``build_graph(problem, orientation=orientation,
-        dtype=dtype)``; ``None`` where no worker can fork safely (not Linux, or this
-        process runs other threads, whose held locks a fork would copy).
+        dtype=dtype)``; ``None`` where no worker can fork safely
+        (:func:`windgraph.forking.fork_here`) or its shared memory cannot be had.
 
         The arguments are checked here, before the fork, as :func:`build_graph` checks
         them (a bad one raises here). The worker dies with this process.
