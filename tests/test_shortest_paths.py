@@ -488,14 +488,17 @@ def test_forked_fields_search_a_chunk_of_roots_at_a_time(forking, monkeypatch):
     problem = random_problem(np.random.default_rng(2))
     reverse = build_graph(problem, orientation="reverse").matrix
     roots = np.arange(min(24, problem.grid.n_nodes))
+    import scipy.sparse.csgraph as csgraph
+
     searched = []  # the roots of each search in this process (a worker's are its own)
-    dijkstra = forking.dijkstra
+    dijkstra = csgraph.dijkstra
 
     def counted(*args, indices, **kwargs):
         searched.append(len(indices))
         return dijkstra(*args, indices=indices, **kwargs)
 
-    monkeypatch.setattr(forking, "dijkstra", counted)
+    # shortest_paths.search_into, which the shares are searched by, loads it when called
+    monkeypatch.setattr(csgraph, "dijkstra", counted)
     got = forking.forked_fields(reverse, roots, workers=2, dtype=np.float32)
     assert searched and max(searched) <= scipy_chunk(len(roots)) < len(roots) // 2
     for a, b in zip(got, dijkstra_fields(reverse, roots, dtype=np.float32), strict=True):

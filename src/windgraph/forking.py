@@ -1,9 +1,10 @@
 """Worker processes by ``fork``: where windgraph starts them, and how they end.
 
-Two parts of windgraph run work in forked processes, which inherit what this one has
+Three parts of windgraph run work in forked processes, which inherit what this one has
 built (no pickling, no copy of the arrays): the refinement's pair pool
-(:mod:`windgraph.refine.pool`) and the command line's graph build
-(:mod:`windgraph.offline.background`). ``fork`` is the safe way to start them on Linux
+(:mod:`windgraph.refine.pool`), the command line's graph build
+(:mod:`windgraph.offline.background`) and a few targets' searches
+(:mod:`windgraph.fields.forked`). ``fork`` is the safe way to start them on Linux
 only; elsewhere (macOS, Windows) the work runs in this process.
 """
 

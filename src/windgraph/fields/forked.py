@@ -17,10 +17,9 @@ import mmap
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.sparse.csgraph import dijkstra
 
 from ..forking import fork_here, fork_worker, join_worker, stop_worker
-from .shortest_paths import _to_next_hop, scipy_chunk
+from .shortest_paths import search_into
 
 
 def forked_fields(reverse: sp.csr_array, roots: NDArray[np.intp], *, workers: int,
@@ -47,18 +46,8 @@ def forked_fields(reverse: sp.csr_array, roots: NDArray[np.intp], *, workers: in
     hop: NDArray[np.int32] = np.frombuffer(buffer, dtype=np.int32, count=size,
                                            offset=size * item).reshape(n_roots, n)
 
-    # scipy's float64 distances and int32 predecessors of a few roots at a time, as in
-    # dijkstra_fields (all of a share at once, float32 fields peaked at 2.5 times the
-    # memory they were checked for)
-    step = scipy_chunk(n_roots)
-
-    def search(share: NDArray[np.intp]) -> None:
-        for a in range(0, len(share), step):
-            part = share[a:a + step]
-            dist, pred = dijkstra(reverse, directed=True, indices=roots[part],
-                                  return_predecessors=True)
-            cost[part] = dist
-            hop[part] = _to_next_hop(np.atleast_2d(pred), roots[part])
+    def search(share: NDArray[np.intp]) -> None:  # in chunks, as dijkstra_fields does
+        search_into(reverse, roots, cost, hop, share)
 
     working: dict[int, NDArray[np.intp]] = {}  # worker pid -> its share
     left: list[NDArray[np.intp]] = []  # shares no worker searched

@@ -102,6 +102,24 @@ def _to_next_hop(predecessors: NDArray[np.int32], roots: NDArray[np.intp]) -> ND
     return hop
 
 
+def search_into(reverse: sp.csr_array, roots: NDArray[np.intp], cost: NDArray[np.floating],
+                hop: NDArray[np.int32], rows: NDArray[np.intp]) -> None:
+    """Write the fields of ``roots[rows]`` into rows ``rows`` of ``cost`` and ``hop``
+    (K, N), by scipy's Dijkstra :func:`scipy_chunk` roots at a time: scipy returns
+    float64 distances and int32 predecessors, so that its arrays stay a fraction
+    (:data:`SCIPY_CHUNK_FRACTION`) of the fields (all at once, float32 fields peaked at
+    twice the memory they were checked for)."""
+    from scipy.sparse.csgraph import dijkstra
+
+    step = scipy_chunk(len(roots))
+    for a in range(0, len(rows), step):
+        part = rows[a:a + step]
+        dist, pred = dijkstra(reverse, directed=True, indices=roots[part],
+                              return_predecessors=True)
+        cost[part] = dist
+        hop[part] = _to_next_hop(np.atleast_2d(pred), roots[part])
+
+
 def dijkstra_fields(
     reverse: sp.csr_array,
     targets: NDArray[np.intp],
@@ -158,17 +176,9 @@ def dijkstra_fields(
             dist, pred = dijkstra(reverse, directed=True, indices=targets,
                                   return_predecessors=True)
             return np.atleast_2d(dist), _to_next_hop(np.atleast_2d(pred), targets)
-        # scipy returns float64: a few targets at a time, so that its arrays stay a
-        # fraction (SCIPY_CHUNK_FRACTION) of the fields (all at once, float32 fields
-        # peaked at twice the memory they were checked for)
         cost = np.empty((len(targets), n), dtype=dtype)
         hop = np.empty((len(targets), n), dtype=np.int32)
-        step = scipy_chunk(len(targets))
-        for a in range(0, len(targets), step):
-            dist, pred = dijkstra(reverse, directed=True, indices=targets[a:a + step],
-                                  return_predecessors=True)
-            cost[a:a + step] = dist
-            hop[a:a + step] = _to_next_hop(np.atleast_2d(pred), targets[a:a + step])
+        search_into(reverse, targets, cost, hop, np.arange(len(targets)))
         return cost, hop
     from .parallel import parallel_fields
 
