@@ -68,6 +68,38 @@ def test_cli_runs_blas_on_one_thread_unless_the_user_chose():
     assert chosen(OPENBLAS_NUM_THREADS="4") == "4"
 
 
+RUN_PROBE = """
+import contextlib, gc, io, json, sys
+from windgraph import cli
+sys.argv = ["windgraph", *sys.argv[1:]]
+out = io.StringIO()
+with contextlib.redirect_stdout(out):
+    after_main = (cli.main(sys.argv[1:]), gc.get_freeze_count())
+    after_run = (cli.run(), gc.get_freeze_count())
+print(json.dumps([after_main, after_run, out.getvalue()]))
+"""
+
+
+def test_the_program_freezes_its_objects_before_exit_and_main_does_not():
+    from importlib.metadata import entry_points
+
+    def probe(*argv: str) -> list:
+        done = subprocess.run([sys.executable, "-c", RUN_PROBE, *argv], capture_output=True,
+                              text=True, check=True, timeout=300)
+        return json.loads(done.stdout.splitlines()[-1])
+
+    (main_code, main_frozen), (run_code, run_frozen), out = probe(
+        "costs", str(EXAMPLES / "time_s4.toml"), "--json")
+    assert (main_code, run_code) == (0, 0)
+    assert main_frozen == 0 < run_frozen  # main leaves a calling program's collector alone
+    first, second = out[: len(out) // 2], out[len(out) // 2 :]
+    assert first == second and json.loads(first)  # the same record, twice
+    (main_code, _), (run_code, _), _ = probe("costs", "no-such-file.toml")
+    assert main_code == run_code == 2  # the exit status is main's
+    (script,) = entry_points(group="console_scripts", name="windgraph")
+    assert script.value == "windgraph.cli:run"
+
+
 FORK_PROBE = """
 import sys
 from windgraph.cli import _one_blas_thread, _graph_while_loading
