@@ -420,6 +420,25 @@ def test_forked_fields_search_here_what_a_worker_did_not(forking, monkeypatch):
         np.testing.assert_array_equal(a, b)
 
 
+def test_forked_fields_leave_the_search_to_the_caller_without_shared_memory(forking,
+                                                                           monkeypatch):
+    import errno
+    from types import SimpleNamespace
+
+    problem = random_problem(np.random.default_rng(11))
+    reverse = build_graph(problem, orientation="reverse").matrix
+    roots = np.arange(min(4, problem.grid.n_nodes))
+    expected = dijkstra_fields(reverse, roots)
+
+    def no_room(*args, **kwargs):
+        raise OSError(errno.ENOMEM, "Cannot allocate memory")
+
+    monkeypatch.setattr(forking, "mmap", SimpleNamespace(mmap=no_room))  # there only
+    assert forking.forked_fields(reverse, roots, workers=2) is None
+    cost, _ = dijkstra_fields(reverse, roots, workers=2)  # searched without its workers
+    np.testing.assert_array_equal(cost, expected[0])
+
+
 def test_roadmap_searches_few_roots_in_workers_where_they_fork(monkeypatch):
     from windgraph.fields import forked
     from windgraph.offline import roadmap as roadmap_module

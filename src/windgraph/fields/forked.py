@@ -28,7 +28,8 @@ def forked_fields(reverse: sp.csr_array, roots: NDArray[np.intp], *, workers: in
     """Cost-to-go and next hop toward each root (as
     :func:`~windgraph.fields.shortest_paths.dijkstra_fields` gives them, bit for bit):
     the roots shared between this process and ``workers - 1`` forked ones; ``None``
-    where workers cannot fork here (:func:`windgraph.forking.fork_here`).
+    where workers cannot fork here (:func:`windgraph.forking.fork_here`) or the shared
+    mapping cannot be had.
 
     The fields are views of one shared anonymous mapping, shape (K, N) each; a worker
     that fails has its share searched here.
@@ -39,7 +40,10 @@ def forked_fields(reverse: sp.csr_array, roots: NDArray[np.intp], *, workers: in
     if len(shares) < 2 or not fork_here():
         return None
     item = np.dtype(dtype).itemsize
-    buffer = mmap.mmap(-1, max(1, n_roots * n * (item + 4)))  # shared, anonymous
+    try:
+        buffer = mmap.mmap(-1, max(1, n_roots * n * (item + 4)))  # shared, anonymous
+    except OSError:  # no room for it (ENOMEM): searched by the caller
+        return None
     size = n_roots * n
     cost: NDArray[np.floating] = np.frombuffer(buffer, dtype=dtype, count=size).reshape(
         n_roots, n)
