@@ -6,7 +6,7 @@ import json
 import subprocess
 import sys
 
-from conftest import EXAMPLES
+from conftest import EXAMPLES, REPO
 
 PROBE = """
 import contextlib, io, json, sys
@@ -81,7 +81,7 @@ print(json.dumps([after_main, after_run, out.getvalue()]))
 
 
 def test_the_program_freezes_its_objects_before_exit_and_main_does_not():
-    from importlib.metadata import entry_points
+    import tomllib
 
     def probe(*argv: str) -> list:
         done = subprocess.run([sys.executable, "-c", RUN_PROBE, *argv], capture_output=True,
@@ -96,8 +96,8 @@ def test_the_program_freezes_its_objects_before_exit_and_main_does_not():
     assert first == second and json.loads(first)  # the same record, twice
     (main_code, _), (run_code, _), _ = probe("costs", "no-such-file.toml")
     assert main_code == run_code == 2  # the exit status is main's
-    (script,) = entry_points(group="console_scripts", name="windgraph")
-    assert script.value == "windgraph.cli:run"
+    with open(REPO / "pyproject.toml", "rb") as project:
+        assert tomllib.load(project)["project"]["scripts"] == {"windgraph": "windgraph.cli:run"}
 
 
 FORK_PROBE = """
