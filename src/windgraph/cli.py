@@ -216,20 +216,20 @@ def _scipy_first() -> None:
 
 def _plan(args: argparse.Namespace, scenario: Scenario, assign_targets: bool) -> FleetPlan:
     _scipy_first()
+    memory_limit = int(args.memory_limit * 2**30)
     graph = None
     if args.method != "implicit" and (args.roadmap is None
                                       or not os.path.lexists(args.roadmap)):
-        graph = _graph_while_loading(scenario, args.method, int(args.memory_limit * 2**30))
+        graph = _graph_while_loading(scenario, args.method, memory_limit)
     from .planner import plan_fleet, scenario_roadmap
 
     def notify(msg: str) -> None:
         _say(f"windgraph: {msg}", "stderr")
 
-    roadmap = scenario_roadmap(scenario, method=args.method,
-                               memory_limit=int(args.memory_limit * 2**30),
+    roadmap = scenario_roadmap(scenario, method=args.method, memory_limit=memory_limit,
                                path=args.roadmap, notify=notify, graph=graph)
     return plan_fleet(scenario, roadmap=roadmap, assign_targets=assign_targets,
-                      memory_limit=int(args.memory_limit * 2**30),
+                      memory_limit=memory_limit,
                       assignment=getattr(args, "assignment", None),
                       refine=getattr(args, "refine", False))
 

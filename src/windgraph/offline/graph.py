@@ -182,7 +182,7 @@ def build_graph(
     data, indices, indptr, counts = _fill(problem, orientation, dtype, block_edges, threads,
                                           sizes)
     return _assemble(problem, orientation, data, indices, indptr, sizes, counts,
-                          time.perf_counter() - t0)
+                     time.perf_counter() - t0)
 
 
 def _checked(problem: Problem, orientation: str, dtype: type, block_edges: int,
@@ -293,8 +293,8 @@ def _fill(problem: Problem, orientation: str, dtype: type, block_edges: int,
 
 
 def _assemble(problem: Problem, orientation: Orientation, data: NDArray,
-                   indices: NDArray, indptr: NDArray, sizes: _Sizes, counts: _Counts,
-                   seconds: float) -> Graph:
+              indices: NDArray, indptr: NDArray, sizes: _Sizes, counts: _Counts,
+              seconds: float) -> Graph:
     """The :class:`Graph` of the CSR arrays :func:`_fill` made (``data`` and ``indices``
     may be longer than ``counts.nnz``: the first ``nnz`` entries are the graph's)."""
     import scipy.sparse as sp  # here, not at the top: the CLI loads it while a worker
@@ -522,9 +522,9 @@ def n_candidate_pairs(problem: Problem) -> int:
 
 def graph_memory(problem: Problem, dtype: type = np.float64) -> int:
     """Upper bound of the bytes of the built graph's CSR arrays."""
-    e = n_candidate_pairs(problem)
-    ib = 4 if max(e, problem.grid.n_nodes) < np.iinfo(np.int32).max else 8
-    return e * (np.dtype(dtype).itemsize + ib) + (problem.grid.n_nodes + 1) * ib
+    sizes = _Sizes.of(problem)
+    ib = np.dtype(sizes.index_dtype).itemsize
+    return sizes.n_candidates * (np.dtype(dtype).itemsize + ib) + (problem.grid.n_nodes + 1) * ib
 
 
 __all__ = ["Graph", "Orientation", "barrier_box", "build_graph",

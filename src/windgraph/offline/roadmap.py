@@ -263,7 +263,7 @@ class Roadmap:
             if graph is None:
                 graph = build_graph(problem, orientation="reverse", memory_limit=memory_limit)
             t1 = time.perf_counter()
-            t0 = t1 - graph.seconds  # a graph given: the seconds its build took
+            t0 = t1 - graph.seconds  # the seconds its build took (here, or a given one's)
             roots, cost, hop = shortest_path_fields(
                 graph.reverse(), None if targets is None else roots, method,
                 memory_limit=memory_limit, dtype=dtype, workers=workers, progress=progress,
