@@ -35,10 +35,12 @@ Workloads:
   tailwind oscillating along the route (closed-form least time), with the default
   ``resolve_segments`` and with the levels stopped at ``max_segments``.
 * ``circle_local_optima``: two random circle cases (uniform wind, disk control) where the
-  chain converges above a clear path round the circles' circumscribed 256-gons (0.31 %
-  and 0.16 % at the time of writing; 0.33 % for the first before the solved chains' dust
-  legs were dropped, :func:`~windgraph.refine.solver._without_dust`): its local
-  optimum, printed against the bracket.
+  chain converged above a clear path round the circles' circumscribed 256-gons (0.31 %
+  and 0.16 %; 0.33 % for the first before the solved chains' dust legs were dropped,
+  :func:`~windgraph.refine.solver._without_dust`): a leg touching a circle was locked by
+  its tangent line's rows. With the disk rows
+  (:func:`~windgraph.refine.constraints.passing_legs`) 0.005 % and 0.026 % at the time
+  of writing; printed against the bracket.
 * ``rotation_as_grid``: the s = 4 fleets (time and fuel) with the rotation given as a
   41 x 41 grid (bilinear, so exactly the rotation; IPOPT needs it expanded about each
   chain, :func:`~windgraph.refine.solver.level_solvers`) and as itself, on one worker:

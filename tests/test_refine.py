@@ -53,7 +53,7 @@ from windgraph.refine import (
     solver,
 )
 from windgraph.refine.chain import chain_cost, chain_objective, wind_jacobian
-from windgraph.refine.constraints import convex_pieces, outside_pieces
+from windgraph.refine.constraints import convex_pieces, outside_pieces, passing_legs
 from windgraph.refine.nlp import ChainNLP, SideRows
 
 OPTIMUM_RTOL = 1e-3  # the issue's 0.1 %
@@ -538,6 +538,50 @@ def test_fuel_in_no_wind_is_the_shortest_path_round_a_circle(control):
     assert refined.status is RefineStatus.REFINED
     assert best <= refined.cost <= best * (1 + OPTIMUM_RTOL)
     assert _clear(problem, refined)
+
+
+def _round_a_disk(start, target, center, radius) -> float:
+    """Length of the shortest path from ``start`` to ``target`` round the disk (both
+    ends outside it, the segment between them through it): the two tangents and the arc
+    between their touching points, on the shorter side."""
+    p, q = np.subtract(start, center), np.subtract(target, center)
+    dp, dq = math.hypot(*p), math.hypot(*q)
+    between = math.acos(float(np.dot(p, q)) / (dp * dq))  # < pi: the shorter side
+    arc = between - math.acos(radius / dp) - math.acos(radius / dq)
+    assert arc > 0  # else the straight segment misses the disk
+    return math.sqrt(dp**2 - radius**2) + math.sqrt(dq**2 - radius**2) + radius * arc
+
+
+@pytest.mark.needs_casadi
+def test_a_leg_that_touches_a_circle_can_turn_about_the_point_it_touches():
+    # ends placed off the circle's symmetry: both rows of a touching leg against the one
+    # tangent line there held its ends on that line, so it could neither turn nor slide
+    # round, and the chain stalled 0.03 % above the tangents and arc (0.16 % and 0.31 %
+    # on two random cases of bench/refine.py); the leg's line is kept off the disk instead
+    grid = Grid.from_bounds([[0.0, 100.0], [0.0, 100.0]], (21, 21))
+    circle = Circle((50.0, 50.0), 15.0)
+    problem = Problem(grid, 7.5, UniformWind((0.0, 0.0)), DiskControl(10.0), TimeCost(),
+                      (circle,))
+    start, target = np.array([20.0, 45.0]), np.array([80.0, 52.0])
+    best = _round_a_disk(start, target, circle.center, circle.radius) / 10.0
+    refined = refine_path(problem, _roadmap(problem, target), start, target,
+                          options=RefineOptions(method="casadi"))
+    assert refined.status is RefineStatus.REFINED and _clear(problem, refined)
+    assert best <= refined.cost <= best * (1 + 1e-4)
+
+
+def test_the_legs_passing_a_disk_side_on_and_the_side_they_keep_it_on():
+    x = np.array([[-10.0, 5.0], [10.0, 5.0], [20.0, 20.0], [15.0, 10.0], [15.0, 10.0],
+                  [-15.0, 0.0]])
+    passing, side = passing_legs(np.zeros(2), x)
+    # leg 0 passes above the centre heading +x; leg 1 leads away from it (nearest point:
+    # its start), leg 2 towards it (nearest: its end); leg 3 has no length; leg 4 passes
+    # above it again, heading -x (t = 0.55 along it)
+    assert passing.tolist() == [True, False, False, False, True]
+    assert side[[0, 4]].tolist() == [-1.0, 1.0]  # the centre on the right, then left
+    assert passing_legs(np.zeros(2), x[1::-1])[1].tolist() == [1.0]  # reversed: left
+    # a leg through the centre passes it (and keeps the side a rounding error gives)
+    assert passing_legs(np.zeros(2), np.array([[-1.0, 0.0], [1.0, 0.0]]))[0].tolist() == [True]
 
 
 # --- fallbacks and errors ------------------------------------------------------------------

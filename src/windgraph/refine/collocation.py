@@ -20,6 +20,11 @@ selects the form; the norm is smooth away from ``v = 0``, which the drifts,
 solution is not enough: legs priced right there can bind nearer the optimum (0.36 % short
 on a formula wind).
 
+A leg passing a circle side-on near it is kept clear by its line's distance from the
+centre (a row per circle and leg, :data:`DISK_ROW_COLUMNS`; see
+:func:`~windgraph.refine.constraints.passing_legs`) instead of the tangent line's two
+rows, which would lock it where it touches.
+
 The wind is the NLP's own where CasADi can express it: a rigid motion
 (``WindField.rigid_motion()``: the uniform and the rotation winds) or a formula the wind
 evaluates on other number types (``evaluate_with(functions, x1, x2)``, as
@@ -43,6 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import WindgraphError
+from ..model.barriers import Circle
 from ..model.controls import axis_limits_of, radial_limit_of
 from ..model.costs import TimeCost
 from ..model.problem import Problem
@@ -74,8 +80,21 @@ EXACT_SMOOTHING = 1e-9
 WIND_MODEL_COLUMNS = ("w0_x", "w0_y", "J_00", "J_01", "J_10", "J_11", "m0_x", "m0_y",
                       "H_000", "H_001", "H_011", "H_100", "H_101", "H_111")
 
+#: The columns of ``params["disks"]`` of :func:`solve_casadi` (each (disks * legs,),
+#: ordered disk by disk, leg by leg): a disk's centre and radius (length units, the
+#: radius with the clearance the rows keep), the leg's streamline bow (as
+#: :class:`~windgraph.refine.nlp.SideRows`' ``bow``), the side the leg keeps the centre
+#: on (+1: left), and whether the row is on (1: the leg passes the disk side-on, see
+#: :func:`~windgraph.refine.constraints.passing_legs`; 0: it never binds).
+DISK_ROW_COLUMNS = ("center_x", "center_y", "radius", "bow", "side", "on")
+
 _SOLVERS: weakref.WeakKeyDictionary[Problem, dict[tuple[int, int, int], Any]] = (
     weakref.WeakKeyDictionary())
+
+
+def disk_count(problem: Problem) -> int:
+    """The problem's circle barriers: each has a disk row per leg in the chain NLP."""
+    return sum(isinstance(barrier, Circle) for barrier in problem.barriers)
 
 
 def casadi_available() -> bool:
@@ -159,14 +178,18 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     n_inner = legs - 1
     z = ca.SX.sym("z", 2 * n_inner + legs)
     # parameters: start, target (2 each), centre (2), extent, t_scale, eps, max_leg, the
-    # rows' normals (n_inner * 2 * P, 2), offsets and bows (n_inner * 2 * P each), then
-    # for a wind CasADi cannot express its expansion (legs, 14), and for fuel which
-    # legs are costed exactly (legs)
+    # rows' normals (n_inner * 2 * P, 2), offsets and bows (n_inner * 2 * P each), the
+    # disk rows' columns (DISK_ROW_COLUMNS, each disks * legs), then for a wind CasADi
+    # cannot express its expansion (legs, 14), and for fuel which legs are costed
+    # exactly (legs)
     n_rows = n_inner * 2 * n_pieces
+    n_disk_rows = disk_count(problem) * legs
     fuel = not isinstance(problem.cost, TimeCost)
     modelled = not symbolic_wind(problem.wind)
     n_model = len(WIND_MODEL_COLUMNS) * legs if modelled else 0
-    par = ca.SX.sym("p", 10 + 4 * n_rows + n_model + (legs if fuel else 0))
+    disks_at = 10 + 4 * n_rows
+    model_at = disks_at + len(DISK_ROW_COLUMNS) * n_disk_rows
+    par = ca.SX.sym("p", model_at + n_model + (legs if fuel else 0))
     start, target, center = par[0:2].T, par[2:4].T, par[4:6].T
     extent, t_scale, eps, max_leg = par[6], par[7], par[8], par[9]
     inner = ca.reshape(z[: 2 * n_inner], 2, n_inner).T * extent + ca.repmat(center, n_inner, 1)
@@ -175,8 +198,7 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     d = x[1:, :] - x[:-1, :]
     m = 0.5 * (x[1:, :] + x[:-1, :])
     if modelled:  # each leg about its own point m0
-        first = 10 + 4 * n_rows
-        columns = [par[first + k * legs: first + (k + 1) * legs]
+        columns = [par[model_at + k * legs: model_at + (k + 1) * legs]
                    for k in range(len(WIND_MODEL_COLUMNS))]
         w = ca.horzcat(*expanded_wind(columns, m[:, 0], m[:, 1]))
     else:
@@ -203,7 +225,7 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
         parts = ca.SX.sym("s", 4 * legs)
         ap, am = parts[0:legs], parts[legs:2 * legs]
         cp, cm = parts[2 * legs:3 * legs], parts[3 * legs:4 * legs]
-        exact = par[10 + 4 * n_rows + n_model:]
+        exact = par[model_at + n_model:]
         norm = ca.sqrt((ap + am) ** 2 + (cp + cm) ** 2 + EXACT_SMOOTHING**2) - EXACT_SMOOTHING
         f = ca.sum1((1 - exact) * (ap + am + cp + cm) + exact * norm)
         split = [along - ap + am, cross - cp + cm]
@@ -226,6 +248,16 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
         dd = ca.sum2(d * d)  # (legs, 1)
         leg_sq = ca.repmat(ca.vertcat(dd[0:n_inner], dd[1:legs]), n_pieces, 1)
         g.append((ca.sum2(normals * vert) - offsets - bows * leg_sq) / extent)
+    if n_disk_rows:  # legs passing a disk side-on: kept off it by their lines' distance
+        cx, cy, radius, bow, side, on = (
+            par[disks_at + k * n_disk_rows: disks_at + (k + 1) * n_disk_rows]
+            for k in range(len(DISK_ROW_COLUMNS)))
+        reps = n_disk_rows // legs
+        p0, dk = ca.repmat(x[:-1, :], reps, 1), ca.repmat(d, reps, 1)  # (disk, leg)
+        dk_sq = ca.sum2(dk * dk)
+        turn = dk[:, 0] * (cy - p0[:, 1]) - dk[:, 1] * (cx - p0[:, 0])  # d x (c - p)
+        reach = side * turn - (radius + bow * dk_sq) * ca.sqrt(dk_sq + (1e-12 * extent) ** 2)
+        g.append(on * reach / extent**2 + (1 - on) / extent)  # off: 1 / extent >= 0
     # an unbounded-above row of a far piece: normal 0, offset -1 -> 1 / extent >= 0
     nlp = {"x": z_all, "p": par, "f": f, "g": ca.vertcat(*g)}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
@@ -237,7 +269,7 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     parts_at = (ca.Function("parts_at", [z, par], [ca.vertcat(along, cross)]) if split
                 else None)
     return (ca.nlpsol("refine_chain", "ipopt", nlp, opts), n_control, n_split,
-            n_rows, parts_at)
+            n_rows + n_disk_rows, parts_at)
 
 
 def build_solvers(problem: Problem, sizes: Iterable[tuple[int, int]],
@@ -282,17 +314,22 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
     ``eps``, ``max_leg`` and ``normals`` (R, 2), ``offsets`` (R,), ``bows`` (R,) of the
     no-crossing rows (:class:`~windgraph.refine.nlp.SideRows`), ordered as
     (copy 0 of vertex 1 .. n - 1, piece 0), ..., the copies being each vertex's earlier
-    and later leg; and, for a wind that is not :func:`symbolic_wind`, ``wind`` (legs, 14):
-    its second-order expansion about a point of each leg (:data:`WIND_MODEL_COLUMNS`).
+    and later leg; for a problem with circles, ``disks`` (6, circles * legs): the disk
+    rows' columns (:data:`DISK_ROW_COLUMNS`); and, for a wind that is not
+    :func:`symbolic_wind`, ``wind`` (legs, 14): its second-order expansion about a point
+    of each leg (:data:`WIND_MODEL_COLUMNS`).
     """
     build_solvers(problem, ((legs, n_pieces),), max_iterations)
     solver, n_control, n_split, n_rows, parts_at = _SOLVERS[problem][
         (legs, n_pieces, max_iterations)]
     model = [] if symbolic_wind(problem.wind) else [np.asarray(params["wind"]).T.ravel()]
+    disks = np.asarray(params.get("disks", np.zeros((len(DISK_ROW_COLUMNS), 0))),
+                       dtype=float)
     p = np.concatenate([params["start"], params["target"], params["center"],
                         [params["extent"], params["t_scale"], params["eps"],
                          params["max_leg"]],
-                        params["normals"].ravel(), params["offsets"], params["bows"], *model])
+                        params["normals"].ravel(), params["offsets"], params["bows"],
+                        disks.ravel(), *model])
     lbg = np.concatenate([np.zeros(n_control), np.zeros(n_split), np.zeros(n_rows)])
     ubg = np.concatenate([np.full(n_control, np.inf), np.zeros(n_split),
                           np.full(n_rows, np.inf)])

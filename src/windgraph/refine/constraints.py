@@ -19,6 +19,11 @@ barriers are open), so the margin is 0; the legs then slide along the barrier's 
 and wrap round its corners, which is how the continuous optimum behaves.
 
 The chain keeps the side of each barrier it starts with, hence the seed's homotopy class.
+
+A leg touching a circle between its ends is the exception: its separating line is the
+tangent there and no other, and the two rows hold both ends on it, so the leg can neither
+turn about the point it touches nor slide round. The IPOPT NLP keeps such a leg
+(:func:`passing_legs`) clear by its line's distance from the centre instead.
 """
 
 from __future__ import annotations
@@ -192,3 +197,34 @@ def separating_normals(pieces: list[ConvexPiece], x: NDArray[np.float64]
         offsets[i] = h[rows, best]
         margins[i] = marg[rows, best]
     return normals, offsets, margins
+
+
+def passing_legs(center: NDArray[np.float64], x: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """The legs of the chain ``x`` (K, 2) that pass a disk's ``center`` (2,) side-on, and
+    the side each keeps it on.
+
+    A leg passes side-on when the point of it nearest the centre lies strictly between
+    its ends. Its two rows against the disk's tangent line there (see the module
+    docstring) hold both ends on that line once the leg touches the disk, which locks
+    the leg: it can neither turn about the point where it touches nor slide round the
+    disk, and the chain stalls above the optimum (0.16 % and 0.31 % on two cases of
+    ``bench/refine.py``). Such a leg is kept clear instead by the distance from the
+    centre to the leg's line, ``side * (d x (c - p)) >= r |d|`` (``r`` grown by the
+    streamline's bow, as the tangent rows are): exact to first order where the leg
+    touches (it may turn about that point) and still conservative (the line misses the
+    disk, so the leg does).
+
+    Returns
+    -------
+    passing : ndarray of bool, shape (K - 1,)
+    side : ndarray, shape (K - 1,)
+        ``+1`` where the centre lies left of the leg (``d x (c - p) > 0``), else ``-1``.
+    """
+    p, d = x[:-1], np.diff(x, axis=0)
+    dc = np.asarray(center, dtype=float) - p
+    length_sq = np.einsum("ij,ij->i", d, d)
+    along = np.einsum("ij,ij->i", dc, d)
+    cross = d[:, 0] * dc[:, 1] - d[:, 1] * dc[:, 0]
+    passing = (length_sq > 0) & (along > 0) & (along < length_sq)
+    return passing, np.where(cross > 0, 1.0, -1.0)

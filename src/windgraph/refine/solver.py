@@ -37,7 +37,7 @@ from ..model.edge_costs import solve_segments_unchecked
 from ..model.problem import Problem
 from ..validation import point_text
 from .chain import INFEASIBLE_COST, WIND_FD_RTOL, chain_cost, wind_jacobian
-from .constraints import ConvexPiece, outside_pieces, separating_normals
+from .constraints import ConvexPiece, outside_pieces, passing_legs, separating_normals
 from .nlp import ChainNLP, SideRows, streamline_bow
 from .types import RefineOptions, RefineReason
 
@@ -64,6 +64,10 @@ MAX_LEG_FACTOR = 3.0
 #: Clearance (fraction of the extent) the IPOPT rows keep from the barriers: IPOPT meets
 #: its constraints only to a tolerance, and a leg must not dip into an open barrier.
 IPOPT_CLEARANCE_RTOL = 1e-8
+#: Legs passing a disk side-on closer than this fraction of the extent get the disk's
+#: row (see :func:`~windgraph.refine.constraints.passing_legs`); the others keep the
+#: tangent line's rows.
+DISK_ROW_RTOL = 1e-2
 #: IPOPT on a wind CasADi cannot express (:func:`_wind_model_solves`): at most this many
 #: NLPs per solve, each with the wind expanded about the last one's chain ...
 MAX_WIND_MODEL_SOLVES = 20
@@ -797,21 +801,36 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
     """One IPOPT solve with the rows taken at the chain ``x`` and, for a wind that is not
     symbolic, the wind model ``model`` (:func:`_wind_model`; default, about ``x``); a
     ``CasadiSolve``."""
-    from .collocation import solve_casadi, symbolic_wind
+    from .collocation import DISK_ROW_COLUMNS, disk_count, solve_casadi, symbolic_wind
 
     params = {"start": x[0], "target": x[-1], "center": center, "extent": extent,
               "t_scale": nlp.t_scale, "eps": nlp.eps, "max_leg": nlp.max_leg}
     if not symbolic_wind(problem.wind):
         params["wind"] = _wind_model(problem, x, extent) if model is None else model
+    disks = [i for i, piece in enumerate(pieces) if piece.vertices is None]
+    assert len(disks) == disk_count(problem)  # the NLP has rows for every circle
     if pieces:
         normals, offsets, margins = separating_normals(pieces, x)  # (P, n, 2), (P, n)
         far = margins >= prune
-        normals[far] = 0.0
-        offsets = np.where(far, -extent, offsets + IPOPT_CLEARANCE_RTOL * extent)
         d = np.diff(x, axis=0)
         mid = 0.5 * (x[:-1] + x[1:])
-        bow = streamline_bow(problem.wind(mid), wind_jacobian(problem.wind, mid, extent), d)
-        bow = np.where(far, 0.0, bow[None, :])  # (P, n)
+        leg_bow = streamline_bow(problem.wind(mid), wind_jacobian(problem.wind, mid, extent),
+                                 d)
+        disk_rows = np.zeros((len(DISK_ROW_COLUMNS), len(disks), len(d)))
+        for j, i in enumerate(disks):  # legs passing a disk side-on: its disk row, not
+            # the tangent line's two (see constraints.passing_legs)
+            piece = pieces[i]
+            assert piece.center is not None
+            passing, side = passing_legs(piece.center, x)
+            on = passing & (margins[i] < DISK_ROW_RTOL * extent)
+            disk_rows[:, j] = np.stack(np.broadcast_arrays(
+                piece.center[0], piece.center[1],
+                piece.radius + IPOPT_CLEARANCE_RTOL * extent, leg_bow, side, on))
+            far[i] |= on
+        normals[far] = 0.0
+        offsets = np.where(far, -extent, offsets + IPOPT_CLEARANCE_RTOL * extent)
+        bow = np.where(far, 0.0, leg_bow[None, :])  # (P, n)
+        params["disks"] = disk_rows.reshape(len(DISK_ROW_COLUMNS), -1)
         # per piece: the row of each interior vertex for its earlier, then its later leg
         row_n = np.stack([normals[:, :-1], normals[:, 1:]], axis=1).reshape(-1, 2)
         row_h = np.stack([offsets[:, :-1], offsets[:, 1:]], axis=1).ravel()
