@@ -493,9 +493,10 @@ def test_wraps_the_wedge_apex_like_the_via_point_optimum(method):
     assert _clear(problem, refined)
 
 
+@pytest.mark.parametrize("method", METHODS)
 @settings(max_examples=12)
 @given(seed=st.integers(0, 10_000), fuel=st.booleans(), disk=st.booleans())
-def test_never_crosses_a_barrier_nor_worse_than_the_graph(seed, fuel, disk):
+def test_never_crosses_a_barrier_nor_worse_than_the_graph(method, seed, fuel, disk):
     rng = np.random.default_rng(seed)
     center = rng.uniform(-20, 20, 2)
     barriers = (Circle(tuple(center), float(rng.uniform(5, 15))),
@@ -510,7 +511,7 @@ def test_never_crosses_a_barrier_nor_worse_than_the_graph(seed, fuel, disk):
     start, target = free[0], free[-1]
     roadmap = _roadmap(problem, target)
     refined = refine_path(problem, roadmap, start, target,
-                          options=RefineOptions(method="chain", max_segments=16))
+                          options=RefineOptions(method=method, max_segments=16))
     if refined.status is RefineStatus.UNREACHABLE:
         return
     if refined.reason is RefineReason.SEED_INFEASIBLE:  # no node the ends can see

@@ -90,6 +90,11 @@ DISK_ROW_COLUMNS = ("center_x", "center_y", "radius", "bow", "side", "on")
 
 _SOLVERS: weakref.WeakKeyDictionary[Problem, dict[tuple[int, int, int], Any]] = (
     weakref.WeakKeyDictionary())
+#: The solvers with the disk rows, by the same keys: built where a solve has a leg
+#: passing a circle (the rows, even turned off, make each IPOPT iteration about twice
+#: as dear and change its path, so a solve without such a leg uses the solver without).
+_DISK_SOLVERS: weakref.WeakKeyDictionary[Problem, dict[tuple[int, int, int], Any]] = (
+    weakref.WeakKeyDictionary())
 
 
 def disk_count(problem: Problem) -> int:
@@ -172,8 +177,10 @@ def _calm(problem: Problem) -> bool:
             <= CALM_RTOL * problem.grid.extent)
 
 
-def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
-    """The IPOPT solver of the chain NLP with ``legs`` legs and ``n_pieces`` pieces."""
+def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int,
+           disks: bool = False):
+    """The IPOPT solver of the chain NLP with ``legs`` legs and ``n_pieces`` pieces, and
+    with ``disks`` the disk rows of the problem's circles."""
     ca = _import_casadi()
     n_inner = legs - 1
     z = ca.SX.sym("z", 2 * n_inner + legs)
@@ -183,7 +190,7 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int):
     # cannot express its expansion (legs, 14), and for fuel which legs are costed
     # exactly (legs)
     n_rows = n_inner * 2 * n_pieces
-    n_disk_rows = disk_count(problem) * legs
+    n_disk_rows = disk_count(problem) * legs if disks else 0
     fuel = not isinstance(problem.cost, TimeCost)
     modelled = not symbolic_wind(problem.wind)
     n_model = len(WIND_MODEL_COLUMNS) * legs if modelled else 0
@@ -315,16 +322,23 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
     no-crossing rows (:class:`~windgraph.refine.nlp.SideRows`), ordered as
     (copy 0 of vertex 1 .. n - 1, piece 0), ..., the copies being each vertex's earlier
     and later leg; for a problem with circles, ``disks`` (6, circles * legs): the disk
-    rows' columns (:data:`DISK_ROW_COLUMNS`); and, for a wind that is not
-    :func:`symbolic_wind`, ``wind`` (legs, 14): its second-order expansion about a point
-    of each leg (:data:`WIND_MODEL_COLUMNS`).
+    rows' columns (:data:`DISK_ROW_COLUMNS`; none on: the solver without them); and,
+    for a wind that is not :func:`symbolic_wind`, ``wind`` (legs, 14): its second-order
+    expansion about a point of each leg (:data:`WIND_MODEL_COLUMNS`).
     """
-    build_solvers(problem, ((legs, n_pieces),), max_iterations)
-    solver, n_control, n_split, n_rows, parts_at = _SOLVERS[problem][
-        (legs, n_pieces, max_iterations)]
-    model = [] if symbolic_wind(problem.wind) else [np.asarray(params["wind"]).T.ravel()]
     disks = np.asarray(params.get("disks", np.zeros((len(DISK_ROW_COLUMNS), 0))),
                        dtype=float)
+    key = (legs, n_pieces, max_iterations)
+    if disks.size and np.any(disks[DISK_ROW_COLUMNS.index("on")]):
+        per_problem = _DISK_SOLVERS.setdefault(problem, {})
+        if key not in per_problem:
+            per_problem[key] = _build(problem, legs, n_pieces, max_iterations, disks=True)
+        solver, n_control, n_split, n_rows, parts_at = per_problem[key]
+    else:
+        disks = disks[:, :0]
+        build_solvers(problem, ((legs, n_pieces),), max_iterations)
+        solver, n_control, n_split, n_rows, parts_at = _SOLVERS[problem][key]
+    model = [] if symbolic_wind(problem.wind) else [np.asarray(params["wind"]).T.ravel()]
     p = np.concatenate([params["start"], params["target"], params["center"],
                         [params["extent"], params["t_scale"], params["eps"],
                          params["max_leg"]],
