@@ -54,7 +54,7 @@ from windgraph.refine import (
 )
 from windgraph.refine.chain import chain_cost, chain_objective, wind_jacobian
 from windgraph.refine.constraints import convex_pieces, outside_pieces, passing_legs
-from windgraph.refine.nlp import ChainNLP, SideRows
+from windgraph.refine.nlp import ChainNLP, DiskRows, SideRows
 
 OPTIMUM_RTOL = 1e-3  # the 0.1 %
 GRADIENT_RTOL = 1e-6
@@ -394,10 +394,10 @@ def test_ipopt_redoes_a_first_level_slsqp_fails_and_leads_the_finer_ones(monkeyp
     starts, iterates = [], []
     slsqp = solver._slsqp_solve
 
-    def out_of_iterations(nlp, fun, z0, box, cons, rows, options, extent, center):
+    def out_of_iterations(nlp, fun, z0, box, cons, rows, disks, options):
         starts.append(nlp.vertices(z0))
-        z = z0 if last_iterate == "start" else slsqp(nlp, fun, z0, box, cons, rows,
-                                                        options, extent, center)[0]
+        z = z0 if last_iterate == "start" else slsqp(nlp, fun, z0, box, cons, rows, disks,
+                                                        options)[0]
         iterates.append(nlp.vertices(np.clip(z, *np.transpose(box))))
         return z, RefineReason.ITERATION_LIMIT, options.max_iterations
 
@@ -641,8 +641,8 @@ def test_a_finer_level_that_fails_keeps_the_coarser_one(monkeypatch):
     problem = _oracle_problem(TimeCost())
     real_level = solver._solve_level
 
-    def level(problem, pieces, x, options, *args):
-        out = real_level(problem, pieces, x, options, *args)
+    def level(problem, pieces, x, options, *args, **kwargs):
+        out = real_level(problem, pieces, x, options, *args, **kwargs)
         if len(x) - 1 > options.initial_segments:
             return (x, math.inf, solver._Outcome.FAILED, RefineReason.ITERATION_LIMIT, 7)
         return out
@@ -983,7 +983,7 @@ def test_workers_inherit_the_ipopt_solvers_that_redo_failed_slsqp_levels(monkeyp
     from windgraph.refine import collocation, pool
     from windgraph.refine.pool import processes_available
 
-    def out_of_iterations(nlp, fun, z0, box, cons, rows, options, extent, center):
+    def out_of_iterations(nlp, fun, z0, box, cons, rows, disks, options):
         return z0, RefineReason.ITERATION_LIMIT, options.max_iterations
 
     monkeypatch.setattr(solver, "_slsqp_solve", out_of_iterations)
@@ -1209,10 +1209,13 @@ def test_analytic_gradients_match_differences(wind, control, cost):
     zz = nlp.pack(x, rng.uniform(1, 3, 8))
     rows = SideRows(np.array([1, 3, 7]), np.array([0, 3, 7]), rng.normal(size=(3, 2)),
                     rng.normal(size=3), rng.uniform(0, 0.01, 3))
+    disks = DiskRows(np.array([0, 3, 7]), rng.uniform(-50, 50, (3, 2)), rng.uniform(1, 9, 3),
+                     rng.uniform(0, 0.01, 3), np.array([1.0, -1.0, 1.0]))
     for f, jac in ((lambda v: nlp.objective(v)[0], lambda v: nlp.objective(v)[1]),
                    (nlp.control_rows, nlp.control_jacobian),
                    (nlp.leg_rows, nlp.leg_jacobian),
-                   (lambda v: nlp.side_rows(v, rows), lambda v: nlp.side_jacobian(v, rows))):
+                   (lambda v: nlp.side_rows(v, rows), lambda v: nlp.side_jacobian(v, rows)),
+                   (lambda v: nlp.disk_rows(v, disks), lambda v: nlp.disk_jacobian(v, disks))):
         numeric = central(f, zz)
         analytic = jac(zz)
         np.testing.assert_allclose(analytic, numeric.T if numeric.ndim == 2 else numeric,

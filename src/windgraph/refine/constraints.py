@@ -22,7 +22,7 @@ The chain keeps the side of each barrier it starts with, hence the seed's homoto
 
 A leg touching a circle between its ends is the exception: its separating line is the
 tangent there and no other, and the two rows hold both ends on it, so the leg can neither
-turn about the point it touches nor slide round. The IPOPT NLP keeps such a leg
+turn about the point it touches nor slide round. The chain NLP keeps such a leg
 (:func:`passing_legs`) clear by its line's distance from the centre instead.
 """
 

@@ -61,6 +61,33 @@ class SideRows:
     bow: NDArray[np.float64]
 
 
+@dataclass(frozen=True)
+class DiskRows:
+    """Rows keeping legs that pass a disk side-on clear of it by their lines' distance
+    from its centre (see :func:`~windgraph.refine.constraints.passing_legs`):
+    ``side (d_k x (c - x_k)) >= (r + bow |d_k|^2) |d_k|``.
+
+    Attributes
+    ----------
+    leg : ndarray of intp, shape (R,)
+        The leg ``k``.
+    center : ndarray, shape (R, 2)
+        The disk's centre (length units).
+    radius : ndarray, shape (R,)
+        Its radius with the clearance the rows keep (length units).
+    bow : ndarray, shape (R,)
+        As :class:`SideRows`' (per length unit).
+    side : ndarray, shape (R,)
+        ``+1`` where the leg keeps the centre on its left, ``-1`` on its right.
+    """
+
+    leg: NDArray[np.intp]
+    center: NDArray[np.float64]
+    radius: NDArray[np.float64]
+    bow: NDArray[np.float64]
+    side: NDArray[np.float64]
+
+
 def streamline_bow(wind_at: NDArray[np.float64], jacobian: NDArray[np.float64],
                    legs: NDArray[np.float64]) -> NDArray[np.float64]:
     """``kappa / 8`` per leg, capped so that the sagitta is at most half the leg, (n,).
@@ -215,6 +242,37 @@ class ChainNLP:
         g[idx, rows.leg] += 2.0 * rows.bow[:, None] * dk
         out = np.zeros((r, self.n_vars))
         out[:, : self.n_vertex_vars] = g[:, 1:-1].reshape(r, -1)  # (extent * g) / extent
+        return out
+
+    def disk_rows(self, z: NDArray[np.float64], rows: DiskRows) -> NDArray[np.float64]:
+        """``(side (d_k x (c - x_k)) - (r + bow |d_k|^2) |d_k|) / extent^2`` (>= 0 when
+        the leg's line misses the disk), shape (R,)."""
+        self._evaluate(z)
+        p, d = self._x[rows.leg], self._d[rows.leg]
+        to_c = rows.center - p
+        turn = d[:, 0] * to_c[:, 1] - d[:, 1] * to_c[:, 0]
+        length = np.hypot(d[:, 0], d[:, 1])
+        return (rows.side * turn - (rows.radius + rows.bow * length**2) * length
+                ) / self.extent**2
+
+    def disk_jacobian(self, z: NDArray[np.float64], rows: DiskRows) -> NDArray[np.float64]:
+        """``d disk_rows / dz``, shape (R, n_vars)."""
+        self._evaluate(z)
+        p, d = self._x[rows.leg], self._d[rows.leg]
+        to_c = rows.center - p
+        length = np.hypot(d[:, 0], d[:, 1])
+        # d/dd of side (d x (c - p)) and of (r + bow |d|^2) |d|; d/dp of the first at d
+        g_turn = rows.side[:, None] * np.stack([to_c[:, 1], -to_c[:, 0]], axis=-1)
+        g_grow = ((rows.radius + 3.0 * rows.bow * length**2)
+                  / np.where(length > 0, length, 1.0))[:, None] * d
+        g_p = rows.side[:, None] * np.stack([d[:, 1], -d[:, 0]], axis=-1)
+        r = len(rows.leg)
+        idx = np.arange(r)
+        g = np.zeros((r, self.legs + 1, 2))
+        g[idx, rows.leg] += g_p - g_turn + g_grow
+        g[idx, rows.leg + 1] += g_turn - g_grow
+        out = np.zeros((r, self.n_vars))
+        out[:, : self.n_vertex_vars] = g[:, 1:-1].reshape(r, -1) / self.extent
         return out
 
     def leg_rows(self, z: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -38,7 +38,7 @@ from ..model.problem import Problem
 from ..validation import point_text
 from .chain import INFEASIBLE_COST, WIND_FD_RTOL, chain_cost, wind_jacobian
 from .constraints import ConvexPiece, outside_pieces, passing_legs, separating_normals
-from .nlp import ChainNLP, SideRows, streamline_bow
+from .nlp import ChainNLP, DiskRows, SideRows, streamline_bow
 from .types import RefineOptions, RefineReason
 
 #: Legs farther than this fraction of the domain's extent from a barrier piece get no
@@ -556,19 +556,52 @@ def _clear(problem: Problem, x: NDArray[np.float64]) -> bool:
     return not problem.barriers or not np.any(any_segment_hits(problem.barriers, x[:-1], x[1:]))
 
 
+def _disk_legs(pieces: list[ConvexPiece], x: NDArray[np.float64],
+               margins: NDArray[np.float64], extent: float
+               ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
+    """The (disk piece, leg) pairs of the chain ``x`` (K, 2) kept clear by the disk
+    rows (the leg passes the disk side-on within :data:`DISK_ROW_RTOL` of the extent,
+    ``margins`` (P, K - 1) as :func:`separating_normals` gives them): the pieces' indices
+    (R,), the legs (R,) and the sides they keep the centres on (R,)."""
+    out_piece, out_leg, out_side = [], [], []
+    for i, piece in enumerate(pieces):
+        if piece.center is None:
+            continue
+        passing, side = passing_legs(piece.center, x)
+        legs = np.flatnonzero(passing & (margins[i] < DISK_ROW_RTOL * extent))
+        out_piece.append(np.full(len(legs), i))
+        out_leg.append(legs)
+        out_side.append(side[legs])
+    if not out_leg:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0)
+    return (np.concatenate(out_piece).astype(np.intp), np.concatenate(out_leg),
+            np.concatenate(out_side))
+
+
 def _rows(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
-          prune: float, extent: float) -> SideRows | None:
+          prune: float, extent: float, disk_rows: bool = True
+          ) -> tuple[SideRows | None, DiskRows | None]:
     """No-crossing rows at the chain ``x`` for the (leg, piece) pairs nearer than
-    ``prune``: one per free end of each leg (see :class:`SideRows`)."""
+    ``prune``: one per free end of each leg (see :class:`SideRows`), but, with
+    ``disk_rows``, a disk row for each leg passing a circle side-on near it
+    (:func:`_disk_legs`)."""
     if not pieces:
-        return None
+        return None, None
     normals, offsets, margins = separating_normals(pieces, x)
-    piece_idx, leg_idx = np.nonzero(margins < prune)
-    if len(leg_idx) == 0:
-        return None
+    near = margins < prune
     d = np.diff(x, axis=0)
     mid = 0.5 * (x[:-1] + x[1:])
     bow = streamline_bow(problem.wind(mid), wind_jacobian(problem.wind, mid, extent), d)
+    disk_piece, disk_leg, disk_side = _disk_legs(pieces, x, margins, extent)
+    disks = None
+    if disk_rows and len(disk_leg):
+        near[disk_piece, disk_leg] = False
+        disks = DiskRows(disk_leg, np.stack([pieces[i].center for i in disk_piece]),
+                         np.array([pieces[i].radius for i in disk_piece]), bow[disk_leg],
+                         disk_side)
+    piece_idx, leg_idx = np.nonzero(near)
+    if len(leg_idx) == 0:
+        return None, disks
     out = []
     for end in (0, 1):  # each leg's first and second vertex
         vert = leg_idx + end
@@ -577,20 +610,22 @@ def _rows(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
                     offsets[piece_idx[free], leg_idx[free]]))
     vertex = np.concatenate([o[0] for o in out])
     if len(vertex) == 0:
-        return None
+        return None, disks
     leg = np.concatenate([o[1] for o in out])
     return SideRows(vertex, leg, np.concatenate([o[2] for o in out]),
-                    np.concatenate([o[3] for o in out]), bow[leg])
+                    np.concatenate([o[3] for o in out]), bow[leg]), disks
 
 
 def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
                  options: RefineOptions, extent: float, center: NDArray[np.float64],
-                 backend: str, turn_cap: float | None = None):
+                 backend: str, turn_cap: float | None = None, redo: bool = False):
     """Optimise the chain ``x`` at a fixed number of legs (:class:`ChainNLP`, SLSQP).
 
     Returns ``(x, cost, outcome, reason, iterations)``; the cost is the eq. 10 chain cost.
     A solve after a re-linearisation that fails ends the level with the chain of the
     solve before (it is clear and no dearer); only a failed first solve fails the level.
+    ``redo``: the level redoes one another solver failed (SLSQP then keeps the tangent
+    lines' rows where legs pass circles, see :func:`_rows`).
     """
     start, target = x[0], x[-1]
     wind, control, cost = problem.wind, problem.control, problem.cost
@@ -646,11 +681,15 @@ def _solve_level(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.floa
                                            options, extent, center, prune)
                 break_after = not pieces  # every barrier row is in; retrying cannot help
             else:
-                rows = _rows(problem, level_pieces, x,
-                             PRUNE_RTOL * extent if attempt == 0 else np.inf, extent)
-                solved = _slsqp_solve(nlp, fun, z0, box, cons, rows, options, extent,
-                                      center)
-                break_after = rows is None
+                # redoing a level IPOPT failed, SLSQP keeps the tangent lines' rows: with
+                # the disk rows it ran 255 to 483 iterations at 64 legs (84 s on the
+                # first circle_local_optima case of bench/refine.py, against 11 s), for
+                # 0.008 % of cost
+                rows, disks = _rows(problem, level_pieces, x,
+                                    PRUNE_RTOL * extent if attempt == 0 else np.inf, extent,
+                                    disk_rows=not redo)
+                solved = _slsqp_solve(nlp, fun, z0, box, cons, rows, disks, options)
+                break_after = rows is None and disks is None
             z, status, nit = solved
             iterations += nit
             if status is not None:
@@ -757,13 +796,16 @@ def _edges_at_risk(problem: Problem, x: NDArray[np.float64], extent: float,
     return [strip for strip, r in zip(strips, risk, strict=True) if r]
 
 
-def _slsqp_solve(nlp: ChainNLP, fun, z0, box, cons, rows, options: RefineOptions,
-                 extent: float, center):
+def _slsqp_solve(nlp: ChainNLP, fun, z0, box, cons, rows: SideRows | None,
+                 disks: DiskRows | None, options: RefineOptions):
     """One SLSQP solve; returns ``(z, failure reason or None, iterations)``."""
     side = list(cons)
     if rows is not None:
         side.append({"type": "ineq", "fun": lambda z: nlp.side_rows(z, rows),
                      "jac": lambda z: nlp.side_jacobian(z, rows)})
+    if disks is not None:
+        side.append({"type": "ineq", "fun": lambda z: nlp.disk_rows(z, disks),
+                     "jac": lambda z: nlp.disk_jacobian(z, disks)})
     res = minimize(fun, z0, jac=True, method="SLSQP", bounds=box, constraints=side,
                    options={"maxiter": options.max_iterations, "ftol": SLSQP_FTOL})
     if res.status not in _CONVERGED:
@@ -807,7 +849,7 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
               "t_scale": nlp.t_scale, "eps": nlp.eps, "max_leg": nlp.max_leg}
     if not symbolic_wind(problem.wind):
         params["wind"] = _wind_model(problem, x, extent) if model is None else model
-    disks = [i for i, piece in enumerate(pieces) if piece.vertices is None]
+    disks = [i for i, piece in enumerate(pieces) if piece.center is not None]
     assert len(disks) == disk_count(problem)  # the NLP has rows for every circle
     if pieces:
         normals, offsets, margins = separating_normals(pieces, x)  # (P, n, 2), (P, n)
@@ -816,17 +858,20 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
         mid = 0.5 * (x[:-1] + x[1:])
         leg_bow = streamline_bow(problem.wind(mid), wind_jacobian(problem.wind, mid, extent),
                                  d)
+        # legs passing a disk side-on: its disk row, not the tangent line's two
         disk_rows = np.zeros((len(DISK_ROW_COLUMNS), len(disks), len(d)))
-        for j, i in enumerate(disks):  # legs passing a disk side-on: its disk row, not
-            # the tangent line's two (see constraints.passing_legs)
+        disk_rows[DISK_ROW_COLUMNS.index("side")] = 1.0
+        for j, i in enumerate(disks):
             piece = pieces[i]
             assert piece.center is not None
-            passing, side = passing_legs(piece.center, x)
-            on = passing & (margins[i] < DISK_ROW_RTOL * extent)
-            disk_rows[:, j] = np.stack(np.broadcast_arrays(
-                piece.center[0], piece.center[1],
-                piece.radius + IPOPT_CLEARANCE_RTOL * extent, leg_bow, side, on))
-            far[i] |= on
+            disk_rows[:3, j] = np.array([piece.center[0], piece.center[1],
+                                         piece.radius + IPOPT_CLEARANCE_RTOL * extent])[:, None]
+            disk_rows[DISK_ROW_COLUMNS.index("bow"), j] = leg_bow
+        disk_piece, disk_leg, disk_side = _disk_legs(pieces, x, margins, extent)
+        slot = np.searchsorted(disks, disk_piece)
+        disk_rows[DISK_ROW_COLUMNS.index("side"), slot, disk_leg] = disk_side
+        disk_rows[DISK_ROW_COLUMNS.index("on"), slot, disk_leg] = 1.0
+        far[disk_piece, disk_leg] = True
         normals[far] = 0.0
         offsets = np.where(far, -extent, offsets + IPOPT_CLEARANCE_RTOL * extent)
         bow = np.where(far, 0.0, leg_bow[None, :])  # (P, n)
@@ -1073,13 +1118,12 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         x_level = x
         # the next redoes a level the one before failed, from its start or, where it is
         # better, the failed solve's last iterate (_redo_start)
-        for level_backend in level_solvers(problem, backend,
-                                           solvers[-1] if solvers else None,
-                                           beyond=bool(levels) and (
-                                               len(x) - 1 > options.max_segments)):
+        for turn, level_backend in enumerate(level_solvers(
+                problem, backend, solvers[-1] if solvers else None,
+                beyond=bool(levels) and (len(x) - 1 > options.max_segments))):
             x, value, outcome, reason, nit = _solve_level(problem, pieces, x, options,
                                                           extent, center, level_backend,
-                                                          turn_cap)
+                                                          turn_cap, redo=turn > 0)
             iterations += nit
             if outcome is not _Outcome.FAILED:
                 break
