@@ -190,7 +190,8 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int,
     # cannot express its expansion (legs, 14), and for fuel which legs are costed
     # exactly (legs)
     n_rows = n_inner * 2 * n_pieces
-    n_disk_rows = disk_count(problem) * legs if disks else 0
+    n_disks = disk_count(problem) if disks else 0
+    n_disk_rows = n_disks * legs
     fuel = not isinstance(problem.cost, TimeCost)
     modelled = not symbolic_wind(problem.wind)
     n_model = len(WIND_MODEL_COLUMNS) * legs if modelled else 0
@@ -259,8 +260,7 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int,
         cx, cy, radius, bow, side, on = (
             par[disks_at + k * n_disk_rows: disks_at + (k + 1) * n_disk_rows]
             for k in range(len(DISK_ROW_COLUMNS)))
-        reps = n_disk_rows // legs
-        p0, dk = ca.repmat(x[:-1, :], reps, 1), ca.repmat(d, reps, 1)  # (disk, leg)
+        p0, dk = ca.repmat(x[:-1, :], n_disks, 1), ca.repmat(d, n_disks, 1)  # (disk, leg)
         dk_sq = ca.sum2(dk * dk)
         turn = dk[:, 0] * (cy - p0[:, 1]) - dk[:, 1] * (cx - p0[:, 0])  # d x (c - p)
         reach = side * turn - (radius + bow * dk_sq) * ca.sqrt(dk_sq + (1e-12 * extent) ** 2)
@@ -280,19 +280,20 @@ def _build(problem: Problem, legs: int, n_pieces: int, max_iterations: int,
 
 
 def build_solvers(problem: Problem, sizes: Iterable[tuple[int, int]],
-                  max_iterations: int) -> None:
+                  max_iterations: int, disks: bool = False) -> None:
     """Build (once per problem) the solvers of the chain NLP for each ``(legs, pieces)``
-    of ``sizes`` (the chain's legs and the convex pieces with rows).
+    of ``sizes`` (the chain's legs and the convex pieces with rows); with ``disks``,
+    those with the disk rows (:data:`_DISK_SOLVERS`).
 
     :func:`solve_casadi` builds what it needs when first asked; building beforehand lets
     worker processes forked afterwards inherit the solvers instead of each building its
     own on every :func:`~windgraph.refine.refine_pairs` call (30 to 90 ms a solver).
     """
-    per_problem = _SOLVERS.setdefault(problem, {})
+    per_problem = (_DISK_SOLVERS if disks else _SOLVERS).setdefault(problem, {})
     for legs, n_pieces in sizes:
         key = (legs, n_pieces, max_iterations)
         if key not in per_problem:
-            per_problem[key] = _build(problem, legs, n_pieces, max_iterations)
+            per_problem[key] = _build(problem, legs, n_pieces, max_iterations, disks)
 
 
 def built_sizes(problem: Problem) -> frozenset[tuple[int, int, int]]:
@@ -328,16 +329,12 @@ def solve_casadi(problem: Problem, legs: int, n_pieces: int, z0: NDArray[np.floa
     """
     disks = np.asarray(params.get("disks", np.zeros((len(DISK_ROW_COLUMNS), 0))),
                        dtype=float)
-    key = (legs, n_pieces, max_iterations)
-    if disks.size and np.any(disks[DISK_ROW_COLUMNS.index("on")]):
-        per_problem = _DISK_SOLVERS.setdefault(problem, {})
-        if key not in per_problem:
-            per_problem[key] = _build(problem, legs, n_pieces, max_iterations, disks=True)
-        solver, n_control, n_split, n_rows, parts_at = per_problem[key]
-    else:
+    with_disks = bool(disks.size and np.any(disks[DISK_ROW_COLUMNS.index("on")]))
+    if not with_disks:
         disks = disks[:, :0]
-        build_solvers(problem, ((legs, n_pieces),), max_iterations)
-        solver, n_control, n_split, n_rows, parts_at = _SOLVERS[problem][key]
+    build_solvers(problem, ((legs, n_pieces),), max_iterations, disks=with_disks)
+    solver, n_control, n_split, n_rows, parts_at = (_DISK_SOLVERS if with_disks else _SOLVERS
+                                                    )[problem][(legs, n_pieces, max_iterations)]
     model = [] if symbolic_wind(problem.wind) else [np.asarray(params["wind"]).T.ravel()]
     p = np.concatenate([params["start"], params["target"], params["center"],
                         [params["extent"], params["t_scale"], params["eps"],

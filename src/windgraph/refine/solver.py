@@ -556,26 +556,28 @@ def _clear(problem: Problem, x: NDArray[np.float64]) -> bool:
     return not problem.barriers or not np.any(any_segment_hits(problem.barriers, x[:-1], x[1:]))
 
 
-def _disk_legs(pieces: list[ConvexPiece], x: NDArray[np.float64],
-               margins: NDArray[np.float64], extent: float
-               ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
-    """The (disk piece, leg) pairs of the chain ``x`` (K, 2) kept clear by the disk
-    rows (the leg passes the disk side-on within :data:`DISK_ROW_RTOL` of the extent,
-    ``margins`` (P, K - 1) as :func:`separating_normals` gives them): the pieces' indices
-    (R,), the legs (R,) and the sides they keep the centres on (R,)."""
-    out_piece, out_leg, out_side = [], [], []
+def _disk_rows(pieces: list[ConvexPiece], x: NDArray[np.float64],
+               margins: NDArray[np.float64], bow: NDArray[np.float64], extent: float
+               ) -> tuple[NDArray[np.intp], DiskRows]:
+    """The disk rows of the chain ``x`` (K, 2): one for each leg passing a circle piece
+    side-on within :data:`DISK_ROW_RTOL` of the extent (``margins`` (P, K - 1) as
+    :func:`separating_normals` gives them, ``bow`` (K - 1,) the legs' streamline bows),
+    and the index in ``pieces`` of each row's circle (R,)."""
+    piece_idx, legs, sides = [], [], []
     for i, piece in enumerate(pieces):
         if piece.center is None:
             continue
         passing, side = passing_legs(piece.center, x)
-        legs = np.flatnonzero(passing & (margins[i] < DISK_ROW_RTOL * extent))
-        out_piece.append(np.full(len(legs), i))
-        out_leg.append(legs)
-        out_side.append(side[legs])
-    if not out_leg:
-        return np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0)
-    return (np.concatenate(out_piece).astype(np.intp), np.concatenate(out_leg),
-            np.concatenate(out_side))
+        near = np.flatnonzero(passing & (margins[i] < DISK_ROW_RTOL * extent))
+        piece_idx.append(np.full(len(near), i, dtype=np.intp))
+        legs.append(near)
+        sides.append(side[near])
+    index = np.concatenate(piece_idx) if piece_idx else np.zeros(0, np.intp)
+    leg = np.concatenate(legs) if legs else np.zeros(0, np.intp)
+    centers = [pieces[i].center for i in index]
+    return index, DiskRows(leg, np.reshape(centers, (len(index), 2)),
+                           np.array([pieces[i].radius for i in index], dtype=float),
+                           bow[leg], np.concatenate(sides) if sides else np.zeros(0))
 
 
 def _rows(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
@@ -584,7 +586,7 @@ def _rows(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
     """No-crossing rows at the chain ``x`` for the (leg, piece) pairs nearer than
     ``prune``: one per free end of each leg (see :class:`SideRows`), but, with
     ``disk_rows``, a disk row for each leg passing a circle side-on near it
-    (:func:`_disk_legs`)."""
+    (:func:`_disk_rows`)."""
     if not pieces:
         return None, None
     normals, offsets, margins = separating_normals(pieces, x)
@@ -592,13 +594,12 @@ def _rows(problem: Problem, pieces: list[ConvexPiece], x: NDArray[np.float64],
     d = np.diff(x, axis=0)
     mid = 0.5 * (x[:-1] + x[1:])
     bow = streamline_bow(problem.wind(mid), wind_jacobian(problem.wind, mid, extent), d)
-    disk_piece, disk_leg, disk_side = _disk_legs(pieces, x, margins, extent)
     disks = None
-    if disk_rows and len(disk_leg):
-        near[disk_piece, disk_leg] = False
-        disks = DiskRows(disk_leg, np.stack([pieces[i].center for i in disk_piece]),
-                         np.array([pieces[i].radius for i in disk_piece]), bow[disk_leg],
-                         disk_side)
+    if disk_rows:
+        disk_piece, disks = _disk_rows(pieces, x, margins, bow, extent)
+        near[disk_piece, disks.leg] = False
+        if len(disks.leg) == 0:
+            disks = None
     piece_idx, leg_idx = np.nonzero(near)
     if len(leg_idx) == 0:
         return None, disks
@@ -858,20 +859,15 @@ def _ipopt(problem: Problem, pieces: list[ConvexPiece], x, nlp: ChainNLP, z0, lo
         mid = 0.5 * (x[:-1] + x[1:])
         leg_bow = streamline_bow(problem.wind(mid), wind_jacobian(problem.wind, mid, extent),
                                  d)
-        # legs passing a disk side-on: its disk row, not the tangent line's two
+        # legs passing a disk side-on: its disk row, not the tangent line's two; the
+        # other (disk, leg) rows are off (all columns 0)
+        disk_piece, rows = _disk_rows(pieces, x, margins, leg_bow, extent)
         disk_rows = np.zeros((len(DISK_ROW_COLUMNS), len(disks), len(d)))
-        disk_rows[DISK_ROW_COLUMNS.index("side")] = 1.0
-        for j, i in enumerate(disks):
-            piece = pieces[i]
-            assert piece.center is not None
-            disk_rows[:3, j] = np.array([piece.center[0], piece.center[1],
-                                         piece.radius + IPOPT_CLEARANCE_RTOL * extent])[:, None]
-            disk_rows[DISK_ROW_COLUMNS.index("bow"), j] = leg_bow
-        disk_piece, disk_leg, disk_side = _disk_legs(pieces, x, margins, extent)
-        slot = np.searchsorted(disks, disk_piece)
-        disk_rows[DISK_ROW_COLUMNS.index("side"), slot, disk_leg] = disk_side
-        disk_rows[DISK_ROW_COLUMNS.index("on"), slot, disk_leg] = 1.0
-        far[disk_piece, disk_leg] = True
+        disk_rows[:, np.searchsorted(disks, disk_piece), rows.leg] = np.stack(
+            [rows.center[:, 0], rows.center[:, 1],
+             rows.radius + IPOPT_CLEARANCE_RTOL * extent, rows.bow, rows.side,
+             np.ones(len(rows.leg))])
+        far[disk_piece, rows.leg] = True
         normals[far] = 0.0
         offsets = np.where(far, -extent, offsets + IPOPT_CLEARANCE_RTOL * extent)
         bow = np.where(far, 0.0, leg_bow[None, :])  # (P, n)
