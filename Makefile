@@ -16,9 +16,11 @@ demo: $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[plot,fast,refine]"
 	$(BIN)/windgraph reproduce --out $(OUT)
 
+# the suite in one process a core (pytest-xdist): 2 min 26 s on the 2-core machine, against
+# 5 min 24 s in one
 test: $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed,refine,geo]"
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
 
 lint: $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[dev]"

@@ -62,6 +62,19 @@ def no_build(*args, **kwargs):
 
 
 @pytest.fixture(scope="module")
+def coarse(tmp_path_factory):
+    """The s = 4 scenario on a 21 x 21 grid (s = 10, r = 10 sqrt(2)): 441 nodes, so that
+    Floyd-Warshall's N^3 takes milliseconds (6 s a run on the 2601 nodes of s = 4)."""
+    text = S4.read_text()
+    text = text.replace("nodes = [51, 51]", "nodes = [21, 21]").replace(
+        "radius = 5.656854249492381", "radius = 14.142135623730951")
+    assert "[21, 21]" in text and "14.1421" in text
+    path = tmp_path_factory.mktemp("coarse") / "time_s10.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
 def s1(tmp_path_factory):
     """``costs time_s1.toml --json --roadmap FILE`` run once: output, file, its mtime."""
     path = tmp_path_factory.mktemp("roadmap") / "time_s1.npz"
@@ -219,16 +232,16 @@ def test_simulate_table_and_exit_status_when_a_uav_does_not_arrive(capsys, tmp_p
 
 
 # --- methods and saved roadmaps ---------------------------------------------------------
-def test_floyd_warshall_equals_dijkstra(capsys):
-    code, out, _ = run(["costs", S4, "--json"], capsys)
+def test_floyd_warshall_equals_dijkstra(capsys, coarse):
+    code, out, _ = run(["costs", coarse, "--json"], capsys)
     assert code == 0
     dijkstra = json.loads(out)
-    code, out, _ = run(["costs", S4, "--json", "--method", "floyd-warshall"], capsys)
+    code, out, _ = run(["costs", coarse, "--json", "--method", "floyd-warshall"], capsys)
     assert code == 0
     fw = json.loads(out)
     for key in ("nodes", "edges", "start_nodes", "target_nodes"):
         assert fw[key] == dijkstra[key]
-    assert dijkstra["nodes"] == 2601
+    assert dijkstra["nodes"] == 441
     np.testing.assert_allclose(fw["costs"], dijkstra["costs"], rtol=METHOD_RTOL)
 
 
@@ -425,11 +438,11 @@ def test_roadmap_command_many_targets_into_a_store(capsys, tmp_path):
     np.testing.assert_allclose(saved.cost_to_go, reference.cost_to_go, rtol=2**-23)
 
 
-def test_roadmap_command_all_pairs_is_floyd_warshall(capsys, tmp_path):
+def test_roadmap_command_all_pairs_is_floyd_warshall(capsys, tmp_path, coarse):
     out = tmp_path / "all.npz"
-    assert run(["roadmap", str(S4), "--targets", "all", "--out", str(out), "--quiet"],
+    assert run(["roadmap", str(coarse), "--targets", "all", "--out", str(out), "--quiet"],
                capsys)[0] == 0
-    problem = load_scenario(S4).problem
+    problem = load_scenario(coarse).problem
     fw = Roadmap.build(problem, None, method="floyd-warshall")
     np.testing.assert_allclose(Roadmap.load(out).D, fw.D, rtol=METHOD_RTOL)
 
@@ -463,13 +476,13 @@ def test_roadmap_command_bad_targets(capsys, recwarn, tmp_path, targets, fragmen
 
 @pytest.mark.parametrize("method", [
     "floyd-warshall", pytest.param("implicit", marks=pytest.mark.needs_numba)])
-def test_every_method_gives_the_same_costs(capsys, method):
-    reference = json.loads(run(["costs", str(S4), "--json"], capsys)[1])
-    code, out, _ = run(["costs", str(S4), "--json", "--method", method], capsys)
+def test_every_method_gives_the_same_costs(capsys, coarse, method):
+    reference = json.loads(run(["costs", str(coarse), "--json"], capsys)[1])
+    code, out, _ = run(["costs", str(coarse), "--json", "--method", method], capsys)
     assert code == 0
     record = json.loads(out)
     np.testing.assert_allclose(record["costs"], reference["costs"], rtol=METHOD_RTOL)
     # the implicit graph computes its edges on the fly and stores none
     assert record["edges"] == (None if method == "implicit" else reference["edges"])
-    code, table, _ = run(["costs", str(S4), "--method", method], capsys)
-    assert code == 0 and "2601 nodes" in table
+    code, table, _ = run(["costs", str(coarse), "--method", method], capsys)
+    assert code == 0 and "441 nodes" in table

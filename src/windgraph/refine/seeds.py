@@ -164,8 +164,9 @@ def simplify(problem: Problem, x: NDArray[np.float64], tol: float) -> NDArray[np
             dist = np.abs(d[0] * (inner[:, 1] - p[1]) - d[1] * (inner[:, 0] - p[0])) / length
         else:
             dist = np.hypot(*(inner - p).T)
-        blocked = bool(barriers) and bool(any_segment_hits(barriers, p[None], q[None])[0])
-        if dist.max() > tol or blocked:
+        # the barrier test only where the distance would keep the chord
+        if dist.max() > tol or (bool(barriers) and bool(
+                any_segment_hits(barriers, p[None], q[None])[0])):
             k = i + 1 + int(np.argmax(dist))
             keep[k] = True
             stack += [(i, k), (k, j)]
