@@ -28,6 +28,7 @@ from windgraph import (
     UniformWind,
     WindgraphError,
 )
+from windgraph.online import simulation
 from windgraph.online.guidance import GuidanceStatus
 from windgraph.online.reference import Reference
 from windgraph.online.simulation import (
@@ -407,6 +408,26 @@ def test_trajectory_ends_where_the_flight_ended(uniform_roadmap, engine):
     assert f.reason == TIME_LIMIT
     np.testing.assert_allclose(f.trajectory.times[-1], f.time, rtol=1e-12)
     np.testing.assert_array_equal(f.trajectory.positions[-1], f.final_position)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_full_record_keeps_every_other_sample(uniform_roadmap, engine, monkeypatch):
+    """A record capped at 16 samples halves its rate each time it fills: what it keeps
+    are samples of the uncapped record (every 2^k-th, at the same times and values), and
+    the final one."""
+    full = simulate(UNIFORM, uniform_roadmap, LINE[0], LINE[1], dt=1e-3,
+                    record_interval=1e-3, engine=engine).flights[0].trajectory
+    monkeypatch.setattr(simulation, "MAX_RECORDS", 16)
+    kept = simulate(UNIFORM, uniform_roadmap, LINE[0], LINE[1], dt=1e-3,
+                    record_interval=1e-3, engine=engine).flights[0].trajectory
+    assert 8 <= len(kept.times) <= 16 < len(full.times)
+    stride = round((kept.times[1] - kept.times[0]) / 1e-3)
+    assert stride >= 2 and stride & (stride - 1) == 0  # halved at least once
+    rows = np.arange(len(kept.times) - 1) * stride
+    np.testing.assert_array_equal(kept.times[:-1], full.times[rows])
+    np.testing.assert_array_equal(kept.positions[:-1], full.positions[rows])
+    np.testing.assert_array_equal(kept.times[-1], full.times[-1])
+    np.testing.assert_array_equal(kept.positions[-1], full.positions[-1])
 
 
 @pytest.mark.parametrize("engine", ENGINES)

@@ -269,8 +269,9 @@ def record(out, i, n_rec, stride, t, p0, p1, u0, u1):
     cap = out.records.shape[1]
     if n_rec == cap:  # full: keep every other sample, halve the rate
         half = (cap + 1) // 2
-        for j in range(half):
-            out.records[i, j, :] = out.records[i, 2 * j, :]
+        for j in range(half):  # element by element: numba compiles a slice copy's
+            for c in range(out.records.shape[2]):  # broadcasting checks (seconds)
+                out.records[i, j, c] = out.records[i, 2 * j, c]
         n_rec = half
         stride *= 2
     out.records[i, n_rec, 0] = t
@@ -519,8 +520,7 @@ def fly(phys, g, fleet, st, out):
         fly_one(phys, g, fleet, st, out, i, barriers)
 
 
-def bind(physics: dict[str, Callable], jit: Callable,
-         jit_inline: Callable | None = None) -> Callable:
+def bind(physics: dict[str, Callable], jit: Callable) -> Callable:
     """The loop ``fly(phys, guide, fleet, stepping, out)`` with other physics, compiled.
 
     Each loop function of this module is copied with its global names
@@ -533,9 +533,7 @@ def bind(physics: dict[str, Callable], jit: Callable,
     ``phys_depth(phys, x0, x1)`` (into the barriers, 0 outside);
     ``phys_blocked(phys, p0, p1, q0, q1) -> bool``; ``phys_hover_ok(phys, w0, w1) -> bool``
     (``-w`` admissible); ``phys_running(phys, x0, x1, u0, u1)`` (the running cost ``L``);
-    ``phys_has_barriers(phys) -> bool``. ``jit_inline`` (default ``jit``) compiles the
-    step's small functions (all but ``fly_one`` and ``fly``), e.g. ``njit(inline="always")``
-    so that numba inlines them into the loop.
+    ``phys_has_barriers(phys) -> bool``.
 
     numba's disk cache of the copies is keyed on this file only: a change of the physics
     they inline (``windgraph._compiled.kernels.wind_at`` learning the grid wind, say)
@@ -552,8 +550,7 @@ def bind(physics: dict[str, Callable], jit: Callable,
         copy.__qualname__ = f.__qualname__
         copy.__doc__ = f.__doc__
         copy.__module__ = f.__module__
-        wrap = jit if jit_inline is None or name in ("fly_one", "fly") else jit_inline
-        namespace[name] = wrap(copy)
+        namespace[name] = jit(copy)
     return namespace["fly"]
 
 
