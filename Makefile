@@ -16,8 +16,9 @@ demo: $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[plot,fast,refine]"
 	$(BIN)/windgraph reproduce --out $(OUT)
 
-# the suite in one process a core (pytest-xdist): 2 min 26 s on the 2-core machine, against
-# 5 min 24 s in one
+# the suite in one process a core (pytest-xdist): on the 2-core machine 2 min 26 s to
+# 2 min 51 s, and 3 min 48 s from a fresh clone (numba compiles its kernels in each
+# process), against 5.5 to 7 min in one process
 test: $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed,refine,geo]"
 	$(BIN)/python -m pytest -q -n auto
