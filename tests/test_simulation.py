@@ -428,6 +428,9 @@ def test_a_full_record_keeps_every_other_sample(uniform_roadmap, engine, monkeyp
     np.testing.assert_array_equal(kept.positions[:-1], full.positions[rows])
     np.testing.assert_array_equal(kept.times[-1], full.times[-1])
     np.testing.assert_array_equal(kept.positions[-1], full.positions[-1])
+    # controls[j]: the control that reached sample j + 1 (the last one repeated)
+    np.testing.assert_array_equal(kept.controls[:-2], full.controls[rows[1:] - 1])
+    np.testing.assert_array_equal(kept.controls[-2:], full.controls[-2:])
 
 
 @pytest.mark.parametrize("engine", ENGINES)

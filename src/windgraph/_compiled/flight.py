@@ -137,12 +137,11 @@ def _has_barriers(phys):
     return len(phys.barriers.hp_n) + len(phys.barriers.circles) > 0
 
 
-#: The closed loop, compiled: ``fly(packed, guide, fleet, stepping, outcome)``. The
-#: physics above is inlined into the loop's functions (numba's ``inline="always"``), and
-#: those are not inlined into ``fly_one``: inlining them too made the first compile 53 s
-#: in place of 24 to 29 s (the first ``simulate`` after an install; the test suite
-#: compiles it once in each of its processes), and the paper's s = 1 flights no faster
-#: (time 13 to 20 ms against 11 to 15 ms, fuel 54 to 57 ms against 46 to 49, interleaved).
+#: The closed loop, compiled: ``fly(packed, guide, fleet, stepping, outcome)``. Its
+#: functions are inlined into the per-UAV loop: most of the first compile (about 50 s),
+#: but without it flights take 30-40 % longer, and along references twice as long
+#: (docs/numerics.md, Simulation).
 fly = bind({"phys_wind": _wind, "phys_duration": _duration, "phys_depth": _barrier_depth,
             "phys_blocked": _blocked, "phys_hover_ok": _hover_ok, "phys_running": _running,
-            "phys_has_barriers": _has_barriers}, jit=njit(cache=True, error_model="numpy"))
+            "phys_has_barriers": _has_barriers}, jit=njit(cache=True, error_model="numpy"),
+           jit_inline=njit(cache=True, error_model="numpy", inline="always"))

@@ -520,7 +520,8 @@ def fly(phys, g, fleet, st, out):
         fly_one(phys, g, fleet, st, out, i, barriers)
 
 
-def bind(physics: dict[str, Callable], jit: Callable) -> Callable:
+def bind(physics: dict[str, Callable], jit: Callable,
+         jit_inline: Callable | None = None) -> Callable:
     """The loop ``fly(phys, guide, fleet, stepping, out)`` with other physics, compiled.
 
     Each loop function of this module is copied with its global names
@@ -533,7 +534,9 @@ def bind(physics: dict[str, Callable], jit: Callable) -> Callable:
     ``phys_depth(phys, x0, x1)`` (into the barriers, 0 outside);
     ``phys_blocked(phys, p0, p1, q0, q1) -> bool``; ``phys_hover_ok(phys, w0, w1) -> bool``
     (``-w`` admissible); ``phys_running(phys, x0, x1, u0, u1)`` (the running cost ``L``);
-    ``phys_has_barriers(phys) -> bool``.
+    ``phys_has_barriers(phys) -> bool``. ``jit_inline`` (default ``jit``) compiles the
+    step's small functions (all but ``fly_one`` and ``fly``), e.g. ``njit(inline="always")``
+    so that numba inlines them into the loop.
 
     numba's disk cache of the copies is keyed on this file only: a change of the physics
     they inline (``windgraph._compiled.kernels.wind_at`` learning the grid wind, say)
@@ -550,7 +553,8 @@ def bind(physics: dict[str, Callable], jit: Callable) -> Callable:
         copy.__qualname__ = f.__qualname__
         copy.__doc__ = f.__doc__
         copy.__module__ = f.__module__
-        namespace[name] = jit(copy)
+        wrap = jit if jit_inline is None or name in ("fly_one", "fly") else jit_inline
+        namespace[name] = wrap(copy)
     return namespace["fly"]
 
 
