@@ -519,6 +519,10 @@ def test_never_crosses_a_barrier_nor_worse_than_the_graph(method, seed, fuel, di
         return
     assert _clear(problem, refined)
     assert refined.cost <= refined.seed_cost * (1 + 1e-12)
+    # a certified bound (windgraph.refine.bounds), which eq. 10 chains obey, in the uniform
+    # wind and for fuel in the rotation
+    assert 0 <= refined.lower_bound <= refined.cost * (1 + 1e-12)
+    assert (refined.lower_bound > 0) is (seed % 2 == 1 or fuel)
     assert refined.positions[0].tolist() == start.tolist()
     assert refined.positions[-1].tolist() == target.tolist()
 
@@ -773,6 +777,8 @@ def test_unreachable_pair():
     refined = refine_path(problem, _roadmap(problem, target), start, target)
     assert refined.status is RefineStatus.UNREACHABLE and math.isinf(refined.cost)
     assert refined.to_dict()["cost"] is None
+    # and provably so: no path flies 5 against a wind of 12 (windgraph.refine.bounds)
+    assert refined.lower_bound == math.inf and refined.to_dict()["lower_bound"] is None
 
 
 @pytest.mark.parametrize(("start", "target", "best"), [
@@ -896,19 +902,30 @@ def test_refine_pairs_screening_keeps_the_assignment():
 
 
 @pytest.mark.needs_casadi
-def test_refine_pairs_assigns_on_fully_refined_pairs():
+def test_refine_pairs_assigns_on_fully_refined_pairs(monkeypatch):
     """The paper's fuel fleet at s = 1: the first screened set, once refined, no longer
     holds the best assignment (the coarse estimate of UAV 1 -> target 3 was too low);
-    the pairs of the new best must be refined in full too, not left coarse."""
+    the pairs of the new best must be refined in full too, not left coarse. They are
+    the graph's assignment, refined in full in the same round (two rounds in all)."""
     from scipy.optimize import linear_sum_assignment
 
     from windgraph.io.scenario import load_scenario
     from windgraph.planner import plan_fleet
+    from windgraph.refine import pool
 
     scenario = load_scenario(EXAMPLES / "fuel_s1.toml")
     roadmap = plan_fleet(scenario, assign_targets=False).roadmap
     starts, targets = scenario.fleet.starts, scenario.fleet.targets
+    rounds = []
+    refine = pool.PairPool.map
+
+    def recorded(self, tasks):
+        rounds.append({(task.uav, task.target) for task in tasks})
+        return refine(self, tasks)
+
+    monkeypatch.setattr(pool.PairPool, "map", recorded)
     pairs = refine_pairs(scenario.problem, roadmap, starts, targets)
+    assert len(rounds) == 2 and {(i, i) for i in range(4)} <= rounds[1]
     rows, cols = linear_sum_assignment(pairs.cost_matrix)
     assert cols.tolist() == [0, 1, 2, 3]  # the optimum's assignment (reproduction)
     for i, k in zip(rows, cols, strict=True):

@@ -306,13 +306,15 @@ def test_cli_refine_flag(tmp_path, capsys, plans):
     rows = json.loads(out)["assignment"]
     for i, row in enumerate(rows):
         assert set(row) == set(plain_rows[i]) | {"graph_cost", "refine_status", "refine_reason",
-                                                 "refine_converged", "refine_stopped"}
+                                                 "refine_converged", "refine_stopped",
+                                                 "refine_lower_bound"}
         assert row["refine_stopped"] is None
         path_i = refined.refined[i]
         assert row["refine_converged"] is path_i.converged is True
         assert row["estimated_cost"] == path_i.cost
         assert row["graph_cost"] == path_i.graph_cost
         assert row["refine_status"] == path_i.status.value
+        assert 0 < row["refine_lower_bound"] == path_i.lower_bound <= path_i.cost * (1 + 1e-12)
     code, out, _ = run(["simulate", path, "--json"], capsys)
     plain_sim = json.loads(out)
     code, out, _ = run(["simulate", path, "--json", "--refine"], capsys)
@@ -320,7 +322,8 @@ def test_cli_refine_flag(tmp_path, capsys, plans):
     sim = json.loads(out)
     for row, plain_row in zip(sim["uavs"], plain_sim["uavs"], strict=True):
         assert set(row) == set(plain_row) | {"graph_cost", "refine_status", "refine_reason",
-                                             "refine_converged", "refine_stopped"}
+                                             "refine_converged", "refine_stopped",
+                                             "refine_lower_bound"}
         assert row["arrived"]
         np.testing.assert_allclose(row["realised_cost"], row["estimated_cost"],
                                    rtol=FLIGHT_RTOL)

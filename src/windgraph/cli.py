@@ -19,8 +19,8 @@ roadmap, so the off-line part is paid once. ``plan`` and ``simulate`` take ``--r
 every (UAV, target) pair is refined from the graph's route toward the true optimum, the
 targets are assigned on the refined costs and the UAVs fly their refined trajectories
 (JSON records add ``graph_cost``, ``refine_status``, ``refine_reason``,
-``refine_converged`` and ``refine_stopped``; ``estimated_cost`` is then the refined
-estimate). Errors in the input are reported on one line
+``refine_converged``, ``refine_stopped`` and ``refine_lower_bound``; ``estimated_cost`` is
+then the refined estimate). Errors in the input are reported on one line
 with exit status 2, never a traceback.
 """
 

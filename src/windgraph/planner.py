@@ -141,8 +141,11 @@ class FleetPlan:
         has no path, the pair refined from the visibility graph's: the strict JSON writes
         ``null`` with its reason), ``refine_status`` and
         ``refine_reason`` (:class:`windgraph.refine.RefineStatus`/``RefineReason`` values),
-        ``refine_converged`` (:attr:`windgraph.refine.RefinedPath.converged`) and
-        ``refine_stopped`` (:attr:`windgraph.refine.RefinedPath.stopped`)."""
+        ``refine_converged`` (:attr:`windgraph.refine.RefinedPath.converged`),
+        ``refine_stopped`` (:attr:`windgraph.refine.RefinedPath.stopped`) and
+        ``refine_lower_bound`` (:attr:`windgraph.refine.RefinedPath.lower_bound`: no
+        path costs less; ``inf``, written ``null``, where the pair is provably
+        unreachable)."""
         if self.refined is None:
             return {}
         path = self.refined[uav]
@@ -150,7 +153,8 @@ class FleetPlan:
                 "refine_status": path.status.value,
                 "refine_reason": None if path.reason is None else path.reason.value,
                 "refine_converged": bool(path.converged),
-                "refine_stopped": None if path.stopped is None else path.stopped.value}
+                "refine_stopped": None if path.stopped is None else path.stopped.value,
+                "refine_lower_bound": float(path.lower_bound)}
 
     def plot(self, ax=None, **kwargs):
         """Draw the plan on ``ax`` (new axes if None); returns the axes.

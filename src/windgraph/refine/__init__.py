@@ -23,7 +23,10 @@ takes the graph's path as a seed and optimises it as a continuous trajectory:
   or by scipy's SLSQP with analytic gradients, the domain as bounds and no-crossing rows
   that keep each leg beyond a supporting line of each convex barrier piece
   (:mod:`~windgraph.refine.constraints`): the seed's homotopy class is kept;
-* for fuel, also from drift-with-the-wind seeds (:mod:`~windgraph.refine.seeds`).
+* for fuel, also from drift-with-the-wind seeds (:mod:`~windgraph.refine.seeds`);
+* the seeds in turn, until one reaches the pair's certified lower bound where the wind
+  gives one in closed form (:mod:`~windgraph.refine.bounds`; reported as
+  :attr:`RefinedPath.lower_bound`).
 
 The result is checked on a dense sampling (:func:`windgraph.optimal.path_violation`);
 a refinement that fails or costs more than the graph path falls back to it, saying why.

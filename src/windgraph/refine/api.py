@@ -26,6 +26,7 @@ from ..validation import (
     check_type,
 )
 from . import solver
+from .bounds import lower_bound, reaches_bound
 from .chain import chain_cost
 from .constraints import convex_pieces
 from .pool import PairPool, PairTask
@@ -103,7 +104,8 @@ def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
                        graph_cost=graph_cost, status=status, reason=reason,
                        seed_cost=seed_cost, seed=seed, segments=segments, method=method,
                        seconds=time.perf_counter() - t0, levels=levels, converged=converged,
-                       stopped=stopped, solvers=solvers)
+                       stopped=stopped, solvers=solvers,
+                       lower_bound=lower_bound(problem, x[0], x[-1]))
 
 
 def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, start,
@@ -112,9 +114,11 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, s
     """Optimise the seeds coarse to fine: ``seed`` (of ``kind``: the graph path's), (fuel)
     the drift paths' and, where it costs as little, the visibility graph's.
 
-    Every seed within :data:`SEED_RTOL` of the cheapest gets the coarsest level; the best
-    result goes on to the finer ones. Returns the seed's kind and the chain, or the
-    reason of the first failure when every seed's NLP failed. ``turn_cap``: as for
+    Every seed within :data:`SEED_RTOL` of the cheapest gets the coarsest level, in that
+    order, until one reaches the pair's certified lower bound (within ``options.rtol``,
+    :mod:`~windgraph.refine.bounds`: no other seed can do better); the best result goes
+    on to the finer ones. Returns the seed's kind and the chain, or the reason of the
+    first failure when every seed's NLP failed. ``turn_cap``: as for
     :func:`~windgraph.refine.solver.optimise_chain`.
     """
     def coarse(path: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -155,13 +159,16 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, s
                 seeds = _distinct([*seeds, (SeedKind.VISIBILITY, corners)])
     results: list[tuple[SeedKind, ChainResult]] = []
     failures: list[RefineReason] = []
-    for kind, chain in seeds:  # the coarsest level of every seed
+    bound = lower_bound(problem, start, target)
+    for kind, chain in seeds:  # the coarsest level of every seed (until one is optimal)
         result = optimise_chain(problem, pieces, chain, options, backend,
                                 max_levels=1 if len(seeds) > 1 else None, turn_cap=turn_cap)
         if result.reason is not None:
             failures.append(result.reason)
         else:
             results.append((kind, result))
+            if reaches_bound(result.cost, bound, options.rtol):
+                break
     if not results:
         return failures[0]
     kind, best = min(results, key=lambda item: item[1].cost)
@@ -429,7 +436,8 @@ def _without_graph_path(problem: Problem, start: NDArray[np.float64],
         why += f", and the refinement of the visibility graph's path failed: {prose}"
     return RefinedPath(np.zeros(1), start[None].copy(), np.zeros((0, 2)), math.inf,
                        graph_cost, RefineStatus.UNREACHABLE, method=why,
-                       seconds=time.perf_counter() - t0)
+                       seconds=time.perf_counter() - t0,
+                       lower_bound=lower_bound(problem, start, target))
 
 
 def refine_pairs(
@@ -452,7 +460,10 @@ def refine_pairs(
     costs as refined so far) is refined in full: the assignment is always made on fully
     refined pairs. The coarse level is within a few 0.1 % of the finest, so a pair left
     coarse cannot be in the optimal assignment; its entry is its coarse refined cost
-    (its :attr:`RefinedPath.segments` says so). Screening needs one assignment solve per
+    (its :attr:`RefinedPath.segments` says so). The first round in full also refines the
+    pairs of the assignments within :data:`SCREEN_RTOL` of the best on the graph's costs
+    (where a coarse chain is priced low, the assignment often ends there: one round
+    instead of two). Screening needs one assignment solve per
     pair and is skipped above :data:`SCREEN_MAX_PAIRS` pairs. With it, a chain whose legs
     do not resolve the wind (see ``RefineOptions.resolve_segments``) goes on beyond
     ``max_segments`` legs only where such an assignment still uses it once every pair is
@@ -546,8 +557,17 @@ def refine_pairs(
             # into one). One whose cost rose is left: chains whose legs do not resolve the
             # wind price it too low and rise as they do (the paper's fuel s = 4/3 fleet:
             # UAV 1 to target 3, 37.8, 51.7 and 53.1 at 16 to 64 legs, 52.8 at 512 in 30 s)
+            # the first round in full also takes the pairs of the assignments near the
+            # best on the graph's costs: where a coarse chain is priced low (a drift leg
+            # its midpoint wind misjudges), the assignment often ends there, and would
+            # take a round of its own (the paper's fuel s = 1 fleet: UAV 1 to target 3,
+            # 40.2 at 16 legs, 52.7 in full, sent the diagonal to a third round)
+            likely = _plausible_pairs(_only(graph, chosen), chosen)
             while plausible := _plausible_pairs(costs, chosen):
                 if todo := [p for p in plausible if p not in done]:
+                    todo += [p for p in likely if p not in done and p not in todo
+                             and paths[p].status is not RefineStatus.UNREACHABLE]
+                    likely = []
                     run([PairTask(i, k, full, paths[(i, k)]) for i, k in todo])
                     done.update(todo)
                 elif todo := [p for p in sorted(done - resolved)
@@ -602,6 +622,14 @@ def prepare_solvers(problem: Problem, options: RefineOptions,
     later = sorted((legs, pieces) for legs, pieces, iterations in sizes
                    if level(legs) and iterations == options.max_iterations)
     build_solvers(problem, [*first, *later], options.max_iterations)
+
+
+def _only(matrix: NDArray[np.float64], pairs: list[tuple[int, int]]) -> NDArray[np.float64]:
+    """``matrix`` (M, T) with ``inf`` outside ``pairs``."""
+    out = np.full(matrix.shape, np.inf)
+    for i, k in pairs:
+        out[i, k] = matrix[i, k]
+    return out
 
 
 def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]]

@@ -253,6 +253,13 @@ class RefinedPath:
     solvers : tuple of str
         The solver of each of ``levels`` (``"casadi"``: IPOPT, ``"slsqp"``; see
         :func:`~windgraph.refine.solver.level_solvers`), for going on from this path.
+    lower_bound : float
+        A certified lower bound on the pair's optimal cost: its optimum without barriers
+        (they only raise it) where that has a closed form, the straight leg's cost in a
+        uniform wind and the change of radius for fuel in a rotation
+        (:func:`~windgraph.refine.bounds.lower_bound`); 0 where none is known, ``inf``
+        where the pair is provably unreachable. ``cost / lower_bound - 1`` bounds how far
+        the path can be from optimal.
     """
 
     times: NDArray[np.float64]
@@ -271,6 +278,7 @@ class RefinedPath:
     converged: bool = False
     stopped: RefineReason | None = None
     solvers: tuple[str, ...] = ()
+    lower_bound: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -308,6 +316,7 @@ class RefinedPath:
             "levels": [[int(n), float(c)] for n, c in self.levels],
             "converged": bool(self.converged),
             "stopped": None if self.stopped is None else self.stopped.value,
+            "lower_bound": num(self.lower_bound),
             "times": self.times.tolist(),
             "positions": self.positions.tolist(),
             "controls": self.controls.tolist(),

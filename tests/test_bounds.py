@@ -1,0 +1,187 @@
+"""Certified lower bounds (windgraph.refine.bounds): hand-solved values, the inequality on
+flights the bound must never exceed, and what the refinement does with them."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+from windgraph import (
+    BoxControl,
+    DiskControl,
+    ExpressionWind,
+    FuelCost,
+    Grid,
+    Problem,
+    RotationWind,
+    TimeCost,
+    UniformWind,
+)
+from windgraph.model.wind import RigidMotion
+from windgraph.offline.roadmap import Roadmap
+from windgraph.refine import RefineStatus, api, refine_path
+from windgraph.refine.bounds import lower_bound, reaches_bound, rotation_center
+from windgraph.refine.chain import chain_cost
+
+GRID = Grid.from_bounds([[-100, 100], [-100, 100]], (21, 21))
+
+
+def _problem(wind, control, cost) -> Problem:
+    return Problem(GRID, 15.0, wind, control, cost)
+
+
+def _bound(problem, start, target) -> float:
+    return lower_bound(problem, np.asarray(start, dtype=float), np.asarray(target, dtype=float))
+
+
+def test_uniform_wind_bounds_by_hand():
+    # wind 1 along x, airspeed 2: 3 downwind takes 3 / (2 + 1) = 1, upwind 3 / (2 - 1) = 3
+    time = _problem(UniformWind((1.0, 0.0)), DiskControl(2.0), TimeCost())
+    assert _bound(time, [0, 0], [3, 0]) == pytest.approx(1.0)
+    assert _bound(time, [0, 0], [-3, 0]) == pytest.approx(3.0)
+    assert _bound(time, [1, 2], [1, 2]) == 0.0
+    # fuel: downwind is a free drift; 3 across needs dt >= sqrt(3) (|(-dt, 3)| <= 2 dt),
+    # and |d - w dt| is least there: sqrt(3 + 9)
+    fuel = _problem(UniformWind((1.0, 0.0)), DiskControl(2.0), FuelCost())
+    assert _bound(fuel, [0, 0], [3, 0]) == pytest.approx(0.0, abs=1e-12)
+    assert _bound(fuel, [0, 0], [0, 3]) == pytest.approx(math.sqrt(12.0))
+    # a wind of 3 against an airspeed of 2: upwind is unreachable, by any path
+    strong = _problem(UniformWind((3.0, 0.0)), DiskControl(2.0), FuelCost())
+    assert _bound(strong, [0, 0], [-3, 0]) == math.inf
+
+
+def test_rotation_fuel_bounds_by_hand():
+    fuel = _problem(RotationWind(0.08), BoxControl((10.0, 10.0)), FuelCost())
+    assert _bound(fuel, [100, 0], [-80, 20]) == pytest.approx(100 - math.hypot(80, 20))
+    assert _bound(fuel, [60, 0], [0, 30]) == pytest.approx(30.0)
+    assert _bound(fuel, [0, 30], [60, 0]) == pytest.approx(30.0)
+
+
+@dataclass(frozen=True)
+class _ShiftedRotation:
+    """``0.08 (x2, -x1) + drift``: a rotation about ``(drift_2, -drift_1) / 0.08``."""
+
+    drift: tuple[float, float]
+
+    def __call__(self, points):
+        p = np.asarray(points, dtype=float)
+        return np.stack([0.08 * p[..., 1], -0.08 * p[..., 0]], axis=-1) + self.drift
+
+    def rigid_motion(self) -> RigidMotion:
+        return RigidMotion(0.08, np.asarray(self.drift))
+
+
+def test_a_rotation_with_a_drift_turns_about_where_the_wind_vanishes():
+    wind = _ShiftedRotation((0.8, -1.6))
+    center = rotation_center(0.08, np.asarray(wind.drift))
+    np.testing.assert_allclose(center, [-20.0, -10.0])
+    np.testing.assert_allclose(wind(center), [0.0, 0.0], atol=1e-15)
+    problem = _problem(wind, DiskControl(5.0), FuelCost())
+    assert _bound(problem, [-20, 30], [10, -10]) == pytest.approx(abs(30.0 - 40.0))
+
+
+def test_no_bound_where_none_is_known():
+    # a formula wind (even the rotation written as one) is not a rigid motion it knows of;
+    # time in the rotation has its bound only through a root search, not used here
+    formula = _problem(ExpressionWind("0.08*x2", "-0.08*x1"), DiskControl(5.0), FuelCost())
+    assert _bound(formula, [0, 0], [50, 10]) == 0.0
+    time = _problem(RotationWind(0.08), DiskControl(5.0), TimeCost())
+    assert _bound(time, [0, 0], [50, 10]) == 0.0
+
+
+def test_reaches_bound_only_a_positive_finite_bound():
+    assert reaches_bound(10.001, 10.0, 2e-4) and reaches_bound(10.0, 10.0, 0.0)
+    assert not reaches_bound(10.003, 10.0, 2e-4)
+    assert not reaches_bound(0.0, 0.0, 2e-4)
+    assert not reaches_bound(math.inf, math.inf, 2e-4)
+
+
+@settings(max_examples=40, deadline=None)
+@given(wind=st.tuples(st.floats(-4, 4), st.floats(-4, 4)),
+       points=st.lists(st.tuples(st.floats(-90, 90), st.floats(-90, 90)), min_size=2,
+                       max_size=6),
+       fuel=st.booleans(), disk=st.booleans())
+def test_no_polyline_in_a_uniform_wind_costs_less_than_the_bound(wind, points, fuel, disk):
+    # a uniform wind prices every leg exactly: Jensen's inequality on the convex,
+    # positively homogeneous eq. 10 cost, with equality for the straight leg
+    control = DiskControl(5.0) if disk else BoxControl((4.0, 3.0))
+    problem = _problem(UniformWind(wind), control, FuelCost() if fuel else TimeCost())
+    path = np.asarray(points)
+    bound = lower_bound(problem, path[0], path[-1])
+    cost = chain_cost(path, problem.wind, problem.control, problem.cost)
+    assert bound <= cost * (1 + 1e-12) + 1e-12
+    straight = chain_cost(path[[0, -1]], problem.wind, problem.control, problem.cost)
+    assert bound == pytest.approx(straight, rel=1e-12, abs=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(points=st.lists(st.tuples(st.floats(-90, 90), st.floats(-90, 90)), min_size=2,
+                       max_size=12),
+       disk=st.booleans())
+def test_no_chain_in_a_rotation_costs_less_than_the_bound(points, disk):
+    # eq. 10 with the midpoint wind, leg by leg (the module's docstring): the chains the
+    # refinement optimises obey the bound, not only the flights
+    control = DiskControl(12.0) if disk else BoxControl((10.0, 10.0))
+    problem = _problem(_ShiftedRotation((0.4, -0.8)), control, FuelCost())
+    path = np.asarray(points)
+    bound = lower_bound(problem, path[0], path[-1])
+    cost = chain_cost(path, problem.wind, problem.control, problem.cost)
+    assert bound <= cost * (1 + 1e-12) + 1e-12
+
+
+@settings(max_examples=25, deadline=None)
+@given(start=st.tuples(st.floats(-80, 80), st.floats(-80, 80)),
+       controls=st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(0.1, 5)),
+                         min_size=1, max_size=5),
+       disk=st.booleans())
+def test_no_flight_in_a_rotation_beats_the_bound(start, controls, disk):
+    # any piecewise-constant control flown in the rotation (solve_ivp): the fuel spent is
+    # at least the bound between where it starts and where it ends
+    wind = _ShiftedRotation((0.4, 0.0))
+    speed = 6.0
+    control = DiskControl(speed) if disk else BoxControl((speed / 2**0.5,) * 2)
+    p = np.asarray(start, dtype=float)
+    fuel = 0.0
+    for a, b, dt in controls:
+        u = np.array([a, b]) * (speed / max(math.hypot(a, b), 1.0) if disk
+                                else speed / 2**0.5)
+        flight = solve_ivp(lambda _t, y, u=u: wind(y) + u, (0.0, dt), p, rtol=1e-11,
+                           atol=1e-11)
+        p = flight.y[:, -1]
+        fuel += math.hypot(*u) * dt
+    assert 0 <= _bound(_problem(wind, control, FuelCost()), start, p) <= fuel + 1e-8
+
+
+@pytest.mark.needs_casadi
+def test_the_seeds_stop_at_the_bound(monkeypatch):
+    # fuel in the rotation, no barrier: the graph path's seed reaches | |T| - |I| | at the
+    # first level, and the drift seeds are then not solved; their results would not be
+    # better (the refinement without the bound ends within rtol of it)
+    problem = _problem(RotationWind(0.08), BoxControl((10.0, 10.0)), FuelCost())
+    start, target = np.array([60.0, 0.0]), np.array([-60.0, 20.0])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(target[None]))
+    solves = []
+    optimise = api.optimise_chain
+
+    def counted(*args, **kwargs):
+        solves.append(args[2])
+        return optimise(*args, **kwargs)
+
+    monkeypatch.setattr(api, "optimise_chain", counted)
+    bounded = refine_path(problem, roadmap, start, target)
+    with_bound = len(solves)
+    solves.clear()
+    monkeypatch.setattr(api, "lower_bound", lambda *_: 0.0)
+    unbounded = refine_path(problem, roadmap, start, target)
+    bound = abs(math.hypot(*target) - math.hypot(*start))
+    assert bounded.lower_bound == pytest.approx(bound) and unbounded.lower_bound == 0.0
+    assert bounded.status is unbounded.status is RefineStatus.REFINED
+    assert with_bound < len(solves)
+    assert bounded.cost == pytest.approx(bound, rel=2e-4)
+    assert bounded.cost <= unbounded.cost * (1 + 2e-4)
