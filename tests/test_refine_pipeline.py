@@ -331,6 +331,9 @@ def test_cli_refine_flag(tmp_path, capsys, plans):
     assert code == 0 and "refinement" in out and "graph cost" in out
     code, out, _ = run(["plan", path, "--refine"], capsys)  # the table, graph cost beside
     assert code == 0 and "on refined costs" in out and rows[0]["refine_status"] in out
+    # and the certified gap, from the uniform wind's bound (windgraph.refine.bounds)
+    gaps = [100 * (row["estimated_cost"] / row["refine_lower_bound"] - 1) for row in rows]
+    assert f"at most {max(gaps[0], 0.0):.2g} % above the optimum" in out
     assert "not converged" not in out
     # a turning wind and an rtol no doubling meets: every chain stops at max_segments
     # still gaining, and both the records and the table say so

@@ -349,6 +349,10 @@ def _refine_text(row: dict[str, Any]) -> str:
            f" (not converged: the next level's NLP failed, {row['refine_stopped']})"
            if row["refine_stopped"] else
            " (not converged: raise [refine] max_segments, or resolve_segments)")
+    bound, cost = row["refine_lower_bound"], row["estimated_cost"]
+    if bound is not None and 0 < bound < math.inf and cost is not None and math.isfinite(cost):
+        # certified (windgraph.refine.bounds): no path costs less than the bound
+        why += f", at most {max(100 * (cost / bound - 1), 0.0):.2g} % above the optimum"
     return f" {_fmt(graph, 11)} {row['refine_status']}{why}"
 
 

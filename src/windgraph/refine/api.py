@@ -100,12 +100,14 @@ def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
           levels: tuple[tuple[int, float], ...] = (), converged: bool = False,
           stopped: RefineReason | None = None, solvers: tuple[str, ...] = ()) -> RefinedPath:
     x, times, controls, cost = _trajectory(problem, x)
+    # never above the path's own cost: in a wind as fast as the UAV, an end on the edge
+    # of the reachable cone is reachable or not by a rounding
+    bound = min(lower_bound(problem, x[0], x[-1]), cost)
     return RefinedPath(times=times, positions=x, controls=controls, cost=cost,
                        graph_cost=graph_cost, status=status, reason=reason,
                        seed_cost=seed_cost, seed=seed, segments=segments, method=method,
                        seconds=time.perf_counter() - t0, levels=levels, converged=converged,
-                       stopped=stopped, solvers=solvers,
-                       lower_bound=lower_bound(problem, x[0], x[-1]))
+                       stopped=stopped, solvers=solvers, lower_bound=bound)
 
 
 def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, start,
@@ -546,9 +548,13 @@ def refine_pairs(
             paths[(task.uav, task.target)] = path
             costs[task.uav, task.target] = path.cost
 
+    graph_least = _least_sum(_only(graph, chosen))
+    deferred = _deferred_pairs(problem, s, t, chosen, graph_least) if screened else []
     with PairPool(problem, roadmap, s, t, workers, options) as pool:
         run([PairTask(i, k, first, screening=screened)  # one NLP per pair
-             for i, k in chosen])
+             for i, k in chosen if (i, k) not in deferred])
+        for i, k in deferred:  # their bounds stand in for them (refined should they not)
+            costs[i, k] = lower_bound(problem, s[i], t[k])
         if screened:
             # refining a pair changes its cost, and with it the assignments near the best:
             # repeat until every pair such an assignment uses is refined in full, and
@@ -562,13 +568,15 @@ def refine_pairs(
             # its midpoint wind misjudges), the assignment often ends there, and would
             # take a round of its own (the paper's fuel s = 1 fleet: UAV 1 to target 3,
             # 40.2 at 16 legs, 52.7 in full, sent the diagonal to a third round)
-            likely = _plausible_pairs(_only(graph, chosen), chosen)
+            likely = (_plausible_pairs(_only(graph, chosen), chosen)
+                      if math.isfinite(graph_least) else [])
             while plausible := _plausible_pairs(costs, chosen):
                 if todo := [p for p in plausible if p not in done]:
-                    todo += [p for p in likely if p not in done and p not in todo
-                             and paths[p].status is not RefineStatus.UNREACHABLE]
+                    todo += [p for p in likely if p not in done and p not in todo and (
+                        p not in paths or paths[p].status is not RefineStatus.UNREACHABLE)]
                     likely = []
-                    run([PairTask(i, k, full, paths[(i, k)]) for i, k in todo])
+                    # (a deferred pair its bound no longer rules out: from its seeds)
+                    run([PairTask(i, k, full, paths.get((i, k))) for i, k in todo])
                     done.update(todo)
                 elif todo := [p for p in sorted(done - resolved)
                               if _resolves_further(paths[p], options, problem)
@@ -577,10 +585,30 @@ def refine_pairs(
                     resolved.update(todo)
                 else:
                     break
-    coarse = frozenset(pair for pair in chosen if pair not in done
+    coarse = frozenset(pair for pair in chosen if pair not in done and pair in paths
                        and paths[pair].status is not RefineStatus.UNREACHABLE
                        ) if screened else frozenset()
-    return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse)
+    bounded = frozenset(pair for pair in deferred if pair not in paths)
+    return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse, bounded)
+
+
+def _deferred_pairs(problem: Problem, starts: NDArray[np.float64],
+                    targets: NDArray[np.float64], chosen: list[tuple[int, int]],
+                    graph_least: float) -> list[tuple[int, int]]:
+    """The pairs of ``chosen`` that :func:`refine_pairs` screens only if need be: those
+    whose certified lower bounds (:mod:`~windgraph.refine.bounds`, with the bounds of
+    the other pairs) put every assignment using them above ``graph_least``, the least
+    summed graph cost, by more than :data:`SCREEN_RTOL`. The graph's costs are estimates,
+    not bounds: the pairs are only put off; once the others are screened, the rounds in
+    full take any of them that an assignment near the best (their bounds standing in for
+    their costs) still uses."""
+    if not math.isfinite(graph_least):
+        return []
+    floors = np.full((len(starts), len(targets)), np.inf)
+    for i, k in chosen:
+        floors[i, k] = lower_bound(problem, starts[i], targets[k])
+    near = set(_plausible_pairs(floors, chosen, least=graph_least))
+    return [pair for pair in chosen if pair not in near and 0 < floors[pair] < math.inf]
 
 
 def _resolves_further(path: RefinedPath, options: RefineOptions, problem: Problem) -> bool:
@@ -632,23 +660,41 @@ def _only(matrix: NDArray[np.float64], pairs: list[tuple[int, int]]) -> NDArray[
     return out
 
 
-def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]]
-                     ) -> list[tuple[int, int]]:
-    """Pairs used by some assignment whose summed cost is within :data:`SCREEN_RTOL` of
-    the least (``costs`` (M, T), ``inf`` where absent; one UAV per target)."""
-    from scipy.optimize import linear_sum_assignment
-
+def _padded(costs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``costs`` (M, T) with ``inf`` replaced by a cost above any assignment's sum."""
     big = 1e3 * (1.0 + float(np.max(costs[np.isfinite(costs)], initial=1.0))) * max(
         costs.shape)
-    finite = np.where(np.isfinite(costs), costs, big)
+    return np.where(np.isfinite(costs), costs, big)
+
+
+def _assigned(matrix: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """The least-sum assignment of the finite ``matrix`` (M, T): rows, columns."""
+    from scipy.optimize import linear_sum_assignment
+
+    if matrix.shape[0] == 0:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    return linear_sum_assignment(matrix)
+
+
+def _least_sum(costs: NDArray[np.float64]) -> float:
+    """The least summed cost of an assignment of ``costs`` (M, T); ``inf`` where every
+    assignment uses an absent (``inf``) entry."""
+    rows, cols = _assigned(_padded(costs))
+    return float(np.sum(costs[rows, cols]))
+
+
+def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]],
+                     least: float | None = None) -> list[tuple[int, int]]:
+    """Pairs used by some assignment whose summed cost is within :data:`SCREEN_RTOL` of
+    the least (``costs`` (M, T), ``inf`` where absent; one UAV per target), or of
+    ``least`` when given."""
+    finite = _padded(costs)
 
     def best(matrix: NDArray[np.float64]) -> float:
-        if matrix.shape[0] == 0:
-            return 0.0
-        rows, cols = linear_sum_assignment(matrix)
+        rows, cols = _assigned(matrix)
         return float(matrix[rows, cols].sum())
 
-    least = best(finite)
+    least = best(finite) if least is None else least
     out = []
     for i, k in chosen:
         if not np.isfinite(costs[i, k]):

@@ -14,7 +14,10 @@ have that optimum in closed form (:mod:`windgraph.optimal.closed_forms`):
   vanishes), fuel: ``| |p1 - c| - |p0 - c| |``
   (:func:`~windgraph.optimal.closed_forms.fuel_optimal_rotating`: the wind is tangent to
   the circles about ``c``, so only the control moves the UAV across them,
-  ``|d|p - c| / dt| <= ||u||``).
+  ``|d|p - c| / dt| <= ||u||``), evaluated as ``|(p1 - p0) . (p0 + p1 - 2 c)| /
+  (|p0 - c| + |p1 - c|)``: the difference of the two radii loses every digit where the
+  centre is far (a slow rotation with a drift: the wind nearly uniform); no bound where
+  the centre is too far to represent.
 
 The refinement's eq. 10 chains obey these bounds too, leg by leg: in a uniform wind a
 leg is priced exactly; in the rotation a leg's midpoint wind is perpendicular to
@@ -37,7 +40,7 @@ from ..model.controls import axis_limits_of, radial_limit_of
 from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
 from ..model.wind import rigid_motion_of
-from ..optimal.closed_forms import fuel_optimal_rotating, straight_line_optimal
+from ..optimal.closed_forms import straight_line_optimal
 
 
 def rotation_center(omega: float, drift: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -71,9 +74,13 @@ def lower_bound(problem: Problem, start: NDArray[np.float64],
         return straight_line_optimal(start, target, drift, control, cost, samples=2).cost
     if not isinstance(cost, FuelCost):
         return 0.0
-    center = rotation_center(motion.omega, drift)
-    return fuel_optimal_rotating(start - center, target - center, motion.omega, control,
-                                 samples=2).cost
+    with np.errstate(over="ignore", invalid="ignore"):
+        center = rotation_center(motion.omega, drift)
+        radii = float(np.hypot(*(start - center)) + np.hypot(*(target - center)))
+        if not (np.all(np.isfinite(center)) and np.isfinite(radii)):
+            return 0.0
+        across = abs(float(np.dot(target - start, start + target - 2.0 * center)))
+    return across / radii if radii > 0.0 else 0.0
 
 
 def reaches_bound(cost: float, bound: float, rtol: float) -> bool:

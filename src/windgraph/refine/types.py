@@ -257,9 +257,10 @@ class RefinedPath:
         A certified lower bound on the pair's optimal cost: its optimum without barriers
         (they only raise it) where that has a closed form, the straight leg's cost in a
         uniform wind and the change of radius for fuel in a rotation
-        (:func:`~windgraph.refine.bounds.lower_bound`); 0 where none is known, ``inf``
-        where the pair is provably unreachable. ``cost / lower_bound - 1`` bounds how far
-        the path can be from optimal.
+        (:func:`~windgraph.refine.bounds.lower_bound`), never above :attr:`cost`; 0 where
+        none is known, ``inf`` where the pair is provably unreachable. Where it is
+        positive, ``cost / lower_bound - 1`` bounds how far the refined estimate is above
+        the optimum.
     """
 
     times: NDArray[np.float64]
@@ -331,7 +332,8 @@ class RefinedPairs:
     ----------
     cost_matrix : ndarray, shape (M, T)
         Refined cost of UAV ``i`` to target ``k``; ``inf`` where unreachable or not
-        refined (a pair left out of ``pairs``).
+        refined (a pair left out of ``pairs``); for a pair of :attr:`bounded`, its
+        certified lower bound.
     graph_cost_matrix : ndarray, shape (M, T)
         The roadmap's ``D[start_node_i, target_node_k]``.
     paths : dict
@@ -341,7 +343,12 @@ class RefinedPairs:
     coarse : frozenset of (int, int)
         Pairs whose entry is the screening's coarse estimate (refined at the coarsest
         level only, because no assignment near the best uses them); every other pair is
-        refined in full or unreachable.
+        refined in full or unreachable, or bounded.
+    bounded : frozenset of (int, int)
+        Pairs never refined: their certified lower bounds
+        (:func:`~windgraph.refine.bounds.lower_bound`) keep every assignment using them
+        above the best by more than the screening's margin. Their entry is that bound,
+        and they have no path.
     """
 
     cost_matrix: NDArray[np.float64]
@@ -349,6 +356,7 @@ class RefinedPairs:
     paths: dict[tuple[int, int], RefinedPath] = field(default_factory=dict)
     seconds: float = 0.0
     coarse: frozenset[tuple[int, int]] = frozenset()
+    bounded: frozenset[tuple[int, int]] = frozenset()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe: the matrices (``inf`` as ``None``) and the paths by ``"i,k"``."""
@@ -360,4 +368,5 @@ class RefinedPairs:
                 "graph_cost_matrix": mat(self.graph_cost_matrix),
                 "paths": {f"{i},{k}": p.to_dict() for (i, k), p in sorted(self.paths.items())},
                 "coarse_pairs": [[i, k] for i, k in sorted(self.coarse)],
+                "bounded_pairs": [[i, k] for i, k in sorted(self.bounded)],
                 "seconds": float(self.seconds)}
