@@ -936,29 +936,30 @@ def test_refine_pairs_assigns_on_fully_refined_pairs(monkeypatch):
     assert pairs.to_dict()["coarse_pairs"] == [list(p) for p in sorted(pairs.coarse)]
     # UAV 3 -> target 3: the optimum is 12.8011 (bench/refine.py), the coarse level 12.8021
     assert pairs.cost_matrix[2, 2] == pytest.approx(12.8011, rel=1e-4)
-    # three pairs the radius bound keeps out of every assignment near the graph's best are
-    # never refined: their entries are their bounds | |T| - |I| |
-    assert pairs.bounded == {(0, 3), (2, 0), (3, 0)}
+    # six pairs the radius bound keeps out of every assignment near the bounds' sum over
+    # the graph's assignment (the diagonal's, 65.40) are never refined: their entries are
+    # their bounds | |T| - |I| |
+    bounded = {(0, 1), (0, 3), (1, 3), (2, 0), (3, 0), (3, 2)}
+    assert pairs.bounded == bounded
     assert not pairs.bounded & set(pairs.paths) and not pairs.bounded & pairs.coarse
-    assert len(rounds[0]) == 13 and not pairs.bounded & rounds[0]
+    assert len(rounds[0]) == 10 and not pairs.bounded & rounds[0]
     for i, k in pairs.bounded:
         radii = np.hypot(*targets[k]), np.hypot(*starts[i])
         assert pairs.cost_matrix[i, k] == pytest.approx(abs(radii[0] - radii[1]), rel=1e-12)
-    assert pairs.to_dict()["bounded_pairs"] == [[0, 3], [2, 0], [3, 0]]
+    assert pairs.to_dict()["bounded_pairs"] == [list(p) for p in sorted(bounded)]
 
 
 @pytest.mark.needs_casadi
 def test_a_deferred_pair_an_assignment_near_the_best_uses_is_refined(monkeypatch):
-    # the graph's costs only decide which pairs wait: told that the least summed graph
-    # cost is a tenth of its value, refine_pairs defers every pair with a positive bound,
-    # and must still refine those that the assignment near the best uses, and find it
+    # the estimate only decides which pairs wait: with every pair put off, refine_pairs
+    # must still screen and refine those that the assignment near the best uses, and find
+    # it
     problem = _rotation_problem(ROT, cost=FuelCost(), barriers=(WEDGE,))
     starts = np.array([[60.0, 0.0], [-70.0, -30.0], [0.0, -55.0]])
     targets = np.array([[-60.0, 20.0], [80.0, -20.0], [30.0, -80.0]])
     roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
     honest = refine_pairs(problem, roadmap, starts, targets)
-    least = api._least_sum
-    monkeypatch.setattr(api, "_least_sum", lambda costs: 0.1 * least(costs))
+    monkeypatch.setattr(api, "_deferred_pairs", lambda *args: list(args[3]))
     from windgraph.refine import pool
 
     rounds = []
@@ -977,7 +978,7 @@ def test_a_deferred_pair_an_assignment_near_the_best_uses_is_refined(monkeypatch
     for i, k in zip(rows, cols, strict=True):
         assert (i, k) in misled.paths and (i, k) not in misled.bounded
         assert misled.cost_matrix[i, k] == pytest.approx(honest.cost_matrix[i, k], rel=1e-9)
-    assert len(rounds[0]) < 9  # pairs were put off (here every one with a bound)
+    assert rounds[0] == []  # every pair was put off
     for i, k in misled.bounded:  # and those never refined are entered at their bounds
         assert misled.cost_matrix[i, k] <= honest.cost_matrix[i, k] * (1 + 1e-12)
 

@@ -462,7 +462,11 @@ def refine_pairs(
     costs as refined so far) is refined in full: the assignment is always made on fully
     refined pairs. The coarse level is within a few 0.1 % of the finest, so a pair left
     coarse cannot be in the optimal assignment; its entry is its coarse refined cost
-    (its :attr:`RefinedPath.segments` says so). The first round in full also refines the
+    (its :attr:`RefinedPath.segments` says so). Where the pairs have certified lower
+    bounds (:mod:`~windgraph.refine.bounds`), those that the bounds keep out of every
+    assignment near the bounds' sum over the graph's assignment are screened only if an
+    assignment near the best uses them once the others are (:attr:`RefinedPairs.bounded`
+    names those never refined). The first round in full also refines the
     pairs of the assignments within :data:`SCREEN_RTOL` of the best on the graph's costs
     (where a coarse chain is priced low, the assignment often ends there: one round
     instead of two). Screening needs one assignment solve per
@@ -548,13 +552,20 @@ def refine_pairs(
             paths[(task.uav, task.target)] = path
             costs[task.uav, task.target] = path.cost
 
-    graph_least = _least_sum(_only(graph, chosen))
-    deferred = _deferred_pairs(problem, s, t, chosen, graph_least) if screened else []
+    graph_only = _only(graph, chosen)
+    graph_least = _least_sum(graph_only)
+    deferred = (_deferred_pairs(problem, s, t, chosen, graph_only)
+                if screened and math.isfinite(graph_least) else [])
     with PairPool(problem, roadmap, s, t, workers, options) as pool:
         run([PairTask(i, k, first, screening=screened)  # one NLP per pair
              for i, k in chosen if (i, k) not in deferred])
-        for i, k in deferred:  # their bounds stand in for them (refined should they not)
+        for i, k in deferred:  # their bounds stand in for their costs
             costs[i, k] = lower_bound(problem, s[i], t[k])
+        # and those an assignment near the best still uses are screened after all (each
+        # screening can raise the best)
+        while later := [p for p in _plausible_pairs(costs, chosen)
+                        if p in deferred and p not in paths]:
+            run([PairTask(i, k, first, screening=True) for i, k in later])
         if screened:
             # refining a pair changes its cost, and with it the assignments near the best:
             # repeat until every pair such an assignment uses is refined in full, and
@@ -568,8 +579,8 @@ def refine_pairs(
             # its midpoint wind misjudges), the assignment often ends there, and would
             # take a round of its own (the paper's fuel s = 1 fleet: UAV 1 to target 3,
             # 40.2 at 16 legs, 52.7 in full, sent the diagonal to a third round)
-            likely = (_plausible_pairs(_only(graph, chosen), chosen)
-                      if math.isfinite(graph_least) else [])
+            likely = (_plausible_pairs(graph_only, chosen) if math.isfinite(graph_least)
+                      else [])
             while plausible := _plausible_pairs(costs, chosen):
                 if todo := [p for p in plausible if p not in done]:
                     todo += [p for p in likely if p not in done and p not in todo and (
@@ -594,20 +605,23 @@ def refine_pairs(
 
 def _deferred_pairs(problem: Problem, starts: NDArray[np.float64],
                     targets: NDArray[np.float64], chosen: list[tuple[int, int]],
-                    graph_least: float) -> list[tuple[int, int]]:
+                    graph: NDArray[np.float64]) -> list[tuple[int, int]]:
     """The pairs of ``chosen`` that :func:`refine_pairs` screens only if need be: those
-    whose certified lower bounds (:mod:`~windgraph.refine.bounds`, with the bounds of
-    the other pairs) put every assignment using them above ``graph_least``, the least
-    summed graph cost, by more than :data:`SCREEN_RTOL`. The graph's costs are estimates,
-    not bounds: the pairs are only put off; once the others are screened, the rounds in
-    full take any of them that an assignment near the best (their bounds standing in for
-    their costs) still uses."""
-    if not math.isfinite(graph_least):
-        return []
+    whose certified lower bounds (:mod:`~windgraph.refine.bounds`, with the other pairs'
+    bounds) put every assignment using them more than :data:`SCREEN_RTOL` above the
+    bounds' sum over the graph's assignment (least sum of ``graph`` (M, T), which must
+    have one: the graph answers which target for which UAV well, and where its pairs meet
+    no barrier their bounds are their costs). That sum is an estimate, not a bound: the
+    pairs are only put off, and screened after all where an assignment near the best
+    uses them once the others are screened (their bounds standing in for their costs)."""
     floors = np.full((len(starts), len(targets)), np.inf)
     for i, k in chosen:
         floors[i, k] = lower_bound(problem, starts[i], targets[k])
-    near = set(_plausible_pairs(floors, chosen, least=graph_least))
+    rows, cols = _assigned(_padded(graph))
+    estimate = float(np.sum(floors[rows, cols]))
+    if not 0 < estimate < math.inf:
+        return []
+    near = set(_plausible_pairs(floors, chosen, least=estimate))
     return [pair for pair in chosen if pair not in near and 0 < floors[pair] < math.inf]
 
 
