@@ -1513,6 +1513,27 @@ def test_paper_fuel_levels_start_where_the_coarser_one_ended():
         assert stopped.status is RefineStatus.REFINED and not stopped.converged
 
 
+@pytest.mark.needs_casadi
+def test_a_ceiling_stops_the_levels_at_the_first_that_costs_more():
+    # refine_pairs' rounds in full give each pair the cost above which no assignment near
+    # the best uses it: the refinement, going on from the screening's chain, stops there
+    problem = _rotation_problem(ROT, cost=FuelCost(), barriers=(WEDGE,))
+    start, target = np.array([60.0, 0.0]), np.array([-60.0, 20.0])
+    roadmap = _roadmap(problem, target)
+    coarse = refine_path(problem, roadmap, start, target,
+                         options=RefineOptions(max_segments=16), _screening=True)
+    assert coarse.status is RefineStatus.REFINED and len(coarse.levels) == 1
+    fine = RefineOptions(rtol=1e-12)  # every level to max_segments (64 legs)
+    full = refine_path(problem, roadmap, start, target, options=fine, _resume=coarse)
+    assert [legs for legs, _ in full.levels] == [16, 32, 64]
+    capped = refine_path(problem, roadmap, start, target, options=fine, _resume=coarse,
+                         _ceiling=0.5 * coarse.cost)
+    assert capped.levels == full.levels[:2] and not capped.converged
+    loose = refine_path(problem, roadmap, start, target, options=fine, _resume=coarse,
+                        _ceiling=2.0 * coarse.cost)
+    assert loose.levels == full.levels and loose.cost == full.cost
+
+
 # --- the domain's edges: a drift along one must not bow out of the domain -----------------
 def test_edges_at_risk_where_a_drift_bows_out_of_the_domain():
     problem = _fuel_rotation_problem()

@@ -213,6 +213,7 @@ def refine_path(
     options: RefineOptions | None = None,
     _resume: RefinedPath | None = None,
     _screening: bool = False,
+    _ceiling: float = math.inf,
 ) -> RefinedPath:
     """Refine the graph's path from ``start`` to ``target`` into a near-optimal trajectory.
 
@@ -269,7 +270,7 @@ def refine_path(
                            seconds=time.perf_counter() - t0, converged=True)
     if not math.isfinite(graph_cost):
         return _without_graph_path(problem, start, target, options, t0, _resume,
-                                   _screening)
+                                   _screening, _ceiling)
     seed = graph_seed(roadmap, start, target, start_node, target_node)
     seed_cost = chain_cost(seed, problem.wind, problem.control, problem.cost)
 
@@ -293,7 +294,7 @@ def refine_path(
         why = ("the graph path with the exact ends crosses a barrier or has a leg no "
                "admissible control can fly")
         refined_ = _without_graph_path(problem, start, target, options, t0, _resume,
-                                       _screening, graph_cost=graph_cost, why=why)
+                                       _screening, _ceiling, graph_cost=graph_cost, why=why)
         if refined_.status is not RefineStatus.UNREACHABLE:
             return refined_
         return fallback(RefineReason.SEED_INFEASIBLE, why)
@@ -301,7 +302,7 @@ def refine_path(
     if unsupported is not None:
         return fallback(RefineReason.UNSUPPORTED, unsupported)
     refined = _refine_seed(problem, seed, SeedKind.GRAPH, start, target, options,
-                           graph_cost, seed_cost, t0, _resume, _screening)
+                           graph_cost, seed_cost, t0, _resume, _screening, _ceiling)
     if isinstance(refined, RefinedPath):
         return refined
     return fallback(*refined)
@@ -310,14 +311,17 @@ def refine_path(
 def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
                  start: NDArray[np.float64], target: NDArray[np.float64],
                  options: RefineOptions, graph_cost: float, seed_cost: float, t0: float,
-                 resume: RefinedPath | None = None, screening: bool = False
-                 ) -> RefinedPath | tuple[RefineReason, str]:
+                 resume: RefinedPath | None = None, screening: bool = False,
+                 ceiling: float = math.inf) -> RefinedPath | tuple[RefineReason, str]:
     """The refinement of the clear chain ``seed`` (of ``kind``, costing ``seed_cost``;
     :func:`_grow` adds the other seeds), or why it failed: ``(reason, prose)``.
 
     ``screening``: the coarse pass of :func:`refine_pairs`, whose chains are not flown
     (a coarse chain's long drifts are often mispriced, and the finer levels mend them),
-    so its legs' flights are not checked (:attr:`RefineReason.MISPRICED`)."""
+    so its legs' flights are not checked (:attr:`RefineReason.MISPRICED`). ``ceiling``:
+    going on from ``resume``, the levels stop at the first that costs more (no assignment
+    near the best uses the pair then, :func:`refine_pairs`), and the chain's flights are
+    not checked either (a mispriced chain costs more still)."""
     bounds = problem.grid.bounds
     extent = problem.grid.extent
     pieces = convex_pieces(problem)
@@ -330,7 +334,7 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
             prior = ChainResult(resume.positions, resume.cost, None, resume.levels, 0,
                                 solvers=resume.solvers)
             return resume.seed, optimise_chain(problem, pieces, prior.vertices, options,
-                                               backend, resume=prior)
+                                               backend, resume=prior, ceiling=ceiling)
         # with a turn cap, from every seed again (the screening's coarse chain, unbounded,
         # is a poor start: a pair refined alone found 9.88 where it fell back at 64.9)
         return _grow(problem, pieces, seed, kind, start, target, options, backend, extent,
@@ -338,7 +342,8 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
 
     grown = optimise(None)
     mispriced = None
-    if not isinstance(grown, RefineReason) and grown[1].reason is None and not screening:
+    if (not isinstance(grown, RefineReason) and grown[1].reason is None and not screening
+            and grown[1].cost <= ceiling):
         first = grown[1].vertices
         ratio = flight_miss_ratio(problem, first)
         if ratio > solver.FLIGHT_MISS_RTOL:  # see solver.LEG_TURN_CAP
@@ -410,8 +415,8 @@ def _digits_apart(a: float, b: float) -> int:
 
 def _without_graph_path(problem: Problem, start: NDArray[np.float64],
                         target: NDArray[np.float64], options: RefineOptions, t0: float,
-                        resume: RefinedPath | None = None, screening: bool = False, *,
-                        graph_cost: float = math.inf,
+                        resume: RefinedPath | None = None, screening: bool = False,
+                        ceiling: float = math.inf, *, graph_cost: float = math.inf,
                         why: str = "the roadmap has no path for this pair"
                         ) -> RefinedPath:
     """A pair the roadmap cannot join: refined from the visibility seed when one exists
@@ -424,7 +429,7 @@ def _without_graph_path(problem: Problem, start: NDArray[np.float64],
     if seed is not None:
         seed_cost = chain_cost(seed, problem.wind, problem.control, problem.cost)
         refined = _refine_seed(problem, seed, SeedKind.VISIBILITY, start, target, options,
-                               graph_cost, seed_cost, t0, resume, screening)
+                               graph_cost, seed_cost, t0, resume, screening, ceiling)
         if isinstance(refined, RefinedPath):
             return refined
         reason, prose = refined
@@ -460,8 +465,10 @@ def refine_pairs(
     :data:`SCREEN_RTOL` of the best (by the summed coarse costs) uses are refined to the
     full resolution, and this repeats until every pair that such an assignment uses (on the
     costs as refined so far) is refined in full: the assignment is always made on fully
-    refined pairs. The coarse level is within a few 0.1 % of the finest, so a pair left
-    coarse cannot be in the optimal assignment; its entry is its coarse refined cost
+    refined pairs (a pair refined in full stops at the first level whose cost keeps it
+    out of every such assignment, and goes on should it come back into one). The coarse
+    level is within a few 0.1 % of the finest, so a pair left coarse cannot be in the
+    optimal assignment; its entry is its coarse refined cost
     (its :attr:`RefinedPath.segments` says so). Where the pairs have certified lower
     bounds (:mod:`~windgraph.refine.bounds`), those that the bounds keep out of every
     assignment near the bounds' sum over the graph's assignment are screened only if an
@@ -583,12 +590,17 @@ def refine_pairs(
                       else [])
             while plausible := _plausible_pairs(costs, chosen):
                 if todo := [p for p in plausible if p not in done]:
+                    # a pair stops at the first level whose cost rules it out (the others
+                    # as they are); it goes on should an assignment near the best use it
+                    ceilings = dict(zip(todo, _ceilings(costs, todo), strict=True))
                     todo += [p for p in likely if p not in done and p not in todo and (
                         p not in paths or paths[p].status is not RefineStatus.UNREACHABLE)]
                     likely = []
                     # (a deferred pair its bound no longer rules out: from its seeds)
-                    run([PairTask(i, k, full, paths.get((i, k))) for i, k in todo])
-                    done.update(todo)
+                    run([PairTask(i, k, full, paths.get((i, k)),
+                                  ceiling=ceilings.get((i, k), math.inf)) for i, k in todo])
+                    done.update(p for p in todo if paths[p].converged
+                                or not costs[p] > ceilings.get(p, math.inf))
                 elif todo := [p for p in sorted(done - resolved)
                               if _resolves_further(paths[p], options, problem)
                               and (p in plausible or _fell(paths[p]))]:
@@ -695,6 +707,20 @@ def _least_sum(costs: NDArray[np.float64]) -> float:
     assignment uses an absent (``inf``) entry."""
     rows, cols = _assigned(_padded(costs))
     return float(np.sum(costs[rows, cols]))
+
+
+def _ceilings(costs: NDArray[np.float64], pairs: list[tuple[int, int]]) -> list[float]:
+    """For each pair, the cost above which no assignment within :data:`SCREEN_RTOL` of the
+    least (``costs`` (M, T), the others' costs as they are) uses it."""
+    finite = _padded(costs)
+    rows, cols = _assigned(finite)
+    least = float(finite[rows, cols].sum()) * (1.0 + SCREEN_RTOL)
+    out = []
+    for i, k in pairs:
+        rest = np.delete(np.delete(finite, i, axis=0), k, axis=1)
+        rows, cols = _assigned(rest)
+        out.append(least - float(rest[rows, cols].sum()))
+    return out
 
 
 def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]],

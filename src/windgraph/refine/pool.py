@@ -20,6 +20,7 @@ worker is raised in the caller.
 from __future__ import annotations
 
 import itertools
+import math
 import multiprocessing
 import os
 import threading
@@ -42,13 +43,15 @@ from .types import RefinedPath, RefineOptions
 class PairTask(NamedTuple):
     """One refinement: UAV ``uav`` to target ``target`` with ``options``, going on from
     ``resume`` (a coarser refinement of the same pair) when given; ``screening``: the
-    coarse pass of :func:`~windgraph.refine.refine_pairs` (its chains are not flown)."""
+    coarse pass of :func:`~windgraph.refine.refine_pairs` (its chains are not flown);
+    ``ceiling``: going on from ``resume``, stop after the first level that costs more."""
 
     uav: int
     target: int
     options: RefineOptions
     resume: RefinedPath | None = None
     screening: bool = False
+    ceiling: float = math.inf
 
 
 class _Fleet(NamedTuple):
@@ -77,7 +80,8 @@ def _refine(fleet: _Fleet, task: PairTask) -> RefinedPath:
     with _IN_PROCESS:
         return refine_path(fleet.problem, fleet.roadmap, fleet.starts[task.uav],
                            fleet.targets[task.target], options=task.options,
-                           _resume=task.resume, _screening=task.screening)
+                           _resume=task.resume, _screening=task.screening,
+                           _ceiling=task.ceiling)
 
 
 #: ``(legs, pieces, max_iterations)`` of the IPOPT solvers the workers of any pool of

@@ -1007,7 +1007,8 @@ def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np
                    options: RefineOptions, backend: str = "slsqp", *,
                    resume: ChainResult | None = None,
                    max_levels: int | None = None,
-                   turn_cap: float | None = None) -> ChainResult:
+                   turn_cap: float | None = None,
+                   ceiling: float = math.inf) -> ChainResult:
     """Coarse-to-fine chain optimisation from the polyline ``seed`` (K, 2).
 
     ``seed`` must stay clear (see :func:`_clear`); its ends are kept exactly. BLAS runs
@@ -1016,15 +1017,16 @@ def optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np
     ``resume``: a result of this function (for the same seed) to go on from, at twice its
     legs; ``max_levels``: stop after that many levels (``None``: as the options say);
     ``turn_cap``: bound every leg's duration so that the wind's gradient turns it by at
-    most that many radians (see :data:`LEG_TURN_CAP`).
+    most that many radians (see :data:`LEG_TURN_CAP`); ``ceiling``: stop after the first
+    level that costs more.
     """
     controller = _blas_controller()
     if controller is None:  # pragma: no cover - optional
         return _optimise_chain(problem, pieces, seed, options, backend, resume, max_levels,
-                               turn_cap)
+                               turn_cap, ceiling)
     with controller.limit(limits=1, user_api="blas"):
         return _optimise_chain(problem, pieces, seed, options, backend, resume, max_levels,
-                               turn_cap)
+                               turn_cap, ceiling)
 
 
 def level_solvers(problem: Problem, backend: str, after: str | None = None,
@@ -1087,7 +1089,8 @@ def _blas_controller():
 
 def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[np.float64],
                     options: RefineOptions, backend: str, resume: ChainResult | None,
-                    max_levels: int | None, turn_cap: float | None = None) -> ChainResult:
+                    max_levels: int | None, turn_cap: float | None = None,
+                    ceiling: float = math.inf) -> ChainResult:
     bounds = problem.grid.bounds
     extent = problem.grid.extent
     center = bounds.mean(axis=1)
@@ -1149,7 +1152,7 @@ def _optimise_chain(problem: Problem, pieces: list[ConvexPiece], seed: NDArray[n
         solved = x
         solvers.append(level_backend)
         if self_converged(previous, levels, options, backend, floor) or len(
-                levels) >= limit:
+                levels) >= limit or value > ceiling:
             break
         previous = value
         x = _next_start(problem, x)

@@ -342,8 +342,9 @@ class RefinedPairs:
         Wall time of all the refinements (s).
     coarse : frozenset of (int, int)
         Pairs whose entry is the screening's coarse estimate (refined at the coarsest
-        level only, because no assignment near the best uses them); every other pair is
-        refined in full or unreachable, or bounded.
+        level only, because no assignment near the best uses them), or that of a
+        refinement in full stopped at the first level whose cost ruled the pair out;
+        every other pair is refined in full or unreachable, or bounded.
     bounded : frozenset of (int, int)
         Pairs never refined: their certified lower bounds
         (:func:`~windgraph.refine.bounds.lower_bound`) keep every assignment using them
