@@ -931,8 +931,13 @@ def test_refine_pairs_assigns_on_fully_refined_pairs(monkeypatch):
     for i, k in zip(rows, cols, strict=True):
         assert (i, k) not in pairs.coarse
         assert pairs.paths[(i, k)].segments > RefineOptions().initial_segments
+    # left at the screening's level, or stopped where its cost ruled it out: UAV 1 ->
+    # target 3, 40.2 at 16 legs, 53.2 at 32
     assert pairs.coarse and all(pairs.paths[p].segments <= RefineOptions().initial_segments
+                                or pairs.paths[p].stopped is RefineReason.RULED_OUT
                                 for p in pairs.coarse)
+    assert pairs.paths[(0, 2)].stopped is RefineReason.RULED_OUT
+    assert pairs.paths[(0, 2)].segments == 32 and pairs.cost_matrix[0, 2] > 52
     assert pairs.to_dict()["coarse_pairs"] == [list(p) for p in sorted(pairs.coarse)]
     # UAV 3 -> target 3: the optimum is 12.8011 (bench/refine.py), the coarse level 12.8021
     assert pairs.cost_matrix[2, 2] == pytest.approx(12.8011, rel=1e-4)
@@ -1713,7 +1718,7 @@ def test_the_screenings_coarse_chains_are_not_checked_for_mispricing(monkeypatch
     real_grow = api._grow
 
     def grow(*args):
-        capped_from_seeds.append(args[-1])
+        capped_from_seeds.append(args[9])  # turn_cap
         return real_grow(*args)
 
     monkeypatch.setattr(api, "_grow", grow)
@@ -1854,8 +1859,10 @@ def test_refine_pairs_goes_on_only_for_the_pairs_an_assignment_uses():
     pairs = refine_pairs(problem, _roadmap(problem, target), [start, near], [target])
     far, close = pairs.paths[(0, 0)], pairs.paths[(1, 0)]
     assert close.segments == 512 and abs(close.cost / 11.25 - 1) < OPTIMUM_RTOL
-    # the other UAV is dearer at 64 legs already (4 % low there): refined no further
-    assert far.segments == 64 and close.cost < far.cost < best
+    # the other UAV is dearer at 32 legs already (its ceiling: refined no further; 4 % low
+    # at 64)
+    assert far.segments == 32 and far.stopped is RefineReason.RULED_OUT
+    assert close.cost < far.cost < best and (0, 0) in pairs.coarse
     assert np.argmin(pairs.cost_matrix[:, 0]) == 1
 
 

@@ -112,7 +112,8 @@ def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
 
 def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, start,
           target, options: RefineOptions, backend: str, extent: float,
-          turn_cap: float | None = None) -> tuple[SeedKind, ChainResult] | RefineReason:
+          turn_cap: float | None = None, ceiling: float = math.inf
+          ) -> tuple[SeedKind, ChainResult] | RefineReason:
     """Optimise the seeds coarse to fine: ``seed`` (of ``kind``: the graph path's), (fuel)
     the drift paths' and, where it costs as little, the visibility graph's.
 
@@ -120,7 +121,7 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, s
     order, until one reaches the pair's certified lower bound (within ``options.rtol``,
     :mod:`~windgraph.refine.bounds`: no other seed can do better); the best result goes
     on to the finer ones. Returns the seed's kind and the chain, or the reason of the
-    first failure when every seed's NLP failed. ``turn_cap``: as for
+    first failure when every seed's NLP failed. ``turn_cap``, ``ceiling``: as for
     :func:`~windgraph.refine.solver.optimise_chain`.
     """
     def coarse(path: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -164,7 +165,8 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, s
     bound = lower_bound(problem, start, target)
     for kind, chain in seeds:  # the coarsest level of every seed (until one is optimal)
         result = optimise_chain(problem, pieces, chain, options, backend,
-                                max_levels=1 if len(seeds) > 1 else None, turn_cap=turn_cap)
+                                max_levels=1 if len(seeds) > 1 else None, turn_cap=turn_cap,
+                                ceiling=ceiling)
         if result.reason is not None:
             failures.append(result.reason)
         else:
@@ -177,7 +179,7 @@ def _grow(problem: Problem, pieces, seed: NDArray[np.float64], kind: SeedKind, s
     if len(seeds) > 1 and not self_converged(np.inf, best.levels, options,
                                              backend):  # the best seed, coarse to fine
         best = optimise_chain(problem, pieces, best.vertices, options, backend, resume=best,
-                              turn_cap=turn_cap)
+                              turn_cap=turn_cap, ceiling=ceiling)
     return kind, best
 
 
@@ -319,9 +321,10 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     ``screening``: the coarse pass of :func:`refine_pairs`, whose chains are not flown
     (a coarse chain's long drifts are often mispriced, and the finer levels mend them),
     so its legs' flights are not checked (:attr:`RefineReason.MISPRICED`). ``ceiling``:
-    going on from ``resume``, the levels stop at the first that costs more (no assignment
-    near the best uses the pair then, :func:`refine_pairs`), and the chain's flights are
-    not checked either (a mispriced chain costs more still)."""
+    the levels stop at the first that costs more (no assignment near the best uses the
+    pair then, :func:`refine_pairs`), and that chain is neither flown (a mispriced chain
+    costs more still) nor compared with the graph path: it is returned with ``stopped``
+    :attr:`RefineReason.RULED_OUT`."""
     bounds = problem.grid.bounds
     extent = problem.grid.extent
     pieces = convex_pieces(problem)
@@ -338,7 +341,7 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
         # with a turn cap, from every seed again (the screening's coarse chain, unbounded,
         # is a poor start: a pair refined alone found 9.88 where it fell back at 64.9)
         return _grow(problem, pieces, seed, kind, start, target, options, backend, extent,
-                     turn_cap)
+                     turn_cap, ceiling if turn_cap is None else math.inf)
 
     grown = optimise(None)
     mispriced = None
@@ -368,6 +371,12 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
         method += (f"; the NLP at {len(best.vertices) - 1} legs did not converge "
                    f"({best.stopped.value}): the path is the last level's chain split "
                    "(the cheapest of its splits)")
+    # the levels cut short by the ceiling (refine_pairs)
+    ruled_out = (best.cost > ceiling and best.stopped is None
+                 and not levels_converged(best.levels, options))
+    if ruled_out:
+        method += (f"; stopped at {len(best.vertices) - 1} legs: at this cost no assignment "
+                   "near the best uses the pair")
     if mispriced is not None:
         method += (f"; every leg's turn by the wind's gradient bounded by "
                    f"{solver.LEG_TURN_CAP:g} rad (unbounded, a leg's own flight missed its "
@@ -386,9 +395,11 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     refined = _path(problem, x, graph_cost=graph_cost, seed_cost=seed_cost,
                     status=RefineStatus.REFINED, reason=None, seed=kind,
                     segments=len(x) - 1, method=method, t0=t0, levels=best.levels,
-                    converged=best.stopped is None and levels_converged(best.levels, options),
-                    stopped=best.stopped, solvers=best.solvers)
-    if not refined.cost <= seed_cost:
+                    converged=(best.stopped is None and not ruled_out
+                               and levels_converged(best.levels, options)),
+                    stopped=RefineReason.RULED_OUT if ruled_out else best.stopped,
+                    solvers=best.solvers)
+    if not refined.cost <= seed_cost and not ruled_out:
         # compared at one resolution: the seed's legs cut as the refined chain's are (a
         # seed's long legs priced by their midpoint winds can look cheaper than it flies:
         # in a tailwind oscillating along the route, 14.36 against 15.00 cut into 512)
@@ -599,8 +610,8 @@ def refine_pairs(
                     # (a deferred pair its bound no longer rules out: from its seeds)
                     run([PairTask(i, k, full, paths.get((i, k)),
                                   ceiling=ceilings.get((i, k), math.inf)) for i, k in todo])
-                    done.update(p for p in todo if paths[p].converged
-                                or not costs[p] > ceilings.get(p, math.inf))
+                    done.update(p for p in todo
+                                if paths[p].stopped is not RefineReason.RULED_OUT)
                 elif todo := [p for p in sorted(done - resolved)
                               if _resolves_further(paths[p], options, problem)
                               and (p in plausible or _fell(paths[p]))]:

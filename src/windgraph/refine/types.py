@@ -61,6 +61,11 @@ class RefineReason(enum.Enum):
     #: wind's gradient bounded (``solver.LEG_TURN_CAP``); this is the reason when that
     #: chain misses too.
     MISPRICED = "mispriced"
+    #: (``RefinedPath.stopped`` only) :func:`~windgraph.refine.refine_pairs` stopped the
+    #: levels at the first whose cost keeps the pair out of every assignment near the
+    #: best: the path is that level's chain, neither flown nor compared with the graph
+    #: path, and the refinement goes on from it should such an assignment use the pair.
+    RULED_OUT = "ruled_out"
 
 
 class SeedKind(enum.Enum):
