@@ -170,7 +170,11 @@ class FleetGuidance:
         (:class:`windgraph.online.closed_loop.Guide`)."""
         from .closed_loop import Guide
 
-        return Guide(self.roadmap.next_hop, float(self._lower[0]), float(self._lower[1]),
+        # always C-ordered and read-only (a roadmap read from a file or a field store is
+        # read-only): numba compiles the loop again, some 50 s, for another kind of array
+        next_hop = np.ascontiguousarray(self.roadmap.next_hop).view()
+        next_hop.flags.writeable = False
+        return Guide(next_hop, float(self._lower[0]), float(self._lower[1]),
                      float(self._spacing[0]), float(self._spacing[1]), int(self._n2),
                      float(self._top[0]), float(self._top[1]), self.mode == "waypoint",
                      float(self._hold2), float(self._switch2), float(self.final_radius))

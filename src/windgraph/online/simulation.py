@@ -418,8 +418,10 @@ def simulate(
         phys = ProblemPhysics(problem)
 
     road = guide.pack()
-    fleet = FleetArrays(p, tgt, guide.rows.astype(np.int64), ref_points, ref_count, ref_hold,
-                        ref_arrive)
+    # C-ordered arrays only: numba compiles the loop again (some 50 s) for every other
+    # layout of an argument (targets taken with a stride, for one)
+    fleet = FleetArrays(*(np.ascontiguousarray(a) for a in (
+        p, tgt, guide.rows.astype(np.int64), ref_points, ref_count, ref_hold, ref_arrive)))
     stall_steps = 0 if not np.isfinite(stall_time) else int(min(np.ceil(stall_time / dt),
                                                                max_steps + 1.0))
     stepping = Stepping(float(dt), tol, depth_tol, edge_tol, max_steps, every,
