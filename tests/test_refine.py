@@ -1539,6 +1539,26 @@ def test_a_ceiling_stops_the_levels_at_the_first_that_costs_more():
     assert loose.levels == full.levels and loose.cost == full.cost
 
 
+@pytest.mark.needs_casadi
+def test_a_pair_whose_graph_path_is_under_its_ceiling_is_not_ruled_out():
+    # found by an adversarial review: stopped at 32 legs at 117.7, this pair's chain was
+    # entered above its graph path (89.6, a fallback), which kept it out of the optimal
+    # assignment (4.9 % dearer in all); the ceiling applies only where the seed is dearer
+    problem = Problem(Grid.from_bounds([[-100, 100], [-100, 100]], (21, 21)),
+                      10 * math.sqrt(2), RotationWind(0.05), BoxControl((10.0, 10.0)),
+                      FuelCost(), (WEDGE, Circle((0.0, -20.0), 25.0), Polygon.create(
+                          [[-40.0, 30.0], [-10.0, 30.0], [-10.0, 70.0], [-40.0, 70.0]])))
+    start, target = np.array([-57.1, -71.9]), np.array([66.9, 59.1])
+    roadmap = _roadmap(problem, target)
+    coarse = refine_path(problem, roadmap, start, target,
+                         options=RefineOptions(max_segments=16), _screening=True)
+    ceiling = 100.0
+    assert coarse.seed_cost < ceiling
+    refined = refine_path(problem, roadmap, start, target, _resume=coarse, _ceiling=ceiling)
+    assert refined.stopped is not RefineReason.RULED_OUT
+    assert refined.cost <= refined.seed_cost < ceiling
+
+
 # --- the domain's edges: a drift along one must not bow out of the domain -----------------
 def test_edges_at_risk_where_a_drift_bows_out_of_the_domain():
     problem = _fuel_rotation_problem()

@@ -324,11 +324,14 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
     the levels stop at the first that costs more (no assignment near the best uses the
     pair then, :func:`refine_pairs`), and that chain is neither flown (a mispriced chain
     costs more still) nor compared with the graph path: it is returned with ``stopped``
-    :attr:`RefineReason.RULED_OUT`."""
+    :attr:`RefineReason.RULED_OUT`. Only where the seed costs more too: else the graph
+    path, a fallback, could be under the ceiling."""
     bounds = problem.grid.bounds
     extent = problem.grid.extent
     pieces = convex_pieces(problem)
     backend = _backend(options)
+    if not seed_cost > ceiling:  # its graph path (a fallback) is no dearer: never ruled out
+        ceiling = math.inf
 
     def optimise(turn_cap: float | None) -> tuple[SeedKind, ChainResult] | RefineReason:
         if (turn_cap is None and resume is not None
