@@ -576,12 +576,12 @@ def refine_pairs(
     graph_only = _only(graph, chosen)
     graph_least = _least_sum(graph_only)
     deferred = (_deferred_pairs(problem, s, t, chosen, graph_only)
-                if screened and math.isfinite(graph_least) else [])
+                if screened and math.isfinite(graph_least) else {})
     with PairPool(problem, roadmap, s, t, workers, options) as pool:
         run([PairTask(i, k, first, screening=screened)  # one NLP per pair
              for i, k in chosen if (i, k) not in deferred])
-        for i, k in deferred:  # their bounds stand in for their costs
-            costs[i, k] = lower_bound(problem, s[i], t[k])
+        for (i, k), bound in deferred.items():  # their bounds stand in for their costs
+            costs[i, k] = bound
         # and those an assignment near the best still uses are screened after all (each
         # screening can raise the best)
         while later := [p for p in _plausible_pairs(costs, chosen)
@@ -631,10 +631,10 @@ def refine_pairs(
 
 def _deferred_pairs(problem: Problem, starts: NDArray[np.float64],
                     targets: NDArray[np.float64], chosen: list[tuple[int, int]],
-                    graph: NDArray[np.float64]) -> list[tuple[int, int]]:
-    """The pairs of ``chosen`` that :func:`refine_pairs` screens only if need be: those
-    whose certified lower bounds (:mod:`~windgraph.refine.bounds`, with the other pairs'
-    bounds) put every assignment using them more than :data:`SCREEN_RTOL` above the
+                    graph: NDArray[np.float64]) -> dict[tuple[int, int], float]:
+    """The pairs of ``chosen`` that :func:`refine_pairs` screens only if need be, with their
+    bounds: those whose certified lower bounds (:mod:`~windgraph.refine.bounds`, with the
+    other pairs' bounds) put every assignment using them more than :data:`SCREEN_RTOL` above the
     bounds' sum over the graph's assignment (least sum of ``graph`` (M, T), which must
     have one: the graph answers which target for which UAV well, and where its pairs meet
     no barrier their bounds are their costs). That sum is an estimate, not a bound: the
@@ -646,9 +646,10 @@ def _deferred_pairs(problem: Problem, starts: NDArray[np.float64],
     rows, cols = _assigned(_padded(graph))
     estimate = float(np.sum(floors[rows, cols]))
     if not 0 < estimate < math.inf:
-        return []
+        return {}
     near = set(_plausible_pairs(floors, chosen, least=estimate))
-    return [pair for pair in chosen if pair not in near and 0 < floors[pair] < math.inf]
+    return {pair: float(floors[pair]) for pair in chosen
+            if pair not in near and 0 < floors[pair] < math.inf}
 
 
 def _resolves_further(path: RefinedPath, options: RefineOptions, problem: Problem) -> bool:
@@ -723,18 +724,24 @@ def _least_sum(costs: NDArray[np.float64]) -> float:
     return float(np.sum(costs[rows, cols]))
 
 
+def _best_sum(matrix: NDArray[np.float64]) -> float:
+    """The least summed cost of an assignment of the finite ``matrix`` (M, T)."""
+    rows, cols = _assigned(matrix)
+    return float(matrix[rows, cols].sum())
+
+
+def _rest_sums(finite: NDArray[np.float64], pairs: list[tuple[int, int]]) -> list[float]:
+    """For each pair ``(i, k)``, the least summed cost of the other UAVs and targets:
+    ``finite`` (M, T) (:func:`_padded`) without row ``i`` and column ``k``."""
+    return [_best_sum(np.delete(np.delete(finite, i, axis=0), k, axis=1)) for i, k in pairs]
+
+
 def _ceilings(costs: NDArray[np.float64], pairs: list[tuple[int, int]]) -> list[float]:
     """For each pair, the cost above which no assignment within :data:`SCREEN_RTOL` of the
     least (``costs`` (M, T), the others' costs as they are) uses it."""
     finite = _padded(costs)
-    rows, cols = _assigned(finite)
-    least = float(finite[rows, cols].sum()) * (1.0 + SCREEN_RTOL)
-    out = []
-    for i, k in pairs:
-        rest = np.delete(np.delete(finite, i, axis=0), k, axis=1)
-        rows, cols = _assigned(rest)
-        out.append(least - float(rest[rows, cols].sum()))
-    return out
+    top = _best_sum(finite) * (1.0 + SCREEN_RTOL)
+    return [top - rest for rest in _rest_sums(finite, pairs)]
 
 
 def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]],
@@ -743,17 +750,7 @@ def _plausible_pairs(costs: NDArray[np.float64], chosen: list[tuple[int, int]],
     the least (``costs`` (M, T), ``inf`` where absent; one UAV per target), or of
     ``least`` when given."""
     finite = _padded(costs)
-
-    def best(matrix: NDArray[np.float64]) -> float:
-        rows, cols = _assigned(matrix)
-        return float(matrix[rows, cols].sum())
-
-    least = best(finite) if least is None else least
-    out = []
-    for i, k in chosen:
-        if not np.isfinite(costs[i, k]):
-            continue
-        rest = np.delete(np.delete(finite, i, axis=0), k, axis=1)
-        if costs[i, k] + best(rest) <= least * (1.0 + SCREEN_RTOL):
-            out.append((i, k))
-    return out
+    top = (_best_sum(finite) if least is None else least) * (1.0 + SCREEN_RTOL)
+    present = [(i, k) for i, k in chosen if np.isfinite(costs[i, k])]
+    return [(i, k) for (i, k), rest in zip(present, _rest_sums(finite, present), strict=True)
+            if costs[i, k] + rest <= top]

@@ -28,7 +28,8 @@ it is optimal to within what is left.
 
 Any other wind, cost or control set gets the trivial bound 0 (time in the rotation too:
 its free-plane optimum, :func:`~windgraph.optimal.closed_forms.time_optimal_rotating`,
-is a root search of some 30 ms a pair with a box, and its time chains have one seed).
+is a root search of some 30 ms a pair with a box, and a time pair rarely has more than
+one seed: the drift seeds are for fuel).
 """
 
 from __future__ import annotations

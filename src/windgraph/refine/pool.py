@@ -44,7 +44,8 @@ class PairTask(NamedTuple):
     """One refinement: UAV ``uav`` to target ``target`` with ``options``, going on from
     ``resume`` (a coarser refinement of the same pair) when given; ``screening``: the
     coarse pass of :func:`~windgraph.refine.refine_pairs` (its chains are not flown);
-    ``ceiling``: going on from ``resume``, stop after the first level that costs more."""
+    ``ceiling``: stop after the first level that costs more (see
+    ``ceiling`` of ``windgraph.refine.api._refine_seed``: a pair ruled out)."""
 
     uav: int
     target: int
