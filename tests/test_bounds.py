@@ -23,10 +23,11 @@ from windgraph import (
     TimeCost,
     UniformWind,
 )
+from windgraph.model.barriers import Circle, HalfPlanes
 from windgraph.model.wind import RigidMotion
 from windgraph.offline.roadmap import Roadmap
 from windgraph.refine import RefineStatus, api, refine_path
-from windgraph.refine.bounds import lower_bound, reaches_bound, rotation_center
+from windgraph.refine.bounds import lower_bound, reaches_bound, rotation_center, route_bound
 from windgraph.refine.chain import chain_cost
 
 GRID = Grid.from_bounds([[-100, 100], [-100, 100]], (21, 21))
@@ -178,6 +179,7 @@ def test_the_seeds_stop_at_the_bound(monkeypatch):
     with_bound = len(solves)
     solves.clear()
     monkeypatch.setattr(api, "lower_bound", lambda *_: 0.0)
+    monkeypatch.setattr(api, "route_bound", lambda *_: 0.0)
     unbounded = refine_path(problem, roadmap, start, target)
     bound = abs(math.hypot(*target) - math.hypot(*start))
     assert bounded.lower_bound == pytest.approx(bound) and unbounded.lower_bound == 0.0
@@ -185,3 +187,134 @@ def test_the_seeds_stop_at_the_bound(monkeypatch):
     assert with_bound < len(solves)
     assert bounded.cost == pytest.approx(bound, rel=2e-4)
     assert bounded.cost <= unbounded.cost * (1 + 2e-4)
+
+
+WEDGE = HalfPlanes.create([[-8.0, 1.0], [8.0, 1.0]], [60.0, 60.0])  # the paper's, apex (0, 60)
+
+
+def _route(problem, start, target) -> float:
+    return route_bound(problem, np.asarray(start, dtype=float), np.asarray(target, dtype=float))
+
+
+def test_the_route_bound_dives_beneath_the_wedge_by_hand():
+    # the paper's fuel fleet, UAV 2 -> target 3: with the wind (clockwise) round under the
+    # apex, (80 - 60) + (|(70, 20)| - 60); against it dearer (35.1); the free plane's
+    # bound is | |(70, 20)| - 80 | = 7.2, the optimum 40.55 (bench/refine.py)
+    problem = Problem(GRID, 15.0, RotationWind(0.08), BoxControl((10.0, 10.0)), FuelCost(),
+                      (WEDGE,))
+    beneath = 20.0 + math.hypot(70, 20) - 60.0
+    # (less the slack by which the barriers shrink, at the wedge's sharp apex 1.6e-6)
+    assert beneath * (1 - 1e-6) <= _route(problem, [80, 0], [70, 20]) <= beneath
+    assert _bound(problem, [80, 0], [70, 20]) == pytest.approx(80 - math.hypot(70, 20))
+    # a pair the wind carries round without passing the wedge keeps the free bound
+    assert _route(problem, [60, 0], [-60, 20]) == pytest.approx(math.hypot(60, 20) - 60)
+    # without a barrier the way with the wind is free: the free plane's bound
+    free = _problem(RotationWind(0.08), BoxControl((10.0, 10.0)), FuelCost())
+    assert _route(free, [80, 0], [70, 20]) == pytest.approx(80 - math.hypot(70, 20))
+    # time, and other winds, get the free plane's bound
+    time = Problem(GRID, 15.0, RotationWind(0.08), BoxControl((10.0, 10.0)), TimeCost(),
+                   (WEDGE,))
+    assert _route(time, [80, 0], [70, 20]) == 0.0
+
+
+def test_the_route_bound_against_the_wind_by_hand():
+    # a wall from the centre down to the edge, x in (-2, 2), y < 2: the clockwise wind
+    # cannot carry the UAV round, nor can it pass the centre; anticlockwise by D at radii
+    # down to rho costs at least || (2 (R - rho), rho D U / (U - omega rho)) || (the module)
+    from scipy.optimize import minimize_scalar
+
+    wall = HalfPlanes.create([[1.0, 0.0], [-1.0, 0.0], [0.0, -1.0]], [-2.0, -2.0, -2.0])
+    problem = Problem(GRID, 15.0, RotationWind(0.08), BoxControl((10.0, 10.0)), FuelCost(),
+                      (wall,))
+    radius, turn, speed = math.hypot(50, 10), math.atan2(50, 10) - math.atan2(10, 50), 200**0.5
+
+    def against(rho):
+        return math.hypot(2 * (radius - rho), rho * turn * speed / (speed - 0.08 * rho))
+
+    least = minimize_scalar(against, bounds=(0, radius), method="bounded",
+                            options={"xatol": 1e-12}).fun
+    bound = _route(problem, [50, 10], [10, 50])
+    assert least * (1 - 1e-2) <= bound <= least  # the partition of rho, taken at its worst
+    assert _bound(problem, [50, 10], [10, 50]) == pytest.approx(0.0, abs=1e-12)
+    # the other way round is with the wind: free (the same wall, the wind anticlockwise)
+    backwards = Problem(GRID, 15.0, RotationWind(-0.08), BoxControl((10.0, 10.0)),
+                        FuelCost(), (wall,))
+    assert _route(backwards, [50, 10], [10, 50]) == pytest.approx(0.0, abs=1e-6)
+    assert _route(backwards, [10, 50], [50, 10]) == pytest.approx(bound, rel=1e-12)
+
+
+def test_the_route_bound_of_a_pair_no_path_joins_is_inf():
+    # a strip through the centre along the x axis, across the whole domain: from above it
+    # to below it, every way round crosses a blocked ray and the centre is inside it
+    strip = HalfPlanes.create([[0.0, 1.0], [0.0, -1.0]], [-2.0, -2.0])
+    problem = Problem(GRID, 15.0, RotationWind(0.08), DiskControl(12.0), FuelCost(), (strip,))
+    assert _route(problem, [0, 50], [0, -50]) == math.inf
+    assert _route(problem, [0, 50], [30, 60]) < math.inf
+
+
+@dataclass(frozen=True)
+class _Spin:
+    """``omega (x2, -x1) + drift``, ``omega`` of either sign."""
+
+    omega: float
+    drift: tuple[float, float]
+
+    def __call__(self, points):
+        p = np.asarray(points, dtype=float)
+        return self.omega * np.stack([p[..., 1], -p[..., 0]], axis=-1) + self.drift
+
+    def rigid_motion(self) -> RigidMotion:
+        return RigidMotion(self.omega, np.asarray(self.drift))
+
+
+def _hugging(kind: str, samples, angle: float, where) -> tuple:
+    """A barrier that the sampled flight (N, 2) just misses: a circle about ``where``, a
+    half-plane facing ``angle``, or a wedge of two."""
+    n1 = np.array([math.cos(angle), math.sin(angle)])
+    if kind == "circle":
+        distance = float(np.min(np.hypot(*(samples - where).T)))
+        return (Circle(tuple(where), 0.98 * distance),) if distance > 1.0 else ()
+    if kind == "halfplane":
+        return (HalfPlanes.create([n1], [float(np.max(samples @ n1)) + 0.1]),)
+    n2 = np.array([math.cos(angle + 2.0), math.sin(angle + 2.0)])
+    b1 = float(np.median(samples @ n1))
+    beyond = samples[samples @ n1 > b1]
+    b2 = float(np.max((beyond if len(beyond) else samples) @ n2)) + 0.1
+    return (HalfPlanes.create([n1, n2], [b1, b2]),)
+
+
+@settings(max_examples=60, deadline=None)
+@given(start=st.tuples(st.floats(-80, 80), st.floats(-80, 80)),
+       controls=st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(0.1, 4)),
+                         min_size=1, max_size=5),
+       omega=st.sampled_from([0.08, -0.08, 0.03]), disk=st.booleans(),
+       kind=st.sampled_from(["circle", "halfplane", "wedge"]),
+       angle=st.floats(0, 2 * math.pi), where=st.tuples(st.floats(-90, 90), st.floats(-90, 90)))
+def test_no_flight_round_the_barriers_beats_the_route_bound(start, controls, omega, disk,
+                                                            kind, angle, where):
+    # piecewise-constant controls flown in the rotation (solve_ivp), and a barrier that
+    # just misses the flight: the fuel spent is at least the route bound (the centre
+    # (0, -5) or (0, -13.3), the barrier anywhere, also across the way with the wind)
+    wind = _Spin(omega, (0.4, 0.0))
+    speed = 6.0
+    control = DiskControl(speed) if disk else BoxControl((speed / 2**0.5,) * 2)
+    p = np.asarray(start, dtype=float)
+    fuel, samples = 0.0, [p[None]]
+    for a, b, dt in controls:
+        u = np.array([a, b]) * (speed / max(math.hypot(a, b), 1.0) if disk
+                                else speed / 2**0.5)
+        flight = solve_ivp(lambda _t, y, u=u: wind(y) + u, (0.0, dt), p, rtol=1e-11,
+                           atol=1e-11, t_eval=np.linspace(0.0, dt, 400))
+        samples.append(flight.y.T)
+        p = flight.y[:, -1]
+        fuel += math.hypot(*u) * dt
+    path = np.concatenate(samples)
+    grid = Grid.from_bounds([[-150, 150], [-150, 150]], (11, 11))
+    if np.max(np.abs(path)) >= 150:  # left the domain: no route bound holds
+        return
+    barriers = _hugging(kind, path, angle, np.asarray(where, dtype=float))
+    problem = Problem(grid, 45.0, wind, control, FuelCost(), barriers)
+    assert not np.any(problem.blocked(path))
+    bound = _route(problem, start, p)
+    assert _bound(problem, start, p) <= bound + 1e-12
+    assert bound <= fuel * (1 + 1e-9) + 1e-8

@@ -903,16 +903,19 @@ def test_refine_pairs_screening_keeps_the_assignment():
 
 @pytest.mark.needs_casadi
 def test_refine_pairs_assigns_on_fully_refined_pairs(monkeypatch):
-    """The paper's fuel fleet at s = 1: the first screened set, once refined, no longer
-    holds the best assignment (the coarse estimate of UAV 1 -> target 3 was too low);
-    the pairs of the new best must be refined in full too, not left coarse. They are
-    the graph's assignment, refined in full in the same round (two rounds in all)."""
+    """The paper's fuel fleet at s = 1 with the free plane's bounds only (the route
+    bounds keep all but the diagonal out: see the next test): the first screened set,
+    once refined, no longer holds the best assignment (the coarse estimate of UAV 1 ->
+    target 3 was too low); the pairs of the new best must be refined in full too, not
+    left coarse. They are the graph's assignment, refined in full in the same round (two
+    rounds in all)."""
     from scipy.optimize import linear_sum_assignment
 
     from windgraph.io.scenario import load_scenario
     from windgraph.planner import plan_fleet
     from windgraph.refine import pool
 
+    monkeypatch.setattr(api, "route_bound", api.lower_bound)
     scenario = load_scenario(EXAMPLES / "fuel_s1.toml")
     roadmap = plan_fleet(scenario, assign_targets=False).roadmap
     starts, targets = scenario.fleet.starts, scenario.fleet.targets
@@ -952,6 +955,46 @@ def test_refine_pairs_assigns_on_fully_refined_pairs(monkeypatch):
         radii = np.hypot(*targets[k]), np.hypot(*starts[i])
         assert pairs.cost_matrix[i, k] == pytest.approx(abs(radii[0] - radii[1]), rel=1e-12)
     assert pairs.to_dict()["bounded_pairs"] == [list(p) for p in sorted(bounded)]
+
+
+@pytest.mark.needs_casadi
+def test_the_route_bounds_keep_the_wedge_pairs_out_of_the_screening(monkeypatch):
+    """The paper's fuel fleet at s = 1: the route bounds (refine.bounds.route_bound: a pair
+    that must dive beneath the wedge's apex, or turn against the wind) keep every pair
+    but the diagonal out of the assignments near the bounds' sum over the graph's
+    assignment: the diagonal is screened and refined in full, the other 12 pairs are
+    entered at their bounds, and the assignment is the optimum's."""
+    from scipy.optimize import linear_sum_assignment
+
+    from windgraph.io.scenario import load_scenario
+    from windgraph.planner import plan_fleet
+    from windgraph.refine import pool
+    from windgraph.refine.bounds import route_bound
+
+    scenario = load_scenario(EXAMPLES / "fuel_s1.toml")
+    roadmap = plan_fleet(scenario, assign_targets=False).roadmap
+    starts, targets = scenario.fleet.starts, scenario.fleet.targets
+    rounds = []
+    refine = pool.PairPool.map
+
+    def recorded(self, tasks):
+        rounds.append([(task.uav, task.target) for task in tasks])
+        return refine(self, tasks)
+
+    monkeypatch.setattr(pool.PairPool, "map", recorded)
+    pairs = refine_pairs(scenario.problem, roadmap, starts, targets)
+    diagonal = [(i, i) for i in range(4)]
+    assert rounds == [diagonal, diagonal]
+    assert linear_sum_assignment(pairs.cost_matrix)[1].tolist() == [0, 1, 2, 3]
+    assert pairs.bounded == {(i, k) for i in range(4) for k in range(4) if i != k}
+    assert not pairs.coarse and set(pairs.paths) == set(diagonal)
+    for i, k in pairs.bounded:
+        assert pairs.cost_matrix[i, k] == route_bound(scenario.problem, starts[i], targets[k])
+    # UAV 2 -> target 3 beneath the apex (0, 60): (80 - 60) + (|(70, 20)| - 60), not the
+    # free plane's 7.2; its optimum is 40.55, UAV 1 -> target 3's 60.55 (bench/refine.py)
+    assert pairs.cost_matrix[1, 2] == pytest.approx(20 + math.hypot(70, 20) - 60, rel=1e-6)
+    assert 80 - math.hypot(70, 20) + 20 < pairs.cost_matrix[0, 2] <= 60.55
+    assert pairs.cost_matrix[2, 2] == pytest.approx(12.8011, rel=1e-4)
 
 
 @pytest.mark.needs_casadi

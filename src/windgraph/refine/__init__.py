@@ -25,7 +25,8 @@ takes the graph's path as a seed and optimises it as a continuous trajectory:
   (:mod:`~windgraph.refine.constraints`): the seed's homotopy class is kept;
 * for fuel, also from drift-with-the-wind seeds (:mod:`~windgraph.refine.seeds`);
 * the seeds in turn, until one reaches the pair's certified lower bound where the wind
-  gives one in closed form (:mod:`~windgraph.refine.bounds`; reported as
+  gives one in closed form (:mod:`~windgraph.refine.bounds`; the bound with the
+  barriers, which also keeps pairs out of the screening, is reported as
   :attr:`RefinedPath.lower_bound`).
 
 The result is checked on a dense sampling (:func:`windgraph.optimal.path_violation`);

@@ -26,7 +26,7 @@ from ..validation import (
     check_type,
 )
 from . import solver
-from .bounds import lower_bound, reaches_bound
+from .bounds import lower_bound, reaches_bound, route_bound
 from .chain import chain_cost
 from .constraints import convex_pieces
 from .pool import PairPool, PairTask
@@ -101,8 +101,9 @@ def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
           stopped: RefineReason | None = None, solvers: tuple[str, ...] = ()) -> RefinedPath:
     x, times, controls, cost = _trajectory(problem, x)
     # never above the path's own cost: in a wind as fast as the UAV, an end on the edge
-    # of the reachable cone is reachable or not by a rounding
-    bound = min(lower_bound(problem, x[0], x[-1]), cost)
+    # of the reachable cone is reachable or not by a rounding (and a chain's long chord
+    # can pass a barrier's corner nearer a rotation's centre than the route bound allows)
+    bound = min(route_bound(problem, x[0], x[-1]), cost)
     return RefinedPath(times=times, positions=x, controls=controls, cost=cost,
                        graph_cost=graph_cost, status=status, reason=reason,
                        seed_cost=seed_cost, seed=seed, segments=segments, method=method,
@@ -458,7 +459,7 @@ def _without_graph_path(problem: Problem, start: NDArray[np.float64],
     return RefinedPath(np.zeros(1), start[None].copy(), np.zeros((0, 2)), math.inf,
                        graph_cost, RefineStatus.UNREACHABLE, method=why,
                        seconds=time.perf_counter() - t0,
-                       lower_bound=lower_bound(problem, start, target))
+                       lower_bound=route_bound(problem, start, target))
 
 
 def refine_pairs(
@@ -484,13 +485,13 @@ def refine_pairs(
     level is within a few 0.1 % of the finest, so a pair left coarse cannot be in the
     optimal assignment; its entry is its coarse refined cost
     (its :attr:`RefinedPath.segments` says so). Where the pairs have certified lower
-    bounds (:mod:`~windgraph.refine.bounds`), those that the bounds keep out of every
-    assignment near the bounds' sum over the graph's assignment are screened only if an
-    assignment near the best uses them once the others are (:attr:`RefinedPairs.bounded`
-    names those never refined). The first round in full also refines the
-    pairs of the assignments within :data:`SCREEN_RTOL` of the best on the graph's costs
-    (where a coarse chain is priced low, the assignment often ends there: one round
-    instead of two). Screening needs one assignment solve per
+    bounds (:func:`~windgraph.refine.bounds.route_bound`), those that the bounds keep out
+    of every assignment near the bounds' sum over the graph's assignment are screened only
+    if an assignment near the best uses them once the others are
+    (:attr:`RefinedPairs.bounded` names those never refined). The first round in full
+    also refines the pairs (not put off) of the assignments within :data:`SCREEN_RTOL` of
+    the best on the graph's costs (where a coarse chain is priced low, the assignment
+    often ends there: one round instead of two). Screening needs one assignment solve per
     pair and is skipped above :data:`SCREEN_MAX_PAIRS` pairs. With it, a chain whose legs
     do not resolve the wind (see ``RefineOptions.resolve_segments``) goes on beyond
     ``max_segments`` legs only where such an assignment still uses it once every pair is
@@ -607,7 +608,9 @@ def refine_pairs(
                     # a pair stops at the first level whose cost rules it out (the others
                     # as they are); it goes on should an assignment near the best use it
                     ceilings = dict(zip(todo, _ceilings(costs, todo), strict=True))
+                    # (not a pair put off: its bound keeps it out of them)
                     todo += [p for p in likely if p not in done and p not in todo and (
+                        p not in deferred or p in paths) and (
                         p not in paths or paths[p].status is not RefineStatus.UNREACHABLE)]
                     likely = []
                     # (a deferred pair its bound no longer rules out: from its seeds)
@@ -633,8 +636,9 @@ def _deferred_pairs(problem: Problem, starts: NDArray[np.float64],
                     targets: NDArray[np.float64], chosen: list[tuple[int, int]],
                     graph: NDArray[np.float64]) -> dict[tuple[int, int], float]:
     """The pairs of ``chosen`` that :func:`refine_pairs` screens only if need be, with their
-    bounds: those whose certified lower bounds (:mod:`~windgraph.refine.bounds`, with the
-    other pairs' bounds) put every assignment using them more than :data:`SCREEN_RTOL` above the
+    bounds: those whose certified lower bounds (:func:`~windgraph.refine.bounds.route_bound`,
+    with the other pairs' bounds) put every assignment using them more than
+    :data:`SCREEN_RTOL` above the
     bounds' sum over the graph's assignment (least sum of ``graph`` (M, T), which must
     have one: the graph answers which target for which UAV well, and where its pairs meet
     no barrier their bounds are their costs). That sum is an estimate, not a bound: the
@@ -642,7 +646,7 @@ def _deferred_pairs(problem: Problem, starts: NDArray[np.float64],
     uses them once the others are screened (their bounds standing in for their costs)."""
     floors = np.full((len(starts), len(targets)), np.inf)
     for i, k in chosen:
-        floors[i, k] = lower_bound(problem, starts[i], targets[k])
+        floors[i, k] = route_bound(problem, starts[i], targets[k])
     rows, cols = _assigned(_padded(graph))
     estimate = float(np.sum(floors[rows, cols]))
     if not 0 < estimate < math.inf:

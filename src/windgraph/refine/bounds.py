@@ -30,11 +30,47 @@ Any other wind, cost or control set gets the trivial bound 0 (time in the rotati
 its free-plane optimum, :func:`~windgraph.optimal.closed_forms.time_optimal_rotating`,
 is a root search of some 30 ms a pair with a box, and a time pair rarely has more than
 one seed: the drift seeds are for fuel).
+
+**With the barriers** (:func:`route_bound`, fuel in the rotation): in polar coordinates
+``(rho, theta)`` about ``c``, ``rho' = u . e_rho`` and ``theta' = (u . e_theta) / rho -
+omega`` (the wind turns the UAV clockwise for ``omega > 0``). A trajectory that avoids
+``c`` has a continuous angle, which goes from the start's to the target's the short or
+the long way round (plus whole turns), and reaches every angle in between for a first
+time, in order, at a radius that the ray from ``c`` at that angle has free (outside the
+barriers, inside the domain). So:
+
+* its radial fuel ``int |u . e_rho| dt`` is at least the least total variation of a
+  radius that starts at ``|p0 - c|``, meets each such ray's free radii in turn and ends
+  at ``|p1 - c|`` (a dynamic programme over the rays of a fixed fan of directions; at
+  least ``|p0 - c| + |p1 - c| - 2 rho_min`` too, ``rho_min`` its least radius);
+* turning a net ``Delta > 0`` against the wind (anticlockwise for ``omega > 0``) needs
+  ``int (u . e_theta) / rho dt = Delta + |omega| T``; with ``||u|| <= U`` (the control
+  set's largest speed) and ``rho >= rho_min``, ``T >= Delta / (U / rho_min - |omega|)``
+  and the tangential fuel is at least ``rho_min Delta U / (U - |omega| rho_min)`` (none
+  is possible where ``|omega| rho_min >= U``); with the wind, time is free and the
+  tangential fuel may be 0;
+* ``int ||u|| dt >= || (int |u_rho| dt, int |u_theta| dt) ||`` (Minkowski), minimised
+  over ``rho_min`` (on a partition, each piece taken at its worst end);
+* a trajectory through ``c`` costs at least ``|p0 - c| + |p1 - c|``.
+
+The least over the two ways round and through ``c`` is a bound on the optimum with the
+barriers (:data:`ROUTE_RAYS` directions; more only tighten it). It holds for trajectories,
+not leg by leg for eq. 10 chains: a chain's long chord can pass a barrier's corner nearer
+``c`` than both its ends, and eq. 10 prices only the ends' radii. On the paper's wedge
+it is what keeps the pairs that must dive beneath the wedge's apex out of the assignment:
+UAV 2 to target 3 of the fuel fleet, ``(80, 0)`` to ``(70, 20)``, is at least 32.8 (its
+optimum 40.5: with the wind round under the apex, ``(80 - 60) + (72.8 - 60)``; against
+it, 35.1), where the free plane's bound says 7.2.
 """
 
 from __future__ import annotations
 
+import math
+import weakref
+from dataclasses import dataclass
+
 import numpy as np
+import shapely
 from numpy.typing import NDArray
 
 from ..model.controls import axis_limits_of, radial_limit_of
@@ -42,6 +78,18 @@ from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
 from ..model.wind import rigid_motion_of
 from ..optimal.closed_forms import straight_line_optimal
+
+#: :func:`route_bound`: the fan of ray directions about the centre.
+ROUTE_RAYS = 720
+#: :func:`route_bound`: pieces of the partition of the least radius.
+ROUTE_RADIUS_PIECES = 256
+#: :func:`route_bound`: the barriers shrink by this fraction of the domain's extent before
+#: the rays are cut, each ray's free radii widen by as much, and the bound is lowered by
+#: twice as much (the free radii a superset, whatever the rounding).
+ROUTE_SLACK_RTOL = 1e-9
+#: :func:`route_bound` gives no more than the free plane's bound where the centre is more
+#: than this many extents from the domain's centre (the radii's differences lose digits).
+ROUTE_MAX_CENTER_EXTENTS = 10.0
 
 
 def rotation_center(omega: float, drift: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -88,3 +136,187 @@ def reaches_bound(cost: float, bound: float, rtol: float) -> bool:
     """Whether ``cost`` is within ``rtol`` above a positive, finite ``bound``: no path can
     cost less by more than that fraction."""
     return 0.0 < bound < np.inf and cost <= bound * (1.0 + rtol)
+
+
+def route_bound(problem: Problem, start: NDArray[np.float64],
+                target: NDArray[np.float64]) -> float:
+    """A lower bound on the least cost from ``start`` to ``target`` with the barriers and
+    the domain's edges (fuel in a rotation, see the module); elsewhere
+    :func:`lower_bound`. Never below :func:`lower_bound`.
+
+    Parameters
+    ----------
+    problem : Problem
+    start, target : ndarray, shape (2,)
+        Length units, free points of the domain.
+
+    Returns
+    -------
+    float
+        Cost units; ``inf`` where the pair is provably unreachable.
+    """
+    free = lower_bound(problem, start, target)
+    motion = rigid_motion_of(problem.wind)
+    if (motion is None or motion.omega == 0.0 or not isinstance(problem.cost, FuelCost)
+            or not math.isfinite(free)):
+        return free
+    fan = _ray_fan(problem)
+    if fan is None:
+        return free
+    return max(free, _swept_bound(fan, start, target, problem.grid.extent))
+
+
+@dataclass(frozen=True)
+class _RayFan:
+    """The free radii of :data:`ROUTE_RAYS` rays from the rotation's centre.
+
+    Attributes
+    ----------
+    center : ndarray, shape (2,)
+        Length units.
+    ray, low, high : ndarray, shape (F,)
+        Ray ``j`` (at angle ``2 pi j / ROUTE_RAYS``) is free on the closed intervals
+        ``[low[i], high[i]]`` (length units) of the ``i`` with ``ray[i] == j``, sorted by
+        ray; a ray with none is blocked throughout.
+    omega : float
+        The rotation's rate (rad per time unit; the wind turns clockwise for ``omega > 0``).
+    speed : float
+        The control set's largest speed (length per time unit).
+    through_center : bool
+        Whether a trajectory can pass the centre.
+    """
+
+    center: NDArray[np.float64]
+    ray: NDArray[np.intp]
+    low: NDArray[np.float64]
+    high: NDArray[np.float64]
+    omega: float
+    speed: float
+    through_center: bool
+
+
+_FANS: weakref.WeakKeyDictionary[Problem, _RayFan | None] = weakref.WeakKeyDictionary()
+
+
+def _ray_fan(problem: Problem) -> _RayFan | None:
+    """The problem's :class:`_RayFan` (once per problem), or ``None`` where the centre is
+    too far or the control set has no largest speed."""
+    if problem in _FANS:
+        return _FANS[problem]
+    fan = None
+    motion = rigid_motion_of(problem.wind)
+    umax = axis_limits_of(problem.control)
+    speed = (float(np.hypot(*umax)) if umax is not None
+             else radial_limit_of(problem.control))
+    bounds = problem.grid.bounds
+    extent = problem.grid.extent
+    assert motion is not None
+    with np.errstate(over="ignore", invalid="ignore"):
+        center = rotation_center(motion.omega, np.asarray(motion.drift, dtype=float))
+    middle = bounds.mean(axis=1)
+    if (speed is not None and np.all(np.isfinite(center))
+            and np.hypot(*(center - middle)) <= ROUTE_MAX_CENTER_EXTENTS * extent):
+        slack = ROUTE_SLACK_RTOL * extent
+        blocked = shapely.union_all([barrier.as_polygon(bounds) for barrier in
+                                     problem.barriers]).buffer(-slack, join_style="mitre")
+        box = shapely.box(bounds[0, 0], bounds[1, 0], bounds[0, 1], bounds[1, 1])
+        region = box.difference(blocked) if not blocked.is_empty else box
+        reach = float(np.max(np.hypot(*(np.array(box.exterior.coords) - center).T))) + extent
+        angles = 2.0 * np.pi * np.arange(ROUTE_RAYS) / ROUTE_RAYS
+        ends = center + reach * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+        rays = shapely.linestrings(np.stack([np.broadcast_to(center, ends.shape), ends],
+                                            axis=1))
+        parts, ray = shapely.get_parts(shapely.intersection(rays, region), return_index=True)
+        keep = np.isin(shapely.get_type_id(parts), (0, 1)) & ~shapely.is_empty(parts)
+        # (segments, and points: touches)
+        parts, ray = parts[keep], ray[keep]
+        coords, part = shapely.get_coordinates(parts, return_index=True)
+        radii = np.hypot(*(coords - center).T)
+        firsts = np.searchsorted(part, np.arange(len(parts)))  # each part's first point
+        order = np.argsort(ray, kind="stable")
+        low = np.minimum.reduceat(radii, firsts) if len(parts) else np.zeros(0)
+        high = np.maximum.reduceat(radii, firsts) if len(parts) else np.zeros(0)
+        fan = _RayFan(center, ray[order], low[order] - slack, high[order] + slack,
+                      float(motion.omega), speed,
+                      bool(region.buffer(slack).contains(shapely.Point(center))))
+    _FANS[problem] = fan
+    return fan
+
+
+def _swept_bound(fan: _RayFan, start: NDArray[np.float64], target: NDArray[np.float64],
+                 extent: float) -> float:
+    """The least of the bounds of the two ways round the centre and through it (see the
+    module)."""
+    r0 = float(np.hypot(*(start - fan.center)))
+    r1 = float(np.hypot(*(target - fan.center)))
+    slack = ROUTE_SLACK_RTOL * extent
+    if min(r0, r1) <= slack:  # an end at the centre: no angle to sweep
+        return 0.0
+    theta0 = math.atan2(*(start - fan.center)[::-1])
+    theta1 = math.atan2(*(target - fan.center)[::-1])
+    anticlockwise = (theta1 - theta0) % (2.0 * np.pi)
+    upwind = 1.0 if fan.omega > 0 else -1.0  # anticlockwise against a clockwise wind
+    best = r0 + r1 if fan.through_center else math.inf
+    for sign, sweep in ((1.0, anticlockwise), (-1.0, 2.0 * np.pi - anticlockwise)):
+        radial = _radial_variation(fan, theta0, sign, sweep, r0, r1)
+        if sign == upwind and sweep > 0.0 and math.isfinite(radial):
+            radial = _against_the_wind(fan, sweep, radial, r0, r1)
+        best = min(best, radial)
+    return max(best - 2.0 * slack, 0.0)
+
+
+def _radial_variation(fan: _RayFan, theta0: float, sign: float, sweep: float, r0: float,
+                      r1: float) -> float:
+    """The least total variation of a radius from ``r0`` to ``r1`` that meets, in turn,
+    the free radii of every ray of the fan strictly within ``sweep`` radians of
+    ``theta0`` (anticlockwise for ``sign`` +1); ``inf`` where a ray is blocked. Rays
+    free on all of ``[min(r0, r1), max(r0, r1)]`` are left out (fewer rays only lower
+    it). The least is attained on the intervals' ends and ``r0``, ``r1`` (a linear
+    programme's vertex), a dynamic programme over those candidates."""
+    angles = 2.0 * np.pi * np.arange(ROUTE_RAYS) / ROUTE_RAYS
+    ahead = (sign * (angles - theta0)) % (2.0 * np.pi)
+    inside = np.flatnonzero((ahead > 0.0) & (ahead < sweep))
+    counts = np.bincount(fan.ray, minlength=ROUTE_RAYS)
+    if np.any(counts[inside] == 0):
+        return math.inf
+    lo, hi = min(r0, r1), max(r0, r1)
+    covered = np.zeros(ROUTE_RAYS, dtype=bool)
+    covered[fan.ray[(fan.low <= lo) & (fan.high >= hi)]] = True
+    rays = inside[~covered[inside]]
+    if len(rays) == 0:
+        return hi - lo
+    rays = rays[np.argsort(ahead[rays])]
+    starts = np.searchsorted(fan.ray, rays, side="left")
+    stops = np.searchsorted(fan.ray, rays, side="right")
+    chosen = np.concatenate([np.arange(a, b) for a, b in zip(starts, stops, strict=True)])
+    candidates = np.unique(np.concatenate([[r0, r1], fan.low[chosen], fan.high[chosen]]))
+    value = np.where(candidates == r0, 0.0, np.inf)
+    for a, b in zip(starts, stops, strict=True):
+        value = _moved(value, candidates)
+        free = np.zeros(len(candidates), dtype=bool)
+        for low, high in zip(fan.low[a:b], fan.high[a:b], strict=True):
+            free |= (candidates >= low) & (candidates <= high)
+        value = np.where(free, value, np.inf)
+        if not np.any(np.isfinite(value)):
+            return math.inf
+    return float(_moved(value, candidates)[candidates == r1][0])
+
+
+def _moved(value: NDArray[np.float64], at: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``min_j value[j] + |at[i] - at[j]|`` for each ``i`` (``at`` sorted ascending)."""
+    below = at + np.minimum.accumulate(value - at)
+    above = np.minimum.accumulate((value + at)[::-1])[::-1] - at
+    return np.minimum(below, above)
+
+
+def _against_the_wind(fan: _RayFan, sweep: float, radial: float, r0: float,
+                      r1: float) -> float:
+    """The bound of a way round against the wind by ``sweep`` radians whose radial fuel
+    is at least ``radial``: least over the least radius ``rho_min`` (see the module)."""
+    edges = np.linspace(0.0, min(r0, r1), ROUTE_RADIUS_PIECES + 1)
+    low, high = edges[:-1], edges[1:]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        spare = fan.speed - abs(fan.omega) * low
+        tangential = np.where(spare > 0.0, low * sweep * fan.speed / spare, np.inf)
+    across = np.maximum(radial, r0 + r1 - 2.0 * high)
+    return float(np.min(np.hypot(across, tangential)))

@@ -261,8 +261,9 @@ class RefinedPath:
     lower_bound : float
         A certified lower bound on the pair's optimal cost: its optimum without barriers
         (they only raise it) where that has a closed form, the straight leg's cost in a
-        uniform wind and the change of radius for fuel in a rotation
-        (:func:`~windgraph.refine.bounds.lower_bound`), never above :attr:`cost`; 0 where
+        uniform wind and, for fuel in a rotation, the change of radius with what the
+        barriers add by the ways round the centre they leave
+        (:func:`~windgraph.refine.bounds.route_bound`), never above :attr:`cost`; 0 where
         none is known, ``inf`` where the pair is provably unreachable. Where it is
         positive, ``cost / lower_bound - 1`` bounds how far the refined estimate is above
         the optimum.
@@ -352,7 +353,7 @@ class RefinedPairs:
         every other pair is refined in full or unreachable, or bounded.
     bounded : frozenset of (int, int)
         Pairs never refined: their certified lower bounds
-        (:func:`~windgraph.refine.bounds.lower_bound`) keep every assignment using them
+        (:func:`~windgraph.refine.bounds.route_bound`) keep every assignment using them
         above the best by more than the screening's margin. Their entry is that bound,
         and they have no path.
     """
