@@ -901,6 +901,22 @@ def test_refine_pairs_screening_keeps_the_assignment():
             refine_pairs(problem, roadmap, starts, targets, pairs=bad)
 
 
+def _recorded_rounds(monkeypatch) -> list[list[tuple[int, int]]]:
+    """The (UAV, target) pairs of each round of refine_pairs (each PairPool.map call),
+    appended as they run."""
+    from windgraph.refine import pool
+
+    rounds: list[list[tuple[int, int]]] = []
+    refine = pool.PairPool.map
+
+    def recorded(self, tasks):
+        rounds.append([(task.uav, task.target) for task in tasks])
+        return refine(self, tasks)
+
+    monkeypatch.setattr(pool.PairPool, "map", recorded)
+    return rounds
+
+
 @pytest.mark.needs_casadi
 def test_refine_pairs_assigns_on_fully_refined_pairs(monkeypatch):
     """The paper's fuel fleet at s = 1 with the free plane's bounds only (the route
@@ -913,22 +929,14 @@ def test_refine_pairs_assigns_on_fully_refined_pairs(monkeypatch):
 
     from windgraph.io.scenario import load_scenario
     from windgraph.planner import plan_fleet
-    from windgraph.refine import pool
 
     monkeypatch.setattr(api, "route_bound", api.lower_bound)
     scenario = load_scenario(EXAMPLES / "fuel_s1.toml")
     roadmap = plan_fleet(scenario, assign_targets=False).roadmap
     starts, targets = scenario.fleet.starts, scenario.fleet.targets
-    rounds = []
-    refine = pool.PairPool.map
-
-    def recorded(self, tasks):
-        rounds.append({(task.uav, task.target) for task in tasks})
-        return refine(self, tasks)
-
-    monkeypatch.setattr(pool.PairPool, "map", recorded)
+    rounds = _recorded_rounds(monkeypatch)
     pairs = refine_pairs(scenario.problem, roadmap, starts, targets)
-    assert len(rounds) == 2 and {(i, i) for i in range(4)} <= rounds[1]
+    assert len(rounds) == 2 and {(i, i) for i in range(4)} <= set(rounds[1])
     rows, cols = linear_sum_assignment(pairs.cost_matrix)
     assert cols.tolist() == [0, 1, 2, 3]  # the optimum's assignment (reproduction)
     for i, k in zip(rows, cols, strict=True):
@@ -950,7 +958,7 @@ def test_refine_pairs_assigns_on_fully_refined_pairs(monkeypatch):
     bounded = {(0, 1), (0, 3), (1, 3), (2, 0), (3, 0), (3, 2)}
     assert pairs.bounded == bounded
     assert not pairs.bounded & set(pairs.paths) and not pairs.bounded & pairs.coarse
-    assert len(rounds[0]) == 10 and not pairs.bounded & rounds[0]
+    assert len(rounds[0]) == 10 and not pairs.bounded & set(rounds[0])
     for i, k in pairs.bounded:
         radii = np.hypot(*targets[k]), np.hypot(*starts[i])
         assert pairs.cost_matrix[i, k] == pytest.approx(abs(radii[0] - radii[1]), rel=1e-12)
@@ -968,20 +976,12 @@ def test_the_route_bounds_keep_the_wedge_pairs_out_of_the_screening(monkeypatch)
 
     from windgraph.io.scenario import load_scenario
     from windgraph.planner import plan_fleet
-    from windgraph.refine import pool
     from windgraph.refine.bounds import route_bound
 
     scenario = load_scenario(EXAMPLES / "fuel_s1.toml")
     roadmap = plan_fleet(scenario, assign_targets=False).roadmap
     starts, targets = scenario.fleet.starts, scenario.fleet.targets
-    rounds = []
-    refine = pool.PairPool.map
-
-    def recorded(self, tasks):
-        rounds.append([(task.uav, task.target) for task in tasks])
-        return refine(self, tasks)
-
-    monkeypatch.setattr(pool.PairPool, "map", recorded)
+    rounds = _recorded_rounds(monkeypatch)
     pairs = refine_pairs(scenario.problem, roadmap, starts, targets)
     diagonal = [(i, i) for i in range(4)]
     assert rounds == [diagonal, diagonal]
@@ -1009,16 +1009,8 @@ def test_a_deferred_pair_an_assignment_near_the_best_uses_is_refined(monkeypatch
     honest = refine_pairs(problem, roadmap, starts, targets)
     monkeypatch.setattr(api, "_deferred_pairs", lambda problem, s, t, chosen, graph: {
         (i, k): api.lower_bound(problem, s[i], t[k]) for i, k in chosen})
-    from windgraph.refine import pool
 
-    rounds = []
-    refine = pool.PairPool.map
-
-    def recorded(self, tasks):
-        rounds.append([(task.uav, task.target) for task in tasks])
-        return refine(self, tasks)
-
-    monkeypatch.setattr(pool.PairPool, "map", recorded)
+    rounds = _recorded_rounds(monkeypatch)
     misled = refine_pairs(problem, roadmap, starts, targets)
     from scipy.optimize import linear_sum_assignment
 
