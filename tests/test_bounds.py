@@ -23,10 +23,10 @@ from windgraph import (
     TimeCost,
     UniformWind,
 )
-from windgraph.model.barriers import Circle, HalfPlanes
+from windgraph.model.barriers import Circle, HalfPlanes, Polygon
 from windgraph.model.wind import RigidMotion
 from windgraph.offline.roadmap import Roadmap
-from windgraph.refine import RefineStatus, api, refine_path
+from windgraph.refine import RefineStatus, api, bounds, refine_path
 from windgraph.refine.bounds import lower_bound, reaches_bound, rotation_center, route_bound
 from windgraph.refine.chain import chain_cost
 
@@ -203,8 +203,8 @@ def test_the_route_bound_dives_beneath_the_wedge_by_hand():
     problem = Problem(GRID, 15.0, RotationWind(0.08), BoxControl((10.0, 10.0)), FuelCost(),
                       (WEDGE,))
     beneath = 20.0 + math.hypot(70, 20) - 60.0
-    # (less the slack by which the barriers shrink, at the wedge's sharp apex 1.6e-6)
-    assert beneath * (1 - 1e-6) <= _route(problem, [80, 0], [70, 20]) <= beneath
+    # (less the slack by which the barriers shrink, at the wedge's sharp apex 1.6e-5)
+    assert beneath * (1 - 1e-5) <= _route(problem, [80, 0], [70, 20]) <= beneath
     assert _bound(problem, [80, 0], [70, 20]) == pytest.approx(80 - math.hypot(70, 20))
     # a pair the wind carries round without passing the wedge keeps the free bound
     assert _route(problem, [60, 0], [-60, 20]) == pytest.approx(math.hypot(60, 20) - 60)
@@ -250,6 +250,30 @@ def test_the_route_bound_of_a_pair_no_path_joins_is_inf():
     problem = Problem(GRID, 15.0, RotationWind(0.08), DiskControl(12.0), FuelCost(), (strip,))
     assert _route(problem, [0, 50], [0, -50]) == math.inf
     assert _route(problem, [0, 50], [30, 60]) < math.inf
+
+
+def test_barriers_sharing_an_edge_leave_it_free():
+    # two open rectangles side by side: their shared edge x = 50 is in neither, and a UAV
+    # flies up it with u = (0.08 x2, 0) (ground speed 4) for int 0.08 |x2| dx2 / 4 = 2;
+    # the union's interior would block it (an adversarial review: a bound of 96.5)
+    left = Polygon.create([(-10, -5), (50, -5), (50, 5), (-10, 5)])
+    right = Polygon.create([(50, -5), (100, -5), (100, 5), (50, 5)])
+    problem = Problem(GRID, 15.0, RotationWind(-0.08), BoxControl((10.0, 10.0)), FuelCost(),
+                      (left, right))
+    assert 0.0 <= _route(problem, [50, -10], [50, 10]) <= 2.0
+
+
+def test_many_vertices_get_the_free_plane_bound():
+    # cutting the rays through a star of more than ROUTE_MAX_VERTICES vertices would take
+    # seconds: the route bound is then the free plane's (still a bound)
+    k = bounds.ROUTE_MAX_VERTICES + 2
+    angle = np.linspace(0.0, 2.0 * np.pi, k, endpoint=False)
+    radius = 20.0 + 10.0 * (np.arange(k) % 2)
+    star = Polygon.create(np.stack([radius * np.cos(angle), 40 + radius * np.sin(angle)], 1))
+    problem = Problem(GRID, 15.0, RotationWind(0.08), BoxControl((10.0, 10.0)), FuelCost(),
+                      (star,))
+    assert _route(problem, [80, 0], [70, 20]) == _bound(problem, [80, 0], [70, 20])
+    assert bounds._ray_fan(problem) is None
 
 
 @dataclass(frozen=True)

@@ -992,7 +992,7 @@ def test_the_route_bounds_keep_the_wedge_pairs_out_of_the_screening(monkeypatch)
         assert pairs.cost_matrix[i, k] == route_bound(scenario.problem, starts[i], targets[k])
     # UAV 2 -> target 3 beneath the apex (0, 60): (80 - 60) + (|(70, 20)| - 60), not the
     # free plane's 7.2; its optimum is 40.55, UAV 1 -> target 3's 60.55 (bench/refine.py)
-    assert pairs.cost_matrix[1, 2] == pytest.approx(20 + math.hypot(70, 20) - 60, rel=1e-6)
+    assert pairs.cost_matrix[1, 2] == pytest.approx(20 + math.hypot(70, 20) - 60, rel=1e-5)
     assert 80 - math.hypot(70, 20) + 20 < pairs.cost_matrix[0, 2] <= 60.55
     assert pairs.cost_matrix[2, 2] == pytest.approx(12.8011, rel=1e-4)
 

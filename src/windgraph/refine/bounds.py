@@ -54,7 +54,10 @@ barriers, inside the domain). So:
 * a trajectory through ``c`` costs at least ``|p0 - c| + |p1 - c|``.
 
 The least over the two ways round and through ``c`` is a bound on the optimum with the
-barriers (:data:`ROUTE_RAYS` directions; more only tighten it). It holds for trajectories,
+barriers (:data:`ROUTE_RAYS` directions; more only tighten it). The rays are cut from
+the domain less the barriers, each shrunk on its own (:data:`ROUTE_SLACK_RTOL`: two
+barriers that share an edge leave it free, as neither open set holds it); more than
+:data:`ROUTE_MAX_VERTICES` polygon vertices give the free plane's bound. It holds for trajectories,
 not leg by leg for eq. 10 chains: a chain's long chord can pass a barrier's corner nearer
 ``c`` than both its ends, and eq. 10 prices only the ends' radii. On the paper's wedge
 it is what keeps the pairs that must dive beneath the wedge's apex out of the assignment:
@@ -73,6 +76,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
+from ..model.barriers import Circle
 from ..model.controls import axis_limits_of, radial_limit_of
 from ..model.costs import FuelCost, TimeCost
 from ..model.problem import Problem
@@ -83,10 +87,16 @@ from ..optimal.closed_forms import straight_line_optimal
 ROUTE_RAYS = 720
 #: :func:`route_bound`: pieces of the partition of the least radius.
 ROUTE_RADIUS_PIECES = 256
-#: :func:`route_bound`: the barriers shrink by this fraction of the domain's extent before
-#: the rays are cut, each ray's free radii widen by as much, and the bound is lowered by
-#: twice as much (the free radii a superset, whatever the rounding).
-ROUTE_SLACK_RTOL = 1e-9
+#: :func:`route_bound`: the barriers shrink by this fraction of the coordinates' size
+#: (:func:`_slack`) before the rays are cut, each ray's free radii widen by as much, and
+#: the bound is lowered by twice as much: the free radii a superset, whatever the rounding
+#: and the barriers' own tolerance (``BOUNDARY_TOL``, 1e-9 of the numbers involved).
+ROUTE_SLACK_RTOL = 4e-9
+#: :func:`route_bound` gives the free plane's bound where the barriers' polygons (but the
+#: circles') have more vertices than this in all: cutting the rays takes seconds there
+#: (a star of 1,000 vertices, 0.8 s; 2,000, 12 s before only the rays that meet a barrier
+#: were cut).
+ROUTE_MAX_VERTICES = 512
 #: :func:`route_bound` gives no more than the free plane's bound where the centre is more
 #: than this many extents from the domain's centre (the radii's differences lose digits).
 ROUTE_MAX_CENTER_EXTENTS = 10.0
@@ -163,7 +173,7 @@ def route_bound(problem: Problem, start: NDArray[np.float64],
     fan = _ray_fan(problem)
     if fan is None:
         return free
-    return max(free, _swept_bound(fan, start, target, problem.grid.extent))
+    return max(free, _swept_bound(fan, start, target))
 
 
 @dataclass(frozen=True)
@@ -184,6 +194,8 @@ class _RayFan:
         The control set's largest speed (length per time unit).
     through_center : bool
         Whether a trajectory can pass the centre.
+    slack : float
+        By how much the barriers shrank and the free radii widened (length units).
     """
 
     center: NDArray[np.float64]
@@ -193,6 +205,7 @@ class _RayFan:
     omega: float
     speed: float
     through_center: bool
+    slack: float
 
 
 _FANS: weakref.WeakKeyDictionary[Problem, _RayFan | None] = weakref.WeakKeyDictionary()
@@ -216,17 +229,28 @@ def _ray_fan(problem: Problem) -> _RayFan | None:
     middle = bounds.mean(axis=1)
     if (speed is not None and np.all(np.isfinite(center))
             and np.hypot(*(center - middle)) <= ROUTE_MAX_CENTER_EXTENTS * extent):
-        slack = ROUTE_SLACK_RTOL * extent
-        blocked = shapely.union_all([barrier.as_polygon(bounds) for barrier in
-                                     problem.barriers]).buffer(-slack, join_style="mitre")
+        shapes = [barrier.as_polygon(bounds) for barrier in problem.barriers]
+        corners = [shapely.get_coordinates(shape) for shape in shapes]
+        if sum(len(c) for c, barrier in zip(corners, problem.barriers, strict=True)
+               if not isinstance(barrier, Circle)) > ROUTE_MAX_VERTICES:
+            _FANS[problem] = None
+            return None
+        slack = _slack(bounds, corners)
+        # each shrunk on its own: two barriers that share an edge leave it free (neither
+        # open set holds it), which their union's interior would not
+        blocked = shapely.union_all([shape.buffer(-slack, join_style="mitre")
+                                     for shape in shapes])
         box = shapely.box(bounds[0, 0], bounds[1, 0], bounds[0, 1], bounds[1, 1])
-        region = box.difference(blocked) if not blocked.is_empty else box
         reach = float(np.max(np.hypot(*(np.array(box.exterior.coords) - center).T))) + extent
         angles = 2.0 * np.pi * np.arange(ROUTE_RAYS) / ROUTE_RAYS
         ends = center + reach * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
-        rays = shapely.linestrings(np.stack([np.broadcast_to(center, ends.shape), ends],
-                                            axis=1))
-        parts, ray = shapely.get_parts(shapely.intersection(rays, region), return_index=True)
+        rays = shapely.intersection(shapely.linestrings(
+            np.stack([np.broadcast_to(center, ends.shape), ends], axis=1)), box)
+        if not blocked.is_empty:  # cut only the rays that meet a barrier
+            shapely.prepare(blocked)
+            hit = shapely.intersects(rays, blocked)
+            rays[hit] = shapely.difference(rays[hit], blocked)
+        parts, ray = shapely.get_parts(rays, return_index=True)
         keep = np.isin(shapely.get_type_id(parts), (0, 1)) & ~shapely.is_empty(parts)
         # (segments, and points: touches)
         parts, ray = parts[keep], ray[keep]
@@ -236,20 +260,30 @@ def _ray_fan(problem: Problem) -> _RayFan | None:
         order = np.argsort(ray, kind="stable")
         low = np.minimum.reduceat(radii, firsts) if len(parts) else np.zeros(0)
         high = np.maximum.reduceat(radii, firsts) if len(parts) else np.zeros(0)
+        point = shapely.Point(center)
         fan = _RayFan(center, ray[order], low[order] - slack, high[order] + slack,
                       float(motion.omega), speed,
-                      bool(region.buffer(slack).contains(shapely.Point(center))))
+                      bool(box.covers(point) and not blocked.contains(point)), slack)
     _FANS[problem] = fan
     return fan
 
 
-def _swept_bound(fan: _RayFan, start: NDArray[np.float64], target: NDArray[np.float64],
-                 extent: float) -> float:
+def _slack(bounds: NDArray[np.float64], corners: list[NDArray[np.float64]]) -> float:
+    """:data:`ROUTE_SLACK_RTOL` of the largest coordinate of the domain (``bounds`` (2,
+    2)) and of the barriers' polygons (``corners``, each (V, 2)), plus the extent."""
+    size = max([float(np.max(np.abs(bounds)))]
+               + [float(np.max(np.abs(c))) for c in corners if len(c)])
+    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    return ROUTE_SLACK_RTOL * (1.0 + size + extent)
+
+
+def _swept_bound(fan: _RayFan, start: NDArray[np.float64], target: NDArray[np.float64]
+                 ) -> float:
     """The least of the bounds of the two ways round the centre and through it (see the
     module)."""
     r0 = float(np.hypot(*(start - fan.center)))
     r1 = float(np.hypot(*(target - fan.center)))
-    slack = ROUTE_SLACK_RTOL * extent
+    slack = fan.slack
     if min(r0, r1) <= slack:  # an end at the centre: no angle to sweep
         return 0.0
     theta0 = math.atan2(*(start - fan.center)[::-1])
