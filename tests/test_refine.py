@@ -1752,6 +1752,42 @@ def test_a_refined_path_whose_legs_fly_elsewhere_is_bounded_or_falls_back(monkey
 
 
 @pytest.mark.needs_casadi
+def test_a_chain_below_its_certified_bound_is_optimised_again_or_falls_back(monkeypatch):
+    """An adversarial review's case: fuel in an anticlockwise rotation round a square. The
+    chain's long chords pass under the square's corner nearer the centre than their ends,
+    and eq. 10 prices their ends' radii only: 23.10, below the route bound 24.08 (which no
+    trajectory beats), and flown it cut through the corner by 0.40. Below its bound it is
+    optimised again with every leg's turn bounded: 24.19, flown 24.19 round the corner;
+    and where even that is below, the pair falls back to the graph path, saying why."""
+    from windgraph.refine.bounds import route_bound
+
+    square = Polygon.create([(-53.745, -57.0), (-29.892, -57.0), (-29.892, -16.456),
+                             (-53.745, -16.456)])
+    grid = Grid.from_bounds([[-100, 100], [-100, 100]], (21, 21))
+    problem = Problem(grid, 15.0, RotationWind(-0.048787), BoxControl((10.0, 10.0)),
+                      FuelCost(), (square,))
+    start, target = np.array([-3.35, 39.21]), np.array([45.34, 27.61])
+    roadmap = _roadmap(problem, target)
+    bound = route_bound(problem, start, target)
+    assert 24.0 < bound < 24.2 and bound > api.lower_bound(problem, start, target) + 10
+    refined = refine_path(problem, roadmap, start, target)
+    assert refined.status is RefineStatus.REFINED
+    assert bound <= refined.cost <= bound * 1.01
+    assert "below the pair's certified lower bound" in refined.method
+    assert refined.lower_bound == pytest.approx(bound)
+    # without the bound, the mispriced chain is kept
+    monkeypatch.setattr(api, "route_bound", api.lower_bound)
+    unbounded = refine_path(problem, roadmap, start, target)
+    assert unbounded.status is RefineStatus.REFINED and unbounded.cost < 0.97 * bound
+    # and were the bounded chain still below (the bound raised), it falls back
+    monkeypatch.setattr(api, "route_bound", lambda *_: 1.05 * bound)
+    kept = refine_path(problem, roadmap, start, target)
+    assert kept.status is RefineStatus.FALLBACK and kept.reason is RefineReason.MISPRICED
+    assert "below the pair's certified lower bound" in kept.method
+    assert kept.cost == kept.seed_cost  # the graph path with the exact ends
+
+
+@pytest.mark.needs_casadi
 def test_the_screenings_coarse_chains_are_not_checked_for_mispricing(monkeypatch):
     # with any miss too much, the pairs refined in full fall back (but those no leg of
     # which the wind turns enough to be flown), while the screening's coarse chains (not

@@ -61,6 +61,12 @@ SEED_RTOL = 0.05
 #: Screening of refine_pairs: a pair is refined to the full resolution when some
 #: assignment using it costs (on the coarse refined costs) within this fraction of the best.
 SCREEN_RTOL = 0.005
+#: A refined chain more than this fraction below its pair's certified lower bound
+#: (:func:`~windgraph.refine.bounds.route_bound`, which holds for trajectories, not for
+#: eq. 10's legs) is mispriced: long chords priced by their midpoint winds. Such a chain is
+#: optimised again with every leg's turn bounded (:data:`~windgraph.refine.solver.LEG_TURN_CAP`),
+#: and falls back if it is still below (the same 0.1 % the refinement's accuracy aims at).
+BOUND_MISPRICE_RTOL = 1e-3
 #: Screening needs one assignment solve per pair; above this many pairs it is skipped.
 SCREEN_MAX_PAIRS = 400
 
@@ -349,11 +355,14 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
 
     grown = optimise(None)
     mispriced = None
+    bound = route_bound(problem, start, target)
     if (not isinstance(grown, RefineReason) and grown[1].reason is None and not screening
             and grown[1].cost <= ceiling):
         first = grown[1].vertices
         ratio = flight_miss_ratio(problem, first)
-        if ratio > solver.FLIGHT_MISS_RTOL:  # see solver.LEG_TURN_CAP
+        if ratio > solver.FLIGHT_MISS_RTOL or _below(grown[1].cost, bound):
+            # see solver.LEG_TURN_CAP (a chain below the pair's certified bound is
+            # mispriced: no trajectory costs that little)
             mispriced = (ratio, grown[1].cost)
             grown = optimise(solver.LEG_TURN_CAP)
     if isinstance(grown, RefineReason):
@@ -382,9 +391,11 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
         method += (f"; stopped at {len(best.vertices) - 1} legs: at this cost no assignment "
                    "near the best uses the pair")
     if mispriced is not None:
+        why = (f"a leg's own flight missed its end by {mispriced[0]:.3g} of the leg"
+               if mispriced[0] > solver.FLIGHT_MISS_RTOL else
+               f"below the pair's certified lower bound {bound:.6g}")
         method += (f"; every leg's turn by the wind's gradient bounded by "
-                   f"{solver.LEG_TURN_CAP:g} rad (unbounded, a leg's own flight missed its "
-                   f"end by {mispriced[0]:.3g} of the leg, at an estimate of "
+                   f"{solver.LEG_TURN_CAP:g} rad (unbounded, {why}, at an estimate of "
                    f"{mispriced[1]:.6g})")
     x = best.vertices
     violation = path_violation(x, bounds, problem.barriers)
@@ -396,6 +407,10 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
         return (RefineReason.MISPRICED,
                 f"a leg's own flight misses its end by {miss:.3g} of the leg: eq. 10's "
                 "midpoint wind misprices the refined path in this wind")
+    if mispriced is not None and _below(best.cost, bound):
+        return (RefineReason.MISPRICED,
+                f"the refined path's estimate {best.cost:.6g} is below the pair's certified "
+                f"lower bound {bound:.6g}: eq. 10's midpoint wind misprices it in this wind")
     refined = _path(problem, x, graph_cost=graph_cost, seed_cost=seed_cost,
                     status=RefineStatus.REFINED, reason=None, seed=kind,
                     segments=len(x) - 1, method=method, t0=t0, levels=best.levels,
@@ -417,6 +432,13 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
                     f"the refined path costs {refined.cost:.{digits}g} > "
                     f"{seed_cost:.{digits}g}{cut}")
     return refined
+
+
+def _below(cost: float, bound: float) -> bool:
+    """Whether a chain's ``cost`` is more than :data:`BOUND_MISPRICE_RTOL` below the pair's
+    certified ``bound`` (:func:`~windgraph.refine.bounds.route_bound`): then it is
+    mispriced, as no trajectory costs that little."""
+    return cost < bound * (1.0 - BOUND_MISPRICE_RTOL)
 
 
 def _digits_apart(a: float, b: float) -> int:

@@ -59,7 +59,9 @@ the domain less the barriers, each shrunk on its own (:data:`ROUTE_SLACK_RTOL`: 
 barriers that share an edge leave it free, as neither open set holds it); more than
 :data:`ROUTE_MAX_VERTICES` polygon vertices give the free plane's bound. It holds for trajectories,
 not leg by leg for eq. 10 chains: a chain's long chord can pass a barrier's corner nearer
-``c`` than both its ends, and eq. 10 prices only the ends' radii. On the paper's wedge
+``c`` than both its ends, and eq. 10 prices only the ends' radii (a refined chain more
+than 0.1 % below it is mispriced, and optimised again: ``api.BOUND_MISPRICE_RTOL``). On
+the paper's wedge
 it is what keeps the pairs that must dive beneath the wedge's apex out of the assignment:
 UAV 2 to target 3 of the fuel fleet, ``(80, 0)`` to ``(70, 20)``, is at least 32.8 (its
 optimum 40.5: with the wind round under the apex, ``(80 - 60) + (72.8 - 60)``; against
