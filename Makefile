@@ -17,7 +17,7 @@ demo: $(BIN)/python
 	$(BIN)/windgraph reproduce --out $(OUT)
 
 # the suite in one process a core (pytest-xdist): on the 2-core machine 2 min 26 s to
-# 2 min 53 s, and 4 min 39 s from a fresh clone (numba compiles its kernels in each
+# 2 min 53 s, and 3 min 24 s to 4 min 39 s from a fresh clone (numba compiles its kernels in each
 # process, the flight loop about 50 s), against 5.5 to 10 min in one process
 test: $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[test,plot,fast,distributed,refine,geo]"
