@@ -998,6 +998,29 @@ def test_the_route_bounds_keep_the_wedge_pairs_out_of_the_screening(monkeypatch)
 
 
 @pytest.mark.needs_casadi
+def test_a_pair_whose_coarse_chain_costs_more_than_its_full_one_is_refined():
+    """A second review's case: round the wedge and a square in the rotation, UAV 3 ->
+    target 3 costs 40.80 at 16 legs and 39.16 at 64 (39.09 at 512), a fall of 4 % where
+    the screening's margin is 0.5 %. Left coarse, it kept the pair out of the optimal
+    assignment (0.56 % dearer, against refining every pair: screen=False). The pairs
+    refined in full fell by up to 0.67 %, so a coarse pair may fall by twice that: this
+    one is refined in full, and the assignment is the optimal one."""
+    from scipy.optimize import linear_sum_assignment
+
+    square = Polygon.create([[-40, 30], [-10, 30], [-10, 70], [-40, 70]])
+    problem = _rotation_problem(ROT, cost=FuelCost(), barriers=(WEDGE, square))
+    starts = np.array([[-58.0, -6.7], [-20.2, 85.8], [-36.5, 74.0]])
+    targets = np.array([[-90.1, -69.5], [19.4, -15.9], [-53.7, 54.6], [60.2, -13.4]])
+    roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
+    pairs = refine_pairs(problem, roadmap, starts, targets,
+                         options=RefineOptions(resolve_segments=64))
+    assert linear_sum_assignment(pairs.cost_matrix)[1].tolist() == [1, 3, 2]
+    fell = pairs.paths[(2, 2)]
+    assert (2, 2) not in pairs.coarse and fell.segments == 64
+    assert fell.cost < 0.97 * fell.levels[0][1]
+
+
+@pytest.mark.needs_casadi
 def test_a_deferred_pair_an_assignment_near_the_best_uses_is_refined(monkeypatch):
     # the estimate only decides which pairs wait: with every pair put off, refine_pairs
     # must still screen and refine those that the assignment near the best uses, and find

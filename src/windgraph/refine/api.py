@@ -67,6 +67,10 @@ SCREEN_RTOL = 0.005
 #: optimised again with every leg's turn bounded (:data:`~windgraph.refine.solver.LEG_TURN_CAP`),
 #: and falls back if it is still below (the same 0.1 % the refinement's accuracy aims at).
 BOUND_MISPRICE_RTOL = 1e-3
+#: Screening: a pair refined but not in full may fall, refined in full, by this many
+#: times the largest fraction by which the pairs refined in full fell from their first
+#: level (:func:`_hopes`), never below its route bound.
+COARSE_DROP_FACTOR = 2.0
 #: Screening needs one assignment solve per pair; above this many pairs it is skipped.
 SCREEN_MAX_PAIRS = 400
 
@@ -504,8 +508,9 @@ def refine_pairs(
     costs as refined so far) is refined in full: the assignment is always made on fully
     refined pairs (a pair refined in full stops at the first level whose cost keeps it
     out of every such assignment, and goes on should it come back into one). The coarse
-    level is within a few 0.1 % of the finest, so a pair left coarse cannot be in the
-    optimal assignment; its entry is its coarse refined cost
+    level is mostly within a few 0.1 % of the finest; as it may fall further, a pair not
+    yet refined in full stands in, there, at the least it may reach (:func:`_hopes`), so a
+    pair left coarse is not in an assignment near the best; its entry is its coarse refined cost
     (its :attr:`RefinedPath.segments` says so). Where the pairs have certified lower
     bounds (:func:`~windgraph.refine.bounds.route_bound`), those that the bounds keep out
     of every assignment near the bounds' sum over the graph's assignment are screened only
@@ -625,11 +630,14 @@ def refine_pairs(
             # 40.2 at 16 legs, 52.7 in full, sent the diagonal to a third round)
             likely = (_plausible_pairs(graph_only, chosen) if math.isfinite(graph_least)
                       else [])
-            while plausible := _plausible_pairs(costs, chosen):
+            floors: dict[tuple[int, int], float] = {}
+            tried: set[tuple[int, int]] = set()  # given a refinement in full
+            while plausible := _plausible_pairs(
+                    hopes := _hopes(problem, s, t, costs, paths, done, tried, floors), chosen):
                 if todo := [p for p in plausible if p not in done]:
                     # a pair stops at the first level whose cost rules it out (the others
                     # as they are); it goes on should an assignment near the best use it
-                    ceilings = dict(zip(todo, _ceilings(costs, todo), strict=True))
+                    ceilings = dict(zip(todo, _ceilings(hopes, todo), strict=True))
                     # (not a pair put off: its bound keeps it out of them)
                     todo += [p for p in likely if p not in done and p not in todo and (
                         p not in deferred or p in paths) and (
@@ -638,6 +646,7 @@ def refine_pairs(
                     # (a deferred pair its bound no longer rules out: from its seeds)
                     run([PairTask(i, k, full, paths.get((i, k)),
                                   ceiling=ceilings.get((i, k), math.inf)) for i, k in todo])
+                    tried.update(todo)
                     done.update(p for p in todo
                                 if paths[p].stopped is not RefineReason.RULED_OUT)
                 elif todo := [p for p in sorted(done - resolved)
@@ -652,6 +661,34 @@ def refine_pairs(
                        ) if screened else frozenset()
     bounded = frozenset(pair for pair in deferred if pair not in paths)
     return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse, bounded)
+
+
+def _hopes(problem: Problem, starts: NDArray[np.float64], targets: NDArray[np.float64],
+           costs: NDArray[np.float64], paths: dict[tuple[int, int], RefinedPath],
+           done: set[tuple[int, int]], tried: set[tuple[int, int]],
+           floors: dict[tuple[int, int], float]) -> NDArray[np.float64]:
+    """``costs`` (M, T) with each pair screened but not yet refined in full (not in
+    ``tried``) at the least its full refinement may reach: it may fall
+    :data:`COARSE_DROP_FACTOR` times as much, from its first level, as the pairs refined in
+    full (``done``) fell from theirs, never below its route bound (``floors``, filled as
+    needed). A pair stopped by its ceiling is tried: as it is (so every pair is hoped for
+    once at most, and the rounds end). A coarse chain can cost more than the finer ones:
+    40.80 at 16 legs, 39.09 at 512, round a wedge and a square in the rotation (others of
+    that fleet fell by up to 0.67 %), which kept the pair out of the optimal assignment
+    (0.56 % dearer) where its coarse cost stood in for it."""
+    falls = [1.0 - paths[p].cost / paths[p].levels[0][1] for p in done
+             if paths[p].levels and paths[p].levels[0][1] > 0.0]
+    drop = min(COARSE_DROP_FACTOR * max([0.0, *falls]), 1.0)
+    hopes = costs.copy()
+    if drop == 0.0:
+        return hopes
+    for pair, path in paths.items():
+        if pair in tried or path.status is RefineStatus.UNREACHABLE:
+            continue
+        if pair not in floors:
+            floors[pair] = route_bound(problem, starts[pair[0]], targets[pair[1]])
+        hopes[pair] = min(costs[pair], max(floors[pair], costs[pair] * (1.0 - drop)))
+    return hopes
 
 
 def _deferred_pairs(problem: Problem, starts: NDArray[np.float64],
