@@ -65,21 +65,23 @@ def test_rotation_fuel_bounds_by_hand():
 
 
 @dataclass(frozen=True)
-class _ShiftedRotation:
-    """``0.08 (x2, -x1) + drift``: a rotation about ``(drift_2, -drift_1) / 0.08``."""
+class _Spin:
+    """``omega (x2, -x1) + drift``, ``omega`` of either sign: a rotation about
+    ``(drift_2, -drift_1) / omega``."""
 
+    omega: float
     drift: tuple[float, float]
 
     def __call__(self, points):
         p = np.asarray(points, dtype=float)
-        return np.stack([0.08 * p[..., 1], -0.08 * p[..., 0]], axis=-1) + self.drift
+        return self.omega * np.stack([p[..., 1], -p[..., 0]], axis=-1) + self.drift
 
     def rigid_motion(self) -> RigidMotion:
-        return RigidMotion(0.08, np.asarray(self.drift))
+        return RigidMotion(self.omega, np.asarray(self.drift))
 
 
 def test_a_rotation_with_a_drift_turns_about_where_the_wind_vanishes():
-    wind = _ShiftedRotation((0.8, -1.6))
+    wind = _Spin(0.08, (0.8, -1.6))
     center = rotation_center(0.08, np.asarray(wind.drift))
     np.testing.assert_allclose(center, [-20.0, -10.0])
     np.testing.assert_allclose(wind(center), [0.0, 0.0], atol=1e-15)
@@ -129,7 +131,7 @@ def test_no_chain_in_a_rotation_costs_less_than_the_bound(points, disk):
     # eq. 10 with the midpoint wind, leg by leg (the module's docstring): the chains the
     # refinement optimises obey the bound, not only the flights
     control = DiskControl(12.0) if disk else BoxControl((10.0, 10.0))
-    problem = _problem(_ShiftedRotation((0.4, -0.8)), control, FuelCost())
+    problem = _problem(_Spin(0.08, (0.4, -0.8)), control, FuelCost())
     path = np.asarray(points)
     bound = lower_bound(problem, path[0], path[-1])
     cost = chain_cost(path, problem.wind, problem.control, problem.cost)
@@ -144,7 +146,7 @@ def test_no_chain_in_a_rotation_costs_less_than_the_bound(points, disk):
 def test_no_flight_in_a_rotation_beats_the_bound(start, controls, disk):
     # any piecewise-constant control flown in the rotation (solve_ivp): the fuel spent is
     # at least the bound between where it starts and where it ends
-    wind = _ShiftedRotation((0.4, 0.0))
+    wind = _Spin(0.08, (0.4, 0.0))
     speed = 6.0
     control = DiskControl(speed) if disk else BoxControl((speed / 2**0.5,) * 2)
     p = np.asarray(start, dtype=float)
@@ -274,21 +276,6 @@ def test_many_vertices_get_the_free_plane_bound():
                       (star,))
     assert _route(problem, [80, 0], [70, 20]) == _bound(problem, [80, 0], [70, 20])
     assert bounds._ray_fan(problem) is None
-
-
-@dataclass(frozen=True)
-class _Spin:
-    """``omega (x2, -x1) + drift``, ``omega`` of either sign."""
-
-    omega: float
-    drift: tuple[float, float]
-
-    def __call__(self, points):
-        p = np.asarray(points, dtype=float)
-        return self.omega * np.stack([p[..., 1], -p[..., 0]], axis=-1) + self.drift
-
-    def rigid_motion(self) -> RigidMotion:
-        return RigidMotion(self.omega, np.asarray(self.drift))
 
 
 def _hugging(kind: str, samples, angle: float, where) -> tuple:

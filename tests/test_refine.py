@@ -1030,8 +1030,8 @@ def test_a_deferred_pair_an_assignment_near_the_best_uses_is_refined(monkeypatch
     targets = np.array([[-60.0, 20.0], [80.0, -20.0], [30.0, -80.0]])
     roadmap = Roadmap.build(problem, problem.grid.nearest_node(targets))
     honest = refine_pairs(problem, roadmap, starts, targets)
-    monkeypatch.setattr(api, "_deferred_pairs", lambda problem, s, t, chosen, graph: {
-        (i, k): api.lower_bound(problem, s[i], t[k]) for i, k in chosen})
+    monkeypatch.setattr(api, "_deferred_pairs", lambda floors, chosen, graph: {
+        (i, k): api.lower_bound(problem, starts[i], targets[k]) for i, k in chosen})
 
     rounds = _recorded_rounds(monkeypatch)
     misled = refine_pairs(problem, roadmap, starts, targets)

@@ -108,12 +108,17 @@ def _path(problem: Problem, x, *, graph_cost: float, seed_cost: float,
           status: RefineStatus, reason: RefineReason | None, seed: SeedKind | None,
           segments: int, method: str, t0: float,
           levels: tuple[tuple[int, float], ...] = (), converged: bool = False,
-          stopped: RefineReason | None = None, solvers: tuple[str, ...] = ()) -> RefinedPath:
+          stopped: RefineReason | None = None, solvers: tuple[str, ...] = (),
+          bound: float | None = None) -> RefinedPath:
+    """The path ``x`` as a :class:`RefinedPath`; ``bound``: the route bound of its ends,
+    when known already."""
     x, times, controls, cost = _trajectory(problem, x)
+    if bound is None:
+        bound = route_bound(problem, x[0], x[-1])
     # never above the path's own cost: in a wind as fast as the UAV, an end on the edge
     # of the reachable cone is reachable or not by a rounding (and a chain's long chord
     # can pass a barrier's corner nearer a rotation's centre than the route bound allows)
-    bound = min(route_bound(problem, x[0], x[-1]), cost)
+    bound = min(bound, cost)
     return RefinedPath(times=times, positions=x, controls=controls, cost=cost,
                        graph_cost=graph_cost, status=status, reason=reason,
                        seed_cost=seed_cost, seed=seed, segments=segments, method=method,
@@ -421,7 +426,7 @@ def _refine_seed(problem: Problem, seed: NDArray[np.float64], kind: SeedKind,
                     converged=(best.stopped is None and not ruled_out
                                and levels_converged(best.levels, options)),
                     stopped=RefineReason.RULED_OUT if ruled_out else best.stopped,
-                    solvers=best.solvers)
+                    solvers=best.solvers, bound=bound)
     if not refined.cost <= seed_cost and not ruled_out:
         # compared at one resolution: the seed's legs cut as the refined chain's are (a
         # seed's long legs priced by their midpoint winds can look cheaper than it flies:
@@ -603,7 +608,12 @@ def refine_pairs(
 
     graph_only = _only(graph, chosen)
     graph_least = _least_sum(graph_only)
-    deferred = (_deferred_pairs(problem, s, t, chosen, graph_only)
+    # the pairs' route bounds (refine.bounds), for the deferral and the rounds in full
+    floors = np.full(graph.shape, np.inf)
+    if screened:
+        for i, k in chosen:
+            floors[i, k] = route_bound(problem, s[i], t[k])
+    deferred = (_deferred_pairs(floors, chosen, graph_only)
                 if screened and math.isfinite(graph_least) else {})
     with PairPool(problem, roadmap, s, t, workers, options) as pool:
         run([PairTask(i, k, first, screening=screened)  # one NLP per pair
@@ -630,10 +640,9 @@ def refine_pairs(
             # 40.2 at 16 legs, 52.7 in full, sent the diagonal to a third round)
             likely = (_plausible_pairs(graph_only, chosen) if math.isfinite(graph_least)
                       else [])
-            floors: dict[tuple[int, int], float] = {}
             tried: set[tuple[int, int]] = set()  # given a refinement in full
             while plausible := _plausible_pairs(
-                    hopes := _hopes(problem, s, t, costs, paths, done, tried, floors), chosen):
+                    hopes := _hopes(costs, floors, paths, done, tried), chosen):
                 if todo := [p for p in plausible if p not in done]:
                     # a pair stops at the first level whose cost rules it out (the others
                     # as they are); it goes on should an assignment near the best use it
@@ -663,16 +672,15 @@ def refine_pairs(
     return RefinedPairs(costs, graph, paths, time.perf_counter() - t0, coarse, bounded)
 
 
-def _hopes(problem: Problem, starts: NDArray[np.float64], targets: NDArray[np.float64],
-           costs: NDArray[np.float64], paths: dict[tuple[int, int], RefinedPath],
-           done: set[tuple[int, int]], tried: set[tuple[int, int]],
-           floors: dict[tuple[int, int], float]) -> NDArray[np.float64]:
+def _hopes(costs: NDArray[np.float64], floors: NDArray[np.float64],
+           paths: dict[tuple[int, int], RefinedPath], done: set[tuple[int, int]],
+           tried: set[tuple[int, int]]) -> NDArray[np.float64]:
     """``costs`` (M, T) with each pair screened but not yet refined in full (not in
     ``tried``) at the least its full refinement may reach: it may fall
     :data:`COARSE_DROP_FACTOR` times as much, from its first level, as the pairs refined in
-    full (``done``) fell from theirs, never below its route bound (``floors``, filled as
-    needed). A pair stopped by its ceiling is tried: as it is (so every pair is hoped for
-    once at most, and the rounds end). A coarse chain can cost more than the finer ones:
+    full (``done``) fell from theirs, never below its route bound (``floors`` (M, T)). A
+    pair stopped by its ceiling is tried: as it is (so every pair is hoped for once at
+    most, and the rounds end). A coarse chain can cost more than the finer ones:
     40.80 at 16 legs, 39.09 at 512, round a wedge and a square in the rotation (others of
     that fleet fell by up to 0.67 %), which kept the pair out of the optimal assignment
     (0.56 % dearer) where its coarse cost stood in for it."""
@@ -685,27 +693,22 @@ def _hopes(problem: Problem, starts: NDArray[np.float64], targets: NDArray[np.fl
     for pair, path in paths.items():
         if pair in tried or path.status is RefineStatus.UNREACHABLE:
             continue
-        if pair not in floors:
-            floors[pair] = route_bound(problem, starts[pair[0]], targets[pair[1]])
         hopes[pair] = min(costs[pair], max(floors[pair], costs[pair] * (1.0 - drop)))
     return hopes
 
 
-def _deferred_pairs(problem: Problem, starts: NDArray[np.float64],
-                    targets: NDArray[np.float64], chosen: list[tuple[int, int]],
+def _deferred_pairs(floors: NDArray[np.float64], chosen: list[tuple[int, int]],
                     graph: NDArray[np.float64]) -> dict[tuple[int, int], float]:
     """The pairs of ``chosen`` that :func:`refine_pairs` screens only if need be, with their
-    bounds: those whose certified lower bounds (:func:`~windgraph.refine.bounds.route_bound`,
-    with the other pairs' bounds) put every assignment using them more than
+    bounds: those whose certified lower bounds (``floors`` (M, T),
+    :func:`~windgraph.refine.bounds.route_bound`, with the other pairs' bounds) put every
+    assignment using them more than
     :data:`SCREEN_RTOL` above the
     bounds' sum over the graph's assignment (least sum of ``graph`` (M, T), which must
     have one: the graph answers which target for which UAV well, and where its pairs meet
     no barrier their bounds are their costs). That sum is an estimate, not a bound: the
     pairs are only put off, and screened after all where an assignment near the best
     uses them once the others are screened (their bounds standing in for their costs)."""
-    floors = np.full((len(starts), len(targets)), np.inf)
-    for i, k in chosen:
-        floors[i, k] = route_bound(problem, starts[i], targets[k])
     rows, cols = _assigned(_padded(graph))
     estimate = float(np.sum(floors[rows, cols]))
     if not 0 < estimate < math.inf:

@@ -186,10 +186,13 @@ class _RayFan:
     ----------
     center : ndarray, shape (2,)
         Length units.
-    ray, low, high : ndarray, shape (F,)
-        Ray ``j`` (at angle ``2 pi j / ROUTE_RAYS``) is free on the closed intervals
-        ``[low[i], high[i]]`` (length units) of the ``i`` with ``ray[i] == j``, sorted by
-        ray; a ray with none is blocked throughout.
+    angles : ndarray, shape (ROUTE_RAYS,)
+        Ray ``j``'s angle, ``2 pi j / ROUTE_RAYS`` (rad, anticlockwise from the x1 axis).
+    first : ndarray, shape (ROUTE_RAYS + 1,)
+        Ray ``j`` is free on the closed intervals ``[low[i], high[i]]`` of the ``i`` in
+        ``first[j] <= i < first[j + 1]``; a ray with none is blocked throughout.
+    low, high : ndarray, shape (F,)
+        Length units, sorted by ray.
     omega : float
         The rotation's rate (rad per time unit; the wind turns clockwise for ``omega > 0``).
     speed : float
@@ -201,7 +204,8 @@ class _RayFan:
     """
 
     center: NDArray[np.float64]
-    ray: NDArray[np.intp]
+    angles: NDArray[np.float64]
+    first: NDArray[np.intp]
     low: NDArray[np.float64]
     high: NDArray[np.float64]
     omega: float
@@ -220,9 +224,9 @@ def _ray_fan(problem: Problem) -> _RayFan | None:
         return _FANS[problem]
     fan = None
     motion = rigid_motion_of(problem.wind)
-    umax = axis_limits_of(problem.control)
-    speed = (float(np.hypot(*umax)) if umax is not None
-             else radial_limit_of(problem.control))
+    control = problem.control  # a box or a disk, as for lower_bound
+    speed = (control.max_speed if axis_limits_of(control) is not None
+             or radial_limit_of(control) is not None else None)
     bounds = problem.grid.bounds
     extent = problem.grid.extent
     assert motion is not None
@@ -237,7 +241,7 @@ def _ray_fan(problem: Problem) -> _RayFan | None:
                if not isinstance(barrier, Circle)) > ROUTE_MAX_VERTICES:
             _FANS[problem] = None
             return None
-        slack = _slack(bounds, corners)
+        slack = _slack(bounds, extent, corners)
         # each shrunk on its own: two barriers that share an edge leave it free (neither
         # open set holds it), which their union's interior would not
         blocked = shapely.union_all([shape.buffer(-slack, join_style="mitre")
@@ -262,20 +266,21 @@ def _ray_fan(problem: Problem) -> _RayFan | None:
         order = np.argsort(ray, kind="stable")
         low = np.minimum.reduceat(radii, firsts) if len(parts) else np.zeros(0)
         high = np.maximum.reduceat(radii, firsts) if len(parts) else np.zeros(0)
+        first = np.searchsorted(ray[order], np.arange(ROUTE_RAYS + 1))
         point = shapely.Point(center)
-        fan = _RayFan(center, ray[order], low[order] - slack, high[order] + slack,
+        fan = _RayFan(center, angles, first, low[order] - slack, high[order] + slack,
                       float(motion.omega), speed,
                       bool(box.covers(point) and not blocked.contains(point)), slack)
     _FANS[problem] = fan
     return fan
 
 
-def _slack(bounds: NDArray[np.float64], corners: list[NDArray[np.float64]]) -> float:
+def _slack(bounds: NDArray[np.float64], extent: float,
+           corners: list[NDArray[np.float64]]) -> float:
     """:data:`ROUTE_SLACK_RTOL` of the largest coordinate of the domain (``bounds`` (2,
-    2)) and of the barriers' polygons (``corners``, each (V, 2)), plus the extent."""
+    2)) and of the barriers' polygons (``corners``, each (V, 2)), plus the ``extent``."""
     size = max([float(np.max(np.abs(bounds)))]
                + [float(np.max(np.abs(c))) for c in corners if len(c)])
-    extent = float(np.max(bounds[:, 1] - bounds[:, 0]))
     return ROUTE_SLACK_RTOL * (1.0 + size + extent)
 
 
@@ -309,21 +314,19 @@ def _radial_variation(fan: _RayFan, theta0: float, sign: float, sweep: float, r0
     free on all of ``[min(r0, r1), max(r0, r1)]`` are left out (fewer rays only lower
     it). The least is attained on the intervals' ends and ``r0``, ``r1`` (a linear
     programme's vertex), a dynamic programme over those candidates."""
-    angles = 2.0 * np.pi * np.arange(ROUTE_RAYS) / ROUTE_RAYS
-    ahead = (sign * (angles - theta0)) % (2.0 * np.pi)
+    ahead = (sign * (fan.angles - theta0)) % (2.0 * np.pi)
     inside = np.flatnonzero((ahead > 0.0) & (ahead < sweep))
-    counts = np.bincount(fan.ray, minlength=ROUTE_RAYS)
-    if np.any(counts[inside] == 0):
+    if np.any(fan.first[inside + 1] == fan.first[inside]):  # a ray blocked throughout
         return math.inf
     lo, hi = min(r0, r1), max(r0, r1)
     covered = np.zeros(ROUTE_RAYS, dtype=bool)
-    covered[fan.ray[(fan.low <= lo) & (fan.high >= hi)]] = True
+    of_interval = np.repeat(np.arange(ROUTE_RAYS), np.diff(fan.first))  # each one's ray
+    covered[of_interval[(fan.low <= lo) & (fan.high >= hi)]] = True
     rays = inside[~covered[inside]]
     if len(rays) == 0:
         return hi - lo
     rays = rays[np.argsort(ahead[rays])]
-    starts = np.searchsorted(fan.ray, rays, side="left")
-    stops = np.searchsorted(fan.ray, rays, side="right")
+    starts, stops = fan.first[rays], fan.first[rays + 1]
     chosen = np.concatenate([np.arange(a, b) for a, b in zip(starts, stops, strict=True)])
     candidates = np.unique(np.concatenate([[r0, r1], fan.low[chosen], fan.high[chosen]]))
     value = np.where(candidates == r0, 0.0, np.inf)
